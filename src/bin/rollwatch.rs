@@ -1,0 +1,324 @@
+//! `rollwatch`: the command-line tool. Data on stdout, progress and errors on stderr.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use rollwatch::config::{self, EXIT_CONFIG};
+use rollwatch::envelope::{DEFAULT_STEP_DEG, Envelope, EnvelopeRequest};
+use rollwatch::model::rigid::PivotCase;
+use rollwatch::vehicle::{MassProperties, ModelKind, VehicleConfig};
+
+#[derive(Parser)]
+#[command(
+    name = "rollwatch",
+    version,
+    about = "Rollover-stability monitor for farm tractors: tools"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Compute the rollover envelope β1(σ), β2(σ) of the configured tractor.
+    Envelope(EnvelopeArgs),
+    /// Load and validate a configuration; print what it describes.
+    CheckConfig {
+        /// Vehicle configuration (TOML).
+        #[arg(long, default_value = "config/rollwatch.toml")]
+        config: PathBuf,
+    },
+}
+
+#[derive(clap::Args)]
+struct EnvelopeArgs {
+    /// Vehicle configuration (TOML).
+    #[arg(long, default_value = "config/rollwatch.toml")]
+    config: PathBuf,
+    /// Model; default: the configuration's `model`.
+    #[arg(long, value_enum)]
+    model: Option<ModelArg>,
+    /// Implement name, or `none` for the bare tractor; default: `active_implement`.
+    #[arg(long)]
+    implement: Option<String>,
+    /// Model A's three-wheel case: body at the bump stop (the dangerous one) or not
+    /// pivoted.
+    #[arg(long, value_enum, default_value = "stop")]
+    pivot: PivotArg,
+    /// σ grid step, degrees (must divide 360).
+    #[arg(long, default_value_t = DEFAULT_STEP_DEG)]
+    step: f64,
+    /// Output on stdout.
+    #[arg(long, value_enum, default_value = "table")]
+    format: Format,
+    /// Also draw the rollover chart (polar + Cartesian) to this .svg or .png file.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Also write the envelope as a CBOR blob to this file.
+    #[arg(long)]
+    cbor: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ModelArg {
+    #[value(name = "A", alias = "a")]
+    A,
+    #[value(name = "B", alias = "b")]
+    B,
+    #[value(name = "C", alias = "c")]
+    C,
+    #[value(name = "triangle")]
+    Triangle,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PivotArg {
+    Stop,
+    Zero,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Format {
+    Table,
+    Csv,
+    Json,
+}
+
+/// A failure with its exit status.
+struct Failure {
+    code: u8,
+    message: String,
+}
+
+impl Failure {
+    fn new(code: u8, message: impl Into<String>) -> Failure {
+        Failure {
+            code,
+            message: message.into(),
+        }
+    }
+}
+
+impl From<config::ConfigError> for Failure {
+    fn from(e: config::ConfigError) -> Self {
+        Failure::new(EXIT_CONFIG as u8, e.to_string())
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Envelope(args) => envelope(args),
+        Command::CheckConfig { config } => check_config(&config),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("error: {}", f.message);
+            ExitCode::from(f.code)
+        }
+    }
+}
+
+fn check_config(path: &Path) -> Result<(), Failure> {
+    let cfg = config::load(path)?;
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{}: ok", path.display());
+    let _ = writeln!(out, "vehicle: {}", cfg.name);
+    let _ = writeln!(out, "model: {}", cfg.model.label());
+    for imp in std::iter::once(None).chain(cfg.implements.iter().map(Some)) {
+        let m = MassProperties::combine(&cfg.tractor, imp);
+        let active = imp.map(|i| i.name.as_str()) == cfg.active_implement.as_deref();
+        let _ = writeln!(
+            out,
+            "{} {:<12} mass {:.0} kg, CG {:.3} m ahead of the rear axle, {:+.3} m left, {:.3} m high",
+            if active { "*" } else { " " },
+            imp.map_or("(none)", |i| i.name.as_str()),
+            m.mass_kg,
+            m.cg_x_m,
+            m.cg_y_m,
+            m.cg_height_m
+        );
+    }
+    Ok(())
+}
+
+fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
+    let cfg = config::load(&args.config)?;
+    let model = match args.model {
+        None => cfg.model,
+        Some(ModelArg::A) => ModelKind::A,
+        Some(ModelArg::B) => ModelKind::B,
+        Some(ModelArg::C) => ModelKind::C,
+        Some(ModelArg::Triangle) => ModelKind::Triangle,
+    };
+    let implement = match args.implement.as_deref() {
+        None => cfg.active_implement.clone(),
+        Some("none") => None,
+        Some(name) => {
+            if cfg.implement(name).is_none() {
+                let known: Vec<&str> = cfg.implements.iter().map(|i| i.name.as_str()).collect();
+                return Err(Failure::new(
+                    2,
+                    format!(
+                        "--implement {name}: not in {} (known: {}; or none)",
+                        args.config.display(),
+                        if known.is_empty() {
+                            "none defined".into()
+                        } else {
+                            known.join(", ")
+                        }
+                    ),
+                ));
+            }
+            Some(name.to_string())
+        }
+    };
+    let req = EnvelopeRequest {
+        model,
+        pivot: match args.pivot {
+            PivotArg::Stop => PivotCase::Stop,
+            PivotArg::Zero => PivotCase::Zero,
+        },
+        implement,
+        step_deg: args.step,
+    };
+
+    if let Some(path) = &args.plot {
+        rollwatch::plot::chart_format(path).map_err(|e| Failure::new(2, e.to_string()))?;
+    }
+
+    let started = Instant::now();
+    eprintln!(
+        "rollwatch: generating the model {} envelope of \"{}\" ({} implement), σ step {}°…",
+        req.model.label(),
+        cfg.name,
+        req.implement.as_deref().unwrap_or("no"),
+        req.step_deg
+    );
+    let env = Envelope::generate(&cfg, &req).map_err(|e| Failure::new(1, e.to_string()))?;
+    eprintln!(
+        "rollwatch: {} σ points in {:.1} ms",
+        env.nodes().count(),
+        started.elapsed().as_secs_f64() * 1e3
+    );
+
+    if let Some(path) = &args.cbor {
+        std::fs::write(path, env.to_cbor()).map_err(|e| {
+            Failure::new(
+                1,
+                format!("{}: cannot write the CBOR envelope: {e}", path.display()),
+            )
+        })?;
+        eprintln!("rollwatch: envelope written to {}", path.display());
+    }
+    if let Some(path) = &args.plot {
+        rollwatch::plot::write_chart(&env, path).map_err(|e| Failure::new(1, e.to_string()))?;
+        eprintln!("rollwatch: chart written to {}", path.display());
+    }
+
+    let mut out = std::io::stdout().lock();
+    let text = match args.format {
+        Format::Table => table(&cfg, &env),
+        Format::Csv => csv(&env),
+        Format::Json => json(&env),
+    };
+    out.write_all(text.as_bytes())
+        .and_then(|_| out.flush())
+        .map_err(|e| Failure::new(1, format!("cannot write to stdout: {e}")))
+}
+
+fn table(cfg: &VehicleConfig, env: &Envelope) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let mass = MassProperties::combine(
+        &cfg.tractor,
+        env.meta.implement.as_deref().and_then(|n| cfg.implement(n)),
+    );
+    let _ = writeln!(s, "{}", rollwatch::plot::chart_title(env));
+    let _ = writeln!(
+        s,
+        "vehicle: {:.0} kg, CG {:.3} m ahead of the rear axle, {:+.3} m left, {:.3} m high; wheelbase {} m, half tracks {}/{} m",
+        mass.mass_kg,
+        mass.cg_x_m,
+        mass.cg_y_m,
+        mass.cg_height_m,
+        cfg.tractor.wheelbase_m,
+        cfg.tractor.front_half_track_m,
+        cfg.tractor.rear_half_track_m
+    );
+    let (m1, m2) = (env.min_beta1(), env.min_beta2());
+    let _ = writeln!(
+        s,
+        "min β1 {:6.2}° at σ {:+7.1}°  (first wheel lifts)",
+        m1.beta_deg, m1.sigma_deg
+    );
+    let _ = writeln!(
+        s,
+        "min β2 {:6.2}° at σ {:+7.1}°  (second wheel lifts)",
+        m2.beta_deg, m2.sigma_deg
+    );
+    let _ = writeln!(s);
+    let _ = writeln!(s, "  σ (deg)   β1 (deg)   β2 (deg)   first wheel");
+    for sigma in [-135.0, -90.0, -45.0, 0.0, 45.0, 90.0, 135.0, 180.0] {
+        let l = env.limits_at(sigma);
+        let first = env
+            .nodes()
+            .min_by(|a, b| (a.0 - sigma).abs().total_cmp(&(b.0 - sigma).abs()))
+            .map_or("?", |(_, n)| n.first.label());
+        let _ = writeln!(
+            s,
+            "  {sigma:+7.0}   {:8.2}   {:8.2}   {first}",
+            l.beta1_deg, l.beta2_deg
+        );
+    }
+    s
+}
+
+fn csv(env: &Envelope) -> String {
+    use std::fmt::Write as _;
+    let decimals = decimals_for(env.step_deg());
+    let mut s = String::from("sigma_deg,beta1_deg,beta2_deg,first_wheel\n");
+    for (sigma, n) in env.nodes() {
+        let _ = writeln!(
+            s,
+            "{sigma:.decimals$},{:.4},{:.4},{}",
+            n.beta1_deg,
+            n.beta2_deg,
+            n.first.label()
+        );
+    }
+    s
+}
+
+/// Enough decimals to print every grid σ exactly (0.1 → 1, 0.25 → 2).
+fn decimals_for(step: f64) -> usize {
+    (0..6)
+        .find(|&d| {
+            let scale = 10f64.powi(d as i32);
+            ((step * scale).round() - step * scale).abs() < 1e-9
+        })
+        .unwrap_or(6)
+}
+
+fn json(env: &Envelope) -> String {
+    let (m1, m2) = (env.min_beta1(), env.min_beta2());
+    let v = serde_json::json!({
+        "vehicle": env.meta.vehicle_name,
+        "model": env.meta.model.label(),
+        "pivot": match env.meta.pivot { PivotCase::Stop => "stop", PivotCase::Zero => "zero" },
+        "implement": env.meta.implement,
+        "min_beta1_deg": m1.beta_deg,
+        "min_beta1_sigma_deg": m1.sigma_deg,
+        "min_beta2_deg": m2.beta_deg,
+        "min_beta2_sigma_deg": m2.sigma_deg,
+        "step_deg": env.step_deg(),
+        "input_hash": env.input_hash_hex(),
+    });
+    format!("{v}\n")
+}

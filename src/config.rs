@@ -1,0 +1,573 @@
+//! Loading and validating the vehicle configuration (TOML).
+//!
+//! The file is parsed into a "raw" mirror of [`VehicleConfig`] whose values keep their
+//! byte spans, every value is checked, and only then is the plain [`VehicleConfig`] built.
+//! An error names the file, line and column, the key and the reason, in the manner of
+//! rustc: `config/rollwatch.toml:14:15: [tractor] cg_height_m = -0.8: must be > 0 (...)`.
+//! Unknown keys are errors, with the nearest known key suggested.
+
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::vehicle::{Implement, MassProperties, ModelKind, Tractor, Tyres, VehicleConfig};
+
+/// Exit status for a configuration error (sysexits EX_CONFIG), used by every binary.
+pub const EXIT_CONFIG: i32 = 78;
+
+/// A configuration problem, located in its file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    pub file: PathBuf,
+    /// 1-based line and column; 0 when the problem has no place (unreadable file).
+    pub line: usize,
+    pub column: usize,
+    /// Dotted key path, e.g. `tractor.cg_height_m`; empty for syntax errors.
+    pub key: String,
+    /// The offending value as written, when there is one.
+    pub value: Option<String>,
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if self.line > 0 {
+            write!(f, ":{}:{}", self.line, self.column)?;
+        }
+        write!(f, ": ")?;
+        if !self.key.is_empty() {
+            write!(f, "{}", display_key(&self.key))?;
+            if let Some(v) = &self.value {
+                write!(f, " = {v}")?;
+            }
+            write!(f, ": ")?;
+        }
+        write!(f, "{}", self.message)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// `tractor.mass_kg` → `[tractor] mass_kg`; top-level keys stay as they are.
+fn display_key(key: &str) -> String {
+    match key.split_once('.') {
+        Some((table, rest)) => format!("[{table}] {rest}"),
+        None => key.to_string(),
+    }
+}
+
+/// Reads and validates a configuration file.
+pub fn load(path: &Path) -> Result<VehicleConfig, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+        file: path.to_path_buf(),
+        line: 0,
+        column: 0,
+        key: String::new(),
+        value: None,
+        message: format!("cannot read the configuration: {e}"),
+    })?;
+    parse(&text, path)
+}
+
+/// Parses and validates configuration text; `file` only labels errors.
+pub fn parse(text: &str, file: &Path) -> Result<VehicleConfig, ConfigError> {
+    let locate = Locator { text, file };
+    let raw: RawConfig = toml::from_str(text).map_err(|e| locate.toml_error(&e))?;
+    raw.validate(&locate)
+}
+
+/// Turns byte spans into `file:line:column` errors.
+struct Locator<'a> {
+    text: &'a str,
+    file: &'a Path,
+}
+
+impl Locator<'_> {
+    fn at(&self, span: Range<usize>, key: &str, message: String) -> ConfigError {
+        let (line, column) = line_column(self.text, span.start);
+        ConfigError {
+            file: self.file.to_path_buf(),
+            line,
+            column,
+            key: key.to_string(),
+            value: None,
+            message,
+        }
+    }
+
+    fn toml_error(&self, e: &toml::de::Error) -> ConfigError {
+        let (line, column) = e
+            .span()
+            .map(|s| line_column(self.text, s.start))
+            .unwrap_or((0, 0));
+        let mut message = e.message().trim().to_string();
+        if let Some(hint) = unknown_key_hint(&message) {
+            message.push_str(&hint);
+        }
+        ConfigError {
+            file: self.file.to_path_buf(),
+            line,
+            column,
+            key: String::new(),
+            value: None,
+            message,
+        }
+    }
+}
+
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// serde says "unknown field `x`, expected one of `a`, `b`"; add "did you mean `a`?".
+fn unknown_key_hint(message: &str) -> Option<String> {
+    let rest = message.strip_prefix("unknown field `")?;
+    let (unknown, expected) = rest.split_once('`')?;
+    let best = expected
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(|k| (strsim::jaro_winkler(unknown, k), k))
+        .max_by(|a, b| a.0.total_cmp(&b.0))?;
+    (best.0 > 0.8).then(|| format!(" (did you mean `{}`?)", best.1))
+}
+
+// ---------------------------------------------------------------------------------------
+// Raw, spanned mirror of the file.
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawConfig {
+    name: Option<Spanned<String>>,
+    model: Spanned<String>,
+    active_implement: Option<Spanned<String>>,
+    tractor: RawTractor,
+    tyres: Option<RawTyres>,
+    #[serde(default)]
+    implement: Vec<Spanned<RawImplement>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTractor {
+    mass_kg: Spanned<f64>,
+    wheelbase_m: Spanned<f64>,
+    front_half_track_m: Spanned<f64>,
+    rear_half_track_m: Spanned<f64>,
+    cg_x_from_rear_axle_m: Spanned<f64>,
+    cg_y_m: Spanned<f64>,
+    cg_height_m: Spanned<f64>,
+    pivot_height_m: Spanned<f64>,
+    pivot_stop_deg: Spanned<f64>,
+    rear_roll_centre_height_m: Spanned<f64>,
+    front_tyre_width_m: Spanned<f64>,
+    rear_tyre_width_m: Spanned<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTyres {
+    front_vertical_n_per_m: Spanned<f64>,
+    front_lateral_n_per_m: Spanned<f64>,
+    rear_vertical_n_per_m: Spanned<f64>,
+    rear_lateral_n_per_m: Spanned<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawImplement {
+    name: Spanned<String>,
+    mass_kg: Spanned<f64>,
+    cg_x_from_rear_axle_m: Spanned<f64>,
+    cg_y_m: Spanned<f64>,
+    cg_height_m: Spanned<f64>,
+}
+
+/// Checks one number against an open or closed range and explains the unit.
+struct Check<'a, 'b> {
+    locate: &'a Locator<'b>,
+    table: &'a str,
+}
+
+impl Check<'_, '_> {
+    fn key(&self, name: &str) -> String {
+        format!("{}.{}", self.table, name)
+    }
+
+    fn fail(&self, name: &str, v: &Spanned<f64>, why: String) -> ConfigError {
+        let mut e = self.locate.at(v.span(), &self.key(name), why);
+        e.value = Some(v.get_ref().to_string());
+        e
+    }
+
+    /// `lo < v <= hi` (or `lo <= v` when `lo_inclusive`).
+    fn range(
+        &self,
+        name: &str,
+        v: &Spanned<f64>,
+        lo: f64,
+        lo_inclusive: bool,
+        hi: f64,
+        what: &str,
+    ) -> Result<f64, ConfigError> {
+        let x = *v.get_ref();
+        if !x.is_finite() {
+            return Err(self.fail(name, v, format!("must be a finite number ({what})")));
+        }
+        let low_ok = if lo_inclusive { x >= lo } else { x > lo };
+        if !low_ok {
+            let op = if lo_inclusive { ">=" } else { ">" };
+            return Err(self.fail(name, v, format!("must be {op} {lo} ({what})")));
+        }
+        if x > hi {
+            return Err(self.fail(
+                name,
+                v,
+                format!("must be <= {hi} ({what}); is the unit right?"),
+            ));
+        }
+        Ok(x)
+    }
+
+    fn positive(
+        &self,
+        name: &str,
+        v: &Spanned<f64>,
+        hi: f64,
+        what: &str,
+    ) -> Result<f64, ConfigError> {
+        self.range(name, v, 0.0, false, hi, what)
+    }
+}
+
+impl RawConfig {
+    fn validate(self, locate: &Locator<'_>) -> Result<VehicleConfig, ConfigError> {
+        let model = match self.model.get_ref().as_str() {
+            "A" | "a" => ModelKind::A,
+            "B" | "b" => ModelKind::B,
+            "C" | "c" => ModelKind::C,
+            "triangle" => ModelKind::Triangle,
+            other => {
+                return Err(locate.at(
+                    self.model.span(),
+                    "model",
+                    format!("\"{other}\": must be \"A\", \"B\", \"C\" or \"triangle\""),
+                ));
+            }
+        };
+        let tractor = self.tractor.validate(locate)?;
+        let tyres = self.tyres.map(|t| t.validate(locate)).transpose()?;
+        if tyres.is_none() && matches!(model, ModelKind::B | ModelKind::C) {
+            return Err(locate.at(
+                self.model.span(),
+                "model",
+                format!(
+                    "\"{}\" needs the tyre stiffnesses: add a [tyres] table",
+                    model.label()
+                ),
+            ));
+        }
+
+        let mut implements: Vec<Implement> = Vec::with_capacity(self.implement.len());
+        for raw in &self.implement {
+            let imp = raw.get_ref().validate(locate)?;
+            if implements.iter().any(|i| i.name == imp.name) {
+                return Err(locate.at(
+                    raw.get_ref().name.span(),
+                    "implement.name",
+                    format!("\"{}\": two implements have this name", imp.name),
+                ));
+            }
+            // An implement may hang outside the wheelbase, but the tractor carrying it
+            // must still stand on four wheels on level ground.
+            check_support(&tractor, Some(&imp)).map_err(|why| {
+                locate.at(
+                    raw.span(),
+                    "implement",
+                    format!("\"{}\": with this implement {why}", imp.name),
+                )
+            })?;
+            implements.push(imp);
+        }
+
+        let active_implement = match &self.active_implement {
+            None => None,
+            Some(s) if s.get_ref() == "none" => None,
+            Some(s) => {
+                if !implements.iter().any(|i| &i.name == s.get_ref()) {
+                    let known: Vec<_> = implements
+                        .iter()
+                        .map(|i| format!("\"{}\"", i.name))
+                        .collect();
+                    return Err(locate.at(
+                        s.span(),
+                        "active_implement",
+                        format!(
+                            "\"{}\": no [[implement]] has this name (known: {}; or \"none\")",
+                            s.get_ref(),
+                            if known.is_empty() {
+                                "none defined".to_string()
+                            } else {
+                                known.join(", ")
+                            }
+                        ),
+                    ));
+                }
+                Some(s.get_ref().clone())
+            }
+        };
+
+        Ok(VehicleConfig {
+            name: self
+                .name
+                .map(|n| n.into_inner())
+                .unwrap_or_else(|| "unnamed tractor".to_string()),
+            model,
+            tractor,
+            tyres,
+            implements,
+            active_implement,
+        })
+    }
+}
+
+/// Why a CG is not supported on level ground, if it is not.
+fn check_support(tractor: &Tractor, implement: Option<&Implement>) -> Result<(), String> {
+    let mass = MassProperties::combine(tractor, implement);
+    if mass.cg_x_m <= 0.0 || mass.cg_x_m >= tractor.wheelbase_m {
+        return Err(format!(
+            "the centre of gravity is {:.3} m ahead of the rear axle, outside the wheelbase (0, {}) m: the tractor would tip over on level ground",
+            mass.cg_x_m, tractor.wheelbase_m
+        ));
+    }
+    let loads = mass.level_ground_loads_n(tractor);
+    if loads.iter().any(|&f| f <= 0.0) {
+        return Err(format!(
+            "the centre of gravity is {:.3} m to the side, outside the rear track (±{} m): the tractor would tip over on level ground",
+            mass.cg_y_m, tractor.rear_half_track_m
+        ));
+    }
+    Ok(())
+}
+
+impl RawTractor {
+    fn validate(&self, locate: &Locator<'_>) -> Result<Tractor, ConfigError> {
+        let c = Check {
+            locate,
+            table: "tractor",
+        };
+        let wheelbase_m = c.positive(
+            "wheelbase_m",
+            &self.wheelbase_m,
+            10.0,
+            "metres, rear to front axle",
+        )?;
+        let front_half_track_m = c.positive(
+            "front_half_track_m",
+            &self.front_half_track_m,
+            3.0,
+            "metres, HALF the front track",
+        )?;
+        let rear_half_track_m = c.positive(
+            "rear_half_track_m",
+            &self.rear_half_track_m,
+            3.0,
+            "metres, HALF the rear track",
+        )?;
+        let pivot_height_m = c.positive(
+            "pivot_height_m",
+            &self.pivot_height_m,
+            3.0,
+            "metres above ground",
+        )?;
+        let t = Tractor {
+            mass_kg: c.positive("mass_kg", &self.mass_kg, 100_000.0, "kilograms")?,
+            wheelbase_m,
+            front_half_track_m,
+            rear_half_track_m,
+            cg_x_from_rear_axle_m: c.range(
+                "cg_x_from_rear_axle_m",
+                &self.cg_x_from_rear_axle_m,
+                0.0,
+                false,
+                wheelbase_m,
+                "metres ahead of the rear axle, inside the wheelbase",
+            )?,
+            cg_y_m: c.range(
+                "cg_y_m",
+                &self.cg_y_m,
+                -rear_half_track_m,
+                false,
+                rear_half_track_m,
+                "metres, left positive, inside the rear track",
+            )?,
+            cg_height_m: c.positive(
+                "cg_height_m",
+                &self.cg_height_m,
+                5.0,
+                "metres above ground",
+            )?,
+            pivot_height_m,
+            pivot_stop_deg: c.range(
+                "pivot_stop_deg",
+                &self.pivot_stop_deg,
+                0.0,
+                true,
+                30.0,
+                "degrees",
+            )?,
+            rear_roll_centre_height_m: c.range(
+                "rear_roll_centre_height_m",
+                &self.rear_roll_centre_height_m,
+                0.0,
+                true,
+                pivot_height_m,
+                "metres above ground, at most the pivot height",
+            )?,
+            front_tyre_width_m: c.range(
+                "front_tyre_width_m",
+                &self.front_tyre_width_m,
+                0.0,
+                false,
+                2.0 * front_half_track_m,
+                "metres; the tyres may not cross the centre line",
+            )?,
+            rear_tyre_width_m: c.range(
+                "rear_tyre_width_m",
+                &self.rear_tyre_width_m,
+                0.0,
+                false,
+                2.0 * rear_half_track_m,
+                "metres; the tyres may not cross the centre line",
+            )?,
+        };
+        if t.cg_x_from_rear_axle_m >= t.wheelbase_m {
+            return Err(c.fail(
+                "cg_x_from_rear_axle_m",
+                &self.cg_x_from_rear_axle_m,
+                format!(
+                    "must be < wheelbase_m = {} (inside the wheelbase)",
+                    t.wheelbase_m
+                ),
+            ));
+        }
+        if t.cg_y_m.abs() >= t.rear_half_track_m {
+            return Err(c.fail(
+                "cg_y_m",
+                &self.cg_y_m,
+                format!(
+                    "must be inside the rear track (|cg_y_m| < {})",
+                    t.rear_half_track_m
+                ),
+            ));
+        }
+        Ok(t)
+    }
+}
+
+impl RawTyres {
+    fn validate(&self, locate: &Locator<'_>) -> Result<Tyres, ConfigError> {
+        let c = Check {
+            locate,
+            table: "tyres",
+        };
+        const MAX: f64 = 1.0e8;
+        Ok(Tyres {
+            front_vertical_n_per_m: c.positive(
+                "front_vertical_n_per_m",
+                &self.front_vertical_n_per_m,
+                MAX,
+                "N/m per tyre",
+            )?,
+            front_lateral_n_per_m: c.positive(
+                "front_lateral_n_per_m",
+                &self.front_lateral_n_per_m,
+                MAX,
+                "N/m per tyre",
+            )?,
+            rear_vertical_n_per_m: c.positive(
+                "rear_vertical_n_per_m",
+                &self.rear_vertical_n_per_m,
+                MAX,
+                "N/m per tyre",
+            )?,
+            rear_lateral_n_per_m: c.positive(
+                "rear_lateral_n_per_m",
+                &self.rear_lateral_n_per_m,
+                MAX,
+                "N/m per tyre",
+            )?,
+        })
+    }
+}
+
+impl RawImplement {
+    fn validate(&self, locate: &Locator<'_>) -> Result<Implement, ConfigError> {
+        let c = Check {
+            locate,
+            table: "implement",
+        };
+        let name = self.name.get_ref().trim().to_string();
+        if name.is_empty() || name == "none" {
+            return Err(locate.at(
+                self.name.span(),
+                "implement.name",
+                "must be a non-empty name other than \"none\"".to_string(),
+            ));
+        }
+        Ok(Implement {
+            name,
+            mass_kg: c.positive("mass_kg", &self.mass_kg, 50_000.0, "kilograms")?,
+            cg_x_from_rear_axle_m: c.range(
+                "cg_x_from_rear_axle_m",
+                &self.cg_x_from_rear_axle_m,
+                -20.0,
+                true,
+                20.0,
+                "metres ahead of the rear axle; negative behind it",
+            )?,
+            cg_y_m: c.range(
+                "cg_y_m",
+                &self.cg_y_m,
+                -10.0,
+                true,
+                10.0,
+                "metres, left positive",
+            )?,
+            cg_height_m: c.positive(
+                "cg_height_m",
+                &self.cg_height_m,
+                10.0,
+                "metres above ground",
+            )?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_column_counts_from_one() {
+        assert_eq!(line_column("a\nbc = 1", 5), (2, 4));
+        assert_eq!(line_column("x", 0), (1, 1));
+    }
+
+    #[test]
+    fn unknown_key_suggests_nearest() {
+        let m = "unknown field `cg_heigth_m`, expected one of `mass_kg`, `cg_height_m`";
+        assert_eq!(
+            unknown_key_hint(m).unwrap(),
+            " (did you mean `cg_height_m`?)"
+        );
+        assert!(unknown_key_hint("unknown field `zzz`, expected `mass_kg`").is_none());
+    }
+}

@@ -1,0 +1,771 @@
+//! The rollover envelope: β1(σ) and β2(σ) tabulated on a uniform σ grid over
+//! [−180°, 180°], generated once at start-up and then looked up in O(1).
+//!
+//! The tyre contact points shift toward downhill by w/6, so the limits jump where the
+//! downhill side changes, at σ = 0° and ±180°. The table keeps both one-sided limits at
+//! those nodes: interpolation inside (0, step) uses the σ → 0⁺ value, never a blend
+//! across the jump.
+//!
+//! The envelope travels as CBOR ([`Envelope::to_cbor`]): a versioned wrapper holding the
+//! SHA-256 of the vehicle inputs it came from and of its own body, so a cache can be
+//! matched to a configuration and a tampered blob is refused.
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::model::compliant::CompliantModel;
+use crate::model::limit::{crossing_near, first_crossing};
+use crate::model::rigid::{PivotCase, RigidModel};
+use crate::model::triangle::TriangleModel;
+use crate::model::{Chassis, FirstLift, LimitModel, Orientation, TyreStiffness, Wheel};
+use crate::vehicle::{MassProperties, ModelKind, VehicleConfig};
+
+/// Default σ grid step, degrees.
+pub const DEFAULT_STEP_DEG: f64 = 0.1;
+/// Identifies rollwatch envelope blobs.
+pub const CBOR_FORMAT: &str = "rollwatch.envelope";
+/// Bumped whenever the body layout or the physics reading changes.
+pub const CBOR_VERSION: u32 = 1;
+
+/// Search range for β: up to just short of a vertical wall.
+const BETA_LO_RAD: f64 = 1e-4;
+const BETA_HI_RAD: f64 = 89.99 * std::f64::consts::PI / 180.0;
+/// Scan step of the cold (unhinted) search.
+const SCAN_STEP_RAD: f64 = 0.25 * std::f64::consts::PI / 180.0;
+/// Half-width of the warm-start bracket around the neighbour's answer.
+const WARM_DELTA_RAD: f64 = 0.3 * std::f64::consts::PI / 180.0;
+/// β tolerance: far below what matters, tight enough for 1e-6° symmetry.
+const BETA_XTOL_RAD: f64 = 1e-11;
+/// The grid is split into this many chunks, each solved with its own warm start and on
+/// its own thread where there are cores. Fixed, so results do not depend on the machine.
+const CHUNKS: usize = 2;
+
+/// What to generate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvelopeRequest {
+    pub model: ModelKind,
+    /// Model A's three-wheel case; ignored by other models.
+    pub pivot: PivotCase,
+    /// `None`: the bare tractor.
+    pub implement: Option<String>,
+    pub step_deg: f64,
+}
+
+/// Why an envelope could not be made.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EnvelopeError {
+    /// The σ step must divide 360° and be in (0, 10].
+    BadStep(f64),
+    UnknownImplement(String),
+    /// The model needs something the configuration does not have.
+    Unsupported(String),
+    /// No limit angle below 90° (should not happen for a valid vehicle).
+    NoLimit {
+        sigma_deg: f64,
+    },
+}
+
+impl fmt::Display for EnvelopeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            EnvelopeError::BadStep(s) => write!(
+                f,
+                "--step {s}: the σ step must be in (0, 10] degrees and divide 360 evenly"
+            ),
+            EnvelopeError::UnknownImplement(n) => {
+                write!(f, "implement \"{n}\" is not in the configuration")
+            }
+            EnvelopeError::Unsupported(why) => write!(f, "{why}"),
+            EnvelopeError::NoLimit { sigma_deg } => write!(
+                f,
+                "no first-wheel lift below 90° at σ = {sigma_deg:.2}°: this model has no limit for this vehicle (the stability triangle, for one, never tips forward when the front pivot is above the CG)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for EnvelopeError {}
+
+/// Where an envelope came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnvelopeMeta {
+    pub vehicle_name: String,
+    pub model: ModelKind,
+    pub pivot: PivotCase,
+    pub implement: Option<String>,
+    /// SHA-256 of the inputs (tractor, tyres, implement, model, pivot, step).
+    #[serde(with = "serde_bytes")]
+    pub input_hash: Vec<u8>,
+}
+
+/// Limits at one σ, degrees.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// First wheel lifts.
+    pub beta1_deg: f64,
+    /// Second wheel lifts.
+    pub beta2_deg: f64,
+}
+
+/// One grid node's answer, in degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NodeLimits {
+    pub beta1_deg: f64,
+    pub beta2_deg: f64,
+    pub first: FirstLift,
+}
+
+/// The smallest limit over σ and where it is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Minimum {
+    pub beta_deg: f64,
+    pub sigma_deg: f64,
+}
+
+/// One-sided limit at a jump node: the value approached from `side` (−1 from below,
+/// +1 from above).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct OneSided {
+    node: u32,
+    side: i8,
+    limits: NodeLimits,
+}
+
+/// Interpolation interval between two nodes: the values at its two ends, each taken
+/// from inside the interval (so a jump at a node never leaks into its neighbours).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Segment {
+    beta1_deg: [f64; 2],
+    beta2_deg: [f64; 2],
+}
+
+/// β1/β2 over σ.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Envelope {
+    pub meta: EnvelopeMeta,
+    step_deg: f64,
+    nodes: Vec<NodeLimits>,
+    one_sided: Vec<OneSided>,
+    segments: Vec<Segment>,
+    min_beta1: Minimum,
+    min_beta2: Minimum,
+}
+
+/// Any of the models, behind one type for the generator.
+enum AnyModel {
+    Rigid(RigidModel),
+    Compliant(CompliantModel),
+    Triangle(TriangleModel),
+}
+
+impl AnyModel {
+    /// The model the request names, for the tractor with the requested implement.
+    fn build(
+        cfg: &VehicleConfig,
+        req: &EnvelopeRequest,
+    ) -> Result<(AnyModel, EnvelopeMeta), EnvelopeError> {
+        let implement = match &req.implement {
+            None => None,
+            Some(name) => Some(
+                cfg.implement(name)
+                    .ok_or_else(|| EnvelopeError::UnknownImplement(name.clone()))?,
+            ),
+        };
+        let mass = MassProperties::combine(&cfg.tractor, implement);
+        let chassis = Chassis::new(&cfg.tractor, &mass);
+        let model = match req.model {
+            ModelKind::A => AnyModel::Rigid(RigidModel::new(chassis, req.pivot)),
+            ModelKind::B => {
+                let tyres = cfg.tyres.as_ref().ok_or_else(|| {
+                    EnvelopeError::Unsupported(
+                        "model B needs the [tyres] table in the configuration".into(),
+                    )
+                })?;
+                AnyModel::Compliant(CompliantModel::new(chassis, TyreStiffness::from(tyres)))
+            }
+            ModelKind::Triangle => AnyModel::Triangle(TriangleModel::new(chassis)),
+            ModelKind::C => {
+                return Err(EnvelopeError::Unsupported(
+                    "model C (suspended front axle) is not implemented yet; use model B".into(),
+                ));
+            }
+        };
+        let meta = EnvelopeMeta {
+            vehicle_name: cfg.name.clone(),
+            model: req.model,
+            pivot: req.pivot,
+            implement: req.implement.clone(),
+            input_hash: input_hash(cfg, req, implement).to_vec(),
+        };
+        Ok((model, meta))
+    }
+}
+
+impl Envelope {
+    /// Generates the envelope the request describes for this configuration.
+    pub fn generate(cfg: &VehicleConfig, req: &EnvelopeRequest) -> Result<Envelope, EnvelopeError> {
+        let n = grid_intervals(req.step_deg)?;
+        let (model, meta) = AnyModel::build(cfg, req)?;
+        match &model {
+            AnyModel::Rigid(m) => Envelope::tabulate(m, n, req.step_deg, meta),
+            AnyModel::Compliant(m) => Envelope::tabulate(m, n, req.step_deg, meta),
+            AnyModel::Triangle(m) => Envelope::tabulate(m, n, req.step_deg, meta),
+        }
+    }
+
+    /// The limits at one σ by a full scan from β = 0, with no warm start: the slow
+    /// reference the generator is checked against.
+    pub fn solve_cold(
+        cfg: &VehicleConfig,
+        req: &EnvelopeRequest,
+        sigma_deg: f64,
+    ) -> Result<NodeLimits, EnvelopeError> {
+        let (model, _) = AnyModel::build(cfg, req)?;
+        let o = Orientation::new(sigma_deg.to_radians());
+        match &model {
+            AnyModel::Rigid(m) => solve_limits_cold(m, &o),
+            AnyModel::Compliant(m) => solve_limits_cold(m, &o),
+            AnyModel::Triangle(m) => solve_limits_cold(m, &o),
+        }
+        .ok_or(EnvelopeError::NoLimit { sigma_deg })
+    }
+
+    /// Solves every node of the grid (warm-started from its neighbour) and the one-sided
+    /// limits at the jumps.
+    pub fn tabulate<M: LimitModel>(
+        model: &M,
+        intervals: usize,
+        step_deg: f64,
+        meta: EnvelopeMeta,
+    ) -> Result<Envelope, EnvelopeError> {
+        let sigma_deg = |i: usize| node_sigma_deg(i, step_deg);
+        let count = intervals + 1;
+        let bounds: Vec<usize> = (0..=CHUNKS).map(|c| c * count / CHUNKS).collect();
+        let solve_range = |lo: usize, hi: usize| -> Result<Vec<NodeLimits>, EnvelopeError> {
+            let mut scratch = M::Scratch::default();
+            let mut hint: Option<NodeLimits> = None;
+            let mut out = Vec::with_capacity(hi - lo);
+            for i in lo..hi {
+                let s = sigma_deg(i);
+                let o = Orientation::new(s.to_radians());
+                let r = solve_limits(model, &o, hint.as_ref(), &mut scratch)
+                    .ok_or(EnvelopeError::NoLimit { sigma_deg: s })?;
+                hint = Some(r);
+                out.push(r);
+            }
+            Ok(out)
+        };
+        let chunks: Vec<Result<Vec<NodeLimits>, EnvelopeError>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = bounds
+                .windows(2)
+                .skip(1)
+                .map(|w| {
+                    let (lo, hi) = (w[0], w[1]);
+                    scope.spawn(move || solve_range(lo, hi))
+                })
+                .collect();
+            let mut all = vec![solve_range(bounds[0], bounds[1])];
+            all.extend(
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("envelope worker panicked")),
+            );
+            all
+        });
+        let mut nodes = Vec::with_capacity(count);
+        for c in chunks {
+            nodes.extend(c?);
+        }
+
+        // One-sided limits where sign(sin σ) changes: σ = −180 (from above), 0 (both
+        // sides), +180 (from below).
+        let mut one_sided = Vec::new();
+        let mut jump = |node: usize, side: i8| -> Result<(), EnvelopeError> {
+            let s = sigma_deg(node);
+            let o = Orientation::with_side(s.to_radians(), f64::from(side));
+            let mut scratch = M::Scratch::default();
+            let limits = solve_limits(model, &o, None, &mut scratch)
+                .ok_or(EnvelopeError::NoLimit { sigma_deg: s })?;
+            one_sided.push(OneSided {
+                node: node as u32,
+                side,
+                limits,
+            });
+            Ok(())
+        };
+        jump(0, -1)?;
+        if intervals % 2 == 0 {
+            jump(intervals / 2, -1)?;
+            jump(intervals / 2, 1)?;
+        }
+        jump(intervals, 1)?;
+
+        Ok(Envelope::assemble(meta, step_deg, nodes, one_sided))
+    }
+
+    /// Builds the lookup table and summary from the solved values.
+    fn assemble(
+        meta: EnvelopeMeta,
+        step_deg: f64,
+        nodes: Vec<NodeLimits>,
+        one_sided: Vec<OneSided>,
+    ) -> Envelope {
+        let value_at = |node: usize, side: i8| -> NodeLimits {
+            one_sided
+                .iter()
+                .find(|j| j.node as usize == node && j.side == side)
+                .map_or(nodes[node], |j| j.limits)
+        };
+        let segments: Vec<Segment> = (0..nodes.len() - 1)
+            .map(|i| {
+                let (a, b) = (value_at(i, 1), value_at(i + 1, -1));
+                Segment {
+                    beta1_deg: [a.beta1_deg, b.beta1_deg],
+                    beta2_deg: [a.beta2_deg, b.beta2_deg],
+                }
+            })
+            .collect();
+        let candidates = nodes
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (node_sigma_deg(i, step_deg), *n))
+            .chain(
+                one_sided
+                    .iter()
+                    .map(|j| (node_sigma_deg(j.node as usize, step_deg), j.limits)),
+            );
+        let mut min_beta1 = Minimum {
+            beta_deg: f64::INFINITY,
+            sigma_deg: 0.0,
+        };
+        let mut min_beta2 = min_beta1;
+        for (s, n) in candidates {
+            if n.beta1_deg < min_beta1.beta_deg {
+                min_beta1 = Minimum {
+                    beta_deg: n.beta1_deg,
+                    sigma_deg: s,
+                };
+            }
+            if n.beta2_deg < min_beta2.beta_deg {
+                min_beta2 = Minimum {
+                    beta_deg: n.beta2_deg,
+                    sigma_deg: s,
+                };
+            }
+        }
+        Envelope {
+            meta,
+            step_deg,
+            nodes,
+            one_sided,
+            segments,
+            min_beta1,
+            min_beta2,
+        }
+    }
+
+    /// β1 and β2 at any σ (degrees, wrapped), by linear interpolation. O(1), no
+    /// allocation. NaN in, NaN out.
+    #[inline]
+    pub fn limits_at(&self, sigma_deg: f64) -> Limits {
+        let x = (sigma_deg + 180.0).rem_euclid(360.0) / self.step_deg;
+        if !x.is_finite() {
+            return Limits {
+                beta1_deg: f64::NAN,
+                beta2_deg: f64::NAN,
+            };
+        }
+        let i = (x as usize).min(self.segments.len() - 1);
+        let t = x - i as f64;
+        if t == 0.0 {
+            let n = &self.nodes[i];
+            return Limits {
+                beta1_deg: n.beta1_deg,
+                beta2_deg: n.beta2_deg,
+            };
+        }
+        let s = &self.segments[i];
+        Limits {
+            beta1_deg: s.beta1_deg[0] + t * (s.beta1_deg[1] - s.beta1_deg[0]),
+            beta2_deg: s.beta2_deg[0] + t * (s.beta2_deg[1] - s.beta2_deg[0]),
+        }
+    }
+
+    /// The grid step, degrees.
+    pub fn step_deg(&self) -> f64 {
+        self.step_deg
+    }
+
+    /// The grid nodes with their σ, from −180° to +180°.
+    pub fn nodes(&self) -> impl Iterator<Item = (f64, &NodeLimits)> + '_ {
+        self.nodes
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (node_sigma_deg(i, self.step_deg), n))
+    }
+
+    /// The value at a node approached from one side (−1 below, +1 above): differs from
+    /// the node itself only at the jumps (σ = 0°, ±180°).
+    pub fn one_sided(&self, sigma_deg: f64, side: i8) -> Option<NodeLimits> {
+        let node = ((sigma_deg + 180.0) / self.step_deg).round() as u32;
+        self.one_sided
+            .iter()
+            .find(|j| j.node == node && j.side == side)
+            .map(|j| j.limits)
+    }
+
+    pub fn min_beta1(&self) -> Minimum {
+        self.min_beta1
+    }
+
+    pub fn min_beta2(&self) -> Minimum {
+        self.min_beta2
+    }
+
+    /// The input hash as hex, for cache file names and logs.
+    pub fn input_hash_hex(&self) -> String {
+        hex::encode(&self.meta.input_hash)
+    }
+
+    /// Encodes the envelope as a versioned, self-checking CBOR blob.
+    pub fn to_cbor(&self) -> Vec<u8> {
+        let body = CborBody {
+            meta: self.meta.clone(),
+            step_deg: self.step_deg,
+            beta1_deg: self.nodes.iter().map(|n| n.beta1_deg).collect(),
+            beta2_deg: self.nodes.iter().map(|n| n.beta2_deg).collect(),
+            first_lift: self
+                .nodes
+                .iter()
+                .map(|n| first_lift_code(n.first))
+                .collect(),
+            one_sided: self.one_sided.clone(),
+        };
+        let mut body_bytes = Vec::new();
+        ciborium::into_writer(&body, &mut body_bytes)
+            .expect("CBOR encoding into a Vec cannot fail");
+        let file = CborFile {
+            format: CBOR_FORMAT.to_string(),
+            version: CBOR_VERSION,
+            input_hash: self.meta.input_hash.clone(),
+            body_sha256: Sha256::digest(&body_bytes).to_vec(),
+            body: body_bytes,
+        };
+        let mut out = Vec::new();
+        ciborium::into_writer(&file, &mut out).expect("CBOR encoding into a Vec cannot fail");
+        out
+    }
+
+    /// Decodes and checks a blob made by [`Envelope::to_cbor`]: format, version, body
+    /// checksum, and that every value is a plausible limit angle.
+    pub fn from_cbor(bytes: &[u8]) -> Result<Envelope, CborError> {
+        let file: CborFile =
+            ciborium::from_reader(bytes).map_err(|e| CborError::Malformed(e.to_string()))?;
+        if file.format != CBOR_FORMAT {
+            return Err(CborError::NotAnEnvelope(file.format));
+        }
+        if file.version != CBOR_VERSION {
+            return Err(CborError::WrongVersion {
+                found: file.version,
+                expected: CBOR_VERSION,
+            });
+        }
+        if Sha256::digest(&file.body).as_slice() != file.body_sha256.as_slice() {
+            return Err(CborError::ChecksumMismatch);
+        }
+        let body: CborBody = ciborium::from_reader(file.body.as_slice())
+            .map_err(|e| CborError::Malformed(e.to_string()))?;
+        if body.meta.input_hash != file.input_hash {
+            return Err(CborError::Invalid(
+                "input hash of wrapper and body differ".into(),
+            ));
+        }
+        let intervals = grid_intervals(body.step_deg)
+            .map_err(|_| CborError::Invalid(format!("step {}", body.step_deg)))?;
+        let count = intervals + 1;
+        if body.beta1_deg.len() != count
+            || body.beta2_deg.len() != count
+            || body.first_lift.len() != count
+        {
+            return Err(CborError::Invalid(format!(
+                "{count} grid nodes expected for step {}°",
+                body.step_deg
+            )));
+        }
+        let plausible = |b: f64| b.is_finite() && b > 0.0 && b < 90.0;
+        let mut nodes = Vec::with_capacity(count);
+        for i in 0..count {
+            let first = first_lift_from_code(body.first_lift[i])
+                .ok_or_else(|| CborError::Invalid(format!("node {i}: unknown first-lift code")))?;
+            let (b1, b2) = (body.beta1_deg[i], body.beta2_deg[i]);
+            if !plausible(b1) || !plausible(b2) {
+                return Err(CborError::Invalid(format!(
+                    "node {i}: β1 {b1}, β2 {b2} not in (0°, 90°)"
+                )));
+            }
+            nodes.push(NodeLimits {
+                beta1_deg: b1,
+                beta2_deg: b2,
+                first,
+            });
+        }
+        for j in &body.one_sided {
+            let ok = (j.node as usize) < count
+                && (j.side == -1 || j.side == 1)
+                && plausible(j.limits.beta1_deg)
+                && plausible(j.limits.beta2_deg);
+            if !ok {
+                return Err(CborError::Invalid(format!(
+                    "one-sided limit at node {}",
+                    j.node
+                )));
+            }
+        }
+        Ok(Envelope::assemble(
+            body.meta,
+            body.step_deg,
+            nodes,
+            body.one_sided,
+        ))
+    }
+}
+
+/// Why a CBOR blob was refused.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CborError {
+    Malformed(String),
+    NotAnEnvelope(String),
+    WrongVersion { found: u32, expected: u32 },
+    ChecksumMismatch,
+    Invalid(String),
+}
+
+impl fmt::Display for CborError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CborError::Malformed(e) => write!(f, "not valid envelope CBOR: {e}"),
+            CborError::NotAnEnvelope(fmt) => {
+                write!(f, "not a rollwatch envelope (format \"{fmt}\")")
+            }
+            CborError::WrongVersion { found, expected } => write!(
+                f,
+                "envelope format version {found}, this rollwatch reads version {expected}"
+            ),
+            CborError::ChecksumMismatch => {
+                write!(
+                    f,
+                    "envelope body checksum mismatch: the blob was altered or damaged"
+                )
+            }
+            CborError::Invalid(why) => write!(f, "envelope content is invalid: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for CborError {}
+
+#[derive(Serialize, Deserialize)]
+struct CborFile {
+    format: String,
+    version: u32,
+    #[serde(with = "serde_bytes")]
+    input_hash: Vec<u8>,
+    #[serde(with = "serde_bytes")]
+    body_sha256: Vec<u8>,
+    #[serde(with = "serde_bytes")]
+    body: Vec<u8>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct CborBody {
+    meta: EnvelopeMeta,
+    step_deg: f64,
+    beta1_deg: Vec<f64>,
+    beta2_deg: Vec<f64>,
+    /// 0 front pair, 1 FL, 2 FR, 3 RL, 4 RR, 5 rear pair.
+    #[serde(with = "serde_bytes")]
+    first_lift: Vec<u8>,
+    one_sided: Vec<OneSided>,
+}
+
+fn first_lift_code(f: FirstLift) -> u8 {
+    match f {
+        FirstLift::FrontPair => 0,
+        FirstLift::FrontLeft => 1,
+        FirstLift::FrontRight => 2,
+        FirstLift::RearLeft => 3,
+        FirstLift::RearRight => 4,
+        FirstLift::RearPair => 5,
+    }
+}
+
+fn first_lift_from_code(c: u8) -> Option<FirstLift> {
+    Some(match c {
+        0 => FirstLift::FrontPair,
+        1 => FirstLift::FrontLeft,
+        2 => FirstLift::FrontRight,
+        3 => FirstLift::RearLeft,
+        4 => FirstLift::RearRight,
+        5 => FirstLift::RearPair,
+        _ => return None,
+    })
+}
+
+/// σ of grid node `i`, rounded to 1e-9° so that printed grids read −87.9, not −87.89999….
+fn node_sigma_deg(i: usize, step_deg: f64) -> f64 {
+    ((-180.0 + i as f64 * step_deg) * 1e9).round() / 1e9
+}
+
+/// Number of grid intervals for a step that divides 360°.
+fn grid_intervals(step_deg: f64) -> Result<usize, EnvelopeError> {
+    if !(step_deg > 0.0 && step_deg <= 10.0) {
+        return Err(EnvelopeError::BadStep(step_deg));
+    }
+    let n = (360.0 / step_deg).round();
+    if ((n * step_deg) - 360.0).abs() > 1e-9 {
+        return Err(EnvelopeError::BadStep(step_deg));
+    }
+    Ok(n as usize)
+}
+
+/// SHA-256 over what determines the envelope, CBOR-encoded in a fixed order.
+fn input_hash(
+    cfg: &VehicleConfig,
+    req: &EnvelopeRequest,
+    implement: Option<&crate::vehicle::Implement>,
+) -> [u8; 32] {
+    #[derive(Serialize)]
+    struct Inputs<'a> {
+        format_version: u32,
+        tractor: &'a crate::vehicle::Tractor,
+        tyres: &'a Option<crate::vehicle::Tyres>,
+        implement: Option<&'a crate::vehicle::Implement>,
+        model: ModelKind,
+        pivot: PivotCase,
+        step_deg: f64,
+    }
+    let inputs = Inputs {
+        format_version: CBOR_VERSION,
+        tractor: &cfg.tractor,
+        tyres: &cfg.tyres,
+        implement,
+        model: req.model,
+        pivot: req.pivot,
+        step_deg: req.step_deg,
+    };
+    let mut bytes = Vec::new();
+    ciborium::into_writer(&inputs, &mut bytes).expect("CBOR encoding into a Vec cannot fail");
+    Sha256::digest(&bytes).into()
+}
+
+/// β1, β2 and the first lifted wheel at one orientation. With a hint (the neighbouring
+/// σ's answer) each limit is first sought in a narrow bracket around it; without one, or
+/// when the bracket does not hold a crossing, by a full scan from β = 0.
+pub fn solve_limits<M: LimitModel>(
+    model: &M,
+    o: &Orientation,
+    hint: Option<&NodeLimits>,
+    scratch: &mut M::Scratch,
+) -> Option<NodeLimits> {
+    let mut f1 = |b: f64| model.first_margin(b, o, scratch).value;
+    let beta1 = hint
+        .and_then(|h| {
+            crossing_near(
+                &mut f1,
+                h.beta1_deg.to_radians(),
+                WARM_DELTA_RAD,
+                BETA_LO_RAD,
+                BETA_HI_RAD,
+                BETA_XTOL_RAD,
+            )
+        })
+        .or_else(|| {
+            first_crossing(
+                &mut f1,
+                BETA_LO_RAD,
+                BETA_HI_RAD,
+                SCAN_STEP_RAD,
+                BETA_XTOL_RAD,
+            )
+        })?;
+
+    let at_limit = model.first_margin(beta1, o, scratch);
+    let first = first_lift_of(&at_limit.loads_n, at_limit.wheel);
+
+    let beta2 = match first.lifted_rear() {
+        Some(lifted) if model.has_second_limit() => {
+            let mut f2 = |b: f64| model.second_margin(b, o, lifted, scratch).value;
+            hint.filter(|h| h.first == first)
+                .and_then(|h| {
+                    crossing_near(
+                        &mut f2,
+                        h.beta2_deg.to_radians(),
+                        WARM_DELTA_RAD,
+                        BETA_LO_RAD,
+                        BETA_HI_RAD,
+                        BETA_XTOL_RAD,
+                    )
+                })
+                .or_else(|| {
+                    first_crossing(
+                        &mut f2,
+                        BETA_LO_RAD,
+                        BETA_HI_RAD,
+                        SCAN_STEP_RAD,
+                        BETA_XTOL_RAD,
+                    )
+                })
+                // No three-wheel equilibrium at all: the tractor goes over as soon as the
+                // first wheel lifts.
+                .unwrap_or(beta1)
+        }
+        _ => beta1,
+    };
+    Some(NodeLimits {
+        beta1_deg: beta1.to_degrees(),
+        beta2_deg: beta2.to_degrees(),
+        first,
+    })
+}
+
+/// Names the wheel that lifts at β1. A wheel whose axle partner is (nearly) unloaded too
+/// is a pair: the pivoting front axle lifts both together (zone I); the rear pair goes
+/// together when the tractor pitches forward.
+fn first_lift_of(loads_n: &[f64; 4], wheel: Wheel) -> FirstLift {
+    let total: f64 = loads_n.iter().map(|f| f.abs()).sum();
+    let vanishing = |w: Wheel| loads_n[w.index()].abs() <= 1e-4 * total;
+    match wheel {
+        Wheel::FrontLeft | Wheel::FrontRight
+            if vanishing(Wheel::FrontLeft) && vanishing(Wheel::FrontRight) =>
+        {
+            FirstLift::FrontPair
+        }
+        Wheel::FrontLeft => FirstLift::FrontLeft,
+        Wheel::FrontRight => FirstLift::FrontRight,
+        Wheel::RearLeft | Wheel::RearRight
+            if vanishing(Wheel::RearLeft) && vanishing(Wheel::RearRight) =>
+        {
+            FirstLift::RearPair
+        }
+        Wheel::RearLeft => FirstLift::RearLeft,
+        Wheel::RearRight => FirstLift::RearRight,
+    }
+}
+
+/// The cold path only (a full scan at every σ), for checking the warm-started generator.
+pub fn solve_limits_cold<M: LimitModel>(model: &M, o: &Orientation) -> Option<NodeLimits> {
+    solve_limits(model, o, None, &mut M::Scratch::default())
+}
+
+impl Default for EnvelopeRequest {
+    fn default() -> Self {
+        EnvelopeRequest {
+            model: ModelKind::B,
+            pivot: PivotCase::Stop,
+            implement: None,
+            step_deg: DEFAULT_STEP_DEG,
+        }
+    }
+}

@@ -1,0 +1,11 @@
+//! rollwatch: an onboard rollover-stability monitor for farm tractors.
+//!
+//! The library is the pure core — configuration, the paper's static rollover models and
+//! the envelope they produce — plus thin adapters (plotting) used by the binaries. See
+//! ARCHITECTURE.md for the map.
+
+pub mod config;
+pub mod envelope;
+pub mod model;
+pub mod plot;
+pub mod vehicle;

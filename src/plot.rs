@@ -1,0 +1,344 @@
+//! The rollover chart as the paper draws it: a polar chart (σ around, 0° = front
+//! uphill at the top, clockwise positive; β radial) and the Cartesian β-vs-σ chart side
+//! by side. SVG or PNG by the file's extension. An adapter at the edge: it writes files.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+use crate::envelope::Envelope;
+
+const WIDTH: u32 = 1500;
+const HEIGHT: u32 = 760;
+const FONT: &str = "sans-serif";
+const BETA1_COLOUR: RGBColor = RGBColor(200, 30, 30);
+const BETA2_COLOUR: RGBColor = RGBColor(20, 70, 190);
+const GRID_COLOUR: RGBColor = RGBColor(200, 200, 200);
+
+/// Why a chart could not be drawn.
+#[derive(Debug)]
+pub struct PlotError(pub String);
+
+impl std::fmt::Display for PlotError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for PlotError {}
+
+fn err<E: std::fmt::Display>(e: E) -> PlotError {
+    PlotError(e.to_string())
+}
+
+/// Fonts looked for, in order, when `ROLLWATCH_FONT` does not name one.
+const FONT_PATHS: &[&str] = &[
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/truetype/freefont/FreeSans.ttf",
+];
+
+/// Registers a TrueType font with plotters once per process (text layout needs one).
+fn ensure_font() -> Result<(), PlotError> {
+    static LOADED: OnceLock<Result<(), String>> = OnceLock::new();
+    LOADED
+        .get_or_init(|| {
+            let env = std::env::var("ROLLWATCH_FONT").ok();
+            let candidates = env.iter().map(String::as_str).chain(FONT_PATHS.iter().copied());
+            for path in candidates {
+                if let Ok(bytes) = std::fs::read(path) {
+                    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                    for style in [FontStyle::Normal, FontStyle::Bold] {
+                        plotters::style::register_font(FONT, style, bytes)
+                            .map_err(|_| format!("{path}: not a usable TrueType font"))?;
+                    }
+                    return Ok(());
+                }
+            }
+            Err(format!(
+                "plotting needs a TrueType font and none was found (looked in {}); install fonts-dejavu-core or set ROLLWATCH_FONT=/path/to/font.ttf",
+                FONT_PATHS.join(", ")
+            ))
+        })
+        .clone()
+        .map_err(PlotError)
+}
+
+/// The chart formats, by file extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChartFormat {
+    Svg,
+    Png,
+}
+
+/// The format a plot path asks for; an error naming the path otherwise. Checked before
+/// any work is done, so a typo does not cost an envelope generation.
+pub fn chart_format(path: &Path) -> Result<ChartFormat, PlotError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("svg") => Ok(ChartFormat::Svg),
+        Some("png") => Ok(ChartFormat::Png),
+        _ => Err(PlotError(format!(
+            "{}: the plot file must end in .svg or .png",
+            path.display()
+        ))),
+    }
+}
+
+/// Draws the envelope to `path` (.svg or .png).
+pub fn write_chart(env: &Envelope, path: &Path) -> Result<(), PlotError> {
+    let format = chart_format(path)?;
+    ensure_font()?;
+    match format {
+        ChartFormat::Svg => {
+            let root = SVGBackend::new(path, (WIDTH, HEIGHT)).into_drawing_area();
+            draw(env, &root)?;
+            root.present().map_err(err)
+        }
+        ChartFormat::Png => {
+            let root = BitMapBackend::new(path, (WIDTH, HEIGHT)).into_drawing_area();
+            draw(env, &root)?;
+            root.present().map_err(err)
+        }
+    }
+}
+
+/// A title naming what is drawn.
+pub fn chart_title(env: &Envelope) -> String {
+    let m = &env.meta;
+    let model = match m.model {
+        crate::vehicle::ModelKind::A => format!(
+            "model A (rigid tyres; β2 with the body {})",
+            match m.pivot {
+                crate::model::rigid::PivotCase::Stop => "at the bump stop",
+                crate::model::rigid::PivotCase::Zero => "not pivoted",
+            }
+        ),
+        crate::vehicle::ModelKind::B => "model B (deformable tyres)".to_string(),
+        crate::vehicle::ModelKind::C => "model C (suspended front axle)".to_string(),
+        crate::vehicle::ModelKind::Triangle => "stability triangle".to_string(),
+    };
+    format!(
+        "Rollover envelope — {} — {} — implement: {}",
+        m.vehicle_name,
+        model,
+        m.implement.as_deref().unwrap_or("none")
+    )
+}
+
+fn draw<DB: DrawingBackend>(env: &Envelope, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(err)?;
+    let root = root
+        .titled(
+            &chart_title(env),
+            (FONT, 22).into_font().style(FontStyle::Bold),
+        )
+        .map_err(err)?;
+    let (left, right) = root.split_horizontally(HEIGHT - 40);
+    draw_polar(env, &left)?;
+    draw_cartesian(env, &right)?;
+    Ok(())
+}
+
+/// Radial extent of the polar chart: the largest β2 rounded up to 10°.
+fn beta_extent(env: &Envelope) -> f64 {
+    let max = env
+        .nodes()
+        .map(|(_, n)| n.beta1_deg.max(n.beta2_deg))
+        .fold(0.0, f64::max);
+    ((max / 10.0).ceil() * 10.0).clamp(10.0, 90.0)
+}
+
+fn polar_xy(sigma_deg: f64, beta_deg: f64) -> (f64, f64) {
+    let s = sigma_deg.to_radians();
+    (beta_deg * s.sin(), beta_deg * s.cos())
+}
+
+fn draw_polar<DB: DrawingBackend>(
+    env: &Envelope,
+    area: &DrawingArea<DB, Shift>,
+) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    let r = beta_extent(env);
+    let pad = r * 0.16;
+    let mut chart = ChartBuilder::on(area)
+        .margin(10)
+        .caption("polar: σ around (0° = front uphill), β radial", (FONT, 16))
+        .build_cartesian_2d(-r - pad..r + pad, -r - pad..r + pad)
+        .map_err(err)?;
+    let grid = ShapeStyle::from(&GRID_COLOUR).stroke_width(1);
+    let label = (FONT, 13).into_font().color(&BLACK);
+
+    // Rings every 10° of slope, labelled along the σ = 180° ray... at the top-right.
+    let mut ring = 10.0;
+    while ring <= r + 1e-9 {
+        let pts: Vec<(f64, f64)> = (0..=360).map(|d| polar_xy(d as f64, ring)).collect();
+        chart.draw_series(LineSeries::new(pts, grid)).map_err(err)?;
+        let (x, y) = polar_xy(22.5, ring);
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!("{ring:.0}°"),
+                (x, y),
+                label.clone(),
+            )))
+            .map_err(err)?;
+        ring += 10.0;
+    }
+    // Spokes every 30° of orientation, labelled at the rim.
+    for k in 0..12 {
+        let s = -180.0 + 30.0 * k as f64;
+        chart
+            .draw_series(LineSeries::new(vec![(0.0, 0.0), polar_xy(s, r)], grid))
+            .map_err(err)?;
+        let (x, y) = polar_xy(s, r + pad * 0.55);
+        let text = if k == 0 {
+            "±180°".to_string()
+        } else {
+            format!("{s:+.0}°")
+        };
+        chart
+            .draw_series(std::iter::once(Text::new(
+                text,
+                (x - pad * 0.3, y + pad * 0.1),
+                label.clone(),
+            )))
+            .map_err(err)?;
+    }
+
+    let curve = |which: fn(&crate::envelope::NodeLimits) -> f64| -> Vec<(f64, f64)> {
+        env.nodes().map(|(s, n)| polar_xy(s, which(n))).collect()
+    };
+    chart
+        .draw_series(LineSeries::new(
+            curve(|n| n.beta2_deg),
+            BETA2_COLOUR.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label("β2: second wheel lifts")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BETA2_COLOUR.stroke_width(2)));
+    chart
+        .draw_series(LineSeries::new(
+            curve(|n| n.beta1_deg),
+            BETA1_COLOUR.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label("β1: first wheel lifts")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BETA1_COLOUR.stroke_width(2)));
+
+    for (min, colour, name) in [
+        (env.min_beta1(), BETA1_COLOUR, "β1"),
+        (env.min_beta2(), BETA2_COLOUR, "β2"),
+    ] {
+        let (x, y) = polar_xy(min.sigma_deg, min.beta_deg);
+        chart
+            .draw_series(std::iter::once(Circle::new((x, y), 5, colour.filled())))
+            .map_err(err)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!(
+                    "min {name} {:.1}° at σ {:+.1}°",
+                    min.beta_deg, min.sigma_deg
+                ),
+                (x + pad * 0.1, y - pad * 0.1),
+                (FONT, 13).into_font().color(&colour),
+            )))
+            .map_err(err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 14))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+fn draw_cartesian<DB: DrawingBackend>(
+    env: &Envelope,
+    area: &DrawingArea<DB, Shift>,
+) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    let top = beta_extent(env);
+    let mut chart = ChartBuilder::on(area)
+        .margin(20)
+        .caption("limit slope vs orientation", (FONT, 16))
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(-180.0..180.0, 0.0..top)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("orientation on the slope σ (deg; 0 = front uphill, +90 = left side uphill)")
+        .y_desc("slope angle β (deg)")
+        .x_labels(13)
+        .y_labels(10)
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(GRID_COLOUR)
+        .draw()
+        .map_err(err)?;
+    chart
+        .draw_series(LineSeries::new(
+            env.nodes().map(|(s, n)| (s, n.beta1_deg)),
+            BETA1_COLOUR.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label("β1: first wheel lifts")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BETA1_COLOUR.stroke_width(2)));
+    chart
+        .draw_series(LineSeries::new(
+            env.nodes().map(|(s, n)| (s, n.beta2_deg)),
+            BETA2_COLOUR.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label("β2: second wheel lifts")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BETA2_COLOUR.stroke_width(2)));
+    for (min, colour) in [
+        (env.min_beta1(), BETA1_COLOUR),
+        (env.min_beta2(), BETA2_COLOUR),
+    ] {
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                (min.sigma_deg, min.beta_deg),
+                5,
+                colour.filled(),
+            )))
+            .map_err(err)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!("{:.1}° at {:+.1}°", min.beta_deg, min.sigma_deg),
+                (min.sigma_deg + 4.0, min.beta_deg - 1.0),
+                (FONT, 13).into_font().color(&colour),
+            )))
+            .map_err(err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 14))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}

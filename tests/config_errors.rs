@@ -1,0 +1,184 @@
+//! Invalid configurations each give an error that names the file, the line, the key and
+//! the reason. The default configuration is the paper's tractor.
+
+use std::path::Path;
+
+use rollwatch::config::{ConfigError, parse};
+use rollwatch::vehicle::ModelKind;
+
+const DEFAULT: &str = include_str!("../config/rollwatch.toml");
+
+fn with(from: &str, to: &str) -> String {
+    assert!(
+        DEFAULT.contains(from),
+        "test setup: {from:?} not in the default config"
+    );
+    DEFAULT.replacen(from, to, 1)
+}
+
+fn error(text: &str) -> ConfigError {
+    parse(text, Path::new("test.toml")).expect_err("configuration should be refused")
+}
+
+fn line_of(text: &str, needle: &str) -> usize {
+    text.lines().position(|l| l.contains(needle)).unwrap() + 1
+}
+
+#[test]
+fn default_configuration_is_the_paper_tractor() {
+    let cfg = parse(DEFAULT, Path::new("config/rollwatch.toml")).unwrap();
+    assert_eq!(cfg.model, ModelKind::B);
+    assert_eq!(cfg.tractor.mass_kg, 3000.0);
+    assert_eq!(cfg.tractor.wheelbase_m, 2.2);
+    assert_eq!(cfg.tractor.front_half_track_m, 0.7);
+    assert_eq!(cfg.tractor.rear_half_track_m, 0.6);
+    assert_eq!(cfg.tyres.as_ref().unwrap().rear_lateral_n_per_m, 170_000.0);
+    assert_eq!(cfg.implements.len(), 1);
+    assert_eq!(cfg.active_implement, None);
+}
+
+#[test]
+fn negative_mass_names_the_key_and_line() {
+    let text = with("mass_kg = 3000.0", "mass_kg = -3000.0");
+    let e = error(&text);
+    assert_eq!(e.key, "tractor.mass_kg");
+    assert_eq!(e.line, line_of(&text, "mass_kg = -3000.0"));
+    let msg = e.to_string();
+    assert!(msg.starts_with(&format!("test.toml:{}:", e.line)), "{msg}");
+    assert!(
+        msg.contains("[tractor] mass_kg = -3000: must be > 0"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn zero_track_is_refused() {
+    let e = error(&with("rear_half_track_m = 0.6", "rear_half_track_m = 0.0"));
+    assert_eq!(e.key, "tractor.rear_half_track_m");
+    assert!(e.to_string().contains("must be > 0"), "{e}");
+}
+
+#[test]
+fn unknown_key_is_an_error_with_a_suggestion() {
+    let text = with("cg_height_m = 0.8", "cg_heigth_m = 0.8");
+    let e = error(&text);
+    let msg = e.to_string();
+    assert!(msg.contains("unknown field `cg_heigth_m`"), "{msg}");
+    assert!(msg.contains("did you mean `cg_height_m`?"), "{msg}");
+    assert_eq!(e.line, line_of(&text, "cg_heigth_m"));
+}
+
+#[test]
+fn unknown_top_level_key_is_an_error() {
+    let e = error(&format!("modle = \"B\"\n{DEFAULT}"));
+    assert!(e.to_string().contains("unknown field `modle`"), "{e}");
+}
+
+#[test]
+fn cg_outside_the_wheelbase_without_implement_is_refused() {
+    let e = error(&with(
+        "cg_x_from_rear_axle_m = 1.0",
+        "cg_x_from_rear_axle_m = 2.5",
+    ));
+    assert_eq!(e.key, "tractor.cg_x_from_rear_axle_m");
+    assert!(e.to_string().contains("inside the wheelbase"), "{e}");
+}
+
+#[test]
+fn cg_outside_the_track_is_refused() {
+    let e = error(&with("cg_y_m = 0.0", "cg_y_m = 0.65"));
+    assert_eq!(e.key, "tractor.cg_y_m");
+    assert!(e.to_string().contains("inside the rear track"), "{e}");
+}
+
+#[test]
+fn implement_that_tips_the_tractor_on_level_ground_is_refused() {
+    let e = error(&with("mass_kg = 600.0", "mass_kg = 6000.0"));
+    assert_eq!(e.key, "implement");
+    assert!(e.to_string().contains("outside the wheelbase"), "{e}");
+}
+
+#[test]
+fn malformed_toml_gives_line_and_column() {
+    let text = with("wheelbase_m = 2.2", "wheelbase_m = = 2.2");
+    let e = error(&text);
+    assert_eq!(e.line, line_of(&text, "wheelbase_m = = 2.2"));
+    assert!(e.column > 0);
+}
+
+#[test]
+fn wrong_type_names_the_place() {
+    let text = with("wheelbase_m = 2.2", "wheelbase_m = \"long\"");
+    let e = error(&text);
+    assert_eq!(e.line, line_of(&text, "wheelbase_m = \"long\""));
+    assert!(e.to_string().contains("invalid type"), "{e}");
+}
+
+#[test]
+fn missing_key_is_named() {
+    let e = error(&with("pivot_height_m = 0.45", ""));
+    assert!(
+        e.to_string().contains("missing field `pivot_height_m`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn non_finite_values_are_refused() {
+    let e = error(&with("cg_height_m = 0.8", "cg_height_m = nan"));
+    assert_eq!(e.key, "tractor.cg_height_m");
+    assert!(e.to_string().contains("finite"), "{e}");
+}
+
+#[test]
+fn unknown_active_implement_lists_the_known_ones() {
+    let e = error(&with(
+        "active_implement = \"none\"",
+        "active_implement = \"plough\"",
+    ));
+    assert_eq!(e.key, "active_implement");
+    assert!(e.to_string().contains("\"sprayer\""), "{e}");
+}
+
+#[test]
+fn unknown_model_is_refused() {
+    let e = error(&with("model = \"B\"", "model = \"D\""));
+    assert_eq!(e.key, "model");
+}
+
+#[test]
+fn model_b_without_tyres_is_refused() {
+    let start = DEFAULT.find("[tyres]").unwrap();
+    let end = DEFAULT.find("# Table 3").unwrap();
+    let text = format!("{}{}", &DEFAULT[..start], &DEFAULT[end..]);
+    let e = error(&text);
+    assert!(e.to_string().contains("[tyres]"), "{e}");
+}
+
+#[test]
+fn tyre_stiffness_must_be_positive() {
+    let e = error(&with(
+        "front_lateral_n_per_m = 160000.0",
+        "front_lateral_n_per_m = -1.0",
+    ));
+    assert_eq!(e.key, "tyres.front_lateral_n_per_m");
+}
+
+#[test]
+fn duplicate_implement_names_are_refused() {
+    let text = format!(
+        "{DEFAULT}\n[[implement]]\nname = \"sprayer\"\nmass_kg = 100.0\ncg_x_from_rear_axle_m = -1.0\ncg_y_m = 0.0\ncg_height_m = 0.7\n"
+    );
+    let e = error(&text);
+    assert!(e.to_string().contains("two implements"), "{e}");
+}
+
+#[test]
+fn unreadable_file_is_a_clear_error() {
+    let e = rollwatch::config::load(Path::new("/nonexistent/rollwatch.toml")).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("/nonexistent/rollwatch.toml: cannot read"),
+        "{e}"
+    );
+}

@@ -1,0 +1,288 @@
+//! Properties of the envelope: symmetry, agreement of the warm-started generator with a
+//! cold full scan, lookup semantics (interpolation, wrap, jumps), and proptest
+//! monotonicity over random tractors.
+
+use std::path::Path;
+
+use proptest::prelude::*;
+use rollwatch::envelope::{Envelope, EnvelopeRequest};
+use rollwatch::model::rigid::PivotCase;
+use rollwatch::vehicle::{ModelKind, Tractor, Tyres, VehicleConfig};
+
+fn paper() -> VehicleConfig {
+    rollwatch::config::load(Path::new("config/rollwatch.toml")).unwrap()
+}
+
+fn req(model: ModelKind, step_deg: f64) -> EnvelopeRequest {
+    EnvelopeRequest {
+        model,
+        pivot: PivotCase::Stop,
+        implement: None,
+        step_deg,
+    }
+}
+
+#[test]
+fn symmetric_tractor_gives_symmetric_envelope_to_1e_6_deg() {
+    for model in [ModelKind::A, ModelKind::B, ModelKind::Triangle] {
+        let e = Envelope::generate(&paper(), &req(model, 0.1)).unwrap();
+        let nodes: Vec<_> = e.nodes().collect();
+        let n = nodes.len() - 1;
+        for i in 0..=n {
+            let (s, a) = nodes[i];
+            let (s_mirror, b) = nodes[n - i];
+            assert_eq!(s, -s_mirror);
+            assert!(
+                (a.beta1_deg - b.beta1_deg).abs() < 1e-6,
+                "{model:?} β1 σ {s}"
+            );
+            assert!(
+                (a.beta2_deg - b.beta2_deg).abs() < 1e-6,
+                "{model:?} β2 σ {s}"
+            );
+        }
+        // And the lookup between nodes.
+        for s in [0.05, 12.34, 90.0, 133.33, 179.95] {
+            let (p, m) = (e.limits_at(s), e.limits_at(-s));
+            assert!(
+                (p.beta1_deg - m.beta1_deg).abs() < 1e-6,
+                "{model:?} lookup σ {s}"
+            );
+        }
+    }
+}
+
+#[test]
+fn warm_started_generator_matches_cold_full_scan() {
+    // Every node of a 1° grid, for each model, with and without the implement: the warm
+    // start must never latch onto a later crossing than the full scan from β = 0 finds.
+    let cfg = paper();
+    for model in [ModelKind::A, ModelKind::B, ModelKind::Triangle] {
+        for implement in [None, Some("sprayer".to_string())] {
+            let r = EnvelopeRequest {
+                implement: implement.clone(),
+                ..req(model, 1.0)
+            };
+            let e = Envelope::generate(&cfg, &r).unwrap();
+            for (s, warm) in e.nodes() {
+                let cold = Envelope::solve_cold(&cfg, &r, s).unwrap();
+                assert!(
+                    (warm.beta1_deg - cold.beta1_deg).abs() < 1e-6
+                        && (warm.beta2_deg - cold.beta2_deg).abs() < 1e-6
+                        && warm.first == cold.first,
+                    "{model:?} {implement:?} σ {s}: warm {warm:?} cold {cold:?}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn lookup_interpolates_linearly_and_hits_nodes_exactly() {
+    let e = Envelope::generate(&paper(), &req(ModelKind::B, 1.0)).unwrap();
+    let at = |s: f64| e.nodes().find(|(x, _)| *x == s).unwrap().1.beta1_deg;
+    assert_eq!(e.limits_at(90.0).beta1_deg, at(90.0));
+    let mid = e.limits_at(90.25).beta1_deg;
+    let want = at(90.0) + 0.25 * (at(91.0) - at(90.0));
+    assert!((mid - want).abs() < 1e-12);
+}
+
+#[test]
+fn lookup_wraps_around_the_circle() {
+    let e = Envelope::generate(&paper(), &req(ModelKind::A, 0.5)).unwrap();
+    for s in [-170.3, -45.0, 10.1, 135.7] {
+        // Equal up to the rounding of σ ± 360 itself.
+        for wrapped in [s + 360.0, s - 720.0] {
+            let (a, b) = (e.limits_at(wrapped), e.limits_at(s));
+            assert!(
+                (a.beta1_deg - b.beta1_deg).abs() < 1e-9,
+                "σ {s} vs {wrapped}"
+            );
+            assert!(
+                (a.beta2_deg - b.beta2_deg).abs() < 1e-9,
+                "σ {s} vs {wrapped}"
+            );
+        }
+    }
+    assert!(e.limits_at(f64::NAN).beta1_deg.is_nan());
+}
+
+#[test]
+fn lookup_never_blends_across_the_contact_point_jump() {
+    // With an offset CG the w/6 shift makes β1 jump at σ = 0: just above 0 the lookup
+    // must use the σ → 0⁺ limit, not a blend with the σ = 0 (no shift) value.
+    let cfg = paper();
+    let r = EnvelopeRequest {
+        implement: Some("sprayer".into()),
+        ..req(ModelKind::A, 1.0)
+    };
+    let e = Envelope::generate(&cfg, &r).unwrap();
+    let right = e.one_sided(0.0, 1).expect("one-sided limit at 0⁺");
+    let left = e.one_sided(0.0, -1).expect("one-sided limit at 0⁻");
+    let tiny = 1e-7;
+    let up = e.limits_at(tiny).beta1_deg;
+    let down = e.limits_at(-tiny).beta1_deg;
+    assert!(
+        (up - right.beta1_deg).abs() < 1e-4,
+        "0⁺: {up} vs {}",
+        right.beta1_deg
+    );
+    assert!(
+        (down - left.beta1_deg).abs() < 1e-4,
+        "0⁻: {down} vs {}",
+        left.beta1_deg
+    );
+    // The one-sided limits agree with solving just off the node.
+    let off = Envelope::solve_cold(&cfg, &r, 1e-9).unwrap();
+    assert!((off.beta1_deg - right.beta1_deg).abs() < 1e-5);
+}
+
+#[test]
+fn step_must_divide_360() {
+    assert!(Envelope::generate(&paper(), &req(ModelKind::A, 0.7)).is_err());
+    assert!(Envelope::generate(&paper(), &req(ModelKind::A, 0.0)).is_err());
+    assert!(Envelope::generate(&paper(), &req(ModelKind::A, -1.0)).is_err());
+}
+
+#[test]
+fn default_grid_has_3601_points() {
+    let e = Envelope::generate(&paper(), &req(ModelKind::A, 0.1)).unwrap();
+    assert_eq!(e.nodes().count(), 3601);
+}
+
+// ---------------------------------------------------------------------------------------
+// Random tractors.
+
+fn tractor_strategy() -> impl Strategy<Value = VehicleConfig> {
+    (
+        (1000.0..10_000.0f64, 1.5..3.5f64, 0.5..1.2f64, 0.5..1.2f64),
+        // The front pivot sits below the CG on real tractors (with it above, the
+        // stability triangle has no forward limit at all).
+        (0.3..0.7f64, -0.1..0.1f64, 0.5..1.5f64, 0.3..0.9f64),
+        (0.0..15.0f64, 0.0..0.05f64, 0.15..0.5f64, 0.15..0.5f64),
+        (
+            1.0e5..1.0e6f64,
+            1.0e5..1.0e6f64,
+            1.0e5..1.0e6f64,
+            1.0e5..1.0e6f64,
+        ),
+    )
+        .prop_map(
+            |((m, p, tf, tr), (bx, yg, hg, hf), (stop, hr, wf, wr), (kf, kfl, kr, krl))| {
+                VehicleConfig {
+                    name: "random".into(),
+                    model: ModelKind::B,
+                    tractor: Tractor {
+                        mass_kg: m,
+                        wheelbase_m: p,
+                        front_half_track_m: tf,
+                        rear_half_track_m: tr,
+                        cg_x_from_rear_axle_m: bx * p,
+                        cg_y_m: yg * tr,
+                        cg_height_m: hg,
+                        pivot_height_m: hf * hg,
+                        pivot_stop_deg: stop,
+                        rear_roll_centre_height_m: hr,
+                        front_tyre_width_m: wf,
+                        rear_tyre_width_m: wr,
+                    },
+                    tyres: Some(Tyres {
+                        front_vertical_n_per_m: kf,
+                        front_lateral_n_per_m: kfl,
+                        rear_vertical_n_per_m: kr,
+                        rear_lateral_n_per_m: krl,
+                    }),
+                    implements: vec![],
+                    active_implement: None,
+                }
+            },
+        )
+}
+
+const MODELS: [ModelKind; 3] = [ModelKind::A, ModelKind::B, ModelKind::Triangle];
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    #[test]
+    fn every_limit_is_finite_and_between_0_and_90_deg(cfg in tractor_strategy()) {
+        for model in MODELS {
+            let e = Envelope::generate(&cfg, &req(model, 2.0)).unwrap();
+            for (s, n) in e.nodes() {
+                prop_assert!(n.beta1_deg.is_finite() && n.beta1_deg > 0.0 && n.beta1_deg < 90.0,
+                    "{:?} σ {} β1 {}", model, s, n.beta1_deg);
+                prop_assert!(n.beta2_deg.is_finite() && n.beta2_deg > 0.0 && n.beta2_deg < 90.0,
+                    "{:?} σ {} β2 {}", model, s, n.beta2_deg);
+            }
+        }
+    }
+
+    #[test]
+    fn raising_the_cg_never_raises_min_beta1(cfg in tractor_strategy(), dh in 0.02..0.5f64) {
+        let mut higher = cfg.clone();
+        higher.tractor.cg_height_m += dh;
+        for model in MODELS {
+            let lo = Envelope::generate(&cfg, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
+            let hi = Envelope::generate(&higher, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
+            prop_assert!(hi <= lo + 1e-6, "{:?}: CG +{} m raised min β1 {} → {}", model, dh, lo, hi);
+        }
+    }
+
+    #[test]
+    fn widening_the_track_never_lowers_min_beta1(cfg in tractor_strategy(), dt in 0.02..0.4f64) {
+        // Model B is checked with a centred CG: with an offset CG it has a genuine
+        // second-order exception, pinned in the test below.
+        let mut centred = cfg.clone();
+        centred.tractor.cg_y_m = 0.0;
+        for (model, base) in [(ModelKind::A, &cfg), (ModelKind::Triangle, &cfg), (ModelKind::B, &centred)] {
+            let mut wider = base.clone();
+            wider.tractor.front_half_track_m += dt;
+            wider.tractor.rear_half_track_m += dt;
+            let narrow = Envelope::generate(base, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
+            let wide = Envelope::generate(&wider, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
+            prop_assert!(wide >= narrow - 1e-6, "{:?}: track +{} m lowered min β1 {} → {}", model, dt, narrow, wide);
+        }
+    }
+}
+
+/// Found by the property above: in model B a body that rolls toward its offset CG
+/// lowers that CG (eq. 17, the y_G sin ρ_r term), so a wider, stiffer-rolling rear track
+/// keeps the CG higher and lowers the pitch-back (front pair) limit at σ = 0 — by
+/// 1e-4° here. Physical within the model, negligible in size; pinned so that it stays
+/// known and stays small.
+#[test]
+fn model_b_wider_rear_track_lowers_offset_cg_pitch_limit_by_only_1e_4_deg() {
+    let tractor = Tractor {
+        mass_kg: 1000.0,
+        wheelbase_m: 1.5,
+        front_half_track_m: 0.5,
+        rear_half_track_m: 1.187,
+        cg_x_from_rear_axle_m: 0.45,
+        cg_y_m: -0.0589,
+        cg_height_m: 0.5,
+        pivot_height_m: 0.15,
+        pivot_stop_deg: 0.0,
+        rear_roll_centre_height_m: 0.0,
+        front_tyre_width_m: 0.15,
+        rear_tyre_width_m: 0.15,
+    };
+    let mut cfg = paper();
+    cfg.tractor = tractor;
+    cfg.tyres = Some(Tyres {
+        front_vertical_n_per_m: 1e5,
+        front_lateral_n_per_m: 1e5,
+        rear_vertical_n_per_m: 1e5,
+        rear_lateral_n_per_m: 1e5,
+    });
+    let mut wider = cfg.clone();
+    wider.tractor.rear_half_track_m += 0.02;
+    let a = Envelope::generate(&cfg, &req(ModelKind::B, 2.0))
+        .unwrap()
+        .min_beta1();
+    let b = Envelope::generate(&wider, &req(ModelKind::B, 2.0))
+        .unwrap()
+        .min_beta1();
+    assert_eq!((a.sigma_deg, b.sigma_deg), (0.0, 0.0));
+    let drop = a.beta_deg - b.beta_deg;
+    assert!(drop > 0.0 && drop < 1e-3, "drop {drop}°");
+}
