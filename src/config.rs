@@ -13,6 +13,12 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use toml::Spanned;
 
+use crate::can::input::MAX_SENSORS;
+use crate::can::message::MessageKind;
+use crate::can::profile::{
+    AngleConvention, AxisMap, CustomLayout, CustomSignal, Layout, NotAvailableRule, Quantity, Role,
+    SensorProfile,
+};
 use crate::vehicle::{Implement, MassProperties, ModelKind, Tractor, Tyres, VehicleConfig};
 
 /// Exit status for a configuration error (sysexits EX_CONFIG), used by every binary.
@@ -54,8 +60,10 @@ impl std::error::Error for ConfigError {}
 
 /// `tractor.mass_kg` → `[tractor] mass_kg`; top-level keys stay as they are.
 fn display_key(key: &str) -> String {
+    const TABLES: [&str; 5] = ["tractor", "tyres", "implement", "sensor", "can_layout"];
     match key.split_once('.') {
         Some((table, rest)) => format!("[{table}] {rest}"),
+        None if TABLES.contains(&key) => format!("[{key}]"),
         None => key.to_string(),
     }
 }
@@ -152,6 +160,45 @@ struct RawConfig {
     tyres: Option<RawTyres>,
     #[serde(default)]
     implement: Vec<Spanned<RawImplement>>,
+    #[serde(default)]
+    sensor: Vec<Spanned<RawSensor>>,
+    #[serde(default)]
+    can_layout: Vec<Spanned<RawLayout>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSensor {
+    name: Option<Spanned<String>>,
+    role: Spanned<String>,
+    source_address: Spanned<i64>,
+    message: Spanned<String>,
+    axes: Option<Spanned<Vec<String>>>,
+    angle_convention: Option<Spanned<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLayout {
+    name: Spanned<String>,
+    pgn: Spanned<i64>,
+    signal: Vec<Spanned<RawSignal>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSignal {
+    quantity: Spanned<String>,
+    byte_offset: Spanned<i64>,
+    #[serde(default)]
+    bit_offset: Option<Spanned<i64>>,
+    bit_length: Spanned<i64>,
+    #[serde(default)]
+    signed: bool,
+    scale: Spanned<f64>,
+    #[serde(default)]
+    offset: Option<Spanned<f64>>,
+    not_available: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -263,6 +310,7 @@ impl RawConfig {
             }
         };
         let tractor = self.tractor.validate(locate)?;
+        let tyres_span = self.tyres.as_ref().map(|t| t.front_vertical_n_per_m.span());
         let tyres = self.tyres.map(|t| t.validate(locate)).transpose()?;
         if tyres.is_none() && matches!(model, ModelKind::B | ModelKind::C) {
             return Err(locate.at(
@@ -324,7 +372,22 @@ impl RawConfig {
             }
         };
 
+        if let (Some(t), Some(span)) = (&tyres, tyres_span) {
+            for imp in std::iter::once(None).chain(implements.iter().map(Some)) {
+                tyres_hold(&tractor, t, imp).map_err(|why| {
+                    let with = imp
+                        .map(|i| format!(" with implement \"{}\"", i.name))
+                        .unwrap_or_default();
+                    locate.at(span.clone(), "tyres", format!("{why}{with}"))
+                })?;
+            }
+        }
+        let layouts = validate_layouts(&self.can_layout, locate)?;
+        let sensors = validate_sensors(&self.sensor, &layouts, locate)?;
+
         Ok(VehicleConfig {
+            sensors,
+            layouts,
             name: self
                 .name
                 .map(|n| n.into_inner())
@@ -336,6 +399,297 @@ impl RawConfig {
             active_implement,
         })
     }
+}
+
+fn validate_layouts(
+    raw: &[Spanned<RawLayout>],
+    locate: &Locator<'_>,
+) -> Result<Vec<CustomLayout>, ConfigError> {
+    let mut out: Vec<CustomLayout> = Vec::new();
+    for l in raw {
+        let l = l.get_ref();
+        let name = l.name.get_ref().trim().to_string();
+        if name.is_empty() || MessageKind::by_name(&name).is_some() {
+            return Err(locate.at(
+                l.name.span(),
+                "can_layout.name",
+                format!("\"{name}\": must be non-empty and not the name of a built-in message"),
+            ));
+        }
+        if out.iter().any(|o| o.name == name) {
+            return Err(locate.at(
+                l.name.span(),
+                "can_layout.name",
+                format!("\"{name}\": two layouts have this name"),
+            ));
+        }
+        let pgn = *l.pgn.get_ref();
+        let pf = (pgn >> 8) & 0xFF;
+        if !(0..=0x3FFFF).contains(&pgn) || (pf < 240 && pgn & 0xFF != 0) {
+            return Err(locate.at(
+                l.pgn.span(),
+                "can_layout.pgn",
+                format!("{pgn}: not a J1939 PGN (0..=262143; a PDU1 PGN, PF < 240, has 0 in its low byte)"),
+            ));
+        }
+        if l.signal.is_empty() {
+            return Err(locate.at(
+                l.name.span(),
+                "can_layout.signal",
+                format!("\"{name}\": a layout needs at least one [[can_layout.signal]]"),
+            ));
+        }
+        let mut signals = Vec::new();
+        for sig in &l.signal {
+            let sig = sig.get_ref();
+            let quantity = Quantity::by_name(sig.quantity.get_ref()).ok_or_else(|| {
+                let known: Vec<_> = Quantity::ALL.iter().map(|q| q.name()).collect();
+                locate.at(
+                    sig.quantity.span(),
+                    "can_layout.signal.quantity",
+                    format!(
+                        "\"{}\": unknown quantity (known: {})",
+                        sig.quantity.get_ref(),
+                        known.join(", ")
+                    ),
+                )
+            })?;
+            let byte = *sig.byte_offset.get_ref();
+            let bit = sig.bit_offset.as_ref().map_or(0, |b| *b.get_ref());
+            let len = *sig.bit_length.get_ref();
+            if !(0..8).contains(&byte) || !(0..8).contains(&bit) {
+                return Err(locate.at(
+                    sig.byte_offset.span(),
+                    "can_layout.signal.byte_offset",
+                    "byte_offset must be 0..7 and bit_offset 0..7".into(),
+                ));
+            }
+            if !(1..=32).contains(&len) || byte * 8 + bit + len > 64 {
+                return Err(locate.at(
+                    sig.bit_length.span(),
+                    "can_layout.signal.bit_length",
+                    format!("{len}: must be 1..32 bits and end inside the 8 data bytes"),
+                ));
+            }
+            let scale = *sig.scale.get_ref();
+            if !scale.is_finite() || scale == 0.0 {
+                return Err(locate.at(
+                    sig.scale.span(),
+                    "can_layout.signal.scale",
+                    format!("{scale}: must be finite and non-zero"),
+                ));
+            }
+            let offset = sig.offset.as_ref().map_or(0.0, |o| *o.get_ref());
+            if !offset.is_finite() {
+                return Err(locate.at(
+                    sig.byte_offset.span(),
+                    "can_layout.signal.offset",
+                    "must be finite".into(),
+                ));
+            }
+            let not_available = match sig.not_available.as_ref().map(|n| n.get_ref().as_str()) {
+                None if sig.signed => NotAvailableRule::Nmea2000,
+                None => NotAvailableRule::J1939,
+                Some("j1939") => NotAvailableRule::J1939,
+                Some("nmea2000") => NotAvailableRule::Nmea2000,
+                Some("none") => NotAvailableRule::None,
+                Some(other) => {
+                    return Err(locate.at(
+                        sig.not_available.as_ref().unwrap().span(),
+                        "can_layout.signal.not_available",
+                        format!("\"{other}\": must be \"j1939\", \"nmea2000\" or \"none\""),
+                    ));
+                }
+            };
+            signals.push(CustomSignal {
+                quantity,
+                start_bit: (byte * 8 + bit) as u32,
+                bit_length: len as u32,
+                signed: sig.signed,
+                scale,
+                offset,
+                not_available,
+            });
+        }
+        out.push(CustomLayout {
+            name,
+            pgn: pgn as u32,
+            signals,
+        });
+    }
+    Ok(out)
+}
+
+fn validate_sensors(
+    raw: &[Spanned<RawSensor>],
+    layouts: &[CustomLayout],
+    locate: &Locator<'_>,
+) -> Result<Vec<SensorProfile>, ConfigError> {
+    if raw.len() > MAX_SENSORS {
+        return Err(locate.at(
+            raw[MAX_SENSORS].span(),
+            "sensor",
+            format!("at most {MAX_SENSORS} sensors"),
+        ));
+    }
+    let mut out: Vec<SensorProfile> = Vec::new();
+    for (i, s) in raw.iter().enumerate() {
+        let s = s.get_ref();
+        let role = Role::by_name(s.role.get_ref()).ok_or_else(|| {
+            let known: Vec<_> = Role::ALL.iter().map(|r| r.name()).collect();
+            locate.at(
+                s.role.span(),
+                "sensor.role",
+                format!(
+                    "\"{}\": unknown role (known: {})",
+                    s.role.get_ref(),
+                    known.join(", ")
+                ),
+            )
+        })?;
+        let sa = *s.source_address.get_ref();
+        if !(0..=253).contains(&sa) {
+            return Err(locate.at(
+                s.source_address.span(),
+                "sensor.source_address",
+                format!("{sa}: must be a J1939 source address 0..=253 (0x00..0xFD; 254 is the null address, 255 global)"),
+            ));
+        }
+        let wanted = s.message.get_ref().as_str();
+        let layout = if let Some(kind) = MessageKind::by_name(wanted) {
+            if !role.builtin_messages().contains(&kind) {
+                let ok: Vec<_> = role.builtin_messages().iter().map(|m| m.name()).collect();
+                return Err(locate.at(
+                    s.message.span(),
+                    "sensor.message",
+                    format!("\"{wanted}\" cannot serve the {} role (built-in messages that can: {}; or a [[can_layout]])", role.name(), ok.join(", ")),
+                ));
+            }
+            Layout::Builtin(kind)
+        } else if let Some(custom) = layouts.iter().find(|l| l.name == wanted) {
+            if let Some(bad) = custom
+                .signals
+                .iter()
+                .find(|sig| !role.quantities().contains(&sig.quantity))
+            {
+                return Err(locate.at(
+                    s.message.span(),
+                    "sensor.message",
+                    format!(
+                        "layout \"{wanted}\" has a {} signal, which the {} role does not use",
+                        bad.quantity.name(),
+                        role.name()
+                    ),
+                ));
+            }
+            Layout::Custom(custom.clone())
+        } else {
+            let mut known: Vec<String> = MessageKind::ALL
+                .iter()
+                .map(|m| m.name().to_string())
+                .collect();
+            known.extend(layouts.iter().map(|l| l.name.clone()));
+            return Err(locate.at(
+                s.message.span(),
+                "sensor.message",
+                format!(
+                    "\"{wanted}\": no built-in message or [[can_layout]] has this name (known: {})",
+                    known.join(", ")
+                ),
+            ));
+        };
+        let axes = match &s.axes {
+            None if matches!(layout, Layout::Builtin(k) if k.pgn() >= 0x1F000) => AxisMap::X_FORWARD_Y_RIGHT_Z_DOWN,
+            None => AxisMap::IDENTITY,
+            Some(a) => AxisMap::parse(a.get_ref()).ok_or_else(|| {
+                locate.at(
+                    a.span(),
+                    "sensor.axes",
+                    format!("{:?}: must name the body axis of sensor X, Y, Z as a signed permutation, e.g. [\"+x\", \"-y\", \"-z\"]", a.get_ref()),
+                )
+            })?,
+        };
+        let angle_convention = match s.angle_convention.as_ref().map(|c| c.get_ref().as_str()) {
+            None | Some("euler") => AngleConvention::Euler,
+            Some("per_axis") => AngleConvention::PerAxis,
+            Some(other) => {
+                return Err(locate.at(
+                    s.angle_convention.as_ref().unwrap().span(),
+                    "sensor.angle_convention",
+                    format!("\"{other}\": must be \"euler\" or \"per_axis\""),
+                ));
+            }
+        };
+        let name = s.name.as_ref().map_or_else(
+            || format!("{}-{}", role.name(), i + 1),
+            |n| n.get_ref().clone(),
+        );
+        if out.iter().any(|o| o.name == name) {
+            return Err(locate.at(
+                s.role.span(),
+                "sensor.name",
+                format!("\"{name}\": two sensors have this name"),
+            ));
+        }
+        let profile = SensorProfile {
+            name,
+            role,
+            source_address: sa as u8,
+            layout,
+            axes,
+            angle_convention,
+        };
+        if out.iter().any(|o| {
+            o.role == profile.role
+                && o.layout.pgn() == profile.layout.pgn()
+                && o.source_address == profile.source_address
+        }) {
+            return Err(locate.at(
+                s.role.span(),
+                "sensor",
+                format!(
+                    "the {} sensor at source address {sa} on PGN {} is configured twice",
+                    role.name(),
+                    profile.layout.pgn()
+                ),
+            ));
+        }
+        if role != Role::Speed && out.iter().any(|o| o.role == role) {
+            return Err(locate.at(
+                s.role.span(),
+                "sensor.role",
+                format!("a second {} sensor: only speed may have several sources (the first listed is preferred)", role.name()),
+            ));
+        }
+        out.push(profile);
+    }
+    Ok(out)
+}
+
+/// Why the tyres cannot hold the tractor (model B/C), if they cannot.
+fn tyres_hold(
+    tractor: &Tractor,
+    tyres: &Tyres,
+    implement: Option<&Implement>,
+) -> Result<(), String> {
+    let mass = MassProperties::combine(tractor, implement);
+    let chassis = crate::model::Chassis::new(tractor, &mass);
+    crate::model::compliant::CompliantModel::new(chassis, crate::model::TyreStiffness::from(tyres))
+        .level_ground_check()
+}
+
+/// The physical checks of a whole vehicle that no single key can make: it stands on
+/// level ground with and without each implement, and its tyres (if given) hold it.
+/// `parse` applies them with located errors; tools that build a [`VehicleConfig`] in
+/// code (tests, generators) call this.
+pub fn check_vehicle(cfg: &VehicleConfig) -> Result<(), String> {
+    for imp in std::iter::once(None).chain(cfg.implements.iter().map(Some)) {
+        check_support(&cfg.tractor, imp)?;
+        if let Some(t) = &cfg.tyres {
+            tyres_hold(&cfg.tractor, t, imp)?;
+        }
+    }
+    Ok(())
 }
 
 /// Why a CG is not supported on level ground, if it is not.

@@ -4,6 +4,7 @@
 //! the envelope they produce — plus thin adapters (plotting) used by the binaries. See
 //! ARCHITECTURE.md for the map.
 
+pub mod can;
 pub mod config;
 pub mod envelope;
 pub mod model;

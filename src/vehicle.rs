@@ -93,6 +93,10 @@ pub struct VehicleConfig {
     pub implements: Vec<Implement>,
     /// Name of the implement in use, `None` for the bare tractor.
     pub active_implement: Option<String>,
+    /// The CAN sensors (`[[sensor]]`), in configuration order.
+    pub sensors: Vec<crate::can::profile::SensorProfile>,
+    /// User-defined message layouts (`[[can_layout]]`).
+    pub layouts: Vec<crate::can::profile::CustomLayout>,
 }
 
 impl VehicleConfig {

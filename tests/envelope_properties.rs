@@ -194,9 +194,15 @@ fn tractor_strategy() -> impl Strategy<Value = VehicleConfig> {
                     }),
                     implements: vec![],
                     active_implement: None,
+                    sensors: vec![],
+                    layouts: vec![],
                 }
             },
         )
+        // Only vehicles the configuration would accept (tyres that can hold the mass).
+        .prop_filter("physically valid vehicle", |cfg| {
+            rollwatch::config::check_vehicle(cfg).is_ok()
+        })
 }
 
 const MODELS: [ModelKind; 3] = [ModelKind::A, ModelKind::B, ModelKind::Triangle];
@@ -221,6 +227,7 @@ proptest! {
     fn raising_the_cg_never_raises_min_beta1(cfg in tractor_strategy(), dh in 0.02..0.5f64) {
         let mut higher = cfg.clone();
         higher.tractor.cg_height_m += dh;
+        prop_assume!(rollwatch::config::check_vehicle(&higher).is_ok());
         for model in MODELS {
             let lo = Envelope::generate(&cfg, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
             let hi = Envelope::generate(&higher, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
@@ -238,6 +245,7 @@ proptest! {
             let mut wider = base.clone();
             wider.tractor.front_half_track_m += dt;
             wider.tractor.rear_half_track_m += dt;
+            prop_assume!(rollwatch::config::check_vehicle(base).is_ok());
             let narrow = Envelope::generate(base, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
             let wide = Envelope::generate(&wider, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
             prop_assert!(wide >= narrow - 1e-6, "{:?}: track +{} m lowered min β1 {} → {}", model, dt, narrow, wide);

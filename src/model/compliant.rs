@@ -263,6 +263,44 @@ impl CompliantModel {
     }
 }
 
+impl CompliantModel {
+    /// Can the tractor stand on these tyres at all? On a nearly level plane (1°, every
+    /// 15° of σ) the four-wheel equilibrium must exist with every wheel loaded, and no
+    /// tyre may be squashed by more than `MAX_STATIC_DEFLECTION_M`. Tyres too soft for the
+    /// mass make the model meaningless (no roll equilibrium near level ground), so the
+    /// configuration is refused rather than given a made-up envelope.
+    pub fn level_ground_check(&self) -> Result<(), String> {
+        const MAX_STATIC_DEFLECTION_M: f64 = 0.15;
+        let c = &self.chassis;
+        let w = c.weight_n();
+        let front_axle = w * c.b_m / c.wheelbase_m;
+        let rear_axle = w - front_axle;
+        let defl = (front_axle / 2.0 / self.tyres.front_vertical)
+            .max(rear_axle / 2.0 / self.tyres.rear_vertical);
+        if defl > MAX_STATIC_DEFLECTION_M {
+            return Err(format!(
+                "the tyres would deflect {:.0} mm under the static load (more than {:.0} mm): the vertical stiffnesses are too low for this mass",
+                defl * 1e3,
+                MAX_STATIC_DEFLECTION_M * 1e3
+            ));
+        }
+        let mut warm = RollWarmStart::default();
+        for k in -12..=12 {
+            let o = Orientation::new(f64::from(k) * 15f64.to_radians());
+            match self.four_wheel_state(1f64.to_radians(), &o, &mut warm) {
+                Some(s) if s.loads_n.iter().all(|&f| f > 0.0) => {}
+                _ => {
+                    return Err(format!(
+                        "on a 1° slope at σ = {}° the tractor has no roll equilibrium on its tyres: the vertical stiffnesses are too low for this mass and CG height",
+                        k * 15
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 impl LimitModel for CompliantModel {
     type Scratch = RollWarmStart;
 

@@ -7,6 +7,8 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod decode;
+
 use rollwatch::config::{self, EXIT_CONFIG};
 use rollwatch::envelope::{DEFAULT_STEP_DEG, Envelope, EnvelopeRequest};
 use rollwatch::model::rigid::PivotCase;
@@ -27,6 +29,23 @@ struct Cli {
 enum Command {
     /// Compute the rollover envelope β1(σ), β2(σ) of the configured tractor.
     Envelope(EnvelopeArgs),
+    /// Decode a candump log (or stdin with `-`) into named signals with units.
+    Decode {
+        /// candump -l log file, or `-` for stdin (`candump -L can0 | rollwatch decode -`).
+        #[arg(default_value = "-")]
+        log: String,
+        /// Vehicle configuration whose sensor profiles to check (default:
+        /// config/rollwatch.toml if it exists).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output per decoded message.
+        #[arg(long, value_enum, default_value = "table")]
+        format: DecodeFormatArg,
+        /// Only a summary: frames per PGN and source address, sensors found and missing,
+        /// bad lines, ignored frames.
+        #[arg(long)]
+        summary: bool,
+    },
     /// Load and validate a configuration; print what it describes.
     CheckConfig {
         /// Vehicle configuration (TOML).
@@ -83,6 +102,12 @@ enum PivotArg {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum DecodeFormatArg {
+    Table,
+    Jsonl,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum Format {
     Table,
     Csv,
@@ -115,6 +140,12 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Envelope(args) => envelope(args),
         Command::CheckConfig { config } => check_config(&config),
+        Command::Decode {
+            log,
+            config,
+            format,
+            summary,
+        } => decode_cmd(&log, config.as_deref(), format, summary),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -122,6 +153,43 @@ fn main() -> ExitCode {
             eprintln!("error: {}", f.message);
             ExitCode::from(f.code)
         }
+    }
+}
+
+fn decode_cmd(
+    log: &str,
+    config_path: Option<&Path>,
+    format: DecodeFormatArg,
+    summary: bool,
+) -> Result<(), Failure> {
+    let default = Path::new("config/rollwatch.toml");
+    let config_path = config_path.or_else(|| default.exists().then_some(default));
+    let cfg = config_path.map(config::load).transpose()?;
+    let input: Box<dyn std::io::BufRead> = if log == "-" {
+        Box::new(std::io::BufReader::new(std::io::stdin()))
+    } else {
+        let f = std::fs::File::open(log)
+            .map_err(|e| Failure::new(66, format!("{log}: cannot open the log: {e}")))?;
+        Box::new(std::io::BufReader::with_capacity(1 << 16, f))
+    };
+    let name = if log == "-" { "stdin" } else { log };
+    let format = match format {
+        DecodeFormatArg::Table => decode::DecodeFormat::Table,
+        DecodeFormatArg::Jsonl => decode::DecodeFormat::Jsonl,
+    };
+    let cfg_name = config_path.map(|p| p.display().to_string());
+    match decode::run(
+        input,
+        name,
+        cfg.as_ref(),
+        cfg_name.as_deref(),
+        format,
+        summary,
+    ) {
+        Ok(_) => Ok(()),
+        // A closed pipe (`| head`) is not an error.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(Failure::new(1, format!("{name}: {e}"))),
     }
 }
 
@@ -143,6 +211,18 @@ fn check_config(path: &Path) -> Result<(), Failure> {
             m.cg_x_m,
             m.cg_y_m,
             m.cg_height_m
+        );
+    }
+    let _ = writeln!(out, "sensors:");
+    for s in &cfg.sensors {
+        let _ = writeln!(
+            out,
+            "  {:<16} {:<13} {:<20} SA 0x{:02X}  PGN {}",
+            s.name,
+            s.role.name(),
+            s.layout.name(),
+            s.source_address,
+            s.layout.pgn()
         );
     }
     Ok(())

@@ -1,0 +1,430 @@
+//! The `candump -l` log format: `(1547753511.478075) can0 18EEFF47#4D74300400340220`.
+//!
+//! Read: data, remote (`123#R`, `123#R5`) and error frames (id with CAN_ERR_FLAG,
+//! `20000080#…`), comment lines starting with `#`, blank lines. A line that does not
+//! parse is returned as an error with its line number and the reader goes on: a log is
+//! never thrown away for one bad line. CAN FD (`##`) and the `_dlc` suffix are refused
+//! by name. Write: exactly what `candump -l` prints, so `canplayer` replays it as-is.
+//! Parsing allocates nothing per line.
+
+use std::io::{self, BufRead, Write};
+
+use super::frame::{ERR_FLAG, ERR_MASK, Frame, FrameKind};
+
+/// Linux interface names are at most 15 bytes (IFNAMSIZ − 1).
+pub type IfaceName = heapless::String<15>;
+
+/// A frame as logged: on which interface.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogFrame {
+    pub iface: IfaceName,
+    pub frame: Frame,
+}
+
+/// One line of a log.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Record<'a> {
+    Frame(LogFrame),
+    /// A `#` line, kept verbatim (with the `#`).
+    Comment(&'a str),
+    Blank,
+}
+
+/// Why a line did not parse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LineError {
+    /// 1-based.
+    pub line: usize,
+    pub reason: &'static str,
+}
+
+impl std::fmt::Display for LineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "line {}: {}", self.line, self.reason)
+    }
+}
+
+impl std::error::Error for LineError {}
+
+#[inline]
+fn hex(b: u8) -> Option<u8> {
+    match b {
+        b'0'..=b'9' => Some(b - b'0'),
+        b'a'..=b'f' => Some(b - b'a' + 10),
+        b'A'..=b'F' => Some(b - b'A' + 10),
+        _ => None,
+    }
+}
+
+/// Parses one line (without its newline).
+pub fn parse_line(line: &str) -> Result<Record<'_>, &'static str> {
+    let line = line.strip_suffix('\r').unwrap_or(line);
+    let trimmed = line.trim_start();
+    if trimmed.is_empty() {
+        return Ok(Record::Blank);
+    }
+    if trimmed.starts_with('#') {
+        return Ok(Record::Comment(line));
+    }
+    let b = trimmed.as_bytes();
+    if b[0] != b'(' {
+        return Err("expected '(' and a timestamp");
+    }
+    // (seconds.fraction)
+    let mut i = 1;
+    let mut secs: i64 = 0;
+    let start = i;
+    while i < b.len() && b[i].is_ascii_digit() {
+        secs = secs
+            .checked_mul(10)
+            .and_then(|s| s.checked_add(i64::from(b[i] - b'0')))
+            .ok_or("timestamp too large")?;
+        i += 1;
+    }
+    if i == start || i >= b.len() || b[i] != b'.' {
+        return Err("timestamp must be seconds.fraction");
+    }
+    i += 1;
+    let mut frac_ns: i64 = 0;
+    let mut digits = 0;
+    while i < b.len() && b[i].is_ascii_digit() {
+        if digits < 9 {
+            frac_ns = frac_ns * 10 + i64::from(b[i] - b'0');
+        }
+        digits += 1;
+        i += 1;
+    }
+    if digits == 0 || digits > 9 {
+        return Err("timestamp fraction must have 1 to 9 digits");
+    }
+    for _ in digits..9 {
+        frac_ns *= 10;
+    }
+    if i >= b.len() || b[i] != b')' {
+        return Err("expected ')' after the timestamp");
+    }
+    i += 1;
+    let t_ns = secs
+        .checked_mul(1_000_000_000)
+        .and_then(|s| s.checked_add(frac_ns))
+        .ok_or("timestamp too large")?;
+    if i >= b.len() || b[i] != b' ' {
+        return Err("expected a space before the interface name");
+    }
+    while i < b.len() && b[i] == b' ' {
+        i += 1;
+    }
+    let iface_start = i;
+    while i < b.len() && b[i] != b' ' {
+        i += 1;
+    }
+    let iface_str = &trimmed[iface_start..i];
+    if iface_str.is_empty() {
+        return Err("missing interface name");
+    }
+    let mut iface = IfaceName::new();
+    iface
+        .push_str(iface_str)
+        .map_err(|_| "interface name longer than 15 bytes")?;
+    while i < b.len() && b[i] == b' ' {
+        i += 1;
+    }
+    let frame = parse_frame(&b[i..], t_ns)?;
+    Ok(Record::Frame(LogFrame { iface, frame }))
+}
+
+/// Parses `ID#DATA` (the cansend syntax, classic CAN only).
+pub fn parse_frame(b: &[u8], t_ns: i64) -> Result<Frame, &'static str> {
+    let hash = b
+        .iter()
+        .position(|&c| c == b'#')
+        .ok_or("expected ID#DATA")?;
+    let id_digits = &b[..hash];
+    let mut id: u32 = 0;
+    for &c in id_digits {
+        id = (id << 4) | u32::from(hex(c).ok_or("identifier is not hexadecimal")?);
+    }
+    let (extended, kind, id) = match id_digits.len() {
+        3 if id <= 0x7FF => (false, FrameKind::Data, id),
+        3 => return Err("11-bit identifier above 0x7FF"),
+        8 if id & ERR_FLAG != 0 => (true, FrameKind::Error, id & ERR_MASK),
+        8 if id <= 0x1FFF_FFFF => (true, FrameKind::Data, id),
+        8 => return Err("29-bit identifier above 0x1FFFFFFF"),
+        _ => return Err("identifier must have 3 (11-bit) or 8 (29-bit) hex digits"),
+    };
+    let rest = &b[hash + 1..];
+    let mut frame = Frame {
+        id,
+        extended,
+        kind,
+        len: 0,
+        data: [0; 8],
+        t_ns,
+    };
+    match rest.first() {
+        Some(b'#') => return Err("CAN FD frames are not supported"),
+        Some(b'R') | Some(b'r') if kind == FrameKind::Data => {
+            frame.kind = FrameKind::Remote;
+            match &rest[1..] {
+                [] => {}
+                [d] => {
+                    let len = hex(*d)
+                        .filter(|&l| l <= 8)
+                        .ok_or("remote frame length must be 0..8")?;
+                    frame.len = len;
+                }
+                _ => return Err("unexpected text after the remote frame length"),
+            }
+            return Ok(frame);
+        }
+        _ => {}
+    }
+    let mut n = 0usize;
+    let mut i = 0usize;
+    while i < rest.len() {
+        match rest[i] {
+            b'.' => {
+                i += 1;
+                continue;
+            }
+            b'_' => return Err("the _dlc suffix (len8_dlc) is not supported"),
+            b' ' | b'\t' => return Err("unexpected text after the data"),
+            _ => {}
+        }
+        let hi = hex(rest[i]).ok_or("data is not hexadecimal")?;
+        let lo = rest
+            .get(i + 1)
+            .and_then(|&c| hex(c))
+            .ok_or("data must be whole bytes (pairs of hex digits)")?;
+        if n == 8 {
+            return Err("more than 8 data bytes");
+        }
+        frame.data[n] = (hi << 4) | lo;
+        n += 1;
+        i += 2;
+    }
+    frame.len = n as u8;
+    Ok(frame)
+}
+
+/// Appends a frame as `candump -l` prints it, without the newline.
+pub fn format_frame(out: &mut impl std::fmt::Write, f: &LogFrame) -> std::fmt::Result {
+    let t = f.frame.t_ns;
+    write!(
+        out,
+        "({:010}.{:06}) {} ",
+        t.div_euclid(1_000_000_000),
+        t.rem_euclid(1_000_000_000) / 1000,
+        f.iface
+    )?;
+    let fr = &f.frame;
+    match fr.kind {
+        FrameKind::Error => write!(out, "{:08X}#", (fr.id & ERR_MASK) | ERR_FLAG)?,
+        _ if fr.extended => write!(out, "{:08X}#", fr.id)?,
+        _ => write!(out, "{:03X}#", fr.id)?,
+    }
+    if fr.kind == FrameKind::Remote {
+        out.write_char('R')?;
+        if fr.len > 0 {
+            write!(out, "{:X}", fr.len)?;
+        }
+        return Ok(());
+    }
+    for byte in fr.payload() {
+        write!(out, "{byte:02X}")?;
+    }
+    Ok(())
+}
+
+/// Writes one record as a line.
+pub fn write_record(w: &mut impl Write, r: &Record<'_>) -> io::Result<()> {
+    match r {
+        Record::Frame(f) => write_frame(w, f),
+        Record::Comment(c) => writeln!(w, "{c}"),
+        Record::Blank => writeln!(w),
+    }
+}
+
+/// Writes one frame as a `candump -l` line.
+pub fn write_frame(w: &mut impl Write, f: &LogFrame) -> io::Result<()> {
+    let mut line: heapless::String<80> = heapless::String::new();
+    format_frame(&mut line, f).map_err(|_| io::Error::other("candump line too long"))?;
+    line.push('\n')
+        .map_err(|_| io::Error::other("candump line too long"))?;
+    w.write_all(line.as_bytes())
+}
+
+/// Counts kept while reading a log.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReadCounts {
+    pub lines: u64,
+    pub frames: u64,
+    pub comments: u64,
+    pub blank: u64,
+    pub bad: u64,
+}
+
+/// Reads a log line by line, reusing one buffer. Bad lines are handed to the caller
+/// (who reports them) and counted; reading goes on.
+pub struct LogReader<R> {
+    input: R,
+    buf: String,
+    line_no: usize,
+    pub counts: ReadCounts,
+}
+
+impl<R: BufRead> LogReader<R> {
+    pub fn new(input: R) -> LogReader<R> {
+        LogReader {
+            input,
+            buf: String::with_capacity(128),
+            line_no: 0,
+            counts: ReadCounts::default(),
+        }
+    }
+
+    /// The next line: `None` at the end, `Some(Err(_))` for an I/O error (which ends
+    /// the log), `Some(Ok(Err(line_error)))` for a line that did not parse.
+    #[allow(clippy::type_complexity)]
+    pub fn next_record(&mut self) -> Option<io::Result<Result<Record<'_>, LineError>>> {
+        self.buf.clear();
+        match self.input.read_line(&mut self.buf) {
+            Ok(0) => return None,
+            Ok(_) => {}
+            Err(e) if e.kind() == io::ErrorKind::InvalidData => {
+                self.line_no += 1;
+                self.counts.lines += 1;
+                self.counts.bad += 1;
+                // Skip the rest of the undecodable line.
+                let mut skip = Vec::new();
+                let _ = self.input.read_until(b'\n', &mut skip);
+                return Some(Ok(Err(LineError {
+                    line: self.line_no,
+                    reason: "line is not valid UTF-8",
+                })));
+            }
+            Err(e) => return Some(Err(e)),
+        }
+        self.line_no += 1;
+        self.counts.lines += 1;
+        let line = self.buf.strip_suffix('\n').unwrap_or(&self.buf);
+        let r = match parse_line(line) {
+            Ok(rec) => {
+                match rec {
+                    Record::Frame(_) => self.counts.frames += 1,
+                    Record::Comment(_) => self.counts.comments += 1,
+                    Record::Blank => self.counts.blank += 1,
+                }
+                Ok(rec)
+            }
+            Err(reason) => {
+                self.counts.bad += 1;
+                Err(LineError {
+                    line: self.line_no,
+                    reason,
+                })
+            }
+        };
+        Some(Ok(r))
+    }
+
+    /// The number of the line last read.
+    pub fn line_no(&self) -> usize {
+        self.line_no
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(line: &str) -> LogFrame {
+        match parse_line(line).unwrap() {
+            Record::Frame(f) => f,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    fn text(f: &LogFrame) -> String {
+        let mut s = String::new();
+        format_frame(&mut s, f).unwrap();
+        s
+    }
+
+    #[test]
+    fn data_frame_round_trips_to_the_same_text() {
+        let line = "(1547753511.478075) can0 18EEFF47#4D74300400340220";
+        let f = frame(line);
+        assert_eq!(f.frame.id, 0x18EE_FF47);
+        assert!(f.frame.extended);
+        assert_eq!(f.frame.t_ns, 1_547_753_511_478_075_000);
+        assert_eq!(
+            f.frame.payload(),
+            &[0x4D, 0x74, 0x30, 0x04, 0x00, 0x34, 0x02, 0x20]
+        );
+        assert_eq!(text(&f), line);
+    }
+
+    #[test]
+    fn standard_remote_error_and_empty_frames() {
+        let f = frame("(0000000001.000001) vcan0 123#");
+        assert!(!f.frame.extended && f.frame.len == 0);
+        assert_eq!(text(&f), "(0000000001.000001) vcan0 123#");
+        let f = frame("(1.5) vcan0 123#R5");
+        assert_eq!((f.frame.kind, f.frame.len), (FrameKind::Remote, 5));
+        assert_eq!(text(&f), "(0000000001.500000) vcan0 123#R5");
+        let f = frame("(1.000000) can0 20000040#0000000000000000");
+        assert_eq!((f.frame.kind, f.frame.id), (FrameKind::Error, 0x40));
+        assert_eq!(
+            text(&f),
+            "(0000000001.000000) can0 20000040#0000000000000000"
+        );
+        let f = frame("(1.000000) can0 123#11.22.33");
+        assert_eq!(f.frame.payload(), &[0x11, 0x22, 0x33]);
+    }
+
+    #[test]
+    fn comments_and_blank_lines() {
+        assert_eq!(parse_line("# hello").unwrap(), Record::Comment("# hello"));
+        assert_eq!(parse_line("   ").unwrap(), Record::Blank);
+        assert_eq!(parse_line("").unwrap(), Record::Blank);
+    }
+
+    #[test]
+    fn bad_lines_say_why() {
+        for (line, why) in [
+            ("1.0 can0 123#00", "expected '('"),
+            ("(1.0 can0 123#00", "')'"),
+            ("(1.0) can0 12#00", "3 (11-bit) or 8"),
+            ("(1.0) can0 800#00", "above 0x7FF"),
+            ("(1.0) can0 123#0", "pairs"),
+            ("(1.0) can0 123#001122334455667788", "more than 8"),
+            ("(1.0) can0 123##1001122", "CAN FD"),
+            ("(1.0) can0 123#1122_9", "_dlc"),
+            ("(1.0) can0 12G#00", "hexadecimal"),
+            ("(1.0) averyveryverylongname 123#00", "15 bytes"),
+            ("(1.0) can0 123#00 trailing", "unexpected text"),
+        ] {
+            let e = parse_line(line).expect_err(line);
+            assert!(e.contains(why), "{line}: {e}");
+        }
+    }
+
+    #[test]
+    fn reader_reports_line_numbers_and_goes_on() {
+        let log = "# c\n(1.0) can0 123#00\nnot a frame\n\n(2.0) can0 124#01";
+        let mut r = LogReader::new(log.as_bytes());
+        let mut seen = vec![];
+        while let Some(rec) = r.next_record() {
+            match rec.unwrap() {
+                Ok(Record::Frame(f)) => seen.push(format!("frame {:X}", f.frame.id)),
+                Ok(_) => {}
+                Err(e) => seen.push(format!("bad {}", e.line)),
+            }
+        }
+        assert_eq!(seen, ["frame 123", "bad 3", "frame 124"]);
+        assert_eq!(r.counts.frames, 2);
+        assert_eq!(r.counts.bad, 1);
+        assert_eq!(r.counts.lines, 5);
+    }
+}

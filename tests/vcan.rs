@@ -1,0 +1,267 @@
+//! Real SocketCAN tests on vcan: kernel filters, receive timestamps, silence, and the
+//! interface disappearing and coming back. They need vcan0 (and root for `ip link`):
+//! run them with `bash ../shared/tools/vcan-vm.sh -- target/debug/deps/vcan-<hash>
+//! --test-threads=1` (CI does), or natively where the kernel has vcan. Without vcan they
+//! print SKIPPED and how to run them; with ROLLWATCH_REQUIRE_VCAN=1 (CI's VM run) a
+//! missing vcan is a failure, never a silent pass.
+
+use std::process::Command;
+use std::time::{Duration, Instant, SystemTime};
+
+use rollwatch::can::candump::parse_frame;
+use rollwatch::can::frame::Frame;
+use rollwatch::can::input::SensorInput;
+use rollwatch::can::socket::{
+    CanSender, CanSource, SocketConfig, SocketEvent, interface_up, system_time_ns,
+};
+
+fn have_vcan(iface: &str) -> bool {
+    if interface_up(iface) == Some(true) {
+        return true;
+    }
+    if std::env::var("ROLLWATCH_REQUIRE_VCAN").as_deref() == Ok("1") {
+        panic!("ROLLWATCH_REQUIRE_VCAN=1 but {iface} is not up");
+    }
+    eprintln!(
+        "SKIPPED: no {iface} on this kernel. Run: cargo test --no-run --test vcan && \
+         bash ../shared/tools/vcan-vm.sh -- $(ls -t target/debug/deps/vcan-* | grep -v '\\.d$' | head -1) --test-threads=1"
+    );
+    false
+}
+
+fn frame(text: &str) -> Frame {
+    parse_frame(text.as_bytes(), 0).unwrap()
+}
+
+/// Polls until `n` frames arrived or `within` passed.
+fn collect(src: &mut CanSource, n: usize, within: Duration) -> Vec<Frame> {
+    let end = Instant::now() + within;
+    let mut out = vec![];
+    while out.len() < n && Instant::now() < end {
+        if let SocketEvent::Frame(f) = src.poll() {
+            out.push(f);
+        }
+    }
+    out
+}
+
+fn default_filters() -> Vec<(u32, u32)> {
+    let cfg = rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    SensorInput::new(&cfg.sensors).can_filters().to_vec()
+}
+
+fn ip(args: &str) {
+    let ok = Command::new("ip")
+        .args(args.split(' '))
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    assert!(ok, "ip {args} failed (root needed)");
+}
+
+#[test]
+fn kernel_filters_deliver_only_the_configured_frames() {
+    if !have_vcan("vcan0") {
+        return;
+    }
+    let mut cfg = SocketConfig::new("vcan0");
+    cfg.filters = default_filters();
+    let mut src = CanSource::new(cfg);
+    assert!(src.is_up());
+    let tx = CanSender::open("vcan0").unwrap();
+    for f in [
+        "0CF02980#00007D00007D0005", // SSI2 from another source: filtered out
+        "0CF00400#F0FF000000FFFFFF", // EEC1: filtered out
+        "123#0011",                  // 11-bit: filtered out
+        "0CF029E2#00007D00007D0005", // SSI2 from the inclinometer: delivered
+        "18F02AE2#007D007D007D0005", // ARI at another priority: delivered
+    ] {
+        tx.send(&frame(f)).unwrap();
+    }
+    let got = collect(&mut src, 3, Duration::from_millis(500));
+    let ids: Vec<u32> = got.iter().map(|f| f.id).collect();
+    assert_eq!(ids, [0x0CF0_29E2, 0x18F0_2AE2]);
+    assert_eq!(
+        got[0].payload(),
+        frame("0CF029E2#00007D00007D0005").payload()
+    );
+}
+
+#[test]
+fn receive_timestamps_are_monotone_and_close_to_send_time() {
+    if !have_vcan("vcan0") {
+        return;
+    }
+    let mut cfg = SocketConfig::new("vcan0");
+    cfg.filters = vec![(0x18FF_0042, 0x03FF_FFFF)];
+    let mut src = CanSource::new(cfg);
+    let tx = CanSender::open("vcan0").unwrap();
+    let mut sent = vec![];
+    let mut got = vec![];
+    for i in 0..40u8 {
+        let t = system_time_ns(SystemTime::now());
+        tx.send(&Frame::data(0x18FF_0042, true, &[i], 0).unwrap())
+            .unwrap();
+        sent.push(t);
+        got.extend(collect(&mut src, 1, Duration::from_millis(200)));
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert_eq!(got.len(), 40);
+    let mut worst_ns = 0i64;
+    for (i, f) in got.iter().enumerate() {
+        assert_eq!(f.payload(), &[i as u8]);
+        let age = f.t_ns - sent[i];
+        worst_ns = worst_ns.max(age.abs());
+        assert!(
+            age.abs() < 50_000_000,
+            "frame {i}: receive stamp {age} ns from send"
+        );
+        if i > 0 {
+            assert!(f.t_ns > got[i - 1].t_ns, "not monotone at {i}");
+        }
+    }
+    println!(
+        "40 frames, kernel stamp within {:.3} ms of the send",
+        worst_ns as f64 / 1e6
+    );
+    assert_eq!(src.counters.missing_timestamps, 0);
+}
+
+#[test]
+fn silence_is_reported_as_timeouts() {
+    if !have_vcan("vcan0") {
+        return;
+    }
+    let mut cfg = SocketConfig::new("vcan0");
+    cfg.filters = vec![(0x18FF_0099, 0x03FF_FFFF)];
+    cfg.read_timeout = Duration::from_millis(50);
+    let mut src = CanSource::new(cfg);
+    let t0 = Instant::now();
+    assert_eq!(src.poll(), SocketEvent::Timeout);
+    assert!(t0.elapsed() < Duration::from_secs(2));
+}
+
+#[test]
+fn missing_interface_is_not_fatal_and_recovers_when_it_appears() {
+    if !have_vcan("vcan0") {
+        return;
+    }
+    let name = "rwtest0";
+    let _ = Command::new("ip")
+        .args(["link", "del", name])
+        .stderr(std::process::Stdio::null())
+        .status();
+    let mut cfg = SocketConfig::new(name);
+    cfg.read_timeout = Duration::from_millis(50);
+    cfg.backoff_min = Duration::from_millis(20);
+    cfg.backoff_max = Duration::from_millis(100);
+    let mut src = CanSource::new(cfg);
+    assert!(!src.is_up());
+    assert_eq!(src.poll(), SocketEvent::Timeout);
+
+    ip(&format!("link add {name} type vcan"));
+    ip(&format!("link set {name} up"));
+    let end = Instant::now() + Duration::from_secs(3);
+    let mut up = false;
+    while Instant::now() < end && !up {
+        up = src.poll() == SocketEvent::Up;
+    }
+    assert!(up, "the source did not report the interface coming up");
+
+    // Deleting it mid-stream: reported as down, never a panic or an exit.
+    let tx = CanSender::open(name).unwrap();
+    tx.send(&frame("18FF0042#01")).unwrap();
+    assert!(matches!(src.poll(), SocketEvent::Frame(_)));
+    drop(tx);
+    ip(&format!("link del {name}"));
+    let end = Instant::now() + Duration::from_secs(3);
+    let mut down = false;
+    while Instant::now() < end && !down {
+        down = matches!(src.poll(), SocketEvent::Down { .. });
+    }
+    assert!(down, "deleting the interface was not reported");
+    assert!(!src.is_up());
+
+    // Re-created: back up without restarting anything, and frames flow again.
+    ip(&format!("link add {name} type vcan"));
+    ip(&format!("link set {name} up"));
+    let end = Instant::now() + Duration::from_secs(3);
+    let mut up = false;
+    while Instant::now() < end && !up {
+        up = src.poll() == SocketEvent::Up;
+    }
+    assert!(up, "the source did not reopen the re-created interface");
+    let tx = CanSender::open(name).unwrap();
+    tx.send(&frame("18FF0042#02")).unwrap();
+    let got = collect(&mut src, 1, Duration::from_millis(500));
+    assert_eq!(got.len(), 1);
+    assert_eq!(got[0].payload(), &[2]);
+    assert!(src.counters.downs >= 1 && src.counters.reopens >= 2);
+    ip(&format!("link del {name}"));
+}
+
+#[test]
+fn interface_set_down_is_reported_and_recovers() {
+    if !have_vcan("vcan0") {
+        return;
+    }
+    let name = "rwtest1";
+    let _ = Command::new("ip")
+        .args(["link", "del", name])
+        .stderr(std::process::Stdio::null())
+        .status();
+    ip(&format!("link add {name} type vcan"));
+    ip(&format!("link set {name} up"));
+    let mut cfg = SocketConfig::new(name);
+    cfg.read_timeout = Duration::from_millis(50);
+    cfg.backoff_min = Duration::from_millis(20);
+    cfg.backoff_max = Duration::from_millis(100);
+    let mut src = CanSource::new(cfg);
+    assert!(src.is_up());
+    ip(&format!("link set {name} down"));
+    let end = Instant::now() + Duration::from_secs(3);
+    let mut down = false;
+    while Instant::now() < end && !down {
+        down = matches!(src.poll(), SocketEvent::Down { .. });
+    }
+    assert!(down, "link down was not reported");
+    ip(&format!("link set {name} up"));
+    let end = Instant::now() + Duration::from_secs(3);
+    let mut up = false;
+    while Instant::now() < end && !up {
+        up = src.poll() == SocketEvent::Up;
+    }
+    assert!(up);
+    ip(&format!("link del {name}"));
+}
+
+#[test]
+fn candump_from_can_utils_reads_what_we_send() {
+    // can-utils' candump records our frames in the format our parser reads.
+    if !have_vcan("vcan1") {
+        return;
+    }
+    let Ok(child) = Command::new("candump")
+        .args(["-L", "-n", "2", "vcan1"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+    else {
+        eprintln!("SKIPPED: candump (can-utils) not installed");
+        return;
+    };
+    std::thread::sleep(Duration::from_millis(300));
+    let tx = CanSender::open("vcan1").unwrap();
+    tx.send(&frame("0CF029E2#00007D00007D0005")).unwrap();
+    tx.send(&frame("123#R")).unwrap();
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    let recs: Vec<_> = text
+        .lines()
+        .map(|l| rollwatch::can::candump::parse_line(l).unwrap())
+        .collect();
+    assert_eq!(recs.len(), 2, "{text}");
+    let rollwatch::can::candump::Record::Frame(f) = &recs[0] else {
+        panic!()
+    };
+    assert_eq!((f.iface.as_str(), f.frame.id), ("vcan1", 0x0CF0_29E2));
+}
