@@ -265,3 +265,52 @@ fn candump_from_can_utils_reads_what_we_send() {
     };
     assert_eq!((f.iface.as_str(), f.frame.id), ("vcan1", 0x0CF0_29E2));
 }
+
+#[test]
+fn canplayer_replays_a_log_we_wrote() {
+    // Our writer's output is what can-utils' canplayer reads: write a log, play it onto
+    // vcan1 and receive every frame in order.
+    if !have_vcan("vcan1") {
+        return;
+    }
+    let mut text = Vec::new();
+    let frames: Vec<Frame> = (0..5u8)
+        .map(|i| {
+            Frame::data(
+                0x18FF_0042,
+                true,
+                &[i, 0xAA],
+                1_700_000_000_000_000_000 + i64::from(i) * 10_000_000,
+            )
+            .unwrap()
+        })
+        .collect();
+    for f in &frames {
+        let lf = rollwatch::can::candump::LogFrame {
+            iface: "vcan1".try_into().unwrap(),
+            frame: *f,
+        };
+        rollwatch::can::candump::write_frame(&mut text, &lf).unwrap();
+    }
+    let path = std::env::temp_dir().join(format!("rollwatch-canplayer-{}.log", std::process::id()));
+    std::fs::write(&path, &text).unwrap();
+    let mut cfg = SocketConfig::new("vcan1");
+    cfg.filters = vec![(0x18FF_0042, 0x03FF_FFFF)];
+    let mut src = CanSource::new(cfg);
+    let Ok(status) = Command::new("canplayer").arg("-I").arg(&path).status() else {
+        eprintln!("SKIPPED: canplayer (can-utils) not installed");
+        return;
+    };
+    assert!(
+        status.success(),
+        "canplayer refused our log:\n{}",
+        String::from_utf8_lossy(&text)
+    );
+    let got = collect(&mut src, 5, Duration::from_secs(2));
+    let payloads: Vec<Vec<u8>> = got.iter().map(|f| f.payload().to_vec()).collect();
+    assert_eq!(
+        payloads,
+        (0..5u8).map(|i| vec![i, 0xAA]).collect::<Vec<_>>()
+    );
+    let _ = std::fs::remove_file(&path);
+}
