@@ -16,8 +16,8 @@ use toml::Spanned;
 use crate::can::input::MAX_SENSORS;
 use crate::can::message::MessageKind;
 use crate::can::profile::{
-    AngleConvention, AxisMap, CustomLayout, CustomSignal, Layout, NotAvailableRule, Quantity, Role,
-    SensorProfile,
+    AngleConvention, AxisMap, CustomLayout, CustomSignal, InclinationReference, Layout,
+    NotAvailableRule, Quantity, Role, SensorProfile,
 };
 use crate::vehicle::{Implement, MassProperties, ModelKind, Tractor, Tyres, VehicleConfig};
 
@@ -175,6 +175,8 @@ struct RawSensor {
     message: Spanned<String>,
     axes: Option<Spanned<Vec<String>>>,
     angle_convention: Option<Spanned<String>>,
+    mounting_rpy_deg: Option<Spanned<Vec<f64>>>,
+    inclination_reference: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -620,6 +622,39 @@ fn validate_sensors(
                 ));
             }
         };
+        let mounting_rpy_deg = match &s.mounting_rpy_deg {
+            None => [0.0; 3],
+            Some(m) => match m.get_ref().as_slice() {
+                [r, p, y] if [r, p, y].iter().all(|v| v.is_finite() && v.abs() <= 180.0) => {
+                    [*r, *p, *y]
+                }
+                _ => {
+                    return Err(locate.at(
+                        m.span(),
+                        "sensor.mounting_rpy_deg",
+                        format!(
+                            "{:?}: must be [roll, pitch, yaw] in degrees, each within ±180",
+                            m.get_ref()
+                        ),
+                    ));
+                }
+            },
+        };
+        let inclination_reference = match s
+            .inclination_reference
+            .as_ref()
+            .map(|c| c.get_ref().as_str())
+        {
+            None | Some("gravity") => InclinationReference::Gravity,
+            Some("specific_force") => InclinationReference::SpecificForce,
+            Some(other) => {
+                return Err(locate.at(
+                    s.inclination_reference.as_ref().unwrap().span(),
+                    "sensor.inclination_reference",
+                    format!("\"{other}\": must be \"gravity\" (compensated sensor) or \"specific_force\" (pendulum / accelerometer type)"),
+                ));
+            }
+        };
         let name = s.name.as_ref().map_or_else(
             || format!("{}-{}", role.name(), i + 1),
             |n| n.get_ref().clone(),
@@ -638,6 +673,8 @@ fn validate_sensors(
             layout,
             axes,
             angle_convention,
+            mounting_rpy_deg,
+            inclination_reference,
         };
         if out.iter().any(|o| {
             o.role == profile.role

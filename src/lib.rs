@@ -4,9 +4,12 @@
 //! the envelope they produce — plus thin adapters (plotting) used by the binaries. See
 //! ARCHITECTURE.md for the map.
 
+pub mod calibrate;
 pub mod can;
 pub mod config;
 pub mod envelope;
+pub mod estimator;
 pub mod model;
+pub mod monitor;
 pub mod plot;
 pub mod vehicle;

@@ -314,3 +314,65 @@ fn canplayer_replays_a_log_we_wrote() {
     );
     let _ = std::fs::remove_file(&path);
 }
+
+#[test]
+fn live_level_calibration_on_vcan() {
+    // The operator presses Enter; rollwatch measures 1 s of SSI2 + ACCS from the bus.
+    if !have_vcan("vcan0") {
+        return;
+    }
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let s2 = stop.clone();
+    let sender = std::thread::spawn(move || {
+        let tx = CanSender::open("vcan0").unwrap();
+        // Level ground seen by a sensor whose mounting (sensor → body) is a −2° roll:
+        // it reads roll −2°.
+        let roll = ((-2.0 + 250.0) * 32768.0) as u32;
+        let ssi2 = format!(
+            "0CF029E2#00007D{:02X}{:02X}{:02X}0005",
+            roll & 0xFF,
+            (roll >> 8) & 0xFF,
+            roll >> 16
+        );
+        let (y, z) = (
+            ((-9.81 * 2f64.to_radians().sin() + 320.0) / 0.01).round() as u16,
+            ((9.81 * 2f64.to_radians().cos() + 320.0) / 0.01).round() as u16,
+        );
+        let accs = format!(
+            "0CF02DE2#{:02X}{:02X}007D{:02X}{:02X}0005",
+            y & 0xFF,
+            y >> 8,
+            z & 0xFF,
+            z >> 8
+        );
+        while !s2.load(std::sync::atomic::Ordering::Relaxed) {
+            tx.send(&frame(&ssi2)).unwrap();
+            tx.send(&frame(&accs)).unwrap();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    });
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["calibrate", "level", "--can", "vcan0", "--seconds", "1"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::Write as _;
+    child.stdin.take().unwrap().write_all(b"\n").unwrap();
+    let out = child.wait_with_output().unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    sender.join().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("inclinometer: mounting roll -2.000°, pitch +0.000°"),
+        "{text}"
+    );
+    assert!(text.contains("imu-accel: mounting roll -1.9"), "{text}");
+}

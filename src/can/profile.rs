@@ -332,6 +332,17 @@ pub enum AngleConvention {
     PerAxis,
 }
 
+/// What an inclinometer's angles describe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InclinationReference {
+    /// Gravity alone: the sensor compensates its own accelerations (gyro-aided).
+    Gravity,
+    /// The specific force: a pendulum or plain accelerometer sensor, which in a turn
+    /// tilts toward the outside like a plumb line.
+    SpecificForce,
+}
+
 /// One configured sensor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SensorProfile {
@@ -341,6 +352,11 @@ pub struct SensorProfile {
     pub layout: Layout,
     pub axes: AxisMap,
     pub angle_convention: AngleConvention,
+    /// Residual mounting misalignment after the axis mapping: roll, pitch, yaw (deg,
+    /// applied as R = Rz(yaw)·Ry(pitch)·Rx(roll), sensor → body). Found by
+    /// `rollwatch calibrate`.
+    pub mounting_rpy_deg: [f64; 3],
+    pub inclination_reference: InclinationReference,
 }
 
 /// A sensor's reading in the body frame, with validity. `None` fields were not

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod calibrate;
 mod decode;
 
 use rollwatch::config::{self, EXIT_CONFIG};
@@ -45,6 +46,32 @@ enum Command {
         /// bad lines, ignored frames.
         #[arg(long)]
         summary: bool,
+    },
+    /// Calibrate the mounting of the tilt sensors (level ground, or two positions 180°
+    /// apart), from live CAN or a candump log.
+    Calibrate {
+        /// `level`: on level ground; `two-position`: stand, turn 180° on the spot, stand.
+        #[arg(value_enum)]
+        method: CalibrationMethod,
+        /// Vehicle configuration with the sensor profiles.
+        #[arg(long, default_value = "config/rollwatch.toml")]
+        config: PathBuf,
+        /// Live: the CAN interface; the operator is guided through the steps.
+        #[arg(long, conflicts_with = "log")]
+        can: Option<String>,
+        /// Seconds of standing still measured per position (live).
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        /// From a recording: a candump log …
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// … and the time windows (seconds from its first frame) when the tractor stood
+        /// still, `FROM:TO`; two for `two-position`.
+        #[arg(long = "window", value_parser = parse_window)]
+        windows: Vec<(f64, f64)>,
+        /// Store the result in the configuration file.
+        #[arg(long)]
+        write: bool,
     },
     /// Load and validate a configuration; print what it describes.
     CheckConfig {
@@ -101,6 +128,26 @@ enum PivotArg {
     Zero,
 }
 
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum CalibrationMethod {
+    Level,
+    TwoPosition,
+}
+
+fn parse_window(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(':')
+        .ok_or("expected FROM:TO in seconds, e.g. 2:7")?;
+    let (a, b): (f64, f64) = (
+        a.trim().parse().map_err(|_| "FROM is not a number")?,
+        b.trim().parse().map_err(|_| "TO is not a number")?,
+    );
+    if !(a.is_finite() && b.is_finite() && b > a) {
+        return Err("the window must have FROM < TO".into());
+    }
+    Ok((a, b))
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum DecodeFormatArg {
     Table,
@@ -146,6 +193,23 @@ fn main() -> ExitCode {
             format,
             summary,
         } => decode_cmd(&log, config.as_deref(), format, summary),
+        Command::Calibrate {
+            method,
+            config,
+            can,
+            seconds,
+            log,
+            windows,
+            write,
+        } => calibrate_cmd(
+            method,
+            &config,
+            can.as_deref(),
+            seconds,
+            log.as_deref(),
+            windows,
+            write,
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -191,6 +255,40 @@ fn decode_cmd(
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         Err(e) => Err(Failure::new(1, format!("{name}: {e}"))),
     }
+}
+
+fn calibrate_cmd(
+    method: CalibrationMethod,
+    config_path: &Path,
+    can: Option<&str>,
+    seconds: f64,
+    log: Option<&Path>,
+    windows: Vec<(f64, f64)>,
+    write: bool,
+) -> Result<(), Failure> {
+    let cfg = config::load(config_path)?;
+    let source = match (can, log) {
+        (Some(iface), None) => calibrate::Source::Can { iface, seconds },
+        (None, Some(path)) => calibrate::Source::Log { path, windows },
+        _ => {
+            return Err(Failure::new(
+                2,
+                "give either --can IFACE or --log FILE --window FROM:TO",
+            ));
+        }
+    };
+    let results = calibrate::run(&cfg, method == CalibrationMethod::TwoPosition, source)
+        .map_err(|e| Failure::new(1, e))?;
+    if write {
+        calibrate::write(config_path, &cfg, &results).map_err(|e| Failure::new(1, e))?;
+        eprintln!("rollwatch: mounting written to {}", config_path.display());
+    } else {
+        eprintln!(
+            "rollwatch: not written (add --write to store it in {})",
+            config_path.display()
+        );
+    }
+    Ok(())
 }
 
 fn check_config(path: &Path) -> Result<(), Failure> {

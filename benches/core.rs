@@ -1,0 +1,65 @@
+//! The per-frame core (issue #5 target: one measurement through estimator + monitor
+//! ≤ 1 µs median). `cargo bench --bench core`.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use rollwatch::can::candump::parse_frame;
+use rollwatch::can::input::SensorInput;
+use rollwatch::envelope::{Envelope, EnvelopeRequest};
+use rollwatch::estimator::{Estimator, EstimatorConfig};
+use rollwatch::monitor::{Monitor, MonitorConfig};
+
+fn core(c: &mut Criterion) {
+    let cfg = rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    let env = Envelope::generate(&cfg, &EnvelopeRequest::default()).unwrap();
+    let mut input = SensorInput::new(&cfg.sensors);
+    let mut est = Estimator::new(EstimatorConfig::default(), &cfg.sensors);
+    let mut mon = Monitor::new(MonitorConfig::default(), vec![env], 0);
+    let frames: Vec<_> = [
+        "0CF02AE2#007D007D407D0005",
+        "0CF02DE2#107D007DD5800005",
+        "0CF029E2#00807D00807D0005",
+    ]
+    .iter()
+    .map(|s| parse_frame(s.as_bytes(), 0).unwrap())
+    .collect();
+    // Warm up the IMU filter.
+    let mut t = 0i64;
+    for i in 0..1000 {
+        let mut f = frames[i % 3];
+        t += 3_333_333;
+        f.t_ns = t;
+        for m in input.handle_frame(&f) {
+            est.handle_measurement(&m);
+        }
+    }
+    let gyro = input.handle_frame(&frames[0])[0];
+    c.bench_function("measurement_through_estimator_and_monitor", |b| {
+        b.iter(|| {
+            t += 10_000_000;
+            let mut m = gyro;
+            m.t_ns = t;
+            est.handle_measurement(black_box(&m));
+            let e = est.estimate(t);
+            *mon.handle_estimate(black_box(&e), t)
+        })
+    });
+    c.bench_function("frame_through_input_estimator_and_monitor", |b| {
+        let mut i = 0usize;
+        b.iter(|| {
+            t += 3_333_333;
+            let mut f = frames[i % 3];
+            i += 1;
+            f.t_ns = t;
+            for m in input.handle_frame(black_box(&f)) {
+                est.handle_measurement(&m);
+            }
+            let e = est.estimate(t);
+            *mon.handle_estimate(&e, t)
+        })
+    });
+}
+
+criterion_group!(benches, core);
+criterion_main!(benches);

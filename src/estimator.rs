@@ -1,0 +1,568 @@
+//! Attitude estimator: body-frame measurements in, the slope the tractor stands on
+//! (terrain β, σ: gravity only) and the slope it effectively has to resist (β_eff, σ_eff:
+//! gravity plus the inertial load of turning and braking) out. Pure: fed measurements
+//! with their timestamps, never reads a clock, allocates nothing per measurement.
+//!
+//! Conventions (ISO 8855 body frame: x forward, y left, z up). At rest the specific
+//! force is f = |g|·(sin β cos σ, sin β sin σ, cos β), so β = acos(f_z/|f|) and
+//! σ = atan2(f_y, f_x): σ = 0 front uphill, σ = +90° left side uphill. A left turn
+//! (yaw rate r > 0 about +z) at speed v adds v·r along +y: the inner (left) wheels
+//! unload, exactly as if the left side were uphill.
+//!
+//! Sources, in order of preference for the terrain slope: a fresh inclinometer; else the
+//! IMU attitude (Mahony-type complementary filter on SO(3), gyro propagated,
+//! accelerometer-corrected after removing the kinematic acceleration, and only while
+//! |f| is near g). The effective slope is built from the terrain "up" vector and the
+//! low-pass-filtered kinematic acceleration (speed derivative, speed × yaw rate), so
+//! engine vibration is not amplified into it; group delay of that filter: 2τ = 80 ms.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use crate::can::input::{MAX_SENSORS, Measurement};
+use crate::can::profile::{AngleConvention, InclinationReference, Reading, SensorProfile};
+use crate::vehicle::GRAVITY_MPS2;
+
+/// Tunables, with defaults fit for a tractor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorConfig {
+    /// An input older than this is stale, ns.
+    pub inclination_timeout_ns: i64,
+    pub imu_timeout_ns: i64,
+    pub speed_timeout_ns: i64,
+    pub heading_timeout_ns: i64,
+    /// Mahony proportional and integral gains (rad/s per rad of error, 1/s²).
+    pub mahony_kp: f64,
+    pub mahony_ki: f64,
+    /// For this long after the first accelerometer sample the filter converges fast
+    /// (gain `startup_kp`, no integral, no gate): the first sample may be far off.
+    pub startup_ns: i64,
+    pub startup_kp: f64,
+    /// Accelerometer correction only while | |f − a_kin| − g | < this fraction of g.
+    pub accel_gate: f64,
+    /// Time constant of each of the two cascaded low-pass poles on the kinematic
+    /// acceleration, s (group delay 2τ).
+    pub kinematic_tau_s: f64,
+    /// Time constant of the speed-derivative low-pass, s.
+    pub speed_derivative_tau_s: f64,
+    /// Below this β the orientation σ is undefined (flagged, reported NaN).
+    pub sigma_min_beta_deg: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        EstimatorConfig {
+            inclination_timeout_ns: 500_000_000,
+            imu_timeout_ns: 200_000_000,
+            speed_timeout_ns: 1_000_000_000,
+            heading_timeout_ns: 2_000_000_000,
+            mahony_kp: 0.5,
+            mahony_ki: 0.05,
+            startup_ns: 2_000_000_000,
+            startup_kp: 5.0,
+            accel_gate: 0.15,
+            kinematic_tau_s: 0.04,
+            speed_derivative_tau_s: 0.15,
+            sigma_min_beta_deg: 0.5,
+        }
+    }
+}
+
+/// Flags of an [`Estimate`] (bits; the published payload carries them as they are).
+pub mod flags {
+    /// No fresh inclinometer reading.
+    pub const STALE_INCLINATION: u32 = 1 << 0;
+    /// No fresh IMU (gyro + accelerometer).
+    pub const STALE_IMU: u32 = 1 << 1;
+    /// No fresh terrain slope from any source: blind.
+    pub const NO_TERRAIN: u32 = 1 << 2;
+    pub const NO_HEADING: u32 = 1 << 3;
+    /// No fresh speed: the effective slope lacks the turning/braking part.
+    pub const NO_SPEED: u32 = 1 << 4;
+    pub const NO_YAW_RATE: u32 = 1 << 5;
+    /// A source reported a degraded figure of merit.
+    pub const DEGRADED: u32 = 1 << 6;
+    /// β below the threshold: σ is undefined.
+    pub const SIGMA_UNDEFINED: u32 = 1 << 7;
+    /// The IMU accelerometer correction is suspended (|f| far from g).
+    pub const ACCEL_REJECTED: u32 = 1 << 8;
+}
+
+/// A slope and orientation, degrees.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlopeAngles {
+    pub beta_deg: f64,
+    /// NaN when β is below `sigma_min_beta_deg`.
+    pub sigma_deg: f64,
+}
+
+impl SlopeAngles {
+    /// From an "up" (specific force) vector in the body frame.
+    pub fn from_up(u: &Vector3<f64>, sigma_min_beta_deg: f64) -> SlopeAngles {
+        let n = u.norm();
+        let beta_deg = (u.z / n).clamp(-1.0, 1.0).acos().to_degrees();
+        let sigma_deg = if beta_deg < sigma_min_beta_deg {
+            f64::NAN
+        } else {
+            u.y.atan2(u.x).to_degrees()
+        };
+        SlopeAngles {
+            beta_deg,
+            sigma_deg,
+        }
+    }
+}
+
+/// What the estimator knows at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// Time of the newest measurement used, ns.
+    pub t_ns: i64,
+    /// The ground's slope (gravity only); `None` when no source is fresh.
+    pub terrain: Option<SlopeAngles>,
+    /// Age of the terrain source at `now`, ns.
+    pub terrain_age_ns: i64,
+    /// The effective slope (gravity + turning + braking).
+    pub effective: Option<SlopeAngles>,
+    /// Clockwise from north.
+    pub heading_deg: Option<f64>,
+    /// Azimuth of the fall line (downhill), clockwise from north.
+    pub aspect_deg: Option<f64>,
+    pub speed_mps: Option<f64>,
+    /// About body +z (positive: turning left).
+    pub yaw_rate_dps: Option<f64>,
+    pub flags: u32,
+}
+
+/// Two cascaded first-order low-pass poles; handles irregular sample times.
+#[derive(Debug, Clone, Copy, Default)]
+struct LowPass2 {
+    a: f64,
+    b: f64,
+    init: bool,
+}
+
+impl LowPass2 {
+    fn update(&mut self, x: f64, dt_s: f64, tau_s: f64) -> f64 {
+        if !self.init {
+            self.a = x;
+            self.b = x;
+            self.init = true;
+            return x;
+        }
+        let alpha = 1.0 - (-dt_s.max(0.0) / tau_s).exp();
+        self.a += alpha * (x - self.a);
+        self.b += alpha * (self.a - self.b);
+        self.b
+    }
+}
+
+/// The complementary attitude filter.
+#[derive(Debug, Clone, Copy)]
+struct Mahony {
+    /// Body → world (world z up).
+    q: UnitQuaternion<f64>,
+    /// Integral of the correction (gyro bias estimate, negated), rad/s.
+    integral: Vector3<f64>,
+    initialised: bool,
+    accel_rejected: bool,
+}
+
+impl Mahony {
+    fn new() -> Mahony {
+        Mahony {
+            q: UnitQuaternion::identity(),
+            integral: Vector3::zeros(),
+            initialised: false,
+            accel_rejected: false,
+        }
+    }
+
+    /// The estimated "up" in the body frame.
+    fn up_body(&self) -> Vector3<f64> {
+        self.q.inverse_transform_vector(&Vector3::z())
+    }
+
+    /// Aligns the attitude with a gravity-only specific force.
+    fn align(&mut self, f_grav: &Vector3<f64>) {
+        self.q = UnitQuaternion::rotation_between(f_grav, &Vector3::z()).unwrap_or_else(|| {
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+        });
+        self.initialised = true;
+    }
+
+    fn step(
+        &mut self,
+        omega: &Vector3<f64>,
+        f_grav: Option<&Vector3<f64>>,
+        dt_s: f64,
+        startup: bool,
+        cfg: &EstimatorConfig,
+    ) {
+        let mut w = *omega;
+        self.accel_rejected = false;
+        if let Some(f) = f_grav {
+            let n = f.norm();
+            if startup && n > 0.0 {
+                let e = (f / n).cross(&self.up_body());
+                w += e * cfg.startup_kp;
+            } else if (n - GRAVITY_MPS2).abs() < cfg.accel_gate * GRAVITY_MPS2 && n > 0.0 {
+                // Error between the measured and the estimated up, body frame.
+                let e = (f / n).cross(&self.up_body());
+                self.integral += e * (cfg.mahony_ki * dt_s);
+                w += e * cfg.mahony_kp + self.integral;
+            } else {
+                self.accel_rejected = true;
+                w += self.integral;
+            }
+        } else {
+            w += self.integral;
+        }
+        let angle = w.norm() * dt_s;
+        if angle > 0.0 {
+            let dq = UnitQuaternion::from_scaled_axis(w * dt_s);
+            self.q *= dq;
+        }
+    }
+}
+
+/// Per-sensor mounting rotations, precomputed.
+#[derive(Debug, Clone)]
+struct Mounts {
+    r: [UnitQuaternion<f64>; MAX_SENSORS],
+    reference: [InclinationReference; MAX_SENSORS],
+}
+
+/// The estimator.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    cfg: EstimatorConfig,
+    mounts: Mounts,
+    // Inclinometer.
+    incl_up: Vector3<f64>,
+    incl_reference: InclinationReference,
+    incl_t_ns: Option<i64>,
+    incl_degraded: bool,
+    // IMU.
+    mahony: Mahony,
+    accel: Vector3<f64>,
+    /// Low-passed accelerometer (vibration removed) for the attitude correction.
+    accel_lp: [LowPass2; 3],
+    accel_t_ns: Option<i64>,
+    first_accel_t_ns: Option<i64>,
+    gyro: Vector3<f64>,
+    gyro_t_ns: Option<i64>,
+    imu_degraded: bool,
+    // Kinematics.
+    speed_mps: f64,
+    speed_t_ns: Option<i64>,
+    speed_rate: LowPass2,
+    speed_prev: Option<(i64, f64)>,
+    speed_dot_mps2: f64,
+    yaw_rate_rps: f64,
+    kin_x: LowPass2,
+    kin_y: LowPass2,
+    kin_t_ns: Option<i64>,
+    kinematic: Vector3<f64>,
+    heading_deg: f64,
+    heading_t_ns: Option<i64>,
+    last_t_ns: i64,
+}
+
+impl Estimator {
+    pub fn new(cfg: EstimatorConfig, sensors: &[SensorProfile]) -> Estimator {
+        let mut mounts = Mounts {
+            r: [UnitQuaternion::identity(); MAX_SENSORS],
+            reference: [InclinationReference::Gravity; MAX_SENSORS],
+        };
+        for (i, s) in sensors.iter().take(MAX_SENSORS).enumerate() {
+            let [r, p, y] = s.mounting_rpy_deg.map(f64::to_radians);
+            mounts.r[i] = UnitQuaternion::from_euler_angles(r, p, y);
+            mounts.reference[i] = s.inclination_reference;
+        }
+        Estimator {
+            cfg,
+            mounts,
+            incl_up: Vector3::z(),
+            incl_reference: InclinationReference::Gravity,
+            incl_t_ns: None,
+            incl_degraded: false,
+            mahony: Mahony::new(),
+            accel: Vector3::new(0.0, 0.0, GRAVITY_MPS2),
+            accel_lp: [LowPass2::default(); 3],
+            accel_t_ns: None,
+            first_accel_t_ns: None,
+            gyro: Vector3::zeros(),
+            gyro_t_ns: None,
+            imu_degraded: false,
+            speed_mps: 0.0,
+            speed_t_ns: None,
+            speed_rate: LowPass2::default(),
+            speed_prev: None,
+            speed_dot_mps2: 0.0,
+            yaw_rate_rps: 0.0,
+            kin_x: LowPass2::default(),
+            kin_y: LowPass2::default(),
+            kin_t_ns: None,
+            kinematic: Vector3::zeros(),
+            heading_deg: 0.0,
+            heading_t_ns: None,
+            last_t_ns: 0,
+        }
+    }
+
+    fn fresh(t: Option<i64>, now: i64, timeout: i64) -> bool {
+        t.is_some_and(|t| now - t <= timeout && now >= t - timeout)
+    }
+
+    /// The "up" unit vector of an inclinometer's two angles (body-signed: pitch positive
+    /// nose down, roll positive right side down).
+    pub fn up_from_angles(
+        pitch_deg: f64,
+        roll_deg: f64,
+        convention: AngleConvention,
+    ) -> Vector3<f64> {
+        let (sp, cp) = pitch_deg.to_radians().sin_cos();
+        let (sr, cr) = roll_deg.to_radians().sin_cos();
+        match convention {
+            AngleConvention::Euler => Vector3::new(-sp, sr * cp, cr * cp),
+            AngleConvention::PerAxis => {
+                let (x, y) = (-sp, sr);
+                Vector3::new(x, y, (1.0 - x * x - y * y).max(0.0).sqrt())
+            }
+        }
+    }
+
+    /// The kinematic acceleration (body frame) in use.
+    fn kinematic_now(&self, now: i64) -> Vector3<f64> {
+        let speed_ok = Self::fresh(self.speed_t_ns, now, self.cfg.speed_timeout_ns);
+        if speed_ok {
+            self.kinematic
+        } else {
+            Vector3::zeros()
+        }
+    }
+
+    /// Feeds one measurement.
+    pub fn handle_measurement(&mut self, m: &Measurement) {
+        let t = m.t_ns;
+        self.last_t_ns = self.last_t_ns.max(t);
+        let i = usize::from(m.sensor).min(MAX_SENSORS - 1);
+        let mount = self.mounts.r[i];
+        match m.reading {
+            Reading::Inclination {
+                pitch_deg: Some(p),
+                roll_deg: Some(r),
+                convention,
+                degraded,
+            } => {
+                self.incl_up = mount * Self::up_from_angles(p, r, convention);
+                self.incl_reference = self.mounts.reference[i];
+                self.incl_t_ns = Some(t);
+                self.incl_degraded = degraded;
+            }
+            Reading::SpecificForce {
+                mps2: [Some(x), Some(y), Some(z)],
+                degraded,
+            } => {
+                self.accel = mount * Vector3::new(x, y, z);
+                let dt = self.accel_t_ns.map_or(0.0, |t0| (t - t0) as f64 * 1e-9);
+                let tau = self.cfg.kinematic_tau_s;
+                for k in 0..3 {
+                    self.accel_lp[k].update(self.accel[k], dt, tau);
+                }
+                self.accel_t_ns = Some(t);
+                self.first_accel_t_ns.get_or_insert(t);
+                self.imu_degraded = degraded;
+                if !self.mahony.initialised {
+                    let f = self.accel - self.kinematic_now(t);
+                    self.mahony.align(&f);
+                }
+            }
+            Reading::AngularRate { dps, degraded } => {
+                let w = mount
+                    * Vector3::new(
+                        dps[0].unwrap_or(0.0),
+                        dps[1].unwrap_or(0.0),
+                        dps[2].unwrap_or(0.0),
+                    );
+                let w = w.map(f64::to_radians);
+                if let Some(z) = dps[2] {
+                    self.yaw_rate_rps = (mount * Vector3::new(0.0, 0.0, z)).z.to_radians();
+                }
+                self.imu_degraded |= degraded;
+                let full = dps.iter().all(Option::is_some);
+                if let (Some(prev), true) = (self.gyro_t_ns, full) {
+                    let dt = (t - prev) as f64 * 1e-9;
+                    if dt > 0.0 && dt < 0.5 && self.mahony.initialised {
+                        let accel_fresh = Self::fresh(self.accel_t_ns, t, self.cfg.imu_timeout_ns);
+                        let lp = Vector3::new(
+                            self.accel_lp[0].b,
+                            self.accel_lp[1].b,
+                            self.accel_lp[2].b,
+                        );
+                        let f_grav = lp - self.kinematic_now(t);
+                        let startup = self
+                            .first_accel_t_ns
+                            .is_some_and(|t0| t - t0 < self.cfg.startup_ns);
+                        self.mahony.step(
+                            &w,
+                            accel_fresh.then_some(&f_grav),
+                            dt,
+                            startup,
+                            &self.cfg,
+                        );
+                    }
+                }
+                self.gyro = w;
+                self.gyro_t_ns = Some(t);
+                self.update_kinematics(t);
+            }
+            Reading::Speed {
+                mps: Some(v),
+                forward,
+            } => {
+                let v = if forward == Some(false) { -v } else { v };
+                if let Some((t0, v0)) = self.speed_prev {
+                    let dt = (t - t0) as f64 * 1e-9;
+                    if dt > 1e-4 && dt < 2.0 {
+                        self.speed_dot_mps2 = self.speed_rate.update(
+                            (v - v0) / dt,
+                            dt,
+                            self.cfg.speed_derivative_tau_s,
+                        );
+                    }
+                }
+                self.speed_prev = Some((t, v));
+                self.speed_mps = v;
+                self.speed_t_ns = Some(t);
+                self.update_kinematics(t);
+            }
+            Reading::Heading { deg: Some(h), .. } => {
+                self.heading_deg = h.rem_euclid(360.0);
+                self.heading_t_ns = Some(t);
+            }
+            // Readings with a missing component carry nothing usable; the input stage
+            // counted why.
+            _ => {}
+        }
+    }
+
+    fn update_kinematics(&mut self, t: i64) {
+        let yaw_ok = Self::fresh(self.gyro_t_ns, t, self.cfg.imu_timeout_ns);
+        let speed_ok = Self::fresh(self.speed_t_ns, t, self.cfg.speed_timeout_ns);
+        let dt = self.kin_t_ns.map_or(0.0, |t0| (t - t0) as f64 * 1e-9);
+        self.kin_t_ns = Some(t);
+        let ax = if speed_ok { self.speed_dot_mps2 } else { 0.0 };
+        let ay = if speed_ok && yaw_ok {
+            self.speed_mps * self.yaw_rate_rps
+        } else {
+            0.0
+        };
+        let tau = self.cfg.kinematic_tau_s;
+        self.kinematic = Vector3::new(
+            self.kin_x.update(ax, dt, tau),
+            self.kin_y.update(ay, dt, tau),
+            0.0,
+        );
+    }
+
+    /// The estimate at `now_ns` (freshness judged against it).
+    pub fn estimate(&self, now_ns: i64) -> Estimate {
+        let c = &self.cfg;
+        let mut fl = 0u32;
+        let incl_ok = Self::fresh(self.incl_t_ns, now_ns, c.inclination_timeout_ns);
+        let imu_ok = self.mahony.initialised
+            && Self::fresh(self.gyro_t_ns, now_ns, c.imu_timeout_ns)
+            && Self::fresh(self.accel_t_ns, now_ns, c.imu_timeout_ns);
+        let speed_ok = Self::fresh(self.speed_t_ns, now_ns, c.speed_timeout_ns);
+        let yaw_ok = Self::fresh(self.gyro_t_ns, now_ns, c.imu_timeout_ns);
+        let heading_ok = Self::fresh(self.heading_t_ns, now_ns, c.heading_timeout_ns);
+        if !incl_ok {
+            fl |= flags::STALE_INCLINATION;
+        }
+        if !imu_ok {
+            fl |= flags::STALE_IMU;
+        }
+        if !speed_ok {
+            fl |= flags::NO_SPEED;
+        }
+        if !yaw_ok {
+            fl |= flags::NO_YAW_RATE;
+        }
+        if !heading_ok {
+            fl |= flags::NO_HEADING;
+        }
+        if imu_ok && self.mahony.accel_rejected {
+            fl |= flags::ACCEL_REJECTED;
+        }
+        let kin = if speed_ok {
+            self.kinematic
+        } else {
+            Vector3::zeros()
+        };
+        let g = GRAVITY_MPS2;
+        // (terrain up unit vector, effective specific force, source time)
+        let source = if incl_ok {
+            if self.incl_degraded {
+                fl |= flags::DEGRADED;
+            }
+            Some(match self.incl_reference {
+                InclinationReference::Gravity => {
+                    (self.incl_up, self.incl_up * g + kin, self.incl_t_ns)
+                }
+                InclinationReference::SpecificForce => {
+                    let f = self.incl_up * g;
+                    ((f - kin).normalize(), f, self.incl_t_ns)
+                }
+            })
+        } else if imu_ok {
+            if self.imu_degraded {
+                fl |= flags::DEGRADED;
+            }
+            let up = self.mahony.up_body();
+            Some((up, up * g + kin, self.gyro_t_ns))
+        } else {
+            fl |= flags::NO_TERRAIN;
+            None
+        };
+        let (terrain, effective, age) = match source {
+            Some((up, f_eff, t)) => {
+                let ter = SlopeAngles::from_up(&up, c.sigma_min_beta_deg);
+                if ter.sigma_deg.is_nan() {
+                    fl |= flags::SIGMA_UNDEFINED;
+                }
+                (
+                    Some(ter),
+                    Some(SlopeAngles::from_up(&f_eff, c.sigma_min_beta_deg)),
+                    t.map_or(i64::MAX, |t| now_ns - t),
+                )
+            }
+            None => (None, None, self.incl_t_ns.map_or(i64::MAX, |t| now_ns - t)),
+        };
+        let heading = heading_ok.then_some(self.heading_deg);
+        // Uphill lies σ to the left of the heading; the fall line is opposite.
+        let aspect = match (heading, terrain) {
+            (Some(h), Some(t)) if t.sigma_deg.is_finite() => {
+                Some((h - t.sigma_deg + 180.0).rem_euclid(360.0))
+            }
+            _ => None,
+        };
+        Estimate {
+            t_ns: self.last_t_ns,
+            terrain,
+            terrain_age_ns: age,
+            effective,
+            heading_deg: heading,
+            aspect_deg: aspect,
+            speed_mps: speed_ok.then_some(self.speed_mps),
+            yaw_rate_dps: yaw_ok.then_some(self.yaw_rate_rps.to_degrees()),
+            flags: fl,
+        }
+    }
+
+    /// The naive accelerometer-only slope (no compensation), for comparison in tests and
+    /// tools: what a plain tilt sensor would claim.
+    pub fn naive_accelerometer_slope(&self) -> SlopeAngles {
+        SlopeAngles::from_up(&self.accel, self.cfg.sigma_min_beta_deg)
+    }
+}

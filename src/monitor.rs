@@ -1,0 +1,363 @@
+//! The stability monitor: an [`Estimate`] and the active envelope in, margins, time to
+//! limit, safe headings and a warning level out. Pure; the caller's loop is
+//! `handle_estimate(e, now)` per new estimate and `handle_timeout(now)` when nothing
+//! arrives, then read [`Monitor::assessment`]. No allocation per call.
+//!
+//! Judged by the worse of two readings: the effective one (β_eff against β1(σ_eff)) and
+//! the terrain one (β against β1(σ)). Centripetal force can hold the tractor up in a turn
+//! on a slope and vanish within a fraction of a second as the steering unwinds; a monitor
+//! that trusts that relief warns too late.
+
+use crate::envelope::Envelope;
+use crate::estimator::{Estimate, flags};
+
+/// Warning levels, in increasing order of danger; `Fault` stands apart: the monitor is
+/// blind and says so.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[serde(rename_all = "SCREAMING_SNAKE_CASE")]
+#[repr(u8)]
+pub enum Level {
+    Ok = 0,
+    Caution = 1,
+    Warning = 2,
+    Danger = 3,
+    Fault = 4,
+}
+
+impl Level {
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Ok => "OK",
+            Level::Caution => "CAUTION",
+            Level::Warning => "WARNING",
+            Level::Danger => "DANGER",
+            Level::Fault => "FAULT",
+        }
+    }
+}
+
+/// Thresholds (architecture-guide defaults: conservative, since operators misjudge tilt
+/// by ±4–5°).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MonitorConfig {
+    /// Ratio β/β1 at or above which each level is entered: CAUTION, WARNING, DANGER.
+    pub ratio: [f64; 3],
+    /// First-wheel margin (deg) at or below which CAUTION and WARNING are entered.
+    pub margin_deg: [f64; 2],
+    /// Time to limit (s) at or below which DANGER is entered.
+    pub danger_time_to_limit_s: f64,
+    /// Lowering needs the ratio this much below, the margin this much above, and the
+    /// time to limit this factor above the threshold …
+    pub hysteresis_ratio: f64,
+    pub hysteresis_margin_deg: f64,
+    pub hysteresis_time_factor: f64,
+    /// … for this long.
+    pub hold_ns: i64,
+    /// Time constant of the margin-rate low-pass, s.
+    pub rate_tau_s: f64,
+    /// A margin closing slower than this (deg/s) is not closing.
+    pub min_closing_dps: f64,
+}
+
+impl Default for MonitorConfig {
+    fn default() -> Self {
+        MonitorConfig {
+            ratio: [0.6, 0.8, 0.95],
+            margin_deg: [10.0, 5.0],
+            danger_time_to_limit_s: 1.5,
+            hysteresis_ratio: 0.05,
+            hysteresis_margin_deg: 1.0,
+            hysteresis_time_factor: 1.5,
+            hold_ns: 2_000_000_000,
+            rate_tau_s: 0.3,
+            min_closing_dps: 0.05,
+        }
+    }
+}
+
+/// Number of heading sectors of the safe-heading ring (5° each).
+pub const SECTORS: usize = 72;
+
+/// What the monitor says at one instant. Everything the level depends on is here.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Assessment {
+    pub t_ns: i64,
+    pub level: Level,
+    /// The level the values alone would give, before hysteresis.
+    pub raw_level: Level,
+    pub beta_deg: f64,
+    pub sigma_deg: f64,
+    pub beta_eff_deg: f64,
+    pub sigma_eff_deg: f64,
+    /// Envelope at σ_eff.
+    pub beta1_deg: f64,
+    pub beta2_deg: f64,
+    /// The worse (smaller) of the effective and terrain margins, deg.
+    pub margin1_deg: f64,
+    pub margin2_deg: f64,
+    /// The worse (larger) of β_eff/β1(σ_eff) and β/β1(σ).
+    pub ratio: f64,
+    pub ratio_eff: f64,
+    pub ratio_terrain: f64,
+    /// Seconds until margin1 reaches zero at the current closing rate; NaN when not
+    /// closing.
+    pub time_to_limit_s: f64,
+    /// Bit k set: turning k·5° clockwise from the current heading (sector centres at
+    /// k·5°, k = 0..71) would put the tractor at WARNING or worse on this terrain.
+    pub unsafe_sectors: u128,
+    pub heading_deg: f64,
+    pub aspect_deg: f64,
+    pub speed_mps: f64,
+    pub yaw_rate_dps: f64,
+    /// Estimator flags.
+    pub flags: u32,
+    /// Index of the active envelope.
+    pub envelope: u8,
+}
+
+impl Assessment {
+    fn blind(t_ns: i64, flags: u32, envelope: u8) -> Assessment {
+        let nan = f64::NAN;
+        Assessment {
+            t_ns,
+            level: Level::Fault,
+            raw_level: Level::Fault,
+            beta_deg: nan,
+            sigma_deg: nan,
+            beta_eff_deg: nan,
+            sigma_eff_deg: nan,
+            beta1_deg: nan,
+            beta2_deg: nan,
+            margin1_deg: nan,
+            margin2_deg: nan,
+            ratio: nan,
+            ratio_eff: nan,
+            ratio_terrain: nan,
+            time_to_limit_s: nan,
+            unsafe_sectors: 0,
+            heading_deg: nan,
+            aspect_deg: nan,
+            speed_mps: nan,
+            yaw_rate_dps: nan,
+            flags,
+            envelope,
+        }
+    }
+}
+
+/// The monitor.
+#[derive(Debug, Clone)]
+pub struct Monitor {
+    cfg: MonitorConfig,
+    envelopes: Vec<Envelope>,
+    active: usize,
+    current: Assessment,
+    /// Since when the relaxed level has been below the current one.
+    lower_since_ns: Option<i64>,
+    rate_dps: f64,
+    prev_margin: Option<(i64, f64)>,
+    sectors_t_ns: Option<i64>,
+}
+
+/// The safe-heading ring is recomputed at most this often (display rate).
+const SECTORS_REFRESH_NS: i64 = 100_000_000;
+
+fn level_of(cfg: &MonitorConfig, ratio: f64, margin: f64, ttl: f64, relax: bool) -> Level {
+    let (dr, dm, ft) = if relax {
+        (
+            cfg.hysteresis_ratio,
+            cfg.hysteresis_margin_deg,
+            cfg.hysteresis_time_factor,
+        )
+    } else {
+        (0.0, 0.0, 1.0)
+    };
+    if ratio >= cfg.ratio[2] - dr || ttl <= cfg.danger_time_to_limit_s * ft {
+        Level::Danger
+    } else if ratio >= cfg.ratio[1] - dr || margin <= cfg.margin_deg[1] + dm {
+        Level::Warning
+    } else if ratio >= cfg.ratio[0] - dr || margin <= cfg.margin_deg[0] + dm {
+        Level::Caution
+    } else {
+        Level::Ok
+    }
+}
+
+impl Monitor {
+    /// `envelopes`: one per implement configuration, precomputed at start-up; `active`
+    /// indexes it. Panics on an empty list (a monitor without an envelope is a bug).
+    pub fn new(cfg: MonitorConfig, envelopes: Vec<Envelope>, active: usize) -> Monitor {
+        assert!(
+            !envelopes.is_empty(),
+            "the monitor needs at least one envelope"
+        );
+        let active = active.min(envelopes.len() - 1);
+        Monitor {
+            cfg,
+            envelopes,
+            active,
+            current: Assessment::blind(0, flags::NO_TERRAIN, active as u8),
+            lower_since_ns: None,
+            rate_dps: 0.0,
+            prev_margin: None,
+            sectors_t_ns: None,
+        }
+    }
+
+    /// Switches the active envelope (implement change): O(1).
+    pub fn set_active(&mut self, index: usize) -> bool {
+        if index < self.envelopes.len() {
+            self.active = index;
+            self.sectors_t_ns = None;
+            true
+        } else {
+            false
+        }
+    }
+
+    pub fn active(&self) -> &Envelope {
+        &self.envelopes[self.active]
+    }
+
+    pub fn envelopes(&self) -> &[Envelope] {
+        &self.envelopes
+    }
+
+    pub fn assessment(&self) -> &Assessment {
+        &self.current
+    }
+
+    /// Nothing new arrived: the estimator's freshness verdict at `now` decides.
+    pub fn handle_timeout(&mut self, estimate: &Estimate, now_ns: i64) -> &Assessment {
+        self.handle_estimate(estimate, now_ns)
+    }
+
+    /// Judges one estimate.
+    pub fn handle_estimate(&mut self, e: &Estimate, now_ns: i64) -> &Assessment {
+        let env = &self.envelopes[self.active];
+        let (Some(ter), Some(eff)) = (e.terrain, e.effective) else {
+            // Blind: FAULT at once, never a stale OK.
+            self.current = Assessment::blind(now_ns, e.flags, self.active as u8);
+            self.lower_since_ns = None;
+            self.prev_margin = None;
+            self.rate_dps = 0.0;
+            self.sectors_t_ns = None;
+            return &self.current;
+        };
+        // σ undefined (nearly level): the most conservative orientation.
+        let lookup = |sigma: f64| {
+            if sigma.is_finite() {
+                let l = env.limits_at(sigma);
+                (l.beta1_deg, l.beta2_deg)
+            } else {
+                (env.min_beta1().beta_deg, env.min_beta2().beta_deg)
+            }
+        };
+        let (b1_eff, b2_eff) = lookup(eff.sigma_deg);
+        let (b1_ter, b2_ter) = lookup(ter.sigma_deg);
+        let ratio_eff = eff.beta_deg / b1_eff;
+        let ratio_ter = ter.beta_deg / b1_ter;
+        let margin1 = (b1_eff - eff.beta_deg).min(b1_ter - ter.beta_deg);
+        let margin2 = (b2_eff - eff.beta_deg).min(b2_ter - ter.beta_deg);
+        let ratio = ratio_eff.max(ratio_ter);
+
+        // Closing rate of margin1, low-passed.
+        if let Some((t0, m0)) = self.prev_margin {
+            let dt = (now_ns - t0) as f64 * 1e-9;
+            if dt > 1e-4 {
+                let alpha = 1.0 - (-dt / self.cfg.rate_tau_s).exp();
+                self.rate_dps += alpha * ((margin1 - m0) / dt - self.rate_dps);
+            }
+        }
+        self.prev_margin = Some((now_ns, margin1));
+        let ttl = if self.rate_dps < -self.cfg.min_closing_dps {
+            (margin1 / -self.rate_dps).max(0.0)
+        } else {
+            f64::NAN
+        };
+        let ttl_cmp = if ttl.is_nan() { f64::INFINITY } else { ttl };
+
+        let raw = level_of(&self.cfg, ratio, margin1, ttl_cmp, false);
+        let relaxed = level_of(&self.cfg, ratio, margin1, ttl_cmp, true);
+        let prev = self.current.level;
+        let level = if prev == Level::Fault || raw >= prev {
+            // Raising is immediate (and leaving FAULT goes straight to the true level).
+            self.lower_since_ns = None;
+            raw
+        } else if relaxed < prev {
+            let since = *self.lower_since_ns.get_or_insert(now_ns);
+            if now_ns - since >= self.cfg.hold_ns {
+                self.lower_since_ns = None;
+                relaxed
+            } else {
+                prev
+            }
+        } else {
+            self.lower_since_ns = None;
+            prev
+        };
+
+        // Safe-heading ring on the terrain: turning by k·5° changes σ by k·5°. Slow to
+        // change, so refreshed at most every SECTORS_REFRESH_NS.
+        let mut unsafe_sectors = self.current.unsafe_sectors;
+        let refresh = self
+            .sectors_t_ns
+            .is_none_or(|t| now_ns - t >= SECTORS_REFRESH_NS || now_ns < t);
+        if refresh {
+            self.sectors_t_ns = Some(now_ns);
+            unsafe_sectors = 0;
+        }
+        if refresh && ter.sigma_deg.is_finite() {
+            for k in 0..SECTORS {
+                let s = ter.sigma_deg + 5.0 * k as f64;
+                let b1 = env.limits_at(s).beta1_deg;
+                if level_of(
+                    &self.cfg,
+                    ter.beta_deg / b1,
+                    b1 - ter.beta_deg,
+                    f64::INFINITY,
+                    false,
+                ) >= Level::Warning
+                {
+                    unsafe_sectors |= 1u128 << k;
+                }
+            }
+        } else if refresh
+            && level_of(
+                &self.cfg,
+                ratio_ter,
+                b1_ter - ter.beta_deg,
+                f64::INFINITY,
+                false,
+            ) >= Level::Warning
+        {
+            unsafe_sectors = (1u128 << SECTORS) - 1;
+        }
+
+        self.current = Assessment {
+            t_ns: now_ns,
+            level,
+            raw_level: raw,
+            beta_deg: ter.beta_deg,
+            sigma_deg: ter.sigma_deg,
+            beta_eff_deg: eff.beta_deg,
+            sigma_eff_deg: eff.sigma_deg,
+            beta1_deg: b1_eff,
+            beta2_deg: b2_eff,
+            margin1_deg: margin1,
+            margin2_deg: margin2,
+            ratio,
+            ratio_eff,
+            ratio_terrain: ratio_ter,
+            time_to_limit_s: ttl,
+            unsafe_sectors,
+            heading_deg: e.heading_deg.unwrap_or(f64::NAN),
+            aspect_deg: e.aspect_deg.unwrap_or(f64::NAN),
+            speed_mps: e.speed_mps.unwrap_or(f64::NAN),
+            yaw_rate_dps: e.yaw_rate_dps.unwrap_or(f64::NAN),
+            flags: e.flags,
+            envelope: self.active as u8,
+        };
+        &self.current
+    }
+}

@@ -1,0 +1,94 @@
+//! No heap allocation on the per-frame path after start-up: frame → input stage →
+//! estimator → monitor, counted by a global allocator armed on this thread only.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+
+thread_local! {
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+    static COUNT: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if ARMED.with(|a| a.get()) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        if ARMED.with(|a| a.get()) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static A: Counting = Counting;
+
+use rollwatch::can::candump::parse_frame;
+use rollwatch::can::input::SensorInput;
+use rollwatch::envelope::{Envelope, EnvelopeRequest};
+use rollwatch::estimator::{Estimator, EstimatorConfig};
+use rollwatch::monitor::{Monitor, MonitorConfig};
+
+#[test]
+fn per_frame_path_allocates_nothing() {
+    let cfg = rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    let env = Envelope::generate(
+        &cfg,
+        &EnvelopeRequest {
+            step_deg: 1.0,
+            ..EnvelopeRequest::default()
+        },
+    )
+    .unwrap();
+    let mut input = SensorInput::new(&cfg.sensors);
+    let mut est = Estimator::new(EstimatorConfig::default(), &cfg.sensors);
+    let mut mon = Monitor::new(MonitorConfig::default(), vec![env], 0);
+    let frames: Vec<_> = [
+        "0CF029E2#00807D00807D0005", // SSI2
+        "0CF02AE2#007D007D407D0005", // ARI
+        "0CF02DE2#107D007DD5800005", // ACCS
+        "18FE49F0#D007000000000001", // GBSD 2 m/s
+        "09F1121C#FF725AFF7FFF7FFD", // heading
+        "0CF02980#00007D00007D0005", // spoofed SSI2
+        "0CF00400#F0FF000000FFFFFF", // unrelated
+    ]
+    .iter()
+    .map(|s| parse_frame(s.as_bytes(), 0).unwrap())
+    .collect();
+    let mut run = |n: usize, t0: i64| {
+        for i in 0..n {
+            let mut f = frames[i % frames.len()];
+            let t = t0 + i as i64 * 2_000_000;
+            f.t_ns = t;
+            for m in input.handle_frame(&f) {
+                est.handle_measurement(&m);
+            }
+            let e = est.estimate(t);
+            std::hint::black_box(mon.handle_estimate(&e, t));
+        }
+    };
+    run(1000, 0); // warm up (start-up work may allocate)
+    ARMED.with(|a| a.set(true));
+    run(20_000, 2_000_000_000);
+    ARMED.with(|a| a.set(false));
+    let n = COUNT.with(|c| c.get());
+    assert_eq!(n, 0, "{n} allocations on the per-frame path");
+    // The harness itself counts: one deliberate allocation is seen.
+    ARMED.with(|a| a.set(true));
+    std::hint::black_box(Vec::<u8>::with_capacity(16));
+    ARMED.with(|a| a.set(false));
+    assert_eq!(
+        COUNT.with(|c| c.get()),
+        1,
+        "the counting allocator missed an allocation"
+    );
+}
