@@ -21,6 +21,34 @@ use crate::can::profile::{
 };
 use crate::vehicle::{Implement, MassProperties, ModelKind, Tractor, Tyres, VehicleConfig};
 
+/// Daemon settings (`[daemon]` in the configuration), with defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaemonSettings {
+    pub interface: String,
+    pub heartbeat_ms: u64,
+    pub status_service: String,
+    pub envelope_service: String,
+    /// iceoryx2 file prefix and root path, to isolate instances (tests, displays).
+    pub iceoryx2_prefix: Option<String>,
+    pub iceoryx2_root_path: Option<String>,
+    /// Where generated envelopes are cached (CBOR, keyed by the input hash).
+    pub cache_dir: Option<PathBuf>,
+}
+
+impl Default for DaemonSettings {
+    fn default() -> Self {
+        DaemonSettings {
+            interface: "can0".into(),
+            heartbeat_ms: 100,
+            status_service: "rollwatch/status".into(),
+            envelope_service: "rollwatch/envelope".into(),
+            iceoryx2_prefix: None,
+            iceoryx2_root_path: None,
+            cache_dir: None,
+        }
+    }
+}
+
 /// Exit status for a configuration error (sysexits EX_CONFIG), used by every binary.
 pub const EXIT_CONFIG: i32 = 78;
 
@@ -60,7 +88,14 @@ impl std::error::Error for ConfigError {}
 
 /// `tractor.mass_kg` → `[tractor] mass_kg`; top-level keys stay as they are.
 fn display_key(key: &str) -> String {
-    const TABLES: [&str; 5] = ["tractor", "tyres", "implement", "sensor", "can_layout"];
+    const TABLES: [&str; 6] = [
+        "tractor",
+        "tyres",
+        "implement",
+        "sensor",
+        "can_layout",
+        "daemon",
+    ];
     match key.split_once('.') {
         Some((table, rest)) => format!("[{table}] {rest}"),
         None if TABLES.contains(&key) => format!("[{key}]"),
@@ -164,6 +199,19 @@ struct RawConfig {
     sensor: Vec<Spanned<RawSensor>>,
     #[serde(default)]
     can_layout: Vec<Spanned<RawLayout>>,
+    daemon: Option<Spanned<RawDaemon>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDaemon {
+    interface: Option<String>,
+    heartbeat_ms: Option<Spanned<i64>>,
+    status_service: Option<String>,
+    envelope_service: Option<String>,
+    iceoryx2_prefix: Option<String>,
+    iceoryx2_root_path: Option<String>,
+    cache_dir: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -384,10 +432,38 @@ impl RawConfig {
                 })?;
             }
         }
+        let mut daemon = DaemonSettings::default();
+        if let Some(d) = &self.daemon {
+            let d = d.get_ref();
+            if let Some(i) = &d.interface {
+                daemon.interface = i.clone();
+            }
+            if let Some(h) = &d.heartbeat_ms {
+                let v = *h.get_ref();
+                if !(10..=5000).contains(&v) {
+                    return Err(locate.at(
+                        h.span(),
+                        "daemon.heartbeat_ms",
+                        format!("{v}: must be 10..=5000 ms"),
+                    ));
+                }
+                daemon.heartbeat_ms = v as u64;
+            }
+            if let Some(v) = &d.status_service {
+                daemon.status_service = v.clone();
+            }
+            if let Some(v) = &d.envelope_service {
+                daemon.envelope_service = v.clone();
+            }
+            daemon.iceoryx2_prefix = d.iceoryx2_prefix.clone();
+            daemon.iceoryx2_root_path = d.iceoryx2_root_path.clone();
+            daemon.cache_dir = d.cache_dir.as_ref().map(PathBuf::from);
+        }
         let layouts = validate_layouts(&self.can_layout, locate)?;
         let sensors = validate_sensors(&self.sensor, &layouts, locate)?;
 
         Ok(VehicleConfig {
+            daemon,
             sensors,
             layouts,
             name: self

@@ -215,6 +215,16 @@ impl Envelope {
         }
     }
 
+    /// The input hash an envelope of this request would carry, without generating it
+    /// (the cache key).
+    pub fn expected_input_hash(
+        cfg: &VehicleConfig,
+        req: &EnvelopeRequest,
+    ) -> Result<Vec<u8>, EnvelopeError> {
+        grid_intervals(req.step_deg)?;
+        Ok(AnyModel::build(cfg, req)?.1.input_hash)
+    }
+
     /// The limits at one σ by a full scan from β = 0, with no warm start: the slow
     /// reference the generator is checked against.
     pub fn solve_cold(

@@ -7,9 +7,12 @@
 pub mod calibrate;
 pub mod can;
 pub mod config;
+pub mod daemon;
 pub mod envelope;
 pub mod estimator;
 pub mod model;
 pub mod monitor;
+pub mod pipeline;
 pub mod plot;
+pub mod status;
 pub mod vehicle;

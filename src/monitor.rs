@@ -223,6 +223,11 @@ impl Monitor {
         &self.envelopes
     }
 
+    /// The assessment of a blind monitor (FAULT, no values).
+    pub fn blind_assessment() -> Assessment {
+        Assessment::blind(0, flags::NO_TERRAIN, 0)
+    }
+
     pub fn assessment(&self) -> &Assessment {
         &self.current
     }

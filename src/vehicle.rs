@@ -97,6 +97,9 @@ pub struct VehicleConfig {
     pub sensors: Vec<crate::can::profile::SensorProfile>,
     /// User-defined message layouts (`[[can_layout]]`).
     pub layouts: Vec<crate::can::profile::CustomLayout>,
+    /// `[daemon]` settings (defaults when absent).
+    #[serde(skip)]
+    pub daemon: crate::config::DaemonSettings,
 }
 
 impl VehicleConfig {

@@ -196,6 +196,7 @@ fn tractor_strategy() -> impl Strategy<Value = VehicleConfig> {
                     active_implement: None,
                     sensors: vec![],
                     layouts: vec![],
+                    daemon: Default::default(),
                 }
             },
         )

@@ -1,0 +1,66 @@
+/* rollwatch_status.h: the C layout of rollwatch's StabilityStatus, as published by
+ * rollwatchd on the iceoryx2 service "rollwatch/status" (type name
+ * "rollwatch.StabilityStatus.v1"). Kept in sync with src/status.rs by
+ * tests/c_header.rs, which compiles a C program against this header and compares
+ * every offset and size with Rust's.
+ *
+ * Angles in degrees, NaN where unknown. Times in ns since the Unix epoch. */
+#ifndef ROLLWATCH_STATUS_H
+#define ROLLWATCH_STATUS_H
+
+#include <stdint.h>
+
+#define ROLLWATCH_STATUS_VERSION 1u
+#define ROLLWATCH_STATUS_TYPE_NAME "rollwatch.StabilityStatus.v1"
+
+enum rollwatch_level {
+    ROLLWATCH_OK = 0,
+    ROLLWATCH_CAUTION = 1,
+    ROLLWATCH_WARNING = 2,
+    ROLLWATCH_DANGER = 3,
+    ROLLWATCH_FAULT = 4
+};
+
+/* flags: estimator bits 0..15, daemon bits 16.. */
+#define ROLLWATCH_STALE_INCLINATION (1u << 0)
+#define ROLLWATCH_STALE_IMU         (1u << 1)
+#define ROLLWATCH_NO_TERRAIN        (1u << 2)
+#define ROLLWATCH_NO_HEADING        (1u << 3)
+#define ROLLWATCH_NO_SPEED          (1u << 4)
+#define ROLLWATCH_NO_YAW_RATE       (1u << 5)
+#define ROLLWATCH_DEGRADED          (1u << 6)
+#define ROLLWATCH_SIGMA_UNDEFINED   (1u << 7)
+#define ROLLWATCH_ACCEL_REJECTED    (1u << 8)
+#define ROLLWATCH_BUS_DOWN          (1u << 16)
+#define ROLLWATCH_HEARTBEAT         (1u << 17)
+
+typedef struct rollwatch_stability_status {
+    uint32_t version;
+    uint8_t level;          /* enum rollwatch_level */
+    uint8_t model;          /* 'A', 'B', 'C', 'T' */
+    uint8_t implement;      /* 0 = bare tractor, then [[implement]] order */
+    uint8_t _pad0;
+    uint64_t sequence;
+    int64_t frame_t_ns;
+    int64_t publish_t_ns;
+    double beta_deg;
+    double sigma_deg;
+    double beta_eff_deg;
+    double sigma_eff_deg;
+    double beta1_deg;
+    double beta2_deg;
+    double margin1_deg;
+    double margin2_deg;
+    double ratio;
+    double time_to_limit_s;
+    double heading_deg;
+    double aspect_deg;
+    double speed_mps;
+    double yaw_rate_dps;
+    uint32_t flags;
+    uint32_t data_age_ms;   /* UINT32_MAX: no data */
+    uint32_t unsafe_sectors[3]; /* bit k: turning k*5 deg clockwise is WARNING or worse */
+    uint32_t _pad1;
+} rollwatch_stability_status;
+
+#endif /* ROLLWATCH_STATUS_H */

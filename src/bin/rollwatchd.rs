@@ -1,0 +1,98 @@
+//! rollwatchd: reads the tractor's sensors from CAN, estimates its slope, and publishes
+//! rollover margins and warnings over iceoryx2. See `rollwatchd --help`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use rollwatch::config::{self, EXIT_CONFIG};
+use rollwatch::daemon::{self, RunOptions, SourceSpec};
+
+#[derive(Parser)]
+#[command(
+    name = "rollwatchd",
+    version,
+    about = "Rollover-stability monitor daemon"
+)]
+struct Args {
+    /// Vehicle configuration (TOML).
+    #[arg(long, default_value = "/etc/rollwatch/rollwatch.toml")]
+    config: PathBuf,
+    /// `can:IFACE` (default: the configuration's [daemon] interface) or `log:FILE`.
+    #[arg(long)]
+    source: Option<String>,
+    /// Replay speed for a log source (1 = recorded timing, 0 = as fast as possible).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Record every frame received, with its receive time, to this candump log.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// With a log source: exit when the log ends.
+    #[arg(long)]
+    exit_at_end: bool,
+    /// Log level (overrides RUST_LOG): error, warn, info, debug, trace.
+    #[arg(long)]
+    log_level: Option<String>,
+}
+
+fn init_logging(level: Option<&str>) {
+    use tracing_subscriber::EnvFilter;
+    let filter = match level {
+        Some(l) => EnvFilter::new(l),
+        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
+    };
+    // Under systemd (JOURNAL_STREAM set) no colours and no timestamps: journald stamps.
+    let journal = std::env::var_os("JOURNAL_STREAM").is_some();
+    let b = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    if journal {
+        b.with_ansi(false).without_time().init();
+    } else {
+        b.init();
+    }
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    init_logging(args.log_level.as_deref());
+    daemon::install_signal_handlers();
+    let cfg = match config::load(&args.config) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_CONFIG as u8);
+        }
+    };
+    let source = match args.source.as_deref() {
+        None => SourceSpec::Can(cfg.daemon.interface.clone()),
+        Some(s) => match s.split_once(':') {
+            Some(("can", iface)) if !iface.is_empty() => SourceSpec::Can(iface.to_string()),
+            Some(("log", path)) if !path.is_empty() => SourceSpec::Log {
+                path: PathBuf::from(path),
+                speed: args.speed,
+            },
+            _ => {
+                eprintln!("error: --source {s}: expected can:IFACE or log:FILE");
+                return ExitCode::from(2);
+            }
+        },
+    };
+    if !(args.speed >= 0.0 && args.speed.is_finite()) {
+        eprintln!("error: --speed {}: must be >= 0", args.speed);
+        return ExitCode::from(2);
+    }
+    let opts = RunOptions {
+        source,
+        record: args.record,
+        exit_at_end: args.exit_at_end,
+    };
+    match daemon::run(&cfg, &cfg.daemon, opts) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

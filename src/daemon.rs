@@ -1,0 +1,478 @@
+//! rollwatchd: the adapters around [`Pipeline`] — the frame source (SocketCAN or a paced
+//! candump log), iceoryx2 publishing, the envelope cache, systemd notification, signals.
+//! One thread; no locks; the per-frame path allocates nothing in our code (the iceoryx2
+//! loan is its one known, balanced allocation).
+
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime};
+
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+use crate::can::candump::{LogFrame, LogReader, Record};
+use crate::can::frame::Frame;
+use crate::can::socket::{CanSource, SocketConfig, SocketEvent, system_time_ns};
+use crate::config::DaemonSettings;
+use crate::envelope::{Envelope, EnvelopeRequest};
+use crate::model::rigid::PivotCase;
+use crate::pipeline::{Output, Pipeline};
+use crate::status::StabilityStatus;
+use crate::vehicle::{ModelKind, VehicleConfig};
+
+/// Where frames come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SourceSpec {
+    Can(String),
+    /// A candump log replayed with its recorded timing divided by `speed` (0: as fast
+    /// as possible).
+    Log {
+        path: PathBuf,
+        speed: f64,
+    },
+}
+
+/// Set by SIGTERM / SIGINT.
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+/// Installs our own SIGTERM/SIGINT handlers (iceoryx2's are disabled).
+pub fn install_signal_handlers() {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+    }
+}
+
+pub fn stop_requested() -> bool {
+    STOP.load(Ordering::Relaxed)
+}
+
+/// The iceoryx2 configuration for these settings.
+pub fn iceoryx2_config(s: &DaemonSettings) -> Result<Config, String> {
+    // Defaults, not a config file found by search: every participant must agree.
+    let mut c = Config::default();
+    if let Some(p) = &s.iceoryx2_prefix {
+        c.global.prefix =
+            FileName::new(p.as_bytes()).map_err(|e| format!("iceoryx2 prefix {p:?}: {e:?}"))?;
+    }
+    if let Some(r) = &s.iceoryx2_root_path {
+        c.global.set_root_path(
+            &iceoryx2::prelude::Path::new(r.as_bytes())
+                .map_err(|e| format!("iceoryx2 root path {r:?}: {e:?}"))?,
+        );
+    }
+    Ok(c)
+}
+
+/// Removes what dead earlier instances left behind.
+pub fn clean_stale_nodes(cfg: &Config) {
+    let mut cleaned = 0;
+    let _ = Node::<ipc::Service>::list(cfg, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if cleaned > 0 {
+        tracing::info!(cleaned, "removed the iceoryx2 resources of dead nodes");
+    }
+}
+
+/// One envelope per implement configuration: the bare tractor first, then each
+/// `[[implement]]`. Loaded from the cache when it holds a valid blob of the same inputs;
+/// generated (and cached) otherwise. A corrupt cache file is rebuilt, never trusted.
+pub fn envelopes(
+    cfg: &VehicleConfig,
+    model: ModelKind,
+    cache_dir: Option<&Path>,
+) -> Result<Vec<Envelope>, String> {
+    let mut out = Vec::new();
+    let names = std::iter::once(None).chain(cfg.implements.iter().map(|i| Some(i.name.clone())));
+    for implement in names {
+        let req = EnvelopeRequest {
+            model,
+            pivot: PivotCase::Stop,
+            implement,
+            ..EnvelopeRequest::default()
+        };
+        let hash = Envelope::expected_input_hash(cfg, &req).map_err(|e| e.to_string())?;
+        let file = cache_dir.map(|d| d.join(format!("envelope-{}.cbor", hex::encode(&hash))));
+        if let Some(f) = &file {
+            if let Ok(bytes) = std::fs::read(f) {
+                match Envelope::from_cbor(&bytes) {
+                    Ok(e) if e.meta.input_hash == hash => {
+                        tracing::debug!(file = %f.display(), "envelope from cache");
+                        out.push(e);
+                        continue;
+                    }
+                    Ok(_) => {
+                        tracing::warn!(file = %f.display(), "cached envelope is for other inputs: rebuilding")
+                    }
+                    Err(e) => {
+                        tracing::warn!(file = %f.display(), error = %e, "cached envelope refused: rebuilding")
+                    }
+                }
+            }
+        }
+        let env = Envelope::generate(cfg, &req).map_err(|e| e.to_string())?;
+        if let Some(f) = &file {
+            let tmp = f.with_extension("cbor.tmp");
+            let written = std::fs::create_dir_all(f.parent().unwrap_or(Path::new(".")))
+                .and_then(|_| std::fs::write(&tmp, env.to_cbor()))
+                .and_then(|_| std::fs::rename(&tmp, f));
+            if let Err(e) = written {
+                let _ = std::fs::remove_file(&tmp);
+                tracing::warn!(file = %f.display(), error = %e, "could not cache the envelope (continuing without)");
+            }
+        }
+        out.push(env);
+    }
+    Ok(out)
+}
+
+/// A frame source event.
+enum Event {
+    Frame(Frame),
+    /// Nothing new; "now" in the source's time base.
+    Idle(i64),
+    Down(String),
+    Up,
+    End,
+}
+
+/// A candump log played with its recorded timing.
+struct LogSource {
+    reader: LogReader<Box<dyn BufRead>>,
+    speed: f64,
+    start: Option<(i64, Instant)>,
+    pending: Option<Frame>,
+    done: bool,
+    bad_lines: u64,
+}
+
+impl LogSource {
+    fn now_log(&self) -> i64 {
+        match self.start {
+            Some((t0, w0)) if self.speed > 0.0 => {
+                t0 + (w0.elapsed().as_secs_f64() * self.speed * 1e9) as i64
+            }
+            Some((t0, _)) => self.pending.map_or(t0, |f| f.t_ns),
+            None => 0,
+        }
+    }
+
+    fn next(&mut self, max_wait: Duration) -> Event {
+        if self.pending.is_none() && !self.done {
+            loop {
+                match self.reader.next_record() {
+                    None => {
+                        self.done = true;
+                        break;
+                    }
+                    Some(Err(e)) => {
+                        tracing::error!(error = %e, "log read error: ending the replay");
+                        self.done = true;
+                        break;
+                    }
+                    Some(Ok(Err(e))) => {
+                        self.bad_lines += 1;
+                        tracing::warn!(line = e.line, reason = e.reason, "log line skipped");
+                    }
+                    Some(Ok(Ok(Record::Frame(LogFrame { frame, .. })))) => {
+                        self.pending = Some(frame);
+                        break;
+                    }
+                    Some(Ok(Ok(_))) => {}
+                }
+            }
+        }
+        let Some(f) = self.pending else {
+            return Event::End;
+        };
+        let (t0, w0) = *self.start.get_or_insert((f.t_ns, Instant::now()));
+        if self.speed > 0.0 {
+            let due =
+                w0 + Duration::from_secs_f64(((f.t_ns - t0).max(0) as f64 * 1e-9) / self.speed);
+            let now = Instant::now();
+            if due > now {
+                let wait = (due - now).min(max_wait);
+                std::thread::sleep(wait);
+                if Instant::now() < due {
+                    return Event::Idle(self.now_log());
+                }
+            }
+        }
+        self.pending = None;
+        Event::Frame(f)
+    }
+}
+
+enum Source {
+    Can(Box<CanSource>),
+    Log(Box<LogSource>),
+}
+
+impl Source {
+    fn open(
+        spec: &SourceSpec,
+        filters: Vec<(u32, u32)>,
+        timeout: Duration,
+    ) -> Result<Source, String> {
+        Ok(match spec {
+            SourceSpec::Can(iface) => {
+                let mut sc = SocketConfig::new(iface);
+                sc.filters = filters;
+                sc.read_timeout = timeout;
+                Source::Can(Box::new(CanSource::new(sc)))
+            }
+            SourceSpec::Log { path, speed } => {
+                let input: Box<dyn BufRead> = if path.as_os_str() == "-" {
+                    Box::new(std::io::BufReader::new(std::io::stdin()))
+                } else {
+                    Box::new(std::io::BufReader::new(
+                        std::fs::File::open(path)
+                            .map_err(|e| format!("{}: {e}", path.display()))?,
+                    ))
+                };
+                Source::Log(Box::new(LogSource {
+                    reader: LogReader::new(input),
+                    speed: *speed,
+                    start: None,
+                    pending: None,
+                    done: false,
+                    bad_lines: 0,
+                }))
+            }
+        })
+    }
+
+    fn next(&mut self, max_wait: Duration) -> Event {
+        match self {
+            Source::Can(c) => match c.poll() {
+                SocketEvent::Frame(f) => Event::Frame(f),
+                SocketEvent::Timeout => Event::Idle(system_time_ns(SystemTime::now())),
+                SocketEvent::BusError { bus_off: true, .. } => Event::Down("bus-off".into()),
+                SocketEvent::BusError { .. } => Event::Idle(system_time_ns(SystemTime::now())),
+                SocketEvent::Down { reason } => Event::Down(reason),
+                SocketEvent::Up => Event::Up,
+            },
+            Source::Log(l) => l.next(max_wait),
+        }
+    }
+
+    fn is_up(&self) -> bool {
+        match self {
+            Source::Can(c) => c.is_up(),
+            Source::Log(_) => true,
+        }
+    }
+}
+
+/// Options of one daemon run.
+pub struct RunOptions {
+    pub source: SourceSpec,
+    /// Write every frame received (with its receive time) to this candump log: the
+    /// black-box recording an offline replay reproduces exactly.
+    pub record: Option<PathBuf>,
+    /// Exit when a log source ends (tests, replays); a CAN source never ends.
+    pub exit_at_end: bool,
+}
+
+/// Runs the daemon until SIGTERM/SIGINT (or the end of a log source). Returns the exit
+/// status.
+pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> Result<(), String> {
+    let started = Instant::now();
+    let model = cfg.model;
+    let envs = envelopes(cfg, model, settings.cache_dir.as_deref())?;
+    let active = cfg
+        .active_implement
+        .as_deref()
+        .and_then(|n| cfg.implements.iter().position(|i| i.name == n))
+        .map_or(0, |i| i + 1);
+    let envelope_blob = envs[active].to_cbor();
+    let mut pipeline = Pipeline::new(cfg, model, envs, active);
+
+    let ice = iceoryx2_config(settings)?;
+    clean_stale_nodes(&ice);
+    let node = NodeBuilder::new()
+        .config(&ice)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
+    let status_name: ServiceName = settings
+        .status_service
+        .as_str()
+        .try_into()
+        .map_err(|e| format!("service name {:?}: {e:?}", settings.status_service))?;
+    let status_service = node
+        .service_builder(&status_name)
+        .publish_subscribe::<StabilityStatus>()
+        .history_size(1)
+        .subscriber_max_buffer_size(16)
+        .max_subscribers(16)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| format!("iceoryx2 service {}: {e:?}", settings.status_service))?;
+    let publisher = status_service
+        .publisher_builder()
+        .create()
+        .map_err(|e| format!("iceoryx2 publisher: {e:?}"))?;
+    let event_service = node
+        .service_builder(&status_name)
+        .event()
+        .open_or_create()
+        .map_err(|e| format!("iceoryx2 event service {}: {e:?}", settings.status_service))?;
+    let notifier = event_service
+        .notifier_builder()
+        .create()
+        .map_err(|e| format!("iceoryx2 notifier: {e:?}"))?;
+    let envelope_name: ServiceName = settings
+        .envelope_service
+        .as_str()
+        .try_into()
+        .map_err(|e| format!("service name {:?}: {e:?}", settings.envelope_service))?;
+    let envelope_service = node
+        .service_builder(&envelope_name)
+        .publish_subscribe::<[u8]>()
+        .history_size(1)
+        .subscriber_max_buffer_size(1)
+        .open_or_create()
+        .map_err(|e| format!("iceoryx2 service {}: {e:?}", settings.envelope_service))?;
+    let envelope_pub = envelope_service
+        .publisher_builder()
+        .initial_max_slice_len(envelope_blob.len())
+        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .create()
+        .map_err(|e| format!("iceoryx2 envelope publisher: {e:?}"))?;
+    let send_envelope = |blob: &[u8]| -> Result<(), String> {
+        let s = envelope_pub
+            .loan_slice_uninit(blob.len())
+            .map_err(|e| format!("envelope loan: {e:?}"))?;
+        s.write_from_slice(blob)
+            .send()
+            .map_err(|e| format!("envelope send: {e:?}"))?;
+        Ok(())
+    };
+    send_envelope(&envelope_blob)?;
+
+    let heartbeat = Duration::from_millis(settings.heartbeat_ms);
+    let filters = pipeline.input.can_filters().to_vec();
+    let mut source = Source::open(&opts.source, filters, heartbeat)?;
+    if !source.is_up() {
+        tracing::warn!("CAN interface not available: publishing FAULT (bus down) and retrying");
+        pipeline.set_bus_down(true);
+    }
+    let mut recorder = match &opts.record {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?,
+        )),
+        None => None,
+    };
+    let iface_name: crate::can::candump::IfaceName = match &opts.source {
+        SourceSpec::Can(i) => i.as_str().try_into().unwrap_or_default(),
+        SourceSpec::Log { .. } => "log".try_into().unwrap_or_default(),
+    };
+
+    let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
+    tracing::info!(
+        startup_ms = started.elapsed().as_millis() as u64,
+        envelopes = pipeline.monitor.envelopes().len(),
+        source = ?opts.source,
+        "rollwatchd ready"
+    );
+    // Pinged from this loop only: a stuck loop stops the pings and systemd restarts us.
+    let watchdog_every = sd_notify::watchdog_enabled().map(|d| d / 2);
+    let mut last_ping = Instant::now();
+    let mut last_publish = Instant::now();
+    let mut last_level = None;
+
+    let publish = |out: &Output| -> Result<(), String> {
+        let mut st = out.status;
+        st.publish_t_ns = system_time_ns(SystemTime::now());
+        publisher
+            .send_copy(st)
+            .map_err(|e| format!("status send: {e:?}"))?;
+        // Every sample wakes blocked displays; the event id says whether the level
+        // changed (1) or not (0).
+        let _ = notifier.notify_with_custom_event_id(EventId::new(usize::from(out.level_changed)));
+        Ok(())
+    };
+
+    while !stop_requested() {
+        let out = match source.next(heartbeat) {
+            Event::Frame(f) => {
+                if let Some(w) = recorder.as_mut() {
+                    let _ = crate::can::candump::write_frame(
+                        w,
+                        &LogFrame {
+                            iface: iface_name.clone(),
+                            frame: f,
+                        },
+                    );
+                }
+                pipeline.handle_frame(&f)
+            }
+            Event::Idle(now) => {
+                (last_publish.elapsed() >= heartbeat).then(|| pipeline.handle_tick(now))
+            }
+            Event::Down(reason) => {
+                tracing::warn!(%reason, "CAN down");
+                pipeline.set_bus_down(true);
+                Some(pipeline.handle_tick(system_time_ns(SystemTime::now())))
+            }
+            Event::Up => {
+                tracing::info!("CAN up");
+                pipeline.set_bus_down(false);
+                None
+            }
+            Event::End => {
+                if opts.exit_at_end {
+                    break;
+                }
+                std::thread::sleep(heartbeat);
+                let now = match &source {
+                    Source::Log(l) => l.now_log(),
+                    Source::Can(_) => system_time_ns(SystemTime::now()),
+                };
+                Some(pipeline.handle_tick(now))
+            }
+        };
+        if let Some(o) = out {
+            publish(&o)?;
+            last_publish = Instant::now();
+            if last_level != Some(o.status.level) {
+                last_level = Some(o.status.level);
+                let level = o.status.level().name();
+                tracing::info!(level, "level");
+                let _ =
+                    sd_notify::notify(&[sd_notify::NotifyState::Status(&format!("level {level}"))]);
+            }
+        }
+        if watchdog_every.is_some_and(|every| last_ping.elapsed() >= every) {
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
+            last_ping = Instant::now();
+        }
+        let _ = publisher.update_connections();
+    }
+    let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
+    if let Some(mut w) = recorder {
+        use std::io::Write as _;
+        let _ = w.flush();
+    }
+    tracing::info!(
+        frames = pipeline.input.counters.frames,
+        used = pipeline.input.counters.used,
+        wrong_source = pipeline.input.counters.wrong_source,
+        "rollwatchd stopping"
+    );
+    // Ports, services and the node drop here, removing their shared memory.
+    Ok(())
+}

@@ -1,0 +1,123 @@
+//! The per-frame core the daemon, the offline replay and the tests all drive: frame →
+//! input stage → estimator → monitor → status sample. Pure: frames carry their time,
+//! ticks pass "now" in; nothing allocates per frame. Same input, same statuses — which is
+//! why an offline replay of the daemon's own recording reproduces its output exactly.
+
+use crate::can::frame::Frame;
+use crate::can::input::SensorInput;
+use crate::envelope::Envelope;
+use crate::estimator::{Estimator, EstimatorConfig};
+use crate::monitor::{Level, Monitor, MonitorConfig};
+use crate::status::{StabilityStatus, daemon_flags};
+use crate::vehicle::{ModelKind, VehicleConfig};
+
+/// What one step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    pub status: StabilityStatus,
+    /// The level differs from the previous sample's.
+    pub level_changed: bool,
+}
+
+pub struct Pipeline {
+    pub input: SensorInput,
+    pub estimator: Estimator,
+    pub monitor: Monitor,
+    model: ModelKind,
+    sequence: u64,
+    last_frame_t_ns: i64,
+    last_level: Option<Level>,
+    bus_down: bool,
+}
+
+impl Pipeline {
+    /// `envelopes`: index 0 the bare tractor, then one per `[[implement]]`, in order.
+    pub fn new(
+        cfg: &VehicleConfig,
+        model: ModelKind,
+        envelopes: Vec<Envelope>,
+        active: usize,
+    ) -> Pipeline {
+        Pipeline {
+            input: SensorInput::new(&cfg.sensors),
+            estimator: Estimator::new(EstimatorConfig::default(), &cfg.sensors),
+            monitor: Monitor::new(MonitorConfig::default(), envelopes, active),
+            model,
+            sequence: 0,
+            last_frame_t_ns: 0,
+            last_level: None,
+            bus_down: false,
+        }
+    }
+
+    /// The bus went away (or came back): statuses say so, and while it is down the
+    /// level is FAULT whatever the estimator still remembers.
+    pub fn set_bus_down(&mut self, down: bool) {
+        self.bus_down = down;
+    }
+
+    pub fn bus_down(&self) -> bool {
+        self.bus_down
+    }
+
+    fn emit(&mut self, now_ns: i64, heartbeat: bool) -> Output {
+        let e = self.estimator.estimate(now_ns);
+        let mut a = *self.monitor.handle_estimate(&e, now_ns);
+        let mut extra = if heartbeat {
+            daemon_flags::HEARTBEAT
+        } else {
+            0
+        };
+        if self.bus_down {
+            extra |= daemon_flags::BUS_DOWN;
+            a = Assessment::blind_like(&a);
+        }
+        self.sequence += 1;
+        let status = StabilityStatus::from_assessment(
+            &a,
+            self.model,
+            e.terrain_age_ns,
+            extra,
+            self.sequence,
+            self.last_frame_t_ns,
+            0,
+        );
+        let level_changed = self.last_level != Some(a.level);
+        self.last_level = Some(a.level);
+        Output {
+            status,
+            level_changed,
+        }
+    }
+
+    /// One frame; a status when it produced a measurement.
+    pub fn handle_frame(&mut self, f: &Frame) -> Option<Output> {
+        let ms = self.input.handle_frame(f);
+        if ms.is_empty() {
+            return None;
+        }
+        for m in &ms {
+            self.estimator.handle_measurement(m);
+        }
+        self.last_frame_t_ns = self.last_frame_t_ns.max(f.t_ns);
+        Some(self.emit(f.t_ns, false))
+    }
+
+    /// Nothing new: a heartbeat judged at `now_ns` (freshness, FAULT on stale input).
+    pub fn handle_tick(&mut self, now_ns: i64) -> Output {
+        self.emit(now_ns, true)
+    }
+}
+
+use crate::monitor::Assessment;
+
+impl Assessment {
+    /// This assessment as FAULT with no values (bus down), keeping flags and envelope.
+    pub fn blind_like(a: &Assessment) -> Assessment {
+        let mut b = Monitor::blind_assessment();
+        b.t_ns = a.t_ns;
+        b.flags = a.flags;
+        b.envelope = a.envelope;
+        b
+    }
+}

@@ -1,0 +1,184 @@
+//! The published payload: `StabilityStatus`, a fixed-size `#[repr(C)]` struct with no
+//! pointers and explicit padding, so a C, C++ or Python subscriber reads it as is
+//! (`include/rollwatch_status.h`, kept in sync by a test). Versioned by its `version`
+//! field and its iceoryx2 type name.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::monitor::{Assessment, Level};
+use crate::vehicle::ModelKind;
+
+/// Layout version carried in every sample.
+pub const STATUS_VERSION: u32 = 1;
+/// The iceoryx2 type name (openers are matched on it, its size and alignment).
+pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v1";
+
+/// Daemon-level flags, above the estimator's (`estimator::flags`, bits 0..15).
+pub mod daemon_flags {
+    /// The CAN interface is missing, down, or bus-off.
+    pub const BUS_DOWN: u32 = 1 << 16;
+    /// A heartbeat: no new measurement since the previous status.
+    pub const HEARTBEAT: u32 = 1 << 17;
+}
+
+/// One status sample. All angles in degrees, NaN where unknown.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("rollwatch.StabilityStatus.v1")]
+pub struct StabilityStatus {
+    /// [`STATUS_VERSION`].
+    pub version: u32,
+    /// 0 OK, 1 CAUTION, 2 WARNING, 3 DANGER, 4 FAULT.
+    pub level: u8,
+    /// b'A', b'B', b'C', b'T' (stability triangle).
+    pub model: u8,
+    /// Index of the active implement configuration (0 = bare tractor, then the
+    /// `[[implement]]` list in order).
+    pub implement: u8,
+    pub _pad0: u8,
+    /// Increments with every sample.
+    pub sequence: u64,
+    /// Receive time of the newest frame used, ns since the Unix epoch.
+    pub frame_t_ns: i64,
+    /// When this sample was published, ns since the Unix epoch.
+    pub publish_t_ns: i64,
+    pub beta_deg: f64,
+    pub sigma_deg: f64,
+    pub beta_eff_deg: f64,
+    pub sigma_eff_deg: f64,
+    /// Envelope at σ_eff.
+    pub beta1_deg: f64,
+    pub beta2_deg: f64,
+    /// The worse of the effective and terrain margins.
+    pub margin1_deg: f64,
+    pub margin2_deg: f64,
+    /// The worse of β_eff/β1(σ_eff) and β/β1(σ).
+    pub ratio: f64,
+    /// NaN when not closing.
+    pub time_to_limit_s: f64,
+    pub heading_deg: f64,
+    /// Fall-line azimuth, clockwise from north.
+    pub aspect_deg: f64,
+    pub speed_mps: f64,
+    pub yaw_rate_dps: f64,
+    /// Estimator flags (bits 0..15) and daemon flags (16..).
+    pub flags: u32,
+    /// Age of the terrain slope source, ms (u32::MAX when none).
+    pub data_age_ms: u32,
+    /// Bit k: turning k·5° clockwise would be WARNING or worse (72 bits in 3 words).
+    pub unsafe_sectors: [u32; 3],
+    pub _pad1: u32,
+}
+
+impl StabilityStatus {
+    /// The sample for an assessment.
+    pub fn from_assessment(
+        a: &Assessment,
+        model: ModelKind,
+        data_age_ns: i64,
+        extra_flags: u32,
+        sequence: u64,
+        frame_t_ns: i64,
+        publish_t_ns: i64,
+    ) -> StabilityStatus {
+        let s = a.unsafe_sectors;
+        StabilityStatus {
+            version: STATUS_VERSION,
+            level: a.level as u8,
+            model: match model {
+                ModelKind::A => b'A',
+                ModelKind::B => b'B',
+                ModelKind::C => b'C',
+                ModelKind::Triangle => b'T',
+            },
+            implement: a.envelope,
+            _pad0: 0,
+            sequence,
+            frame_t_ns,
+            publish_t_ns,
+            beta_deg: a.beta_deg,
+            sigma_deg: a.sigma_deg,
+            beta_eff_deg: a.beta_eff_deg,
+            sigma_eff_deg: a.sigma_eff_deg,
+            beta1_deg: a.beta1_deg,
+            beta2_deg: a.beta2_deg,
+            margin1_deg: a.margin1_deg,
+            margin2_deg: a.margin2_deg,
+            ratio: a.ratio,
+            time_to_limit_s: a.time_to_limit_s,
+            heading_deg: a.heading_deg,
+            aspect_deg: a.aspect_deg,
+            speed_mps: a.speed_mps,
+            yaw_rate_dps: a.yaw_rate_dps,
+            flags: a.flags | extra_flags,
+            data_age_ms: if data_age_ns < 0 || data_age_ns >= i64::from(u32::MAX) * 1_000_000 {
+                u32::MAX
+            } else {
+                (data_age_ns / 1_000_000) as u32
+            },
+            unsafe_sectors: [s as u32, (s >> 32) as u32, (s >> 64) as u32],
+            _pad1: 0,
+        }
+    }
+
+    pub fn level(&self) -> Level {
+        match self.level {
+            0 => Level::Ok,
+            1 => Level::Caution,
+            2 => Level::Warning,
+            3 => Level::Danger,
+            _ => Level::Fault,
+        }
+    }
+}
+
+/// Field names, offsets and sizes, for the C header test.
+pub fn layout() -> Vec<(&'static str, usize, usize)> {
+    use std::mem::{offset_of, size_of_val};
+    let s = StabilityStatus::from_assessment(
+        &crate::monitor::Monitor::blind_assessment(),
+        ModelKind::B,
+        0,
+        0,
+        0,
+        0,
+        0,
+    );
+    macro_rules! f {
+        ($name:ident) => {
+            (
+                stringify!($name),
+                offset_of!(StabilityStatus, $name),
+                size_of_val(&s.$name),
+            )
+        };
+    }
+    vec![
+        f!(version),
+        f!(level),
+        f!(model),
+        f!(implement),
+        f!(_pad0),
+        f!(sequence),
+        f!(frame_t_ns),
+        f!(publish_t_ns),
+        f!(beta_deg),
+        f!(sigma_deg),
+        f!(beta_eff_deg),
+        f!(sigma_eff_deg),
+        f!(beta1_deg),
+        f!(beta2_deg),
+        f!(margin1_deg),
+        f!(margin2_deg),
+        f!(ratio),
+        f!(time_to_limit_s),
+        f!(heading_deg),
+        f!(aspect_deg),
+        f!(speed_mps),
+        f!(yaw_rate_dps),
+        f!(flags),
+        f!(data_age_ms),
+        f!(unsafe_sectors),
+        f!(_pad1),
+    ]
+}

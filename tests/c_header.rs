@@ -1,0 +1,47 @@
+//! include/rollwatch_status.h matches src/status.rs: a C program compiled with gcc prints
+//! offsetof/sizeof of every field, compared with Rust's.
+
+use std::process::Command;
+
+#[test]
+fn c_header_layout_matches_rust() {
+    let fields = rollwatch::status::layout();
+    let mut c = String::from(
+        "#include <stdio.h>\n#include <stddef.h>\n#include \"rollwatch_status.h\"\nint main(void) {\n",
+    );
+    c.push_str("  printf(\"size %zu %zu\\n\", sizeof(rollwatch_stability_status), _Alignof(rollwatch_stability_status));\n");
+    for (name, _, _) in &fields {
+        c.push_str(&format!(
+            "  printf(\"{name} %zu %zu\\n\", offsetof(rollwatch_stability_status, {name}), sizeof(((rollwatch_stability_status*)0)->{name}));\n"
+        ));
+    }
+    c.push_str("  return 0;\n}\n");
+    let dir = std::env::temp_dir().join(format!("rollwatch-chdr-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("t.c"), c).unwrap();
+    let include = concat!(env!("CARGO_MANIFEST_DIR"), "/include");
+    let ok = Command::new("gcc")
+        .args(["-std=c11", "-Wall", "-Werror", "-I", include, "-o"])
+        .arg(dir.join("t"))
+        .arg(dir.join("t.c"))
+        .status()
+        .expect("gcc runs");
+    assert!(ok.success(), "the header does not compile");
+    let out = String::from_utf8(Command::new(dir.join("t")).output().unwrap().stdout).unwrap();
+    let mut lines = out.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        format!(
+            "size {} {}",
+            std::mem::size_of::<rollwatch::status::StabilityStatus>(),
+            std::mem::align_of::<rollwatch::status::StabilityStatus>()
+        )
+    );
+    for ((name, off, size), line) in fields.iter().zip(lines) {
+        assert_eq!(line, format!("{name} {off} {size}"), "field {name}");
+    }
+    assert_eq!(
+        std::mem::size_of::<rollwatch::status::StabilityStatus>(),
+        168
+    );
+}

@@ -1,0 +1,331 @@
+//! rollwatchd end to end on this host (no CAN needed): a candump log source, a
+//! subscriber in this process on an isolated iceoryx2 prefix; values equal the offline
+//! pipeline exactly; a missing CAN interface gives FAULT "bus down"; SIGTERM exits 0 and
+//! leaves no shared memory behind.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use rollwatch::can::candump::{LogReader, Record};
+use rollwatch::pipeline::Pipeline;
+use rollwatch::status::{StabilityStatus, daemon_flags};
+
+fn dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rollwatch-daemon-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The default configuration, isolated: own iceoryx2 prefix and cache.
+fn config(d: &Path, prefix: &str) -> PathBuf {
+    let text = format!(
+        "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncache_dir = \"{}\"\nheartbeat_ms = 50\n",
+        include_str!("../config/rollwatch.toml"),
+        d.join("cache").display()
+    );
+    let p = d.join("rollwatch.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// SSI2 frames at 100 Hz on a slope rising from 5° to 26° at σ = 90°, 3 s.
+fn slope_log(d: &Path) -> PathBuf {
+    let mut log = String::new();
+    for i in 0..300 {
+        let t = 1_700_000_000.0 + i as f64 * 0.01;
+        let beta = 5.0 + 21.0 * i as f64 / 300.0;
+        let (p, r) = common::euler_pitch_roll(common::up(beta, 90.0));
+        let raw = |a: f64| ((a + 250.0) * 32768.0).round() as u32;
+        let (p, r) = (raw(p), raw(r));
+        log.push_str(&format!(
+            "({t:.6}) can0 0CF029E2#{:02X}{:02X}{:02X}{:02X}{:02X}{:02X}0005\n",
+            p & 0xFF,
+            (p >> 8) & 0xFF,
+            p >> 16,
+            r & 0xFF,
+            (r >> 8) & 0xFF,
+            r >> 16
+        ));
+    }
+    let p = d.join("slope.log");
+    std::fs::write(&p, log).unwrap();
+    p
+}
+
+fn daemon(cfg: &Path, source: &str, extra: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+        .arg("--config")
+        .arg(cfg)
+        .args(["--source", source, "--log-level", "warn"])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn node(prefix: &str) -> Node<ipc::Service> {
+    let mut c = Config::default();
+    c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
+    NodeBuilder::new()
+        .config(&c)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap()
+}
+
+fn subscriber(
+    node: &Node<ipc::Service>,
+) -> iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()> {
+    let name: ServiceName = "rollwatch/status".try_into().unwrap();
+    let end = Instant::now() + Duration::from_secs(20);
+    loop {
+        if let Ok(s) = node
+            .service_builder(&name)
+            .publish_subscribe::<StabilityStatus>()
+            .open()
+        {
+            return s.subscriber_builder().buffer_size(16).create().unwrap();
+        }
+        assert!(
+            Instant::now() < end,
+            "the daemon's status service did not appear"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn offline(cfg: &Path, log: &Path) -> Vec<StabilityStatus> {
+    let cfg = rollwatch::config::load(cfg).unwrap();
+    let envs = rollwatch::daemon::envelopes(&cfg, cfg.model, None).unwrap();
+    let mut p = Pipeline::new(&cfg, cfg.model, envs, 0);
+    let mut r = LogReader::new(std::io::BufReader::new(std::fs::File::open(log).unwrap()));
+    let mut out = vec![];
+    while let Some(rec) = r.next_record() {
+        if let Ok(Record::Frame(lf)) = rec.unwrap() {
+            if let Some(o) = p.handle_frame(&lf.frame) {
+                out.push(o.status);
+            }
+        }
+    }
+    out
+}
+
+fn same_values(a: &StabilityStatus, b: &StabilityStatus) -> bool {
+    let bits = |s: &StabilityStatus| {
+        [
+            s.beta_deg,
+            s.sigma_deg,
+            s.beta_eff_deg,
+            s.sigma_eff_deg,
+            s.beta1_deg,
+            s.beta2_deg,
+            s.margin1_deg,
+            s.margin2_deg,
+            s.ratio,
+            s.time_to_limit_s,
+        ]
+        .map(f64::to_bits)
+    };
+    a.level == b.level
+        && a.frame_t_ns == b.frame_t_ns
+        && a.flags == b.flags
+        && a.unsafe_sectors == b.unsafe_sectors
+        && bits(a) == bits(b)
+}
+
+#[test]
+fn daemon_on_a_log_publishes_what_the_offline_pipeline_computes() {
+    let d = dir("log");
+    let prefix = format!("rwt{}a_", std::process::id());
+    let cfg = config(&d, &prefix);
+    let log = slope_log(&d);
+    let node = node(&prefix);
+    let mut child = daemon(
+        &cfg,
+        &format!("log:{}", log.display()),
+        &["--speed", "1", "--exit-at-end"],
+    );
+    let sub = subscriber(&node);
+    let mut got: Vec<StabilityStatus> = vec![];
+    let end = Instant::now() + Duration::from_secs(30);
+    loop {
+        while let Some(s) = sub.receive().unwrap() {
+            got.push(*s);
+        }
+        if let Some(st) = child.try_wait().unwrap() {
+            while let Some(s) = sub.receive().unwrap() {
+                got.push(*s);
+            }
+            assert!(
+                st.success(),
+                "rollwatchd failed: {}",
+                String::from_utf8_lossy(&child.wait_with_output().unwrap().stderr)
+            );
+            break;
+        }
+        assert!(Instant::now() < end, "timeout");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let frames: Vec<_> = got
+        .iter()
+        .filter(|s| s.flags & daemon_flags::HEARTBEAT == 0)
+        .collect();
+    let want = offline(&cfg, &log);
+    assert!(
+        frames.len() >= want.len() - 20,
+        "received {} of {} statuses",
+        frames.len(),
+        want.len()
+    );
+    // Every received frame status equals the offline one with the same frame time.
+    let mut matched = 0;
+    for s in &frames {
+        let w = want
+            .iter()
+            .find(|w| w.frame_t_ns == s.frame_t_ns)
+            .expect("an offline status for each frame");
+        assert!(same_values(s, w), "live {s:?}\noffline {w:?}");
+        matched += 1;
+    }
+    println!("{matched} live statuses equal the offline computation bit for bit");
+    // The level rises as the slope does.
+    let levels: Vec<u8> = frames.iter().map(|s| s.level).collect();
+    assert_eq!(levels.first(), Some(&0));
+    // Rising 7°/s, the time to limit brings DANGER before the ratio alone would.
+    assert!(levels.contains(&1) && levels.contains(&3), "{levels:?}");
+    assert!(levels.windows(2).all(|w| w[1] >= w[0]), "{levels:?}");
+    assert!(frames.windows(2).all(|w| w[1].sequence > w[0].sequence));
+    assert!(frames.iter().all(|s| s.version == 1 && s.model == b'B'));
+    drop(sub);
+    drop(node);
+    remove_global_segment(&prefix);
+}
+
+/// Tests use their own prefixes; leave nothing of them in /dev/shm.
+fn remove_global_segment(prefix: &str) {
+    for f in shm_files(prefix) {
+        let _ = std::fs::remove_file(f);
+    }
+}
+
+fn shm_files(prefix: &str) -> Vec<String> {
+    let mut out = vec![];
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            for e in rd.flatten() {
+                let n = e.file_name().to_string_lossy().to_string();
+                if n.contains(prefix) {
+                    out.push(format!("{dir}/{n}"));
+                }
+            }
+        }
+        // Nested service/node folders.
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            for e in rd.flatten().filter(|e| e.path().is_dir()) {
+                if let Ok(sub) = std::fs::read_dir(e.path()) {
+                    for f in sub.flatten() {
+                        let n = f.file_name().to_string_lossy().to_string();
+                        if n.contains(prefix) {
+                            out.push(f.path().display().to_string());
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn missing_interface_is_fault_bus_down_and_sigterm_exits_cleanly() {
+    let d = dir("busdown");
+    let prefix = format!("rwt{}b_", std::process::id());
+    let cfg = config(&d, &prefix);
+    let node = node(&prefix);
+    let child = daemon(&cfg, "can:rwnone0", &[]);
+    let sub = subscriber(&node);
+    let end = Instant::now() + Duration::from_secs(10);
+    let mut seen = None;
+    while seen.is_none() && Instant::now() < end {
+        if let Some(s) = sub.receive().unwrap() {
+            seen = Some(*s);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let s = seen.expect("a status while the bus is down");
+    assert_eq!(s.level, 4, "FAULT");
+    assert!(s.flags & daemon_flags::BUS_DOWN != 0);
+    assert!(s.margin1_deg.is_nan() && s.beta_deg.is_nan());
+    drop(sub);
+    drop(node);
+    // SIGTERM: exit 0, and nothing of ours left in shared memory.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "exit {:?}: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // iceoryx2 keeps exactly one global management segment per prefix
+    // (`…_node.0_10_0.global_mgmt`, shared by all nodes, reused by the next); no node,
+    // service or port file may remain.
+    let left: Vec<_> = shm_files(&prefix)
+        .into_iter()
+        .filter(|f| !f.ends_with(".global_mgmt"))
+        .collect();
+    assert!(left.is_empty(), "stale files: {left:?}");
+    assert!(shm_files(&prefix).len() <= 1);
+    remove_global_segment(&prefix);
+}
+
+#[test]
+fn invalid_configuration_exits_78_naming_the_key() {
+    let d = dir("badcfg");
+    let p = d.join("bad.toml");
+    std::fs::write(
+        &p,
+        include_str!("../config/rollwatch.toml").replacen("mass_kg = 3000.0", "mass_kg = -1.0", 1),
+    )
+    .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+        .arg("--config")
+        .arg(&p)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(78));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("[tractor] mass_kg = -1: must be > 0"));
+}
+
+#[test]
+fn corrupt_envelope_cache_is_rebuilt_never_trusted() {
+    let d = dir("cache");
+    let prefix = format!("rwt{}c_", std::process::id());
+    let cfg_path = config(&d, &prefix);
+    let cfg = rollwatch::config::load(&cfg_path).unwrap();
+    let cache = d.join("cache");
+    let first = rollwatch::daemon::envelopes(&cfg, cfg.model, Some(&cache)).unwrap();
+    let files: Vec<_> = std::fs::read_dir(&cache)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    assert_eq!(files.len(), 2, "bare tractor + sprayer");
+    for f in &files {
+        let mut b = std::fs::read(f).unwrap();
+        let n = b.len();
+        b[n / 2] ^= 0xFF;
+        std::fs::write(f, b).unwrap();
+    }
+    let again = rollwatch::daemon::envelopes(&cfg, cfg.model, Some(&cache)).unwrap();
+    assert_eq!(first, again);
+    // And the rebuilt files are valid again.
+    for f in &files {
+        assert!(rollwatch::envelope::Envelope::from_cbor(&std::fs::read(f).unwrap()).is_ok());
+    }
+}
