@@ -160,6 +160,9 @@ impl CanSource {
                         system_time_ns(SystemTime::now())
                     }
                 };
+                // Microseconds, as candump logs hold them: a recording then replays to
+                // exactly what was computed live.
+                let t_ns = t_ns - t_ns.rem_euclid(1000);
                 self.on_frame(&frame, t_ns)
             }
             Err(e)
