@@ -329,3 +329,96 @@ fn corrupt_envelope_cache_is_rebuilt_never_trusted() {
         assert!(rollwatch::envelope::Envelope::from_cbor(&std::fs::read(f).unwrap()).is_ok());
     }
 }
+
+/// 20 s of a steady 12° slope at 100 Hz.
+fn steady_log(d: &Path) -> PathBuf {
+    let mut log = String::new();
+    let (p, r) = common::euler_pitch_roll(common::up(12.0, 90.0));
+    let raw = |a: f64| ((a + 250.0) * 32768.0).round() as u32;
+    let (p, r) = (raw(p), raw(r));
+    for i in 0..2000 {
+        let t = 1_700_000_000.0 + i as f64 * 0.01;
+        log.push_str(&format!(
+            "({t:.6}) can0 0CF029E2#{:02X}{:02X}{:02X}{:02X}{:02X}{:02X}0005\n",
+            p & 0xFF, (p >> 8) & 0xFF, p >> 16, r & 0xFF, (r >> 8) & 0xFF, r >> 16
+        ));
+    }
+    let p = d.join("steady.log");
+    std::fs::write(&p, log).unwrap();
+    p
+}
+
+fn receive_some(sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()>, n: usize, within: Duration) -> Vec<StabilityStatus> {
+    let end = Instant::now() + within;
+    let mut got = vec![];
+    while got.len() < n && Instant::now() < end {
+        while let Some(s) = sub.receive().unwrap() {
+            got.push(*s);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    got
+}
+
+#[test]
+fn daemon_sigkill_and_restart_the_subscriber_resumes() {
+    let d = dir("kill");
+    let prefix = format!("rwt{}d_", std::process::id());
+    let cfg = config(&d, &prefix);
+    let log = steady_log(&d);
+    let node = node(&prefix);
+    let mut first = daemon(&cfg, &format!("log:{}", log.display()), &[]);
+    let sub = subscriber(&node);
+    assert!(receive_some(&sub, 20, Duration::from_secs(10)).len() >= 20);
+    first.kill().unwrap();
+    first.wait().unwrap();
+    // The same subscriber, untouched, receives from the restarted daemon.
+    let mut second = daemon(&cfg, &format!("log:{}", log.display()), &[]);
+    let got = receive_some(&sub, 20, Duration::from_secs(15));
+    assert!(got.len() >= 20, "after the restart only {} samples", got.len());
+    assert!(got.iter().all(|s| s.level == 0));
+    unsafe { libc::kill(second.id() as i32, libc::SIGTERM) };
+    assert!(second.wait().unwrap().success());
+    drop(sub);
+    drop(node);
+    remove_global_segment(&prefix);
+}
+
+#[test]
+fn subscriber_process_killed_and_restarted_leaves_the_daemon_unaffected() {
+    let d = dir("subkill");
+    let prefix = format!("rwt{}e_", std::process::id());
+    let cfg = config(&d, &prefix);
+    let log = steady_log(&d);
+    let mut dmn = daemon(&cfg, &format!("log:{}", log.display()), &[]);
+    let watch = |once: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_rollwatch"));
+        c.arg("watch").arg("--config").arg(&cfg).arg("--json").args(["--wait", "15"]);
+        if once {
+            c.arg("--once");
+        }
+        c
+    };
+    let mut w = watch(false).stdout(Stdio::piped()).spawn().unwrap();
+    {
+        use std::io::BufRead as _;
+        let mut lines = std::io::BufReader::new(w.stdout.take().unwrap()).lines();
+        for _ in 0..10 {
+            let l = lines.next().expect("a status line").unwrap();
+            let v: serde_json::Value = serde_json::from_str(&l).unwrap();
+            assert_eq!(v["level"], "OK");
+        }
+    }
+    w.kill().unwrap();
+    w.wait().unwrap();
+    assert!(dmn.try_wait().unwrap().is_none(), "the daemon died with its subscriber");
+    // A new subscriber gets the current status at once.
+    let o = watch(true).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
+    assert_eq!(v["level"], "OK");
+    assert!((v["beta_deg"].as_f64().unwrap() - 12.0).abs() < 0.01);
+    unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };
+    assert!(dmn.wait().unwrap().success());
+    remove_global_segment(&prefix);
+}

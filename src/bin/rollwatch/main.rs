@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 mod calibrate;
 mod decode;
+mod watch;
 
 use rollwatch::config::{self, EXIT_CONFIG};
 use rollwatch::envelope::{DEFAULT_STEP_DEG, Envelope, EnvelopeRequest};
@@ -72,6 +73,20 @@ enum Command {
         /// Store the result in the configuration file.
         #[arg(long)]
         write: bool,
+    },
+    /// Print rollwatchd's status as it is published (a line, or `--json` one object per
+    /// sample); `--once` prints the current status and exits.
+    Watch {
+        /// Configuration whose [daemon] settings name the services.
+        #[arg(long, default_value = "config/rollwatch.toml")]
+        config: PathBuf,
+        #[arg(long)]
+        json: bool,
+        #[arg(long)]
+        once: bool,
+        /// How long to wait for the daemon, seconds.
+        #[arg(long, default_value_t = 5.0)]
+        wait: f64,
     },
     /// Load and validate a configuration; print what it describes.
     CheckConfig {
@@ -193,6 +208,14 @@ fn main() -> ExitCode {
             format,
             summary,
         } => decode_cmd(&log, config.as_deref(), format, summary),
+        Command::Watch {
+            config,
+            json,
+            once,
+            wait,
+        } => config::load(&config)
+            .map_err(Failure::from)
+            .and_then(|cfg| watch::run(&cfg, json, once, wait).map_err(|e| Failure::new(1, e))),
         Command::Calibrate {
             method,
             config,
