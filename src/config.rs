@@ -28,6 +28,7 @@ pub struct DaemonSettings {
     pub heartbeat_ms: u64,
     pub status_service: String,
     pub envelope_service: String,
+    pub control_service: String,
     /// iceoryx2 file prefix and root path, to isolate instances (tests, displays).
     pub iceoryx2_prefix: Option<String>,
     pub iceoryx2_root_path: Option<String>,
@@ -42,6 +43,7 @@ impl Default for DaemonSettings {
             heartbeat_ms: 100,
             status_service: "rollwatch/status".into(),
             envelope_service: "rollwatch/envelope".into(),
+            control_service: "rollwatch/control".into(),
             iceoryx2_prefix: None,
             iceoryx2_root_path: None,
             cache_dir: None,
@@ -209,6 +211,7 @@ struct RawDaemon {
     heartbeat_ms: Option<Spanned<i64>>,
     status_service: Option<String>,
     envelope_service: Option<String>,
+    control_service: Option<String>,
     iceoryx2_prefix: Option<String>,
     iceoryx2_root_path: Option<String>,
     cache_dir: Option<String>,
@@ -454,6 +457,9 @@ impl RawConfig {
             }
             if let Some(v) = &d.envelope_service {
                 daemon.envelope_service = v.clone();
+            }
+            if let Some(v) = &d.control_service {
+                daemon.control_service = v.clone();
             }
             daemon.iceoryx2_prefix = d.iceoryx2_prefix.clone();
             daemon.iceoryx2_root_path = d.iceoryx2_root_path.clone();

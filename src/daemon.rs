@@ -15,6 +15,10 @@ use crate::can::candump::{LogFrame, LogReader, Record};
 use crate::can::frame::Frame;
 use crate::can::socket::{CanSource, SocketConfig, SocketEvent, system_time_ns};
 use crate::config::DaemonSettings;
+use crate::control::{
+    COMMAND_COUNTERS, COMMAND_LIST, COMMAND_SET_IMPLEMENT, ControlRequest, ControlResponse,
+    DaemonCounters, LatencyHistogram, RESULT_BAD_REQUEST, RESULT_OK, RESULT_UNKNOWN_IMPLEMENT,
+};
 use crate::envelope::{Envelope, EnvelopeRequest};
 use crate::model::rigid::PivotCase;
 use crate::pipeline::{Output, Pipeline};
@@ -363,6 +367,36 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
     };
     send_envelope(&envelope_blob)?;
 
+    let control_name: ServiceName = settings
+        .control_service
+        .as_str()
+        .try_into()
+        .map_err(|e| format!("service name {:?}: {e:?}", settings.control_service))?;
+    let control = node
+        .service_builder(&control_name)
+        .request_response::<ControlRequest, ControlResponse>()
+        .open_or_create()
+        .map_err(|e| format!("iceoryx2 service {}: {e:?}", settings.control_service))?;
+    let server = control
+        .server_builder()
+        .create()
+        .map_err(|e| format!("iceoryx2 server: {e:?}"))?;
+    let mut names = [[0u8; crate::control::NAME_LEN]; crate::control::MAX_IMPLEMENTS + 1];
+    let implement_count = (cfg.implements.len() + 1).min(crate::control::MAX_IMPLEMENTS + 1);
+    names[0] = crate::control::name_field("none");
+    for (i, imp) in cfg
+        .implements
+        .iter()
+        .take(crate::control::MAX_IMPLEMENTS)
+        .enumerate()
+    {
+        names[i + 1] = crate::control::name_field(&imp.name);
+    }
+    let mut latency = LatencyHistogram::default();
+    let mut bus_downs = 0u64;
+    let mut published = 0u64;
+    let live = matches!(opts.source, SourceSpec::Can(_));
+
     let heartbeat = Duration::from_millis(settings.heartbeat_ms);
     let filters = pipeline.input.can_filters().to_vec();
     let mut source = Source::open(&opts.source, filters, heartbeat)?;
@@ -425,6 +459,7 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
             }
             Event::Down(reason) => {
                 tracing::warn!(%reason, "CAN down");
+                bus_downs += 1;
                 pipeline.set_bus_down(true);
                 Some(pipeline.handle_tick(system_time_ns(SystemTime::now())))
             }
@@ -447,6 +482,10 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
         };
         if let Some(o) = out {
             publish(&o)?;
+            published += 1;
+            if live && o.status.flags & crate::status::daemon_flags::HEARTBEAT == 0 {
+                latency.record(system_time_ns(SystemTime::now()) - o.status.frame_t_ns);
+            }
             last_publish = Instant::now();
             if last_level != Some(o.status.level) {
                 last_level = Some(o.status.level);
@@ -461,6 +500,72 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
             last_ping = Instant::now();
         }
         let _ = publisher.update_connections();
+
+        // Control requests: cheap to poll, rare to arrive.
+        while let Ok(Some(req)) = server.receive() {
+            let mut resp = ControlResponse {
+                result: RESULT_OK,
+                active: 0,
+                implement_count: implement_count as u32,
+                _pad: 0,
+                implements: names,
+                counters: DaemonCounters::default(),
+            };
+            match req.command {
+                COMMAND_LIST | COMMAND_COUNTERS => {}
+                COMMAND_SET_IMPLEMENT => {
+                    let wanted = req.name();
+                    let idx = if wanted == "none" {
+                        Some(0)
+                    } else {
+                        cfg.implements
+                            .iter()
+                            .position(|i| i.name == wanted)
+                            .map(|i| i + 1)
+                    };
+                    match idx {
+                        Some(i) if pipeline.monitor.set_active(i) => {
+                            tracing::info!(implement = wanted, "active implement switched");
+                            if let Err(e) =
+                                send_envelope(&pipeline.monitor.envelopes()[i].to_cbor())
+                            {
+                                tracing::warn!(error = %e, "envelope not republished");
+                            }
+                        }
+                        _ => resp.result = RESULT_UNKNOWN_IMPLEMENT,
+                    }
+                }
+                _ => resp.result = RESULT_BAD_REQUEST,
+            }
+            resp.active = pipeline.monitor.active_index() as u32;
+            let c = &mut resp.counters;
+            let ic = pipeline.input.counters;
+            c.frames = ic.frames;
+            c.used = ic.used;
+            c.wrong_source = ic.wrong_source;
+            c.unused_known = ic.unused_known;
+            c.unrelated = ic.unrelated;
+            c.remote = ic.remote;
+            c.error_frames = ic.error_frames;
+            c.degraded_fields = ic.degraded_fields;
+            c.bad_log_lines = match &source {
+                Source::Log(l) => l.bad_lines,
+                Source::Can(_) => 0,
+            };
+            c.bus_downs = bus_downs;
+            c.published = published;
+            latency.fill(c);
+            let profiles = pipeline.input.profiles();
+            c.sensor_count = profiles.len().min(16) as u32;
+            for (i, p) in profiles.iter().take(16).enumerate() {
+                c.sensor_frames[i] = pipeline.input.per_sensor[i].frames;
+                c.sensor_pgn[i] = p.layout.pgn();
+                c.sensor_sa[i] = p.source_address;
+            }
+            if let Err(e) = req.send_copy(resp) {
+                tracing::warn!(error = ?e, "control response not sent");
+            }
+        }
     }
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
     if let Some(mut w) = recorder {

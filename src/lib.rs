@@ -7,6 +7,7 @@
 pub mod calibrate;
 pub mod can;
 pub mod config;
+pub mod control;
 pub mod daemon;
 pub mod envelope;
 pub mod estimator;

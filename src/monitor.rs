@@ -215,6 +215,10 @@ impl Monitor {
         }
     }
 
+    pub fn active_index(&self) -> usize {
+        self.active
+    }
+
     pub fn active(&self) -> &Envelope {
         &self.envelopes[self.active]
     }

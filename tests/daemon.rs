@@ -340,7 +340,12 @@ fn steady_log(d: &Path) -> PathBuf {
         let t = 1_700_000_000.0 + i as f64 * 0.01;
         log.push_str(&format!(
             "({t:.6}) can0 0CF029E2#{:02X}{:02X}{:02X}{:02X}{:02X}{:02X}0005\n",
-            p & 0xFF, (p >> 8) & 0xFF, p >> 16, r & 0xFF, (r >> 8) & 0xFF, r >> 16
+            p & 0xFF,
+            (p >> 8) & 0xFF,
+            p >> 16,
+            r & 0xFF,
+            (r >> 8) & 0xFF,
+            r >> 16
         ));
     }
     let p = d.join("steady.log");
@@ -348,7 +353,11 @@ fn steady_log(d: &Path) -> PathBuf {
     p
 }
 
-fn receive_some(sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()>, n: usize, within: Duration) -> Vec<StabilityStatus> {
+fn receive_some(
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()>,
+    n: usize,
+    within: Duration,
+) -> Vec<StabilityStatus> {
     let end = Instant::now() + within;
     let mut got = vec![];
     while got.len() < n && Instant::now() < end {
@@ -375,7 +384,11 @@ fn daemon_sigkill_and_restart_the_subscriber_resumes() {
     // The same subscriber, untouched, receives from the restarted daemon.
     let mut second = daemon(&cfg, &format!("log:{}", log.display()), &[]);
     let got = receive_some(&sub, 20, Duration::from_secs(15));
-    assert!(got.len() >= 20, "after the restart only {} samples", got.len());
+    assert!(
+        got.len() >= 20,
+        "after the restart only {} samples",
+        got.len()
+    );
     assert!(got.iter().all(|s| s.level == 0));
     unsafe { libc::kill(second.id() as i32, libc::SIGTERM) };
     assert!(second.wait().unwrap().success());
@@ -393,7 +406,11 @@ fn subscriber_process_killed_and_restarted_leaves_the_daemon_unaffected() {
     let mut dmn = daemon(&cfg, &format!("log:{}", log.display()), &[]);
     let watch = |once: bool| {
         let mut c = Command::new(env!("CARGO_BIN_EXE_rollwatch"));
-        c.arg("watch").arg("--config").arg(&cfg).arg("--json").args(["--wait", "15"]);
+        c.arg("watch")
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--json")
+            .args(["--wait", "15"]);
         if once {
             c.arg("--once");
         }
@@ -411,13 +428,62 @@ fn subscriber_process_killed_and_restarted_leaves_the_daemon_unaffected() {
     }
     w.kill().unwrap();
     w.wait().unwrap();
-    assert!(dmn.try_wait().unwrap().is_none(), "the daemon died with its subscriber");
+    assert!(
+        dmn.try_wait().unwrap().is_none(),
+        "the daemon died with its subscriber"
+    );
     // A new subscriber gets the current status at once.
     let o = watch(true).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
     assert_eq!(v["level"], "OK");
     assert!((v["beta_deg"].as_f64().unwrap() - 12.0).abs() < 0.01);
+    unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };
+    assert!(dmn.wait().unwrap().success());
+    remove_global_segment(&prefix);
+}
+
+#[test]
+fn control_service_lists_switches_implements_and_reports_counters() {
+    let d = dir("control");
+    let prefix = format!("rwt{}f_", std::process::id());
+    let cfg = config(&d, &prefix);
+    let log = steady_log(&d);
+    let mut dmn = daemon(&cfg, &format!("log:{}", log.display()), &[]);
+    let cli = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+            .args(args)
+            .arg("--config")
+            .arg(&cfg)
+            .output()
+            .unwrap()
+    };
+    let o = cli(&["implement", "list"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(String::from_utf8_lossy(&o.stdout), "* none\n  sprayer\n");
+    let o = cli(&["implement", "set", "sprayer"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        String::from_utf8_lossy(&cli(&["implement", "list"]).stdout),
+        "  none\n* sprayer\n"
+    );
+    let o = cli(&["implement", "set", "plough"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no implement \"plough\""));
+    // Statuses now carry the sprayer envelope (index 1): on 12° at σ = 90° its β1 differs.
+    let w = cli(&["watch", "--json", "--once"]);
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&w.stdout).trim()).unwrap();
+    assert_eq!(v["implement"], 1);
+    let o = cli(&["status", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
+    assert!(v["frames"].as_u64().unwrap() > 0 && v["used"] == v["frames"]);
+    assert_eq!(v["active_implement"], "sprayer");
+    assert_eq!(v["sensors"][0]["pgn"], 61481);
+    assert!(v["sensors"][0]["frames"].as_u64().unwrap() > 0);
     unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };
     assert!(dmn.wait().unwrap().success());
     remove_global_segment(&prefix);

@@ -401,14 +401,24 @@ mod daemon_on_vcan {
     fn node(prefix: &str) -> Node<ipc::Service> {
         let mut c = Config::default();
         c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
-        NodeBuilder::new().config(&c).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap()
+        NodeBuilder::new()
+            .config(&c)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .unwrap()
     }
 
-    fn subscriber(node: &Node<ipc::Service>) -> iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()> {
+    fn subscriber(
+        node: &Node<ipc::Service>,
+    ) -> iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()> {
         let name: ServiceName = "rollwatch/status".try_into().unwrap();
         let end = Instant::now() + Duration::from_secs(30);
         loop {
-            if let Ok(s) = node.service_builder(&name).publish_subscribe::<StabilityStatus>().open() {
+            if let Ok(s) = node
+                .service_builder(&name)
+                .publish_subscribe::<StabilityStatus>()
+                .open()
+            {
                 return s.subscriber_builder().buffer_size(16).create().unwrap();
             }
             assert!(Instant::now() < end, "no status service");
@@ -416,9 +426,18 @@ mod daemon_on_vcan {
         }
     }
 
-    fn start(cfg: &std::path::Path, iface: &str, record: Option<&std::path::Path>) -> std::process::Child {
+    fn start(
+        cfg: &std::path::Path,
+        iface: &str,
+        record: Option<&std::path::Path>,
+    ) -> std::process::Child {
         let mut c = Command::new(env!("CARGO_BIN_EXE_rollwatchd"));
-        c.arg("--config").arg(cfg).args(["--source", &format!("can:{iface}"), "--log-level", "warn"]);
+        c.arg("--config").arg(cfg).args([
+            "--source",
+            &format!("can:{iface}"),
+            "--log-level",
+            "warn",
+        ]);
         if let Some(r) = record {
             c.arg("--record").arg(r);
         }
@@ -433,7 +452,15 @@ mod daemon_on_vcan {
         let (p, r) = ((-u[0]).asin().to_degrees(), u[1].atan2(u[2]).to_degrees());
         let raw = |a: f64| ((a + 250.0) * 32768.0).round() as u32;
         let (p, r) = (raw(p), raw(r));
-        format!("0CF029E2#{:02X}{:02X}{:02X}{:02X}{:02X}{:02X}0005", p & 0xFF, (p >> 8) & 0xFF, p >> 16, r & 0xFF, (r >> 8) & 0xFF, r >> 16)
+        format!(
+            "0CF029E2#{:02X}{:02X}{:02X}{:02X}{:02X}{:02X}0005",
+            p & 0xFF,
+            (p >> 8) & 0xFF,
+            p >> 16,
+            r & 0xFF,
+            (r >> 8) & 0xFF,
+            r >> 16
+        )
     }
 
     fn term(child: std::process::Child) {
@@ -452,7 +479,10 @@ mod daemon_on_vcan {
         let mut log = String::new();
         for i in 0..200 {
             let t = 1_700_000_000.0 + i as f64 * 0.01;
-            log.push_str(&format!("({t:.6}) can0 {}\n", ssi2(5.0 + 20.0 * i as f64 / 200.0)));
+            log.push_str(&format!(
+                "({t:.6}) can0 {}\n",
+                ssi2(5.0 + 20.0 * i as f64 / 200.0)
+            ));
         }
         let log_path = dir.join("slope.log");
         std::fs::write(&log_path, log).unwrap();
@@ -462,7 +492,12 @@ mod daemon_on_vcan {
         let sub = subscriber(&node);
         std::thread::sleep(Duration::from_millis(300));
         // Play while draining: the subscriber buffer holds 16 samples.
-        let mut player = Command::new("canplayer").arg("-I").arg(&log_path).arg("vcan0=can0").spawn().unwrap();
+        let mut player = Command::new("canplayer")
+            .arg("-I")
+            .arg(&log_path)
+            .arg("vcan0=can0")
+            .spawn()
+            .unwrap();
         let mut got = vec![];
         let mut end = Instant::now() + Duration::from_secs(30);
         let mut played = false;
@@ -478,7 +513,10 @@ mod daemon_on_vcan {
         }
         assert!(played && player.wait().unwrap().success());
         term(daemon);
-        let frames: Vec<StabilityStatus> = got.into_iter().filter(|s| s.flags & daemon_flags::HEARTBEAT == 0).collect();
+        let frames: Vec<StabilityStatus> = got
+            .into_iter()
+            .filter(|s| s.flags & daemon_flags::HEARTBEAT == 0)
+            .collect();
         // Offline: the same core over the daemon's own recording (kernel timestamps).
         let c = rollwatch::config::load(&cfg).unwrap();
         let envs = rollwatch::daemon::envelopes(&c, c.model, None).unwrap();
@@ -486,20 +524,48 @@ mod daemon_on_vcan {
         let text = std::fs::read_to_string(&rec).unwrap();
         let mut want = vec![];
         for line in text.lines() {
-            if let rollwatch::can::candump::Record::Frame(lf) = rollwatch::can::candump::parse_line(line).unwrap() {
+            if let rollwatch::can::candump::Record::Frame(lf) =
+                rollwatch::can::candump::parse_line(line).unwrap()
+            {
                 if let Some(o) = p.handle_frame(&lf.frame) {
                     want.push(o.status);
                 }
             }
         }
         assert_eq!(want.len(), 200, "all 200 frames recorded and used");
-        assert!(frames.len() >= 190, "received {} frame statuses", frames.len());
+        assert!(
+            frames.len() >= 190,
+            "received {} frame statuses",
+            frames.len()
+        );
         for s in &frames {
-            let w = want.iter().find(|w| w.frame_t_ns == s.frame_t_ns).expect("offline status");
-            assert_eq!((s.level, s.beta_deg.to_bits(), s.margin1_deg.to_bits(), s.ratio.to_bits()), (w.level, w.beta_deg.to_bits(), w.margin1_deg.to_bits(), w.ratio.to_bits()));
+            let w = want
+                .iter()
+                .find(|w| w.frame_t_ns == s.frame_t_ns)
+                .expect("offline status");
+            assert_eq!(
+                (
+                    s.level,
+                    s.beta_deg.to_bits(),
+                    s.margin1_deg.to_bits(),
+                    s.ratio.to_bits()
+                ),
+                (
+                    w.level,
+                    w.beta_deg.to_bits(),
+                    w.margin1_deg.to_bits(),
+                    w.ratio.to_bits()
+                )
+            );
         }
-        assert!(frames.iter().any(|s| s.level >= 2), "the slope reached WARNING");
-        println!("{} live statuses over vcan equal the offline replay of the recording", frames.len());
+        assert!(
+            frames.iter().any(|s| s.level >= 2),
+            "the slope reached WARNING"
+        );
+        println!(
+            "{} live statuses over vcan equal the offline replay of the recording",
+            frames.len()
+        );
     }
 
     #[test]
@@ -508,7 +574,10 @@ mod daemon_on_vcan {
             return;
         }
         let iface = "rwd0";
-        let _ = Command::new("ip").args(["link", "del", iface]).stderr(std::process::Stdio::null()).status();
+        let _ = Command::new("ip")
+            .args(["link", "del", iface])
+            .stderr(std::process::Stdio::null())
+            .status();
         ip(&format!("link add {iface} type vcan"));
         ip(&format!("link set {iface} up"));
         let (cfg, prefix) = isolated_config("b");
@@ -516,21 +585,22 @@ mod daemon_on_vcan {
         let daemon = start(&cfg, iface, None);
         let sub = subscriber(&node);
         let tx = CanSender::open(iface).unwrap();
-        let wait_for = |pred: &dyn Fn(&StabilityStatus) -> bool, what: &str, tx: Option<&CanSender>| {
-            let end = Instant::now() + Duration::from_secs(5);
-            loop {
-                if let Some(t) = tx {
-                    let _ = t.send(&frame(&ssi2(10.0)));
-                }
-                while let Some(s) = sub.receive().unwrap() {
-                    if pred(&s) {
-                        return *s;
+        let wait_for =
+            |pred: &dyn Fn(&StabilityStatus) -> bool, what: &str, tx: Option<&CanSender>| {
+                let end = Instant::now() + Duration::from_secs(5);
+                loop {
+                    if let Some(t) = tx {
+                        let _ = t.send(&frame(&ssi2(10.0)));
                     }
+                    while let Some(s) = sub.receive().unwrap() {
+                        if pred(&s) {
+                            return *s;
+                        }
+                    }
+                    assert!(Instant::now() < end, "timed out waiting for {what}");
+                    std::thread::sleep(Duration::from_millis(20));
                 }
-                assert!(Instant::now() < end, "timed out waiting for {what}");
-                std::thread::sleep(Duration::from_millis(20));
-            }
-        };
+            };
         let ok = wait_for(&|s| s.level == 0, "OK on a 10° slope", Some(&tx));
         assert_eq!(ok.flags & daemon_flags::BUS_DOWN, 0);
         drop(tx);
@@ -541,7 +611,11 @@ mod daemon_on_vcan {
         ip(&format!("link set {iface} up"));
         std::thread::sleep(Duration::from_millis(500));
         let tx = CanSender::open(iface).unwrap();
-        let back = wait_for(&|s| s.level == 0 && s.flags & daemon_flags::BUS_DOWN == 0, "recovery", Some(&tx));
+        let back = wait_for(
+            &|s| s.level == 0 && s.flags & daemon_flags::BUS_DOWN == 0,
+            "recovery",
+            Some(&tx),
+        );
         assert!(back.beta_deg.is_finite());
         term(daemon);
         ip(&format!("link del {iface}"));

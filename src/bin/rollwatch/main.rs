@@ -8,6 +8,7 @@ use std::time::Instant;
 use clap::{Parser, Subcommand, ValueEnum};
 
 mod calibrate;
+mod control_cmd;
 mod decode;
 mod watch;
 
@@ -88,6 +89,20 @@ enum Command {
         #[arg(long, default_value_t = 5.0)]
         wait: f64,
     },
+    /// List or switch rollwatchd's active implement.
+    Implement {
+        #[command(subcommand)]
+        action: ImplementAction,
+        #[arg(long, default_value = "config/rollwatch.toml", global = true)]
+        config: PathBuf,
+    },
+    /// rollwatchd's counters: frames per sensor, ignored, bad, bus losses, latency.
+    Status {
+        #[arg(long, default_value = "config/rollwatch.toml")]
+        config: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// Load and validate a configuration; print what it describes.
     CheckConfig {
         /// Vehicle configuration (TOML).
@@ -141,6 +156,14 @@ enum ModelArg {
 enum PivotArg {
     Stop,
     Zero,
+}
+
+#[derive(Subcommand)]
+enum ImplementAction {
+    /// The implements rollwatchd knows (* = active).
+    List,
+    /// Switch the active implement (`none` for the bare tractor).
+    Set { name: String },
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -208,6 +231,18 @@ fn main() -> ExitCode {
             format,
             summary,
         } => decode_cmd(&log, config.as_deref(), format, summary),
+        Command::Implement { action, config } => config::load(&config)
+            .map_err(Failure::from)
+            .and_then(|cfg| {
+                match action {
+                    ImplementAction::List => control_cmd::list(&cfg),
+                    ImplementAction::Set { name } => control_cmd::set(&cfg, &name),
+                }
+                .map_err(|e| Failure::new(1, e))
+            }),
+        Command::Status { config, json } => config::load(&config)
+            .map_err(Failure::from)
+            .and_then(|cfg| control_cmd::status(&cfg, json).map_err(|e| Failure::new(1, e))),
         Command::Watch {
             config,
             json,

@@ -25,11 +25,19 @@ pub fn flag_words(flags: u32) -> Vec<&'static str> {
         (daemon_flags::BUS_DOWN, "CAN BUS DOWN"),
         (daemon_flags::HEARTBEAT, "HEARTBEAT"),
     ];
-    names.iter().filter(|(b, _)| flags & b != 0).map(|(_, n)| *n).collect()
+    names
+        .iter()
+        .filter(|(b, _)| flags & b != 0)
+        .map(|(_, n)| *n)
+        .collect()
 }
 
 fn num(v: f64) -> serde_json::Value {
-    if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null }
+    if v.is_finite() {
+        serde_json::json!(v)
+    } else {
+        serde_json::Value::Null
+    }
 }
 
 pub fn json(s: &StabilityStatus) -> serde_json::Value {
@@ -61,7 +69,13 @@ pub fn json(s: &StabilityStatus) -> serde_json::Value {
 }
 
 fn line(s: &StabilityStatus) -> String {
-    let f = |v: f64, p: usize| if v.is_finite() { format!("{v:.p$}") } else { "-".into() };
+    let f = |v: f64, p: usize| {
+        if v.is_finite() {
+            format!("{v:.p$}")
+        } else {
+            "-".into()
+        }
+    };
     format!(
         "{:<8} β {}° ({} %) σ {}°  β_eff {}°  margin {}°  ratio {}  time to limit {} s  {}",
         s.level().name(),
@@ -82,17 +96,28 @@ pub fn run(cfg: &VehicleConfig, as_json: bool, once: bool, wait_s: f64) -> Resul
         .config(&ice)
         .create::<ipc::Service>()
         .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
-    let name: ServiceName = cfg.daemon.status_service.as_str().try_into().map_err(|e| format!("{e:?}"))?;
+    let name: ServiceName = cfg
+        .daemon
+        .status_service
+        .as_str()
+        .try_into()
+        .map_err(|e| format!("{e:?}"))?;
     let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
     let mut said = false;
     let (status, event) = loop {
-        let s = node.service_builder(&name).publish_subscribe::<StabilityStatus>().open();
+        let s = node
+            .service_builder(&name)
+            .publish_subscribe::<StabilityStatus>()
+            .open();
         let e = node.service_builder(&name).event().open();
         if let (Ok(s), Ok(e)) = (s, e) {
             break (s, e);
         }
         if Instant::now() > deadline {
-            return Err(format!("no rollwatchd is publishing {} (waited {wait_s} s)", cfg.daemon.status_service));
+            return Err(format!(
+                "no rollwatchd is publishing {} (waited {wait_s} s)",
+                cfg.daemon.status_service
+            ));
         }
         if !said && !as_json {
             eprintln!("waiting for rollwatchd …");
@@ -102,14 +127,24 @@ pub fn run(cfg: &VehicleConfig, as_json: bool, once: bool, wait_s: f64) -> Resul
             return Ok(());
         }
     };
-    let sub = status.subscriber_builder().create().map_err(|e| format!("subscriber: {e:?}"))?;
-    let listener = event.listener_builder().create().map_err(|e| format!("listener: {e:?}"))?;
+    let sub = status
+        .subscriber_builder()
+        .create()
+        .map_err(|e| format!("subscriber: {e:?}"))?;
+    let listener = event
+        .listener_builder()
+        .create()
+        .map_err(|e| format!("listener: {e:?}"))?;
     let out = std::io::stdout();
     let mut out = out.lock();
     let started = Instant::now();
     loop {
         while let Some(s) = sub.receive().map_err(|e| format!("receive: {e:?}"))? {
-            let text = if as_json { json(&s).to_string() } else { line(&s) };
+            let text = if as_json {
+                json(&s).to_string()
+            } else {
+                line(&s)
+            };
             if writeln!(out, "{text}").and_then(|_| out.flush()).is_err() {
                 return Ok(());
             }
