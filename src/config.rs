@@ -34,6 +34,22 @@ pub struct DaemonSettings {
     pub iceoryx2_root_path: Option<String>,
     /// Where generated envelopes are cached (CBOR, keyed by the input hash).
     pub cache_dir: Option<PathBuf>,
+    pub realtime: RealtimeSettings,
+    /// tracing filter (e.g. "info", "rollwatch=debug"); RUST_LOG and --log-level win.
+    pub log_level: Option<String>,
+}
+
+/// `[realtime]`: scheduling for the frame loop, applied at start.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RealtimeSettings {
+    /// SCHED_FIFO priority 1..=99; 0 leaves the normal scheduler.
+    pub priority: u8,
+    /// Pin the daemon to this CPU.
+    pub cpu: Option<usize>,
+    /// Lock all memory (no page faults on the frame path).
+    pub mlockall: bool,
+    /// Refuse to start when a setting cannot be applied (else: a warning).
+    pub required: bool,
 }
 
 impl Default for DaemonSettings {
@@ -47,6 +63,8 @@ impl Default for DaemonSettings {
             iceoryx2_prefix: None,
             iceoryx2_root_path: None,
             cache_dir: None,
+            realtime: RealtimeSettings::default(),
+            log_level: None,
         }
     }
 }
@@ -202,6 +220,18 @@ struct RawConfig {
     #[serde(default)]
     can_layout: Vec<Spanned<RawLayout>>,
     daemon: Option<Spanned<RawDaemon>>,
+    realtime: Option<Spanned<RawRealtime>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRealtime {
+    priority: Option<Spanned<i64>>,
+    cpu: Option<Spanned<i64>>,
+    #[serde(default)]
+    mlockall: bool,
+    #[serde(default)]
+    required: bool,
 }
 
 #[derive(Deserialize)]
@@ -215,6 +245,7 @@ struct RawDaemon {
     iceoryx2_prefix: Option<String>,
     iceoryx2_root_path: Option<String>,
     cache_dir: Option<String>,
+    log_level: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -464,6 +495,34 @@ impl RawConfig {
             daemon.iceoryx2_prefix = d.iceoryx2_prefix.clone();
             daemon.iceoryx2_root_path = d.iceoryx2_root_path.clone();
             daemon.cache_dir = d.cache_dir.as_ref().map(PathBuf::from);
+            daemon.log_level = d.log_level.clone();
+        }
+        if let Some(r) = &self.realtime {
+            let r = r.get_ref();
+            if let Some(p) = &r.priority {
+                let v = *p.get_ref();
+                if !(0..=99).contains(&v) {
+                    return Err(locate.at(
+                        p.span(),
+                        "realtime.priority",
+                        format!("{v}: must be 0 (off) or a SCHED_FIFO priority 1..=99"),
+                    ));
+                }
+                daemon.realtime.priority = v as u8;
+            }
+            if let Some(c) = &r.cpu {
+                let v = *c.get_ref();
+                if !(0..1024).contains(&v) {
+                    return Err(locate.at(
+                        c.span(),
+                        "realtime.cpu",
+                        format!("{v}: not a CPU number"),
+                    ));
+                }
+                daemon.realtime.cpu = Some(v as usize);
+            }
+            daemon.realtime.mlockall = r.mlockall;
+            daemon.realtime.required = r.required;
         }
         let layouts = validate_layouts(&self.can_layout, locate)?;
         let sensors = validate_sensors(&self.sensor, &layouts, locate)?;

@@ -488,3 +488,106 @@ fn control_service_lists_switches_implements_and_reports_counters() {
     assert!(dmn.wait().unwrap().success());
     remove_global_segment(&prefix);
 }
+
+#[test]
+fn realtime_required_but_impossible_refuses_to_start() {
+    let d = dir("rt");
+    let prefix = format!("rwt{}g_", std::process::id());
+    let cfg = config(&d, &prefix);
+    let mut text = std::fs::read_to_string(&cfg).unwrap();
+    text.push_str("\n[realtime]\ncpu = 1000\nrequired = true\n");
+    std::fs::write(&cfg, text).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--source", "can:rwnone0"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("[realtime] required but not permitted") && err.contains("CPU affinity 1000"),
+        "{err}"
+    );
+}
+
+#[test]
+fn realtime_best_effort_starts_with_a_warning_or_applied() {
+    let d = dir("rt2");
+    let prefix = format!("rwt{}h_", std::process::id());
+    let cfg = config(&d, &prefix);
+    let mut text = std::fs::read_to_string(&cfg).unwrap();
+    text.push_str("\n[realtime]\npriority = 10\ncpu = 0\nmlockall = true\n");
+    std::fs::write(&cfg, text).unwrap();
+    let log = steady_log(&d);
+    let o = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+        .arg("--config")
+        .arg(&cfg)
+        .args([
+            "--source",
+            &format!("log:{}", log.display()),
+            "--speed",
+            "0",
+            "--exit-at-end",
+            "--log-level",
+            "info",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("real-time settings applied") || err.contains("[realtime] not applied"),
+        "{err}"
+    );
+    remove_global_segment(&prefix);
+}
+
+#[test]
+fn python_subscriber_with_the_official_bindings_receives_the_status() {
+    // Needs `pip install iceoryx2==0.10.0` (.ci/run installs it).
+    let probe = Command::new("python3")
+        .args(["-c", "import iceoryx2"])
+        .output();
+    if !probe.map(|o| o.status.success()).unwrap_or(false) {
+        if std::env::var("CI").is_ok() {
+            panic!("python3 with iceoryx2==0.10.0 is required in CI");
+        }
+        eprintln!("SKIPPED: python3 -m pip install iceoryx2==0.10.0 to run this test");
+        return;
+    }
+    let d = dir("py");
+    let prefix = format!("rwt{}i_", std::process::id());
+    let cfg = config(&d, &prefix);
+    let log = steady_log(&d);
+    let mut dmn = daemon(&cfg, &format!("log:{}", log.display()), &[]);
+    // Wait for the service, then let Python subscribe.
+    let n = node(&prefix);
+    drop(subscriber(&n));
+    let o = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/include/python/rollwatch_status.py"
+        ))
+        .args(["--prefix", &prefix, "--count", "5"])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), 5, "{out}");
+    assert!(
+        lines
+            .iter()
+            .all(|l| l.contains(" OK beta=12.000") && l.ends_with("version=1")),
+        "{out}"
+    );
+    unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };
+    assert!(dmn.wait().unwrap().success());
+    drop(n);
+    remove_global_segment(&prefix);
+}

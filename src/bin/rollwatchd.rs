@@ -35,27 +35,34 @@ struct Args {
     log_level: Option<String>,
 }
 
-fn init_logging(level: Option<&str>) {
+/// Log level: --log-level, else RUST_LOG, else the configuration's, else info. Under
+/// systemd (JOURNAL_STREAM set) structured records go to journald; on a terminal,
+/// human-readable lines to stderr.
+fn init_logging(cli: Option<&str>, config: Option<&str>) {
     use tracing_subscriber::EnvFilter;
-    let filter = match level {
+    use tracing_subscriber::prelude::*;
+    let filter = match cli {
         Some(l) => EnvFilter::new(l),
-        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
+        None => EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| EnvFilter::new(config.unwrap_or("info"))),
     };
-    // Under systemd (JOURNAL_STREAM set) no colours and no timestamps: journald stamps.
-    let journal = std::env::var_os("JOURNAL_STREAM").is_some();
-    let b = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr);
-    if journal {
-        b.with_ansi(false).without_time().init();
-    } else {
-        b.init();
+    if std::env::var_os("JOURNAL_STREAM").is_some() {
+        if let Ok(journald) = tracing_journald::layer() {
+            tracing_subscriber::registry()
+                .with(filter)
+                .with(journald)
+                .init();
+            return;
+        }
     }
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    init_logging(args.log_level.as_deref());
     daemon::install_signal_handlers();
     let cfg = match config::load(&args.config) {
         Ok(c) => c,
@@ -64,6 +71,7 @@ fn main() -> ExitCode {
             return ExitCode::from(EXIT_CONFIG as u8);
         }
     };
+    init_logging(args.log_level.as_deref(), cfg.daemon.log_level.as_deref());
     let source = match args.source.as_deref() {
         None => SourceSpec::Can(cfg.daemon.interface.clone()),
         Some(s) => match s.split_once(':') {

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Checks the units with systemd's own tools: `systemd-analyze verify` (with ExecStart
+# pointed at the freshly built binaries, since nothing is installed here) and the
+# offline security exposure score (target ≤ 2.5 for the daemon and the display).
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+bin=${1:?usage: check-units.sh TARGET_DIR (e.g. target/debug)}
+bin=$(cd "$bin" && pwd)
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+for u in rollwatchd.service rollwatch-display.service rollwatch-vcan@.service; do
+  sed -e "s#/usr/bin/rollwatchd#$bin/rollwatchd#" -e "s#/usr/bin/rollwatch #$bin/rollwatch #" "$here/$u" > "$tmp/$u"
+done
+cp "$tmp/rollwatch-vcan@.service" "$tmp/rollwatch-vcan@vcan0.service"
+out=$(cd "$tmp" && systemd-analyze verify --man=no ./rollwatchd.service ./rollwatch-display.service ./rollwatch-vcan@vcan0.service 2>&1 || true)
+# Only complaints about our own units count (not about the host's).
+bad=$(printf '%s\n' "$out" | grep -E '^rollwatch' || true)
+if [ -n "$bad" ]; then
+  printf 'systemd-analyze verify:\n%s\n' "$bad" >&2
+  exit 1
+fi
+echo "systemd-analyze verify: ok"
+fail=0
+for u in rollwatchd.service rollwatch-display.service; do
+  score=$(cd "$tmp" && systemd-analyze security --offline=yes "./$u" 2>/dev/null | sed -n 's/.*Overall exposure level for [^:]*: \([0-9.]*\).*/\1/p')
+  echo "$u: exposure $score (target <= 2.5)"
+  awk -v s="$score" 'BEGIN { exit !(s != "" && s <= 2.5) }' || fail=1
+done
+exit $fail
