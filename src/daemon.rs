@@ -541,8 +541,8 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
                 Some(pipeline.handle_tick(now))
             }
         };
-        if let Some(o) = out {
-            publish(&o)?;
+        if let Some(o) = &out {
+            publish(o)?;
             published += 1;
             if live && o.status.flags & crate::status::daemon_flags::HEARTBEAT == 0 {
                 latency.record(system_time_ns(SystemTime::now()) - o.status.frame_t_ns);
@@ -560,7 +560,11 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
             last_ping = Instant::now();
         }
-        let _ = publisher.update_connections();
+        // Late joiners get their history sample on the next send or here; only needed when
+        // nothing is being sent.
+        if out.is_none() {
+            let _ = publisher.update_connections();
+        }
 
         // Control requests: cheap to poll, rare to arrive.
         while let Ok(Some(req)) = server.receive() {

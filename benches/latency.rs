@@ -1,0 +1,369 @@
+//! Latency harness for rollwatchd (issue #6): frame handed over → StabilityStatus
+//! received by a subscriber process, beside the raw iceoryx2 one-way latency of an empty
+//! ping between two processes in the same run. Also the daemon's CPU share, RSS and
+//! start-up time to READY (cold envelope cache, two implements, model B).
+//!
+//!   cargo bench --bench latency -- [--seconds 60] [--can IFACE]
+//!
+//! Host mode (default, no CAN here): an injector thread writes candump lines stamped with
+//! the wall clock at hand-over into the daemon's stdin (`--source log:-`, speed 0). CAN
+//! mode (in the vcan VM): the injector sends on IFACE and the daemon reads the socket;
+//! latency runs from the kernel receive timestamp. Rates: inclinometer 100 Hz, IMU
+//! (ARI + ACCS) 100 Hz, heading 10 Hz.
+
+use std::io::Write;
+use std::os::unix::net::UnixDatagram;
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use iceoryx2::prelude::*;
+use rollwatch::status::StabilityStatus;
+
+fn now_ns() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as i64
+}
+
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("rollwatch.bench.Ping")]
+struct Ping {
+    t_ns: i64,
+}
+
+fn iox_config(prefix: &str) -> Config {
+    let mut c = Config::default();
+    c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
+    c
+}
+
+/// The second process of the raw ping: publishes a timestamp at 100 Hz and notifies.
+fn ping_publisher(prefix: &str, seconds: f64) {
+    let node = NodeBuilder::new()
+        .config(&iox_config(prefix))
+        .create::<ipc::Service>()
+        .unwrap();
+    let name: ServiceName = "rollwatch-bench/ping".try_into().unwrap();
+    let svc = node
+        .service_builder(&name)
+        .publish_subscribe::<Ping>()
+        .open_or_create()
+        .unwrap();
+    let ev = node
+        .service_builder(&name)
+        .event()
+        .open_or_create()
+        .unwrap();
+    let publisher = svc.publisher_builder().create().unwrap();
+    let notifier = ev.notifier_builder().create().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let end = Instant::now() + Duration::from_secs_f64(seconds);
+    let mut next = Instant::now();
+    while Instant::now() < end {
+        publisher.send_copy(Ping { t_ns: now_ns() }).unwrap();
+        let _ = notifier.notify();
+        next += Duration::from_millis(10);
+        if let Some(d) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(d);
+        }
+    }
+}
+
+fn percentiles(mut v: Vec<i64>) -> String {
+    if v.is_empty() {
+        return "no samples".into();
+    }
+    v.sort_unstable();
+    let q = |p: f64| v[((v.len() as f64 * p).ceil() as usize).clamp(1, v.len()) - 1] as f64 / 1e3;
+    format!(
+        "p50 {:7.1} µs  p99 {:7.1} µs  p99.9 {:7.1} µs  max {:7.1} µs  (n = {})",
+        q(0.5),
+        q(0.99),
+        q(0.999),
+        *v.last().unwrap() as f64 / 1e3,
+        v.len()
+    )
+}
+
+fn pct(v: &[i64], p: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_unstable();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[((v.len() as f64 * p).ceil() as usize).clamp(1, v.len()) - 1] as f64 / 1e3
+}
+
+fn cpu_ticks(pid: u32) -> u64 {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let after = s.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = after.split_whitespace().collect();
+    f.get(11).and_then(|x| x.parse::<u64>().ok()).unwrap_or(0)
+        + f.get(12).and_then(|x| x.parse::<u64>().ok()).unwrap_or(0)
+}
+
+fn rss_kb(pid: u32, key: &str) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .unwrap_or_default()
+        .lines()
+        .find(|l| l.starts_with(key))
+        .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
+        .unwrap_or(0)
+}
+
+fn frame_lines(i: u64) -> Vec<String> {
+    // A 10° side slope (left uphill): SSI2, ARI, ACCS at every tick; heading every 10th.
+    let roll = ((10.0 + 250.0) * 32768.0) as u32;
+    let ssi2 = format!(
+        "0CF029E2#00007D{:02X}{:02X}{:02X}0005",
+        roll & 0xFF,
+        (roll >> 8) & 0xFF,
+        roll >> 16
+    );
+    let mut v = vec![
+        ssi2,
+        "0CF02AE2#007D007D007D0005".to_string(),
+        "0CF02DE2#007D007DD5800005".to_string(),
+    ];
+    if i % 10 == 0 {
+        v.push("09F1121C#FF725AFF7FFF7FFD".to_string());
+    }
+    v
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let get = |k: &str| {
+        args.iter()
+            .position(|a| a == k)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let seconds: f64 = get("--seconds")
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60.0);
+    if let Some(prefix) = get("--ping-publisher") {
+        ping_publisher(&prefix, seconds);
+        return;
+    }
+    let can = get("--can");
+    let root = env!("CARGO_MANIFEST_DIR");
+    let tmp = std::env::temp_dir().join(format!("rollwatch-latency-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let prefix = format!("rwlat{}_", std::process::id());
+    let cfg_path = tmp.join("rollwatch.toml");
+    std::fs::write(
+        &cfg_path,
+        format!(
+            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncache_dir = \"{}\"\nheartbeat_ms = 100\n",
+            std::fs::read_to_string(format!("{root}/config/rollwatch.toml")).unwrap(),
+            tmp.join("cache").display()
+        ),
+    )
+    .unwrap();
+    let daemon_bin = format!("{root}/target/release/rollwatchd");
+    assert!(
+        std::path::Path::new(&daemon_bin).exists(),
+        "build it first: cargo build --release --bins"
+    );
+
+    // READY timing through our own NOTIFY_SOCKET.
+    let sock_path = tmp.join("notify.sock");
+    let sock = UnixDatagram::bind(&sock_path).unwrap();
+    sock.set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    let source = match &can {
+        Some(iface) => format!("can:{iface}"),
+        None => "log:-".to_string(),
+    };
+    let spawned = Instant::now();
+    let mut child = Command::new(&daemon_bin)
+        .arg("--config")
+        .arg(&cfg_path)
+        .args(["--source", &source, "--speed", "0", "--log-level", "warn"])
+        .env("NOTIFY_SOCKET", &sock_path)
+        .stdin(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut buf = [0u8; 256];
+    let ready_ms = loop {
+        let n = sock.recv(&mut buf).expect("READY within 10 s");
+        if String::from_utf8_lossy(&buf[..n]).contains("READY=1") {
+            break spawned.elapsed().as_secs_f64() * 1e3;
+        }
+    };
+    let pid = child.id();
+
+    let ping = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--ping-publisher",
+            &prefix,
+            "--seconds",
+            &format!("{}", seconds + 1.0),
+        ])
+        .spawn()
+        .unwrap();
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let status_lat = Arc::new(Mutex::new(Vec::<i64>::new()));
+    let ping_lat = Arc::new(Mutex::new(Vec::<i64>::new()));
+    let warmup_ns = now_ns() + 2_000_000_000;
+
+    // Receiver of the daemon's statuses, blocked on its event service.
+    let (p2, s2, l2) = (prefix.clone(), stop.clone(), status_lat.clone());
+    let statuses = std::thread::spawn(move || {
+        let node = NodeBuilder::new()
+            .config(&iox_config(&p2))
+            .create::<ipc::Service>()
+            .unwrap();
+        let name: ServiceName = "rollwatch/status".try_into().unwrap();
+        let svc = node
+            .service_builder(&name)
+            .publish_subscribe::<StabilityStatus>()
+            .open()
+            .unwrap();
+        let ev = node.service_builder(&name).event().open().unwrap();
+        let sub = svc.subscriber_builder().create().unwrap();
+        let listener = ev.listener_builder().create().unwrap();
+        while !s2.load(Ordering::Relaxed) {
+            let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
+            while let Some(s) = sub.receive().unwrap() {
+                let t = now_ns();
+                if s.flags & rollwatch::status::daemon_flags::HEARTBEAT == 0
+                    && s.frame_t_ns > warmup_ns
+                {
+                    l2.lock().unwrap().push(t - s.frame_t_ns);
+                }
+            }
+        }
+    });
+    // Receiver of the raw pings.
+    let (p3, s3, l3) = (prefix.clone(), stop.clone(), ping_lat.clone());
+    let pings = std::thread::spawn(move || {
+        let node = NodeBuilder::new()
+            .config(&iox_config(&p3))
+            .create::<ipc::Service>()
+            .unwrap();
+        let name: ServiceName = "rollwatch-bench/ping".try_into().unwrap();
+        let (svc, ev) = loop {
+            let a = node
+                .service_builder(&name)
+                .publish_subscribe::<Ping>()
+                .open();
+            let b = node.service_builder(&name).event().open();
+            if let (Ok(a), Ok(b)) = (a, b) {
+                break (a, b);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let sub = svc.subscriber_builder().create().unwrap();
+        let listener = ev.listener_builder().create().unwrap();
+        while !s3.load(Ordering::Relaxed) {
+            let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
+            while let Some(p) = sub.receive().unwrap() {
+                let t = now_ns();
+                if p.t_ns > warmup_ns {
+                    l3.lock().unwrap().push(t - p.t_ns);
+                }
+            }
+        }
+    });
+    std::thread::sleep(Duration::from_millis(300));
+
+    // Injector.
+    let cpu0 = cpu_ticks(pid);
+    let t_start = Instant::now();
+    let mut stdin = child.stdin.take().unwrap();
+    let sender = can
+        .as_deref()
+        .map(|i| rollwatch::can::socket::CanSender::open(i).expect("CAN interface"));
+    let mut next = Instant::now();
+    let mut i = 0u64;
+    while t_start.elapsed().as_secs_f64() < seconds {
+        for text in frame_lines(i) {
+            match &sender {
+                Some(tx) => {
+                    let f = rollwatch::can::candump::parse_frame(text.as_bytes(), 0).unwrap();
+                    tx.send(&f).unwrap();
+                }
+                None => {
+                    let t = now_ns();
+                    writeln!(
+                        stdin,
+                        "({}.{:06}) can0 {text}",
+                        t / 1_000_000_000,
+                        (t % 1_000_000_000) / 1000
+                    )
+                    .unwrap();
+                    stdin.flush().unwrap();
+                }
+            }
+        }
+        i += 1;
+        next += Duration::from_millis(10);
+        if let Some(d) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(d);
+        }
+    }
+    let elapsed = t_start.elapsed().as_secs_f64();
+    let cpu1 = cpu_ticks(pid);
+    let rss = rss_kb(pid, "VmRSS:");
+    let hwm = rss_kb(pid, "VmHWM:");
+    stop.store(true, Ordering::Relaxed);
+    statuses.join().unwrap();
+    pings.join().unwrap();
+    drop(stdin);
+    unsafe { libc::kill(pid as i32, libc::SIGTERM) };
+    let _ = child.wait();
+    let mut ping = ping;
+    let _ = ping.wait();
+    let _ = std::fs::remove_dir_all(&tmp);
+    for f in std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        if f.file_name().to_string_lossy().starts_with(&prefix) {
+            let _ = std::fs::remove_file(f.path());
+        }
+    }
+
+    let ticks_per_s = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    let cpu_pct = (cpu1 - cpu0) as f64 / ticks_per_s / elapsed * 100.0;
+    let st = status_lat.lock().unwrap().clone();
+    let pg = ping_lat.lock().unwrap().clone();
+    println!(
+        "rollwatchd latency harness ({}, {seconds} s, 100 Hz inclinometer + 100 Hz IMU + 10 Hz heading, release)",
+        if can.is_some() {
+            "CAN socket path, from the kernel receive timestamp"
+        } else {
+            "host, injector stamps at hand-over"
+        }
+    );
+    println!(
+        "  frame → status at the subscriber : {}",
+        percentiles(st.clone())
+    );
+    println!(
+        "  raw iceoryx2 ping (same run)     : {}",
+        percentiles(pg.clone())
+    );
+    println!(
+        "  added over the raw ping          : p99 {:+.1} µs (target ≤ 20 µs); end-to-end p99.9 / ping p99.9 = {:.2} (target ≤ 2)",
+        pct(&st, 0.99) - pct(&pg, 0.99),
+        pct(&st, 0.999) / pct(&pg, 0.999)
+    );
+    println!(
+        "  daemon CPU {cpu_pct:.2} % of one core (target ≤ 1 %), RSS {:.1} MB (peak {:.1} MB, target ≤ 20 MB)",
+        rss as f64 / 1024.0,
+        hwm as f64 / 1024.0
+    );
+    println!(
+        "  start-up to READY: {ready_ms:.0} ms, cold cache, 2 implement configurations, model B (target ≤ 300 ms)"
+    );
+    let _ = std::io::stdout().lock().flush();
+}
