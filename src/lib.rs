@@ -15,5 +15,7 @@ pub mod model;
 pub mod monitor;
 pub mod pipeline;
 pub mod plot;
+pub mod replay;
+pub mod simulate;
 pub mod status;
 pub mod vehicle;

@@ -162,6 +162,12 @@ pub struct Monitor {
 /// The safe-heading ring is recomputed at most this often (display rate).
 const SECTORS_REFRESH_NS: i64 = 100_000_000;
 
+/// The level that a ratio, a first-wheel margin and a time to limit imply, without
+/// hysteresis (what the truth of a simulation is judged by).
+pub fn level_for(cfg: &MonitorConfig, ratio: f64, margin_deg: f64, time_to_limit_s: f64) -> Level {
+    level_of(cfg, ratio, margin_deg, time_to_limit_s, false)
+}
+
 fn level_of(cfg: &MonitorConfig, ratio: f64, margin: f64, ttl: f64, relax: bool) -> Level {
     let (dr, dm, ft) = if relax {
         (

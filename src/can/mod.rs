@@ -3,6 +3,7 @@
 //! adapter. Everything but `socket` is pure: bytes and timestamps in, values out.
 
 pub mod candump;
+pub mod encode;
 pub mod frame;
 pub mod input;
 pub mod j1939;

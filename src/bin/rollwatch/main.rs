@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 mod calibrate;
 mod control_cmd;
 mod decode;
+mod replay_cmd;
 mod watch;
 
 use rollwatch::config::{self, EXIT_CONFIG};
@@ -102,6 +103,48 @@ enum Command {
         config: PathBuf,
         #[arg(long)]
         json: bool,
+    },
+    /// Replay a candump log: offline through the daemon's core (status timeline), or
+    /// onto a (v)CAN interface with its recorded timing.
+    Replay {
+        /// candump -l log, or `-` for stdin.
+        log: PathBuf,
+        /// Offline: no bus, no iceoryx2, as fast as possible.
+        #[arg(long, conflicts_with = "onto")]
+        offline: bool,
+        /// Onto this interface (the default target; see --map).
+        #[arg(long)]
+        onto: Option<String>,
+        #[arg(long, default_value = "config/rollwatch.toml")]
+        config: PathBuf,
+        /// Offline output: FILE.csv, FILE.jsonl or FILE.cbor (default: CSV on stdout).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Offline: the active implement (default: the configuration's).
+        #[arg(long)]
+        implement: Option<String>,
+        /// Onto: speed factor (1 = recorded timing, 0 = as fast as possible).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Onto: start again at the end.
+        #[arg(long = "loop")]
+        looping: bool,
+        /// Onto: send frames logged on FROM to TO (repeatable), e.g. can0=vcan0.
+        #[arg(long)]
+        map: Vec<String>,
+    },
+    /// Generate a realistic candump log (and its truth) from a scenario file.
+    Simulate {
+        scenario: PathBuf,
+        /// The candump log to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the truth (t, β, σ, β_eff, σ_eff, β1, level) as CSV.
+        #[arg(long)]
+        truth: Option<PathBuf>,
+        /// Sensor addresses and the envelope come from this configuration.
+        #[arg(long, default_value = "config/rollwatch.toml")]
+        config: PathBuf,
     },
     /// Load and validate a configuration; print what it describes.
     CheckConfig {
@@ -243,6 +286,40 @@ fn main() -> ExitCode {
         Command::Status { config, json } => config::load(&config)
             .map_err(Failure::from)
             .and_then(|cfg| control_cmd::status(&cfg, json).map_err(|e| Failure::new(1, e))),
+        Command::Replay {
+            log,
+            offline,
+            onto,
+            config: config_path,
+            out,
+            implement,
+            speed,
+            looping,
+            map,
+        } => match (offline, onto) {
+            (true, None) => config::load(&config_path)
+                .map_err(Failure::from)
+                .and_then(|cfg| {
+                    replay_cmd::offline(&cfg, &log, out.as_deref(), implement.as_deref())
+                        .map_err(|e| Failure::new(1, e))
+                }),
+            (false, Some(iface)) if speed >= 0.0 && speed.is_finite() => {
+                replay_cmd::onto(&log, &iface, speed, looping, &map).map_err(|e| Failure::new(1, e))
+            }
+            (false, Some(_)) => Err(Failure::new(2, "--speed must be >= 0")),
+            _ => Err(Failure::new(2, "give --offline or --onto IFACE")),
+        },
+        Command::Simulate {
+            scenario,
+            out,
+            truth,
+            config: config_path,
+        } => config::load(&config_path)
+            .map_err(Failure::from)
+            .and_then(|cfg| {
+                simulate_cmd(&cfg, &scenario, &out, truth.as_deref())
+                    .map_err(|e| Failure::new(1, e))
+            }),
         Command::Watch {
             config,
             json,
@@ -346,6 +423,35 @@ fn calibrate_cmd(
             config_path.display()
         );
     }
+    Ok(())
+}
+
+fn simulate_cmd(
+    cfg: &rollwatch::vehicle::VehicleConfig,
+    scenario: &Path,
+    out: &Path,
+    truth: Option<&Path>,
+) -> Result<(), String> {
+    let sc = rollwatch::simulate::Scenario::load(scenario)?;
+    let (frames, t) = rollwatch::simulate::simulate(&sc, cfg)?;
+    let mut w = std::io::BufWriter::new(
+        std::fs::File::create(out).map_err(|e| format!("{}: {e}", out.display()))?,
+    );
+    for f in &frames {
+        rollwatch::can::candump::write_frame(&mut w, f).map_err(|e| e.to_string())?;
+    }
+    w.flush().map_err(|e| e.to_string())?;
+    if let Some(p) = truth {
+        std::fs::write(p, rollwatch::simulate::truth_csv(&t))
+            .map_err(|e| format!("{}: {e}", p.display()))?;
+    }
+    eprintln!(
+        "rollwatch: {}: {} frames over {:.1} s → {}",
+        sc.scenario.name,
+        frames.len(),
+        sc.duration_s(),
+        out.display()
+    );
     Ok(())
 }
 

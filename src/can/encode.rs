@@ -1,0 +1,103 @@
+//! Encoders of the built-in messages (the decoders' inverses), for the scenario
+//! generator and tests. Values are rounded to the field's resolution and clamped to its
+//! valid range.
+
+use super::frame::Frame;
+
+fn j1939_raw(v: f64, scale: f64, offset: f64, max_raw: u32) -> u32 {
+    (((v - offset) / scale).round().max(0.0) as u64).min(u64::from(max_raw)) as u32
+}
+
+fn id(priority: u32, pgn: u32, sa: u8) -> u32 {
+    (priority << 26) | (pgn << 8) | u32::from(sa)
+}
+
+fn le(v: u32, n: usize) -> impl Iterator<Item = u8> {
+    (0..n).map(move |i| (v >> (8 * i)) as u8)
+}
+
+/// SSI2 (61481): pitch and roll (deg), both FOMs (2-bit), latency 0.5 ms units.
+pub fn ssi2(sa: u8, pitch_deg: f64, roll_deg: f64, fom: u8, t_ns: i64) -> Frame {
+    let s = 1.0 / 32768.0;
+    let mut d: Vec<u8> = le(j1939_raw(pitch_deg, s, -250.0, 0xFA_FFFF), 3).collect();
+    d.extend(le(j1939_raw(roll_deg, s, -250.0, 0xFA_FFFF), 3));
+    d.push(((fom & 3) << 2) | ((fom & 3) << 6));
+    d.push(2);
+    Frame::data(id(3, 61481, sa), true, &d, t_ns).expect("valid frame")
+}
+
+/// ARI (61482): pitch, roll, yaw rate (deg/s).
+pub fn ari(sa: u8, pitch_dps: f64, roll_dps: f64, yaw_dps: f64, t_ns: i64) -> Frame {
+    let s = 1.0 / 128.0;
+    let mut d: Vec<u8> = Vec::with_capacity(8);
+    for v in [pitch_dps, roll_dps, yaw_dps] {
+        d.extend(le(j1939_raw(v, s, -250.0, 0xFAFF), 2));
+    }
+    d.extend([0, 2]);
+    Frame::data(id(3, 61482, sa), true, &d, t_ns).expect("valid frame")
+}
+
+/// ACCS (61485): lateral (y), longitudinal (x), vertical (z), m/s².
+pub fn accs(sa: u8, x_mps2: f64, y_mps2: f64, z_mps2: f64, t_ns: i64) -> Frame {
+    let mut d: Vec<u8> = Vec::with_capacity(8);
+    for v in [y_mps2, x_mps2, z_mps2] {
+        d.extend(le(j1939_raw(v, 0.01, -320.0, 0xFAFF), 2));
+    }
+    d.extend([0, 2]);
+    Frame::data(id(3, 61485, sa), true, &d, t_ns).expect("valid frame")
+}
+
+/// ISOBUS ground-based speed (65097), m/s, forward.
+pub fn ground_speed(sa: u8, speed_mps: f64, t_ns: i64) -> Frame {
+    let mut d: Vec<u8> = le(j1939_raw(speed_mps.abs(), 0.001, 0.0, 0xFAFF), 2).collect();
+    d.extend([0xFF, 0xFF, 0xFF, 0xFF, 0xFF]);
+    d.push(if speed_mps >= 0.0 { 0xFD } else { 0xFC });
+    Frame::data(id(3, 65097, sa), true, &d, t_ns).expect("valid frame")
+}
+
+/// NMEA 2000 127250 vessel heading (deg, true).
+pub fn vessel_heading(sa: u8, heading_deg: f64, t_ns: i64) -> Frame {
+    let raw = (heading_deg.rem_euclid(360.0).to_radians() / 1e-4).round() as u32;
+    let mut d = vec![0xFF];
+    d.extend(le(raw.min(0xFFFD), 2));
+    d.extend([0xFF, 0x7F, 0xFF, 0x7F, 0xFC]);
+    Frame::data(id(2, 127250, sa), true, &d, t_ns).expect("valid frame")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::can::j1939::J1939Id;
+    use crate::can::message::{Message, decode};
+
+    fn dec(f: &Frame) -> Message {
+        decode(&J1939Id::from_raw(f.id), f.payload()).unwrap()
+    }
+
+    #[test]
+    fn encoders_invert_the_decoders() {
+        let Message::Ssi2(m) = dec(&ssi2(0xE2, 3.25, -12.5, 1, 0)) else {
+            panic!()
+        };
+        assert!((m.pitch_deg.value().unwrap() - 3.25).abs() < 1e-4);
+        assert!((m.roll_deg.value().unwrap() + 12.5).abs() < 1e-4);
+        assert_eq!(m.pitch_fom, Some(crate::can::signal::Fom::Degraded));
+        let Message::Ari(m) = dec(&ari(0xE2, 0.0, 1.0, -17.2, 0)) else {
+            panic!()
+        };
+        assert!((m.yaw_rate_dps.value().unwrap() + 17.2).abs() < 0.01);
+        let Message::Accs(m) = dec(&accs(0xE2, 0.5, -1.5, 9.81, 0)) else {
+            panic!()
+        };
+        assert!((m.longitudinal_mps2.value().unwrap() - 0.5).abs() < 0.006);
+        assert!((m.lateral_mps2.value().unwrap() + 1.5).abs() < 0.006);
+        let Message::GroundSpeed(m) = dec(&ground_speed(0xF0, 2.5, 0)) else {
+            panic!()
+        };
+        assert!((m.speed_mps.value().unwrap() - 2.5).abs() < 1e-9);
+        let Message::VesselHeading(m) = dec(&vessel_heading(0x1C, 270.0, 0)) else {
+            panic!()
+        };
+        assert!((m.heading_rad.value().unwrap().to_degrees() - 270.0).abs() < 0.01);
+    }
+}

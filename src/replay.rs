@@ -1,0 +1,266 @@
+//! Offline replay: the daemon's exact core ([`Pipeline`]) over a candump log, as fast as
+//! the machine goes, emitting the status timeline. Heartbeats are generated in log time
+//! exactly as the daemon would while a source is silent (every `heartbeat_ms` after the
+//! last status), so a dropout turns into FAULT offline as it does live. Deterministic:
+//! the same log and configuration give byte-identical output.
+
+use std::io::{self, BufRead, Write};
+
+use crate::can::candump::{LogReader, Record};
+use crate::pipeline::{Output, Pipeline};
+use crate::status::StabilityStatus;
+use crate::vehicle::VehicleConfig;
+
+/// Output formats of the status timeline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TimelineFormat {
+    Csv,
+    Jsonl,
+    Cbor,
+}
+
+impl TimelineFormat {
+    /// By file extension (.csv, .jsonl, .cbor).
+    pub fn of_path(p: &std::path::Path) -> Option<TimelineFormat> {
+        match p.extension()?.to_str()? {
+            "csv" => Some(TimelineFormat::Csv),
+            "jsonl" | "json" => Some(TimelineFormat::Jsonl),
+            "cbor" => Some(TimelineFormat::Cbor),
+            _ => None,
+        }
+    }
+}
+
+/// What a replay saw.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReplaySummary {
+    pub lines: u64,
+    pub frames: u64,
+    pub bad_lines: u64,
+    pub statuses: u64,
+    pub heartbeats: u64,
+    /// Highest level reached other than FAULT (0..3).
+    pub max_level: u8,
+    /// Statuses that were FAULT.
+    pub faults: u64,
+}
+
+pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,flags,data_age_ms,implement";
+
+/// A status as one CSV row (fixed six-decimal formatting, empty for NaN: deterministic;
+/// written straight into `out`, no allocation).
+pub fn csv_row(out: &mut impl Write, s: &StabilityStatus, t_ns: i64) -> io::Result<()> {
+    write!(
+        out,
+        "{},{},{},{}",
+        s.sequence,
+        s.frame_t_ns,
+        t_ns,
+        s.level().name()
+    )?;
+    for v in [
+        s.beta_deg,
+        s.sigma_deg,
+        s.beta_eff_deg,
+        s.sigma_eff_deg,
+        s.beta1_deg,
+        s.beta2_deg,
+        s.margin1_deg,
+        s.margin2_deg,
+        s.ratio,
+        s.time_to_limit_s,
+        s.heading_deg,
+        s.aspect_deg,
+        s.speed_mps,
+        s.yaw_rate_dps,
+    ] {
+        if v.is_finite() {
+            write!(out, ",{v:.6}")?;
+        } else {
+            out.write_all(b",")?;
+        }
+    }
+    writeln!(out, ",{},{},{}", s.flags, s.data_age_ms, s.implement)
+}
+
+/// A status as one JSON object (the `rollwatch watch --json` shape).
+pub fn json_value(s: &StabilityStatus, t_ns: i64) -> serde_json::Value {
+    let num = |v: f64| {
+        if v.is_finite() {
+            serde_json::json!(v)
+        } else {
+            serde_json::Value::Null
+        }
+    };
+    serde_json::json!({
+        "sequence": s.sequence, "frame_t_ns": s.frame_t_ns, "t_ns": t_ns, "level": s.level().name(),
+        "beta_deg": num(s.beta_deg), "sigma_deg": num(s.sigma_deg),
+        "beta_eff_deg": num(s.beta_eff_deg), "sigma_eff_deg": num(s.sigma_eff_deg),
+        "beta1_deg": num(s.beta1_deg), "beta2_deg": num(s.beta2_deg),
+        "margin1_deg": num(s.margin1_deg), "margin2_deg": num(s.margin2_deg),
+        "ratio": num(s.ratio), "time_to_limit_s": num(s.time_to_limit_s),
+        "heading_deg": num(s.heading_deg), "aspect_deg": num(s.aspect_deg),
+        "speed_mps": num(s.speed_mps), "yaw_rate_dps": num(s.yaw_rate_dps),
+        "flags": s.flags, "data_age_ms": s.data_age_ms, "implement": s.implement,
+    })
+}
+
+#[derive(serde::Serialize)]
+struct CborRow {
+    t_ns: i64,
+    sequence: u64,
+    frame_t_ns: i64,
+    level: u8,
+    values: [f64; 14],
+    flags: u32,
+    data_age_ms: u32,
+    implement: u8,
+}
+
+/// Writes statuses in one format.
+pub struct TimelineWriter<W: Write> {
+    out: W,
+    format: TimelineFormat,
+    started: bool,
+}
+
+impl<W: Write> TimelineWriter<W> {
+    pub fn new(out: W, format: TimelineFormat) -> TimelineWriter<W> {
+        TimelineWriter {
+            out,
+            format,
+            started: false,
+        }
+    }
+
+    pub fn write(&mut self, s: &StabilityStatus, t_ns: i64) -> io::Result<()> {
+        match self.format {
+            TimelineFormat::Csv => {
+                if !self.started {
+                    writeln!(self.out, "{CSV_HEADER}")?;
+                }
+                csv_row(&mut self.out, s, t_ns)?;
+            }
+            TimelineFormat::Jsonl => {
+                serde_json::to_writer(&mut self.out, &json_value(s, t_ns))?;
+                self.out.write_all(b"\n")?;
+            }
+            TimelineFormat::Cbor => {
+                let row = CborRow {
+                    t_ns,
+                    sequence: s.sequence,
+                    frame_t_ns: s.frame_t_ns,
+                    level: s.level,
+                    values: [
+                        s.beta_deg,
+                        s.sigma_deg,
+                        s.beta_eff_deg,
+                        s.sigma_eff_deg,
+                        s.beta1_deg,
+                        s.beta2_deg,
+                        s.margin1_deg,
+                        s.margin2_deg,
+                        s.ratio,
+                        s.time_to_limit_s,
+                        s.heading_deg,
+                        s.aspect_deg,
+                        s.speed_mps,
+                        s.yaw_rate_dps,
+                    ],
+                    flags: s.flags,
+                    data_age_ms: s.data_age_ms,
+                    implement: s.implement,
+                };
+                ciborium::into_writer(&row, &mut self.out)
+                    .map_err(|e| io::Error::other(e.to_string()))?;
+            }
+        }
+        self.started = true;
+        Ok(())
+    }
+
+    pub fn finish(mut self) -> io::Result<W> {
+        if self.format == TimelineFormat::Csv && !self.started {
+            writeln!(self.out, "{CSV_HEADER}")?;
+        }
+        self.out.flush()?;
+        Ok(self.out)
+    }
+}
+
+impl ReplaySummary {
+    fn tally(&mut self, level: u8) {
+        if level >= 4 {
+            self.faults += 1;
+        } else {
+            self.max_level = self.max_level.max(level);
+        }
+    }
+}
+
+/// Replays a log through `pipeline`, calling `sink(status, t_ns)` for every status
+/// (frame-triggered and heartbeats). `progress` is told the bytes consumed so far.
+pub fn replay<R: BufRead>(
+    pipeline: &mut Pipeline,
+    input: R,
+    heartbeat_ns: i64,
+    mut sink: impl FnMut(&Output, i64) -> io::Result<()>,
+    mut bad_line: impl FnMut(usize, &'static str),
+) -> io::Result<ReplaySummary> {
+    let mut reader = LogReader::new(input);
+    let mut sum = ReplaySummary::default();
+    let mut last_status_t: Option<i64> = None;
+    while let Some(rec) = reader.next_record() {
+        let lf = match rec? {
+            Ok(Record::Frame(lf)) => lf,
+            Ok(_) => continue,
+            Err(e) => {
+                sum.bad_lines += 1;
+                bad_line(e.line, e.reason);
+                continue;
+            }
+        };
+        sum.frames += 1;
+        let t = lf.frame.t_ns;
+        // Heartbeats the daemon would have sent during the silence before this frame.
+        if let Some(mut last) = last_status_t {
+            while t - last >= heartbeat_ns {
+                last += heartbeat_ns;
+                let o = pipeline.handle_tick(last);
+                sum.heartbeats += 1;
+                sum.tally(o.status.level);
+                sink(&o, last)?;
+            }
+            last_status_t = Some(last);
+        }
+        if let Some(o) = pipeline.handle_frame(&lf.frame) {
+            sum.statuses += 1;
+            sum.tally(o.status.level);
+            sink(&o, t)?;
+            last_status_t = Some(t);
+        } else if last_status_t.is_none() {
+            // Nothing used yet: heartbeats count from the first frame.
+            last_status_t = Some(t);
+        }
+    }
+    sum.lines = reader.counts.lines;
+    Ok(sum)
+}
+
+/// The pipeline for a configuration, all envelopes, with `implement` (or the
+/// configuration's `active_implement`; "none" = bare tractor) active.
+pub fn pipeline_for(cfg: &VehicleConfig, implement: Option<&str>) -> Result<Pipeline, String> {
+    let envs = crate::daemon::envelopes(cfg, cfg.model, None)?;
+    let wanted = implement.or(cfg.active_implement.as_deref());
+    let active = match wanted {
+        None | Some("none") => 0,
+        Some(n) => {
+            cfg.implements
+                .iter()
+                .position(|i| i.name == n)
+                .ok_or_else(|| format!("implement \"{n}\" is not in the configuration"))?
+                + 1
+        }
+    };
+    Ok(Pipeline::new(cfg, cfg.model, envs, active))
+}

@@ -1,0 +1,251 @@
+//! Every scenario in replay/: the committed log is what `rollwatch simulate` generates
+//! (deterministic), and replaying it offline through the daemon's core meets its
+//! expected outcome (replay/<name>.expect.toml). Plus a real tractor recording from
+//! shared/real-logs: no slope sensor → FAULT throughout, never a margin.
+
+use std::path::{Path, PathBuf};
+
+use rollwatch::replay::{pipeline_for, replay};
+use rollwatch::simulate::{Scenario, simulate};
+
+#[derive(serde::Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct Expect {
+    max_level: Option<String>,
+    must_reach: Option<String>,
+    lead_s: Option<f64>,
+    no_fault_after_s: Option<f64>,
+    fault_window: Option<[f64; 2]>,
+    recovered_by_s: Option<f64>,
+    max_terrain_beta_deg: Option<f64>,
+}
+
+const LEVELS: [&str; 5] = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"];
+
+fn level(name: &str) -> u8 {
+    LEVELS
+        .iter()
+        .position(|l| *l == name)
+        .unwrap_or_else(|| panic!("level {name}")) as u8
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// (t_s since the log start, level, terrain β) of every status.
+fn run(name: &str) -> (Scenario, Vec<(f64, u8, f64)>) {
+    let dir = root().join("replay");
+    let sc = Scenario::load(&dir.join(format!("{name}.toml"))).unwrap();
+    let cfg = rollwatch::config::load(&root().join("config/rollwatch.toml")).unwrap();
+    // The committed log is exactly what the generator makes.
+    let (frames, _) = simulate(&sc, &cfg).unwrap();
+    let mut text = Vec::new();
+    for f in &frames {
+        rollwatch::can::candump::write_frame(&mut text, f).unwrap();
+    }
+    let committed = std::fs::read(dir.join(format!("{name}.log"))).unwrap();
+    assert!(
+        text == committed,
+        "replay/{name}.log is stale or simulate is not deterministic: regenerate with `rollwatch simulate replay/{name}.toml --out replay/{name}.log --truth replay/{name}.truth.csv`"
+    );
+    let mut p = pipeline_for(&cfg, sc.scenario.implement.as_deref()).unwrap();
+    let t0 = (sc.scenario.start_s * 1e9) as i64;
+    let mut out = vec![];
+    replay(
+        &mut p,
+        &committed[..],
+        100_000_000,
+        |o, t| {
+            out.push(((t - t0) as f64 * 1e-9, o.status.level, o.status.beta_deg));
+            Ok(())
+        },
+        |l, r| panic!("line {l}: {r}"),
+    )
+    .unwrap();
+    (sc, out)
+}
+
+/// First time the truth crosses β1 (max(β, β_eff) ≥ β1), s.
+fn truth_crossing(name: &str) -> Option<f64> {
+    let text = std::fs::read_to_string(root().join(format!("replay/{name}.truth.csv"))).unwrap();
+    text.lines().skip(1).find_map(|l| {
+        let f: Vec<f64> = l
+            .split(',')
+            .take(6)
+            .map(|x| x.parse().unwrap_or(f64::NAN))
+            .collect();
+        (f[1].max(f[3]) >= f[5]).then_some(f[0])
+    })
+}
+
+fn check(name: &str) {
+    let (_, st) = run(name);
+    let e: Expect = toml::from_str(
+        &std::fs::read_to_string(root().join(format!("replay/{name}.expect.toml"))).unwrap(),
+    )
+    .unwrap();
+    let after = |t: f64| st.iter().filter(move |s| s.0 >= t);
+    if let Some(max) = &e.max_level {
+        let worst = after(1.0)
+            .map(|s| s.1)
+            .filter(|&l| l < 4)
+            .max()
+            .unwrap_or(0);
+        assert!(
+            worst <= level(max),
+            "{name}: reached {} (max allowed {max})",
+            LEVELS[worst as usize]
+        );
+    }
+    if let Some(t) = e.no_fault_after_s {
+        assert!(after(t).all(|s| s.1 != 4), "{name}: FAULT after {t} s");
+    }
+    if let Some(want) = &e.must_reach {
+        let first = st
+            .iter()
+            .find(|s| s.1 >= level(want) && s.1 < 4)
+            .map(|s| s.0);
+        let first = first.unwrap_or_else(|| panic!("{name}: never reached {want}"));
+        if let Some(lead) = e.lead_s {
+            let cross = truth_crossing(name).expect("the truth crosses β1");
+            assert!(
+                cross - first >= lead,
+                "{name}: {want} at {first:.2} s, truth crosses β1 at {cross:.2} s: lead {:.2} s < {lead} s",
+                cross - first
+            );
+            println!(
+                "{name}: {want} at {first:.2} s, {:.2} s before the truth crosses β1 ({cross:.2} s)",
+                cross - first
+            );
+        }
+    }
+    if let Some([a, b]) = e.fault_window {
+        let first = st
+            .iter()
+            .find(|s| s.0 >= 1.0 && s.1 == 4)
+            .map(|s| s.0)
+            .expect("FAULT");
+        assert!(
+            first >= a && first <= b,
+            "{name}: FAULT at {first:.2} s, expected within [{a}, {b}]"
+        );
+        if let Some(r) = e.recovered_by_s {
+            let back = st
+                .iter()
+                .find(|s| s.0 > first && s.1 != 4)
+                .map(|s| s.0)
+                .expect("recovery");
+            assert!(
+                back <= r,
+                "{name}: recovered at {back:.2} s (by {r} s expected)"
+            );
+        }
+    }
+    if let Some(m) = e.max_terrain_beta_deg {
+        assert!(
+            after(1.0).all(|s| s.2.is_nan() || s.2 <= m),
+            "{name}: terrain β above {m}°"
+        );
+    }
+}
+
+#[test]
+fn scenario_level_field_work() {
+    check("level-field-work");
+}
+
+#[test]
+fn scenario_contour_15() {
+    check("contour-15");
+}
+
+#[test]
+fn scenario_turn_uphill_22_sprayer() {
+    check("turn-uphill-22-sprayer");
+}
+
+#[test]
+fn scenario_downhill_25() {
+    check("downhill-25");
+}
+
+#[test]
+fn scenario_dropout_slope() {
+    check("dropout-slope");
+}
+
+#[test]
+fn scenario_fast_turn_flat() {
+    check("fast-turn-flat");
+}
+
+#[test]
+fn every_scenario_file_has_a_test() {
+    let mut names: Vec<String> = std::fs::read_dir(root().join("replay"))
+        .unwrap()
+        .flatten()
+        .filter_map(|e| {
+            e.file_name()
+                .to_str()
+                .and_then(|n| n.strip_suffix(".expect.toml"))
+                .map(str::to_string)
+        })
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "contour-15",
+            "downhill-25",
+            "dropout-slope",
+            "fast-turn-flat",
+            "level-field-work",
+            "turn-uphill-22-sprayer"
+        ]
+    );
+}
+
+#[test]
+fn real_tractor_recording_is_blind_fault_never_a_margin() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/real-logs/john-deere-in-gear-20s.candump.log");
+    let Ok(bytes) = std::fs::read(&path) else {
+        eprintln!(
+            "SKIPPED: {} not found (needs shared/ beside the repository)",
+            path.display()
+        );
+        return;
+    };
+    let cfg = rollwatch::config::load(&root().join("config/rollwatch.toml")).unwrap();
+    let mut p = pipeline_for(&cfg, None).unwrap();
+    let mut n = 0;
+    let sum = replay(
+        &mut p,
+        &bytes[..],
+        100_000_000,
+        |o, _| {
+            n += 1;
+            assert_eq!(o.status.level, 4, "not FAULT");
+            assert!(
+                o.status.margin1_deg.is_nan() && o.status.beta_deg.is_nan(),
+                "a margin on a blind bus"
+            );
+            Ok(())
+        },
+        |l, r| panic!("line {l}: {r}"),
+    )
+    .unwrap();
+    // Nothing from the bus is used, so every status is a heartbeat: FAULT every 100 ms.
+    assert!(
+        sum.heartbeats > 100 && n as u64 == sum.statuses + sum.heartbeats,
+        "{sum:?}"
+    );
+    // One heartbeat per 100 ms of log time, not more.
+    let span_s = 43.8;
+    assert!((sum.heartbeats as f64) < span_s * 10.0 + 2.0, "{sum:?}");
+    println!(
+        "john-deere-in-gear: {} frames, {} FAULT heartbeats, no margin",
+        sum.frames, sum.heartbeats
+    );
+}
