@@ -30,10 +30,12 @@ use crate::vehicle::{ModelKind, VehicleConfig};
 pub enum SourceSpec {
     Can(String),
     /// A candump log replayed with its recorded timing divided by `speed` (0: as fast
-    /// as possible).
+    /// as possible); `looping` starts it again at the end, shifting its timestamps so
+    /// time keeps moving forward.
     Log {
         path: PathBuf,
         speed: f64,
+        looping: bool,
     },
 }
 
@@ -51,6 +53,11 @@ pub fn install_signal_handlers() {
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
         libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
     }
+}
+
+/// Asks a daemon running in this process to stop (as SIGTERM would).
+pub fn request_stop() {
+    STOP.store(true, Ordering::Relaxed);
 }
 
 pub fn stop_requested() -> bool {
@@ -210,6 +217,12 @@ enum Event {
 /// A candump log played with its recorded timing.
 struct LogSource {
     reader: LogReader<Box<dyn BufRead>>,
+    path: PathBuf,
+    looping: bool,
+    /// Added to every timestamp (grows by one log span per loop).
+    offset_ns: i64,
+    first_t_ns: Option<i64>,
+    last_t_ns: i64,
     speed: f64,
     start: Option<(i64, Instant)>,
     pending: Option<Frame>,
@@ -232,6 +245,22 @@ impl LogSource {
         if self.pending.is_none() && !self.done {
             loop {
                 match self.reader.next_record() {
+                    None if self.looping && self.first_t_ns.is_some() => {
+                        match std::fs::File::open(&self.path) {
+                            Ok(f) => {
+                                let input: Box<dyn BufRead> = Box::new(std::io::BufReader::new(f));
+                                self.reader = LogReader::new(input);
+                                let span = self.last_t_ns - self.first_t_ns.unwrap_or(0);
+                                self.offset_ns += span + 10_000_000;
+                                continue;
+                            }
+                            Err(e) => {
+                                tracing::error!(error = %e, "log reopen failed: ending the replay");
+                                self.done = true;
+                                break;
+                            }
+                        }
+                    }
                     None => {
                         self.done = true;
                         break;
@@ -245,7 +274,12 @@ impl LogSource {
                         self.bad_lines += 1;
                         tracing::warn!(line = e.line, reason = e.reason, "log line skipped");
                     }
-                    Some(Ok(Ok(Record::Frame(LogFrame { frame, .. })))) => {
+                    Some(Ok(Ok(Record::Frame(LogFrame { mut frame, .. })))) => {
+                        if self.offset_ns == 0 {
+                            self.first_t_ns.get_or_insert(frame.t_ns);
+                            self.last_t_ns = self.last_t_ns.max(frame.t_ns);
+                        }
+                        frame.t_ns += self.offset_ns;
                         self.pending = Some(frame);
                         break;
                     }
@@ -292,7 +326,11 @@ impl Source {
                 sc.read_timeout = timeout;
                 Source::Can(Box::new(CanSource::new(sc)))
             }
-            SourceSpec::Log { path, speed } => {
+            SourceSpec::Log {
+                path,
+                speed,
+                looping,
+            } => {
                 let input: Box<dyn BufRead> = if path.as_os_str() == "-" {
                     Box::new(std::io::BufReader::new(std::io::stdin()))
                 } else {
@@ -303,6 +341,11 @@ impl Source {
                 };
                 Source::Log(Box::new(LogSource {
                     reader: LogReader::new(input),
+                    path: path.clone(),
+                    looping: *looping,
+                    offset_ns: 0,
+                    first_t_ns: None,
+                    last_t_ns: 0,
                     speed: *speed,
                     start: None,
                     pending: None,

@@ -621,3 +621,128 @@ mod daemon_on_vcan {
         ip(&format!("link del {iface}"));
     }
 }
+
+mod replay_on_vcan {
+    use super::*;
+
+    #[test]
+    fn replay_onto_vcan_keeps_the_recorded_timing() {
+        if !have_vcan("vcan1") {
+            return;
+        }
+        let log = concat!(env!("CARGO_MANIFEST_DIR"), "/replay/dropout-slope.log");
+        let n_frames = std::fs::read_to_string(log).unwrap().lines().count();
+        let mut cfg = SocketConfig::new("vcan1");
+        cfg.read_timeout = Duration::from_millis(50);
+        let mut src = CanSource::new(cfg);
+        let child = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+            .args(["replay", log, "--onto", "vcan1", "--speed", "4"])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let got = collect(&mut src, n_frames, Duration::from_secs(20));
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{err}");
+        assert_eq!(got.len(), n_frames, "{err}");
+        // 12 s of log at speed 4: about 3 s on the bus.
+        let span = (got.last().unwrap().t_ns - got[0].t_ns) as f64 * 1e-9;
+        assert!((span - 3.0).abs() < 0.3, "span {span} s");
+        assert!(err.contains("timing error"), "{err}");
+        println!("{err}");
+    }
+
+    /// A scenario through rollwatchd on vcan0, replayed in real time.
+    fn scenario_levels(name: &str) -> Vec<(f64, u8)> {
+        use iceoryx2::prelude::*;
+        let (cfg, prefix) = super::daemon_on_vcan_config(name);
+        let mut c = Config::default();
+        c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
+        let node = NodeBuilder::new()
+            .config(&c)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .unwrap();
+        let daemon = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+            .arg("--config")
+            .arg(&cfg)
+            .args(["--source", "can:vcan0", "--log-level", "error"])
+            .spawn()
+            .unwrap();
+        let svc: ServiceName = "rollwatch/status".try_into().unwrap();
+        let end = Instant::now() + Duration::from_secs(30);
+        let sub = loop {
+            if let Ok(s) = node
+                .service_builder(&svc)
+                .publish_subscribe::<rollwatch::status::StabilityStatus>()
+                .open()
+            {
+                break s.subscriber_builder().buffer_size(16).create().unwrap();
+            }
+            assert!(Instant::now() < end);
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        let log = format!("{}/replay/{name}.log", env!("CARGO_MANIFEST_DIR"));
+        let mut player = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+            .args(["replay", &log, "--onto", "vcan0"])
+            .spawn()
+            .unwrap();
+        let t0 = Instant::now();
+        let mut out = vec![];
+        let mut end = Instant::now() + Duration::from_secs(60);
+        let mut done = false;
+        while Instant::now() < end {
+            while let Some(s) = sub.receive().unwrap() {
+                out.push((t0.elapsed().as_secs_f64(), s.level));
+            }
+            if !done && player.try_wait().unwrap().is_some() {
+                done = true;
+                end = Instant::now() + Duration::from_millis(300);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        unsafe { libc::kill(daemon.id() as i32, libc::SIGTERM) };
+        let _ = daemon.wait_with_output();
+        out
+    }
+
+    #[test]
+    fn scenarios_through_rollwatchd_on_vcan_meet_their_outcomes() {
+        if !have_vcan("vcan0") {
+            return;
+        }
+        // The sprayer turn reaches DANGER; the dropout goes FAULT and recovers.
+        let turn = scenario_levels("turn-uphill-22-sprayer");
+        assert!(turn.iter().any(|s| s.1 == 3), "no DANGER on vcan");
+        let drop = scenario_levels("dropout-slope");
+        let first_fault = drop
+            .iter()
+            .position(|s| s.0 > 1.5 && s.1 == 4)
+            .expect("FAULT during the dropout");
+        assert!(drop[first_fault..].iter().any(|s| s.1 == 0), "no recovery");
+        println!(
+            "turn: {} statuses, dropout: {} statuses",
+            turn.len(),
+            drop.len()
+        );
+    }
+}
+
+fn daemon_on_vcan_config(tag: &str) -> (std::path::PathBuf, String) {
+    let d = std::env::temp_dir().join(format!("rollwatch-vs-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let prefix = format!("rws{}{}_", std::process::id(), tag.len());
+    let implement = if tag.contains("sprayer") {
+        "sprayer"
+    } else {
+        "none"
+    };
+    let text = include_str!("../config/rollwatch.toml").replacen(
+        "active_implement = \"none\"",
+        &format!("active_implement = \"{implement}\""),
+        1,
+    ) + &format!("\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 100\n");
+    let p = d.join("rollwatch.toml");
+    std::fs::write(&p, text).unwrap();
+    (p, prefix)
+}

@@ -30,6 +30,9 @@ struct Args {
     /// With a log source: exit when the log ends.
     #[arg(long)]
     exit_at_end: bool,
+    /// With a log source: play it again and again.
+    #[arg(long = "loop")]
+    looping: bool,
     /// Log level (overrides RUST_LOG): error, warn, info, debug, trace.
     #[arg(long)]
     log_level: Option<String>,
@@ -79,6 +82,7 @@ fn main() -> ExitCode {
             Some(("log", path)) if !path.is_empty() => SourceSpec::Log {
                 path: PathBuf::from(path),
                 speed: args.speed,
+                looping: args.looping,
             },
             _ => {
                 eprintln!("error: --source {s}: expected can:IFACE or log:FILE");

@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 mod calibrate;
 mod control_cmd;
 mod decode;
+mod demo;
 mod replay_cmd;
 mod watch;
 
@@ -31,6 +32,19 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// rollwatchd on a recorded scenario (real time, looping) with the status display:
+    /// try rollwatch without a tractor.
+    Demo {
+        /// A scenario of replay/ (without .toml).
+        #[arg(default_value = "turn-uphill-22-sprayer")]
+        scenario: String,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// One JSON object per status instead of text lines.
+        #[arg(long)]
+        json: bool,
+    },
     /// Compute the rollover envelope β1(σ), β2(σ) of the configured tractor.
     Envelope(EnvelopeArgs),
     /// Decode a candump log (or stdin with `-`) into named signals with units.
@@ -267,6 +281,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Envelope(args) => envelope(args),
+        Command::Demo {
+            scenario,
+            seconds,
+            json,
+        } => demo::run(Path::new("."), &scenario, seconds, json).map_err(|e| Failure::new(1, e)),
         Command::CheckConfig { config } => check_config(&config),
         Command::Decode {
             log,

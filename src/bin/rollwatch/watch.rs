@@ -91,9 +91,27 @@ fn line(s: &StabilityStatus) -> String {
 }
 
 pub fn run(cfg: &VehicleConfig, as_json: bool, once: bool, wait_s: f64) -> Result<(), String> {
+    run_until(cfg, as_json, once, wait_s, None)
+}
+
+/// As [`run`]; with `stop`, the caller handles signals and says when to end.
+pub fn run_until(
+    cfg: &VehicleConfig,
+    as_json: bool,
+    once: bool,
+    wait_s: f64,
+    stop: Option<&dyn Fn() -> bool>,
+) -> Result<(), String> {
     let ice = rollwatch::daemon::iceoryx2_config(&cfg.daemon)?;
+    let mode = if stop.is_some() {
+        SignalHandlingMode::Disabled
+    } else {
+        SignalHandlingMode::HandleTerminationRequests
+    };
+    let stopped = || stop.is_some_and(|f| f());
     let node = NodeBuilder::new()
         .config(&ice)
+        .signal_handling_mode(mode)
         .create::<ipc::Service>()
         .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
     let name: ServiceName = cfg
@@ -123,7 +141,7 @@ pub fn run(cfg: &VehicleConfig, as_json: bool, once: bool, wait_s: f64) -> Resul
             eprintln!("waiting for rollwatchd …");
             said = true;
         }
-        if node.wait(Duration::from_millis(200)).is_err() {
+        if node.wait(Duration::from_millis(200)).is_err() || stopped() {
             return Ok(());
         }
     };
@@ -155,8 +173,8 @@ pub fn run(cfg: &VehicleConfig, as_json: bool, once: bool, wait_s: f64) -> Resul
         if once && started.elapsed().as_secs_f64() > wait_s {
             return Err("rollwatchd published nothing".into());
         }
-        let _ = listener.timed_wait(|_| {}, Duration::from_millis(500));
-        if node.wait(Duration::ZERO).is_err() {
+        let _ = listener.timed_wait(|_| {}, Duration::from_millis(200));
+        if node.wait(Duration::ZERO).is_err() || stopped() {
             return Ok(());
         }
     }
