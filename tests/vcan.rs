@@ -701,6 +701,7 @@ mod replay_on_vcan {
             }
             std::thread::sleep(Duration::from_millis(1));
         }
+        let _ = player.wait();
         unsafe { libc::kill(daemon.id() as i32, libc::SIGTERM) };
         let _ = daemon.wait_with_output();
         out
