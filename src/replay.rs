@@ -47,17 +47,43 @@ pub struct ReplaySummary {
 
 pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,flags,data_age_ms,implement";
 
-/// A status as one CSV row (fixed six-decimal formatting, empty for NaN: deterministic;
-/// written straight into `out`, no allocation).
-pub fn csv_row(out: &mut impl Write, s: &StabilityStatus, t_ns: i64) -> io::Result<()> {
-    write!(
-        out,
-        "{},{},{},{}",
-        s.sequence,
-        s.frame_t_ns,
-        t_ns,
-        s.level().name()
-    )?;
+/// Appends `v` with exactly six decimals (round half away from zero on v·10⁶), or
+/// nothing for NaN: fast and deterministic.
+fn push_fixed6(buf: &mut Vec<u8>, v: f64) {
+    if !v.is_finite() {
+        return;
+    }
+    let scaled = (v * 1e6).round();
+    if scaled.abs() >= 9.0e18 {
+        buf.extend_from_slice(format!("{v:.6}").as_bytes());
+        return;
+    }
+    let x = scaled as i64;
+    if x < 0 {
+        buf.push(b'-');
+    }
+    let a = x.unsigned_abs();
+    let mut it = itoa::Buffer::new();
+    buf.extend_from_slice(it.format(a / 1_000_000).as_bytes());
+    buf.push(b'.');
+    let frac = it.format(a % 1_000_000);
+    buf.extend(std::iter::repeat_n(b'0', 6 - frac.len()));
+    buf.extend_from_slice(frac.as_bytes());
+}
+
+fn push_int(buf: &mut Vec<u8>, v: impl itoa::Integer) {
+    buf.extend_from_slice(itoa::Buffer::new().format(v).as_bytes());
+}
+
+/// A status as one CSV row, appended to `buf` (fixed six decimals, empty for NaN).
+pub fn csv_row(buf: &mut Vec<u8>, s: &StabilityStatus, t_ns: i64) {
+    push_int(buf, s.sequence);
+    buf.push(b',');
+    push_int(buf, s.frame_t_ns);
+    buf.push(b',');
+    push_int(buf, t_ns);
+    buf.push(b',');
+    buf.extend_from_slice(s.level().name().as_bytes());
     for v in [
         s.beta_deg,
         s.sigma_deg,
@@ -74,13 +100,16 @@ pub fn csv_row(out: &mut impl Write, s: &StabilityStatus, t_ns: i64) -> io::Resu
         s.speed_mps,
         s.yaw_rate_dps,
     ] {
-        if v.is_finite() {
-            write!(out, ",{v:.6}")?;
-        } else {
-            out.write_all(b",")?;
-        }
+        buf.push(b',');
+        push_fixed6(buf, v);
     }
-    writeln!(out, ",{},{},{}", s.flags, s.data_age_ms, s.implement)
+    buf.push(b',');
+    push_int(buf, s.flags);
+    buf.push(b',');
+    push_int(buf, s.data_age_ms);
+    buf.push(b',');
+    push_int(buf, s.implement);
+    buf.push(b'\n');
 }
 
 /// A status as one JSON object (the `rollwatch watch --json` shape).
@@ -105,6 +134,25 @@ pub fn json_value(s: &StabilityStatus, t_ns: i64) -> serde_json::Value {
     })
 }
 
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fixed_six_decimals() {
+        let f = |v: f64| {
+            let mut b = Vec::new();
+            super::push_fixed6(&mut b, v);
+            String::from_utf8(b).unwrap()
+        };
+        assert_eq!(f(0.0), "0.000000");
+        assert_eq!(f(12.5), "12.500000");
+        assert_eq!(f(-0.0000004), "0.000000");
+        assert_eq!(f(-3.25), "-3.250000");
+        assert_eq!(f(26.971886680281), "26.971887");
+        assert_eq!(f(f64::NAN), "");
+        assert_eq!(f(1e20), "100000000000000000000.000000");
+    }
+}
+
 #[derive(serde::Serialize)]
 struct CborRow {
     t_ns: i64,
@@ -122,6 +170,7 @@ pub struct TimelineWriter<W: Write> {
     out: W,
     format: TimelineFormat,
     started: bool,
+    row: Vec<u8>,
 }
 
 impl<W: Write> TimelineWriter<W> {
@@ -130,6 +179,7 @@ impl<W: Write> TimelineWriter<W> {
             out,
             format,
             started: false,
+            row: Vec::with_capacity(256),
         }
     }
 
@@ -139,7 +189,9 @@ impl<W: Write> TimelineWriter<W> {
                 if !self.started {
                     writeln!(self.out, "{CSV_HEADER}")?;
                 }
-                csv_row(&mut self.out, s, t_ns)?;
+                self.row.clear();
+                csv_row(&mut self.row, s, t_ns);
+                self.out.write_all(&self.row)?;
             }
             TimelineFormat::Jsonl => {
                 serde_json::to_writer(&mut self.out, &json_value(s, t_ns))?;
