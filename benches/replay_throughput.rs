@@ -97,8 +97,7 @@ fn main() {
                 .collect();
             let py = f[0] / f[2];
             println!(
-                "python-can {} + cantools, decoding only ({} of {} frames in the DBC): {:.3} M frames/s",
-                "4.x",
+                "python-can + cantools, decoding only ({} of {} frames in the DBC): {:.3} M frames/s",
                 f[1],
                 f[0],
                 py / 1e6
