@@ -3,8 +3,9 @@
 //! bus jitter and faults, written as a candump log; and the truth (β, σ, β_eff, σ_eff, the
 //! level the envelope implies). Deterministic for a given scenario (seeded noise).
 //!
-//! Terrain: one plane of a given slope and fall-line aspect (height grids are not
-//! supported yet). The body follows the plane (the tyres' own roll is not simulated).
+//! Terrain: a plane of a given slope and fall-line aspect, or a height grid (bilinear,
+//! the local gradient gives slope and aspect under the tractor). The body follows the
+//! ground plane (the tyres' own roll is not simulated).
 
 use std::path::Path;
 
@@ -57,10 +58,48 @@ fn epoch() -> f64 {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Terrain {
+    /// A plane: its slope …
+    #[serde(default)]
     pub slope_deg: f64,
-    /// Azimuth of the fall line (downhill), clockwise from north.
+    /// … and the azimuth of its fall line (downhill), clockwise from north.
     #[serde(default)]
     pub aspect_deg: f64,
+    /// Or a height grid: rows from south to north, columns from west to east, metres,
+    /// `grid_cell_m` apart. The tractor starts at `start_xy_m` (east, north) from the
+    /// south-west corner.
+    pub grid_heights_m: Option<Vec<Vec<f64>>>,
+    #[serde(default = "ten")]
+    pub grid_cell_m: f64,
+    #[serde(default)]
+    pub start_xy_m: [f64; 2],
+}
+
+fn ten() -> f64 {
+    10.0
+}
+
+impl Terrain {
+    /// Slope (deg) and fall-line azimuth (deg) under the point (east, north) in metres.
+    pub fn slope_at(&self, x: f64, y: f64) -> (f64, f64) {
+        let Some(g) = &self.grid_heights_m else {
+            return (self.slope_deg, self.aspect_deg);
+        };
+        let (rows, cols) = (g.len(), g[0].len());
+        let c = self.grid_cell_m;
+        // Cell and position inside it, clamped to the grid.
+        let fx = (x / c).clamp(0.0, (cols - 1) as f64 - 1e-9);
+        let fy = (y / c).clamp(0.0, (rows - 1) as f64 - 1e-9);
+        let (i, j) = (fy.floor() as usize, fx.floor() as usize);
+        let (u, v) = (fx - j as f64, fy - i as f64);
+        let h = |r: usize, k: usize| g[r.min(rows - 1)][k.min(cols - 1)];
+        let (h00, h01, h10, h11) = (h(i, j), h(i, j + 1), h(i + 1, j), h(i + 1, j + 1));
+        // Bilinear gradient.
+        let dhdx = ((h01 - h00) * (1.0 - v) + (h11 - h10) * v) / c;
+        let dhdy = ((h10 - h00) * (1.0 - u) + (h11 - h01) * u) / c;
+        let slope = dhdx.hypot(dhdy).atan().to_degrees();
+        let aspect = (-dhdx).atan2(-dhdy).to_degrees().rem_euclid(360.0);
+        (slope, aspect)
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -255,7 +294,7 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
     let mut frames: Vec<Frame> = Vec::new();
     let mut truth = Vec::new();
     let mcfg = MonitorConfig::default();
-    let (beta_t, aspect) = (sc.terrain.slope_deg, sc.terrain.aspect_deg);
+    let [mut px, mut py] = sc.terrain.start_xy_m;
     let mut heading = sc.path.first().and_then(|p| p.heading_deg).unwrap_or(0.0);
     let mut v = 0.0f64;
     let mut seg_i = 0usize;
@@ -290,6 +329,9 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         let v_dot = dv / dt;
         v += dv;
         heading = (heading - r_dps * dt).rem_euclid(360.0);
+        px += v * heading.to_radians().sin() * dt;
+        py += v * heading.to_radians().cos() * dt;
+        let (beta_t, aspect) = sc.terrain.slope_at(px, py);
         let sigma = wrap180(heading - aspect + 180.0);
         let (b, sg) = (beta_t.to_radians(), sigma.to_radians());
         let up = Vector3::new(b.sin() * sg.cos(), b.sin() * sg.sin(), b.cos());
@@ -437,6 +479,51 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
             .collect(),
         truth,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_planar_grid_has_the_plane_slope_and_aspect() {
+        // Heights falling 0.2679 m per metre toward the east: 15°, fall line east (90°).
+        let drop = 15f64.to_radians().tan() * 10.0;
+        let row: Vec<f64> = (0..5).map(|k| -drop * k as f64).collect();
+        let t = Terrain {
+            slope_deg: 0.0,
+            aspect_deg: 0.0,
+            grid_heights_m: Some(vec![row.clone(), row.clone(), row]),
+            grid_cell_m: 10.0,
+            start_xy_m: [0.0, 0.0],
+        };
+        for (x, y) in [(5.0, 5.0), (33.0, 12.0), (-10.0, 100.0)] {
+            let (s, a) = t.slope_at(x, y);
+            assert!(
+                (s - 15.0).abs() < 1e-9 && (a - 90.0).abs() < 1e-9,
+                "{s} {a}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_hill_slopes_away_from_its_top() {
+        let g = vec![
+            vec![0.0, 0.0, 0.0],
+            vec![0.0, 5.0, 0.0],
+            vec![0.0, 0.0, 0.0],
+        ];
+        let t = Terrain {
+            slope_deg: 0.0,
+            aspect_deg: 0.0,
+            grid_heights_m: Some(g),
+            grid_cell_m: 10.0,
+            start_xy_m: [0.0; 2],
+        };
+        // South-west of the top the ground falls toward the south-west.
+        let (s, a) = t.slope_at(5.0, 5.0);
+        assert!(s > 10.0 && (a - 225.0).abs() < 1e-6, "{s} {a}");
+    }
 }
 
 /// The truth as CSV.

@@ -707,25 +707,81 @@ mod replay_on_vcan {
         out
     }
 
+    #[derive(serde::Deserialize, Default)]
+    #[allow(dead_code)]
+    struct Expect {
+        max_level: Option<String>,
+        must_reach: Option<String>,
+        fault_window: Option<[f64; 2]>,
+        lead_s: Option<f64>,
+        no_fault_after_s: Option<f64>,
+        recovered_by_s: Option<f64>,
+        max_terrain_beta_deg: Option<f64>,
+    }
+
     #[test]
     fn scenarios_through_rollwatchd_on_vcan_meet_their_outcomes() {
         if !have_vcan("vcan0") {
             return;
         }
-        // The sprayer turn reaches DANGER; the dropout goes FAULT and recovers.
-        let turn = scenario_levels("turn-uphill-22-sprayer");
-        assert!(turn.iter().any(|s| s.1 == 3), "no DANGER on vcan");
-        let drop = scenario_levels("dropout-slope");
-        let first_fault = drop
-            .iter()
-            .position(|s| s.0 > 1.5 && s.1 == 4)
-            .expect("FAULT during the dropout");
-        assert!(drop[first_fault..].iter().any(|s| s.1 == 0), "no recovery");
-        println!(
-            "turn: {} statuses, dropout: {} statuses",
-            turn.len(),
-            drop.len()
-        );
+        const LEVELS: [&str; 5] = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"];
+        let lv = |n: &str| LEVELS.iter().position(|l| *l == n).unwrap() as u8;
+        for name in [
+            "level-field-work",
+            "contour-15",
+            "turn-uphill-22-sprayer",
+            "downhill-25",
+            "dropout-slope",
+            "fast-turn-flat",
+        ] {
+            let path = format!("{}/replay/{name}.expect.toml", env!("CARGO_MANIFEST_DIR"));
+            let e: Expect = toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+            let st = scenario_levels(name);
+            assert!(st.len() > 500, "{name}: {} statuses", st.len());
+            // Ignore the start-up second (sensors not yet fresh), as the offline test does.
+            let t_first = st.iter().find(|s| s.1 != 4).map(|s| s.0).unwrap_or(0.0);
+            let body: Vec<_> = st.iter().filter(|s| s.0 > t_first + 1.0).collect();
+            if let Some(m) = &e.max_level {
+                let worst = body
+                    .iter()
+                    .map(|s| s.1)
+                    .filter(|&l| l < 4)
+                    .max()
+                    .unwrap_or(0);
+                assert!(
+                    worst <= lv(m),
+                    "{name} on vcan: reached {} (max {m})",
+                    LEVELS[worst as usize]
+                );
+            }
+            if let Some(r) = &e.must_reach {
+                assert!(
+                    st.iter().any(|s| s.1 >= lv(r) && s.1 < 4),
+                    "{name} on vcan: never {r}"
+                );
+            }
+            if e.fault_window.is_some() {
+                let first = body
+                    .iter()
+                    .position(|s| s.1 == 4)
+                    .unwrap_or_else(|| panic!("{name} on vcan: no FAULT"));
+                assert!(
+                    body[first..].iter().any(|s| s.1 != 4),
+                    "{name} on vcan: no recovery"
+                );
+            } else {
+                // The final statuses after the replay ends go stale: not part of the run.
+                let running: Vec<_> = body.iter().rev().skip_while(|s| s.1 == 4).collect();
+                assert!(
+                    running.iter().all(|s| s.1 != 4),
+                    "{name} on vcan: FAULT during the run"
+                );
+            }
+            println!(
+                "{name}: {} statuses over vcan, outcome as expected",
+                st.len()
+            );
+        }
     }
 }
 
