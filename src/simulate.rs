@@ -481,6 +481,33 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
     ))
 }
 
+/// The truth as CSV.
+pub fn truth_csv(truth: &[Truth]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::from("t_s,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,level\n");
+    let f = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.4}")
+        } else {
+            String::new()
+        }
+    };
+    for t in truth {
+        let _ = writeln!(
+            s,
+            "{:.3},{},{},{},{},{},{}",
+            t.t_s,
+            f(t.beta_deg),
+            f(t.sigma_deg),
+            f(t.beta_eff_deg),
+            f(t.sigma_eff_deg),
+            f(t.beta1_deg),
+            t.level.name()
+        );
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -524,31 +551,4 @@ mod tests {
         let (s, a) = t.slope_at(5.0, 5.0);
         assert!(s > 10.0 && (a - 225.0).abs() < 1e-6, "{s} {a}");
     }
-}
-
-/// The truth as CSV.
-pub fn truth_csv(truth: &[Truth]) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::from("t_s,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,level\n");
-    let f = |v: f64| {
-        if v.is_finite() {
-            format!("{v:.4}")
-        } else {
-            String::new()
-        }
-    };
-    for t in truth {
-        let _ = writeln!(
-            s,
-            "{:.3},{},{},{},{},{},{}",
-            t.t_s,
-            f(t.beta_deg),
-            f(t.sigma_deg),
-            f(t.beta_eff_deg),
-            f(t.sigma_eff_deg),
-            f(t.beta1_deg),
-            t.level.name()
-        );
-    }
-    s
 }
