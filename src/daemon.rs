@@ -531,6 +531,7 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
     let mut last_ping = Instant::now();
     let mut last_publish = Instant::now();
     let mut last_level = None;
+    let mut last_connections = Instant::now();
 
     let publish = |out: &Output| -> Result<(), String> {
         let mut st = out.status;
@@ -603,10 +604,12 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
             last_ping = Instant::now();
         }
-        // Late joiners get their history sample on the next send or here; only needed when
-        // nothing is being sent.
-        if out.is_none() {
+        // Late joiners get their history sample (status, envelope) on the next send or
+        // here: twice a second, off the per-frame path.
+        if last_connections.elapsed() >= Duration::from_millis(500) {
             let _ = publisher.update_connections();
+            let _ = envelope_pub.update_connections();
+            last_connections = Instant::now();
         }
 
         // Control requests: cheap to poll, rare to arrive.

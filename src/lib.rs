@@ -9,6 +9,7 @@ pub mod can;
 pub mod config;
 pub mod control;
 pub mod daemon;
+pub mod display;
 pub mod envelope;
 pub mod estimator;
 pub mod model;

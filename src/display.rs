@@ -1,0 +1,424 @@
+//! The operator display's view: state fed with status samples and the envelope, and a
+//! ratatui rendering of it. Pure (time passed in, no terminal, no iceoryx2), so tests and
+//! screenshots render it into a `TestBackend`; `src/bin/rollwatch-display.rs` is the
+//! adapter around it.
+
+use std::collections::VecDeque;
+
+use ratatui::Frame;
+use ratatui::layout::{Constraint, Direction, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::symbols::Marker;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::canvas::{Canvas, Circle, Points};
+use ratatui::widgets::{Block, Borders, Paragraph};
+
+use crate::envelope::Envelope;
+use crate::estimator::flags as ef;
+use crate::status::{StabilityStatus, daemon_flags};
+
+/// What the band shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Band {
+    Waiting,
+    Ok,
+    Caution,
+    Warning,
+    Danger,
+    Fault,
+}
+
+impl Band {
+    pub fn word(self) -> &'static str {
+        match self {
+            Band::Waiting => "WAITING",
+            Band::Ok => "OK",
+            Band::Caution => "CAUTION",
+            Band::Warning => "WARNING",
+            Band::Danger => "DANGER",
+            Band::Fault => "FAULT",
+        }
+    }
+
+    fn of_level(l: u8) -> Band {
+        match l {
+            0 => Band::Ok,
+            1 => Band::Caution,
+            2 => Band::Warning,
+            3 => Band::Danger,
+            _ => Band::Fault,
+        }
+    }
+}
+
+/// Display settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisplayConfig {
+    /// No status for this long: the daemon is quiet, show FAULT and grey the values.
+    pub stale_ns: i64,
+    /// NO_COLOR: bold/inverse instead of colours.
+    pub monochrome: bool,
+    /// How long an acknowledge silences CAUTION/WARNING alarms.
+    pub ack_ns: i64,
+}
+
+impl Default for DisplayConfig {
+    fn default() -> Self {
+        DisplayConfig {
+            stale_ns: 1_000_000_000,
+            monochrome: false,
+            ack_ns: 60_000_000_000,
+        }
+    }
+}
+
+/// What the adapter must do after feeding a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Alarm {
+    /// Ring the bell / run the alarm command.
+    pub sound: bool,
+}
+
+/// Everything the display shows.
+pub struct DisplayState {
+    pub cfg: DisplayConfig,
+    last: Option<(StabilityStatus, i64)>,
+    envelope: Option<Envelope>,
+    trail: VecDeque<(f64, f64, i64)>,
+    /// (time, level) of the last 60 s, one entry per second.
+    history: VecDeque<(i64, Band)>,
+    acked_until_ns: i64,
+    last_band: Band,
+    /// The daemon has been seen at least once.
+    seen: bool,
+}
+
+fn flag_words(flags: u32) -> Vec<&'static str> {
+    let names: [(u32, &str); 8] = [
+        (ef::STALE_INCLINATION, "NO INCLINOMETER DATA"),
+        (ef::NO_TERRAIN, "NO SLOPE DATA"),
+        (daemon_flags::BUS_DOWN, "CAN BUS DOWN"),
+        (ef::DEGRADED, "SENSOR DEGRADED"),
+        (ef::STALE_IMU, "NO IMU"),
+        (ef::NO_HEADING, "NO HEADING"),
+        (ef::NO_SPEED, "NO SPEED"),
+        (ef::ACCEL_REJECTED, "ACCELEROMETER REJECTED"),
+    ];
+    names.iter().filter(|(b, _)| flags & b != 0).map(|(_, n)| *n).collect()
+}
+
+impl DisplayState {
+    pub fn new(cfg: DisplayConfig) -> DisplayState {
+        DisplayState {
+            cfg,
+            last: None,
+            envelope: None,
+            trail: VecDeque::new(),
+            history: VecDeque::new(),
+            acked_until_ns: 0,
+            last_band: Band::Waiting,
+            seen: false,
+        }
+    }
+
+    pub fn set_envelope(&mut self, e: Envelope) {
+        self.envelope = Some(e);
+    }
+
+    /// The daemon's status is stale (or was never seen) at `now`.
+    pub fn stale(&self, now_ns: i64) -> bool {
+        self.last.is_none_or(|(_, t)| now_ns - t > self.cfg.stale_ns)
+    }
+
+    pub fn band(&self, now_ns: i64) -> Band {
+        match self.last {
+            None => Band::Waiting,
+            Some(_) if self.stale(now_ns) => Band::Fault,
+            Some((s, _)) => Band::of_level(s.level),
+        }
+    }
+
+    /// Feeds one status received at `now`; says whether to sound the alarm.
+    pub fn handle_status(&mut self, s: StabilityStatus, now_ns: i64) -> Alarm {
+        self.seen = true;
+        self.last = Some((s, now_ns));
+        if s.beta_eff_deg.is_finite() && s.sigma_eff_deg.is_finite() {
+            self.trail.push_back((s.sigma_eff_deg, s.beta_eff_deg, now_ns));
+        }
+        while self.trail.front().is_some_and(|t| now_ns - t.2 > 3_000_000_000) {
+            self.trail.pop_front();
+        }
+        self.tick(now_ns)
+    }
+
+    /// Time passes (no sample): updates history and the alarm edge.
+    pub fn tick(&mut self, now_ns: i64) -> Alarm {
+        let band = self.band(now_ns);
+        if self.history.back().is_none_or(|(t, _)| now_ns - t >= 1_000_000_000) {
+            self.history.push_back((now_ns, band));
+        } else if let Some(last) = self.history.back_mut() {
+            // The worst band of each second is kept.
+            if rank(band) > rank(last.1) {
+                last.1 = band;
+            }
+        }
+        while self.history.len() > 60 {
+            self.history.pop_front();
+        }
+        let rising = rank(band) > rank(self.last_band);
+        self.last_band = band;
+        let sound = rising
+            && match band {
+                Band::Danger => true,
+                Band::Warning | Band::Caution => band == Band::Warning && now_ns >= self.acked_until_ns,
+                _ => false,
+            };
+        Alarm { sound }
+    }
+
+    /// The operator acknowledges: CAUTION/WARNING alarms are silenced for a while; DANGER
+    /// never is.
+    pub fn acknowledge(&mut self, now_ns: i64) {
+        self.acked_until_ns = now_ns + self.cfg.ack_ns;
+    }
+
+    pub fn acknowledged(&self, now_ns: i64) -> bool {
+        now_ns < self.acked_until_ns
+    }
+
+    fn style_of(&self, band: Band) -> Style {
+        if self.cfg.monochrome {
+            return match band {
+                Band::Ok | Band::Waiting => Style::default().add_modifier(Modifier::BOLD),
+                Band::Fault => Style::default().add_modifier(Modifier::REVERSED | Modifier::SLOW_BLINK),
+                _ => Style::default().add_modifier(Modifier::REVERSED | Modifier::BOLD),
+            };
+        }
+        let (bg, fg) = match band {
+            Band::Waiting => (Color::DarkGray, Color::White),
+            Band::Ok => (Color::Green, Color::Black),
+            Band::Caution => (Color::Yellow, Color::Black),
+            Band::Warning => (Color::Rgb(255, 140, 0), Color::Black),
+            Band::Danger => (Color::Red, Color::White),
+            Band::Fault => (Color::Magenta, Color::White),
+        };
+        Style::default().bg(bg).fg(fg).add_modifier(Modifier::BOLD)
+    }
+
+    /// Renders the whole screen.
+    pub fn render(&self, f: &mut Frame, now_ns: i64) {
+        let area = f.area();
+        let band = self.band(now_ns);
+        let big = area.height >= 30;
+        let rows = Layout::default()
+            .direction(Direction::Vertical)
+            .constraints([
+                Constraint::Length(if big { 7 } else { 5 }),
+                Constraint::Min(10),
+                Constraint::Length(3),
+                Constraint::Length(1),
+            ])
+            .split(area);
+        self.render_band(f, rows[0], band, now_ns);
+        let mid = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([Constraint::Percentage(45), Constraint::Percentage(55)])
+            .split(rows[1]);
+        self.render_values(f, mid[0], now_ns);
+        self.render_polar(f, mid[1], now_ns);
+        self.render_history(f, rows[2]);
+        let footer = Line::from(vec![
+            Span::styled(" q ", Style::default().add_modifier(Modifier::REVERSED)),
+            Span::raw(" quit   "),
+            Span::styled(" a ", Style::default().add_modifier(Modifier::REVERSED)),
+            Span::raw(" acknowledge (silences CAUTION/WARNING alarms, never DANGER)"),
+        ]);
+        f.render_widget(Paragraph::new(footer), rows[3]);
+    }
+
+    fn render_band(&self, f: &mut Frame, area: Rect, band: Band, now_ns: i64) {
+        let style = self.style_of(band);
+        let word = if band == Band::Waiting {
+            "WAITING FOR ROLLWATCHD".to_string()
+        } else {
+            band.word().to_string()
+        };
+        let mut lines: Vec<Line> = Vec::new();
+        let glyph_rows = big_text(&word, area.width.saturating_sub(2) as usize);
+        let pad = area.height.saturating_sub(glyph_rows.len() as u16) / 2;
+        for _ in 0..pad {
+            lines.push(Line::from(""));
+        }
+        for r in glyph_rows {
+            lines.push(Line::from(r));
+        }
+        if band == Band::Fault {
+            // A distinct pattern: hatch the empty lines.
+            for l in lines.iter_mut() {
+                if l.width() == 0 {
+                    *l = Line::from("/ ".repeat(area.width as usize / 2));
+                }
+            }
+        }
+        if self.acknowledged(now_ns) && matches!(band, Band::Caution | Band::Warning) {
+            lines.push(Line::from("(alarm acknowledged)"));
+        }
+        let p = Paragraph::new(lines).style(style).alignment(ratatui::layout::Alignment::Center);
+        f.render_widget(p, area);
+    }
+
+    fn render_values(&self, f: &mut Frame, area: Rect, now_ns: i64) {
+        let stale = self.stale(now_ns);
+        let dim = if stale { Style::default().fg(Color::DarkGray).add_modifier(Modifier::CROSSED_OUT) } else { Style::default() };
+        let mut lines = Vec::new();
+        let num = |v: f64, p: usize| if v.is_finite() { format!("{v:.p$}") } else { "—".to_string() };
+        match self.last {
+            None => lines.push(Line::from("waiting for rollwatchd …")),
+            Some((s, t)) => {
+                let pct = s.beta_deg.to_radians().tan() * 100.0;
+                let row = |k: &str, v: String| Line::from(vec![Span::raw(format!("{k:<17}")), Span::styled(v, dim.add_modifier(Modifier::BOLD))]);
+                lines.push(row("margin to lift", format!("{} °", num(s.margin1_deg, 1))));
+                lines.push(row("slope", format!("{} °  ({} %)", num(s.beta_deg, 1), num(pct, 0))));
+                lines.push(row("orientation σ", format!("{} °", num(s.sigma_deg, 0))));
+                lines.push(row("effective slope", format!("{} ° at σ {} °", num(s.beta_eff_deg, 1), num(s.sigma_eff_deg, 0))));
+                lines.push(row(
+                    "time to limit",
+                    if s.time_to_limit_s.is_finite() { format!("{:.1} s", s.time_to_limit_s) } else { "not closing".into() },
+                ));
+                lines.push(row("heading", format!("{} °", num(s.heading_deg, 0))));
+                lines.push(row("speed", format!("{} km/h", num(s.speed_mps * 3.6, 1))));
+                let imp = self
+                    .envelope
+                    .as_ref()
+                    .and_then(|e| e.meta.implement.clone())
+                    .unwrap_or_else(|| if s.implement == 0 { "none".into() } else { format!("#{}", s.implement) });
+                lines.push(row("implement/model", format!("{imp} / {}", s.model as char)));
+                let age_ms = (now_ns - t) / 1_000_000;
+                lines.push(row("data age", format!("{} ms", if s.data_age_ms == u32::MAX { age_ms } else { age_ms + i64::from(s.data_age_ms) })));
+                let mut words = flag_words(s.flags);
+                if stale {
+                    words.insert(0, "NO DATA FROM ROLLWATCHD");
+                }
+                if !words.is_empty() {
+                    lines.push(Line::from(""));
+                    for w in words {
+                        lines.push(Line::from(Span::styled(w, Style::default().fg(Color::Red).add_modifier(Modifier::BOLD))));
+                    }
+                }
+            }
+        }
+        f.render_widget(Paragraph::new(lines).block(Block::default().borders(Borders::ALL).title(" status ")), area);
+    }
+
+    fn render_polar(&self, f: &mut Frame, area: Rect, now_ns: i64) {
+        let r = 60.0;
+        let stale = self.stale(now_ns);
+        let env = self.envelope.as_ref();
+        let last = self.last.map(|(s, _)| s);
+        let trail: Vec<(f64, f64)> = self.trail.iter().map(|(s, b, _)| polar(*s, *b)).collect();
+        let canvas = Canvas::default()
+            .block(Block::default().borders(Borders::ALL).title(" rollover chart: σ around (0 = front uphill), β radial "))
+            .marker(Marker::Braille)
+            .x_bounds([-r * 1.1, r * 1.1])
+            .y_bounds([-r * 1.1, r * 1.1])
+            .paint(move |ctx| {
+                for ring in [20.0, 40.0, 60.0] {
+                    ctx.draw(&Circle { x: 0.0, y: 0.0, radius: ring, color: Color::DarkGray });
+                }
+                if let Some(e) = env {
+                    let b2: Vec<(f64, f64)> = e.nodes().step_by(5).map(|(s, n)| polar(s, n.beta2_deg.min(r))).collect();
+                    let b1: Vec<(f64, f64)> = e.nodes().step_by(5).map(|(s, n)| polar(s, n.beta1_deg.min(r))).collect();
+                    ctx.draw(&Points { coords: &b2, color: Color::Blue });
+                    ctx.draw(&Points { coords: &b1, color: Color::Red });
+                }
+                if let Some(s) = last {
+                    // The safe-heading ring: turning k·5° makes σ = σ + k·5°.
+                    if s.sigma_deg.is_finite() {
+                        let bits = u128::from(s.unsafe_sectors[0]) | (u128::from(s.unsafe_sectors[1]) << 32) | (u128::from(s.unsafe_sectors[2]) << 64);
+                        for k in 0..72 {
+                            let (x, y) = polar(s.sigma_deg + 5.0 * k as f64, r * 1.05);
+                            let c = if bits & (1 << k) != 0 { Color::Red } else { Color::Green };
+                            ctx.draw(&Points { coords: &[(x, y)], color: c });
+                        }
+                    }
+                    ctx.draw(&Points { coords: &trail, color: Color::Yellow });
+                    if s.beta_eff_deg.is_finite() && s.sigma_eff_deg.is_finite() && !stale {
+                        let (x, y) = polar(s.sigma_eff_deg, s.beta_eff_deg.min(r));
+                        ctx.draw(&Circle { x, y, radius: 2.0, color: Color::White });
+                        ctx.print(x + 3.0, y, Line::from("you"));
+                    }
+                }
+                ctx.print(-3.0, r * 1.02, Line::from("0°"));
+                ctx.print(r * 0.95, 0.0, Line::from("+90°"));
+                ctx.print(-r * 1.08, 0.0, Line::from("-90°"));
+            });
+        f.render_widget(canvas, area);
+    }
+
+    fn render_history(&self, f: &mut Frame, area: Rect) {
+        let mut spans = Vec::new();
+        let w = area.width.saturating_sub(2) as usize;
+        let pad = 60usize.saturating_sub(self.history.len());
+        let per = (w / 60).max(1);
+        spans.push(Span::raw(" ".repeat(pad * per)));
+        for (_, b) in &self.history {
+            spans.push(Span::styled(" ".repeat(per), self.style_of(*b)));
+        }
+        f.render_widget(
+            Paragraph::new(Line::from(spans)).block(Block::default().borders(Borders::ALL).title(" last 60 s ")),
+            area,
+        );
+    }
+}
+
+fn rank(b: Band) -> u8 {
+    match b {
+        Band::Waiting | Band::Ok => 0,
+        Band::Caution => 1,
+        Band::Warning => 2,
+        Band::Danger => 3,
+        Band::Fault => 4,
+    }
+}
+
+fn polar(sigma_deg: f64, beta_deg: f64) -> (f64, f64) {
+    let s = sigma_deg.to_radians();
+    (beta_deg * s.sin(), beta_deg * s.cos())
+}
+
+/// A five-row block font for the band word, shrunk to plain text when too wide.
+pub fn big_text(word: &str, width: usize) -> Vec<String> {
+    fn glyph(c: char) -> [&'static str; 5] {
+        match c {
+            'A' => [" ### ", "#   #", "#####", "#   #", "#   #"],
+            'C' => [" ####", "#    ", "#    ", "#    ", " ####"],
+            'D' => ["#### ", "#   #", "#   #", "#   #", "#### "],
+            'E' => ["#####", "#    ", "#### ", "#    ", "#####"],
+            'F' => ["#####", "#    ", "#### ", "#    ", "#    "],
+            'G' => [" ####", "#    ", "#  ##", "#   #", " ####"],
+            'H' => ["#   #", "#   #", "#####", "#   #", "#   #"],
+            'I' => ["#####", "  #  ", "  #  ", "  #  ", "#####"],
+            'K' => ["#   #", "#  # ", "###  ", "#  # ", "#   #"],
+            'L' => ["#    ", "#    ", "#    ", "#    ", "#####"],
+            'N' => ["#   #", "##  #", "# # #", "#  ##", "#   #"],
+            'O' => [" ### ", "#   #", "#   #", "#   #", " ### "],
+            'R' => ["#### ", "#   #", "#### ", "#  # ", "#   #"],
+            'T' => ["#####", "  #  ", "  #  ", "  #  ", "  #  "],
+            'U' => ["#   #", "#   #", "#   #", "#   #", " ### "],
+            'W' => ["#   #", "#   #", "# # #", "## ##", "#   #"],
+            _ => ["     ", "     ", "     ", "     ", "     "],
+        }
+    }
+    let needed = word.chars().count() * 6;
+    if needed > width || word.contains(' ') {
+        return vec![word.to_string()];
+    }
+    (0..5)
+        .map(|r| {
+            word.chars()
+                .map(|c| glyph(c)[r].replace('#', "█"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        })
+        .collect()
+}
