@@ -104,7 +104,11 @@ fn flag_words(flags: u32) -> Vec<&'static str> {
         (ef::NO_SPEED, "NO SPEED"),
         (ef::ACCEL_REJECTED, "ACCELEROMETER REJECTED"),
     ];
-    names.iter().filter(|(b, _)| flags & b != 0).map(|(_, n)| *n).collect()
+    names
+        .iter()
+        .filter(|(b, _)| flags & b != 0)
+        .map(|(_, n)| *n)
+        .collect()
 }
 
 impl DisplayState {
@@ -127,7 +131,8 @@ impl DisplayState {
 
     /// The daemon's status is stale (or was never seen) at `now`.
     pub fn stale(&self, now_ns: i64) -> bool {
-        self.last.is_none_or(|(_, t)| now_ns - t > self.cfg.stale_ns)
+        self.last
+            .is_none_or(|(_, t)| now_ns - t > self.cfg.stale_ns)
     }
 
     pub fn band(&self, now_ns: i64) -> Band {
@@ -143,9 +148,14 @@ impl DisplayState {
         self.seen = true;
         self.last = Some((s, now_ns));
         if s.beta_eff_deg.is_finite() && s.sigma_eff_deg.is_finite() {
-            self.trail.push_back((s.sigma_eff_deg, s.beta_eff_deg, now_ns));
+            self.trail
+                .push_back((s.sigma_eff_deg, s.beta_eff_deg, now_ns));
         }
-        while self.trail.front().is_some_and(|t| now_ns - t.2 > 3_000_000_000) {
+        while self
+            .trail
+            .front()
+            .is_some_and(|t| now_ns - t.2 > 3_000_000_000)
+        {
             self.trail.pop_front();
         }
         self.tick(now_ns)
@@ -154,7 +164,11 @@ impl DisplayState {
     /// Time passes (no sample): updates history and the alarm edge.
     pub fn tick(&mut self, now_ns: i64) -> Alarm {
         let band = self.band(now_ns);
-        if self.history.back().is_none_or(|(t, _)| now_ns - t >= 1_000_000_000) {
+        if self
+            .history
+            .back()
+            .is_none_or(|(t, _)| now_ns - t >= 1_000_000_000)
+        {
             self.history.push_back((now_ns, band));
         } else if let Some(last) = self.history.back_mut() {
             // The worst band of each second is kept.
@@ -170,7 +184,9 @@ impl DisplayState {
         let sound = rising
             && match band {
                 Band::Danger => true,
-                Band::Warning | Band::Caution => band == Band::Warning && now_ns >= self.acked_until_ns,
+                Band::Warning | Band::Caution => {
+                    band == Band::Warning && now_ns >= self.acked_until_ns
+                }
                 _ => false,
             };
         Alarm { sound }
@@ -190,7 +206,9 @@ impl DisplayState {
         if self.cfg.monochrome {
             return match band {
                 Band::Ok | Band::Waiting => Style::default().add_modifier(Modifier::BOLD),
-                Band::Fault => Style::default().add_modifier(Modifier::REVERSED | Modifier::SLOW_BLINK),
+                Band::Fault => {
+                    Style::default().add_modifier(Modifier::REVERSED | Modifier::SLOW_BLINK)
+                }
                 _ => Style::default().add_modifier(Modifier::REVERSED | Modifier::BOLD),
             };
         }
@@ -263,27 +281,63 @@ impl DisplayState {
         if self.acknowledged(now_ns) && matches!(band, Band::Caution | Band::Warning) {
             lines.push(Line::from("(alarm acknowledged)"));
         }
-        let p = Paragraph::new(lines).style(style).alignment(ratatui::layout::Alignment::Center);
+        let p = Paragraph::new(lines)
+            .style(style)
+            .alignment(ratatui::layout::Alignment::Center);
         f.render_widget(p, area);
     }
 
     fn render_values(&self, f: &mut Frame, area: Rect, now_ns: i64) {
         let stale = self.stale(now_ns);
-        let dim = if stale { Style::default().fg(Color::DarkGray).add_modifier(Modifier::CROSSED_OUT) } else { Style::default() };
+        let dim = if stale {
+            Style::default()
+                .fg(Color::DarkGray)
+                .add_modifier(Modifier::CROSSED_OUT)
+        } else {
+            Style::default()
+        };
         let mut lines = Vec::new();
-        let num = |v: f64, p: usize| if v.is_finite() { format!("{v:.p$}") } else { "—".to_string() };
+        let num = |v: f64, p: usize| {
+            if v.is_finite() {
+                format!("{v:.p$}")
+            } else {
+                "—".to_string()
+            }
+        };
         match self.last {
             None => lines.push(Line::from("waiting for rollwatchd …")),
             Some((s, t)) => {
                 let pct = s.beta_deg.to_radians().tan() * 100.0;
-                let row = |k: &str, v: String| Line::from(vec![Span::raw(format!("{k:<17}")), Span::styled(v, dim.add_modifier(Modifier::BOLD))]);
-                lines.push(row("margin to lift", format!("{} °", num(s.margin1_deg, 1))));
-                lines.push(row("slope", format!("{} °  ({} %)", num(s.beta_deg, 1), num(pct, 0))));
+                let row = |k: &str, v: String| {
+                    Line::from(vec![
+                        Span::raw(format!("{k:<17}")),
+                        Span::styled(v, dim.add_modifier(Modifier::BOLD)),
+                    ])
+                };
+                lines.push(row(
+                    "margin to lift",
+                    format!("{} °", num(s.margin1_deg, 1)),
+                ));
+                lines.push(row(
+                    "slope",
+                    format!("{} °  ({} %)", num(s.beta_deg, 1), num(pct, 0)),
+                ));
                 lines.push(row("orientation σ", format!("{} °", num(s.sigma_deg, 0))));
-                lines.push(row("effective slope", format!("{} ° at σ {} °", num(s.beta_eff_deg, 1), num(s.sigma_eff_deg, 0))));
+                lines.push(row(
+                    "effective slope",
+                    format!(
+                        "{} ° at σ {} °",
+                        num(s.beta_eff_deg, 1),
+                        num(s.sigma_eff_deg, 0)
+                    ),
+                ));
                 lines.push(row(
                     "time to limit",
-                    if s.time_to_limit_s.is_finite() { format!("{:.1} s", s.time_to_limit_s) } else { "not closing".into() },
+                    if s.time_to_limit_s.is_finite() {
+                        format!("{:.1} s", s.time_to_limit_s)
+                    } else {
+                        "not closing".into()
+                    },
                 ));
                 lines.push(row("heading", format!("{} °", num(s.heading_deg, 0))));
                 lines.push(row("speed", format!("{} km/h", num(s.speed_mps * 3.6, 1))));
@@ -291,10 +345,29 @@ impl DisplayState {
                     .envelope
                     .as_ref()
                     .and_then(|e| e.meta.implement.clone())
-                    .unwrap_or_else(|| if s.implement == 0 { "none".into() } else { format!("#{}", s.implement) });
-                lines.push(row("implement/model", format!("{imp} / {}", s.model as char)));
+                    .unwrap_or_else(|| {
+                        if s.implement == 0 {
+                            "none".into()
+                        } else {
+                            format!("#{}", s.implement)
+                        }
+                    });
+                lines.push(row(
+                    "implement/model",
+                    format!("{imp} / {}", s.model as char),
+                ));
                 let age_ms = (now_ns - t) / 1_000_000;
-                lines.push(row("data age", format!("{} ms", if s.data_age_ms == u32::MAX { age_ms } else { age_ms + i64::from(s.data_age_ms) })));
+                lines.push(row(
+                    "data age",
+                    format!(
+                        "{} ms",
+                        if s.data_age_ms == u32::MAX {
+                            age_ms
+                        } else {
+                            age_ms + i64::from(s.data_age_ms)
+                        }
+                    ),
+                ));
                 let mut words = flag_words(s.flags);
                 if stale {
                     words.insert(0, "NO DATA FROM ROLLWATCHD");
@@ -302,12 +375,18 @@ impl DisplayState {
                 if !words.is_empty() {
                     lines.push(Line::from(""));
                     for w in words {
-                        lines.push(Line::from(Span::styled(w, Style::default().fg(Color::Red).add_modifier(Modifier::BOLD))));
+                        lines.push(Line::from(Span::styled(
+                            w,
+                            Style::default().fg(Color::Red).add_modifier(Modifier::BOLD),
+                        )));
                     }
                 }
             }
         }
-        f.render_widget(Paragraph::new(lines).block(Block::default().borders(Borders::ALL).title(" status ")), area);
+        f.render_widget(
+            Paragraph::new(lines).block(Block::default().borders(Borders::ALL).title(" status ")),
+            area,
+        );
     }
 
     fn render_polar(&self, f: &mut Frame, area: Rect, now_ns: i64) {
@@ -317,34 +396,74 @@ impl DisplayState {
         let last = self.last.map(|(s, _)| s);
         let trail: Vec<(f64, f64)> = self.trail.iter().map(|(s, b, _)| polar(*s, *b)).collect();
         let canvas = Canvas::default()
-            .block(Block::default().borders(Borders::ALL).title(" rollover chart: σ around (0 = front uphill), β radial "))
+            .block(
+                Block::default()
+                    .borders(Borders::ALL)
+                    .title(" rollover chart: σ around (0 = front uphill), β radial "),
+            )
             .marker(Marker::Braille)
             .x_bounds([-r * 1.1, r * 1.1])
             .y_bounds([-r * 1.1, r * 1.1])
             .paint(move |ctx| {
                 for ring in [20.0, 40.0, 60.0] {
-                    ctx.draw(&Circle { x: 0.0, y: 0.0, radius: ring, color: Color::DarkGray });
+                    ctx.draw(&Circle {
+                        x: 0.0,
+                        y: 0.0,
+                        radius: ring,
+                        color: Color::DarkGray,
+                    });
                 }
                 if let Some(e) = env {
-                    let b2: Vec<(f64, f64)> = e.nodes().step_by(5).map(|(s, n)| polar(s, n.beta2_deg.min(r))).collect();
-                    let b1: Vec<(f64, f64)> = e.nodes().step_by(5).map(|(s, n)| polar(s, n.beta1_deg.min(r))).collect();
-                    ctx.draw(&Points { coords: &b2, color: Color::Blue });
-                    ctx.draw(&Points { coords: &b1, color: Color::Red });
+                    let b2: Vec<(f64, f64)> = e
+                        .nodes()
+                        .step_by(5)
+                        .map(|(s, n)| polar(s, n.beta2_deg.min(r)))
+                        .collect();
+                    let b1: Vec<(f64, f64)> = e
+                        .nodes()
+                        .step_by(5)
+                        .map(|(s, n)| polar(s, n.beta1_deg.min(r)))
+                        .collect();
+                    ctx.draw(&Points {
+                        coords: &b2,
+                        color: Color::Blue,
+                    });
+                    ctx.draw(&Points {
+                        coords: &b1,
+                        color: Color::Red,
+                    });
                 }
                 if let Some(s) = last {
                     // The safe-heading ring: turning k·5° makes σ = σ + k·5°.
                     if s.sigma_deg.is_finite() {
-                        let bits = u128::from(s.unsafe_sectors[0]) | (u128::from(s.unsafe_sectors[1]) << 32) | (u128::from(s.unsafe_sectors[2]) << 64);
+                        let bits = u128::from(s.unsafe_sectors[0])
+                            | (u128::from(s.unsafe_sectors[1]) << 32)
+                            | (u128::from(s.unsafe_sectors[2]) << 64);
                         for k in 0..72 {
                             let (x, y) = polar(s.sigma_deg + 5.0 * k as f64, r * 1.05);
-                            let c = if bits & (1 << k) != 0 { Color::Red } else { Color::Green };
-                            ctx.draw(&Points { coords: &[(x, y)], color: c });
+                            let c = if bits & (1 << k) != 0 {
+                                Color::Red
+                            } else {
+                                Color::Green
+                            };
+                            ctx.draw(&Points {
+                                coords: &[(x, y)],
+                                color: c,
+                            });
                         }
                     }
-                    ctx.draw(&Points { coords: &trail, color: Color::Yellow });
+                    ctx.draw(&Points {
+                        coords: &trail,
+                        color: Color::Yellow,
+                    });
                     if s.beta_eff_deg.is_finite() && s.sigma_eff_deg.is_finite() && !stale {
                         let (x, y) = polar(s.sigma_eff_deg, s.beta_eff_deg.min(r));
-                        ctx.draw(&Circle { x, y, radius: 2.0, color: Color::White });
+                        ctx.draw(&Circle {
+                            x,
+                            y,
+                            radius: 2.0,
+                            color: Color::White,
+                        });
                         ctx.print(x + 3.0, y, Line::from("you"));
                     }
                 }
@@ -365,7 +484,8 @@ impl DisplayState {
             spans.push(Span::styled(" ".repeat(per), self.style_of(*b)));
         }
         f.render_widget(
-            Paragraph::new(Line::from(spans)).block(Block::default().borders(Borders::ALL).title(" last 60 s ")),
+            Paragraph::new(Line::from(spans))
+                .block(Block::default().borders(Borders::ALL).title(" last 60 s ")),
             area,
         );
     }

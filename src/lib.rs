@@ -10,6 +10,7 @@ pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod display;
+pub mod display_terminal;
 pub mod envelope;
 pub mod estimator;
 pub mod model;

@@ -342,3 +342,61 @@ where
         .map_err(err)?;
     Ok(())
 }
+
+/// Renders a terminal screen (a ratatui buffer) to a PNG, cell by cell: for screenshots
+/// of the display in the documentation and its tests.
+pub fn write_terminal_png(buf: &ratatui::buffer::Buffer, path: &Path) -> Result<(), PlotError> {
+    use ratatui::style::Color as C;
+    ensure_font()?;
+    let (cw, ch) = (10i32, 20i32);
+    let area = buf.area;
+    let (w, h) = (
+        area.width as u32 * cw as u32,
+        area.height as u32 * ch as u32,
+    );
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    let rgb = |c: C, default: RGBColor| -> RGBColor {
+        match c {
+            C::Reset => default,
+            C::Black => RGBColor(0, 0, 0),
+            C::Red => RGBColor(220, 30, 30),
+            C::Green => RGBColor(30, 170, 60),
+            C::Yellow => RGBColor(240, 210, 20),
+            C::Blue => RGBColor(60, 110, 230),
+            C::Magenta => RGBColor(190, 40, 190),
+            C::Cyan => RGBColor(30, 180, 190),
+            C::Gray => RGBColor(190, 190, 190),
+            C::DarkGray => RGBColor(110, 110, 110),
+            C::White => RGBColor(250, 250, 250),
+            C::Rgb(r, g, b) => RGBColor(r, g, b),
+            _ => default,
+        }
+    };
+    root.fill(&RGBColor(20, 20, 20)).map_err(err)?;
+    for y in 0..area.height {
+        for x in 0..area.width {
+            let cell = &buf[(x, y)];
+            let reversed = cell.modifier.contains(ratatui::style::Modifier::REVERSED);
+            let (mut fg, mut bg) = (
+                rgb(cell.fg, RGBColor(230, 230, 230)),
+                rgb(cell.bg, RGBColor(20, 20, 20)),
+            );
+            if reversed {
+                std::mem::swap(&mut fg, &mut bg);
+            }
+            let (px, py) = (x as i32 * cw, y as i32 * ch);
+            root.draw(&Rectangle::new([(px, py), (px + cw, py + ch)], bg.filled()))
+                .map_err(err)?;
+            let sym = cell.symbol();
+            if sym == "█" {
+                root.draw(&Rectangle::new([(px, py), (px + cw, py + ch)], fg.filled()))
+                    .map_err(err)?;
+            } else if !sym.trim().is_empty() {
+                let style = (FONT, 17).into_font().color(&fg);
+                root.draw(&Text::new(sym.to_string(), (px, py + 1), style))
+                    .map_err(err)?;
+            }
+        }
+    }
+    root.present().map_err(err)
+}

@@ -9,7 +9,7 @@ bin=$(cd "$bin" && pwd)
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 for u in rollwatchd.service rollwatch-display.service rollwatch-vcan@.service; do
-  sed -e "s#/usr/bin/rollwatchd#$bin/rollwatchd#" -e "s#/usr/bin/rollwatch #$bin/rollwatch #" "$here/$u" > "$tmp/$u"
+  sed -e "s#/usr/bin/rollwatchd#$bin/rollwatchd#" -e "s#/usr/bin/rollwatch-display#$bin/rollwatch-display#" -e "s#/usr/bin/rollwatch #$bin/rollwatch #" "$here/$u" > "$tmp/$u"
 done
 cp "$tmp/rollwatch-vcan@.service" "$tmp/rollwatch-vcan@vcan0.service"
 out=$(cd "$tmp" && systemd-analyze verify --man=no ./rollwatchd.service ./rollwatch-display.service ./rollwatch-vcan@vcan0.service 2>&1 || true)

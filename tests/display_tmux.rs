@@ -6,7 +6,11 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn have_tmux() -> bool {
-    let ok = Command::new("tmux").arg("-V").output().map(|o| o.status.success()).unwrap_or(false);
+    let ok = Command::new("tmux")
+        .arg("-V")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
     if !ok {
         assert!(std::env::var("CI").is_err(), "tmux is required in CI");
         eprintln!("SKIPPED: tmux not installed");
@@ -25,30 +29,72 @@ impl Rig {
         let d = std::env::temp_dir().join(format!("rollwatch-disp-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         let prefix = format!("rwdt{}{tag}_", std::process::id());
-        let text = include_str!("../config/rollwatch.toml").replacen("active_implement = \"none\"", "active_implement = \"sprayer\"", 1)
-            + &format!("\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 100\n");
+        let text = include_str!("../config/rollwatch.toml").replacen(
+            "active_implement = \"none\"",
+            "active_implement = \"sprayer\"",
+            1,
+        ) + &format!("\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 100\n");
         let cfg = d.join("rollwatch.toml");
         std::fs::write(&cfg, text).unwrap();
         let session = format!("rwdisp{}{tag}", std::process::id());
-        let _ = Command::new("tmux").args(["kill-session", "-t", &session]).stderr(Stdio::null()).status();
-        let cmd = format!("{} --config {} --stale-ms 1000", env!("CARGO_BIN_EXE_rollwatch-display"), cfg.display());
-        let ok = Command::new("tmux").args(["new-session", "-d", "-s", &session, "-x", "100", "-y", "32", &cmd]).status().unwrap();
+        let _ = Command::new("tmux")
+            .args(["kill-session", "-t", &session])
+            .stderr(Stdio::null())
+            .status();
+        let cmd = format!(
+            "{} --config {} --stale-ms 1000",
+            env!("CARGO_BIN_EXE_rollwatch-display"),
+            cfg.display()
+        );
+        let ok = Command::new("tmux")
+            .args([
+                "new-session",
+                "-d",
+                "-s",
+                &session,
+                "-x",
+                "100",
+                "-y",
+                "32",
+                &cmd,
+            ])
+            .status()
+            .unwrap();
         assert!(ok.success());
-        Rig { session, cfg, prefix }
+        Rig {
+            session,
+            cfg,
+            prefix,
+        }
     }
 
     fn daemon(&self, looping: bool) -> Child {
         let mut c = Command::new(env!("CARGO_BIN_EXE_rollwatchd"));
         c.arg("--config").arg(&self.cfg);
-        c.args(["--source", concat!("log:", env!("CARGO_MANIFEST_DIR"), "/replay/turn-uphill-22-sprayer.log"), "--log-level", "error"]);
+        c.args([
+            "--source",
+            concat!(
+                "log:",
+                env!("CARGO_MANIFEST_DIR"),
+                "/replay/turn-uphill-22-sprayer.log"
+            ),
+            "--log-level",
+            "error",
+        ]);
         if looping {
             c.arg("--loop");
         }
-        c.stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap()
+        c.stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
     }
 
     fn screen(&self) -> String {
-        let o = Command::new("tmux").args(["capture-pane", "-t", &self.session, "-p"]).output().unwrap();
+        let o = Command::new("tmux")
+            .args(["capture-pane", "-t", &self.session, "-p"])
+            .output()
+            .unwrap();
         String::from_utf8_lossy(&o.stdout).to_string()
     }
 
@@ -60,7 +106,10 @@ impl Rig {
             if pred(&s) {
                 return s;
             }
-            assert!(Instant::now() < end, "timed out waiting for {what}; screen:\n{s}");
+            assert!(
+                Instant::now() < end,
+                "timed out waiting for {what}; screen:\n{s}"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
     }
@@ -68,10 +117,19 @@ impl Rig {
 
 impl Drop for Rig {
     fn drop(&mut self) {
-        let _ = Command::new("tmux").args(["send-keys", "-t", &self.session, "q"]).status();
+        let _ = Command::new("tmux")
+            .args(["send-keys", "-t", &self.session, "q"])
+            .status();
         std::thread::sleep(Duration::from_millis(200));
-        let _ = Command::new("tmux").args(["kill-session", "-t", &self.session]).stderr(Stdio::null()).status();
-        for f in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
+        let _ = Command::new("tmux")
+            .args(["kill-session", "-t", &self.session])
+            .stderr(Stdio::null())
+            .status();
+        for f in std::fs::read_dir("/dev/shm")
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
             if f.file_name().to_string_lossy().starts_with(&self.prefix) {
                 let _ = std::fs::remove_file(f.path());
             }
@@ -81,12 +139,20 @@ impl Drop for Rig {
 
 /// The first row of the band's block letters for a word.
 fn band(word: &str) -> String {
-    rollwatch::display::big_text(word, 200)[0].trim_end().to_string()
+    rollwatch::display::big_text(word, 200)[0]
+        .trim_end()
+        .to_string()
 }
 
 fn margin(screen: &str) -> Option<f64> {
     let line = screen.lines().find(|l| l.contains("margin to lift"))?;
-    line.split("margin to lift").nth(1)?.split('°').next()?.trim().parse().ok()
+    line.split("margin to lift")
+        .nth(1)?
+        .split('°')
+        .next()?
+        .trim()
+        .parse()
+        .ok()
 }
 
 #[test]
@@ -95,18 +161,31 @@ fn band_and_margin_follow_the_scenario_from_ok_to_danger() {
         return;
     }
     let rig = Rig::new("a");
-    rig.wait_for("waiting for rollwatchd", Duration::from_secs(5), |s| s.contains("WAITING FOR ROLLWATCHD"));
+    rig.wait_for("waiting for rollwatchd", Duration::from_secs(5), |s| {
+        s.contains("WAITING FOR ROLLWATCHD")
+    });
     let mut d = rig.daemon(false);
-    let caution = rig.wait_for("CAUTION", Duration::from_secs(8), |s| s.contains(&band("CAUTION")));
+    let caution = rig.wait_for("CAUTION", Duration::from_secs(8), |s| {
+        s.contains(&band("CAUTION"))
+    });
     let m0 = margin(&caution).expect("a margin");
-    let ok = rig.wait_for("OK", Duration::from_secs(15), |s| s.contains(&band("OK")) && !s.contains(&band("CAUTION")));
+    let ok = rig.wait_for("OK", Duration::from_secs(15), |s| {
+        s.contains(&band("OK")) && !s.contains(&band("CAUTION"))
+    });
     let m1 = margin(&ok).expect("a margin");
-    let danger = rig.wait_for("DANGER", Duration::from_secs(15), |s| s.contains(&band("DANGER")));
+    let danger = rig.wait_for("DANGER", Duration::from_secs(15), |s| {
+        s.contains(&band("DANGER"))
+    });
     let m2 = margin(&danger).expect("a margin");
     // DANGER comes early (the margin is closing fast); the margin keeps shrinking.
-    let late = rig.wait_for("a small margin", Duration::from_secs(5), |s| margin(s).is_some_and(|m| m < 2.0));
+    let late = rig.wait_for("a small margin", Duration::from_secs(5), |s| {
+        margin(s).is_some_and(|m| m < 2.0)
+    });
     let m3 = margin(&late).unwrap();
-    assert!(m1 > m0 && m2 < m1 && m3 < m2, "margins {m0} → {m1} → {m2} → {m3}");
+    assert!(
+        m1 > m0 && m2 < m1 && m3 < m2,
+        "margins {m0} → {m1} → {m2} → {m3}"
+    );
     assert!(danger.contains("time to limit") && danger.contains("sprayer / B"));
     d.kill().unwrap();
     d.wait().unwrap();
@@ -119,15 +198,25 @@ fn killed_daemon_shows_fault_within_the_timeout_and_clears_after_restart() {
     }
     let rig = Rig::new("b");
     let mut d = rig.daemon(true);
-    rig.wait_for("a level", Duration::from_secs(10), |s| s.contains(&band("CAUTION")) || s.contains(&band("OK")));
+    rig.wait_for("a level", Duration::from_secs(10), |s| {
+        s.contains(&band("CAUTION")) || s.contains(&band("OK"))
+    });
     unsafe { libc::kill(d.id() as i32, libc::SIGKILL) };
     d.wait().unwrap();
     let killed = Instant::now();
-    let fault = rig.wait_for("FAULT", Duration::from_secs(3), |s| s.contains(&band("FAULT")));
-    assert!(killed.elapsed() < Duration::from_millis(1000 + 500), "FAULT after {:?}", killed.elapsed());
+    let fault = rig.wait_for("FAULT", Duration::from_secs(3), |s| {
+        s.contains(&band("FAULT"))
+    });
+    assert!(
+        killed.elapsed() < Duration::from_millis(1000 + 500),
+        "FAULT after {:?}",
+        killed.elapsed()
+    );
     assert!(fault.contains("NO DATA FROM ROLLWATCHD"));
     let mut d = rig.daemon(true);
-    rig.wait_for("FAULT cleared", Duration::from_secs(10), |s| !s.contains(&band("FAULT")) && (s.contains(&band("CAUTION")) || s.contains(&band("OK"))));
+    rig.wait_for("FAULT cleared", Duration::from_secs(10), |s| {
+        !s.contains(&band("FAULT")) && (s.contains(&band("CAUTION")) || s.contains(&band("OK")))
+    });
     unsafe { libc::kill(d.id() as i32, libc::SIGTERM) };
     d.wait().unwrap();
 }
@@ -139,13 +228,28 @@ fn acknowledge_key_is_shown_and_q_quits_restoring_the_terminal() {
     }
     let rig = Rig::new("c");
     let mut d = rig.daemon(true);
-    rig.wait_for("CAUTION", Duration::from_secs(10), |s| s.contains(&band("CAUTION")));
-    Command::new("tmux").args(["send-keys", "-t", &rig.session, "a"]).status().unwrap();
-    rig.wait_for("acknowledged", Duration::from_secs(3), |s| s.contains("(alarm acknowledged)"));
-    Command::new("tmux").args(["send-keys", "-t", &rig.session, "q"]).status().unwrap();
+    rig.wait_for("CAUTION", Duration::from_secs(10), |s| {
+        s.contains(&band("CAUTION"))
+    });
+    Command::new("tmux")
+        .args(["send-keys", "-t", &rig.session, "a"])
+        .status()
+        .unwrap();
+    rig.wait_for("acknowledged", Duration::from_secs(3), |s| {
+        s.contains("(alarm acknowledged)")
+    });
+    Command::new("tmux")
+        .args(["send-keys", "-t", &rig.session, "q"])
+        .status()
+        .unwrap();
     // The program has ended: the pane is back to the shell-less dead pane or closed.
     std::thread::sleep(Duration::from_millis(500));
-    let alive = Command::new("tmux").args(["has-session", "-t", &rig.session]).stderr(Stdio::null()).status().unwrap().success();
+    let alive = Command::new("tmux")
+        .args(["has-session", "-t", &rig.session])
+        .stderr(Stdio::null())
+        .status()
+        .unwrap()
+        .success();
     assert!(!alive, "the display did not exit on q");
     d.kill().unwrap();
     d.wait().unwrap();

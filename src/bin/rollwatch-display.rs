@@ -2,23 +2,20 @@
 //! rollwatchd over iceoryx2 (blocks on the event service; redraws at most 20 times a
 //! second), or `--json` / `--once` for scripts.
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use clap::Parser;
-use crossterm::event::{self, Event, KeyCode, KeyModifiers};
-use iceoryx2::prelude::*;
-use rollwatch::display::{DisplayConfig, DisplayState};
-use rollwatch::envelope::Envelope;
-use rollwatch::status::StabilityStatus;
 
 #[path = "rollwatch/watch.rs"]
 mod watch;
 
 #[derive(Parser)]
-#[command(name = "rollwatch-display", version, about = "Operator warning display for rollwatchd")]
+#[command(
+    name = "rollwatch-display",
+    version,
+    about = "Operator warning display for rollwatchd"
+)]
 struct Args {
     #[arg(long, default_value = "/etc/rollwatch/rollwatch.toml")]
     config: PathBuf,
@@ -36,10 +33,6 @@ struct Args {
     alarm_command: Option<String>,
 }
 
-fn now_ns() -> i64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0)
-}
-
 fn main() -> ExitCode {
     let args = Args::parse();
     let cfg = match rollwatch::config::load(&args.config) {
@@ -50,7 +43,12 @@ fn main() -> ExitCode {
         }
     };
     if args.json || args.once {
-        return match watch::run(&cfg, true, args.once, if args.once { 5.0 } else { 86_400.0 }) {
+        return match watch::run(
+            &cfg,
+            true,
+            args.once,
+            if args.once { 5.0 } else { 86_400.0 },
+        ) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e}");
@@ -67,104 +65,10 @@ fn main() -> ExitCode {
     }
 }
 
-type StatusSub = iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()>;
-type EnvSub = iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>;
-type Listen = iceoryx2::port::listener::Listener<ipc::Service>;
-
-/// Opens (or re-opens, after a daemon restart) the services; `None` while absent.
-fn connect(node: &Node<ipc::Service>, cfg: &rollwatch::vehicle::VehicleConfig) -> Option<(StatusSub, Listen, Option<EnvSub>)> {
-    let st: ServiceName = cfg.daemon.status_service.as_str().try_into().ok()?;
-    let en: ServiceName = cfg.daemon.envelope_service.as_str().try_into().ok()?;
-    let s = node.service_builder(&st).publish_subscribe::<StabilityStatus>().open().ok()?;
-    let e = node.service_builder(&st).event().open().ok()?;
-    let sub = s.subscriber_builder().create().ok()?;
-    let listener = e.listener_builder().create().ok()?;
-    let env = node
-        .service_builder(&en)
-        .publish_subscribe::<[u8]>()
-        .open()
-        .ok()
-        .and_then(|s| s.subscriber_builder().create().ok());
-    Some((sub, listener, env))
-}
-
 fn tui(cfg: &rollwatch::vehicle::VehicleConfig, args: &Args) -> Result<(), String> {
-    let ice = rollwatch::daemon::iceoryx2_config(&cfg.daemon)?;
-    let node = NodeBuilder::new()
-        .config(&ice)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
-    let mut state = DisplayState::new(DisplayConfig {
-        stale_ns: args.stale_ms as i64 * 1_000_000,
-        monochrome: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
-        ..DisplayConfig::default()
-    });
-    // ratatui::init puts the terminal in raw mode on the alternate screen and restores
-    // it on panic; restore() below on every normal exit.
-    let mut terminal = ratatui::init();
-    let mut conn = None;
-    let mut last_try = Instant::now() - Duration::from_secs(1);
-    let mut last_draw = Instant::now() - Duration::from_secs(1);
-    let result = (|| -> Result<(), String> {
-        loop {
-            if conn.is_none() && last_try.elapsed() >= Duration::from_millis(500) {
-                last_try = Instant::now();
-                conn = connect(&node, cfg);
-            }
-            let mut sound = false;
-            let mut lost = false;
-            if let Some((sub, listener, env)) = &conn {
-                let _ = listener.timed_wait(|_| {}, Duration::from_millis(50));
-                loop {
-                    match sub.receive() {
-                        Ok(Some(s)) => sound |= state.handle_status(*s, now_ns()).sound,
-                        Ok(None) => break,
-                        Err(_) => {
-                            lost = true;
-                            break;
-                        }
-                    }
-                }
-                if let Some(env) = env {
-                    while let Ok(Some(blob)) = env.receive() {
-                        if let Ok(e) = Envelope::from_cbor(blob.payload()) {
-                            state.set_envelope(e);
-                        }
-                    }
-                }
-            } else {
-                std::thread::sleep(Duration::from_millis(50));
-            }
-            // A restarted daemon: reconnect once our data goes stale.
-            if lost || (conn.is_some() && state.stale(now_ns()) && last_try.elapsed() >= Duration::from_secs(1)) {
-                conn = None;
-            }
-            sound |= state.tick(now_ns()).sound;
-            if sound {
-                print!("\x07");
-                let _ = std::io::stdout().flush();
-                if let Some(cmd) = &args.alarm_command {
-                    let _ = std::process::Command::new("sh").args(["-c", cmd]).spawn();
-                }
-            }
-            while event::poll(Duration::ZERO).map_err(|e| e.to_string())? {
-                if let Event::Key(k) = event::read().map_err(|e| e.to_string())? {
-                    match k.code {
-                        KeyCode::Char('q') => return Ok(()),
-                        KeyCode::Char('c') if k.modifiers.contains(KeyModifiers::CONTROL) => return Ok(()),
-                        KeyCode::Char('a') => state.acknowledge(now_ns()),
-                        _ => {}
-                    }
-                }
-            }
-            if last_draw.elapsed() >= Duration::from_millis(50) {
-                let now = now_ns();
-                terminal.draw(|f| state.render(f, now)).map_err(|e| e.to_string())?;
-                last_draw = Instant::now();
-            }
-        }
-    })();
-    ratatui::restore();
-    result
+    let opts = rollwatch::display_terminal::TerminalOptions {
+        stale_ms: args.stale_ms,
+        alarm_command: args.alarm_command.clone(),
+    };
+    rollwatch::display_terminal::run(cfg, &opts, None)
 }

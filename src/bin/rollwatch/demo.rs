@@ -1,5 +1,6 @@
 //! `rollwatch demo [SCENARIO]`: rollwatchd on a recorded scenario (real time, looping)
-//! and the status display in the same terminal. Needs no CAN and nothing installed: the
+//! and the full-screen display in the same terminal (status lines when stdout is not a
+//! terminal, JSON with --json). Needs no CAN and nothing installed: the
 //! daemon runs in this process on an isolated iceoryx2 prefix.
 
 use std::path::{Path, PathBuf};
@@ -59,7 +60,16 @@ pub fn run(root: &Path, scenario: &str, seconds: Option<f64>, json: bool) -> Res
     });
     let until = seconds.map(|s| Instant::now() + Duration::from_secs_f64(s));
     let stop = move || daemon::stop_requested() || until.is_some_and(|u| Instant::now() >= u);
-    let shown = crate::watch::run_until(&cfg, json, false, 10.0, Some(&stop));
+    use std::io::IsTerminal;
+    let shown = if !json && std::io::stdout().is_terminal() {
+        let opts = rollwatch::display_terminal::TerminalOptions {
+            stale_ms: 1000,
+            alarm_command: None,
+        };
+        rollwatch::display_terminal::run(&cfg, &opts, Some(&stop))
+    } else {
+        crate::watch::run_until(&cfg, json, false, 10.0, Some(&stop))
+    };
     daemon::request_stop();
     let ran = daemon_thread
         .join()

@@ -1,0 +1,179 @@
+//! The display's screens for OK, WARNING, DANGER and FAULT, rendered from its real view
+//! code into a terminal buffer and then to PNG. `ROLLWATCH_WRITE_SCREENSHOTS=1 cargo test
+//! --test display_screens` refreshes docs/screenshots/; otherwise they go to a temporary
+//! folder and are only checked.
+
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use rollwatch::display::{DisplayConfig, DisplayState};
+use rollwatch::envelope::{Envelope, EnvelopeRequest};
+use rollwatch::status::StabilityStatus;
+
+fn status(level: u8, beta: f64, sigma: f64, margin: f64, ttl: f64, flags: u32) -> StabilityStatus {
+    let mut a = rollwatch::monitor::Monitor::blind_assessment();
+    a.level = match level {
+        0 => rollwatch::monitor::Level::Ok,
+        1 => rollwatch::monitor::Level::Caution,
+        2 => rollwatch::monitor::Level::Warning,
+        3 => rollwatch::monitor::Level::Danger,
+        _ => rollwatch::monitor::Level::Fault,
+    };
+    if level < 4 {
+        a.beta_deg = beta;
+        a.sigma_deg = sigma;
+        a.beta_eff_deg = beta + 0.3;
+        a.sigma_eff_deg = sigma + 2.0;
+        a.margin1_deg = margin;
+        a.ratio = beta / (beta + margin);
+        a.time_to_limit_s = ttl;
+        a.heading_deg = 12.0;
+        a.speed_mps = 1.5;
+        a.unsafe_sectors = (0..72)
+            .filter(|k| !(12..=30).contains(k))
+            .fold(0u128, |m, k| m | 1 << k);
+    }
+    a.flags = flags;
+    a.envelope = 1;
+    StabilityStatus::from_assessment(&a, rollwatch::vehicle::ModelKind::B, 5_000_000, 0, 1, 0, 0)
+}
+
+fn screen(state: &DisplayState, now: i64) -> ratatui::buffer::Buffer {
+    let mut t = Terminal::new(TestBackend::new(100, 32)).unwrap();
+    t.draw(|f| state.render(f, now)).unwrap();
+    t.backend().buffer().clone()
+}
+
+fn text(buf: &ratatui::buffer::Buffer) -> String {
+    let a = buf.area;
+    (0..a.height)
+        .map(|y| {
+            (0..a.width)
+                .map(|x| buf[(x, y)].symbol().to_string())
+                .collect::<String>()
+                + "\n"
+        })
+        .collect()
+}
+
+#[test]
+fn screens_for_each_level_render_and_save_as_png() {
+    let cfg = rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    let env = Envelope::generate(
+        &cfg,
+        &EnvelopeRequest {
+            implement: Some("sprayer".into()),
+            step_deg: 1.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let write = std::env::var("ROLLWATCH_WRITE_SCREENSHOTS").is_ok();
+    let dir = if write {
+        std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/screenshots"))
+    } else {
+        std::env::temp_dir().join(format!("rollwatch-screens-{}", std::process::id()))
+    };
+    std::fs::create_dir_all(&dir).unwrap();
+    let t0 = 1_700_000_000_000_000_000i64;
+    for (name, st, stale, want) in [
+        ("ok", status(0, 6.0, 90.0, 27.0, f64::NAN, 0), false, "OK"),
+        (
+            "warning",
+            status(2, 27.0, 95.0, 6.1, f64::NAN, 0),
+            false,
+            "WARNING",
+        ),
+        (
+            "danger",
+            status(3, 21.5, -55.0, 1.2, 0.4, 0),
+            false,
+            "DANGER",
+        ),
+        (
+            "fault",
+            status(4, 0.0, 0.0, 0.0, 0.0, 1 | 4 | (1 << 16)),
+            true,
+            "FAULT",
+        ),
+    ] {
+        let mut s = DisplayState::new(DisplayConfig::default());
+        s.set_envelope(env.clone());
+        for k in 0..30 {
+            s.handle_status(st, t0 + k * 100_000_000);
+        }
+        let now = t0 + 3_000_000_000 + if stale { 2_000_000_000 } else { 0 };
+        let buf = screen(&s, now);
+        let t = text(&buf);
+        assert!(
+            t.contains(rollwatch::display::big_text(want, 200)[0].trim_end()),
+            "{name}:\n{t}"
+        );
+        if name == "fault" {
+            assert!(
+                t.contains("NO DATA FROM ROLLWATCHD") && t.contains("CAN BUS DOWN"),
+                "{t}"
+            );
+        } else {
+            assert!(t.contains("margin to lift"), "{t}");
+        }
+        let png = dir.join(format!("{name}.png"));
+        rollwatch::plot::write_terminal_png(&buf, &png).unwrap();
+        let img = image::open(&png).unwrap();
+        assert_eq!((img.width(), img.height()), (1000, 640));
+    }
+}
+
+#[test]
+fn monochrome_uses_no_colour() {
+    let mut s = DisplayState::new(DisplayConfig {
+        monochrome: true,
+        ..DisplayConfig::default()
+    });
+    s.handle_status(status(3, 21.5, -55.0, 1.2, 0.4, 0), 0);
+    let buf = screen(&s, 0);
+    let band_cell = &buf[(50, 2)];
+    assert_eq!(band_cell.bg, ratatui::style::Color::Reset);
+    assert!(
+        band_cell
+            .modifier
+            .contains(ratatui::style::Modifier::REVERSED)
+    );
+}
+
+#[test]
+fn layout_fits_80_by_24() {
+    let mut s = DisplayState::new(DisplayConfig::default());
+    s.handle_status(status(1, 15.0, 90.0, 12.0, f64::NAN, 0), 0);
+    let mut t = Terminal::new(TestBackend::new(80, 24)).unwrap();
+    t.draw(|f| s.render(f, 0)).unwrap();
+    let txt = text(t.backend().buffer());
+    assert!(
+        txt.contains(rollwatch::display::big_text("CAUTION", 200)[0].trim_end())
+            && txt.contains("margin to lift"),
+        "{txt}"
+    );
+}
+
+#[test]
+fn alarm_rings_on_warning_and_danger_and_acknowledge_never_silences_danger() {
+    let mut s = DisplayState::new(DisplayConfig::default());
+    assert!(
+        !s.handle_status(status(0, 5.0, 90.0, 20.0, f64::NAN, 0), 0)
+            .sound
+    );
+    assert!(
+        s.handle_status(status(2, 25.0, 90.0, 5.0, f64::NAN, 0), 1)
+            .sound
+    );
+    s.handle_status(status(0, 5.0, 90.0, 20.0, f64::NAN, 0), 2);
+    s.acknowledge(3);
+    assert!(
+        !s.handle_status(status(2, 25.0, 90.0, 5.0, f64::NAN, 0), 4)
+            .sound,
+        "acknowledged WARNING rang"
+    );
+    assert!(
+        s.handle_status(status(3, 26.0, 90.0, 1.0, 0.5, 0), 5).sound,
+        "DANGER silenced"
+    );
+}
