@@ -14,7 +14,6 @@ use ratatui::widgets::canvas::{Canvas, Circle, Points};
 use ratatui::widgets::{Block, Borders, Paragraph};
 
 use crate::envelope::Envelope;
-use crate::estimator::flags as ef;
 use crate::status::{StabilityStatus, daemon_flags};
 
 /// What the band shows.
@@ -93,22 +92,9 @@ pub struct DisplayState {
     seen: bool,
 }
 
+/// The flags worth a line on the screen (everything but the heartbeat marker).
 fn flag_words(flags: u32) -> Vec<&'static str> {
-    let names: [(u32, &str); 8] = [
-        (ef::STALE_INCLINATION, "NO INCLINOMETER DATA"),
-        (ef::NO_TERRAIN, "NO SLOPE DATA"),
-        (daemon_flags::BUS_DOWN, "CAN BUS DOWN"),
-        (ef::DEGRADED, "SENSOR DEGRADED"),
-        (ef::STALE_IMU, "NO IMU"),
-        (ef::NO_HEADING, "NO HEADING"),
-        (ef::NO_SPEED, "NO SPEED"),
-        (ef::ACCEL_REJECTED, "ACCELEROMETER REJECTED"),
-    ];
-    names
-        .iter()
-        .filter(|(b, _)| flags & b != 0)
-        .map(|(_, n)| *n)
-        .collect()
+    crate::status::flag_words(flags & !daemon_flags::HEARTBEAT)
 }
 
 impl DisplayState {

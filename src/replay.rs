@@ -84,22 +84,7 @@ pub fn csv_row(buf: &mut Vec<u8>, s: &StabilityStatus, t_ns: i64) {
     push_int(buf, t_ns);
     buf.push(b',');
     buf.extend_from_slice(s.level().name().as_bytes());
-    for v in [
-        s.beta_deg,
-        s.sigma_deg,
-        s.beta_eff_deg,
-        s.sigma_eff_deg,
-        s.beta1_deg,
-        s.beta2_deg,
-        s.margin1_deg,
-        s.margin2_deg,
-        s.ratio,
-        s.time_to_limit_s,
-        s.heading_deg,
-        s.aspect_deg,
-        s.speed_mps,
-        s.yaw_rate_dps,
-    ] {
+    for v in s.values() {
         buf.push(b',');
         push_fixed6(buf, v);
     }
@@ -112,26 +97,11 @@ pub fn csv_row(buf: &mut Vec<u8>, s: &StabilityStatus, t_ns: i64) {
     buf.push(b'\n');
 }
 
-/// A status as one JSON object (the `rollwatch watch --json` shape).
+/// A status as one JSON object with the replay time `t_ns`.
 pub fn json_value(s: &StabilityStatus, t_ns: i64) -> serde_json::Value {
-    let num = |v: f64| {
-        if v.is_finite() {
-            serde_json::json!(v)
-        } else {
-            serde_json::Value::Null
-        }
-    };
-    serde_json::json!({
-        "sequence": s.sequence, "frame_t_ns": s.frame_t_ns, "t_ns": t_ns, "level": s.level().name(),
-        "beta_deg": num(s.beta_deg), "sigma_deg": num(s.sigma_deg),
-        "beta_eff_deg": num(s.beta_eff_deg), "sigma_eff_deg": num(s.sigma_eff_deg),
-        "beta1_deg": num(s.beta1_deg), "beta2_deg": num(s.beta2_deg),
-        "margin1_deg": num(s.margin1_deg), "margin2_deg": num(s.margin2_deg),
-        "ratio": num(s.ratio), "time_to_limit_s": num(s.time_to_limit_s),
-        "heading_deg": num(s.heading_deg), "aspect_deg": num(s.aspect_deg),
-        "speed_mps": num(s.speed_mps), "yaw_rate_dps": num(s.yaw_rate_dps),
-        "flags": s.flags, "data_age_ms": s.data_age_ms, "implement": s.implement,
-    })
+    let mut v = s.to_json();
+    v["t_ns"] = t_ns.into();
+    v
 }
 
 #[cfg(test)]

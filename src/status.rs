@@ -132,6 +132,111 @@ impl StabilityStatus {
     }
 }
 
+/// Names of [`StabilityStatus::values`], in order (units in the names).
+pub const VALUE_NAMES: [&str; 14] = [
+    "beta_deg",
+    "sigma_deg",
+    "beta_eff_deg",
+    "sigma_eff_deg",
+    "beta1_deg",
+    "beta2_deg",
+    "margin1_deg",
+    "margin2_deg",
+    "ratio",
+    "time_to_limit_s",
+    "heading_deg",
+    "aspect_deg",
+    "speed_mps",
+    "yaw_rate_dps",
+];
+
+/// Flag bits in words, as tools and the display show them.
+pub fn flag_words(flags: u32) -> Vec<&'static str> {
+    use crate::estimator::flags as ef;
+    const NAMES: [(u32, &str); 11] = [
+        (ef::STALE_INCLINATION, "NO INCLINOMETER DATA"),
+        (ef::STALE_IMU, "NO IMU DATA"),
+        (ef::NO_TERRAIN, "NO SLOPE DATA"),
+        (daemon_flags::BUS_DOWN, "CAN BUS DOWN"),
+        (ef::DEGRADED, "SENSOR DEGRADED"),
+        (ef::NO_HEADING, "NO HEADING"),
+        (ef::NO_SPEED, "NO SPEED"),
+        (ef::NO_YAW_RATE, "NO YAW RATE"),
+        (ef::SIGMA_UNDEFINED, "LEVEL GROUND"),
+        (ef::ACCEL_REJECTED, "ACCELEROMETER REJECTED"),
+        (daemon_flags::HEARTBEAT, "HEARTBEAT"),
+    ];
+    NAMES
+        .iter()
+        .filter(|(b, _)| flags & b != 0)
+        .map(|(_, n)| *n)
+        .collect()
+}
+
+impl StabilityStatus {
+    /// The numeric fields, in [`VALUE_NAMES`] order.
+    pub fn values(&self) -> [f64; 14] {
+        [
+            self.beta_deg,
+            self.sigma_deg,
+            self.beta_eff_deg,
+            self.sigma_eff_deg,
+            self.beta1_deg,
+            self.beta2_deg,
+            self.margin1_deg,
+            self.margin2_deg,
+            self.ratio,
+            self.time_to_limit_s,
+            self.heading_deg,
+            self.aspect_deg,
+            self.speed_mps,
+            self.yaw_rate_dps,
+        ]
+    }
+
+    /// One JSON object (the shape of `rollwatch watch --json`, `rollwatch-display --json`
+    /// and `rollwatch replay --out F.jsonl`): NaN as null, flags in words.
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut m = serde_json::Map::new();
+        m.insert("sequence".into(), self.sequence.into());
+        m.insert("level".into(), self.level().name().into());
+        m.insert("frame_t_ns".into(), self.frame_t_ns.into());
+        m.insert("publish_t_ns".into(), self.publish_t_ns.into());
+        for (k, v) in VALUE_NAMES.iter().zip(self.values()) {
+            m.insert(
+                (*k).into(),
+                if v.is_finite() {
+                    v.into()
+                } else {
+                    serde_json::Value::Null
+                },
+            );
+        }
+        let pct = self.beta_deg.to_radians().tan() * 100.0;
+        m.insert(
+            "slope_pct".into(),
+            if pct.is_finite() {
+                pct.into()
+            } else {
+                serde_json::Value::Null
+            },
+        );
+        m.insert(
+            "data_age_ms".into(),
+            if self.data_age_ms == u32::MAX {
+                serde_json::Value::Null
+            } else {
+                self.data_age_ms.into()
+            },
+        );
+        m.insert("implement".into(), self.implement.into());
+        m.insert("model".into(), (self.model as char).to_string().into());
+        m.insert("flag_bits".into(), self.flags.into());
+        m.insert("flags".into(), flag_words(self.flags).into());
+        serde_json::Value::Object(m)
+    }
+}
+
 /// Field names, offsets and sizes, for the C header test.
 pub fn layout() -> Vec<(&'static str, usize, usize)> {
     use std::mem::{offset_of, size_of_val};

@@ -6,67 +6,8 @@ use std::io::Write;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use rollwatch::estimator::flags as ef;
-use rollwatch::status::{StabilityStatus, daemon_flags};
+use rollwatch::status::StabilityStatus;
 use rollwatch::vehicle::VehicleConfig;
-
-/// Flag bits in words.
-pub fn flag_words(flags: u32) -> Vec<&'static str> {
-    let names: [(u32, &str); 11] = [
-        (ef::STALE_INCLINATION, "NO INCLINOMETER DATA"),
-        (ef::STALE_IMU, "NO IMU DATA"),
-        (ef::NO_TERRAIN, "BLIND"),
-        (ef::NO_HEADING, "NO HEADING"),
-        (ef::NO_SPEED, "NO SPEED"),
-        (ef::NO_YAW_RATE, "NO YAW RATE"),
-        (ef::DEGRADED, "SENSOR DEGRADED"),
-        (ef::SIGMA_UNDEFINED, "LEVEL GROUND"),
-        (ef::ACCEL_REJECTED, "ACCELEROMETER REJECTED"),
-        (daemon_flags::BUS_DOWN, "CAN BUS DOWN"),
-        (daemon_flags::HEARTBEAT, "HEARTBEAT"),
-    ];
-    names
-        .iter()
-        .filter(|(b, _)| flags & b != 0)
-        .map(|(_, n)| *n)
-        .collect()
-}
-
-fn num(v: f64) -> serde_json::Value {
-    if v.is_finite() {
-        serde_json::json!(v)
-    } else {
-        serde_json::Value::Null
-    }
-}
-
-pub fn json(s: &StabilityStatus) -> serde_json::Value {
-    serde_json::json!({
-        "sequence": s.sequence,
-        "level": s.level().name(),
-        "frame_t_ns": s.frame_t_ns,
-        "publish_t_ns": s.publish_t_ns,
-        "beta_deg": num(s.beta_deg),
-        "slope_pct": num(s.beta_deg.to_radians().tan() * 100.0),
-        "sigma_deg": num(s.sigma_deg),
-        "beta_eff_deg": num(s.beta_eff_deg),
-        "sigma_eff_deg": num(s.sigma_eff_deg),
-        "beta1_deg": num(s.beta1_deg),
-        "beta2_deg": num(s.beta2_deg),
-        "margin1_deg": num(s.margin1_deg),
-        "margin2_deg": num(s.margin2_deg),
-        "ratio": num(s.ratio),
-        "time_to_limit_s": num(s.time_to_limit_s),
-        "heading_deg": num(s.heading_deg),
-        "aspect_deg": num(s.aspect_deg),
-        "speed_mps": num(s.speed_mps),
-        "yaw_rate_dps": num(s.yaw_rate_dps),
-        "data_age_ms": if s.data_age_ms == u32::MAX { serde_json::Value::Null } else { serde_json::json!(s.data_age_ms) },
-        "implement": s.implement,
-        "model": (s.model as char).to_string(),
-        "flags": flag_words(s.flags),
-    })
-}
 
 fn line(s: &StabilityStatus) -> String {
     let f = |v: f64, p: usize| {
@@ -86,7 +27,7 @@ fn line(s: &StabilityStatus) -> String {
         f(s.margin1_deg, 1),
         f(s.ratio, 2),
         f(s.time_to_limit_s, 1),
-        flag_words(s.flags).join(", ")
+        rollwatch::status::flag_words(s.flags).join(", ")
     )
 }
 
@@ -159,7 +100,7 @@ pub fn run_until(
     loop {
         while let Some(s) = sub.receive().map_err(|e| format!("receive: {e:?}"))? {
             let text = if as_json {
-                json(&s).to_string()
+                s.to_json().to_string()
             } else {
                 line(&s)
             };
