@@ -11,16 +11,14 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 fn ssi2(u: Vector3<f64>) -> String {
     let (p, r) = euler_pitch_roll([u.x, u.y, u.z]);
-    let raw = |a: f64| ((a + 250.0) * 32768.0).round() as u32;
-    let (p, r) = (raw(p), raw(r));
+    let f = rollwatch::can::encode::ssi2(0xE2, p, r, 0, 0);
     format!(
-        "0CF029E2#{:02X}{:02X}{:02X}{:02X}{:02X}{:02X}0005",
-        p & 0xFF,
-        (p >> 8) & 0xFF,
-        p >> 16,
-        r & 0xFF,
-        (r >> 8) & 0xFF,
-        r >> 16
+        "{:08X}#{}",
+        f.id,
+        f.payload()
+            .iter()
+            .map(|b| format!("{b:02X}"))
+            .collect::<String>()
     )
 }
 

@@ -34,23 +34,15 @@ fn config(d: &Path, prefix: &str) -> PathBuf {
 
 /// SSI2 frames at 100 Hz on a slope rising from 5° to 26° at σ = 90°, 3 s.
 fn slope_log(d: &Path) -> PathBuf {
-    let mut log = String::new();
-    for i in 0..300 {
-        let t = 1_700_000_000.0 + i as f64 * 0.01;
-        let beta = 5.0 + 21.0 * i as f64 / 300.0;
-        let (p, r) = common::euler_pitch_roll(common::up(beta, 90.0));
-        let raw = |a: f64| ((a + 250.0) * 32768.0).round() as u32;
-        let (p, r) = (raw(p), raw(r));
-        log.push_str(&format!(
-            "({t:.6}) can0 0CF029E2#{:02X}{:02X}{:02X}{:02X}{:02X}{:02X}0005\n",
-            p & 0xFF,
-            (p >> 8) & 0xFF,
-            p >> 16,
-            r & 0xFF,
-            (r >> 8) & 0xFF,
-            r >> 16
-        ));
-    }
+    let log: String = (0..300)
+        .map(|i| {
+            common::ssi2_line(
+                1_700_000_000.0 + i as f64 * 0.01,
+                5.0 + 21.0 * i as f64 / 300.0,
+                90.0,
+            )
+        })
+        .collect();
     let p = d.join("slope.log");
     std::fs::write(&p, log).unwrap();
     p
@@ -332,22 +324,9 @@ fn corrupt_envelope_cache_is_rebuilt_never_trusted() {
 
 /// 20 s of a steady 12° slope at 100 Hz.
 fn steady_log(d: &Path) -> PathBuf {
-    let mut log = String::new();
-    let (p, r) = common::euler_pitch_roll(common::up(12.0, 90.0));
-    let raw = |a: f64| ((a + 250.0) * 32768.0).round() as u32;
-    let (p, r) = (raw(p), raw(r));
-    for i in 0..2000 {
-        let t = 1_700_000_000.0 + i as f64 * 0.01;
-        log.push_str(&format!(
-            "({t:.6}) can0 0CF029E2#{:02X}{:02X}{:02X}{:02X}{:02X}{:02X}0005\n",
-            p & 0xFF,
-            (p >> 8) & 0xFF,
-            p >> 16,
-            r & 0xFF,
-            (r >> 8) & 0xFF,
-            r >> 16
-        ));
-    }
+    let log: String = (0..2000)
+        .map(|i| common::ssi2_line(1_700_000_000.0 + i as f64 * 0.01, 12.0, 90.0))
+        .collect();
     let p = d.join("steady.log");
     std::fs::write(&p, log).unwrap();
     p

@@ -5,6 +5,8 @@
 //! print SKIPPED and how to run them; with ROLLWATCH_REQUIRE_VCAN=1 (CI's VM run) a
 //! missing vcan is a failure, never a silent pass.
 
+mod common;
+
 use std::process::Command;
 use std::time::{Duration, Instant, SystemTime};
 
@@ -445,22 +447,7 @@ mod daemon_on_vcan {
     }
 
     fn ssi2(beta: f64) -> String {
-        let u = {
-            let (b, s) = (beta.to_radians(), 90f64.to_radians());
-            [b.sin() * s.cos(), b.sin() * s.sin(), b.cos()]
-        };
-        let (p, r) = ((-u[0]).asin().to_degrees(), u[1].atan2(u[2]).to_degrees());
-        let raw = |a: f64| ((a + 250.0) * 32768.0).round() as u32;
-        let (p, r) = (raw(p), raw(r));
-        format!(
-            "0CF029E2#{:02X}{:02X}{:02X}{:02X}{:02X}{:02X}0005",
-            p & 0xFF,
-            (p >> 8) & 0xFF,
-            p >> 16,
-            r & 0xFF,
-            (r >> 8) & 0xFF,
-            r >> 16
-        )
+        crate::common::ssi2_text(beta, 90.0)
     }
 
     fn term(child: std::process::Child) {

@@ -105,3 +105,16 @@ pub fn angle_diff(a: f64, b: f64) -> f64 {
 pub fn paper_config() -> rollwatch::vehicle::VehicleConfig {
     rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap()
 }
+
+/// `ID#DATA` of an SSI2 frame from the configured inclinometer (SA 0xE2) on a slope.
+pub fn ssi2_text(beta_deg: f64, sigma_deg: f64) -> String {
+    let (p, r) = euler_pitch_roll(up(beta_deg, sigma_deg));
+    let f = rollwatch::can::encode::ssi2(0xE2, p, r, 0, 0);
+    let data: String = f.payload().iter().map(|b| format!("{b:02X}")).collect();
+    format!("{:08X}#{data}", f.id)
+}
+
+/// A candump line of that frame at `t_s` seconds since the epoch on can0.
+pub fn ssi2_line(t_s: f64, beta_deg: f64, sigma_deg: f64) -> String {
+    format!("({t_s:.6}) can0 {}\n", ssi2_text(beta_deg, sigma_deg))
+}
