@@ -44,8 +44,11 @@ pub struct MonitorConfig {
     pub ratio: [f64; 3],
     /// First-wheel margin (deg) at or below which CAUTION and WARNING are entered.
     pub margin_deg: [f64; 2],
-    /// Time to limit (s) at or below which DANGER is entered.
+    /// Time to limit (s) at or below which DANGER is entered …
     pub danger_time_to_limit_s: f64,
+    /// … once the first-wheel margin is at most this (deg): a quick but small change far
+    /// from the limit (the onset of a turn on level ground) is not a danger.
+    pub danger_time_to_limit_margin_deg: f64,
     /// Lowering needs the ratio this much below, the margin this much above, and the
     /// time to limit this factor above the threshold …
     pub hysteresis_ratio: f64,
@@ -65,6 +68,7 @@ impl Default for MonitorConfig {
             ratio: [0.6, 0.8, 0.95],
             margin_deg: [10.0, 5.0],
             danger_time_to_limit_s: 1.5,
+            danger_time_to_limit_margin_deg: 10.0,
             hysteresis_ratio: 0.05,
             hysteresis_margin_deg: 1.0,
             hysteresis_time_factor: 1.5,
@@ -178,7 +182,9 @@ fn level_of(cfg: &MonitorConfig, ratio: f64, margin: f64, ttl: f64, relax: bool)
     } else {
         (0.0, 0.0, 1.0)
     };
-    if ratio >= cfg.ratio[2] - dr || ttl <= cfg.danger_time_to_limit_s * ft {
+    let ttl_danger = ttl <= cfg.danger_time_to_limit_s * ft
+        && margin <= cfg.danger_time_to_limit_margin_deg + dm;
+    if ratio >= cfg.ratio[2] - dr || ttl_danger {
         Level::Danger
     } else if ratio >= cfg.ratio[1] - dr || margin <= cfg.margin_deg[1] + dm {
         Level::Warning

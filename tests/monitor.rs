@@ -212,7 +212,7 @@ fn time_to_limit_from_the_closing_rate() {
 fn fast_closing_margin_is_danger_by_time_to_limit() {
     let mut m = monitor();
     let mut a = *m.assessment();
-    for k in 0..100 {
+    for k in 0..200 {
         let t = k * 10 * MS;
         // 12°/s toward the limit: well below the ratio thresholds at first.
         a = *m.handle_estimate(&est(t, 5.0 + 12.0 * t as f64 * 1e-9, 90.0), t);
@@ -222,6 +222,25 @@ fn fast_closing_margin_is_danger_by_time_to_limit() {
     }
     assert_eq!(a.level, Level::Danger, "{a:?}");
     assert!(a.ratio < 0.95 && a.time_to_limit_s <= 1.5, "{a:?}");
+    assert!(
+        a.margin1_deg <= 10.0,
+        "DANGER by time to limit needs a margin of 10° or less"
+    );
+}
+
+#[test]
+fn a_quick_small_change_far_from_the_limit_is_not_danger() {
+    // The onset of a turn on level ground: β_eff 0 → 4.5° in 0.1 s. The margin closes
+    // fast but 22° remain.
+    let mut m = monitor();
+    let mut a = *m.assessment();
+    for k in 0..100 {
+        let t = k * 10 * MS;
+        let beta = (k as f64 * 0.45).min(4.5);
+        a = *m.handle_estimate(&est2(t, (0.2, f64::NAN), (beta.max(0.6), 90.0)), t);
+        assert_ne!(a.level, Level::Danger, "at {k}: {a:?}");
+    }
+    assert_eq!(a.level, Level::Ok);
 }
 
 #[test]
