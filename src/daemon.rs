@@ -21,7 +21,7 @@ use crate::control::{
 };
 use crate::envelope::{Envelope, EnvelopeRequest};
 use crate::model::rigid::PivotCase;
-use crate::pipeline::{Output, Pipeline};
+use crate::pipeline::Output;
 use crate::status::StabilityStatus;
 use crate::vehicle::{ModelKind, VehicleConfig};
 
@@ -393,20 +393,13 @@ pub struct RunOptions {
 pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> Result<(), String> {
     let started = Instant::now();
     apply_realtime(&settings.realtime)?;
-    let model = cfg.model;
     // systemd's CacheDirectory= sets CACHE_DIRECTORY.
     let cache_dir = settings
         .cache_dir
         .clone()
         .or_else(|| std::env::var_os("CACHE_DIRECTORY").map(PathBuf::from));
-    let envs = envelopes(cfg, model, cache_dir.as_deref())?;
-    let active = cfg
-        .active_implement
-        .as_deref()
-        .and_then(|n| cfg.implements.iter().position(|i| i.name == n))
-        .map_or(0, |i| i + 1);
-    let envelope_blob = envs[active].to_cbor();
-    let mut pipeline = Pipeline::new(cfg, model, envs, active);
+    let mut pipeline = crate::replay::pipeline_with_cache(cfg, None, cache_dir.as_deref())?;
+    let envelope_blob = pipeline.monitor.active().to_cbor();
 
     let ice = iceoryx2_config(settings)?;
     clean_stale_nodes(&ice);

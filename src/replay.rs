@@ -269,10 +269,15 @@ pub fn replay<R: BufRead>(
     Ok(sum)
 }
 
-/// The pipeline for a configuration, all envelopes, with `implement` (or the
-/// configuration's `active_implement`; "none" = bare tractor) active.
-pub fn pipeline_for(cfg: &VehicleConfig, implement: Option<&str>) -> Result<Pipeline, String> {
-    let envs = crate::daemon::envelopes(cfg, cfg.model, None)?;
+/// The pipeline for a configuration, all envelopes (through the cache in `cache_dir`,
+/// if any), with `implement` (or the configuration's `active_implement`; "none" = bare
+/// tractor) active. The one way the daemon, the replay and the tools build the core.
+pub fn pipeline_with_cache(
+    cfg: &VehicleConfig,
+    implement: Option<&str>,
+    cache_dir: Option<&std::path::Path>,
+) -> Result<Pipeline, String> {
+    let envs = crate::daemon::envelopes(cfg, cfg.model, cache_dir)?;
     let wanted = implement.or(cfg.active_implement.as_deref());
     let active = match wanted {
         None | Some("none") => 0,
@@ -285,4 +290,9 @@ pub fn pipeline_for(cfg: &VehicleConfig, implement: Option<&str>) -> Result<Pipe
         }
     };
     Ok(Pipeline::new(cfg, cfg.model, envs, active))
+}
+
+/// [`pipeline_with_cache`] without a cache.
+pub fn pipeline_for(cfg: &VehicleConfig, implement: Option<&str>) -> Result<Pipeline, String> {
+    pipeline_with_cache(cfg, implement, None)
 }

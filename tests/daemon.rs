@@ -108,21 +108,7 @@ fn offline(cfg: &Path, log: &Path) -> Vec<StabilityStatus> {
 }
 
 fn same_values(a: &StabilityStatus, b: &StabilityStatus) -> bool {
-    let bits = |s: &StabilityStatus| {
-        [
-            s.beta_deg,
-            s.sigma_deg,
-            s.beta_eff_deg,
-            s.sigma_eff_deg,
-            s.beta1_deg,
-            s.beta2_deg,
-            s.margin1_deg,
-            s.margin2_deg,
-            s.ratio,
-            s.time_to_limit_s,
-        ]
-        .map(f64::to_bits)
-    };
+    let bits = |s: &StabilityStatus| s.values().map(f64::to_bits);
     a.level == b.level
         && a.frame_t_ns == b.frame_t_ns
         && a.flags == b.flags
