@@ -1,5 +1,6 @@
 //! Envelope generation and lookup speed (issue #2 targets: full model B envelope, 3601 σ
-//! points, ≤ 25 ms on the 2-core machine; one lookup ≤ 20 ns).
+//! points, ≤ 25 ms on the 2-core machine; one lookup ≤ 20 ns; issue #3: full model C
+//! envelope ≤ 100 ms).
 //!
 //! `cargo bench --bench envelope`; criterion prints the median-centred estimates.
 
@@ -20,6 +21,8 @@ fn generation(c: &mut Criterion) {
         ("model_B_sprayer", ModelKind::B, Some("sprayer".to_string())),
         ("model_A", ModelKind::A, None),
         ("triangle", ModelKind::Triangle, None),
+        ("model_C", ModelKind::C, None),
+        ("model_C_sprayer", ModelKind::C, Some("sprayer".to_string())),
     ] {
         let req = EnvelopeRequest {
             model,
@@ -31,6 +34,16 @@ fn generation(c: &mut Criterion) {
             b.iter(|| Envelope::generate(black_box(&cfg), black_box(&req)).unwrap())
         });
     }
+    // The other reading of the suspension's heave (docs/models.md).
+    let mut blocked = cfg.clone();
+    blocked.suspension.as_mut().unwrap().heave = rollwatch::model::suspension::Heave::Blocked;
+    let req = EnvelopeRequest {
+        model: ModelKind::C,
+        ..EnvelopeRequest::default()
+    };
+    g.bench_function("model_C_heave_blocked", |b| {
+        b.iter(|| Envelope::generate(black_box(&blocked), black_box(&req)).unwrap())
+    });
     g.finish();
 }
 

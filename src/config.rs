@@ -19,7 +19,10 @@ use crate::can::profile::{
     AngleConvention, AxisMap, CustomLayout, CustomSignal, InclinationReference, Layout,
     NotAvailableRule, Quantity, Role, SensorProfile,
 };
-use crate::vehicle::{Implement, MassProperties, ModelKind, Tractor, Tyres, VehicleConfig};
+use crate::model::suspension::Heave;
+use crate::vehicle::{
+    Implement, MassProperties, ModelKind, Suspension, Tractor, Tyres, VehicleConfig,
+};
 
 /// Daemon settings (`[daemon]` in the configuration), with defaults.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,9 +111,11 @@ impl std::error::Error for ConfigError {}
 
 /// `tractor.mass_kg` → `[tractor] mass_kg`; top-level keys stay as they are.
 fn display_key(key: &str) -> String {
-    const TABLES: [&str; 6] = [
+    const TABLES: [&str; 8] = [
         "tractor",
         "tyres",
+        "suspension",
+        "realtime",
         "implement",
         "sensor",
         "can_layout",
@@ -213,6 +218,7 @@ struct RawConfig {
     active_implement: Option<Spanned<String>>,
     tractor: RawTractor,
     tyres: Option<RawTyres>,
+    suspension: Option<RawSuspension>,
     #[serde(default)]
     implement: Vec<Spanned<RawImplement>>,
     #[serde(default)]
@@ -313,6 +319,21 @@ struct RawTyres {
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
+struct RawSuspension {
+    front_half_track_m: Option<Spanned<f64>>,
+    roll_centre_height_m: Spanned<f64>,
+    tank_volume_m3: Spanned<f64>,
+    tank_precharge_pa: Spanned<f64>,
+    piston_area_m2: Spanned<f64>,
+    rod_area_m2: Spanned<f64>,
+    gas_exponent: Spanned<f64>,
+    actuator_lever_arm_m: Option<Spanned<f64>>,
+    heave: Option<Spanned<String>>,
+    roll_stop_deg: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RawImplement {
     name: Spanned<String>,
     mass_kg: Spanned<f64>,
@@ -406,6 +427,21 @@ impl RawConfig {
                 ),
             ));
         }
+        let suspension_span = self
+            .suspension
+            .as_ref()
+            .map(|s| s.roll_centre_height_m.span());
+        let suspension = self
+            .suspension
+            .map(|s| s.validate(&tractor, locate))
+            .transpose()?;
+        if suspension.is_none() && model == ModelKind::C {
+            return Err(locate.at(
+                self.model.span(),
+                "model",
+                "\"C\" needs the front suspension: add a [suspension] table".to_string(),
+            ));
+        }
 
         let mut implements: Vec<Implement> = Vec::with_capacity(self.implement.len());
         for raw in &self.implement {
@@ -463,6 +499,16 @@ impl RawConfig {
                         .map(|i| format!(" with implement \"{}\"", i.name))
                         .unwrap_or_default();
                     locate.at(span.clone(), "tyres", format!("{why}{with}"))
+                })?;
+            }
+        }
+        if let (Some(s), Some(span)) = (&suspension, suspension_span) {
+            for imp in std::iter::once(None).chain(implements.iter().map(Some)) {
+                suspension_holds(&tractor, tyres.as_ref(), s, imp).map_err(|why| {
+                    let with = imp
+                        .map(|i| format!(" with implement \"{}\"", i.name))
+                        .unwrap_or_default();
+                    locate.at(span.clone(), "suspension", format!("{why}{with}"))
                 })?;
             }
         }
@@ -538,6 +584,7 @@ impl RawConfig {
             model,
             tractor,
             tyres,
+            suspension,
             implements,
             active_implement,
         })
@@ -856,6 +903,25 @@ fn tyres_hold(
         .level_ground_check()
 }
 
+/// Why the suspension cannot hold the tractor (model C), if it cannot: the static front
+/// load must lift the gas above its precharge, and with the tyres (if given) the tractor
+/// must stand on four loaded wheels on a gentle slope.
+fn suspension_holds(
+    tractor: &Tractor,
+    tyres: Option<&Tyres>,
+    suspension: &Suspension,
+    implement: Option<&Implement>,
+) -> Result<(), String> {
+    let mass = MassProperties::combine(tractor, implement);
+    let front_n = mass.mass_kg * crate::vehicle::GRAVITY_MPS2 * mass.cg_x_m / tractor.wheelbase_m;
+    crate::model::suspension::holds(suspension, front_n)?;
+    if let Some(t) = tyres {
+        crate::model::suspended::SuspendedModel::for_vehicle(tractor, t, suspension, &mass)
+            .level_ground_check()?;
+    }
+    Ok(())
+}
+
 /// The physical checks of a whole vehicle that no single key can make: it stands on
 /// level ground with and without each implement, and its tyres (if given) hold it.
 /// `parse` applies them with located errors; tools that build a [`VehicleConfig`] in
@@ -865,6 +931,9 @@ pub fn check_vehicle(cfg: &VehicleConfig) -> Result<(), String> {
         check_support(&cfg.tractor, imp)?;
         if let Some(t) = &cfg.tyres {
             tyres_hold(&cfg.tractor, t, imp)?;
+        }
+        if let Some(s) = &cfg.suspension {
+            suspension_holds(&cfg.tractor, cfg.tyres.as_ref(), s, imp)?;
         }
     }
     Ok(())
@@ -1036,6 +1105,111 @@ impl RawTyres {
                 MAX,
                 "N/m per tyre",
             )?,
+        })
+    }
+}
+
+impl RawSuspension {
+    fn validate(&self, tractor: &Tractor, locate: &Locator<'_>) -> Result<Suspension, ConfigError> {
+        let c = Check {
+            locate,
+            table: "suspension",
+        };
+        if let Some(t) = &self.front_half_track_m
+            && *t.get_ref() != tractor.front_half_track_m
+        {
+            return Err(c.fail(
+                "front_half_track_m",
+                t,
+                format!(
+                    "must equal [tractor] front_half_track_m = {} (the suspended wheels are the front wheels); or leave it out",
+                    tractor.front_half_track_m
+                ),
+            ));
+        }
+        let piston_area_m2 = c.positive(
+            "piston_area_m2",
+            &self.piston_area_m2,
+            0.1,
+            "square metres, the bore of one actuator",
+        )?;
+        let rod_area_m2 = c.positive(
+            "rod_area_m2",
+            &self.rod_area_m2,
+            0.1,
+            "square metres, the rod of one actuator",
+        )?;
+        if rod_area_m2 >= piston_area_m2 {
+            return Err(c.fail(
+                "rod_area_m2",
+                &self.rod_area_m2,
+                format!(
+                    "must be < piston_area_m2 = {piston_area_m2} (the annulus A_p − A_r would vanish)"
+                ),
+            ));
+        }
+        let heave = match &self.heave {
+            None => Heave::default(),
+            Some(h) => match h.get_ref().as_str() {
+                "free" => Heave::Free,
+                "blocked" => Heave::Blocked,
+                other => {
+                    return Err(locate.at(
+                        h.span(),
+                        "suspension.heave",
+                        format!("\"{other}\": must be \"free\" or \"blocked\""),
+                    ));
+                }
+            },
+        };
+        Ok(Suspension {
+            heave,
+            roll_stop_deg: match &self.roll_stop_deg {
+                None => 8.0,
+                Some(v) => c.positive(
+                    "roll_stop_deg",
+                    v,
+                    30.0,
+                    "degrees of body roll relative to the front wheels at the end of stroke",
+                )?,
+            },
+            roll_centre_height_m: c.positive(
+                "roll_centre_height_m",
+                &self.roll_centre_height_m,
+                tractor.cg_height_m,
+                "metres above ground, below the centre of gravity",
+            )?,
+            tank_volume_m3: c.positive(
+                "tank_volume_m3",
+                &self.tank_volume_m3,
+                0.1,
+                "cubic metres of gas at the precharge, per tank",
+            )?,
+            tank_precharge_pa: c.positive(
+                "tank_precharge_pa",
+                &self.tank_precharge_pa,
+                1.0e8,
+                "pascals, absolute",
+            )?,
+            piston_area_m2,
+            rod_area_m2,
+            gas_exponent: c.range(
+                "gas_exponent",
+                &self.gas_exponent,
+                1.0,
+                true,
+                1.67,
+                "isentropic exponent: 1.4 for nitrogen, 1.0 isothermal",
+            )?,
+            actuator_lever_arm_m: match &self.actuator_lever_arm_m {
+                None => tractor.front_half_track_m,
+                Some(v) => c.positive(
+                    "actuator_lever_arm_m",
+                    v,
+                    tractor.front_half_track_m,
+                    "metres from the centre line, at most the half track",
+                )?,
+            },
         })
     }
 }

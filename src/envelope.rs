@@ -16,8 +16,9 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::model::compliant::CompliantModel;
-use crate::model::limit::{crossing_near, first_crossing};
+use crate::model::limit::{crossing_near, first_crossing, is_up};
 use crate::model::rigid::{PivotCase, RigidModel};
+use crate::model::suspended::SuspendedModel;
 use crate::model::triangle::TriangleModel;
 use crate::model::{Chassis, FirstLift, LimitModel, Orientation, TyreStiffness, Wheel};
 use crate::vehicle::{MassProperties, ModelKind, VehicleConfig};
@@ -158,6 +159,7 @@ enum AnyModel {
     Rigid(RigidModel),
     Compliant(CompliantModel),
     Triangle(TriangleModel),
+    Suspended(SuspendedModel),
 }
 
 impl AnyModel {
@@ -187,9 +189,22 @@ impl AnyModel {
             }
             ModelKind::Triangle => AnyModel::Triangle(TriangleModel::new(chassis)),
             ModelKind::C => {
-                return Err(EnvelopeError::Unsupported(
-                    "model C (suspended front axle) is not implemented yet; use model B".into(),
-                ));
+                let tyres = cfg.tyres.as_ref().ok_or_else(|| {
+                    EnvelopeError::Unsupported(
+                        "model C needs the [tyres] table in the configuration".into(),
+                    )
+                })?;
+                let suspension = cfg.suspension.as_ref().ok_or_else(|| {
+                    EnvelopeError::Unsupported(
+                        "model C needs the [suspension] table in the configuration".into(),
+                    )
+                })?;
+                AnyModel::Suspended(SuspendedModel::for_vehicle(
+                    &cfg.tractor,
+                    tyres,
+                    suspension,
+                    &mass,
+                ))
             }
         };
         let meta = EnvelopeMeta {
@@ -212,6 +227,7 @@ impl Envelope {
             AnyModel::Rigid(m) => Envelope::tabulate(m, n, req.step_deg, meta),
             AnyModel::Compliant(m) => Envelope::tabulate(m, n, req.step_deg, meta),
             AnyModel::Triangle(m) => Envelope::tabulate(m, n, req.step_deg, meta),
+            AnyModel::Suspended(m) => Envelope::tabulate(m, n, req.step_deg, meta),
         }
     }
 
@@ -238,6 +254,7 @@ impl Envelope {
             AnyModel::Rigid(m) => solve_limits_cold(m, &o),
             AnyModel::Compliant(m) => solve_limits_cold(m, &o),
             AnyModel::Triangle(m) => solve_limits_cold(m, &o),
+            AnyModel::Suspended(m) => solve_limits_cold(m, &o),
         }
         .ok_or(EnvelopeError::NoLimit { sigma_deg })
     }
@@ -651,6 +668,8 @@ fn input_hash(
         format_version: u32,
         tractor: &'a crate::vehicle::Tractor,
         tyres: &'a Option<crate::vehicle::Tyres>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        suspension: Option<&'a crate::vehicle::Suspension>,
         implement: Option<&'a crate::vehicle::Implement>,
         model: ModelKind,
         pivot: PivotCase,
@@ -660,6 +679,11 @@ fn input_hash(
         format_version: CBOR_VERSION,
         tractor: &cfg.tractor,
         tyres: &cfg.tyres,
+        // Only model C reads it: other models' cache keys do not change with it.
+        suspension: cfg
+            .suspension
+            .as_ref()
+            .filter(|_| req.model == ModelKind::C),
         implement,
         model: req.model,
         pivot: req.pivot,
@@ -706,26 +730,34 @@ pub fn solve_limits<M: LimitModel>(
 
     let beta2 = match first.lifted_rear() {
         Some(lifted) if model.has_second_limit() => {
+            let lo = if model.second_limit_above_first() {
+                beta1
+            } else {
+                BETA_LO_RAD
+            };
             let mut f2 = |b: f64| model.second_margin(b, o, lifted, scratch).value;
-            hint.filter(|h| h.first == first)
+            // Where the three-wheel state only exists above β1 and does not stand just
+            // above it, the tractor goes over as the first wheel lifts.
+            let stands = !model.second_limit_above_first() || is_up(f2(lo + BETA_XTOL_RAD));
+            stands
+                .then_some(())
+                .and(hint.filter(|h| h.first == first))
                 .and_then(|h| {
                     crossing_near(
                         &mut f2,
-                        h.beta2_deg.to_radians(),
+                        h.beta2_deg.to_radians().max(lo),
                         WARM_DELTA_RAD,
-                        BETA_LO_RAD,
+                        lo,
                         BETA_HI_RAD,
                         BETA_XTOL_RAD,
                     )
                 })
                 .or_else(|| {
-                    first_crossing(
-                        &mut f2,
-                        BETA_LO_RAD,
-                        BETA_HI_RAD,
-                        SCAN_STEP_RAD,
-                        BETA_XTOL_RAD,
-                    )
+                    stands
+                        .then(|| {
+                            first_crossing(&mut f2, lo, BETA_HI_RAD, SCAN_STEP_RAD, BETA_XTOL_RAD)
+                        })
+                        .flatten()
                 })
                 // No three-wheel equilibrium at all: the tractor goes over as soon as the
                 // first wheel lifts.

@@ -400,3 +400,116 @@ pub fn write_terminal_png(buf: &ratatui::buffer::Buffer, path: &Path) -> Result<
     }
     root.present().map_err(err)
 }
+
+/// One curve of the suspension chart: its label and (roll deg, moment kN·m) points.
+pub struct MomentCurve {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    /// Dashed: the other heave reading, drawn for comparison.
+    pub dashed: bool,
+}
+
+/// The roll characteristic of the front suspension, moment against relative roll for
+/// several front loads — the paper's Figure 15 — to `path` (.svg or .png).
+pub fn write_suspension_chart(
+    title: &str,
+    curves: &[MomentCurve],
+    path: &Path,
+) -> Result<(), PlotError> {
+    let format = chart_format(path)?;
+    ensure_font()?;
+    match format {
+        ChartFormat::Svg => {
+            let root = SVGBackend::new(path, (1000, 700)).into_drawing_area();
+            draw_moments(title, curves, &root)?;
+            root.present().map_err(err)
+        }
+        ChartFormat::Png => {
+            let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
+            draw_moments(title, curves, &root)?;
+            root.present().map_err(err)
+        }
+    }
+}
+
+fn draw_moments<DB: DrawingBackend>(
+    title: &str,
+    curves: &[MomentCurve],
+    area: &DrawingArea<DB, Shift>,
+) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    area.fill(&WHITE).map_err(err)?;
+    let x_max = curves
+        .iter()
+        .flat_map(|c| c.points.iter().map(|p| p.0))
+        .fold(0.0f64, f64::max);
+    let y_max = curves
+        .iter()
+        .flat_map(|c| c.points.iter().map(|p| p.1))
+        .fold(0.0f64, f64::max)
+        * 1.05;
+    let mut chart = ChartBuilder::on(area)
+        .margin(20)
+        .caption(title, (FONT, 18))
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..x_max.max(0.1), 0.0..y_max.max(0.1))
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("roll of the body relative to the front wheels (deg)")
+        .y_desc("suspension roll moment (kN·m)")
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(GRID_COLOUR)
+        .draw()
+        .map_err(err)?;
+    let palette = [
+        RGBColor(20, 70, 190),
+        RGBColor(200, 30, 30),
+        RGBColor(30, 140, 60),
+        RGBColor(150, 60, 170),
+        RGBColor(210, 120, 0),
+        RGBColor(60, 60, 60),
+    ];
+    let mut solid = 0;
+    for c in curves {
+        let colour = palette[solid % palette.len()];
+        let style = colour.stroke_width(2);
+        if c.dashed {
+            // The comparison curve shares the colour of the solid one before it.
+            let colour = palette[(solid + palette.len() - 1) % palette.len()];
+            chart
+                .draw_series(DashedLineSeries::new(
+                    c.points.iter().copied(),
+                    6,
+                    4,
+                    colour.stroke_width(1),
+                ))
+                .map_err(err)?
+                .label(c.label.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(1))
+                });
+        } else {
+            solid += 1;
+            chart
+                .draw_series(LineSeries::new(c.points.iter().copied(), style))
+                .map_err(err)?
+                .label(c.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font((FONT, 13))
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}

@@ -71,6 +71,36 @@ pub struct Tyres {
     pub rear_lateral_n_per_m: f64,
 }
 
+/// The hydro-pneumatic front suspension of model C (paper Appendix, Table A1): two
+/// double-acting actuators, cross-connected so that each gas tank is fed by one
+/// actuator's bore chamber and the other's annulus.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Suspension {
+    /// h_f of model C: the fixed roll centre of the suspended front axle.
+    pub roll_centre_height_m: f64,
+    /// V_initial: gas volume of each tank at the precharge pressure (tank empty of oil).
+    pub tank_volume_m3: f64,
+    /// P_initial.
+    pub tank_precharge_pa: f64,
+    /// A_p.
+    pub piston_area_m2: f64,
+    /// A_r (< A_p): the annulus is A_p − A_r.
+    pub rod_area_m2: f64,
+    /// k: isentropic exponent of the gas (1.4 for nitrogen).
+    pub gas_exponent: f64,
+    /// Lateral distance from the centre line to each actuator's line of action; the
+    /// actuators are taken vertical, so a body roll ρ strokes them by ± this × sin ρ.
+    /// Figure A1 is not in the paper: the default puts them at the wheels (t_f).
+    pub actuator_lever_arm_m: f64,
+    /// How the body heaves as it rolls: the reading of eq. (A2), see
+    /// [`crate::model::suspension::Heave`].
+    pub heave: crate::model::suspension::Heave,
+    /// End of the actuators' stroke, as a roll of the body relative to the front wheels;
+    /// the axle is rigid in roll past it. Not in the paper: the default is the pivoting
+    /// axle's bump stop of Table 1 (8°).
+    pub roll_stop_deg: f64,
+}
+
 /// An implement rigidly attached to the tractor body (paper Table 3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Implement {
@@ -90,6 +120,8 @@ pub struct VehicleConfig {
     pub tractor: Tractor,
     /// Required by models B and C; model A and the triangle ignore it.
     pub tyres: Option<Tyres>,
+    /// Required by model C; the other models ignore it.
+    pub suspension: Option<Suspension>,
     pub implements: Vec<Implement>,
     /// Name of the implement in use, `None` for the bare tractor.
     pub active_implement: Option<String>,

@@ -180,9 +180,15 @@ fn unknown_implement_and_bad_plot_name_are_clear_errors() {
     let o = rollwatch(&["envelope", "--step", "1", "--plot", "/tmp/x.jpg"]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains(".svg or .png"));
-    let o = rollwatch(&["envelope", "--model", "C"]);
-    assert!(!o.status.success());
-    assert!(stderr(&o).contains("model C"));
+}
+
+#[test]
+fn model_c_envelope_from_the_default_config() {
+    let o = rollwatch(&["envelope", "--model", "C", "--step", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("model C (suspended front axle)"), "{out}");
+    assert!(out.contains("min β1  34.7"), "{out}");
 }
 
 #[test]
@@ -194,4 +200,24 @@ fn check_config_describes_the_vehicle() {
         out.contains(": ok") && out.contains("sprayer") && out.contains("3600 kg"),
         "{out}"
     );
+}
+
+#[test]
+fn suspension_command_tabulates_and_draws_the_roll_characteristic() {
+    let path = tmp("suspension.png");
+    let o = rollwatch(&["suspension", "--plot", path.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    // Table A1 at the paper tractor's static front load: 13377 N, 23.63 bar, 4.7e5 N·m/rad.
+    assert!(
+        out.contains("static              13377  23.63 bar"),
+        "{out}"
+    );
+    assert!(out.contains("466.5"), "{out}");
+    assert!(out.contains("static+sprayer"), "{out}");
+    let img = image::open(&path).expect("valid PNG").to_rgb8();
+    assert_eq!(img.dimensions(), (1000, 700));
+    let o = rollwatch(&["suspension", "--plot", "/tmp/x.jpg"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains(".svg or .png"));
 }

@@ -182,3 +182,83 @@ fn unreadable_file_is_a_clear_error() {
         "{e}"
     );
 }
+
+#[test]
+fn default_configuration_carries_table_a1_for_model_c() {
+    let cfg = parse(DEFAULT, Path::new("config/rollwatch.toml")).unwrap();
+    let s = cfg.suspension.expect("[suspension]");
+    assert_eq!(s.roll_centre_height_m, 0.244);
+    assert_eq!(s.tank_volume_m3, 0.5e-3);
+    assert_eq!(s.tank_precharge_pa, 5.0e5);
+    assert_eq!(s.piston_area_m2, 3.85e-3);
+    assert_eq!(s.rod_area_m2, 2.83e-3);
+    assert_eq!(s.gas_exponent, 1.4);
+}
+
+#[test]
+fn rod_area_must_be_below_the_piston_area() {
+    let text = with("rod_area_m2 = 2.83e-3", "rod_area_m2 = 4.0e-3");
+    let e = error(&text);
+    assert_eq!(e.key, "suspension.rod_area_m2");
+    assert_eq!(e.line, line_of(&text, "rod_area_m2 = 4.0e-3"));
+    assert!(e.to_string().contains("must be < piston_area_m2"), "{e}");
+}
+
+#[test]
+fn suspension_volumes_and_pressures_must_be_positive() {
+    let e = error(&with("tank_volume_m3 = 0.5e-3", "tank_volume_m3 = -0.5e-3"));
+    assert_eq!(e.key, "suspension.tank_volume_m3");
+    assert!(e.to_string().contains("must be > 0"), "{e}");
+    let e = error(&with(
+        "tank_precharge_pa = 5.0e5",
+        "tank_precharge_pa = 0.0",
+    ));
+    assert_eq!(e.key, "suspension.tank_precharge_pa");
+    let e = error(&with("gas_exponent = 1.4", "gas_exponent = 2.5"));
+    assert_eq!(e.key, "suspension.gas_exponent");
+}
+
+#[test]
+fn suspension_heave_reading_is_checked() {
+    let e = error(&with(
+        "actuator_lever_arm_m = 0.7",
+        "actuator_lever_arm_m = 0.7\nheave = \"locked\"",
+    ));
+    assert_eq!(e.key, "suspension.heave");
+    assert!(e.to_string().contains("\"free\" or \"blocked\""), "{e}");
+}
+
+#[test]
+fn suspension_track_must_be_the_tractors() {
+    let e = error(&with(
+        "[suspension]",
+        "[suspension]\nfront_half_track_m = 0.8",
+    ));
+    assert_eq!(e.key, "suspension.front_half_track_m");
+    assert!(
+        e.to_string()
+            .contains("must equal [tractor] front_half_track_m"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_tank_too_small_for_the_load_is_refused() {
+    let e = error(&with("tank_volume_m3 = 0.5e-3", "tank_volume_m3 = 0.02e-3"));
+    assert_eq!(e.key, "suspension");
+    assert!(e.to_string().contains("lock after"), "{e}");
+}
+
+#[test]
+fn model_c_without_suspension_is_refused() {
+    let start = DEFAULT.find("# Model C only").unwrap();
+    let end = DEFAULT.find("# Table 3").unwrap();
+    let text = format!("{}{}", &DEFAULT[..start], &DEFAULT[end..]).replacen(
+        "model = \"B\"",
+        "model = \"C\"",
+        1,
+    );
+    let e = error(&text);
+    assert_eq!(e.key, "model");
+    assert!(e.to_string().contains("[suspension]"), "{e}");
+}

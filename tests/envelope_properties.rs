@@ -7,7 +7,8 @@ use std::path::Path;
 use proptest::prelude::*;
 use rollwatch::envelope::{Envelope, EnvelopeRequest};
 use rollwatch::model::rigid::PivotCase;
-use rollwatch::vehicle::{ModelKind, Tractor, Tyres, VehicleConfig};
+use rollwatch::model::suspension::Heave;
+use rollwatch::vehicle::{ModelKind, Suspension, Tractor, Tyres, VehicleConfig};
 
 fn paper() -> VehicleConfig {
     rollwatch::config::load(Path::new("config/rollwatch.toml")).unwrap()
@@ -166,9 +167,26 @@ fn tractor_strategy() -> impl Strategy<Value = VehicleConfig> {
             1.0e5..1.0e6f64,
             1.0e5..1.0e6f64,
         ),
+        // Model C's suspension around Table A1: roll centre share of h_G, tank volume,
+        // precharge, piston area, rod share, gas exponent, lever share of t_f, heave.
+        (
+            (
+                0.1..0.6f64,
+                0.3e-3..2.0e-3f64,
+                2.0e5..1.0e6f64,
+                2.0e-3..6.0e-3f64,
+            ),
+            (0.4..0.9f64, 1.0..1.4f64, 0.6..1.0f64, prop::bool::ANY),
+        ),
     )
         .prop_map(
-            |((m, p, tf, tr), (bx, yg, hg, hf), (stop, hr, wf, wr), (kf, kfl, kr, krl))| {
+            |(
+                (m, p, tf, tr),
+                (bx, yg, hg, hf),
+                (stop, hr, wf, wr),
+                (kf, kfl, kr, krl),
+                ((rc, vol, pre, ap), (rod, gamma, lever, blocked)),
+            )| {
                 VehicleConfig {
                     name: "random".into(),
                     model: ModelKind::B,
@@ -192,6 +210,17 @@ fn tractor_strategy() -> impl Strategy<Value = VehicleConfig> {
                         rear_vertical_n_per_m: kr,
                         rear_lateral_n_per_m: krl,
                     }),
+                    suspension: Some(Suspension {
+                        roll_centre_height_m: rc * hg,
+                        tank_volume_m3: vol,
+                        tank_precharge_pa: pre,
+                        piston_area_m2: ap,
+                        rod_area_m2: rod * ap,
+                        gas_exponent: gamma,
+                        actuator_lever_arm_m: lever * tf,
+                        heave: if blocked { Heave::Blocked } else { Heave::Free },
+                        roll_stop_deg: 8.0,
+                    }),
                     implements: vec![],
                     active_implement: None,
                     sensors: vec![],
@@ -213,7 +242,7 @@ proptest! {
 
     #[test]
     fn every_limit_is_finite_and_between_0_and_90_deg(cfg in tractor_strategy()) {
-        for model in MODELS {
+        for model in MODELS.into_iter().chain([ModelKind::C]) {
             let e = Envelope::generate(&cfg, &req(model, 2.0)).unwrap();
             for (s, n) in e.nodes() {
                 prop_assert!(n.beta1_deg.is_finite() && n.beta1_deg > 0.0 && n.beta1_deg < 90.0,
@@ -250,6 +279,37 @@ proptest! {
             let narrow = Envelope::generate(base, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
             let wide = Envelope::generate(&wider, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
             prop_assert!(wide >= narrow - 1e-6, "{:?}: track +{} m lowered min β1 {} → {}", model, dt, narrow, wide);
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
+
+    /// Model C of a random symmetric tractor (centred CG) with the blocked heave (a
+    /// hardening suspension) has a symmetric envelope to 1e-4° wherever its limits are
+    /// below 45°. The paper's tractor is symmetric to 1e-6° with either heave
+    /// (tests/model_c.rs). Not asserted, and listed in docs/models.md as a limit: with
+    /// the heave free, a soft suspension (light or tall tractors, large tanks, small
+    /// actuators) softens toward saturation and the body can stand in more than one roll
+    /// equilibrium; this property found envelopes that differ between σ and −σ by up to
+    /// 4° there, because the solver's answer depends on where it starts.
+    #[test]
+    fn model_c_of_a_symmetric_tractor_is_symmetric(cfg in tractor_strategy()) {
+        let mut centred = cfg.clone();
+        centred.tractor.cg_y_m = 0.0;
+        centred.suspension.as_mut().unwrap().heave = Heave::Blocked;
+        prop_assume!(rollwatch::config::check_vehicle(&centred).is_ok());
+        let e = Envelope::generate(&centred, &req(ModelKind::C, 2.0)).unwrap();
+        let nodes: Vec<_> = e.nodes().collect();
+        let n = nodes.len() - 1;
+        for i in 0..=n {
+            let ((s, a), (_, b)) = (nodes[i], nodes[n - i]);
+            if a.beta1_deg.max(b.beta1_deg).max(a.beta2_deg).max(b.beta2_deg) >= 45.0 {
+                continue;
+            }
+            prop_assert!((a.beta1_deg - b.beta1_deg).abs() < 1e-4, "β1 σ {} {} vs {}", s, a.beta1_deg, b.beta1_deg);
+            prop_assert!((a.beta2_deg - b.beta2_deg).abs() < 1e-4, "β2 σ {} {} vs {}", s, a.beta2_deg, b.beta2_deg);
         }
     }
 }

@@ -90,3 +90,43 @@ fn unknown_output_extension_is_refused() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains(".csv, .jsonl or .cbor"));
 }
+
+/// The same core runs model C: with `model = "C"` the limits of every row are model C's
+/// (at the row's effective σ).
+#[test]
+fn offline_replay_runs_model_c() {
+    let text = std::fs::read_to_string("config/rollwatch.toml").unwrap();
+    let cfg_c = tmp("model-c.toml");
+    std::fs::write(&cfg_c, text.replacen("model = \"B\"", "model = \"C\"", 1)).unwrap();
+    let out = tmp("c.csv");
+    let o = replay(&[
+        "replay/fast-turn-flat.log",
+        "--offline",
+        "--config",
+        &cfg_c,
+        "--out",
+        &out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cfg = rollwatch::config::load(std::path::Path::new(&cfg_c)).unwrap();
+    let env = rollwatch::envelope::Envelope::generate(
+        &cfg,
+        &rollwatch::envelope::EnvelopeRequest {
+            model: rollwatch::vehicle::ModelKind::C,
+            implement: cfg.active_implement.clone(),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let mut checked = 0;
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let (sigma_eff, beta1) = (f[7].parse::<f64>(), f[8].parse::<f64>());
+        if let (Ok(s), Ok(b1)) = (sigma_eff, beta1) {
+            assert!((env.limits_at(s).beta1_deg - b1).abs() < 1e-5, "{line}");
+            checked += 1;
+        }
+    }
+    assert!(checked > 1000, "{checked}");
+}

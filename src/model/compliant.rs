@@ -52,20 +52,15 @@ impl CompliantModel {
     }
 
     fn pose(&self, rho_r: f64) -> BodyPose {
-        let c = &self.chassis;
-        let h0 = c.roll_axis_height_at_cg_m();
-        let (s, co) = rho_r.sin_cos();
-        BodyPose {
-            h: (c.cg_height_m - h0) * co + h0 + c.cg_y_m * s,
-            y: -(c.cg_height_m - h0) * s + c.cg_y_m * co,
-        }
+        let (h, y) = self.chassis.rolled_cg(rho_r);
+        BodyPose { h, y }
     }
 
     /// Lateral contact positions of an axle (half track `t`, width `w`, lateral
     /// stiffness `kl`) carrying `left`/`right` normal loads, rolled by `rho` about a roll
     /// centre at `hc` (eqs. 19–21, 24–25, with the patch deflecting uphill: +F_y/k_L).
     #[allow(clippy::too_many_arguments)]
-    fn axle_contacts(
+    pub(super) fn axle_contacts(
         t: f64,
         w: f64,
         kl: f64,

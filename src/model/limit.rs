@@ -129,6 +129,82 @@ pub fn root_near(
     }
 }
 
+/// A root near `x0` by secant steps, the first one a Newton step with `slope_hint`
+/// (the derivative at the previous solution): for smooth, locally monotone inner
+/// solves with a good warm start it needs 3–5 evaluations where [`root_near`]'s outward
+/// stepping needs 7–8. Once a sign change is seen the bracket goes to [`brent`]. Returns
+/// the root and the last secant slope (the next call's hint); `None` when the iterate is
+/// pinned at an end of `[lo, hi]` with no sign change (so `f` must be monotone); falls
+/// back to [`root_near`] when the secant misbehaves (flat, NaN, not converging).
+pub fn secant_near(
+    mut f: impl FnMut(f64) -> f64,
+    x0: f64,
+    slope_hint: f64,
+    first_step: f64,
+    lo: f64,
+    hi: f64,
+    xtol: f64,
+) -> Option<(f64, f64)> {
+    let fallback = |f: &mut dyn FnMut(f64) -> f64, slope: f64| {
+        root_near(f, x0, first_step, lo, hi, xtol).map(|x| (x, slope))
+    };
+    let (mut xa, mut fa) = (x0, f(x0));
+    if fa == 0.0 {
+        return Some((xa, slope_hint));
+    }
+    if !fa.is_finite() {
+        return fallback(&mut f, slope_hint);
+    }
+    let mut slope = slope_hint;
+    // Steps are capped so a flat stretch cannot throw the iterate across the interval.
+    let max_step = (hi - lo) / 8.0;
+    let towards = |x: f64, target: f64| x + (target - x).clamp(-max_step, max_step);
+    let mut xb = if slope.is_finite() && slope != 0.0 {
+        towards(x0, x0 - fa / slope)
+    } else {
+        x0 + first_step
+    }
+    .clamp(lo, hi);
+    if (xb - xa).abs() <= xtol {
+        return Some((xb, slope));
+    }
+    for _ in 0..40 {
+        let fb = f(xb);
+        if fb == 0.0 {
+            return Some((xb, slope));
+        }
+        if !fb.is_finite() {
+            return fallback(&mut f, slope_hint);
+        }
+        if (fb < 0.0) != (fa < 0.0) {
+            slope = (fb - fa) / (xb - xa);
+            let (a, b, fa_, fb_) = if xa < xb {
+                (xa, xb, fa, fb)
+            } else {
+                (xb, xa, fb, fa)
+            };
+            return Some((brent(&mut f, a, b, fa_, fb_, xtol), slope));
+        }
+        let s = (fb - fa) / (xb - xa);
+        if !s.is_finite() || s == 0.0 {
+            return fallback(&mut f, slope_hint);
+        }
+        slope = s;
+        let next = towards(xb, xb - fb / slope).clamp(lo, hi);
+        if (next - xb).abs() <= xtol {
+            if next == xb && (xb == lo || xb == hi) {
+                // Pinned at an end of the interval with no sign change: for the monotone
+                // residuals this serves, there is no root in it.
+                return None;
+            }
+            return Some((next, slope));
+        }
+        (xa, fa) = (xb, fb);
+        xb = next;
+    }
+    fallback(&mut f, slope_hint)
+}
+
 /// The first x in `[lo, hi]` where `f` goes from up to down ([`is_up`]), found by a
 /// scan of `step` then refined. Regions where `f` is down before it was ever up are
 /// skipped: that is how the three-wheel state behaves near β = 0, where it does not hold
@@ -223,5 +299,28 @@ mod tests {
         let f = |x: f64| 1.0 - x;
         assert!(crossing_near(f, 1.0, 0.1, 0.0, 2.0, 1e-12).is_some());
         assert!(crossing_near(f, 2.0, 0.1, 0.0, 3.0, 1e-12).is_none());
+    }
+
+    #[test]
+    fn secant_near_converges_reports_the_slope_and_refuses_a_root_outside() {
+        let f = |x: f64| 3.0 - 2.0 * x - 0.1 * x.powi(3);
+        let (x, slope) = secant_near(f, 0.0, 0.0, 1e-3, -10.0, 10.0, 1e-13).unwrap();
+        assert!(f(x).abs() < 1e-10, "{x}");
+        assert!(slope < 0.0);
+        // With a good hint it lands in a few evaluations.
+        let mut n = 0;
+        let counted = |x: f64| {
+            n += 1;
+            f(x)
+        };
+        secant_near(counted, x + 1e-3, slope, 1e-3, -10.0, 10.0, 1e-13).unwrap();
+        assert!(n <= 5, "{n} evaluations");
+        // Monotone with its root beyond the interval: pinned at the end, no root.
+        assert!(secant_near(|x| 5.0 - x, 0.0, -1.0, 1e-3, -1.0, 1.0, 1e-13).is_none());
+        // Already at the root.
+        assert_eq!(
+            secant_near(|x| 2.0 - x, 2.0, -1.0, 1e-3, 0.0, 4.0, 1e-13),
+            Some((2.0, -1.0))
+        );
     }
 }

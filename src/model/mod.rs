@@ -13,6 +13,8 @@
 pub mod compliant;
 pub mod limit;
 pub mod rigid;
+pub mod suspended;
+pub mod suspension;
 pub mod triangle;
 
 use nalgebra::Vector3;
@@ -212,6 +214,17 @@ impl Chassis {
             + self.pivot_height_m
     }
 
+    /// Height and lateral position (h, y) of the CG when the body rolls by `rho_rad` about
+    /// the roll axis (eqs. 17, 18): it turns about the axis height h_0 under the CG.
+    pub fn rolled_cg(&self, rho_rad: f64) -> (f64, f64) {
+        let h0 = self.roll_axis_height_at_cg_m();
+        let (s, co) = rho_rad.sin_cos();
+        (
+            (self.cg_height_m - h0) * co + h0 + self.cg_y_m * s,
+            -(self.cg_height_m - h0) * s + self.cg_y_m * co,
+        )
+    }
+
     /// Lateral positions (y) of the left and right contact points of an axle with half
     /// track `t` and tyre width `w`: each moves w/6 from the patch centre toward downhill.
     pub fn contact_y(t: f64, w: f64, o: &Orientation) -> (f64, f64) {
@@ -306,6 +319,13 @@ pub trait LimitModel: Sync {
     /// False for models with a single limit (the stability triangle): β2 = β1.
     fn has_second_limit(&self) -> bool {
         true
+    }
+
+    /// True when the three-wheel state exists only once the first wheel is up, so β2 is
+    /// sought above β1 (model C). Model A's pivoting body can stand on three wheels
+    /// below β1 — its dangerous zone, β2 < β1 — so the default searches from β = 0.
+    fn second_limit_above_first(&self) -> bool {
+        false
     }
 }
 

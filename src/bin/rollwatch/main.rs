@@ -12,6 +12,7 @@ mod control_cmd;
 mod decode;
 mod demo;
 mod replay_cmd;
+mod suspension_cmd;
 mod watch;
 
 use rollwatch::config::{self, EXIT_CONFIG};
@@ -47,6 +48,16 @@ enum Command {
     },
     /// Compute the rollover envelope β1(σ), β2(σ) of the configured tractor.
     Envelope(EnvelopeArgs),
+    /// Model C's front suspension: static state, stiffness, lock, roll-moment table and
+    /// the roll-moment-vs-roll chart for several front loads (the paper's Figure 15).
+    Suspension {
+        /// Vehicle configuration (TOML).
+        #[arg(long, default_value = "config/rollwatch.toml")]
+        config: PathBuf,
+        /// Also draw the chart to this .svg or .png file.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+    },
     /// Decode a candump log (or stdin with `-`) into named signals with units.
     Decode {
         /// candump -l log file, or `-` for stdin (`candump -L can0 | rollwatch decode -`).
@@ -287,6 +298,9 @@ fn main() -> ExitCode {
             json,
         } => demo::run(Path::new("."), &scenario, seconds, json).map_err(|e| Failure::new(1, e)),
         Command::CheckConfig { config } => check_config(&config),
+        Command::Suspension { config, plot } => config::load(&config)
+            .map_err(Failure::from)
+            .and_then(|cfg| suspension_cmd::run(&cfg, plot.as_deref())),
         Command::Decode {
             log,
             config,
