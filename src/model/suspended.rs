@@ -283,9 +283,22 @@ impl SuspendedModel {
     ) -> Option<SuspendedState> {
         let tilt = Tilt::new(beta_rad, o);
         let mut rho = warm.body_roll_rad;
+        // The body roll's fixed point starts from a linear prediction in s off the last
+        // two solutions: one iteration then usually suffices.
+        let mut last: [Option<(f64, f64)>; 2] = [None, None];
         let mut residual = |s: f64| {
-            self.evaluate(s, lifted, &tilt, o, &mut rho)
-                .map_or(f64::NAN, |st| st.roll_residual_nm)
+            if let [Some((s0, r0)), Some((s1, r1))] = last
+                && s1 != s0
+            {
+                rho = r1 + (r1 - r0) / (s1 - s0) * (s - s1);
+            }
+            let out = self
+                .evaluate(s, lifted, &tilt, o, &mut rho)
+                .map_or(f64::NAN, |st| st.roll_residual_nm);
+            if out.is_finite() {
+                last = [last[1], Some((s, rho))];
+            }
+            out
         };
         let (mut s, slope) = secant_near(
             &mut residual,
