@@ -4,6 +4,16 @@
 //! start-up time to READY (cold envelope cache, two implements, model B).
 //!
 //!   cargo bench --bench latency -- [--seconds 60] [--can IFACE]
+//!       [--rate X] [--unrelated-fps N] [--sample-every S]
+//!
+//! Robustness (issue #9): `--rate 10` sends every sensor at ten times its rate (the
+//! soak: `--rate 10 --seconds 1800 --sample-every 60`); `--unrelated-fps 10000` adds
+//! that many frames per second of J1939 traffic the daemon does not use (engine,
+//! transmission, fuel, ... from other source addresses) on the same input; the run
+//! ends by asking the daemon's control service how many frames of each configured
+//! sensor it saw, against the number sent (no relevant frame may be lost); every
+//! `--sample-every` seconds it prints the daemon's RSS, open file descriptors and the
+//! run's iceoryx2 files in /dev/shm.
 //!
 //! Host mode (default, no CAN here): an injector thread writes candump lines stamped with
 //! the wall clock at hand-over into the daemon's stdin (`--source log:-`, speed 0). CAN
@@ -115,6 +125,66 @@ fn rss_kb(pid: u32, key: &str) -> u64 {
         .unwrap_or(0)
 }
 
+fn fd_count(pid: u32) -> usize {
+    std::fs::read_dir(format!("/proc/{pid}/fd")).map_or(0, |d| d.count())
+}
+
+fn shm_files(prefix: &str) -> usize {
+    std::fs::read_dir("/dev/shm").map_or(0, |d| {
+        d.flatten()
+            .filter(|f| f.file_name().to_string_lossy().starts_with(prefix))
+            .count()
+    })
+}
+
+/// J1939 traffic a tractor bus carries that rollwatch does not use: EEC1, ETC1, ET1,
+/// LFE, CCVS from the engine (SA 0x00), transmission (0x03) and body controller (0x21).
+fn unrelated_line(i: u64) -> String {
+    const IDS: [&str; 6] = [
+        "0CF00400", "0CF00203", "18FEEE00", "18FEF200", "18FEF121", "18FEF000",
+    ];
+    format!(
+        "{}#{:016X}",
+        IDS[(i % 6) as usize],
+        i.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+    )
+}
+
+/// Frames per configured sensor the daemon counted, keyed by the 8-hex-digit CAN id
+/// the injector uses (priority as sent), from `rollwatch status --json`.
+fn daemon_sensor_frames(
+    root: &str,
+    cfg: &std::path::Path,
+) -> std::collections::BTreeMap<String, u64> {
+    let out = Command::new(format!("{root}/target/release/rollwatch"))
+        .arg("status")
+        .arg("--config")
+        .arg(cfg)
+        .arg("--json")
+        .output()
+        .expect("rollwatch status runs");
+    let Ok(v) = serde_json::from_slice::<serde_json::Value>(&out.stdout) else {
+        println!(
+            "  rollwatch status failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+        return std::collections::BTreeMap::new();
+    };
+    let mut m = std::collections::BTreeMap::new();
+    for s in v["sensors"].as_array().into_iter().flatten() {
+        let (pgn, sa, n) = (
+            s["pgn"].as_u64().unwrap_or(0),
+            s["sa"].as_u64().unwrap_or(0),
+            s["frames"].as_u64().unwrap_or(0),
+        );
+        // The ids frame_lines sends: priority 3 for J1939 sensors, 2 for NMEA 2000.
+        let prio: u64 = if pgn >= 126_208 { 2 } else { 3 };
+        let id = format!("{:08X}", (prio << 26) | (pgn << 8) | sa);
+        *m.entry(id).or_default() += n;
+    }
+    m
+}
+
 fn frame_lines(i: u64) -> Vec<String> {
     // A 10° side slope (left uphill): SSI2, ARI, ACCS at every tick; heading every 10th.
     let roll = ((10.0 + 250.0) * 32768.0) as u32;
@@ -151,6 +221,11 @@ fn main() {
         return;
     }
     let can = get("--can");
+    let rate: f64 = get("--rate").and_then(|s| s.parse().ok()).unwrap_or(1.0);
+    let unrelated_fps: f64 = get("--unrelated-fps")
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.0);
+    let sample_every: Option<f64> = get("--sample-every").and_then(|s| s.parse().ok());
     let root = env!("CARGO_MANIFEST_DIR");
     let tmp = std::env::temp_dir().join(format!("rollwatch-latency-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).unwrap();
@@ -283,8 +358,39 @@ fn main() {
         .map(|i| rollwatch::can::socket::CanSender::open(i).expect("CAN interface"));
     let mut next = Instant::now();
     let mut i = 0u64;
+    let tick = Duration::from_secs_f64(0.01 / rate);
+    let unrelated_per_tick = unrelated_fps * tick.as_secs_f64();
+    let (mut unrelated_due, mut unrelated_sent) = (0.0f64, 0u64);
+    let mut sent = std::collections::BTreeMap::<String, u64>::new();
+    let mut samples: Vec<(f64, u64, usize, usize)> = vec![];
+    let mut next_sample = 0.0;
     while t_start.elapsed().as_secs_f64() < seconds {
-        for text in frame_lines(i) {
+        if let Some(every) = sample_every {
+            let t = t_start.elapsed().as_secs_f64();
+            if t >= next_sample {
+                let s = (t, rss_kb(pid, "VmRSS:"), fd_count(pid), shm_files(&prefix));
+                println!(
+                    "  t {:>6.0} s  RSS {:>7.2} MB  fds {:>3}  shm files {:>3}",
+                    s.0,
+                    s.1 as f64 / 1024.0,
+                    s.2,
+                    s.3
+                );
+                samples.push(s);
+                next_sample += every;
+            }
+        }
+        unrelated_due += unrelated_per_tick;
+        let mut lines = frame_lines(i);
+        for text in &lines {
+            *sent.entry(text[..8].to_string()).or_default() += 1;
+        }
+        while unrelated_due >= 1.0 {
+            lines.push(unrelated_line(unrelated_sent));
+            unrelated_sent += 1;
+            unrelated_due -= 1.0;
+        }
+        for text in lines {
             match &sender {
                 Some(tx) => {
                     let f = rollwatch::can::candump::parse_frame(text.as_bytes(), 0).unwrap();
@@ -304,13 +410,16 @@ fn main() {
             }
         }
         i += 1;
-        next += Duration::from_millis(10);
+        next += tick;
         if let Some(d) = next.checked_duration_since(Instant::now()) {
             std::thread::sleep(d);
         }
     }
     let elapsed = t_start.elapsed().as_secs_f64();
     let cpu1 = cpu_ticks(pid);
+    // Let the daemon drain its input, then ask it what it saw.
+    std::thread::sleep(Duration::from_millis(500));
+    let seen = daemon_sensor_frames(root, &cfg_path);
     let rss = rss_kb(pid, "VmRSS:");
     let hwm = rss_kb(pid, "VmHWM:");
     stop.store(true, Ordering::Relaxed);
@@ -365,5 +474,36 @@ fn main() {
     println!(
         "  start-up to READY: {ready_ms:.0} ms, cold cache, 2 implement configurations, model B (target ≤ 300 ms)"
     );
+    println!(
+        "  load: sensors at {rate}× their rate, {unrelated_sent} unrelated frames ({:.0}/s)",
+        unrelated_sent as f64 / elapsed
+    );
+    let mut lost_total = 0i64;
+    for (id, n) in &sent {
+        let got = seen.get(id).copied().unwrap_or(0);
+        lost_total += *n as i64 - got as i64;
+        println!("  relevant frames {id}: sent {n}, seen by the daemon {got}");
+    }
+    println!("  relevant frames lost: {lost_total}");
+    if let (Some(first), Some(last)) = (
+        samples.iter().find(|s| s.0 >= 60.0f64.min(seconds / 4.0)),
+        samples.last(),
+    ) {
+        let after: Vec<_> = samples.iter().filter(|s| s.0 >= first.0).collect();
+        let lo = after.iter().map(|s| s.1).min().unwrap_or(0);
+        let hi = after.iter().map(|s| s.1).max().unwrap_or(0);
+        println!(
+            "  resources from t = {:.0} s to {:.0} s: RSS {:.2}–{:.2} MB (spread {:.2} MB, target ≤ 1 MB), fds {} → {}, shm files {} → {}",
+            first.0,
+            last.0,
+            lo as f64 / 1024.0,
+            hi as f64 / 1024.0,
+            (hi - lo) as f64 / 1024.0,
+            first.2,
+            last.2,
+            first.3,
+            last.3
+        );
+    }
     let _ = std::io::stdout().lock().flush();
 }

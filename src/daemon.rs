@@ -215,6 +215,91 @@ enum Event {
 }
 
 /// A candump log played with its recorded timing.
+/// Standard input as a line source that does not block the frame loop: at a line
+/// boundary with nothing buffered it waits at most `STDIN_POLL_MS` for data and then
+/// reports `TimedOut`, so heartbeats, control requests and the watchdog go on while a
+/// piped live source (`candump -L can0 | rollwatchd --source log:-`) is silent. Within
+/// a line it waits as long as it takes (writers write whole lines), so no line is split.
+struct PollingStdin {
+    buf: Box<[u8]>,
+    start: usize,
+    end: usize,
+    at_line_start: bool,
+}
+
+const STDIN_POLL_MS: i32 = 20;
+
+impl PollingStdin {
+    fn new() -> PollingStdin {
+        PollingStdin {
+            buf: vec![0u8; 64 * 1024].into_boxed_slice(),
+            start: 0,
+            end: 0,
+            at_line_start: true,
+        }
+    }
+}
+
+impl std::io::Read for PollingStdin {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        let n = {
+            let avail = std::io::BufRead::fill_buf(self)?;
+            let n = avail.len().min(out.len());
+            out[..n].copy_from_slice(&avail[..n]);
+            n
+        };
+        std::io::BufRead::consume(self, n);
+        Ok(n)
+    }
+}
+
+impl BufRead for PollingStdin {
+    fn fill_buf(&mut self) -> std::io::Result<&[u8]> {
+        if self.start == self.end {
+            if self.at_line_start {
+                let mut pfd = libc::pollfd {
+                    fd: libc::STDIN_FILENO,
+                    events: libc::POLLIN,
+                    revents: 0,
+                };
+                // SAFETY: one valid pollfd, for the duration of the call.
+                let r = unsafe { libc::poll(&mut pfd, 1, STDIN_POLL_MS) };
+                if r == 0 {
+                    return Err(std::io::ErrorKind::TimedOut.into());
+                }
+                if r < 0 {
+                    let e = std::io::Error::last_os_error();
+                    if e.kind() == std::io::ErrorKind::Interrupted {
+                        return Err(std::io::ErrorKind::TimedOut.into());
+                    }
+                    return Err(e);
+                }
+            }
+            // SAFETY: reading into our own buffer of its full length.
+            let n = unsafe {
+                libc::read(
+                    libc::STDIN_FILENO,
+                    self.buf.as_mut_ptr().cast(),
+                    self.buf.len(),
+                )
+            };
+            if n < 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            self.start = 0;
+            self.end = n as usize;
+        }
+        Ok(&self.buf[self.start..self.end])
+    }
+
+    fn consume(&mut self, amt: usize) {
+        if amt > 0 {
+            self.at_line_start = self.buf[self.start + amt - 1] == b'\n';
+        }
+        self.start += amt;
+    }
+}
+
 struct LogSource {
     reader: LogReader<Box<dyn BufRead>>,
     path: PathBuf,
@@ -226,6 +311,10 @@ struct LogSource {
     speed: f64,
     start: Option<(i64, Instant)>,
     pending: Option<Frame>,
+    /// The last frame handed out and when: at speed 0 (frames as fast as they come) the
+    /// source's clock runs on from it with the wall clock while no frame arrives, so a
+    /// silent pipe ages into FAULT instead of freezing time.
+    last_handed: Option<(i64, Instant)>,
     done: bool,
     bad_lines: u64,
 }
@@ -236,7 +325,11 @@ impl LogSource {
             Some((t0, w0)) if self.speed > 0.0 => {
                 t0 + (w0.elapsed().as_secs_f64() * self.speed * 1e9) as i64
             }
-            Some((t0, _)) => self.pending.map_or(t0, |f| f.t_ns),
+            Some((t0, _)) => match (self.pending, self.last_handed) {
+                (Some(f), _) => f.t_ns,
+                (None, Some((t, w))) => t + w.elapsed().as_nanos() as i64,
+                (None, None) => t0,
+            },
             None => 0,
         }
     }
@@ -264,6 +357,10 @@ impl LogSource {
                     None => {
                         self.done = true;
                         break;
+                    }
+                    Some(Err(e)) if e.kind() == std::io::ErrorKind::TimedOut => {
+                        // A silent pipe: nothing yet, not the end.
+                        return Event::Idle(self.now_log());
                     }
                     Some(Err(e)) => {
                         tracing::error!(error = %e, "log read error: ending the replay");
@@ -304,6 +401,7 @@ impl LogSource {
             }
         }
         self.pending = None;
+        self.last_handed = Some((f.t_ns, Instant::now()));
         Event::Frame(f)
     }
 }
@@ -332,7 +430,7 @@ impl Source {
                 looping,
             } => {
                 let input: Box<dyn BufRead> = if path.as_os_str() == "-" {
-                    Box::new(std::io::BufReader::new(std::io::stdin()))
+                    Box::new(PollingStdin::new())
                 } else {
                     Box::new(std::io::BufReader::new(
                         std::fs::File::open(path)
@@ -349,6 +447,7 @@ impl Source {
                     speed: *speed,
                     start: None,
                     pending: None,
+                    last_handed: None,
                     done: false,
                     bad_lines: 0,
                 }))
@@ -399,6 +498,12 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
         .clone()
         .or_else(|| std::env::var_os("CACHE_DIRECTORY").map(PathBuf::from));
     let mut pipeline = crate::replay::pipeline_with_cache(cfg, None, cache_dir.as_deref())?;
+    if stop_requested() {
+        // SIGTERM while the envelopes were generated: nothing is shared yet, nothing to
+        // clean up; READY was never sent.
+        tracing::info!("stop requested during start-up");
+        return Ok(());
+    }
     let envelope_blob = pipeline.monitor.active().to_cbor();
 
     let ice = iceoryx2_config(settings)?;
@@ -549,6 +654,12 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
                             frame: f,
                         },
                     );
+                }
+                if pipeline.bus_down() && source.is_up() {
+                    // Traffic again after a bus-off (the controller recovered without the
+                    // link going down): the bus is back.
+                    tracing::info!("CAN traffic again: bus up");
+                    pipeline.set_bus_down(false);
                 }
                 pipeline.handle_frame(&f)
             }

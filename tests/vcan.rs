@@ -607,6 +607,104 @@ mod daemon_on_vcan {
         term(daemon);
         ip(&format!("link del {iface}"));
     }
+
+    /// Writes one error frame (CAN_ERR_FLAG | class) on `iface`, as a controller reports
+    /// bus-off: the kernel loops it back on vcan like any frame.
+    fn send_error_frame(iface: &str, class: u32) {
+        #[repr(C)]
+        struct CanFrame {
+            id: u32,
+            len: u8,
+            _pad: [u8; 3],
+            data: [u8; 8],
+        }
+        unsafe {
+            let fd = libc::socket(libc::PF_CAN, libc::SOCK_RAW, libc::CAN_RAW);
+            assert!(fd >= 0);
+            let name = std::ffi::CString::new(iface).unwrap();
+            let mut addr: libc::sockaddr_can = std::mem::zeroed();
+            addr.can_family = libc::AF_CAN as u16;
+            addr.can_ifindex = libc::if_nametoindex(name.as_ptr()) as i32;
+            assert_eq!(
+                libc::bind(
+                    fd,
+                    (&addr as *const libc::sockaddr_can).cast(),
+                    std::mem::size_of::<libc::sockaddr_can>() as u32
+                ),
+                0
+            );
+            let f = CanFrame {
+                id: 0x2000_0000 | class,
+                len: 8,
+                _pad: [0; 3],
+                data: [0; 8],
+            };
+            let n = libc::write(
+                fd,
+                (&f as *const CanFrame).cast(),
+                std::mem::size_of::<CanFrame>(),
+            );
+            assert_eq!(
+                n as usize,
+                std::mem::size_of::<CanFrame>(),
+                "error frame sent"
+            );
+            libc::close(fd);
+        }
+    }
+
+    #[test]
+    fn bus_off_error_frame_gives_fault_bus_down_then_recovery_on_traffic() {
+        if !have_vcan("vcan0") {
+            return;
+        }
+        let iface = "rwd1";
+        let _ = Command::new("ip")
+            .args(["link", "del", iface])
+            .stderr(std::process::Stdio::null())
+            .status();
+        ip(&format!("link add {iface} type vcan"));
+        ip(&format!("link set {iface} up"));
+        let (cfg, prefix) = isolated_config("o");
+        let node = node(&prefix);
+        let daemon = start(&cfg, iface, None);
+        let sub = subscriber(&node);
+        let tx = CanSender::open(iface).unwrap();
+        let wait_for = |pred: &dyn Fn(&StabilityStatus) -> bool, what: &str, send: bool| {
+            let end = Instant::now() + Duration::from_secs(5);
+            loop {
+                if send {
+                    let _ = tx.send(&frame(&ssi2(10.0)));
+                }
+                while let Some(s) = sub.receive().unwrap() {
+                    if pred(&s) {
+                        return *s;
+                    }
+                }
+                assert!(Instant::now() < end, "timed out waiting for {what}");
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        };
+        wait_for(&|s| s.level == 0, "OK on a 10° slope", true);
+        send_error_frame(iface, 0x40); // CAN_ERR_BUSOFF
+        let down = wait_for(
+            &|s| s.flags & daemon_flags::BUS_DOWN != 0,
+            "BUS_DOWN",
+            false,
+        );
+        assert_eq!(down.level, 4);
+        assert!(down.margin1_deg.is_nan());
+        // The controller recovers and traffic flows again: no restart needed.
+        send_error_frame(iface, 0x100); // CAN_ERR_RESTARTED
+        let back = wait_for(
+            &|s| s.level == 0 && s.flags & daemon_flags::BUS_DOWN == 0,
+            "recovery",
+            true,
+        );
+        assert!(back.beta_deg.is_finite());
+        term(daemon);
+        ip(&format!("link del {iface}"));
+    }
 }
 
 mod replay_on_vcan {

@@ -1,0 +1,72 @@
+//! The whole per-frame core — input stage, estimator, monitor — on arbitrary frame
+//! sequences with the configured sensors' ids (so decoding reaches the estimator),
+//! arbitrary payloads, and timestamps that jump back and forth: no panic, and every
+//! status stays in physical range or says it does not know (NaN with FAULT).
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+use rollwatch::can::frame::{Frame, FrameKind};
+use std::sync::OnceLock;
+
+static CORE: OnceLock<(
+    rollwatch::vehicle::VehicleConfig,
+    Vec<rollwatch::envelope::Envelope>,
+)> = OnceLock::new();
+const IDS: [u32; 6] = [
+    0x0CF029E2, 0x0CF02AE2, 0x0CF02DE2, 0x09F1121C, 0x0CFE49F0, 0x18FEF100,
+];
+
+fn in_range(s: &rollwatch::status::StabilityStatus) {
+    let ok = |v: f64, lo: f64, hi: f64| v.is_nan() || (lo..=hi).contains(&v);
+    assert!(ok(s.beta_deg, 0.0, 180.0), "β {}", s.beta_deg);
+    assert!(ok(s.beta_eff_deg, 0.0, 180.0), "β_eff {}", s.beta_eff_deg);
+    assert!(ok(s.sigma_deg, -180.0, 180.0), "σ {}", s.sigma_deg);
+    assert!(
+        ok(s.sigma_eff_deg, -180.0, 180.0),
+        "σ_eff {}",
+        s.sigma_eff_deg
+    );
+    assert!(ok(s.beta1_deg, 0.0, 90.0) && ok(s.beta2_deg, 0.0, 90.0));
+    assert!(ok(s.margin1_deg, -180.0, 90.0), "margin {}", s.margin1_deg);
+    assert!(ok(s.heading_deg, 0.0, 360.0), "heading {}", s.heading_deg);
+    assert!(!s.time_to_limit_s.is_finite() || s.time_to_limit_s >= 0.0);
+    assert!(s.level <= 4);
+}
+
+fuzz_target!(|data: &[u8]| {
+    let (cfg, envs) = CORE.get_or_init(|| {
+        let cfg = rollwatch::config::parse(
+            include_str!("../../config/rollwatch.toml"),
+            std::path::Path::new("config/rollwatch.toml"),
+        )
+        .unwrap();
+        let envs = rollwatch::daemon::envelopes(&cfg, cfg.model, None).unwrap();
+        (cfg, envs)
+    });
+    let mut p = rollwatch::pipeline::Pipeline::new(cfg, cfg.model, envs.clone(), 0);
+    let mut t_ns: i64 = 1_700_000_000_000_000_000;
+    for chunk in data.chunks_exact(11) {
+        // Time moves by a signed step (ms), sometimes backwards.
+        t_ns = t_ns.wrapping_add(i64::from(i16::from_le_bytes([chunk[0], chunk[1]])) * 1_000_000);
+        let mut d = [0u8; 8];
+        d.copy_from_slice(&chunk[3..11]);
+        if chunk[2] == 0xFF {
+            in_range(&p.handle_tick(t_ns).status);
+            continue;
+        }
+        let f = Frame {
+            id: IDS[chunk[2] as usize % IDS.len()],
+            extended: true,
+            kind: FrameKind::Data,
+            len: if chunk[2] & 0x80 != 0 {
+                chunk[2] % 9
+            } else {
+                8
+            },
+            data: d,
+            t_ns,
+        };
+        if let Some(out) = p.handle_frame(&f) {
+            in_range(&out.status);
+        }
+    }
+});

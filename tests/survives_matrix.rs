@@ -1,0 +1,87 @@
+//! README's "What it survives" table is checked against the tests that actually run:
+//! every test it names exists (as `fn name(` in that file), every `survives_*` test of
+//! tests/robustness.rs is in the table, and every bench or fuzz target it names exists.
+
+const README: &str = include_str!("../README.md");
+
+/// The table's rows: everything between the section heading and the next heading.
+fn rows() -> Vec<&'static str> {
+    let start = README
+        .find("## What it survives")
+        .expect("README has a \"What it survives\" section");
+    let rest = &README[start..];
+    let end = rest[3..].find("\n## ").map_or(rest.len(), |i| i + 3);
+    rest[..end]
+        .lines()
+        .filter(|l| l.starts_with('|') && !l.starts_with("|---") && !l.starts_with("| what"))
+        .collect()
+}
+
+/// The backticked references of a row: `tests/x.rs::name`, `benches/x.rs ...`,
+/// `fuzz/fuzz_targets/x.rs`.
+fn references(row: &str) -> Vec<&str> {
+    row.split('`')
+        .skip(1)
+        .step_by(2)
+        .filter(|r| r.starts_with("tests/") || r.starts_with("benches/") || r.starts_with("fuzz/"))
+        .collect()
+}
+
+fn read(path: &str) -> String {
+    std::fs::read_to_string(format!("{}/{path}", env!("CARGO_MANIFEST_DIR")))
+        .unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+#[test]
+fn every_row_names_a_test_or_figure_that_exists() {
+    let rows = rows();
+    assert!(rows.len() >= 15, "{} rows", rows.len());
+    for row in rows {
+        let refs = references(row);
+        assert!(!refs.is_empty(), "row without a test: {row}");
+        for r in refs {
+            if let Some((file, name)) = r.split_once("::") {
+                let text = read(file);
+                assert!(
+                    text.contains(&format!("fn {name}(")),
+                    "{file} has no test {name} (README row: {row})"
+                );
+            } else {
+                let path = r.split_whitespace().next().unwrap();
+                let text = read(path);
+                // A flag the row quotes must be one the harness takes.
+                for flag in r.split_whitespace().filter(|w| w.starts_with("--")) {
+                    assert!(text.contains(flag), "{path} takes no {flag}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn every_survives_test_is_in_the_table() {
+    let table: String = rows().join("\n");
+    for line in read("tests/robustness.rs").lines() {
+        if let Some(rest) = line.strip_prefix("fn survives_") {
+            let name = format!("survives_{}", rest.split('(').next().unwrap());
+            assert!(
+                table.contains(&format!("tests/robustness.rs::{name}")),
+                "{name} is not in README's table"
+            );
+        }
+    }
+    for target in [
+        "decoders",
+        "input_stage",
+        "candump",
+        "config",
+        "envelope_cbor",
+        "pipeline",
+    ] {
+        assert!(
+            table.contains(&format!("fuzz/fuzz_targets/{target}.rs")),
+            "fuzz target {target} is not in README's table"
+        );
+        read(&format!("fuzz/fuzz_targets/{target}.rs"));
+    }
+}
