@@ -550,12 +550,17 @@ impl Envelope {
                 )));
             }
         }
-        Ok(Envelope::assemble(
-            body.meta,
-            body.step_deg,
-            nodes,
-            body.one_sided,
-        ))
+        let env = Envelope::assemble(body.meta, body.step_deg, nodes, body.one_sided);
+        // Only the exact bytes we write are accepted: CBOR admits other encodings of the
+        // same values (semantic tags, longer length forms), and a blob that is not ours
+        // byte for byte has been through something we do not know (found by cargo-fuzz:
+        // a tag inserted before the input hash was decoded as if absent).
+        if env.to_cbor() != bytes {
+            return Err(CborError::Invalid(
+                "not in rollwatch's canonical encoding".into(),
+            ));
+        }
+        Ok(env)
     }
 }
 

@@ -113,3 +113,29 @@ fn foreign_blob_is_rejected() {
     let err = Envelope::from_cbor(&rewrap(&bytes, "something.else", 1)).unwrap_err();
     assert!(matches!(err, CborError::NotAnEnvelope(_)));
 }
+
+/// Regression of a cargo-fuzz finding: a CBOR semantic tag (0xC6) inserted before the
+/// wrapper's input hash decoded as if it were not there, so a blob that differs from
+/// anything rollwatch wrote was accepted. Non-canonical encodings are refused now.
+#[test]
+fn a_tag_inserted_into_the_wrapper_is_rejected() {
+    let blob = envelope(None).to_cbor();
+    let key = b"input_hash";
+    let at = blob.windows(key.len()).position(|w| w == key).unwrap() + key.len();
+    let mut tagged = blob.clone();
+    tagged.insert(at, 0xC6);
+    let e = Envelope::from_cbor(&tagged).unwrap_err();
+    assert!(e.to_string().contains("canonical"), "{e}");
+    assert!(Envelope::from_cbor(&blob).is_ok());
+}
+
+/// The crash input itself, kept in fuzz/regressions/.
+#[test]
+fn the_fuzz_crash_input_is_rejected() {
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fuzz/regressions/envelope_cbor-tag-before-input-hash.cbor"
+    ))
+    .unwrap();
+    assert!(Envelope::from_cbor(&bytes).is_err());
+}
