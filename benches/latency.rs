@@ -3,23 +3,35 @@
 //! ping between two processes in the same run. Also the daemon's CPU share, RSS and
 //! start-up time to READY (cold envelope cache, two implements, model B).
 //!
-//!   cargo bench --bench latency -- [--seconds 60] [--can IFACE]
-//!       [--rate X] [--unrelated-fps N] [--sample-every S]
+//!   cargo bench --bench latency -- [--seconds 60] [--can IFACE | --pipe]
+//!       [--rate X] [--unrelated-fps N] [--sample-every S] [--realtime PRIO] [--cpu N]
+//!       [--repeat N]   (N runs, then the median of each figure)
+//!
+//! Three ways to hand frames to the daemon:
+//! - default (this host has no CAN): in-process. The bench writes the run's frames as a
+//!   candump log; rollwatchd replays it at its recorded timing with `--stamp-now`, so its
+//!   source stamps each frame with the wall clock at the moment it hands the frame to the
+//!   frame path. Frame → status then holds exactly what the daemon adds (decode,
+//!   estimate, monitor, publish) plus the one iceoryx2 hop the raw ping also pays: the
+//!   figure the "added latency" target is about.
+//! - `--pipe`: an injector thread of this bench writes candump lines stamped at hand-over
+//!   into the daemon's stdin (`--source log:-`, speed 0). Each frame then also pays a
+//!   pipe write and the daemon's wake-up, a second process hop the ping does not have.
+//! - `--can IFACE` (in the vcan VM): the injector sends on IFACE and the daemon reads the
+//!   socket; latency runs from the kernel receive timestamp, wake-up included.
+//!
+//! Rates: inclinometer 100 Hz, IMU (ARI + ACCS) 100 Hz, heading 10 Hz.
+//! `--realtime PRIO` / `--cpu N` run the daemon with the deployment's `[realtime]`
+//! (SCHED_FIFO priority, CPU pin, mlockall; required).
 //!
 //! Robustness (issue #9): `--rate 10` sends every sensor at ten times its rate (the
-//! soak: `--rate 10 --seconds 1800 --sample-every 60`); `--unrelated-fps 10000` adds
-//! that many frames per second of J1939 traffic the daemon does not use (engine,
+//! soak: `--pipe --rate 10 --seconds 1800 --sample-every 60`); `--unrelated-fps 10000`
+//! adds that many frames per second of J1939 traffic the daemon does not use (engine,
 //! transmission, fuel, ... from other source addresses) on the same input; the run
 //! ends by asking the daemon's control service how many frames of each configured
 //! sensor it saw, against the number sent (no relevant frame may be lost); every
 //! `--sample-every` seconds it prints the daemon's RSS, open file descriptors and the
 //! run's iceoryx2 files in /dev/shm.
-//!
-//! Host mode (default, no CAN here): an injector thread writes candump lines stamped with
-//! the wall clock at hand-over into the daemon's stdin (`--source log:-`, speed 0). CAN
-//! mode (in the vcan VM): the injector sends on IFACE and the daemon reads the socket;
-//! latency runs from the kernel receive timestamp. Rates: inclinometer 100 Hz, IMU
-//! (ARI + ACCS) 100 Hz, heading 10 Hz.
 
 use std::io::Write;
 use std::os::unix::net::UnixDatagram;
@@ -108,12 +120,15 @@ fn pct(v: &[i64], p: f64) -> f64 {
     v[((v.len() as f64 * p).ceil() as usize).clamp(1, v.len()) - 1] as f64 / 1e3
 }
 
-fn cpu_ticks(pid: u32) -> u64 {
-    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    let after = s.rsplit(')').next().unwrap_or("");
-    let f: Vec<&str> = after.split_whitespace().collect();
-    f.get(11).and_then(|x| x.parse::<u64>().ok()).unwrap_or(0)
-        + f.get(12).and_then(|x| x.parse::<u64>().ok()).unwrap_or(0)
+/// CPU time a process has run, ns: the scheduler's own accounting of every thread
+/// (/proc/PID/task/*/schedstat), finer than the clock-tick counters of /proc/PID/stat.
+fn cpu_ns(pid: u32) -> u64 {
+    std::fs::read_dir(format!("/proc/{pid}/task")).map_or(0, |d| {
+        d.flatten()
+            .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
+            .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+            .sum()
+    })
 }
 
 fn rss_kb(pid: u32, key: &str) -> u64 {
@@ -152,10 +167,12 @@ fn unrelated_line(i: u64) -> String {
 
 /// Frames per configured sensor the daemon counted, keyed by the 8-hex-digit CAN id
 /// the injector uses (priority as sent), from `rollwatch status --json`.
+/// Also the daemon's own receive → published histogram (`latency_ns`), kept for stamped
+/// sources only.
 fn daemon_sensor_frames(
     root: &str,
     cfg: &std::path::Path,
-) -> std::collections::BTreeMap<String, u64> {
+) -> (std::collections::BTreeMap<String, u64>, serde_json::Value) {
     let out = Command::new(format!("{root}/target/release/rollwatch"))
         .arg("status")
         .arg("--config")
@@ -168,7 +185,7 @@ fn daemon_sensor_frames(
             "  rollwatch status failed: {}",
             String::from_utf8_lossy(&out.stderr).trim()
         );
-        return std::collections::BTreeMap::new();
+        return (std::collections::BTreeMap::new(), serde_json::Value::Null);
     };
     let mut m = std::collections::BTreeMap::new();
     for s in v["sensors"].as_array().into_iter().flatten() {
@@ -182,7 +199,24 @@ fn daemon_sensor_frames(
         let id = format!("{:08X}", (prio << 26) | (pgn << 8) | sa);
         *m.entry(id).or_default() += n;
     }
-    m
+    (m, v["latency_ns"].clone())
+}
+
+/// Time between the frames of one tick. A bus serializes what its sensors send at one
+/// instant: at J1939's 250 kbit/s an extended 8-byte frame takes about 0.55 ms (the
+/// John Deere recording in shared/real-logs has consecutive frames 535 µs apart at its
+/// 1st percentile, never closer than 349 µs). Closer when more frames must fit in a
+/// tick (the load and soak rates, beyond what one such bus can carry).
+fn frame_gap(tick: Duration, frames: usize) -> Duration {
+    Duration::from_micros(550).min(tick / frames.max(1) as u32)
+}
+
+/// How frames reach the daemon (see the module comment).
+#[derive(Clone, Copy, PartialEq)]
+enum Mode {
+    InProcess,
+    Pipe,
+    Can,
 }
 
 fn frame_lines(i: u64) -> Vec<String> {
@@ -221,20 +255,129 @@ fn main() {
         return;
     }
     let can = get("--can");
+    let pipe = args.iter().any(|a| a == "--pipe");
     let rate: f64 = get("--rate").and_then(|s| s.parse().ok()).unwrap_or(1.0);
     let unrelated_fps: f64 = get("--unrelated-fps")
         .and_then(|s| s.parse().ok())
         .unwrap_or(0.0);
     let sample_every: Option<f64> = get("--sample-every").and_then(|s| s.parse().ok());
+    // The deployment's `[realtime]` (docs/daemon.md): SCHED_FIFO priority, CPU pin.
+    let rt_priority: u8 = get("--realtime").and_then(|s| s.parse().ok()).unwrap_or(0);
+    let rt_cpu: Option<usize> = get("--cpu").and_then(|s| s.parse().ok());
+    let repeat: usize = get("--repeat").and_then(|s| s.parse().ok()).unwrap_or(1);
+    let mut realtime = String::new();
+    if rt_priority > 0 || rt_cpu.is_some() {
+        realtime =
+            format!("[realtime]\npriority = {rt_priority}\nmlockall = true\nrequired = true\n");
+        if let Some(c) = rt_cpu {
+            realtime += &format!("cpu = {c}\n");
+        }
+    }
+    let opts = Opts {
+        seconds,
+        can,
+        pipe,
+        rate,
+        unrelated_fps,
+        sample_every,
+        realtime,
+    };
+    let runs: Vec<Figures> = (0..repeat.max(1)).map(|r| run_once(&opts, r)).collect();
+    if runs.len() > 1 {
+        summarize(&runs);
+    }
+}
+
+/// The harness's settings (see the module comment).
+struct Opts {
+    seconds: f64,
+    can: Option<String>,
+    pipe: bool,
+    rate: f64,
+    unrelated_fps: f64,
+    sample_every: Option<f64>,
+    /// A `[realtime]` section for the daemon's configuration, or empty.
+    realtime: String,
+}
+
+/// One run's headline figures (µs, %, ms).
+struct Figures {
+    e2e_us: [f64; 3],
+    ping_us: [f64; 3],
+    cpu_pct: f64,
+    rss_mb: f64,
+    ready_ms: f64,
+    lost: i64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// Medians over the runs of `--repeat N`: the machine is noisy, one run is not a figure.
+fn summarize(runs: &[Figures]) {
+    let m = |f: &dyn Fn(&Figures) -> f64| median(runs.iter().map(f).collect());
+    println!("median of {} runs:", runs.len());
+    println!(
+        "  frame → status p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs; raw ping p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs",
+        m(&|r| r.e2e_us[0]),
+        m(&|r| r.e2e_us[1]),
+        m(&|r| r.e2e_us[2]),
+        m(&|r| r.ping_us[0]),
+        m(&|r| r.ping_us[1]),
+        m(&|r| r.ping_us[2]),
+    );
+    println!(
+        "  added p99 {:+.1} µs (target ≤ 20 µs; per run: {}); p99.9 ratio {:.2} (target ≤ 2; per run: {})",
+        m(&|r| r.e2e_us[1] - r.ping_us[1]),
+        runs.iter()
+            .map(|r| format!("{:+.1}", r.e2e_us[1] - r.ping_us[1]))
+            .collect::<Vec<_>>()
+            .join(" "),
+        m(&|r| r.e2e_us[2] / r.ping_us[2]),
+        runs.iter()
+            .map(|r| format!("{:.2}", r.e2e_us[2] / r.ping_us[2]))
+            .collect::<Vec<_>>()
+            .join(" "),
+    );
+    println!(
+        "  daemon CPU {:.2} % (per run: {}), RSS {:.1} MB, READY {:.0} ms, relevant frames lost {}",
+        m(&|r| r.cpu_pct),
+        runs.iter()
+            .map(|r| format!("{:.2}", r.cpu_pct))
+            .collect::<Vec<_>>()
+            .join(" "),
+        m(&|r| r.rss_mb),
+        m(&|r| r.ready_ms),
+        runs.iter().map(|r| r.lost).sum::<i64>()
+    );
+}
+
+fn run_once(o: &Opts, run: usize) -> Figures {
+    let Opts {
+        seconds,
+        ref can,
+        pipe,
+        rate,
+        unrelated_fps,
+        sample_every,
+        ref realtime,
+    } = *o;
     let root = env!("CARGO_MANIFEST_DIR");
-    let tmp = std::env::temp_dir().join(format!("rollwatch-latency-{}", std::process::id()));
+    let tmp = std::env::temp_dir().join(format!("rollwatch-latency-{}-{run}", std::process::id()));
     std::fs::create_dir_all(&tmp).unwrap();
-    let prefix = format!("rwlat{}_", std::process::id());
+    let prefix = format!("rwlat{}r{run}_", std::process::id());
     let cfg_path = tmp.join("rollwatch.toml");
     std::fs::write(
         &cfg_path,
         format!(
-            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncache_dir = \"{}\"\nheartbeat_ms = 100\n",
+            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncache_dir = \"{}\"\nheartbeat_ms = 100\n{realtime}",
             std::fs::read_to_string(format!("{root}/config/rollwatch.toml")).unwrap(),
             tmp.join("cache").display()
         ),
@@ -251,15 +394,68 @@ fn main() {
     let sock = UnixDatagram::bind(&sock_path).unwrap();
     sock.set_read_timeout(Some(Duration::from_secs(10)))
         .unwrap();
-    let source = match &can {
-        Some(iface) => format!("can:{iface}"),
-        None => "log:-".to_string(),
+    // The frames of one 10 ms tick (at `rate`, a tick is 10 ms / rate), with unrelated
+    // traffic spread over the ticks.
+    let tick = Duration::from_secs_f64(0.01 / rate);
+    let unrelated_per_tick = unrelated_fps * tick.as_secs_f64();
+    let (mut unrelated_due, mut unrelated_sent) = (0.0f64, 0u64);
+    let mut sent = std::collections::BTreeMap::<String, u64>::new();
+    let mut tick_lines = |i: u64| {
+        unrelated_due += unrelated_per_tick;
+        let mut lines = frame_lines(i);
+        for text in &lines {
+            *sent.entry(text[..8].to_string()).or_default() += 1;
+        }
+        while unrelated_due >= 1.0 {
+            lines.push(unrelated_line(unrelated_sent));
+            unrelated_sent += 1;
+            unrelated_due -= 1.0;
+        }
+        lines
     };
+    let mode = match (&can, pipe) {
+        (Some(_), _) => Mode::Can,
+        (None, true) => Mode::Pipe,
+        (None, false) => Mode::InProcess,
+    };
+    let log_path = tmp.join("frames.log");
+    let source = match (&can, mode) {
+        (Some(iface), _) => format!("can:{iface}"),
+        (None, Mode::Pipe) => "log:-".to_string(),
+        _ => {
+            // Start-up, warm-up (2 s) and the run, with half a second to spare.
+            let ticks = ((seconds + 3.0) / tick.as_secs_f64()).ceil() as u64;
+            let mut w = std::io::BufWriter::new(std::fs::File::create(&log_path).unwrap());
+            for i in 0..ticks {
+                let lines = tick_lines(i);
+                let gap = frame_gap(tick, lines.len());
+                for (k, text) in lines.iter().enumerate() {
+                    let t = i as f64 * tick.as_secs_f64() + k as f64 * gap.as_secs_f64();
+                    let t_us = (t * 1e6).round() as u64;
+                    writeln!(
+                        w,
+                        "({}.{:06}) can0 {text}",
+                        1_000_000 + t_us / 1_000_000,
+                        t_us % 1_000_000
+                    )
+                    .unwrap();
+                }
+            }
+            w.flush().unwrap();
+            format!("log:{}", log_path.display())
+        }
+    };
+    let speed = if mode == Mode::InProcess { "1" } else { "0" };
     let spawned = Instant::now();
     let mut child = Command::new(&daemon_bin)
         .arg("--config")
         .arg(&cfg_path)
-        .args(["--source", &source, "--speed", "0", "--log-level", "warn"])
+        .args(["--source", &source, "--speed", speed, "--log-level", "warn"])
+        .args(if mode == Mode::InProcess {
+            &["--stamp-now"][..]
+        } else {
+            &[][..]
+        })
         .env("NOTIFY_SOCKET", &sock_path)
         .stdin(Stdio::piped())
         .spawn()
@@ -350,7 +546,8 @@ fn main() {
     std::thread::sleep(Duration::from_millis(300));
 
     // Injector.
-    let cpu0 = cpu_ticks(pid);
+    let cpu0 = cpu_ns(pid);
+    let ping_cpu0 = cpu_ns(ping.id());
     let t_start = Instant::now();
     let mut stdin = child.stdin.take().unwrap();
     let sender = can
@@ -358,10 +555,6 @@ fn main() {
         .map(|i| rollwatch::can::socket::CanSender::open(i).expect("CAN interface"));
     let mut next = Instant::now();
     let mut i = 0u64;
-    let tick = Duration::from_secs_f64(0.01 / rate);
-    let unrelated_per_tick = unrelated_fps * tick.as_secs_f64();
-    let (mut unrelated_due, mut unrelated_sent) = (0.0f64, 0u64);
-    let mut sent = std::collections::BTreeMap::<String, u64>::new();
     let mut samples: Vec<(f64, u64, usize, usize)> = vec![];
     let mut next_sample = 0.0;
     while t_start.elapsed().as_secs_f64() < seconds {
@@ -380,17 +573,19 @@ fn main() {
                 next_sample += every;
             }
         }
-        unrelated_due += unrelated_per_tick;
-        let mut lines = frame_lines(i);
-        for text in &lines {
-            *sent.entry(text[..8].to_string()).or_default() += 1;
+        if mode == Mode::InProcess {
+            // The daemon plays the frames itself.
+            std::thread::sleep(Duration::from_millis(20));
+            continue;
         }
-        while unrelated_due >= 1.0 {
-            lines.push(unrelated_line(unrelated_sent));
-            unrelated_sent += 1;
-            unrelated_due -= 1.0;
-        }
-        for text in lines {
+        let lines = tick_lines(i);
+        let tick_start = next;
+        let gap = frame_gap(tick, lines.len());
+        for (k, text) in lines.into_iter().enumerate() {
+            let due = tick_start + gap * k as u32;
+            if let Some(d) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(d);
+            }
             match &sender {
                 Some(tx) => {
                     let f = rollwatch::can::candump::parse_frame(text.as_bytes(), 0).unwrap();
@@ -416,10 +611,17 @@ fn main() {
         }
     }
     let elapsed = t_start.elapsed().as_secs_f64();
-    let cpu1 = cpu_ticks(pid);
-    // Let the daemon drain its input, then ask it what it saw.
+    let cpu1 = cpu_ns(pid);
+    let ping_cpu1 = cpu_ns(ping.id());
+    // Let the daemon drain its input (in process: play the rest of its log), then ask
+    // it what it saw.
+    if mode == Mode::InProcess {
+        std::thread::sleep(Duration::from_secs_f64(
+            (seconds + 3.0 - spawned.elapsed().as_secs_f64()).max(0.0) + 0.5,
+        ));
+    }
     std::thread::sleep(Duration::from_millis(500));
-    let seen = daemon_sensor_frames(root, &cfg_path);
+    let (seen, daemon_latency) = daemon_sensor_frames(root, &cfg_path);
     let rss = rss_kb(pid, "VmRSS:");
     let hwm = rss_kb(pid, "VmHWM:");
     stop.store(true, Ordering::Relaxed);
@@ -441,16 +643,18 @@ fn main() {
         }
     }
 
-    let ticks_per_s = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
-    let cpu_pct = (cpu1 - cpu0) as f64 / ticks_per_s / elapsed * 100.0;
+    // The frames the daemon wakes for: 100 Hz SSI2, ARI, ACCS and 10 Hz heading.
+    let frames_per_s = 310.0 * rate + unrelated_fps;
+    let cpu_pct = (cpu1 - cpu0) as f64 / 1e9 / elapsed * 100.0;
+    let ping_cpu_pct = (ping_cpu1 - ping_cpu0) as f64 / 1e9 / elapsed * 100.0;
     let st = status_lat.lock().unwrap().clone();
     let pg = ping_lat.lock().unwrap().clone();
     println!(
         "rollwatchd latency harness ({}, {seconds} s, 100 Hz inclinometer + 100 Hz IMU + 10 Hz heading, release)",
-        if can.is_some() {
-            "CAN socket path, from the kernel receive timestamp"
-        } else {
-            "host, injector stamps at hand-over"
+        match mode {
+            Mode::Can => "CAN socket path, from the kernel receive timestamp",
+            Mode::Pipe => "host, through a pipe: injector stamps at hand-over to the pipe",
+            Mode::InProcess => "host, in process: the daemon's source stamps at hand-over",
         }
     );
     println!(
@@ -466,17 +670,37 @@ fn main() {
         pct(&st, 0.99) - pct(&pg, 0.99),
         pct(&st, 0.999) / pct(&pg, 0.999)
     );
+    if daemon_latency["samples"].as_u64().unwrap_or(0) > 0 {
+        let us = |k: &str| daemon_latency[k].as_f64().unwrap_or(f64::NAN) / 1e3;
+        println!(
+            "  inside the daemon, stamp → sent  : p50 ≤ {:.0} µs  p99 ≤ {:.0} µs  p99.9 ≤ {:.0} µs  max {:.1} µs (1 µs buckets, whole run)",
+            us("p50"),
+            us("p99"),
+            us("p999"),
+            us("max")
+        );
+    }
     println!(
         "  daemon CPU {cpu_pct:.2} % of one core (target ≤ 1 %), RSS {:.1} MB (peak {:.1} MB, target ≤ 20 MB)",
         rss as f64 / 1024.0,
         hwm as f64 / 1024.0
     );
     println!(
+        "  raw ping publisher (100 wake-ups/s, a send and a notify each): CPU {ping_cpu_pct:.2} % of one core, {:.1} µs per wake-up; the daemon: {:.1} µs per input frame",
+        ping_cpu_pct * 1e4 / 100.0,
+        cpu_pct * 1e4 / frames_per_s
+    );
+    println!(
         "  start-up to READY: {ready_ms:.0} ms, cold cache, 2 implement configurations, model B (target ≤ 300 ms)"
     );
     println!(
         "  load: sensors at {rate}× their rate, {unrelated_sent} unrelated frames ({:.0}/s)",
-        unrelated_sent as f64 / elapsed
+        unrelated_sent as f64
+            / if mode == Mode::InProcess {
+                seconds + 3.0
+            } else {
+                elapsed
+            }
     );
     let mut lost_total = 0i64;
     for (id, n) in &sent {
@@ -506,4 +730,12 @@ fn main() {
         );
     }
     let _ = std::io::stdout().lock().flush();
+    Figures {
+        e2e_us: [pct(&st, 0.5), pct(&st, 0.99), pct(&st, 0.999)],
+        ping_us: [pct(&pg, 0.5), pct(&pg, 0.99), pct(&pg, 0.999)],
+        cpu_pct,
+        rss_mb: rss as f64 / 1024.0,
+        ready_ms,
+        lost: lost_total,
+    }
 }

@@ -12,7 +12,7 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 use crate::can::candump::{LogFrame, LogReader, Record};
-use crate::can::frame::Frame;
+use crate::can::frame::{Frame, FrameKind};
 use crate::can::socket::{CanSource, SocketConfig, SocketEvent, system_time_ns};
 use crate::config::DaemonSettings;
 use crate::control::{
@@ -31,11 +31,16 @@ pub enum SourceSpec {
     Can(String),
     /// A candump log replayed with its recorded timing divided by `speed` (0: as fast
     /// as possible); `looping` starts it again at the end, shifting its timestamps so
-    /// time keeps moving forward.
+    /// time keeps moving forward. `stamp_now` gives every frame the wall-clock time at
+    /// which it is handed to the frame path instead of its recorded one, as a CAN socket
+    /// stamps what it receives: a live rehearsal (statuses carry the present time and
+    /// the daemon's latency figures count), where a plain replay reproduces the log's
+    /// own timing exactly.
     Log {
         path: PathBuf,
         speed: f64,
         looping: bool,
+        stamp_now: bool,
     },
 }
 
@@ -315,12 +320,23 @@ struct LogSource {
     /// source's clock runs on from it with the wall clock while no frame arrives, so a
     /// silent pipe ages into FAULT instead of freezing time.
     last_handed: Option<(i64, Instant)>,
+    /// See [`SourceSpec::Log`]: frames and idle ticks on the wall clock.
+    stamp_now: bool,
+    /// The acceptance filters a CAN socket gets (the configured sensors). A data frame
+    /// none of them accepts carries nothing the pipeline uses: it is handed over at once
+    /// instead of at its due time (counted as unrelated all the same), so a paced replay
+    /// of a busy bus wakes the daemon only for its sensors, as the kernel's filters do
+    /// on a socket. What is published does not change: such a frame makes no status.
+    filters: Vec<(u32, u32)>,
     done: bool,
     bad_lines: u64,
 }
 
 impl LogSource {
     fn now_log(&self) -> i64 {
+        if self.stamp_now {
+            return system_time_ns(SystemTime::now());
+        }
         match self.start {
             Some((t0, w0)) if self.speed > 0.0 => {
                 t0 + (w0.elapsed().as_secs_f64() * self.speed * 1e9) as i64
@@ -332,6 +348,17 @@ impl LogSource {
             },
             None => 0,
         }
+    }
+
+    /// A data frame no acceptance filter lets through (see `filters`).
+    fn filtered_out(&self, f: &Frame) -> bool {
+        f.kind == FrameKind::Data
+            && f.extended
+            && !self.filters.is_empty()
+            && !self
+                .filters
+                .iter()
+                .any(|&(id, mask)| f.id & mask == id & mask)
     }
 
     fn next(&mut self, max_wait: Duration) -> Event {
@@ -388,7 +415,7 @@ impl LogSource {
             return Event::End;
         };
         let (t0, w0) = *self.start.get_or_insert((f.t_ns, Instant::now()));
-        if self.speed > 0.0 {
+        if self.speed > 0.0 && !self.filtered_out(&f) {
             let due =
                 w0 + Duration::from_secs_f64(((f.t_ns - t0).max(0) as f64 * 1e-9) / self.speed);
             let now = Instant::now();
@@ -402,6 +429,10 @@ impl LogSource {
         }
         self.pending = None;
         self.last_handed = Some((f.t_ns, Instant::now()));
+        let mut f = f;
+        if self.stamp_now {
+            f.t_ns = system_time_ns(SystemTime::now());
+        }
         Event::Frame(f)
     }
 }
@@ -428,7 +459,16 @@ impl Source {
                 path,
                 speed,
                 looping,
+                stamp_now,
             } => {
+                if *stamp_now && *speed == 0.0 && path.as_os_str() != "-" {
+                    return Err(format!(
+                        "{}: stamping frames with the present time needs a paced replay \
+                         (--speed > 0) or standard input; at speed 0 a file's frames would \
+                         all arrive at once",
+                        path.display()
+                    ));
+                }
                 let input: Box<dyn BufRead> = if path.as_os_str() == "-" {
                     Box::new(PollingStdin::new())
                 } else {
@@ -448,6 +488,8 @@ impl Source {
                     start: None,
                     pending: None,
                     last_handed: None,
+                    stamp_now: *stamp_now,
+                    filters,
                     done: false,
                     bad_lines: 0,
                 }))
@@ -476,6 +518,10 @@ impl Source {
         }
     }
 }
+
+/// How often the frame loop looks after the watchdog, late joiners and control requests
+/// while frames flow (an idle loop does it on every wake-up, at least every heartbeat).
+const CHORES_EVERY: Duration = Duration::from_millis(10);
 
 /// Options of one daemon run.
 pub struct RunOptions {
@@ -597,7 +643,16 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
     let mut latency = LatencyHistogram::default();
     let mut bus_downs = 0u64;
     let mut published = 0u64;
-    let live = matches!(opts.source, SourceSpec::Can(_));
+    // Frames stamped on reception (a socket, or a log stamped at hand-over) make the
+    // receive → published figures `rollwatch status` reports.
+    let live = matches!(
+        opts.source,
+        SourceSpec::Can(_)
+            | SourceSpec::Log {
+                stamp_now: true,
+                ..
+            }
+    );
 
     let heartbeat = Duration::from_millis(settings.heartbeat_ms);
     let filters = pipeline.input.can_filters().to_vec();
@@ -630,6 +685,7 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
     let mut last_publish = Instant::now();
     let mut last_level = None;
     let mut last_connections = Instant::now();
+    let mut last_chores = Instant::now();
 
     let publish = |out: &Output| -> Result<(), String> {
         let mut st = out.status;
@@ -704,6 +760,14 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
                     sd_notify::notify(&[sd_notify::NotifyState::Status(&format!("level {level}"))]);
             }
         }
+        // The loop's chores (watchdog, late joiners, control requests) at most every
+        // CHORES_EVERY, not after every frame: between a status's notification and the
+        // next blocking read the loop does nothing, so a subscriber woken on this CPU
+        // runs at once.
+        if last_chores.elapsed() < CHORES_EVERY {
+            continue;
+        }
+        last_chores = Instant::now();
         if watchdog_every.is_some_and(|every| last_ping.elapsed() >= every) {
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
             last_ping = Instant::now();

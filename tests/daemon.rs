@@ -556,3 +556,142 @@ fn python_subscriber_with_the_official_bindings_receives_the_status() {
     drop(n);
     remove_global_segment(&prefix);
 }
+
+/// Runs rollwatchd on `log` until it exits at the log's end; every status received.
+fn run_to_end(cfg: &Path, log: &Path, extra: &[&str], prefix: &str) -> Vec<StabilityStatus> {
+    let node = node(prefix);
+    let mut args = vec!["--speed", "1", "--exit-at-end"];
+    args.extend_from_slice(extra);
+    let mut child = daemon(cfg, &format!("log:{}", log.display()), &args);
+    let sub = subscriber(&node);
+    let mut got = vec![];
+    let end = Instant::now() + Duration::from_secs(60);
+    loop {
+        while let Some(s) = sub.receive().unwrap() {
+            got.push(*s);
+        }
+        if let Some(st) = child.try_wait().unwrap() {
+            while let Some(s) = sub.receive().unwrap() {
+                got.push(*s);
+            }
+            assert!(
+                st.success(),
+                "rollwatchd failed: {}",
+                String::from_utf8_lossy(&child.wait_with_output().unwrap().stderr)
+            );
+            break;
+        }
+        assert!(Instant::now() < end, "timeout");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    got
+}
+
+#[test]
+fn unrelated_frames_of_a_paced_replay_change_nothing_and_do_not_hold_it() {
+    // The slope log with engine traffic (EEC1 from SA 0x00, a spoofed SSI2 from SA 0x33)
+    // between its frames, and 30 s more of engine traffic after its last frame.
+    let d = dir("filtered");
+    let prefix = format!("rwt{}f_", std::process::id());
+    let cfg = config(&d, &prefix);
+    let mut log = String::new();
+    for i in 0..300 {
+        let t = 1_700_000_000.0 + i as f64 * 0.01;
+        log += &common::ssi2_line(t, 5.0 + 21.0 * i as f64 / 300.0, 90.0);
+        log += &format!("({:.6}) can0 0CF00400#F07D7D000000F07D\n", t + 0.004);
+        if i % 50 == 0 {
+            let spoof = common::ssi2_text(40.0, 90.0).replacen("E2#", "33#", 1);
+            log += &format!("({:.6}) can0 {spoof}\n", t + 0.006);
+        }
+    }
+    for i in 0..3000 {
+        let t = 1_700_000_003.0 + i as f64 * 0.01;
+        log += &format!("({t:.6}) can0 18FEEE00#7D7D7D7D7D7D7D7D\n");
+    }
+    let path = d.join("busy.log");
+    std::fs::write(&path, log).unwrap();
+    let started = Instant::now();
+    let got = run_to_end(&cfg, &path, &[], &prefix);
+    let took = started.elapsed();
+    let frames: Vec<_> = got
+        .iter()
+        .filter(|s| s.flags & daemon_flags::HEARTBEAT == 0)
+        .collect();
+    let want = offline(&cfg, &path);
+    assert_eq!(
+        want.len(),
+        300,
+        "the offline pipeline uses the SSI2 frames only"
+    );
+    assert!(frames.len() >= 280, "received {} statuses", frames.len());
+    for s in &frames {
+        let w = want
+            .iter()
+            .find(|w| w.frame_t_ns == s.frame_t_ns)
+            .expect("an offline status for each frame");
+        assert!(same_values(s, w), "live {s:?}\noffline {w:?}");
+    }
+    // 3 s of sensor frames, then 30 s of frames no filter accepts: handed over at once,
+    // the replay ends with its last sensor frame, not 30 s later.
+    assert!(
+        took < Duration::from_secs(15),
+        "the replay took {took:?}: unrelated frames were paced"
+    );
+    remove_global_segment(&prefix);
+}
+
+#[test]
+fn stamp_now_replays_a_log_as_if_received_now() {
+    let d = dir("stamp");
+    let prefix = format!("rwt{}s_", std::process::id());
+    let cfg = config(&d, &prefix);
+    let log = slope_log(&d);
+    let before_ns = rollwatch::can::socket::system_time_ns(std::time::SystemTime::now());
+    let got = run_to_end(&cfg, &log, &["--stamp-now"], &prefix);
+    let after_ns = rollwatch::can::socket::system_time_ns(std::time::SystemTime::now());
+    let frames: Vec<_> = got
+        .iter()
+        .filter(|s| s.flags & daemon_flags::HEARTBEAT == 0)
+        .collect();
+    assert!(frames.len() >= 280, "received {} statuses", frames.len());
+    // The log is from 2023; every status carries the moment its frame was handed over.
+    assert!(
+        frames
+            .iter()
+            .all(|s| s.frame_t_ns > before_ns && s.frame_t_ns < after_ns),
+        "frame times outside the run"
+    );
+    assert!(frames.iter().all(|s| s.publish_t_ns >= s.frame_t_ns));
+    // Paced at the recorded 10 ms: 300 frames span about 3 s of the present.
+    let span_s = (frames.last().unwrap().frame_t_ns - frames[0].frame_t_ns) as f64 * 1e-9;
+    assert!(
+        (2.5..4.5).contains(&span_s),
+        "statuses span {span_s:.2} s of wall clock"
+    );
+    // The estimate is the recorded run's: the level still rises to DANGER.
+    let levels: Vec<u8> = frames.iter().map(|s| s.level).collect();
+    assert_eq!(levels.first(), Some(&0));
+    assert_eq!(levels.last(), Some(&3), "{levels:?}");
+    remove_global_segment(&prefix);
+}
+
+#[test]
+fn stamp_now_refuses_an_unpaced_file() {
+    let d = dir("stamp0");
+    let cfg = config(&d, &format!("rwt{}z_", std::process::id()));
+    let log = slope_log(&d);
+    let out = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--source")
+        .arg(format!("log:{}", log.display()))
+        .args(["--speed", "0", "--stamp-now"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--stamp-now") && err.contains("slope.log"),
+        "{err}"
+    );
+}

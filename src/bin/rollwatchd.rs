@@ -33,6 +33,11 @@ struct Args {
     /// With a log source: play it again and again.
     #[arg(long = "loop")]
     looping: bool,
+    /// With a log source: stamp each frame with the present time as it is handed to the
+    /// frame path (a live rehearsal, as a CAN socket stamps what it receives) instead of
+    /// keeping its recorded time.
+    #[arg(long)]
+    stamp_now: bool,
     /// Log level (overrides RUST_LOG): error, warn, info, debug, trace.
     #[arg(long)]
     log_level: Option<String>,
@@ -83,6 +88,7 @@ fn main() -> ExitCode {
                 path: PathBuf::from(path),
                 speed: args.speed,
                 looping: args.looping,
+                stamp_now: args.stamp_now,
             },
             _ => {
                 eprintln!("error: --source {s}: expected can:IFACE or log:FILE");
@@ -93,6 +99,22 @@ fn main() -> ExitCode {
     if !(args.speed >= 0.0 && args.speed.is_finite()) {
         eprintln!("error: --speed {}: must be >= 0", args.speed);
         return ExitCode::from(2);
+    }
+    if let SourceSpec::Log {
+        path,
+        speed,
+        stamp_now: true,
+        ..
+    } = &source
+    {
+        if *speed == 0.0 && path.as_os_str() != "-" {
+            eprintln!(
+                "error: --stamp-now with --speed 0: {} would be handed over all at once; \
+                 stamp a paced replay (--speed > 0) or standard input",
+                path.display()
+            );
+            return ExitCode::from(2);
+        }
     }
     let opts = RunOptions {
         source,

@@ -52,6 +52,7 @@ pub fn run(root: &Path, scenario: &str, seconds: Option<f64>, json: bool) -> Res
                     path: log2,
                     speed: 1.0,
                     looping: true,
+                    stamp_now: false,
                 },
                 record: None,
                 exit_at_end: false,
