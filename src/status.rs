@@ -130,6 +130,45 @@ impl StabilityStatus {
             _ => Level::Fault,
         }
     }
+
+    /// Every value in its physical range, or NaN where the daemon does not know; FAULT
+    /// never carries a margin. `Err` names the first field that is not. What the
+    /// robustness tests and the fuzzers hold every published sample to; a subscriber
+    /// may use it as a sanity gate.
+    pub fn check_physical(&self) -> Result<(), String> {
+        let within = |name: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_nan() || (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v}: outside [{lo}, {hi}]"))
+            }
+        };
+        within("beta_deg", self.beta_deg, 0.0, 180.0)?;
+        within("beta_eff_deg", self.beta_eff_deg, 0.0, 180.0)?;
+        within("sigma_deg", self.sigma_deg, -180.0, 180.0)?;
+        within("sigma_eff_deg", self.sigma_eff_deg, -180.0, 180.0)?;
+        within("beta1_deg", self.beta1_deg, 0.0, 90.0)?;
+        within("beta2_deg", self.beta2_deg, 0.0, 90.0)?;
+        within("margin1_deg", self.margin1_deg, -180.0, 90.0)?;
+        within("margin2_deg", self.margin2_deg, -180.0, 90.0)?;
+        within("heading_deg", self.heading_deg, 0.0, 360.0)?;
+        if self.time_to_limit_s.is_finite() && self.time_to_limit_s < 0.0 {
+            return Err(format!(
+                "time_to_limit_s = {}: negative",
+                self.time_to_limit_s
+            ));
+        }
+        if self.level > 4 {
+            return Err(format!("level = {}: not a level", self.level));
+        }
+        if self.level == 4 && !self.margin1_deg.is_nan() {
+            return Err(format!(
+                "FAULT with margin1_deg = {}: a blind status carries no margin",
+                self.margin1_deg
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Names of [`StabilityStatus::values`], in order (units in the names).

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use common::iox::{node, shm_files};
 use iceoryx2::prelude::*;
 use rollwatch::can::candump::{LogReader, Record};
 use rollwatch::pipeline::Pipeline;
@@ -60,35 +61,8 @@ fn daemon(cfg: &Path, source: &str, extra: &[&str]) -> Child {
         .unwrap()
 }
 
-fn node(prefix: &str) -> Node<ipc::Service> {
-    let mut c = Config::default();
-    c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
-    NodeBuilder::new()
-        .config(&c)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .unwrap()
-}
-
-fn subscriber(
-    node: &Node<ipc::Service>,
-) -> iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()> {
-    let name: ServiceName = "rollwatch/status".try_into().unwrap();
-    let end = Instant::now() + Duration::from_secs(20);
-    loop {
-        if let Ok(s) = node
-            .service_builder(&name)
-            .publish_subscribe::<StabilityStatus>()
-            .open()
-        {
-            return s.subscriber_builder().buffer_size(16).create().unwrap();
-        }
-        assert!(
-            Instant::now() < end,
-            "the daemon's status service did not appear"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+fn subscriber(node: &Node<ipc::Service>) -> common::iox::StatusSubscriber {
+    common::iox::status_subscriber(node)
 }
 
 fn offline(cfg: &Path, log: &Path) -> Vec<StabilityStatus> {
@@ -186,37 +160,7 @@ fn daemon_on_a_log_publishes_what_the_offline_pipeline_computes() {
 
 /// Tests use their own prefixes; leave nothing of them in /dev/shm.
 fn remove_global_segment(prefix: &str) {
-    for f in shm_files(prefix) {
-        let _ = std::fs::remove_file(f);
-    }
-}
-
-fn shm_files(prefix: &str) -> Vec<String> {
-    let mut out = vec![];
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        if let Ok(rd) = std::fs::read_dir(dir) {
-            for e in rd.flatten() {
-                let n = e.file_name().to_string_lossy().to_string();
-                if n.contains(prefix) {
-                    out.push(format!("{dir}/{n}"));
-                }
-            }
-        }
-        // Nested service/node folders.
-        if let Ok(rd) = std::fs::read_dir(dir) {
-            for e in rd.flatten().filter(|e| e.path().is_dir()) {
-                if let Ok(sub) = std::fs::read_dir(e.path()) {
-                    for f in sub.flatten() {
-                        let n = f.file_name().to_string_lossy().to_string();
-                        if n.contains(prefix) {
-                            out.push(f.path().display().to_string());
-                        }
-                    }
-                }
-            }
-        }
-    }
-    out
+    common::iox::remove_shm(prefix);
 }
 
 #[test]

@@ -8,9 +8,10 @@ mod common;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, Command, Stdio};
+use std::process::{ChildStdin, Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use common::iox::{Daemon, StatusSubscriber, node, remove_shm, shm_left, status_subscriber};
 use iceoryx2::prelude::*;
 use rollwatch::status::StabilityStatus;
 
@@ -34,7 +35,7 @@ fn config(d: &Path, prefix: &str, extra: &str) -> PathBuf {
     p
 }
 
-fn daemon_on_pipe(cfg: &Path) -> (Child, ChildStdin) {
+fn daemon_on_pipe(cfg: &Path) -> (Daemon, ChildStdin) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
         .arg("--config")
         .arg(cfg)
@@ -45,35 +46,13 @@ fn daemon_on_pipe(cfg: &Path) -> (Child, ChildStdin) {
         .spawn()
         .unwrap();
     let stdin = child.stdin.take().unwrap();
-    (child, stdin)
+    (Daemon::new(child), stdin)
 }
 
-fn node(prefix: &str) -> Node<ipc::Service> {
-    let mut c = Config::default();
-    c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
-    NodeBuilder::new()
-        .config(&c)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .unwrap()
-}
-
-type Sub = iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()>;
+type Sub = StatusSubscriber;
 
 fn subscriber(node: &Node<ipc::Service>) -> Sub {
-    let name: ServiceName = "rollwatch/status".try_into().unwrap();
-    let end = Instant::now() + Duration::from_secs(20);
-    loop {
-        if let Ok(s) = node
-            .service_builder(&name)
-            .publish_subscribe::<StabilityStatus>()
-            .open()
-        {
-            return s.subscriber_builder().buffer_size(16).create().unwrap();
-        }
-        assert!(Instant::now() < end, "no status service");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    status_subscriber(node)
 }
 
 fn now_s() -> f64 {
@@ -94,66 +73,18 @@ fn drain(sub: &Sub, d: Duration, out: &mut Vec<(Instant, StabilityStatus)>) {
     }
 }
 
-fn shm_left(prefix: &str) -> Vec<String> {
-    let mut out = vec![];
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-            let n = e.file_name().to_string_lossy().to_string();
-            if n.contains(prefix) && !n.ends_with(".global_mgmt") {
-                out.push(n);
-            }
-            if e.path().is_dir() {
-                for f in std::fs::read_dir(e.path()).into_iter().flatten().flatten() {
-                    let n = f.file_name().to_string_lossy().to_string();
-                    if n.contains(prefix) {
-                        out.push(n);
-                    }
-                }
-            }
-        }
-    }
-    out
-}
-
 fn cleanup(prefix: &str) {
-    for e in std::fs::read_dir("/dev/shm")
-        .into_iter()
-        .flatten()
-        .flatten()
-    {
-        if e.file_name().to_string_lossy().contains(prefix) {
-            let _ = std::fs::remove_file(e.path());
-        }
-    }
+    remove_shm(prefix);
 }
 
-fn stop(mut child: Child) -> std::process::Output {
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    let end = Instant::now() + Duration::from_secs(10);
-    while child.try_wait().unwrap().is_none() {
-        assert!(Instant::now() < end, "rollwatchd did not stop on SIGTERM");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    child.wait_with_output().unwrap()
+fn stop(d: Daemon) -> std::process::Output {
+    d.stop()
 }
 
 /// Every value a status carries is physical, or NaN where the daemon does not know.
 fn assert_physical(s: &StabilityStatus) {
-    let ok = |v: f64, lo: f64, hi: f64| v.is_nan() || (lo..=hi).contains(&v);
-    assert!(ok(s.beta_deg, 0.0, 180.0), "β {}", s.beta_deg);
-    assert!(ok(s.beta_eff_deg, 0.0, 180.0), "β_eff {}", s.beta_eff_deg);
-    assert!(ok(s.sigma_deg, -180.0, 180.0), "σ {}", s.sigma_deg);
-    assert!(
-        ok(s.sigma_eff_deg, -180.0, 180.0),
-        "σ_eff {}",
-        s.sigma_eff_deg
-    );
-    assert!(ok(s.beta1_deg, 0.0, 90.0) && ok(s.beta2_deg, 0.0, 90.0));
-    assert!(ok(s.margin1_deg, -180.0, 90.0) && ok(s.margin2_deg, -180.0, 90.0));
-    assert!(ok(s.heading_deg, 0.0, 360.0), "heading {}", s.heading_deg);
-    assert!(s.level <= FAULT);
-    if s.level == FAULT {
-        assert!(s.margin1_deg.is_nan(), "FAULT never carries a margin");
+    if let Err(e) = s.check_physical() {
+        panic!("unphysical status: {e}: {s:?}");
     }
 }
 
@@ -351,23 +282,19 @@ fn survives_sigterm_during_envelope_generation_clean_exit_no_shared_memory() {
     // Model C, cold cache: generating two envelopes takes ~200 ms.
     let cfg = config(&d, &prefix, "model = \"C\"");
     let started = Instant::now();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
-        .arg("--config")
-        .arg(&cfg)
-        .args(["--source", "log:-", "--log-level", "info"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let daemon = Daemon::new(
+        Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+            .arg("--config")
+            .arg(&cfg)
+            .args(["--source", "log:-", "--log-level", "info"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
     std::thread::sleep(Duration::from_millis(40));
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    let end = Instant::now() + Duration::from_secs(10);
-    while child.try_wait().unwrap().is_none() {
-        assert!(Instant::now() < end, "no exit after SIGTERM");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let out = child.wait_with_output().unwrap();
+    let out = daemon.stop();
     let err = String::from_utf8_lossy(&out.stderr);
     println!("exited {:?} after {:?}", out.status, started.elapsed());
     assert!(out.status.success(), "{err}");

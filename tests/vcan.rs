@@ -400,32 +400,10 @@ mod daemon_on_vcan {
         (p, prefix)
     }
 
-    fn node(prefix: &str) -> Node<ipc::Service> {
-        let mut c = Config::default();
-        c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
-        NodeBuilder::new()
-            .config(&c)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .unwrap()
-    }
+    use crate::common::iox::node;
 
-    fn subscriber(
-        node: &Node<ipc::Service>,
-    ) -> iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()> {
-        let name: ServiceName = "rollwatch/status".try_into().unwrap();
-        let end = Instant::now() + Duration::from_secs(30);
-        loop {
-            if let Ok(s) = node
-                .service_builder(&name)
-                .publish_subscribe::<StabilityStatus>()
-                .open()
-            {
-                return s.subscriber_builder().buffer_size(16).create().unwrap();
-            }
-            assert!(Instant::now() < end, "no status service");
-            std::thread::sleep(Duration::from_millis(50));
-        }
+    fn subscriber(node: &Node<ipc::Service>) -> crate::common::iox::StatusSubscriber {
+        crate::common::iox::status_subscriber(node)
     }
 
     fn start(
@@ -739,34 +717,15 @@ mod replay_on_vcan {
 
     /// A scenario through rollwatchd on vcan0, replayed in real time.
     fn scenario_levels(name: &str) -> Vec<(f64, u8)> {
-        use iceoryx2::prelude::*;
         let (cfg, prefix) = super::daemon_on_vcan_config(name);
-        let mut c = Config::default();
-        c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
-        let node = NodeBuilder::new()
-            .config(&c)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .unwrap();
+        let node = crate::common::iox::node(&prefix);
         let daemon = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
             .arg("--config")
             .arg(&cfg)
             .args(["--source", "can:vcan0", "--log-level", "error"])
             .spawn()
             .unwrap();
-        let svc: ServiceName = "rollwatch/status".try_into().unwrap();
-        let end = Instant::now() + Duration::from_secs(30);
-        let sub = loop {
-            if let Ok(s) = node
-                .service_builder(&svc)
-                .publish_subscribe::<rollwatch::status::StabilityStatus>()
-                .open()
-            {
-                break s.subscriber_builder().buffer_size(16).create().unwrap();
-            }
-            assert!(Instant::now() < end);
-            std::thread::sleep(Duration::from_millis(50));
-        };
+        let sub = crate::common::iox::status_subscriber(&node);
         let log = format!("{}/replay/{name}.log", env!("CARGO_MANIFEST_DIR"));
         let mut player = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
             .args(["replay", &log, "--onto", "vcan0"])

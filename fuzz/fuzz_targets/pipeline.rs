@@ -16,20 +16,9 @@ const IDS: [u32; 6] = [
 ];
 
 fn in_range(s: &rollwatch::status::StabilityStatus) {
-    let ok = |v: f64, lo: f64, hi: f64| v.is_nan() || (lo..=hi).contains(&v);
-    assert!(ok(s.beta_deg, 0.0, 180.0), "β {}", s.beta_deg);
-    assert!(ok(s.beta_eff_deg, 0.0, 180.0), "β_eff {}", s.beta_eff_deg);
-    assert!(ok(s.sigma_deg, -180.0, 180.0), "σ {}", s.sigma_deg);
-    assert!(
-        ok(s.sigma_eff_deg, -180.0, 180.0),
-        "σ_eff {}",
-        s.sigma_eff_deg
-    );
-    assert!(ok(s.beta1_deg, 0.0, 90.0) && ok(s.beta2_deg, 0.0, 90.0));
-    assert!(ok(s.margin1_deg, -180.0, 90.0), "margin {}", s.margin1_deg);
-    assert!(ok(s.heading_deg, 0.0, 360.0), "heading {}", s.heading_deg);
-    assert!(!s.time_to_limit_s.is_finite() || s.time_to_limit_s >= 0.0);
-    assert!(s.level <= 4);
+    if let Err(e) = s.check_physical() {
+        panic!("unphysical status: {e}: {s:?}");
+    }
 }
 
 fuzz_target!(|data: &[u8]| {

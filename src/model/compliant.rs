@@ -280,19 +280,14 @@ impl CompliantModel {
             ));
         }
         let mut warm = RollWarmStart::default();
-        for k in -12..=12 {
-            let o = Orientation::new(f64::from(k) * 15f64.to_radians());
-            match self.four_wheel_state(1f64.to_radians(), &o, &mut warm) {
-                Some(s) if s.loads_n.iter().all(|&f| f > 0.0) => {}
-                _ => {
-                    return Err(format!(
-                        "on a 1° slope at σ = {}° the tractor has no roll equilibrium on its tyres: the vertical stiffnesses are too low for this mass and CG height",
-                        k * 15
-                    ));
-                }
-            }
+        match super::first_sigma_without_loaded_stance(|beta, o| {
+            self.four_wheel_state(beta, o, &mut warm).map(|s| s.loads_n)
+        }) {
+            Some(sigma_deg) => Err(format!(
+                "on a 1° slope at σ = {sigma_deg}° the tractor has no roll equilibrium on its tyres: the vertical stiffnesses are too low for this mass and CG height"
+            )),
+            None => Ok(()),
         }
-        Ok(())
     }
 }
 

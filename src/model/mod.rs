@@ -121,6 +121,19 @@ impl Orientation {
     }
 }
 
+/// The level-ground check both compliant models make before they generate anything: on a
+/// 1° slope, every 15° of σ, a four-wheel equilibrium must exist with every wheel loaded.
+/// `loads_n(o)` is the model's four-wheel solve at that orientation (`None`: no
+/// equilibrium). Returns the first σ, in degrees, where it fails.
+pub(crate) fn first_sigma_without_loaded_stance(
+    mut loads_n: impl FnMut(f64, &Orientation) -> Option<[f64; 4]>,
+) -> Option<i32> {
+    (-12..=12).map(|k| k * 15).find(|&sigma_deg| {
+        let o = Orientation::new(f64::from(sigma_deg).to_radians());
+        !loads_n(1f64.to_radians(), &o).is_some_and(|l| l.iter().all(|&f| f > 0.0))
+    })
+}
+
 /// Wraps an angle into (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::PI;

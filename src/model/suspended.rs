@@ -139,19 +139,14 @@ impl SuspendedModel {
     /// of σ, the four-wheel equilibrium must exist with every wheel loaded.
     pub fn level_ground_check(&self) -> Result<(), String> {
         let mut warm = SuspendedWarmStart::default();
-        for k in -12..=12 {
-            let o = Orientation::new(f64::from(k) * 15f64.to_radians());
-            match self.four_wheel_state(1f64.to_radians(), &o, &mut warm) {
-                Some(s) if s.loads_n.iter().all(|&f| f > 0.0) => {}
-                _ => {
-                    return Err(format!(
-                        "on a 1° slope at σ = {}° model C finds no equilibrium on four loaded wheels: check the tyre stiffnesses and the suspension data",
-                        k * 15
-                    ));
-                }
-            }
+        match super::first_sigma_without_loaded_stance(|beta, o| {
+            self.four_wheel_state(beta, o, &mut warm).map(|s| s.loads_n)
+        }) {
+            Some(sigma_deg) => Err(format!(
+                "on a 1° slope at σ = {sigma_deg}° model C finds no equilibrium on four loaded wheels: check the tyre stiffnesses and the suspension data"
+            )),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     /// The state for a trial `s`, with `lifted` rear wheel in the air (or none).

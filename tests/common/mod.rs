@@ -2,6 +2,8 @@
 //! known slope, with the noise, vibration and bias the acceptance list names.
 #![allow(dead_code)]
 
+pub mod iox;
+
 use rollwatch::can::input::Measurement;
 use rollwatch::can::profile::{AngleConvention, Reading};
 use rollwatch::vehicle::GRAVITY_MPS2;

@@ -1,0 +1,125 @@
+//! iceoryx2 and process helpers for the tests that run rollwatchd: an isolated node, a
+//! status subscriber that waits for the daemon, the shared-memory files of a prefix, and
+//! a daemon handle that never outlives a failing test.
+
+use std::process::{Child, Output};
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use rollwatch::status::StabilityStatus;
+
+pub type StatusSubscriber =
+    iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()>;
+
+/// A node on its own prefix (tests never share iceoryx2 resources), without iceoryx2's
+/// signal handling (the test harness owns the signals).
+pub fn node(prefix: &str) -> Node<ipc::Service> {
+    let mut c = Config::default();
+    c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
+    NodeBuilder::new()
+        .config(&c)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap()
+}
+
+/// A subscriber of `rollwatch/status` (buffer 16), once the daemon has created it
+/// (waits up to 30 s: the vcan VM is emulated).
+pub fn status_subscriber(node: &Node<ipc::Service>) -> StatusSubscriber {
+    let name: ServiceName = "rollwatch/status".try_into().unwrap();
+    let end = Instant::now() + Duration::from_secs(30);
+    loop {
+        if let Ok(s) = node
+            .service_builder(&name)
+            .publish_subscribe::<StabilityStatus>()
+            .open()
+        {
+            return s.subscriber_builder().buffer_size(16).create().unwrap();
+        }
+        assert!(
+            Instant::now() < end,
+            "the daemon's status service did not appear"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Paths of every iceoryx2 file of `prefix` in /dev/shm and /tmp/iceoryx2 (one level of
+/// service/node folders included).
+pub fn shm_files(prefix: &str) -> Vec<String> {
+    let mut out = vec![];
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let n = e.file_name().to_string_lossy().to_string();
+            if n.contains(prefix) {
+                out.push(format!("{dir}/{n}"));
+            }
+            if e.path().is_dir() {
+                for f in std::fs::read_dir(e.path()).into_iter().flatten().flatten() {
+                    if f.file_name().to_string_lossy().contains(prefix) {
+                        out.push(f.path().display().to_string());
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// What a daemon leaves behind: every file of `prefix` but the global management segment
+/// iceoryx2 keeps per prefix on purpose.
+pub fn shm_left(prefix: &str) -> Vec<String> {
+    shm_files(prefix)
+        .into_iter()
+        .filter(|f| !f.ends_with(".global_mgmt"))
+        .collect()
+}
+
+/// Tests use their own prefixes; leave no file of them in /dev/shm.
+pub fn remove_shm(prefix: &str) {
+    for f in shm_files(prefix) {
+        let _ = std::fs::remove_file(f);
+    }
+}
+
+/// A running rollwatchd that is killed (SIGKILL) if the test panics before stopping it,
+/// so a failed test leaves no daemon behind.
+pub struct Daemon(Option<Child>);
+
+impl Daemon {
+    pub fn new(child: Child) -> Daemon {
+        Daemon(Some(child))
+    }
+
+    pub fn id(&self) -> u32 {
+        self.0.as_ref().map_or(0, Child::id)
+    }
+
+    pub fn child(&mut self) -> &mut Child {
+        self.0.as_mut().expect("daemon already stopped")
+    }
+
+    /// SIGTERM, then its exit (within 10 s) and its output.
+    pub fn stop(mut self) -> Output {
+        let mut child = self.0.take().expect("daemon already stopped");
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        let end = Instant::now() + Duration::from_secs(10);
+        while child.try_wait().unwrap().is_none() {
+            if Instant::now() >= end {
+                let _ = child.kill();
+                panic!("rollwatchd did not stop on SIGTERM");
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        child.wait_with_output().unwrap()
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
