@@ -90,43 +90,26 @@ fn same_values(a: &StabilityStatus, b: &StabilityStatus) -> bool {
         && bits(a) == bits(b)
 }
 
+/// Every received frame status equals the offline one with the same frame time, bit for
+/// bit. Returns how many were compared.
+fn assert_each_equals_offline(frames: &[StabilityStatus], want: &[StabilityStatus]) -> usize {
+    for s in frames {
+        let w = want
+            .iter()
+            .find(|w| w.frame_t_ns == s.frame_t_ns)
+            .expect("an offline status for each frame");
+        assert!(same_values(s, w), "live {s:?}\noffline {w:?}");
+    }
+    frames.len()
+}
+
 #[test]
 fn daemon_on_a_log_publishes_what_the_offline_pipeline_computes() {
     let d = dir("log");
     let prefix = format!("rwt{}a_", std::process::id());
     let cfg = config(&d, &prefix);
     let log = slope_log(&d);
-    let node = node(&prefix);
-    let mut child = daemon(
-        &cfg,
-        &format!("log:{}", log.display()),
-        &["--speed", "1", "--exit-at-end"],
-    );
-    let sub = subscriber(&node);
-    let mut got: Vec<StabilityStatus> = vec![];
-    let end = Instant::now() + Duration::from_secs(30);
-    loop {
-        while let Some(s) = sub.receive().unwrap() {
-            got.push(*s);
-        }
-        if let Some(st) = child.try_wait().unwrap() {
-            while let Some(s) = sub.receive().unwrap() {
-                got.push(*s);
-            }
-            assert!(
-                st.success(),
-                "rollwatchd failed: {}",
-                String::from_utf8_lossy(&child.wait_with_output().unwrap().stderr)
-            );
-            break;
-        }
-        assert!(Instant::now() < end, "timeout");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let frames: Vec<_> = got
-        .iter()
-        .filter(|s| s.flags & daemon_flags::HEARTBEAT == 0)
-        .collect();
+    let frames = run_to_end(&cfg, &log, &[], &prefix);
     let want = offline(&cfg, &log);
     assert!(
         frames.len() >= want.len() - 20,
@@ -134,16 +117,7 @@ fn daemon_on_a_log_publishes_what_the_offline_pipeline_computes() {
         frames.len(),
         want.len()
     );
-    // Every received frame status equals the offline one with the same frame time.
-    let mut matched = 0;
-    for s in &frames {
-        let w = want
-            .iter()
-            .find(|w| w.frame_t_ns == s.frame_t_ns)
-            .expect("an offline status for each frame");
-        assert!(same_values(s, w), "live {s:?}\noffline {w:?}");
-        matched += 1;
-    }
+    let matched = assert_each_equals_offline(&frames, &want);
     println!("{matched} live statuses equal the offline computation bit for bit");
     // The level rises as the slope does.
     let levels: Vec<u8> = frames.iter().map(|s| s.level).collect();
@@ -153,8 +127,6 @@ fn daemon_on_a_log_publishes_what_the_offline_pipeline_computes() {
     assert!(levels.windows(2).all(|w| w[1] >= w[0]), "{levels:?}");
     assert!(frames.windows(2).all(|w| w[1].sequence > w[0].sequence));
     assert!(frames.iter().all(|s| s.version == 1 && s.model == b'B'));
-    drop(sub);
-    drop(node);
     remove_global_segment(&prefix);
 }
 
@@ -501,7 +473,8 @@ fn python_subscriber_with_the_official_bindings_receives_the_status() {
     remove_global_segment(&prefix);
 }
 
-/// Runs rollwatchd on `log` until it exits at the log's end; every status received.
+/// Runs rollwatchd on `log` until it exits at the log's end; every status it published
+/// for a frame (heartbeats left out).
 fn run_to_end(cfg: &Path, log: &Path, extra: &[&str], prefix: &str) -> Vec<StabilityStatus> {
     let node = node(prefix);
     let mut args = vec!["--speed", "1", "--exit-at-end"];
@@ -528,6 +501,7 @@ fn run_to_end(cfg: &Path, log: &Path, extra: &[&str], prefix: &str) -> Vec<Stabi
         assert!(Instant::now() < end, "timeout");
         std::thread::sleep(Duration::from_millis(5));
     }
+    got.retain(|s| s.flags & daemon_flags::HEARTBEAT == 0);
     got
 }
 
@@ -555,12 +529,8 @@ fn unrelated_frames_of_a_paced_replay_change_nothing_and_do_not_hold_it() {
     let path = d.join("busy.log");
     std::fs::write(&path, log).unwrap();
     let started = Instant::now();
-    let got = run_to_end(&cfg, &path, &[], &prefix);
+    let frames = run_to_end(&cfg, &path, &[], &prefix);
     let took = started.elapsed();
-    let frames: Vec<_> = got
-        .iter()
-        .filter(|s| s.flags & daemon_flags::HEARTBEAT == 0)
-        .collect();
     let want = offline(&cfg, &path);
     assert_eq!(
         want.len(),
@@ -568,13 +538,7 @@ fn unrelated_frames_of_a_paced_replay_change_nothing_and_do_not_hold_it() {
         "the offline pipeline uses the SSI2 frames only"
     );
     assert!(frames.len() >= 280, "received {} statuses", frames.len());
-    for s in &frames {
-        let w = want
-            .iter()
-            .find(|w| w.frame_t_ns == s.frame_t_ns)
-            .expect("an offline status for each frame");
-        assert!(same_values(s, w), "live {s:?}\noffline {w:?}");
-    }
+    assert_each_equals_offline(&frames, &want);
     // 3 s of sensor frames, then 30 s of frames no filter accepts: handed over at once,
     // the replay ends with its last sensor frame, not 30 s later.
     assert!(
@@ -591,12 +555,8 @@ fn stamp_now_replays_a_log_as_if_received_now() {
     let cfg = config(&d, &prefix);
     let log = slope_log(&d);
     let before_ns = rollwatch::can::socket::system_time_ns(std::time::SystemTime::now());
-    let got = run_to_end(&cfg, &log, &["--stamp-now"], &prefix);
+    let frames = run_to_end(&cfg, &log, &["--stamp-now"], &prefix);
     let after_ns = rollwatch::can::socket::system_time_ns(std::time::SystemTime::now());
-    let frames: Vec<_> = got
-        .iter()
-        .filter(|s| s.flags & daemon_flags::HEARTBEAT == 0)
-        .collect();
     assert!(frames.len() >= 280, "received {} statuses", frames.len());
     // The log is from 2023; every status carries the moment its frame was handed over.
     assert!(

@@ -539,12 +539,7 @@ mod daemon_on_vcan {
             return;
         }
         let iface = "rwd0";
-        let _ = Command::new("ip")
-            .args(["link", "del", iface])
-            .stderr(std::process::Stdio::null())
-            .status();
-        ip(&format!("link add {iface} type vcan"));
-        ip(&format!("link set {iface} up"));
+        fresh_vcan(iface);
         let (cfg, prefix) = isolated_config("b");
         let node = node(&prefix);
         let daemon = start(&cfg, iface, None);
@@ -552,19 +547,7 @@ mod daemon_on_vcan {
         let tx = CanSender::open(iface).unwrap();
         let wait_for =
             |pred: &dyn Fn(&StabilityStatus) -> bool, what: &str, tx: Option<&CanSender>| {
-                let end = Instant::now() + Duration::from_secs(5);
-                loop {
-                    if let Some(t) = tx {
-                        let _ = t.send(&frame(&ssi2(10.0)));
-                    }
-                    while let Some(s) = sub.receive().unwrap() {
-                        if pred(&s) {
-                            return *s;
-                        }
-                    }
-                    assert!(Instant::now() < end, "timed out waiting for {what}");
-                    std::thread::sleep(Duration::from_millis(20));
-                }
+                wait_for_status(&sub, tx, pred, what)
             };
         let ok = wait_for(&|s| s.level == 0, "OK on a 10° slope", Some(&tx));
         assert_eq!(ok.flags & daemon_flags::BUS_DOWN, 0);
@@ -584,6 +567,39 @@ mod daemon_on_vcan {
         assert!(back.beta_deg.is_finite());
         term(daemon);
         ip(&format!("link del {iface}"));
+    }
+
+    /// A new, up vcan interface `iface` (deleted first if a failed run left it).
+    fn fresh_vcan(iface: &str) {
+        let _ = Command::new("ip")
+            .args(["link", "del", iface])
+            .stderr(std::process::Stdio::null())
+            .status();
+        ip(&format!("link add {iface} type vcan"));
+        ip(&format!("link set {iface} up"));
+    }
+
+    /// The first status `pred` accepts within 5 s; with `tx`, an SSI2 frame of a 10° slope
+    /// is sent every 20 ms meanwhile.
+    fn wait_for_status(
+        sub: &crate::common::iox::StatusSubscriber,
+        tx: Option<&CanSender>,
+        pred: &dyn Fn(&StabilityStatus) -> bool,
+        what: &str,
+    ) -> StabilityStatus {
+        let end = Instant::now() + Duration::from_secs(5);
+        loop {
+            if let Some(t) = tx {
+                let _ = t.send(&frame(&ssi2(10.0)));
+            }
+            while let Some(s) = sub.receive().unwrap() {
+                if pred(&s) {
+                    return *s;
+                }
+            }
+            assert!(Instant::now() < end, "timed out waiting for {what}");
+            std::thread::sleep(Duration::from_millis(20));
+        }
     }
 
     /// Writes one error frame (CAN_ERR_FLAG | class) on `iface`, as a controller reports
@@ -637,31 +653,14 @@ mod daemon_on_vcan {
             return;
         }
         let iface = "rwd1";
-        let _ = Command::new("ip")
-            .args(["link", "del", iface])
-            .stderr(std::process::Stdio::null())
-            .status();
-        ip(&format!("link add {iface} type vcan"));
-        ip(&format!("link set {iface} up"));
+        fresh_vcan(iface);
         let (cfg, prefix) = isolated_config("o");
         let node = node(&prefix);
         let daemon = start(&cfg, iface, None);
         let sub = subscriber(&node);
         let tx = CanSender::open(iface).unwrap();
         let wait_for = |pred: &dyn Fn(&StabilityStatus) -> bool, what: &str, send: bool| {
-            let end = Instant::now() + Duration::from_secs(5);
-            loop {
-                if send {
-                    let _ = tx.send(&frame(&ssi2(10.0)));
-                }
-                while let Some(s) = sub.receive().unwrap() {
-                    if pred(&s) {
-                        return *s;
-                    }
-                }
-                assert!(Instant::now() < end, "timed out waiting for {what}");
-                std::thread::sleep(Duration::from_millis(20));
-            }
+            wait_for_status(&sub, send.then_some(&tx), pred, what)
         };
         wait_for(&|s| s.level == 0, "OK on a 10° slope", true);
         send_error_frame(iface, 0x40); // CAN_ERR_BUSOFF
