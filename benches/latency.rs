@@ -95,22 +95,21 @@ fn ping_publisher(prefix: &str, seconds: f64) {
     }
 }
 
-fn percentiles(mut v: Vec<i64>) -> String {
+fn percentiles(v: Vec<i64>) -> String {
     if v.is_empty() {
         return "no samples".into();
     }
-    v.sort_unstable();
-    let q = |p: f64| v[((v.len() as f64 * p).ceil() as usize).clamp(1, v.len()) - 1] as f64 / 1e3;
     format!(
         "p50 {:7.1} µs  p99 {:7.1} µs  p99.9 {:7.1} µs  max {:7.1} µs  (n = {})",
-        q(0.5),
-        q(0.99),
-        q(0.999),
-        *v.last().unwrap() as f64 / 1e3,
+        pct(&v, 0.5),
+        pct(&v, 0.99),
+        pct(&v, 0.999),
+        pct(&v, 1.0),
         v.len()
     )
 }
 
+/// The p-quantile (nearest rank), µs; NaN without samples.
 fn pct(v: &[i64], p: f64) -> f64 {
     let mut v = v.to_vec();
     v.sort_unstable();

@@ -44,6 +44,26 @@ pub enum SourceSpec {
     },
 }
 
+impl SourceSpec {
+    /// Refuses what cannot work: `--stamp-now` on a file at speed 0 would hand every frame
+    /// over at once, all stamped with nearly the same instant.
+    pub fn check(&self) -> Result<(), String> {
+        match self {
+            SourceSpec::Log {
+                path,
+                speed,
+                stamp_now: true,
+                ..
+            } if *speed == 0.0 && path.as_os_str() != "-" => Err(format!(
+                "--stamp-now with --speed 0: {} would be handed over all at once; stamp a \
+                 paced replay (--speed > 0) or standard input",
+                path.display()
+            )),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// Set by SIGTERM / SIGINT.
 static STOP: AtomicBool = AtomicBool::new(false);
 
@@ -461,14 +481,6 @@ impl Source {
                 looping,
                 stamp_now,
             } => {
-                if *stamp_now && *speed == 0.0 && path.as_os_str() != "-" {
-                    return Err(format!(
-                        "{}: stamping frames with the present time needs a paced replay \
-                         (--speed > 0) or standard input; at speed 0 a file's frames would \
-                         all arrive at once",
-                        path.display()
-                    ));
-                }
                 let input: Box<dyn BufRead> = if path.as_os_str() == "-" {
                     Box::new(PollingStdin::new())
                 } else {
@@ -537,6 +549,7 @@ pub struct RunOptions {
 /// status.
 pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> Result<(), String> {
     let started = Instant::now();
+    opts.source.check()?;
     apply_realtime(&settings.realtime)?;
     // systemd's CacheDirectory= sets CACHE_DIRECTORY.
     let cache_dir = settings

@@ -100,21 +100,9 @@ fn main() -> ExitCode {
         eprintln!("error: --speed {}: must be >= 0", args.speed);
         return ExitCode::from(2);
     }
-    if let SourceSpec::Log {
-        path,
-        speed,
-        stamp_now: true,
-        ..
-    } = &source
-    {
-        if *speed == 0.0 && path.as_os_str() != "-" {
-            eprintln!(
-                "error: --stamp-now with --speed 0: {} would be handed over all at once; \
-                 stamp a paced replay (--speed > 0) or standard input",
-                path.display()
-            );
-            return ExitCode::from(2);
-        }
+    if let Err(e) = source.check() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
     }
     let opts = RunOptions {
         source,
