@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::iox::{node, shm_files};
+use common::iox::{node, remove_shm, shm_files, status_subscriber};
 use iceoryx2::prelude::*;
 use rollwatch::can::candump::{LogReader, Record};
 use rollwatch::pipeline::Pipeline;
@@ -59,10 +59,6 @@ fn daemon(cfg: &Path, source: &str, extra: &[&str]) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
-}
-
-fn subscriber(node: &Node<ipc::Service>) -> common::iox::StatusSubscriber {
-    common::iox::status_subscriber(node)
 }
 
 fn offline(cfg: &Path, log: &Path) -> Vec<StabilityStatus> {
@@ -127,12 +123,7 @@ fn daemon_on_a_log_publishes_what_the_offline_pipeline_computes() {
     assert!(levels.windows(2).all(|w| w[1] >= w[0]), "{levels:?}");
     assert!(frames.windows(2).all(|w| w[1].sequence > w[0].sequence));
     assert!(frames.iter().all(|s| s.version == 1 && s.model == b'B'));
-    remove_global_segment(&prefix);
-}
-
-/// Tests use their own prefixes; leave nothing of them in /dev/shm.
-fn remove_global_segment(prefix: &str) {
-    common::iox::remove_shm(prefix);
+    remove_shm(&prefix);
 }
 
 #[test]
@@ -142,7 +133,7 @@ fn missing_interface_is_fault_bus_down_and_sigterm_exits_cleanly() {
     let cfg = config(&d, &prefix);
     let node = node(&prefix);
     let child = daemon(&cfg, "can:rwnone0", &[]);
-    let sub = subscriber(&node);
+    let sub = status_subscriber(&node);
     let end = Instant::now() + Duration::from_secs(10);
     let mut seen = None;
     while seen.is_none() && Instant::now() < end {
@@ -175,7 +166,7 @@ fn missing_interface_is_fault_bus_down_and_sigterm_exits_cleanly() {
         .collect();
     assert!(left.is_empty(), "stale files: {left:?}");
     assert!(shm_files(&prefix).len() <= 1);
-    remove_global_segment(&prefix);
+    remove_shm(&prefix);
 }
 
 #[test]
@@ -258,7 +249,7 @@ fn daemon_sigkill_and_restart_the_subscriber_resumes() {
     let log = steady_log(&d);
     let node = node(&prefix);
     let mut first = daemon(&cfg, &format!("log:{}", log.display()), &[]);
-    let sub = subscriber(&node);
+    let sub = status_subscriber(&node);
     assert!(receive_some(&sub, 20, Duration::from_secs(10)).len() >= 20);
     first.kill().unwrap();
     first.wait().unwrap();
@@ -275,7 +266,7 @@ fn daemon_sigkill_and_restart_the_subscriber_resumes() {
     assert!(second.wait().unwrap().success());
     drop(sub);
     drop(node);
-    remove_global_segment(&prefix);
+    remove_shm(&prefix);
 }
 
 #[test]
@@ -322,7 +313,7 @@ fn subscriber_process_killed_and_restarted_leaves_the_daemon_unaffected() {
     assert!((v["beta_deg"].as_f64().unwrap() - 12.0).abs() < 0.01);
     unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };
     assert!(dmn.wait().unwrap().success());
-    remove_global_segment(&prefix);
+    remove_shm(&prefix);
 }
 
 #[test]
@@ -367,7 +358,7 @@ fn control_service_lists_switches_implements_and_reports_counters() {
     assert!(v["sensors"][0]["frames"].as_u64().unwrap() > 0);
     unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };
     assert!(dmn.wait().unwrap().success());
-    remove_global_segment(&prefix);
+    remove_shm(&prefix);
 }
 
 #[test]
@@ -421,7 +412,7 @@ fn realtime_best_effort_starts_with_a_warning_or_applied() {
         err.contains("real-time settings applied") || err.contains("[realtime] not applied"),
         "{err}"
     );
-    remove_global_segment(&prefix);
+    remove_shm(&prefix);
 }
 
 #[test]
@@ -444,7 +435,7 @@ fn python_subscriber_with_the_official_bindings_receives_the_status() {
     let mut dmn = daemon(&cfg, &format!("log:{}", log.display()), &[]);
     // Wait for the service, then let Python subscribe.
     let n = node(&prefix);
-    drop(subscriber(&n));
+    drop(status_subscriber(&n));
     let o = Command::new("python3")
         .arg(concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -470,7 +461,7 @@ fn python_subscriber_with_the_official_bindings_receives_the_status() {
     unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };
     assert!(dmn.wait().unwrap().success());
     drop(n);
-    remove_global_segment(&prefix);
+    remove_shm(&prefix);
 }
 
 /// Runs rollwatchd on `log` until it exits at the log's end; every status it published
@@ -480,7 +471,7 @@ fn run_to_end(cfg: &Path, log: &Path, extra: &[&str], prefix: &str) -> Vec<Stabi
     let mut args = vec!["--speed", "1", "--exit-at-end"];
     args.extend_from_slice(extra);
     let mut child = daemon(cfg, &format!("log:{}", log.display()), &args);
-    let sub = subscriber(&node);
+    let sub = status_subscriber(&node);
     let mut got = vec![];
     let end = Instant::now() + Duration::from_secs(60);
     loop {
@@ -545,7 +536,7 @@ fn unrelated_frames_of_a_paced_replay_change_nothing_and_do_not_hold_it() {
         took < Duration::from_secs(15),
         "the replay took {took:?}: unrelated frames were paced"
     );
-    remove_global_segment(&prefix);
+    remove_shm(&prefix);
 }
 
 #[test]
@@ -576,7 +567,7 @@ fn stamp_now_replays_a_log_as_if_received_now() {
     let levels: Vec<u8> = frames.iter().map(|s| s.level).collect();
     assert_eq!(levels.first(), Some(&0));
     assert_eq!(levels.last(), Some(&3), "{levels:?}");
-    remove_global_segment(&prefix);
+    remove_shm(&prefix);
 }
 
 #[test]

@@ -12,7 +12,6 @@ use std::process::{ChildStdin, Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use common::iox::{Daemon, StatusSubscriber, node, remove_shm, shm_left, status_subscriber};
-use iceoryx2::prelude::*;
 use rollwatch::status::StabilityStatus;
 
 const FAULT: u8 = 4;
@@ -49,12 +48,6 @@ fn daemon_on_pipe(cfg: &Path) -> (Daemon, ChildStdin) {
     (Daemon::new(child), stdin)
 }
 
-type Sub = StatusSubscriber;
-
-fn subscriber(node: &Node<ipc::Service>) -> Sub {
-    status_subscriber(node)
-}
-
 fn now_s() -> f64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -63,7 +56,7 @@ fn now_s() -> f64 {
 }
 
 /// Everything that arrives within `d`, with its arrival time.
-fn drain(sub: &Sub, d: Duration, out: &mut Vec<(Instant, StabilityStatus)>) {
+fn drain(sub: &StatusSubscriber, d: Duration, out: &mut Vec<(Instant, StabilityStatus)>) {
     let end = Instant::now() + d;
     while Instant::now() < end {
         while let Some(s) = sub.receive().unwrap() {
@@ -71,14 +64,6 @@ fn drain(sub: &Sub, d: Duration, out: &mut Vec<(Instant, StabilityStatus)>) {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-}
-
-fn cleanup(prefix: &str) {
-    remove_shm(prefix);
-}
-
-fn stop(d: Daemon) -> std::process::Output {
-    d.stop()
 }
 
 /// Every value a status carries is physical, or NaN where the daemon does not know.
@@ -95,7 +80,7 @@ fn survives_inclinometer_silent_mid_slope_fault_within_timeout_never_stale_ok() 
     let cfg = config(&d, &prefix, "model = \"B\"");
     let node = node(&prefix);
     let (child, mut stdin) = daemon_on_pipe(&cfg);
-    let sub = subscriber(&node);
+    let sub = status_subscriber(&node);
     let mut got = vec![];
     let send = |stdin: &mut ChildStdin, seconds: f64, got: &mut Vec<(Instant, StabilityStatus)>| {
         let end = Instant::now() + Duration::from_secs_f64(seconds);
@@ -151,11 +136,11 @@ fn survives_inclinometer_silent_mid_slope_fault_within_timeout_never_stale_ok() 
         "recovered"
     );
     drop(stdin);
-    let out = stop(child);
+    let out = child.stop();
     assert!(out.status.success());
     drop(sub);
     drop(node);
-    cleanup(&prefix);
+    remove_shm(&prefix);
 }
 
 /// Bad input of every kind on the live pipe: no crash, every kind counted where
@@ -167,7 +152,7 @@ fn survives_bad_frames_spoofing_and_clock_jumps_counted_outputs_physical() {
     let cfg = config(&d, &prefix, "model = \"B\"");
     let node = node(&prefix);
     let (child, mut stdin) = daemon_on_pipe(&cfg);
-    let sub = subscriber(&node);
+    let sub = status_subscriber(&node);
     let t0 = now_s();
     let mut lines: Vec<String> = vec![];
     let mut t = t0;
@@ -264,7 +249,7 @@ fn survives_bad_frames_spoofing_and_clock_jumps_counted_outputs_physical() {
         c("published")
     );
     drop(stdin);
-    let out = stop(child);
+    let out = child.stop();
     assert!(
         out.status.success(),
         "{}",
@@ -272,7 +257,7 @@ fn survives_bad_frames_spoofing_and_clock_jumps_counted_outputs_physical() {
     );
     drop(sub);
     drop(node);
-    cleanup(&prefix);
+    remove_shm(&prefix);
 }
 
 #[test]
@@ -300,7 +285,7 @@ fn survives_sigterm_during_envelope_generation_clean_exit_no_shared_memory() {
     assert!(out.status.success(), "{err}");
     assert!(err.contains("stop requested during start-up"), "{err}");
     assert!(shm_left(&prefix).is_empty(), "{:?}", shm_left(&prefix));
-    cleanup(&prefix);
+    remove_shm(&prefix);
 }
 
 /// The cache cannot be written (the disk is full): the daemon says so and runs on the
@@ -329,7 +314,7 @@ fn survives_disk_full_when_writing_the_envelope_cache() {
     }
     let node = node(&prefix);
     let (child, mut stdin) = daemon_on_pipe(&cfg_path);
-    let sub = subscriber(&node);
+    let sub = status_subscriber(&node);
     let mut got = vec![];
     for i in 0..50 {
         stdin
@@ -347,7 +332,7 @@ fn survives_disk_full_when_writing_the_envelope_cache() {
             || s.beta1_deg.is_nan()
     );
     drop(stdin);
-    let out = stop(child);
+    let out = child.stop();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("could not cache the envelope"), "{err}");
     assert!(err.contains("No space left on device"), "{err}");
@@ -359,7 +344,7 @@ fn survives_disk_full_when_writing_the_envelope_cache() {
     }
     drop(sub);
     drop(node);
-    cleanup(&prefix);
+    remove_shm(&prefix);
 }
 
 /// A directory where the configuration should be: a clear error and exit 78, before

@@ -384,7 +384,6 @@ fn live_level_calibration_on_vcan() {
 
 mod daemon_on_vcan {
     use super::*;
-    use iceoryx2::prelude::*;
     use rollwatch::status::{StabilityStatus, daemon_flags};
 
     fn isolated_config(tag: &str) -> (std::path::PathBuf, String) {
@@ -400,11 +399,7 @@ mod daemon_on_vcan {
         (p, prefix)
     }
 
-    use crate::common::iox::node;
-
-    fn subscriber(node: &Node<ipc::Service>) -> crate::common::iox::StatusSubscriber {
-        crate::common::iox::status_subscriber(node)
-    }
+    use crate::common::iox::{node, status_subscriber};
 
     fn start(
         cfg: &std::path::Path,
@@ -454,7 +449,7 @@ mod daemon_on_vcan {
         let rec = dir.join("recorded.log");
         let node = node(&prefix);
         let daemon = start(&cfg, "vcan0", Some(&rec));
-        let sub = subscriber(&node);
+        let sub = status_subscriber(&node);
         std::thread::sleep(Duration::from_millis(300));
         // Play while draining: the subscriber buffer holds 16 samples.
         let mut player = Command::new("canplayer")
@@ -543,7 +538,7 @@ mod daemon_on_vcan {
         let (cfg, prefix) = isolated_config("b");
         let node = node(&prefix);
         let daemon = start(&cfg, iface, None);
-        let sub = subscriber(&node);
+        let sub = status_subscriber(&node);
         let tx = CanSender::open(iface).unwrap();
         let wait_for =
             |pred: &dyn Fn(&StabilityStatus) -> bool, what: &str, tx: Option<&CanSender>| {
@@ -657,7 +652,7 @@ mod daemon_on_vcan {
         let (cfg, prefix) = isolated_config("o");
         let node = node(&prefix);
         let daemon = start(&cfg, iface, None);
-        let sub = subscriber(&node);
+        let sub = status_subscriber(&node);
         let tx = CanSender::open(iface).unwrap();
         let wait_for = |pred: &dyn Fn(&StabilityStatus) -> bool, what: &str, send: bool| {
             wait_for_status(&sub, send.then_some(&tx), pred, what)
