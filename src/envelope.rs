@@ -28,7 +28,7 @@ pub const DEFAULT_STEP_DEG: f64 = 0.1;
 /// Identifies rollwatch envelope blobs.
 pub const CBOR_FORMAT: &str = "rollwatch.envelope";
 /// Bumped whenever the body layout or the physics reading changes.
-pub const CBOR_VERSION: u32 = 1;
+pub const CBOR_VERSION: u32 = 2;
 
 /// Search range for β: up to just short of a vertical wall.
 const BETA_LO_RAD: f64 = 1e-4;
@@ -36,9 +36,18 @@ const BETA_HI_RAD: f64 = 89.99 * std::f64::consts::PI / 180.0;
 /// Scan step of the cold (unhinted) search.
 const SCAN_STEP_RAD: f64 = 0.25 * std::f64::consts::PI / 180.0;
 /// Half-width of the warm-start bracket around the neighbour's answer.
-const WARM_DELTA_RAD: f64 = 0.3 * std::f64::consts::PI / 180.0;
+const WARM_DELTA_DEG: f64 = 0.3;
+const WARM_DELTA_RAD: f64 = WARM_DELTA_DEG * std::f64::consts::PI / 180.0;
 /// β tolerance: far below what matters, tight enough for 1e-6° symmetry.
 const BETA_XTOL_RAD: f64 = 1e-11;
+/// The first-lift guard probes the margin at this many places below the warm β1, in
+/// turn from node to node (bit-reversed, so a few nodes already spread them out).
+const GUARD_ORDER: [u8; 8] = [0, 4, 2, 6, 1, 5, 3, 7];
+/// A full sweep of the guard's probes covers at most this much σ, whatever the grid step
+/// (one probe per node at 0.1°, all eight at every node from 0.8°).
+const GUARD_SWEEP_DEG: f64 = 0.8;
+/// Two β1 closer than this are the same answer (the solver's tolerance is 6e-10°).
+const SAME_BETA_DEG: f64 = 1e-7;
 /// The grid is split into this many chunks, each solved with its own warm start and on
 /// its own thread where there are cores. Fixed, so results do not depend on the machine.
 const CHUNKS: usize = 2;
@@ -270,15 +279,36 @@ impl Envelope {
         let sigma_deg = |i: usize| node_sigma_deg(i, step_deg);
         let count = intervals + 1;
         let bounds: Vec<usize> = (0..=CHUNKS).map(|c| c * count / CHUNKS).collect();
+        let sweep_nodes =
+            ((GUARD_SWEEP_DEG / step_deg).round() as usize).clamp(1, GUARD_ORDER.len());
+        let probes_per_node = GUARD_ORDER.len().div_ceil(sweep_nodes);
         let solve_range = |lo: usize, hi: usize| -> Result<Vec<NodeLimits>, EnvelopeError> {
             let mut scratch = M::Scratch::default();
+            // One per probe place, so each probe is warm-started from the same place eight
+            // nodes back.
+            let mut probe_scratch: [M::Scratch; GUARD_ORDER.len()] = Default::default();
             let mut hint: Option<NodeLimits> = None;
             let mut out = Vec::with_capacity(hi - lo);
             for i in lo..hi {
                 let s = sigma_deg(i);
                 let o = Orientation::new(s.to_radians());
-                let r = solve_limits(model, &o, hint.as_ref(), &mut scratch)
+                let start = hint.as_ref().map_or(Start::Cold, Start::Near);
+                let mut r = solve_limits(model, &o, start, &mut scratch)
                     .ok_or(EnvelopeError::NoLimit { sigma_deg: s })?;
+                if let Some(h) = hint {
+                    let slots =
+                        (0..probes_per_node).map(|p| (i * probes_per_node + p) % GUARD_ORDER.len());
+                    let lower = lower_first_lift(model, &o, &r, slots, &mut probe_scratch)
+                        // The warm bracket lost the crossing and the scan found a lower
+                        // one: it may have been there for a few nodes already.
+                        .or_else(|| (r.beta1_deg < h.beta1_deg - WARM_DELTA_DEG).then_some(r));
+                    if let Some(lower) = lower {
+                        // The march followed a higher branch past the fold where this one
+                        // appeared: walk back over those nodes along the lower branch.
+                        march_back(model, &sigma_deg, lo, &mut out, lower)?;
+                        r = lower;
+                    }
+                }
                 hint = Some(r);
                 out.push(r);
             }
@@ -313,7 +343,7 @@ impl Envelope {
             let s = sigma_deg(node);
             let o = Orientation::with_side(s.to_radians(), f64::from(side));
             let mut scratch = M::Scratch::default();
-            let limits = solve_limits(model, &o, None, &mut scratch)
+            let limits = solve_limits(model, &o, Start::Cold, &mut scratch)
                 .ok_or(EnvelopeError::NoLimit { sigma_deg: s })?;
             one_sided.push(OneSided {
                 node: node as u32,
@@ -699,36 +729,47 @@ fn input_hash(
     Sha256::digest(&bytes).into()
 }
 
+/// Where [`solve_limits`] looks for β1.
+#[derive(Clone, Copy)]
+enum Start<'a> {
+    /// A full scan from β = 0.
+    Cold,
+    /// Near the neighbouring σ's answer first, then a full scan.
+    Near(&'a NodeLimits),
+    /// A scan from β = 0 up to this β (rad), where a wheel is known to be off the ground.
+    Below(f64),
+}
+
 /// β1, β2 and the first lifted wheel at one orientation. With a hint (the neighbouring
 /// σ's answer) each limit is first sought in a narrow bracket around it; without one, or
 /// when the bracket does not hold a crossing, by a full scan from β = 0.
-pub fn solve_limits<M: LimitModel>(
+fn solve_limits<M: LimitModel>(
     model: &M,
     o: &Orientation,
-    hint: Option<&NodeLimits>,
+    start: Start<'_>,
     scratch: &mut M::Scratch,
 ) -> Option<NodeLimits> {
+    let hint = match start {
+        Start::Near(h) => Some(h),
+        Start::Cold | Start::Below(_) => None,
+    };
     let mut f1 = |b: f64| model.first_margin(b, o, scratch).value;
-    let beta1 = hint
-        .and_then(|h| {
-            crossing_near(
-                &mut f1,
-                h.beta1_deg.to_radians(),
-                WARM_DELTA_RAD,
-                BETA_LO_RAD,
-                BETA_HI_RAD,
-                BETA_XTOL_RAD,
-            )
-        })
-        .or_else(|| {
-            first_crossing(
-                &mut f1,
-                BETA_LO_RAD,
-                BETA_HI_RAD,
-                SCAN_STEP_RAD,
-                BETA_XTOL_RAD,
-            )
-        })?;
+    let scan_to = |f1: &mut dyn FnMut(f64) -> f64, hi: f64| {
+        first_crossing(f1, BETA_LO_RAD, hi, SCAN_STEP_RAD, BETA_XTOL_RAD)
+    };
+    let beta1 = match start {
+        Start::Near(h) => crossing_near(
+            &mut f1,
+            h.beta1_deg.to_radians(),
+            WARM_DELTA_RAD,
+            BETA_LO_RAD,
+            BETA_HI_RAD,
+            BETA_XTOL_RAD,
+        ),
+        Start::Below(hi) => scan_to(&mut f1, hi),
+        Start::Cold => None,
+    }
+    .or_else(|| scan_to(&mut f1, BETA_HI_RAD))?;
 
     let at_limit = model.first_margin(beta1, o, scratch);
     let first = first_lift_of(&at_limit.loads_n, at_limit.wheel);
@@ -803,7 +844,66 @@ fn first_lift_of(loads_n: &[f64; 4], wheel: Wheel) -> FirstLift {
 
 /// The cold path only (a full scan at every σ), for checking the warm-started generator.
 pub fn solve_limits_cold<M: LimitModel>(model: &M, o: &Orientation) -> Option<NodeLimits> {
-    solve_limits(model, o, None, &mut M::Scratch::default())
+    solve_limits(model, o, Start::Cold, &mut M::Scratch::default())
+}
+
+/// The first-lift guard of the σ march. A warm start follows one crossing of the margin;
+/// where the margin is not monotone in β (a suspension whose roll stop takes load back,
+/// say) a second, lower crossing can appear at a fold in σ while the march stays on the
+/// higher one, and β1 would be too high — the unsafe side. So at every warm node the
+/// margin is probed at some of eight places below β1 (`slots`; a full sweep every
+/// [`GUARD_SWEEP_DEG`] of σ); a wheel found off the ground there means a lower first
+/// lift, which a scan up to that probe then finds. Returns it when it is lower than
+/// `warm`. A dip narrower than the probes' spacing (β1/8) for the whole march is not seen
+/// (the cold scan's own resolution is 0.25°).
+fn lower_first_lift<M: LimitModel>(
+    model: &M,
+    o: &Orientation,
+    warm: &NodeLimits,
+    slots: impl Iterator<Item = usize>,
+    probe_scratch: &mut [M::Scratch; GUARD_ORDER.len()],
+) -> Option<NodeLimits> {
+    let beta1 = warm.beta1_deg.to_radians();
+    let places = GUARD_ORDER.len() as f64;
+    let lifted = slots.into_iter().find_map(|slot| {
+        let k = f64::from(GUARD_ORDER[slot]);
+        let probe = BETA_LO_RAD + (k + 0.5) / places * (beta1 - BETA_LO_RAD);
+        // Each place has its own scratch: warm-started from the same place a sweep ago.
+        let v = model.first_margin(probe, o, &mut probe_scratch[slot]).value;
+        (!is_up(v)).then_some(probe)
+    })?;
+    solve_limits(model, o, Start::Below(lifted), &mut M::Scratch::default())
+        .filter(|lower| lower.beta1_deg < warm.beta1_deg - SAME_BETA_DEG)
+}
+
+/// After the guard found a lower first lift at the node after `solved`, re-solves the
+/// nodes before it backwards along that lower branch, keeping each answer that is lower,
+/// until the branch ends (its fold) or meets what the march found.
+fn march_back<M: LimitModel>(
+    model: &M,
+    sigma_deg: &impl Fn(usize) -> f64,
+    first_node: usize,
+    solved: &mut [NodeLimits],
+    lower: NodeLimits,
+) -> Result<(), EnvelopeError> {
+    let mut scratch = M::Scratch::default();
+    let mut hint = lower;
+    for (j, node) in solved.iter_mut().enumerate().rev() {
+        let s = sigma_deg(first_node + j);
+        let back = solve_limits(
+            model,
+            &Orientation::new(s.to_radians()),
+            Start::Near(&hint),
+            &mut scratch,
+        )
+        .ok_or(EnvelopeError::NoLimit { sigma_deg: s })?;
+        if back.beta1_deg >= node.beta1_deg - SAME_BETA_DEG {
+            break;
+        }
+        *node = back;
+        hint = back;
+    }
+    Ok(())
 }
 
 impl Default for EnvelopeRequest {

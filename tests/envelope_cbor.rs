@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use rollwatch::envelope::{CborError, Envelope, EnvelopeRequest};
+use rollwatch::envelope::{CBOR_VERSION, CborError, Envelope, EnvelopeRequest};
 use rollwatch::model::rigid::PivotCase;
 use rollwatch::vehicle::ModelKind;
 
@@ -101,10 +101,26 @@ fn wrong_version_is_rejected_by_name() {
         err,
         CborError::WrongVersion {
             found: 99,
-            expected: 1
+            expected: CBOR_VERSION
         }
     );
     assert!(err.to_string().contains("version 99"));
+}
+
+/// Version 1 blobs came from the generator before the first-lift guard, which could keep
+/// a too-high β1 past a fold: a cache of one is rebuilt, not believed.
+#[test]
+fn blobs_of_the_generator_before_the_first_lift_guard_are_refused() {
+    assert_eq!(CBOR_VERSION, 2);
+    let bytes = envelope(None).to_cbor();
+    let err = Envelope::from_cbor(&rewrap(&bytes, "rollwatch.envelope", 1)).unwrap_err();
+    assert_eq!(
+        err,
+        CborError::WrongVersion {
+            found: 1,
+            expected: 2
+        }
+    );
 }
 
 #[test]

@@ -356,3 +356,122 @@ fn envelope_cbor_round_trips_and_the_cache_key_covers_the_suspension() {
     );
     let _ = GRAVITY_MPS2;
 }
+
+/// Found by CI's random symmetric tractors (2026-12-13): light, tall, on soft tyres, heave
+/// blocked. Its first-lift margin is not monotone in β: for |σ| above ~49° it dips below
+/// zero near 19–22° (the uphill front wheel lifts) and comes back before the final lift at
+/// 23.6°. A σ march coming from σ = 0 kept following the 23.6° crossing past the fold
+/// where the lower one appears: β1 4.8° too high at σ = +50°, on the unsafe side, and not
+/// on the mirrored side, which the march enters from ±180°.
+fn tractor_whose_margin_dips_before_beta1() -> VehicleConfig {
+    let toml = r#"
+name = "dipping-margin"
+model = "C"
+[tractor]
+mass_kg = 4307.144683067193
+wheelbase_m = 1.5
+front_half_track_m = 0.6325443500170185
+rear_half_track_m = 0.8617784413733233
+cg_x_from_rear_axle_m = 0.45
+cg_y_m = 0.0
+cg_height_m = 1.4146249130594877
+pivot_height_m = 0.4243874739178463
+pivot_stop_deg = 0.0
+rear_roll_centre_height_m = 0.0
+front_tyre_width_m = 0.15
+rear_tyre_width_m = 0.15
+[tyres]
+front_vertical_n_per_m = 100000.0
+front_lateral_n_per_m = 100000.0
+rear_vertical_n_per_m = 124729.05036389209
+rear_lateral_n_per_m = 100000.0
+[suspension]
+roll_centre_height_m = 0.5263585257865246
+tank_volume_m3 = 0.0008833141773885734
+tank_precharge_pa = 886560.9436891536
+piston_area_m2 = 0.004132141093920246
+rod_area_m2 = 0.0016528564375680986
+gas_exponent = 1.0914383983355727
+actuator_lever_arm_m = 0.3982919911256877
+heave = "blocked"
+roll_stop_deg = 8.0
+"#;
+    rollwatch::config::parse(toml, Path::new("dipping-margin.toml")).expect("config parses")
+}
+
+/// The same family, from the seed's own case: the fold lies near |σ| = 43° and the lower
+/// first lift is 10° below the higher one.
+fn second_tractor_whose_margin_dips_before_beta1() -> VehicleConfig {
+    let mut cfg = tractor_whose_margin_dips_before_beta1();
+    cfg.tractor.cg_x_from_rear_axle_m = 0.6446725167541688;
+    cfg.tractor.rear_tyre_width_m = 0.3819448930246326;
+    let t = cfg.tyres.as_mut().unwrap();
+    t.front_vertical_n_per_m = 975553.2826237314;
+    t.front_lateral_n_per_m = 201014.5662409209;
+    t.rear_lateral_n_per_m = 570173.4194713103;
+    let s = cfg.suspension.as_mut().unwrap();
+    s.piston_area_m2 = 0.002;
+    s.rod_area_m2 = 0.0009167805996275716;
+    s.gas_exponent = 1.0;
+    cfg
+}
+
+/// The generated envelope equals the cold scan where the fold is and is symmetric
+/// everywhere; `higher`/`lower` are β1 just inside and outside the fold.
+fn assert_fold_found(cfg: &VehicleConfig, step_deg: f64, higher: (f64, f64), lower: (f64, f64)) {
+    let req = EnvelopeRequest {
+        model: ModelKind::C,
+        step_deg,
+        ..EnvelopeRequest::default()
+    };
+    let e = Envelope::generate(cfg, &req).unwrap();
+    let at = |sigma: f64| e.nodes().find(|(s, _)| *s == sigma).unwrap().1.beta1_deg;
+    // The fold is really there: one crossing inside it, a lower one outside.
+    for side in [-1.0, 1.0] {
+        assert!(
+            at(side * higher.0) > higher.1,
+            "σ {}: {}",
+            side * higher.0,
+            at(side * higher.0)
+        );
+        assert!(
+            at(side * lower.0) < lower.1,
+            "σ {}: {}",
+            side * lower.0,
+            at(side * lower.0)
+        );
+    }
+    let around = (higher.0 - 4.0)..=(lower.0 + 6.0);
+    for (sigma, warm) in e.nodes().filter(|(s, _)| around.contains(&s.abs())) {
+        let cold = Envelope::solve_cold(cfg, &req, sigma).unwrap();
+        assert!(
+            (warm.beta1_deg - cold.beta1_deg).abs() < 1e-6,
+            "step {step_deg}: β1 at {sigma}: warm {warm:?} cold {cold:?}"
+        );
+        assert!(
+            (warm.beta2_deg - cold.beta2_deg).abs() < 1e-6,
+            "β2 at {sigma}"
+        );
+    }
+    let nodes: Vec<_> = e.nodes().collect();
+    for (i, (sigma, a)) in nodes.iter().enumerate() {
+        let b = nodes[nodes.len() - 1 - i].1;
+        assert!(
+            (a.beta1_deg - b.beta1_deg).abs() < 1e-6,
+            "step {step_deg}: β1 at ±{sigma}: {} vs {}",
+            a.beta1_deg,
+            b.beta1_deg
+        );
+    }
+}
+
+#[test]
+fn a_lower_first_lift_appearing_along_sigma_is_found_from_either_side() {
+    let first = tractor_whose_margin_dips_before_beta1();
+    let second = second_tractor_whose_margin_dips_before_beta1();
+    // Fine and coarse grids: one guard probe per node, or all eight at each.
+    for step in [0.1, 0.5, 2.0] {
+        assert_fold_found(&first, step, (48.0, 23.0), (50.0, 19.0));
+        assert_fold_found(&second, step, (42.0, 31.0), (44.0, 22.0));
+    }
+}
