@@ -303,6 +303,10 @@ struct Opts {
 struct Figures {
     e2e_us: [f64; 3],
     ping_us: [f64; 3],
+    /// Per status: frame → the daemon's send (what our code adds), and send → received
+    /// (the iceoryx2 hop the ping measures).
+    ours_us: [f64; 3],
+    hop_us: [f64; 3],
     cpu_pct: f64,
     rss_mb: f64,
     ready_ms: f64,
@@ -333,7 +337,20 @@ fn summarize(runs: &[Figures]) {
         m(&|r| r.ping_us[2]),
     );
     println!(
-        "  added p99 {:+.1} µs (target ≤ 20 µs; per run: {}); p99.9 ratio {:.2} (target ≤ 2; per run: {})",
+        "  per status, frame → the daemon's send p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs (p99 per run: {}); send → received p50 {:.1} / p99 {:.1} / p99.9 {:.1} µs",
+        m(&|r| r.ours_us[0]),
+        m(&|r| r.ours_us[1]),
+        m(&|r| r.ours_us[2]),
+        runs.iter()
+            .map(|r| format!("{:.1}", r.ours_us[1]))
+            .collect::<Vec<_>>()
+            .join(" "),
+        m(&|r| r.hop_us[0]),
+        m(&|r| r.hop_us[1]),
+        m(&|r| r.hop_us[2]),
+    );
+    println!(
+        "  p99 difference {:+.1} µs (per run: {}); p99.9 ratio {:.2} (target ≤ 2; per run: {})",
         m(&|r| r.e2e_us[1] - r.ping_us[1]),
         runs.iter()
             .map(|r| format!("{:+.1}", r.e2e_us[1] - r.ping_us[1]))
@@ -480,11 +497,18 @@ fn run_once(o: &Opts, run: usize) -> Figures {
 
     let stop = Arc::new(AtomicBool::new(false));
     let status_lat = Arc::new(Mutex::new(Vec::<i64>::new()));
+    // The same statuses split at the daemon's send stamp (`publish_t_ns`).
+    let status_split = Arc::new(Mutex::new(Vec::<(i64, i64)>::new()));
     let ping_lat = Arc::new(Mutex::new(Vec::<i64>::new()));
     let warmup_ns = now_ns() + 2_000_000_000;
 
     // Receiver of the daemon's statuses, blocked on its event service.
-    let (p2, s2, l2) = (prefix.clone(), stop.clone(), status_lat.clone());
+    let (p2, s2, l2, sp2) = (
+        prefix.clone(),
+        stop.clone(),
+        status_lat.clone(),
+        status_split.clone(),
+    );
     let statuses = std::thread::spawn(move || {
         let node = NodeBuilder::new()
             .config(&iox_config(&p2))
@@ -507,6 +531,9 @@ fn run_once(o: &Opts, run: usize) -> Figures {
                     && s.frame_t_ns > warmup_ns
                 {
                     l2.lock().unwrap().push(t - s.frame_t_ns);
+                    sp2.lock()
+                        .unwrap()
+                        .push((s.publish_t_ns - s.frame_t_ns, t - s.publish_t_ns));
                 }
             }
         }
@@ -648,6 +675,9 @@ fn run_once(o: &Opts, run: usize) -> Figures {
     let ping_cpu_pct = (ping_cpu1 - ping_cpu0) as f64 / 1e9 / elapsed * 100.0;
     let st = status_lat.lock().unwrap().clone();
     let pg = ping_lat.lock().unwrap().clone();
+    let split = status_split.lock().unwrap().clone();
+    let ours: Vec<i64> = split.iter().map(|s| s.0).collect();
+    let hop: Vec<i64> = split.iter().map(|s| s.1).collect();
     println!(
         "rollwatchd latency harness ({}, {seconds} s, 100 Hz inclinometer + 100 Hz IMU + 10 Hz heading, release)",
         match mode {
@@ -665,7 +695,16 @@ fn run_once(o: &Opts, run: usize) -> Figures {
         percentiles(pg.clone())
     );
     println!(
-        "  added over the raw ping          : p99 {:+.1} µs (target ≤ 20 µs); end-to-end p99.9 / ping p99.9 = {:.2} (target ≤ 2)",
+        "  split at the daemon's send stamp : frame → send {}",
+        percentiles(ours.clone())
+    );
+    println!(
+        "                                     send → received {}",
+        percentiles(hop.clone())
+    );
+    println!(
+        "  added over the raw ping          : per status (frame → send) p99 {:.1} µs (target ≤ 20 µs); p99 difference {:+.1} µs; end-to-end p99.9 / ping p99.9 = {:.2} (target ≤ 2)",
+        pct(&ours, 0.99),
         pct(&st, 0.99) - pct(&pg, 0.99),
         pct(&st, 0.999) / pct(&pg, 0.999)
     );
@@ -732,6 +771,8 @@ fn run_once(o: &Opts, run: usize) -> Figures {
     Figures {
         e2e_us: [pct(&st, 0.5), pct(&st, 0.99), pct(&st, 0.999)],
         ping_us: [pct(&pg, 0.5), pct(&pg, 0.99), pct(&pg, 0.999)],
+        ours_us: [pct(&ours, 0.5), pct(&ours, 0.99), pct(&ours, 0.999)],
+        hop_us: [pct(&hop, 0.5), pct(&hop, 0.99), pct(&hop, 0.999)],
         cpu_pct,
         rss_mb: rss as f64 / 1024.0,
         ready_ms,

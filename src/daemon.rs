@@ -760,6 +760,7 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
         };
         if let Some(o) = &out {
             publish(o)?;
+            pipeline.after_publish();
             published += 1;
             if live && o.status.flags & crate::status::daemon_flags::HEARTBEAT == 0 {
                 latency.record(system_time_ns(SystemTime::now()) - o.status.frame_t_ns);
@@ -775,8 +776,8 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
         }
         // The loop's chores (watchdog, late joiners, control requests) at most every
         // CHORES_EVERY, not after every frame: between a status's notification and the
-        // next blocking read the loop does nothing, so a subscriber woken on this CPU
-        // runs at once.
+        // next blocking read the loop does only what cannot wait (and, one status in
+        // thirty, the safe-heading ring it kept off the frame → status path).
         if last_chores.elapsed() < CHORES_EVERY {
             continue;
         }

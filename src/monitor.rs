@@ -161,6 +161,21 @@ pub struct Monitor {
     rate_dps: f64,
     prev_margin: Option<(i64, f64)>,
     sectors_t_ns: Option<i64>,
+    /// The safe-heading ring last computed, and whether it belongs to this episode (no
+    /// blind spell or implement switch since).
+    ring: u128,
+    ring_valid: bool,
+    /// A refresh that [`Monitor::assess`] left for [`Monitor::refresh_ring`].
+    pending_ring: Option<PendingRing>,
+}
+
+/// What a deferred safe-heading ring is computed from: the terrain and envelope of the
+/// assessment that found the refresh due.
+#[derive(Debug, Clone, Copy)]
+struct PendingRing {
+    beta_deg: f64,
+    sigma_deg: f64,
+    envelope: usize,
 }
 
 /// The safe-heading ring is recomputed at most this often (display rate).
@@ -213,6 +228,9 @@ impl Monitor {
             rate_dps: 0.0,
             prev_margin: None,
             sectors_t_ns: None,
+            ring: 0,
+            ring_valid: false,
+            pending_ring: None,
         }
     }
 
@@ -221,6 +239,7 @@ impl Monitor {
         if index < self.envelopes.len() {
             self.active = index;
             self.sectors_t_ns = None;
+            self.ring_valid = false;
             true
         } else {
             false
@@ -253,8 +272,20 @@ impl Monitor {
         self.handle_estimate(estimate, now_ns)
     }
 
-    /// Judges one estimate.
+    /// Judges one estimate, the safe-heading ring included.
     pub fn handle_estimate(&mut self, e: &Estimate, now_ns: i64) -> &Assessment {
+        self.assess(e, now_ns);
+        self.refresh_ring();
+        &self.current
+    }
+
+    /// Judges one estimate; a due refresh of the safe-heading ring (72 envelope lookups,
+    /// the one costly part, 10–20 µs with cold caches) is left for [`Monitor::refresh_ring`]
+    /// when a ring of this episode exists: this assessment then carries that ring (at
+    /// most [`SECTORS_REFRESH_NS`] and one sample old). The first ring after a blind
+    /// spell or an implement switch is computed here, so no assessment shows an empty
+    /// ring it has not computed.
+    pub fn assess(&mut self, e: &Estimate, now_ns: i64) -> &Assessment {
         let env = &self.envelopes[self.active];
         let (Some(ter), Some(eff)) = (e.terrain, e.effective) else {
             // Blind: FAULT at once, never a stale OK.
@@ -263,6 +294,9 @@ impl Monitor {
             self.prev_margin = None;
             self.rate_dps = 0.0;
             self.sectors_t_ns = None;
+            self.ring = 0;
+            self.ring_valid = false;
+            self.pending_ring = None;
             return &self.current;
         };
         // σ undefined (nearly level): the most conservative orientation.
@@ -320,40 +354,37 @@ impl Monitor {
 
         // Safe-heading ring on the terrain: turning by k·5° changes σ by k·5°. Slow to
         // change, so refreshed at most every SECTORS_REFRESH_NS.
-        let mut unsafe_sectors = self.current.unsafe_sectors;
         let refresh = self
             .sectors_t_ns
             .is_none_or(|t| now_ns - t >= SECTORS_REFRESH_NS || now_ns < t);
         if refresh {
             self.sectors_t_ns = Some(now_ns);
-            unsafe_sectors = 0;
-        }
-        if refresh && ter.sigma_deg.is_finite() {
-            for k in 0..SECTORS {
-                let s = ter.sigma_deg + 5.0 * k as f64;
-                let b1 = env.limits_at(s).beta1_deg;
-                if level_of(
+            self.pending_ring = None;
+            if ter.sigma_deg.is_finite() {
+                let pending = PendingRing {
+                    beta_deg: ter.beta_deg,
+                    sigma_deg: ter.sigma_deg,
+                    envelope: self.active,
+                };
+                if self.ring_valid {
+                    self.pending_ring = Some(pending);
+                } else {
+                    self.ring = self.ring_of(&pending);
+                }
+            } else {
+                // Nearly level: every heading is as (un)safe as the most conservative one.
+                let warn = level_of(
                     &self.cfg,
-                    ter.beta_deg / b1,
-                    b1 - ter.beta_deg,
+                    ratio_ter,
+                    b1_ter - ter.beta_deg,
                     f64::INFINITY,
                     false,
-                ) >= Level::Warning
-                {
-                    unsafe_sectors |= 1u128 << k;
-                }
+                ) >= Level::Warning;
+                self.ring = if warn { (1u128 << SECTORS) - 1 } else { 0 };
             }
-        } else if refresh
-            && level_of(
-                &self.cfg,
-                ratio_ter,
-                b1_ter - ter.beta_deg,
-                f64::INFINITY,
-                false,
-            ) >= Level::Warning
-        {
-            unsafe_sectors = (1u128 << SECTORS) - 1;
+            self.ring_valid = true;
         }
+        let unsafe_sectors = self.ring;
 
         self.current = Assessment {
             t_ns: now_ns,
@@ -380,5 +411,39 @@ impl Monitor {
             envelope: self.active as u8,
         };
         &self.current
+    }
+
+    /// Computes a ring refresh [`Monitor::assess`] left pending, for the assessments
+    /// that follow. Call it once the sample is out; the result does not depend on when
+    /// it runs before the next assessment (a pipeline runs it first thing otherwise).
+    pub fn refresh_ring(&mut self) {
+        if let Some(p) = self.pending_ring.take() {
+            self.ring = self.ring_of(&p);
+            self.current.unsafe_sectors = self.ring;
+        }
+    }
+
+    /// A ring refresh is waiting for [`Monitor::refresh_ring`].
+    pub fn ring_pending(&self) -> bool {
+        self.pending_ring.is_some()
+    }
+
+    fn ring_of(&self, p: &PendingRing) -> u128 {
+        let env = &self.envelopes[p.envelope];
+        let mut ring = 0u128;
+        for k in 0..SECTORS {
+            let b1 = env.limits_at(p.sigma_deg + 5.0 * k as f64).beta1_deg;
+            if level_of(
+                &self.cfg,
+                p.beta_deg / b1,
+                b1 - p.beta_deg,
+                f64::INFINITY,
+                false,
+            ) >= Level::Warning
+            {
+                ring |= 1u128 << k;
+            }
+        }
+        ring
     }
 }

@@ -61,8 +61,10 @@ impl Pipeline {
     }
 
     fn emit(&mut self, now_ns: i64, heartbeat: bool) -> Output {
+        // A caller that did not call `after_publish` gets the same statuses.
+        self.monitor.refresh_ring();
         let e = self.estimator.estimate(now_ns);
-        let mut a = *self.monitor.handle_estimate(&e, now_ns);
+        let mut a = *self.monitor.assess(&e, now_ns);
         let mut extra = if heartbeat {
             daemon_flags::HEARTBEAT
         } else {
@@ -101,6 +103,13 @@ impl Pipeline {
         }
         self.last_frame_t_ns = self.last_frame_t_ns.max(f.t_ns);
         Some(self.emit(f.t_ns, false))
+    }
+
+    /// Work that can wait until the status is out (a due refresh of the safe-heading
+    /// ring): the daemon calls it after publishing, so it is not on the frame → status
+    /// path. Whether and when it is called before the next step changes no status.
+    pub fn after_publish(&mut self) {
+        self.monitor.refresh_ring();
     }
 
     /// Nothing new: a heartbeat judged at `now_ns` (freshness, FAULT on stale input).

@@ -287,3 +287,70 @@ fn no_estimate_is_fault_never_ok() {
     };
     assert_eq!(m.handle_estimate(&blind, 0).level, Level::Fault);
 }
+
+/// A turn on a 24° slope at 100 Hz: σ sweeps 0 → 360° in 3 s, so the ring changes at
+/// every refresh; a blind spell in the middle.
+fn turning_on_a_slope() -> Vec<Estimate> {
+    (0..300i64)
+        .map(|k| {
+            let mut e = est(k * 10 * MS, 24.0, k as f64 * 1.2);
+            if (140..150).contains(&k) {
+                e.terrain = None;
+                e.effective = None;
+            }
+            e
+        })
+        .collect()
+}
+
+#[test]
+fn when_the_deferred_ring_is_computed_changes_no_assessment() {
+    // `after`: the daemon's order (assess, publish, then the ring); `before`: a caller
+    // that leaves it to the next step, as the pipeline then does.
+    let (mut after, mut before) = (monitor(), monitor());
+    let mut refreshes = 0;
+    for e in turning_on_a_slope() {
+        before.refresh_ring();
+        let b = *before.assess(&e, e.t_ns);
+        let a = *after.assess(&e, e.t_ns);
+        refreshes += usize::from(after.ring_pending());
+        after.refresh_ring();
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "at {} ms", e.t_ns / MS);
+    }
+    assert!(refreshes >= 25, "{refreshes} deferred refreshes");
+}
+
+#[test]
+fn a_deferred_ring_is_one_sample_late_and_the_first_of_an_episode_is_not() {
+    // `now` computes the ring inside each assessment (handle_estimate); `deferred`
+    // leaves it until after the sample (assess, then refresh_ring).
+    let (mut now, mut deferred) = (monitor(), monitor());
+    let mut previous: Option<u128> = None;
+    let mut late = 0;
+    for e in turning_on_a_slope() {
+        let n = *now.handle_estimate(&e, e.t_ns);
+        let pending_before = deferred.ring_pending();
+        let d = *deferred.assess(&e, e.t_ns);
+        let was_deferred = deferred.ring_pending();
+        deferred.refresh_ring();
+        assert!(!pending_before);
+        if n.level == Level::Fault {
+            assert_eq!(d.unsafe_sectors, 0);
+            previous = None;
+            continue;
+        }
+        match previous {
+            // The first ring after start or a blind spell: computed at once.
+            None => assert_eq!(d.unsafe_sectors, n.unsafe_sectors, "at {} ms", e.t_ns / MS),
+            // Otherwise the sample carries the ring as it stood after the last one.
+            Some(p) => assert_eq!(d.unsafe_sectors, p, "at {} ms", e.t_ns / MS),
+        }
+        assert_ne!(n.unsafe_sectors, 0, "a 24° side slope has unsafe headings");
+        late += usize::from(was_deferred && d.unsafe_sectors != n.unsafe_sectors);
+        previous = Some(n.unsafe_sectors);
+    }
+    assert!(
+        late >= 10,
+        "the turn changes the ring between refreshes: {late}"
+    );
+}
