@@ -475,3 +475,92 @@ fn a_lower_first_lift_appearing_along_sigma_is_found_from_either_side() {
         assert_fold_found(&second, step, (42.0, 31.0), (44.0, 22.0));
     }
 }
+
+/// Found by a 600-case run of the symmetry property (2026-12-13): heavy, tall, a wide
+/// front axle on a narrow rear one. Just above β1 the roll balance of the three-wheel
+/// state has, beside the branch that starts at β1, a root whose "lifted" tyre would be
+/// pressed into the ground by 5 kN; the secant from the four-wheel seed landed on it at
+/// some β on one side only (rounding), which read as "no three-wheel state": β2 18.911°
+/// at σ = +60° against 18.930° at −60°.
+fn tractor_with_a_spurious_three_wheel_root() -> VehicleConfig {
+    let toml = r#"
+name = "spurious-root"
+model = "C"
+[tractor]
+mass_kg = 9549.837247639904
+wheelbase_m = 1.5
+front_half_track_m = 1.0347215756117456
+rear_half_track_m = 0.5071673985674955
+cg_x_from_rear_axle_m = 0.45
+cg_y_m = 0.0
+cg_height_m = 1.3895452957586962
+pivot_height_m = 0.41686358872760887
+pivot_stop_deg = 0.0
+rear_roll_centre_height_m = 0.0
+front_tyre_width_m = 0.15
+rear_tyre_width_m = 0.1954363442002742
+[tyres]
+front_vertical_n_per_m = 100000.0
+front_lateral_n_per_m = 254132.16649532225
+rear_vertical_n_per_m = 782496.3424858646
+rear_lateral_n_per_m = 835017.2958951704
+[suspension]
+roll_centre_height_m = 0.13895452957586962
+tank_volume_m3 = 0.001311653313656581
+tank_precharge_pa = 443554.49405723216
+piston_area_m2 = 0.002
+rod_area_m2 = 0.0016466678860612978
+gas_exponent = 1.0
+actuator_lever_arm_m = 0.6257801826766759
+heave = "blocked"
+roll_stop_deg = 8.0
+"#;
+    rollwatch::config::parse(toml, Path::new("spurious-root.toml")).expect("config parses")
+}
+
+#[test]
+fn the_three_wheel_state_follows_its_branch_from_beta1_not_a_spurious_root() {
+    let cfg = tractor_with_a_spurious_three_wheel_root();
+    let m = model_c(&cfg, None);
+    for (sigma_deg, lifted) in [(60.0f64, Wheel::RearLeft), (-60.0, Wheel::RearRight)] {
+        let o = Orientation::new(sigma_deg.to_radians());
+        let limits = Envelope::solve_cold(
+            &cfg,
+            &EnvelopeRequest {
+                model: ModelKind::C,
+                ..EnvelopeRequest::default()
+            },
+            sigma_deg,
+        )
+        .unwrap();
+        assert_eq!(limits.first.lifted_rear(), Some(lifted));
+        let mut warm = SuspendedWarmStart::default();
+        m.four_wheel_state(limits.beta1_deg.to_radians(), &o, &mut warm)
+            .expect("state at β1");
+        // Where the direct solve found the spurious root at σ = +60°.
+        for beta_deg in [18.8950f64, 18.9125, 18.9275] {
+            let s = m
+                .three_wheel_state(beta_deg.to_radians(), &o, lifted, &mut warm)
+                .expect("three-wheel state");
+            assert!(
+                s.lifted_tyre_load_n < 0.0,
+                "σ {sigma_deg}, β {beta_deg}: lifted tyre load {} N",
+                s.lifted_tyre_load_n
+            );
+            for r in equilibrium_residuals(&m, beta_deg.to_radians(), &o, &s) {
+                assert!(r.abs() <= 1e-6, "σ {sigma_deg}, β {beta_deg}: residual {r}");
+            }
+        }
+    }
+    let e = envelope(&cfg, ModelKind::C, None);
+    let nodes: Vec<_> = e.nodes().collect();
+    for (i, (sigma, a)) in nodes.iter().enumerate() {
+        let b = nodes[nodes.len() - 1 - i].1;
+        assert!(
+            (a.beta2_deg - b.beta2_deg).abs() < 1e-6,
+            "β2 at ±{sigma}: {} vs {}",
+            a.beta2_deg,
+            b.beta2_deg
+        );
+    }
+}

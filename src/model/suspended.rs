@@ -42,6 +42,9 @@ const RHO_MAX_ITER: usize = 12;
 const MAX_WHEEL_ROLL_SIN: f64 = 0.5;
 /// A lifted wheel may "touch" by this share of the weight (the state at β1 itself).
 const LIFTED_TOLERANCE: f64 = 1e-6;
+/// Step and reach of the three-wheel branch's continuation from the four-wheel seed.
+const CONTINUATION_STEP_RAD: f64 = 0.005 * std::f64::consts::PI / 180.0;
+const CONTINUATION_MAX_STEPS: f64 = 400.0;
 
 #[derive(Debug, Clone, Copy)]
 pub struct SuspendedModel {
@@ -62,6 +65,8 @@ pub struct SuspendedModel {
 pub struct SuspendedWarmStart {
     /// The last four-wheel solution: the start of every three-wheel solve.
     pub four: SolveWarmStart,
+    /// The slope angle it was solved at, rad.
+    pub four_beta_rad: f64,
 }
 
 /// One equilibrium's warm start: the generalised roll, the body roll and the residual's
@@ -367,7 +372,11 @@ impl SuspendedModel {
         o: &Orientation,
         warm: &mut SuspendedWarmStart,
     ) -> Option<SuspendedState> {
-        self.solve(beta_rad, o, None, &mut warm.four)
+        let state = self.solve(beta_rad, o, None, &mut warm.four);
+        if state.is_some() {
+            warm.four_beta_rad = beta_rad;
+        }
+        state
     }
 
     /// The rear wheel `lifted` in the air (sec. 5.2). The solve starts from the last
@@ -381,8 +390,32 @@ impl SuspendedModel {
         lifted: Wheel,
         warm: &mut SuspendedWarmStart,
     ) -> Option<SuspendedState> {
+        let weight = self.chassis.weight_n();
+        let consistent = |s: &SuspendedState| s.lifted_tyre_load_n <= LIFTED_TOLERANCE * weight;
         let mut seed = warm.four;
-        self.solve(beta_rad, o, Some(lifted), &mut seed)
+        let direct = self.solve(beta_rad, o, Some(lifted), &mut seed);
+        if direct.as_ref().is_none_or(consistent) {
+            return direct;
+        }
+        // The secant from the four-wheel seed can land on a root of the roll balance whose
+        // "lifted" tyre would be pressed into the ground (found beside the real one, at
+        // σ and not at −σ, by rounding). Follow the branch from the seed's β instead, in
+        // small steps; each depends only on the seed and β, not on what was solved before.
+        let span = beta_rad - warm.four_beta_rad;
+        let steps = (span.abs() / CONTINUATION_STEP_RAD).ceil();
+        if !(1.0..=CONTINUATION_MAX_STEPS).contains(&steps) {
+            return direct;
+        }
+        let mut seed = warm.four;
+        let mut state = None;
+        for i in 1..=steps as usize {
+            let beta = warm.four_beta_rad + span * i as f64 / steps;
+            state = self.solve(beta, o, Some(lifted), &mut seed);
+            if state.is_none() {
+                break;
+            }
+        }
+        state.filter(consistent).or(direct)
     }
 }
 
