@@ -254,27 +254,34 @@ fn model_c_is_at_least_model_b_but_for_narrow_bands() {
 
 /// To 1e-5°: model C's nested solves leave ~1e-6° of rounding where the limits sit close
 /// together (|σ| ≈ 36°, β2 − β1 = 0.002°, front almost unloaded); models A and B hold 1e-6°.
+/// β1 and β2 at σ and −σ agree to `tol_deg` at every node.
+fn assert_symmetric(e: &Envelope, tol_deg: f64, what: &str) {
+    let nodes: Vec<_> = e.nodes().collect();
+    let n = nodes.len();
+    for i in 0..n {
+        let (s, a) = nodes[i];
+        let (s2, b) = nodes[n - 1 - i];
+        assert!((s + s2).abs() < 1e-9);
+        assert!(
+            (a.beta1_deg - b.beta1_deg).abs() < tol_deg,
+            "{what}: β1 at ±{s}: {} vs {}",
+            a.beta1_deg,
+            b.beta1_deg
+        );
+        assert!(
+            (a.beta2_deg - b.beta2_deg).abs() < tol_deg,
+            "{what}: β2 at ±{s}: {} vs {}",
+            a.beta2_deg,
+            b.beta2_deg
+        );
+    }
+}
+
 #[test]
 fn the_symmetric_tractor_has_a_symmetric_envelope() {
     for heave in [Heave::Free, Heave::Blocked] {
         let e = envelope(&with_heave(heave), ModelKind::C, None);
-        let nodes: Vec<_> = e.nodes().collect();
-        let n = nodes.len();
-        for i in 0..n {
-            let (s, a) = nodes[i];
-            let (s2, b) = nodes[n - 1 - i];
-            assert!((s + s2).abs() < 1e-9);
-            assert!(
-                (a.beta1_deg - b.beta1_deg).abs() < 1e-5,
-                "{heave:?} β1 at {s}"
-            );
-            assert!(
-                (a.beta2_deg - b.beta2_deg).abs() < 1e-5,
-                "{heave:?} β2 at {s}: {} vs {}",
-                a.beta2_deg,
-                b.beta2_deg
-            );
-        }
+        assert_symmetric(&e, 1e-5, &format!("{heave:?}"));
     }
 }
 
@@ -417,7 +424,7 @@ fn second_tractor_whose_margin_dips_before_beta1() -> VehicleConfig {
 }
 
 /// The generated envelope equals the cold scan where the fold is and is symmetric
-/// everywhere; `higher`/`lower` are β1 just inside and outside the fold.
+/// everywhere (β1 and β2); `higher`/`lower` are β1 just inside and outside the fold.
 fn assert_fold_found(cfg: &VehicleConfig, step_deg: f64, higher: (f64, f64), lower: (f64, f64)) {
     let req = EnvelopeRequest {
         model: ModelKind::C,
@@ -453,16 +460,7 @@ fn assert_fold_found(cfg: &VehicleConfig, step_deg: f64, higher: (f64, f64), low
             "β2 at {sigma}"
         );
     }
-    let nodes: Vec<_> = e.nodes().collect();
-    for (i, (sigma, a)) in nodes.iter().enumerate() {
-        let b = nodes[nodes.len() - 1 - i].1;
-        assert!(
-            (a.beta1_deg - b.beta1_deg).abs() < 1e-6,
-            "step {step_deg}: β1 at ±{sigma}: {} vs {}",
-            a.beta1_deg,
-            b.beta1_deg
-        );
-    }
+    assert_symmetric(&e, 1e-6, &format!("step {step_deg}"));
 }
 
 #[test]
@@ -552,15 +550,5 @@ fn the_three_wheel_state_follows_its_branch_from_beta1_not_a_spurious_root() {
             }
         }
     }
-    let e = envelope(&cfg, ModelKind::C, None);
-    let nodes: Vec<_> = e.nodes().collect();
-    for (i, (sigma, a)) in nodes.iter().enumerate() {
-        let b = nodes[nodes.len() - 1 - i].1;
-        assert!(
-            (a.beta2_deg - b.beta2_deg).abs() < 1e-6,
-            "β2 at ±{sigma}: {} vs {}",
-            a.beta2_deg,
-            b.beta2_deg
-        );
-    }
+    assert_symmetric(&envelope(&cfg, ModelKind::C, None), 1e-6, "spurious root");
 }
