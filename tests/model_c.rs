@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use proptest::prelude::*;
-use rollwatch::envelope::{Envelope, EnvelopeRequest};
+use rollwatch::envelope::{Envelope, EnvelopeRequest, NodeLimits};
 use rollwatch::model::suspended::{SuspendedModel, SuspendedState, SuspendedWarmStart};
 use rollwatch::model::suspension::Heave;
 use rollwatch::model::{Orientation, Tilt, Wheel};
@@ -285,6 +285,28 @@ fn the_symmetric_tractor_has_a_symmetric_envelope() {
     }
 }
 
+/// Each of these generated nodes equals the cold full scan at its σ (β1, β2 to 1e-6°, and
+/// the first lifted wheel).
+fn assert_equals_cold_scan<'a>(
+    cfg: &VehicleConfig,
+    req: &EnvelopeRequest,
+    nodes: impl Iterator<Item = (f64, &'a NodeLimits)>,
+    what: &str,
+) {
+    for (sigma, warm) in nodes {
+        let cold = Envelope::solve_cold(cfg, req, sigma).unwrap();
+        assert!(
+            (warm.beta1_deg - cold.beta1_deg).abs() < 1e-6,
+            "{what}: β1 at {sigma}: warm {warm:?} cold {cold:?}"
+        );
+        assert!(
+            (warm.beta2_deg - cold.beta2_deg).abs() < 1e-6,
+            "{what}: β2 at {sigma}: warm {warm:?} cold {cold:?}"
+        );
+        assert_eq!(warm.first, cold.first, "{what} at {sigma}");
+    }
+}
+
 #[test]
 fn warm_started_generator_equals_the_cold_scan() {
     let cfg = paper();
@@ -295,18 +317,7 @@ fn warm_started_generator_equals_the_cold_scan() {
             ..EnvelopeRequest::default()
         };
         let e = Envelope::generate(&cfg, &req).unwrap();
-        for (sigma, warm) in e.nodes().step_by(10) {
-            let cold = Envelope::solve_cold(&cfg, &req, sigma).unwrap();
-            assert!(
-                (warm.beta1_deg - cold.beta1_deg).abs() < 1e-6,
-                "{imp:?} β1 at {sigma}: warm {warm:?} cold {cold:?}"
-            );
-            assert!(
-                (warm.beta2_deg - cold.beta2_deg).abs() < 1e-6,
-                "{imp:?} β2 at {sigma}"
-            );
-            assert_eq!(warm.first, cold.first, "{imp:?} at {sigma}");
-        }
+        assert_equals_cold_scan(&cfg, &req, e.nodes().step_by(10), &format!("{imp:?}"));
     }
 }
 
@@ -449,17 +460,8 @@ fn assert_fold_found(cfg: &VehicleConfig, step_deg: f64, higher: (f64, f64), low
         );
     }
     let around = (higher.0 - 4.0)..=(lower.0 + 6.0);
-    for (sigma, warm) in e.nodes().filter(|(s, _)| around.contains(&s.abs())) {
-        let cold = Envelope::solve_cold(cfg, &req, sigma).unwrap();
-        assert!(
-            (warm.beta1_deg - cold.beta1_deg).abs() < 1e-6,
-            "step {step_deg}: β1 at {sigma}: warm {warm:?} cold {cold:?}"
-        );
-        assert!(
-            (warm.beta2_deg - cold.beta2_deg).abs() < 1e-6,
-            "β2 at {sigma}"
-        );
-    }
+    let near_the_fold = e.nodes().filter(|(s, _)| around.contains(&s.abs()));
+    assert_equals_cold_scan(cfg, &req, near_the_fold, &format!("step {step_deg}"));
     assert_symmetric(&e, 1e-6, &format!("step {step_deg}"));
 }
 
