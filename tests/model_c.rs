@@ -382,39 +382,8 @@ fn envelope_cbor_round_trips_and_the_cache_key_covers_the_suspension() {
 /// where the lower one appears: β1 4.8° too high at σ = +50°, on the unsafe side, and not
 /// on the mirrored side, which the march enters from ±180°.
 fn tractor_whose_margin_dips_before_beta1() -> VehicleConfig {
-    let toml = r#"
-name = "dipping-margin"
-model = "C"
-[tractor]
-mass_kg = 4307.144683067193
-wheelbase_m = 1.5
-front_half_track_m = 0.6325443500170185
-rear_half_track_m = 0.8617784413733233
-cg_x_from_rear_axle_m = 0.45
-cg_y_m = 0.0
-cg_height_m = 1.4146249130594877
-pivot_height_m = 0.4243874739178463
-pivot_stop_deg = 0.0
-rear_roll_centre_height_m = 0.0
-front_tyre_width_m = 0.15
-rear_tyre_width_m = 0.15
-[tyres]
-front_vertical_n_per_m = 100000.0
-front_lateral_n_per_m = 100000.0
-rear_vertical_n_per_m = 124729.05036389209
-rear_lateral_n_per_m = 100000.0
-[suspension]
-roll_centre_height_m = 0.5263585257865246
-tank_volume_m3 = 0.0008833141773885734
-tank_precharge_pa = 886560.9436891536
-piston_area_m2 = 0.004132141093920246
-rod_area_m2 = 0.0016528564375680986
-gas_exponent = 1.0914383983355727
-actuator_lever_arm_m = 0.3982919911256877
-heave = "blocked"
-roll_stop_deg = 8.0
-"#;
-    rollwatch::config::parse(toml, Path::new("dipping-margin.toml")).expect("config parses")
+    rollwatch::config::load(Path::new("tests/data/model_c_dipping_margin.toml"))
+        .expect("config loads")
 }
 
 /// The same family, from the seed's own case: the fold lies near |σ| = 43° and the lower
@@ -483,39 +452,8 @@ fn a_lower_first_lift_appearing_along_sigma_is_found_from_either_side() {
 /// some β on one side only (rounding), which read as "no three-wheel state": β2 18.911°
 /// at σ = +60° against 18.930° at −60°.
 fn tractor_with_a_spurious_three_wheel_root() -> VehicleConfig {
-    let toml = r#"
-name = "spurious-root"
-model = "C"
-[tractor]
-mass_kg = 9549.837247639904
-wheelbase_m = 1.5
-front_half_track_m = 1.0347215756117456
-rear_half_track_m = 0.5071673985674955
-cg_x_from_rear_axle_m = 0.45
-cg_y_m = 0.0
-cg_height_m = 1.3895452957586962
-pivot_height_m = 0.41686358872760887
-pivot_stop_deg = 0.0
-rear_roll_centre_height_m = 0.0
-front_tyre_width_m = 0.15
-rear_tyre_width_m = 0.1954363442002742
-[tyres]
-front_vertical_n_per_m = 100000.0
-front_lateral_n_per_m = 254132.16649532225
-rear_vertical_n_per_m = 782496.3424858646
-rear_lateral_n_per_m = 835017.2958951704
-[suspension]
-roll_centre_height_m = 0.13895452957586962
-tank_volume_m3 = 0.001311653313656581
-tank_precharge_pa = 443554.49405723216
-piston_area_m2 = 0.002
-rod_area_m2 = 0.0016466678860612978
-gas_exponent = 1.0
-actuator_lever_arm_m = 0.6257801826766759
-heave = "blocked"
-roll_stop_deg = 8.0
-"#;
-    rollwatch::config::parse(toml, Path::new("spurious-root.toml")).expect("config parses")
+    rollwatch::config::load(Path::new("tests/data/model_c_spurious_root.toml"))
+        .expect("config loads")
 }
 
 #[test]
