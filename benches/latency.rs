@@ -393,9 +393,9 @@ fn run_once(o: &Opts, run: usize) -> Figures {
     std::fs::write(
         &cfg_path,
         format!(
-            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncache_dir = \"{}\"\nheartbeat_ms = 100\n{realtime}",
+            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 100\n{realtime}",
             std::fs::read_to_string(format!("{root}/config/rollwatch.toml")).unwrap(),
-            tmp.join("cache").display()
+            tmp.join("control.sock").display()
         ),
     )
     .unwrap();

@@ -1,17 +1,34 @@
 /* rollwatch_status.h: the C layout of rollwatch's StabilityStatus, as published by
  * rollwatchd on the iceoryx2 service "rollwatch/status" (type name
- * "rollwatch.StabilityStatus.v1"). Kept in sync with src/status.rs by
+ * "rollwatch.StabilityStatus.v2"). Kept in sync with src/status.rs by
  * tests/c_header.rs, which compiles a C program against this header and compares
  * every offset and size with Rust's.
  *
- * Angles in degrees, NaN where unknown. Times in ns since the Unix epoch. */
+ * Angles in degrees, NaN where unknown. frame_t_ns and publish_t_ns: ns since the Unix
+ * epoch (wall clock, for logs). publish_mono_ns: CLOCK_MONOTONIC of the daemon's host.
+ *
+ * Before a client believes a sample it must check, as rollwatch's own clients do
+ * (src/guard.rs, docs/daemon.md "Trust model"):
+ *  1. Fresh: age = clock_gettime(CLOCK_MONOTONIC) - publish_mono_ns. Older than the
+ *     client's stale limit (rollwatch uses 1000 ms), or negative by more than 1 ms
+ *     (another clock: not this host's daemon), is not fresh: show FAULT. Never judge
+ *     freshness with the wall clock (publish_t_ns): it can be stepped by hours.
+ *  2. One publisher: the service must admit exactly one publisher (its static
+ *     configuration, max_publishers == 1) and samples must not alternate between two
+ *     publisher ids (the sample header's publisher id).
+ *  3. Contiguous: sequence == previous sequence + 1 from the same publisher (the first
+ *     sample after connecting, or from a new publisher, may be any); otherwise the
+ *     sample is not believed (a gap), the next contiguous one is.
+ *  4. version == ROLLWATCH_STATUS_VERSION. */
 #ifndef ROLLWATCH_STATUS_H
 #define ROLLWATCH_STATUS_H
 
 #include <stdint.h>
 
-#define ROLLWATCH_STATUS_VERSION 1u
-#define ROLLWATCH_STATUS_TYPE_NAME "rollwatch.StabilityStatus.v1"
+#define ROLLWATCH_STATUS_VERSION 2u
+#define ROLLWATCH_STATUS_TYPE_NAME "rollwatch.StabilityStatus.v2"
+#define ROLLWATCH_STALE_NS 1000000000LL
+#define ROLLWATCH_FUTURE_TOLERANCE_NS 1000000LL
 
 enum rollwatch_level {
     ROLLWATCH_OK = 0,
@@ -43,6 +60,7 @@ typedef struct rollwatch_stability_status {
     uint64_t sequence;
     int64_t frame_t_ns;
     int64_t publish_t_ns;
+    int64_t publish_mono_ns; /* CLOCK_MONOTONIC at the send: judge freshness with this */
     double beta_deg;
     double sigma_deg;
     double beta_eff_deg;

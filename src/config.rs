@@ -35,8 +35,16 @@ pub struct DaemonSettings {
     /// iceoryx2 file prefix and root path, to isolate instances (tests, displays).
     pub iceoryx2_prefix: Option<String>,
     pub iceoryx2_root_path: Option<String>,
-    /// Where generated envelopes are cached (CBOR, keyed by the input hash).
+    /// Accepted for old configurations and ignored: envelopes are generated at every
+    /// start, never read from disk (a cached limit could have been planted).
     pub cache_dir: Option<PathBuf>,
+    /// The control socket that takes implement switches (`None`: switching disabled).
+    pub control_socket: Option<PathBuf>,
+    /// Members of this group (and root) may switch the implement.
+    pub admin_group: String,
+    /// Where the active implement is persisted (default: systemd's $STATE_DIRECTORY;
+    /// neither: not persisted).
+    pub state_dir: Option<PathBuf>,
     pub realtime: RealtimeSettings,
     /// tracing filter (e.g. "info", "rollwatch=debug"); RUST_LOG and --log-level win.
     pub log_level: Option<String>,
@@ -66,6 +74,9 @@ impl Default for DaemonSettings {
             iceoryx2_prefix: None,
             iceoryx2_root_path: None,
             cache_dir: None,
+            control_socket: Some(PathBuf::from(DEFAULT_CONTROL_SOCKET)),
+            admin_group: DEFAULT_ADMIN_GROUP.into(),
+            state_dir: None,
             realtime: RealtimeSettings::default(),
             log_level: None,
         }
@@ -74,6 +85,18 @@ impl Default for DaemonSettings {
 
 /// Exit status for a configuration error (sysexits EX_CONFIG), used by every binary.
 pub const EXIT_CONFIG: i32 = 78;
+
+/// The daemon's control socket unless `[daemon] control_socket` says otherwise (systemd's
+/// RuntimeDirectory=rollwatch makes /run/rollwatch).
+pub const DEFAULT_CONTROL_SOCKET: &str = "/run/rollwatch/control.sock";
+/// The group whose members may switch the implement.
+pub const DEFAULT_ADMIN_GROUP: &str = "rollwatch-admin";
+/// A configuration file is at most this large (a real one is a few kB).
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+/// The longest vehicle, sensor or layout name, characters.
+pub const MAX_NAME_CHARS: usize = 128;
+/// The longest implement name, bytes: it must fit the control service's name field.
+pub const MAX_IMPLEMENT_NAME_BYTES: usize = 47;
 
 /// A configuration problem, located in its file.
 #[derive(Debug, Clone, PartialEq)]
@@ -130,15 +153,59 @@ fn display_key(key: &str) -> String {
 
 /// Reads and validates a configuration file.
 pub fn load(path: &Path) -> Result<VehicleConfig, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+    let text = read_text(path).map_err(|why| ConfigError {
         file: path.to_path_buf(),
         line: 0,
         column: 0,
         key: String::new(),
         value: None,
-        message: format!("cannot read the configuration: {e}"),
+        message: format!("cannot read the configuration: {why}"),
     })?;
     parse(&text, path)
+}
+
+/// The text of a configuration file: a regular file (not a FIFO, which would block, nor a
+/// device, which never ends) of at most [`MAX_CONFIG_BYTES`].
+fn read_text(path: &Path) -> Result<String, String> {
+    use std::io::Read;
+    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    // Non-blocking, so that opening a FIFO does not wait for a writer; then judged by
+    // what was opened, not by a name that may change in between.
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| e.to_string())?;
+    let meta = f.metadata().map_err(|e| e.to_string())?;
+    let t = meta.file_type();
+    if !t.is_file() {
+        let kind = if t.is_dir() {
+            "a directory"
+        } else if t.is_fifo() {
+            "a FIFO"
+        } else if t.is_char_device() || t.is_block_device() {
+            "a device"
+        } else if t.is_socket() {
+            "a socket"
+        } else {
+            "not a file"
+        };
+        return Err(format!("not a regular file ({kind})"));
+    }
+    let too_big = |n: u64| {
+        format!("{n} bytes: larger than the {MAX_CONFIG_BYTES} bytes a configuration may have")
+    };
+    if meta.len() > MAX_CONFIG_BYTES {
+        return Err(too_big(meta.len()));
+    }
+    let mut text = String::new();
+    f.take(MAX_CONFIG_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| e.to_string())?;
+    if text.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(too_big(text.len() as u64));
+    }
+    Ok(text)
 }
 
 /// Parses and validates configuration text; `file` only labels errors.
@@ -251,6 +318,9 @@ struct RawDaemon {
     iceoryx2_prefix: Option<String>,
     iceoryx2_root_path: Option<String>,
     cache_dir: Option<String>,
+    control_socket: Option<String>,
+    admin_group: Option<Spanned<String>>,
+    state_dir: Option<String>,
     log_level: Option<String>,
 }
 
@@ -399,8 +469,32 @@ impl Check<'_, '_> {
     }
 }
 
+/// A vehicle, sensor or layout name: at most [`MAX_NAME_CHARS`] characters, none of them
+/// control characters (names go into every blob, log line and screen).
+fn check_name(
+    locate: &Locator<'_>,
+    span: Range<usize>,
+    key: &str,
+    name: &str,
+) -> Result<(), ConfigError> {
+    let n = name.chars().count();
+    if n > MAX_NAME_CHARS || name.chars().any(char::is_control) {
+        return Err(locate.at(
+            span,
+            key,
+            format!(
+                "{n} characters: a name has at most {MAX_NAME_CHARS} and no control characters"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl RawConfig {
     fn validate(self, locate: &Locator<'_>) -> Result<VehicleConfig, ConfigError> {
+        if let Some(n) = &self.name {
+            check_name(locate, n.span(), "name", n.get_ref())?;
+        }
         let model = match self.model.get_ref().as_str() {
             "A" | "a" => ModelKind::A,
             "B" | "b" => ModelKind::B,
@@ -541,6 +635,25 @@ impl RawConfig {
             daemon.iceoryx2_prefix = d.iceoryx2_prefix.clone();
             daemon.iceoryx2_root_path = d.iceoryx2_root_path.clone();
             daemon.cache_dir = d.cache_dir.as_ref().map(PathBuf::from);
+            if let Some(c) = &d.control_socket {
+                daemon.control_socket = (!c.is_empty()).then(|| PathBuf::from(c));
+            }
+            if let Some(g) = &d.admin_group {
+                let v = g.get_ref();
+                let ok = !v.is_empty()
+                    && v.len() <= 32
+                    && v.bytes()
+                        .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b));
+                if !ok {
+                    return Err(locate.at(
+                        g.span(),
+                        "daemon.admin_group",
+                        format!("\"{v}\": must be a group name (letters, digits, . _ -; up to 32)"),
+                    ));
+                }
+                daemon.admin_group = v.clone();
+            }
+            daemon.state_dir = d.state_dir.as_ref().map(PathBuf::from);
             daemon.log_level = d.log_level.clone();
         }
         if let Some(r) = &self.realtime {
@@ -599,6 +712,7 @@ fn validate_layouts(
     for l in raw {
         let l = l.get_ref();
         let name = l.name.get_ref().trim().to_string();
+        check_name(locate, l.name.span(), "can_layout.name", &name)?;
         if name.is_empty() || MessageKind::by_name(&name).is_some() {
             return Err(locate.at(
                 l.name.span(),
@@ -843,6 +957,9 @@ fn validate_sensors(
                 ));
             }
         };
+        if let Some(n) = &s.name {
+            check_name(locate, n.span(), "sensor.name", n.get_ref())?;
+        }
         let name = s.name.as_ref().map_or_else(
             || format!("{}-{}", role.name(), i + 1),
             |n| n.get_ref().clone(),
@@ -1226,6 +1343,17 @@ impl RawImplement {
                 self.name.span(),
                 "implement.name",
                 "must be a non-empty name other than \"none\"".to_string(),
+            ));
+        }
+        if name.len() > MAX_IMPLEMENT_NAME_BYTES || name.chars().any(char::is_control) {
+            return Err(locate.at(
+                self.name.span(),
+                "implement.name",
+                format!(
+                    "{} bytes: an implement name has at most {MAX_IMPLEMENT_NAME_BYTES} bytes \
+                     and no control characters",
+                    name.len()
+                ),
             ));
         }
         Ok(Implement {

@@ -1,27 +1,27 @@
-//! The control service (`rollwatch/control`, iceoryx2 request/response): switch the
-//! active implement, list them, read the daemon's counters. Fixed-size `#[repr(C)]`
-//! messages, like the status.
+//! The control service (`rollwatch/control`, iceoryx2 request/response): read-only
+//! queries — the implements and which is active, the daemon's counters. Fixed-size
+//! `#[repr(C)]` messages, like the status. Switching the implement is not here: it goes
+//! through the control socket (`control_socket`), where the kernel vouches for who asks.
 
 use iceoryx2::prelude::ZeroCopySend;
 
 pub const COMMAND_LIST: u32 = 1;
-pub const COMMAND_SET_IMPLEMENT: u32 = 2;
 pub const COMMAND_COUNTERS: u32 = 3;
 
 pub const RESULT_OK: u32 = 0;
-pub const RESULT_UNKNOWN_IMPLEMENT: u32 = 1;
 pub const RESULT_BAD_REQUEST: u32 = 2;
 
 pub const MAX_IMPLEMENTS: usize = 8;
 pub const NAME_LEN: usize = 48;
+const _: () = assert!(crate::config::MAX_IMPLEMENT_NAME_BYTES < NAME_LEN);
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("rollwatch.ControlRequest.v1")]
+#[type_name("rollwatch.ControlRequest.v2")]
 pub struct ControlRequest {
     pub command: u32,
     pub _pad: u32,
-    /// NUL-padded UTF-8 (implement name for `COMMAND_SET_IMPLEMENT`; "none" = bare).
+    /// NUL-padded UTF-8 (unused by the current commands).
     pub name: [u8; NAME_LEN],
 }
 
@@ -58,6 +58,18 @@ pub struct DaemonCounters {
     pub bad_log_lines: u64,
     pub bus_downs: u64,
     pub published: u64,
+    /// Implement switches made, denied (not authorised) and refused (no-op, too soon,
+    /// moving, not stored) on the control socket; connections it closed unanswered.
+    pub switches: u64,
+    pub switches_denied: u64,
+    pub switches_refused: u64,
+    pub control_dropped: u64,
+    /// The last switch: who (uid, pid) and when (s since the Unix epoch; 0: none yet).
+    pub last_switch_uid: u32,
+    pub last_switch_pid: i32,
+    pub last_switch_unix_s: i64,
+    /// Frames received but lost to the `--record` file (it could not be written).
+    pub record_lost_frames: u64,
     /// Frame receive → status published, ns (live CAN only).
     pub latency_p50_ns: u64,
     pub latency_p99_ns: u64,
@@ -74,7 +86,7 @@ pub struct DaemonCounters {
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("rollwatch.ControlResponse.v1")]
+#[type_name("rollwatch.ControlResponse.v2")]
 pub struct ControlResponse {
     pub result: u32,
     /// 0 = bare tractor, then [[implement]] order.

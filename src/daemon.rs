@@ -1,65 +1,83 @@
-//! rollwatchd: the adapters around [`Pipeline`] — the frame source (SocketCAN or a paced
-//! candump log), iceoryx2 publishing, the envelope cache, systemd notification, signals.
-//! One thread; no locks; the per-frame path allocates nothing in our code (the iceoryx2
-//! loan is its one known, balanced allocation).
+//! rollwatchd: the adapters around [`Pipeline`] — the frame source (`source`), the
+//! iceoryx2 services (`services`), the control socket and its rules (`control_socket`,
+//! `switching`), the persisted implement (`state_file`), the black-box recorder, systemd
+//! notification, signals. One thread; no locks; the per-frame path allocates nothing in
+//! our code (the iceoryx2 loan is its one known, balanced allocation).
 
-use std::io::BufRead;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
-use crate::can::candump::{LogFrame, LogReader, Record};
-use crate::can::frame::{Frame, FrameKind};
-use crate::can::socket::{CanSource, SocketConfig, SocketEvent, system_time_ns};
+use crate::can::candump::{IfaceName, LogFrame};
+use crate::can::frame::Frame;
+use crate::clock::{monotonic_ns, wall_ns};
 use crate::config::DaemonSettings;
 use crate::control::{
-    COMMAND_COUNTERS, COMMAND_LIST, COMMAND_SET_IMPLEMENT, ControlRequest, ControlResponse,
-    DaemonCounters, LatencyHistogram, RESULT_BAD_REQUEST, RESULT_OK, RESULT_UNKNOWN_IMPLEMENT,
+    COMMAND_COUNTERS, COMMAND_LIST, ControlResponse, DaemonCounters, LatencyHistogram,
+    RESULT_BAD_REQUEST, RESULT_OK,
 };
-use crate::envelope::{Envelope, EnvelopeRequest};
-use crate::model::rigid::PivotCase;
-use crate::pipeline::Output;
-use crate::status::StabilityStatus;
-use crate::vehicle::{ModelKind, VehicleConfig};
+use crate::control_socket::{BindError, ControlSocket};
+use crate::pipeline::{Output, Pipeline};
+use crate::services::{ServiceError, Services, event_id};
+use crate::state_file::StateFile;
+use crate::switching::{Decision, Peer, SwitchPolicy};
+use crate::vehicle::VehicleConfig;
 
-/// Where frames come from.
+pub use crate::source::{Event, Source, SourceSpec};
+
+/// Why the daemon stopped other than cleanly; each kind has its exit status (the table in
+/// docs/daemon.md).
 #[derive(Debug, Clone, PartialEq)]
-pub enum SourceSpec {
-    Can(String),
-    /// A candump log replayed with its recorded timing divided by `speed` (0: as fast
-    /// as possible); `looping` starts it again at the end, shifting its timestamps so
-    /// time keeps moving forward. `stamp_now` gives every frame the wall-clock time at
-    /// which it is handed to the frame path instead of its recorded one, as a CAN socket
-    /// stamps what it receives: a live rehearsal (statuses carry the present time and
-    /// the daemon's latency figures count), where a plain replay reproduces the log's
-    /// own timing exactly.
-    Log {
-        path: PathBuf,
-        speed: f64,
-        looping: bool,
-        stamp_now: bool,
-    },
+pub enum DaemonError {
+    /// Options that cannot work together (exit 2).
+    Usage(String),
+    /// Another rollwatchd owns the services or the control socket, or another program
+    /// made a service of rollwatchd's name (exit 73, EX_CANTCREAT).
+    AlreadyRunning(String),
+    /// iceoryx2 could not be set up: its files, their permissions (exit 71, EX_OSERR).
+    Ipc(String),
+    /// The daemon ran and stopped, but the `--record` file lost frames (exit 74,
+    /// EX_IOERR): a black box that cannot write must not look complete.
+    RecordingIncomplete(String),
+    /// Anything else that stops it (exit 1).
+    Failed(String),
 }
 
-impl SourceSpec {
-    /// Refuses what cannot work: `--stamp-now` on a file at speed 0 would hand every frame
-    /// over at once, all stamped with nearly the same instant.
-    pub fn check(&self) -> Result<(), String> {
+impl DaemonError {
+    pub fn exit_code(&self) -> u8 {
         match self {
-            SourceSpec::Log {
-                path,
-                speed,
-                stamp_now: true,
-                ..
-            } if *speed == 0.0 && path.as_os_str() != "-" => Err(format!(
-                "--stamp-now with --speed 0: {} would be handed over all at once; stamp a \
-                 paced replay (--speed > 0) or standard input",
-                path.display()
-            )),
-            _ => Ok(()),
+            DaemonError::Usage(_) => 2,
+            DaemonError::AlreadyRunning(_) => 73,
+            DaemonError::Ipc(_) => 71,
+            DaemonError::RecordingIncomplete(_) => 74,
+            DaemonError::Failed(_) => 1,
+        }
+    }
+}
+
+impl std::fmt::Display for DaemonError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DaemonError::Usage(m)
+            | DaemonError::AlreadyRunning(m)
+            | DaemonError::Ipc(m)
+            | DaemonError::RecordingIncomplete(m)
+            | DaemonError::Failed(m) => f.write_str(m),
+        }
+    }
+}
+
+impl From<ServiceError> for DaemonError {
+    fn from(e: ServiceError) -> Self {
+        match e {
+            ServiceError::AlreadyRunning(m) | ServiceError::Foreign(m) => {
+                DaemonError::AlreadyRunning(m)
+            }
+            ServiceError::Ipc(m) => DaemonError::Ipc(m),
         }
     }
 }
@@ -144,396 +162,140 @@ pub fn apply_realtime(rt: &crate::config::RealtimeSettings) -> Result<(), String
     }
 }
 
-/// The iceoryx2 configuration for these settings.
-pub fn iceoryx2_config(s: &DaemonSettings) -> Result<Config, String> {
-    // Defaults, not a config file found by search: every participant must agree.
-    let mut c = Config::default();
-    if let Some(p) = &s.iceoryx2_prefix {
-        c.global.prefix =
-            FileName::new(p.as_bytes()).map_err(|e| format!("iceoryx2 prefix {p:?}: {e:?}"))?;
-    }
-    if let Some(r) = &s.iceoryx2_root_path {
-        c.global.set_root_path(
-            &iceoryx2::prelude::Path::new(r.as_bytes())
-                .map_err(|e| format!("iceoryx2 root path {r:?}: {e:?}"))?,
-        );
-    }
-    Ok(c)
+/// The id of group `name` (`None`: no such group).
+pub fn group_id(name: &str) -> Option<u32> {
+    let cname = std::ffi::CString::new(name).ok()?;
+    let mut buf = vec![0 as libc::c_char; 16 * 1024];
+    let mut grp: libc::group = unsafe { std::mem::zeroed() };
+    let mut result: *mut libc::group = std::ptr::null_mut();
+    // SAFETY: getgrnam_r writes into our buffers of the lengths given.
+    let rc = unsafe {
+        libc::getgrnam_r(
+            cname.as_ptr(),
+            &mut grp,
+            buf.as_mut_ptr(),
+            buf.len(),
+            &mut result,
+        )
+    };
+    (rc == 0 && !result.is_null()).then_some(grp.gr_gid)
 }
 
-/// Removes what dead earlier instances left behind.
-pub fn clean_stale_nodes(cfg: &Config) {
-    let mut cleaned = 0;
-    let _ = Node::<ipc::Service>::list(cfg, |state| {
-        if let NodeState::Dead(view) = state {
-            if view.try_remove_stale_resources().is_ok() {
-                cleaned += 1;
-            }
-        }
-        CallbackProgression::Continue
-    });
-    if cleaned > 0 {
-        tracing::info!(cleaned, "removed the iceoryx2 resources of dead nodes");
-    }
-}
-
-/// One envelope per implement configuration: the bare tractor first, then each
-/// `[[implement]]`. Loaded from the cache when it holds a valid blob of the same inputs;
-/// generated (and cached) otherwise. A corrupt cache file is rebuilt, never trusted.
-pub fn envelopes(
-    cfg: &VehicleConfig,
-    model: ModelKind,
-    cache_dir: Option<&Path>,
-) -> Result<Vec<Envelope>, String> {
-    let mut out = Vec::new();
-    let names = std::iter::once(None).chain(cfg.implements.iter().map(|i| Some(i.name.clone())));
-    for implement in names {
-        let req = EnvelopeRequest {
-            model,
-            pivot: PivotCase::Stop,
-            implement,
-            ..EnvelopeRequest::default()
-        };
-        let hash = Envelope::expected_input_hash(cfg, &req).map_err(|e| e.to_string())?;
-        let file = cache_dir.map(|d| d.join(format!("envelope-{}.cbor", hex::encode(&hash))));
-        if let Some(f) = &file {
-            if let Ok(bytes) = std::fs::read(f) {
-                match Envelope::from_cbor(&bytes) {
-                    Ok(e) if e.meta.input_hash == hash => {
-                        tracing::debug!(file = %f.display(), "envelope from cache");
-                        out.push(e);
-                        continue;
-                    }
-                    Ok(_) => {
-                        tracing::warn!(file = %f.display(), "cached envelope is for other inputs: rebuilding")
-                    }
-                    Err(e) => {
-                        tracing::warn!(file = %f.display(), error = %e, "cached envelope refused: rebuilding")
-                    }
-                }
-            }
-        }
-        let env = Envelope::generate(cfg, &req).map_err(|e| e.to_string())?;
-        if let Some(f) = &file {
-            let tmp = f.with_extension("cbor.tmp");
-            let written = std::fs::create_dir_all(f.parent().unwrap_or(Path::new(".")))
-                .and_then(|_| std::fs::write(&tmp, env.to_cbor()))
-                .and_then(|_| std::fs::rename(&tmp, f));
-            if let Err(e) = written {
-                let _ = std::fs::remove_file(&tmp);
-                tracing::warn!(file = %f.display(), error = %e, "could not cache the envelope (continuing without)");
-            }
-        }
-        out.push(env);
-    }
-    Ok(out)
-}
-
-/// A frame source event.
-enum Event {
-    Frame(Frame),
-    /// Nothing new; "now" in the source's time base.
-    Idle(i64),
-    Down(String),
-    Up,
-    End,
-}
-
-/// A candump log played with its recorded timing.
-/// Standard input as a line source that does not block the frame loop: at a line
-/// boundary with nothing buffered it waits at most `STDIN_POLL_MS` for data and then
-/// reports `TimedOut`, so heartbeats, control requests and the watchdog go on while a
-/// piped live source (`candump -L can0 | rollwatchd --source log:-`) is silent. Within
-/// a line it waits as long as it takes (writers write whole lines), so no line is split.
-struct PollingStdin {
-    buf: Box<[u8]>,
-    start: usize,
-    end: usize,
-    at_line_start: bool,
-}
-
-const STDIN_POLL_MS: i32 = 20;
-
-impl PollingStdin {
-    fn new() -> PollingStdin {
-        PollingStdin {
-            buf: vec![0u8; 64 * 1024].into_boxed_slice(),
-            start: 0,
-            end: 0,
-            at_line_start: true,
-        }
-    }
-}
-
-impl std::io::Read for PollingStdin {
-    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
-        let n = {
-            let avail = std::io::BufRead::fill_buf(self)?;
-            let n = avail.len().min(out.len());
-            out[..n].copy_from_slice(&avail[..n]);
-            n
-        };
-        std::io::BufRead::consume(self, n);
-        Ok(n)
-    }
-}
-
-impl BufRead for PollingStdin {
-    fn fill_buf(&mut self) -> std::io::Result<&[u8]> {
-        if self.start == self.end {
-            if self.at_line_start {
-                let mut pfd = libc::pollfd {
-                    fd: libc::STDIN_FILENO,
-                    events: libc::POLLIN,
-                    revents: 0,
-                };
-                // SAFETY: one valid pollfd, for the duration of the call.
-                let r = unsafe { libc::poll(&mut pfd, 1, STDIN_POLL_MS) };
-                if r == 0 {
-                    return Err(std::io::ErrorKind::TimedOut.into());
-                }
-                if r < 0 {
-                    let e = std::io::Error::last_os_error();
-                    if e.kind() == std::io::ErrorKind::Interrupted {
-                        return Err(std::io::ErrorKind::TimedOut.into());
-                    }
-                    return Err(e);
-                }
-            }
-            // SAFETY: reading into our own buffer of its full length.
-            let n = unsafe {
-                libc::read(
-                    libc::STDIN_FILENO,
-                    self.buf.as_mut_ptr().cast(),
-                    self.buf.len(),
-                )
-            };
-            if n < 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            self.start = 0;
-            self.end = n as usize;
-        }
-        Ok(&self.buf[self.start..self.end])
-    }
-
-    fn consume(&mut self, amt: usize) {
-        if amt > 0 {
-            self.at_line_start = self.buf[self.start + amt - 1] == b'\n';
-        }
-        self.start += amt;
-    }
-}
-
-struct LogSource {
-    reader: LogReader<Box<dyn BufRead>>,
+/// The black box (`--record`): every frame received, with its receive time, as a candump
+/// log. Buffered and written off the frame path (at most every 200 ms or 4 kB); a write
+/// that fails is warned about (at most once a minute) and its frames counted as lost,
+/// never dropped in silence.
+struct Recorder {
+    file: std::fs::File,
     path: PathBuf,
-    looping: bool,
-    /// Added to every timestamp (grows by one log span per loop).
-    offset_ns: i64,
-    first_t_ns: Option<i64>,
-    last_t_ns: i64,
-    speed: f64,
-    start: Option<(i64, Instant)>,
-    pending: Option<Frame>,
-    /// The last frame handed out and when: at speed 0 (frames as fast as they come) the
-    /// source's clock runs on from it with the wall clock while no frame arrives, so a
-    /// silent pipe ages into FAULT instead of freezing time.
-    last_handed: Option<(i64, Instant)>,
-    /// See [`SourceSpec::Log`]: frames and idle ticks on the wall clock.
-    stamp_now: bool,
-    /// The acceptance filters a CAN socket gets (the configured sensors). A data frame
-    /// none of them accepts carries nothing the pipeline uses: it is handed over at once
-    /// instead of at its due time (counted as unrelated all the same), so a paced replay
-    /// of a busy bus wakes the daemon only for its sensors, as the kernel's filters do
-    /// on a socket. What is published does not change: such a frame makes no status.
-    filters: Vec<(u32, u32)>,
-    done: bool,
-    bad_lines: u64,
+    iface: IfaceName,
+    buf: Vec<u8>,
+    frames_in_buf: u64,
+    since: Instant,
+    recorded: u64,
+    lost: u64,
+    last_error: Option<String>,
+    warned: Option<Instant>,
 }
 
-impl LogSource {
-    fn now_log(&self) -> i64 {
-        if self.stamp_now {
-            return system_time_ns(SystemTime::now());
-        }
-        match self.start {
-            Some((t0, w0)) if self.speed > 0.0 => {
-                t0 + (w0.elapsed().as_secs_f64() * self.speed * 1e9) as i64
-            }
-            Some((t0, _)) => match (self.pending, self.last_handed) {
-                (Some(f), _) => f.t_ns,
-                (None, Some((t, w))) => t + w.elapsed().as_nanos() as i64,
-                (None, None) => t0,
-            },
-            None => 0,
-        }
-    }
+impl Recorder {
+    const FLUSH_BYTES: usize = 4096;
+    const FLUSH_EVERY: Duration = Duration::from_millis(200);
 
-    /// A data frame no acceptance filter lets through (see `filters`).
-    fn filtered_out(&self, f: &Frame) -> bool {
-        f.kind == FrameKind::Data
-            && f.extended
-            && !self.filters.is_empty()
-            && !self
-                .filters
-                .iter()
-                .any(|&(id, mask)| f.id & mask == id & mask)
-    }
-
-    fn next(&mut self, max_wait: Duration) -> Event {
-        if self.pending.is_none() && !self.done {
-            loop {
-                match self.reader.next_record() {
-                    None if self.looping && self.first_t_ns.is_some() => {
-                        match std::fs::File::open(&self.path) {
-                            Ok(f) => {
-                                let input: Box<dyn BufRead> = Box::new(std::io::BufReader::new(f));
-                                self.reader = LogReader::new(input);
-                                let span = self.last_t_ns - self.first_t_ns.unwrap_or(0);
-                                self.offset_ns += span + 10_000_000;
-                                continue;
-                            }
-                            Err(e) => {
-                                tracing::error!(error = %e, "log reopen failed: ending the replay");
-                                self.done = true;
-                                break;
-                            }
-                        }
-                    }
-                    None => {
-                        self.done = true;
-                        break;
-                    }
-                    Some(Err(e)) if e.kind() == std::io::ErrorKind::TimedOut => {
-                        // A silent pipe: nothing yet, not the end.
-                        return Event::Idle(self.now_log());
-                    }
-                    Some(Err(e)) => {
-                        tracing::error!(error = %e, "log read error: ending the replay");
-                        self.done = true;
-                        break;
-                    }
-                    Some(Ok(Err(e))) => {
-                        self.bad_lines += 1;
-                        tracing::warn!(line = e.line, reason = e.reason, "log line skipped");
-                    }
-                    Some(Ok(Ok(Record::Frame(LogFrame { mut frame, .. })))) => {
-                        if self.offset_ns == 0 {
-                            self.first_t_ns.get_or_insert(frame.t_ns);
-                            self.last_t_ns = self.last_t_ns.max(frame.t_ns);
-                        }
-                        frame.t_ns += self.offset_ns;
-                        self.pending = Some(frame);
-                        break;
-                    }
-                    Some(Ok(Ok(_))) => {}
-                }
-            }
-        }
-        let Some(f) = self.pending else {
-            return Event::End;
-        };
-        let (t0, w0) = *self.start.get_or_insert((f.t_ns, Instant::now()));
-        if self.speed > 0.0 && !self.filtered_out(&f) {
-            let due =
-                w0 + Duration::from_secs_f64(((f.t_ns - t0).max(0) as f64 * 1e-9) / self.speed);
-            let now = Instant::now();
-            if due > now {
-                let wait = (due - now).min(max_wait);
-                std::thread::sleep(wait);
-                if Instant::now() < due {
-                    return Event::Idle(self.now_log());
-                }
-            }
-        }
-        self.pending = None;
-        self.last_handed = Some((f.t_ns, Instant::now()));
-        let mut f = f;
-        if self.stamp_now {
-            f.t_ns = system_time_ns(SystemTime::now());
-        }
-        Event::Frame(f)
-    }
-}
-
-enum Source {
-    Can(Box<CanSource>),
-    Log(Box<LogSource>),
-}
-
-impl Source {
-    fn open(
-        spec: &SourceSpec,
-        filters: Vec<(u32, u32)>,
-        timeout: Duration,
-    ) -> Result<Source, String> {
-        Ok(match spec {
-            SourceSpec::Can(iface) => {
-                let mut sc = SocketConfig::new(iface);
-                sc.filters = filters;
-                sc.read_timeout = timeout;
-                Source::Can(Box::new(CanSource::new(sc)))
-            }
-            SourceSpec::Log {
-                path,
-                speed,
-                looping,
-                stamp_now,
-            } => {
-                let input: Box<dyn BufRead> = if path.as_os_str() == "-" {
-                    Box::new(PollingStdin::new())
-                } else {
-                    Box::new(std::io::BufReader::new(
-                        std::fs::File::open(path)
-                            .map_err(|e| format!("{}: {e}", path.display()))?,
-                    ))
-                };
-                Source::Log(Box::new(LogSource {
-                    reader: LogReader::new(input),
-                    path: path.clone(),
-                    looping: *looping,
-                    offset_ns: 0,
-                    first_t_ns: None,
-                    last_t_ns: 0,
-                    speed: *speed,
-                    start: None,
-                    pending: None,
-                    last_handed: None,
-                    stamp_now: *stamp_now,
-                    filters,
-                    done: false,
-                    bad_lines: 0,
-                }))
-            }
+    fn create(path: &Path, iface: IfaceName) -> Result<Recorder, DaemonError> {
+        let file = std::fs::File::create(path).map_err(|e| {
+            DaemonError::Failed(format!("--record {}: cannot create: {e}", path.display()))
+        })?;
+        Ok(Recorder {
+            file,
+            path: path.to_path_buf(),
+            iface,
+            buf: Vec::with_capacity(2 * Self::FLUSH_BYTES),
+            frames_in_buf: 0,
+            since: Instant::now(),
+            recorded: 0,
+            lost: 0,
+            last_error: None,
+            warned: None,
         })
     }
 
-    fn next(&mut self, max_wait: Duration) -> Event {
-        match self {
-            Source::Can(c) => match c.poll() {
-                SocketEvent::Frame(f) => Event::Frame(f),
-                SocketEvent::Timeout => Event::Idle(system_time_ns(SystemTime::now())),
-                SocketEvent::BusError { bus_off: true, .. } => Event::Down("bus-off".into()),
-                SocketEvent::BusError { .. } => Event::Idle(system_time_ns(SystemTime::now())),
-                SocketEvent::Down { reason } => Event::Down(reason),
-                SocketEvent::Up => Event::Up,
+    fn record(&mut self, frame: &Frame) {
+        let _ = crate::can::candump::write_frame(
+            &mut self.buf,
+            &LogFrame {
+                iface: self.iface.clone(),
+                frame: *frame,
             },
-            Source::Log(l) => l.next(max_wait),
-        }
+        );
+        self.frames_in_buf += 1;
     }
 
-    fn is_up(&self) -> bool {
-        match self {
-            Source::Can(c) => c.is_up(),
-            Source::Log(_) => true,
+    /// Writes what is buffered if it is due (or `force`).
+    fn flush(&mut self, force: bool) {
+        if self.buf.is_empty()
+            || !(force
+                || self.buf.len() >= Self::FLUSH_BYTES
+                || self.since.elapsed() >= Self::FLUSH_EVERY)
+        {
+            return;
         }
+        match self.file.write_all(&self.buf) {
+            Ok(()) => self.recorded += self.frames_in_buf,
+            Err(e) => {
+                self.lost += self.frames_in_buf;
+                self.last_error = Some(e.to_string());
+                if self
+                    .warned
+                    .is_none_or(|w| w.elapsed() >= Duration::from_secs(60))
+                {
+                    tracing::warn!(
+                        file = %self.path.display(),
+                        error = %e,
+                        lost_frames = self.lost,
+                        "the recording cannot be written: frames are lost"
+                    );
+                    self.warned = Some(Instant::now());
+                }
+            }
+        }
+        self.buf.clear();
+        self.frames_in_buf = 0;
+        self.since = Instant::now();
+    }
+
+    /// Flushes, syncs, and says what was lost.
+    fn finish(mut self) -> Result<(), DaemonError> {
+        self.flush(true);
+        if let Err(e) = self.file.sync_data() {
+            // A device such as /dev/full cannot be synced; that is not a lost frame.
+            if e.raw_os_error() != Some(libc::EINVAL) {
+                self.last_error.get_or_insert(e.to_string());
+            }
+        }
+        if self.lost == 0 {
+            return Ok(());
+        }
+        Err(DaemonError::RecordingIncomplete(format!(
+            "--record {}: {} of {} frames could not be written ({})",
+            self.path.display(),
+            self.lost,
+            self.lost + self.recorded,
+            self.last_error.as_deref().unwrap_or("write error")
+        )))
     }
 }
 
 /// How often the frame loop looks after the watchdog, late joiners and control requests
 /// while frames flow (an idle loop does it on every wake-up, at least every heartbeat).
 const CHORES_EVERY: Duration = Duration::from_millis(10);
+/// Read-only control requests (iceoryx2) answered per chores pass; more wait for the next.
+const CONTROL_REQUESTS_PER_PASS: usize = 8;
+/// At most one implement switch per this interval.
+const MIN_SWITCH_INTERVAL_NS: i64 = 1_000_000_000;
+/// Refused or denied switch requests are logged at most once per this interval (the rest
+/// are counted, and the count logged with the next one).
+const CONTROL_LOG_EVERY: Duration = Duration::from_secs(1);
 
 /// Options of one daemon run.
 pub struct RunOptions {
@@ -545,18 +307,196 @@ pub struct RunOptions {
     pub exit_at_end: bool,
 }
 
-/// Runs the daemon until SIGTERM/SIGINT (or the end of a log source). Returns the exit
-/// status.
-pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> Result<(), String> {
+/// Switches, and what became of the requests, for `rollwatch status`.
+#[derive(Debug, Clone, Copy, Default)]
+struct SwitchCounters {
+    switches: u64,
+    denied: u64,
+    refused: u64,
+    last: Option<(u32, i32, i64)>,
+}
+
+/// The state the control socket's requests act on.
+struct Switcher<'a> {
+    cfg: &'a VehicleConfig,
+    policy: SwitchPolicy,
+    state: Option<StateFile>,
+    counters: SwitchCounters,
+    last_log: Option<Instant>,
+    unlogged: u64,
+}
+
+impl Switcher<'_> {
+    /// Logs a refused or denied request, rate-limited.
+    fn log_refusal(&mut self, peer: &Peer, what: &str, why: &str) {
+        if self
+            .last_log
+            .is_some_and(|t| t.elapsed() < CONTROL_LOG_EVERY)
+        {
+            self.unlogged += 1;
+            return;
+        }
+        tracing::warn!(
+            uid = peer.uid,
+            pid = peer.pid,
+            more = self.unlogged,
+            "implement switch {what}: {why}"
+        );
+        self.last_log = Some(Instant::now());
+        self.unlogged = 0;
+    }
+
+    /// Answers one control-socket line.
+    fn answer(
+        &mut self,
+        peer: &Peer,
+        line: &str,
+        pipeline: &mut Pipeline,
+        services: &Services,
+        speed_mps: f64,
+    ) -> String {
+        let Some(name) = line.strip_prefix("set ").map(str::trim) else {
+            self.counters.refused += 1;
+            return "error unknown request (expected: set NAME)".into();
+        };
+        let wanted = crate::replay::implement_index(self.cfg, Some(name)).ok();
+        let active = pipeline.monitor.active_index();
+        let now = monotonic_ns();
+        match self.policy.decide(peer, wanted, active, speed_mps, now) {
+            Decision::Switch(to) => {
+                if let Some(state) = &self.state {
+                    if let Err(e) = state.store(name, peer, wall_ns() / 1_000_000_000) {
+                        self.counters.refused += 1;
+                        let why =
+                            format!("cannot store the choice in {}: {e}", state.path().display());
+                        self.log_refusal(peer, "refused", &why);
+                        return format!("refused {why}");
+                    }
+                }
+                let from = implement_name(self.cfg, active);
+                pipeline.monitor.set_active(to);
+                self.policy.switched(now);
+                self.counters.switches += 1;
+                self.counters.last = Some((peer.uid, peer.pid, wall_ns() / 1_000_000_000));
+                tracing::warn!(
+                    uid = peer.uid,
+                    pid = peer.pid,
+                    from,
+                    to = name,
+                    speed_mps,
+                    persisted = self.state.is_some(),
+                    "active implement switched"
+                );
+                if let Err(e) = services.send_envelope(&pipeline.monitor.active().to_cbor()) {
+                    tracing::warn!(error = %e, "envelope not republished");
+                }
+                let _ = services
+                    .notifier
+                    .notify_with_custom_event_id(EventId::new(event_id::IMPLEMENT_SWITCHED));
+                format!("ok {name}")
+            }
+            Decision::Denied(why) => {
+                self.counters.denied += 1;
+                self.log_refusal(peer, "denied", &why);
+                format!("denied {why}")
+            }
+            Decision::Refused(why) => {
+                self.counters.refused += 1;
+                self.log_refusal(peer, "refused", &why);
+                format!("refused {why}")
+            }
+            Decision::Unknown => {
+                self.counters.refused += 1;
+                let known: Vec<&str> = std::iter::once("none")
+                    .chain(self.cfg.implements.iter().map(|i| i.name.as_str()))
+                    .collect();
+                format!("unknown (known: {})", known.join(", "))
+            }
+        }
+    }
+}
+
+fn implement_name(cfg: &VehicleConfig, index: usize) -> &str {
+    match index {
+        0 => "none",
+        i => cfg.implements.get(i - 1).map_or("?", |m| m.name.as_str()),
+    }
+}
+
+/// The active implement at start: the stored choice when it names a configured
+/// implement, else the configuration's `active_implement`.
+fn starting_implement(cfg: &VehicleConfig, state: Option<&StateFile>) -> usize {
+    let configured =
+        crate::replay::implement_index(cfg, cfg.active_implement.as_deref()).unwrap_or(0);
+    let Some(state) = state else {
+        return configured;
+    };
+    match state.load() {
+        Ok(None) => configured,
+        Ok(Some(c)) => match crate::replay::implement_index(cfg, Some(&c.active_implement)) {
+            Ok(i) => {
+                tracing::info!(
+                    implement = c.active_implement,
+                    file = %state.path().display(),
+                    switched_by_uid = c.switched_by_uid,
+                    switched_at_unix_s = c.switched_at_unix_s,
+                    "active implement restored"
+                );
+                i
+            }
+            Err(e) => {
+                tracing::warn!(
+                    file = %state.path().display(),
+                    "stored implement not used: {e}; using the configuration's"
+                );
+                configured
+            }
+        },
+        Err(e) => {
+            tracing::warn!("stored implement not used: {e}; using the configuration's");
+            configured
+        }
+    }
+}
+
+/// Runs the daemon until SIGTERM/SIGINT (or the end of a log source).
+pub fn run(
+    cfg: &VehicleConfig,
+    settings: &DaemonSettings,
+    opts: RunOptions,
+) -> Result<(), DaemonError> {
     let started = Instant::now();
-    opts.source.check()?;
-    apply_realtime(&settings.realtime)?;
-    // systemd's CacheDirectory= sets CACHE_DIRECTORY.
-    let cache_dir = settings
-        .cache_dir
+    opts.source.check().map_err(DaemonError::Usage)?;
+    apply_realtime(&settings.realtime).map_err(DaemonError::Failed)?;
+    if let Some(c) = &settings.cache_dir {
+        tracing::warn!(
+            cache_dir = %c.display(),
+            "[daemon] cache_dir is ignored: envelopes are generated at every start, never read \
+             from disk"
+        );
+    }
+    // systemd's StateDirectory= sets STATE_DIRECTORY.
+    let state = settings
+        .state_dir
         .clone()
-        .or_else(|| std::env::var_os("CACHE_DIRECTORY").map(PathBuf::from));
-    let mut pipeline = crate::replay::pipeline_with_cache(cfg, None, cache_dir.as_deref())?;
+        .or_else(|| std::env::var_os("STATE_DIRECTORY").map(PathBuf::from))
+        .and_then(|d| match std::fs::create_dir_all(&d) {
+            Ok(()) => Some(StateFile::in_dir(&d)),
+            Err(e) => {
+                tracing::warn!(dir = %d.display(), error = %e, "no state directory");
+                None
+            }
+        });
+    let envelopes = crate::envelope::for_configuration(cfg, cfg.model)
+        .map_err(|e| DaemonError::Failed(e.to_string()))?;
+    let active = starting_implement(cfg, state.as_ref());
+    let policy = SwitchPolicy::new(
+        &settings.admin_group,
+        group_id(&settings.admin_group),
+        MIN_SWITCH_INTERVAL_NS,
+        &envelopes,
+    );
+    let mut pipeline = Pipeline::new(cfg, cfg.model, envelopes, active);
     if stop_requested() {
         // SIGTERM while the envelopes were generated: nothing is shared yet, nothing to
         // clean up; READY was never sent.
@@ -565,93 +505,45 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
     }
     let envelope_blob = pipeline.monitor.active().to_cbor();
 
-    let ice = iceoryx2_config(settings)?;
-    clean_stale_nodes(&ice);
-    let node = NodeBuilder::new()
-        .config(&ice)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
-    let status_name: ServiceName = settings
-        .status_service
-        .as_str()
-        .try_into()
-        .map_err(|e| format!("service name {:?}: {e:?}", settings.status_service))?;
-    let status_service = node
-        .service_builder(&status_name)
-        .publish_subscribe::<StabilityStatus>()
-        .history_size(1)
-        .subscriber_max_buffer_size(16)
-        .max_subscribers(16)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| format!("iceoryx2 service {}: {e:?}", settings.status_service))?;
-    let publisher = status_service
-        .publisher_builder()
-        .create()
-        .map_err(|e| format!("iceoryx2 publisher: {e:?}"))?;
-    let event_service = node
-        .service_builder(&status_name)
-        .event()
-        .open_or_create()
-        .map_err(|e| format!("iceoryx2 event service {}: {e:?}", settings.status_service))?;
-    let notifier = event_service
-        .notifier_builder()
-        .create()
-        .map_err(|e| format!("iceoryx2 notifier: {e:?}"))?;
-    let envelope_name: ServiceName = settings
-        .envelope_service
-        .as_str()
-        .try_into()
-        .map_err(|e| format!("service name {:?}: {e:?}", settings.envelope_service))?;
-    let envelope_service = node
-        .service_builder(&envelope_name)
-        .publish_subscribe::<[u8]>()
-        .history_size(1)
-        .subscriber_max_buffer_size(1)
-        .open_or_create()
-        .map_err(|e| format!("iceoryx2 service {}: {e:?}", settings.envelope_service))?;
-    let envelope_pub = envelope_service
-        .publisher_builder()
-        .initial_max_slice_len(envelope_blob.len())
-        .allocation_strategy(AllocationStrategy::PowerOfTwo)
-        .create()
-        .map_err(|e| format!("iceoryx2 envelope publisher: {e:?}"))?;
-    let send_envelope = |blob: &[u8]| -> Result<(), String> {
-        let s = envelope_pub
-            .loan_slice_uninit(blob.len())
-            .map_err(|e| format!("envelope loan: {e:?}"))?;
-        s.write_from_slice(blob)
-            .send()
-            .map_err(|e| format!("envelope send: {e:?}"))?;
-        Ok(())
+    let ice = crate::services::iceoryx2_config(settings).map_err(DaemonError::Failed)?;
+    crate::services::warn_if_shared_shm();
+    clean_stale(&ice);
+    let node = crate::services::node(&ice)?;
+    let services = Services::open(&node, settings, envelope_blob.len())?;
+    services
+        .send_envelope(&envelope_blob)
+        .map_err(DaemonError::Ipc)?;
+    let mut control_socket = match &settings.control_socket {
+        None => None,
+        Some(p) => match ControlSocket::bind(p) {
+            Ok(s) => Some(s),
+            Err(BindError::InUse(m)) => return Err(DaemonError::AlreadyRunning(m)),
+            Err(BindError::Other(m)) => {
+                tracing::warn!(
+                    "implement switching unavailable: control socket {m} ([daemon] control_socket)"
+                );
+                None
+            }
+        },
     };
-    send_envelope(&envelope_blob)?;
-
-    let control_name: ServiceName = settings
-        .control_service
-        .as_str()
-        .try_into()
-        .map_err(|e| format!("service name {:?}: {e:?}", settings.control_service))?;
-    let control = node
-        .service_builder(&control_name)
-        .request_response::<ControlRequest, ControlResponse>()
-        .open_or_create()
-        .map_err(|e| format!("iceoryx2 service {}: {e:?}", settings.control_service))?;
-    let server = control
-        .server_builder()
-        .create()
-        .map_err(|e| format!("iceoryx2 server: {e:?}"))?;
+    let mut switcher = Switcher {
+        cfg,
+        policy,
+        state,
+        counters: SwitchCounters::default(),
+        last_log: None,
+        unlogged: 0,
+    };
+    if switcher.state.is_none() && control_socket.is_some() {
+        tracing::warn!(
+            "the implement choice is not persisted: no state directory ([daemon] state_dir or \
+             systemd's StateDirectory=)"
+        );
+    }
     let mut names = [[0u8; crate::control::NAME_LEN]; crate::control::MAX_IMPLEMENTS + 1];
     let implement_count = (cfg.implements.len() + 1).min(crate::control::MAX_IMPLEMENTS + 1);
-    names[0] = crate::control::name_field("none");
-    for (i, imp) in cfg
-        .implements
-        .iter()
-        .take(crate::control::MAX_IMPLEMENTS)
-        .enumerate()
-    {
-        names[i + 1] = crate::control::name_field(&imp.name);
+    for (i, n) in names.iter_mut().enumerate().take(implement_count) {
+        *n = crate::control::name_field(implement_name(cfg, i));
     }
     let mut latency = LatencyHistogram::default();
     let mut bus_downs = 0u64;
@@ -669,27 +561,27 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
 
     let heartbeat = Duration::from_millis(settings.heartbeat_ms);
     let filters = pipeline.input.can_filters().to_vec();
-    let mut source = Source::open(&opts.source, filters, heartbeat)?;
+    let mut source = Source::open(&opts.source, filters, heartbeat).map_err(DaemonError::Failed)?;
     if !source.is_up() {
         tracing::warn!("CAN interface not available: publishing FAULT (bus down) and retrying");
         pipeline.set_bus_down(true);
     }
-    let mut recorder = match &opts.record {
-        Some(p) => Some(std::io::BufWriter::new(
-            std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?,
-        )),
-        None => None,
-    };
-    let iface_name: crate::can::candump::IfaceName = match &opts.source {
+    let iface_name: IfaceName = match &opts.source {
         SourceSpec::Can(i) => i.as_str().try_into().unwrap_or_default(),
         SourceSpec::Log { .. } => "log".try_into().unwrap_or_default(),
+    };
+    let mut recorder = match &opts.record {
+        Some(p) => Some(Recorder::create(p, iface_name)?),
+        None => None,
     };
 
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
     tracing::info!(
         startup_ms = started.elapsed().as_millis() as u64,
         envelopes = pipeline.monitor.envelopes().len(),
+        implement = implement_name(cfg, pipeline.monitor.active_index()),
         source = ?opts.source,
+        control_socket = ?control_socket.as_ref().map(|s| s.path().display().to_string()),
         "rollwatchd ready"
     );
     // Pinged from this loop only: a stuck loop stops the pings and systemd restarts us.
@@ -699,30 +591,34 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
     let mut last_level = None;
     let mut last_connections = Instant::now();
     let mut last_chores = Instant::now();
+    let mut speed_mps = f64::NAN;
 
-    let publish = |out: &Output| -> Result<(), String> {
+    let publish = |out: &Output| -> Result<(), DaemonError> {
         let mut st = out.status;
-        st.publish_t_ns = system_time_ns(SystemTime::now());
-        publisher
+        st.publish_t_ns = wall_ns();
+        st.publish_mono_ns = monotonic_ns();
+        services
+            .status
             .send_copy(st)
-            .map_err(|e| format!("status send: {e:?}"))?;
+            .map_err(|e| DaemonError::Ipc(format!("status send: {e:?}")))?;
         // Every sample wakes blocked displays; the event id says whether the level
-        // changed (1) or not (0).
-        let _ = notifier.notify_with_custom_event_id(EventId::new(usize::from(out.level_changed)));
+        // changed.
+        let id = if out.level_changed {
+            event_id::LEVEL_CHANGED
+        } else {
+            event_id::SAMPLE
+        };
+        let _ = services
+            .notifier
+            .notify_with_custom_event_id(EventId::new(id));
         Ok(())
     };
 
     while !stop_requested() {
         let out = match source.next(heartbeat) {
             Event::Frame(f) => {
-                if let Some(w) = recorder.as_mut() {
-                    let _ = crate::can::candump::write_frame(
-                        w,
-                        &LogFrame {
-                            iface: iface_name.clone(),
-                            frame: f,
-                        },
-                    );
+                if let Some(r) = recorder.as_mut() {
+                    r.record(&f);
                 }
                 if pipeline.bus_down() && source.is_up() {
                     // Traffic again after a bus-off (the controller recovered without the
@@ -739,7 +635,7 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
                 tracing::warn!(%reason, "CAN down");
                 bus_downs += 1;
                 pipeline.set_bus_down(true);
-                Some(pipeline.handle_tick(system_time_ns(SystemTime::now())))
+                Some(pipeline.handle_tick(wall_ns()))
             }
             Event::Up => {
                 tracing::info!("CAN up");
@@ -751,19 +647,16 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
                     break;
                 }
                 std::thread::sleep(heartbeat);
-                let now = match &source {
-                    Source::Log(l) => l.now_log(),
-                    Source::Can(_) => system_time_ns(SystemTime::now()),
-                };
-                Some(pipeline.handle_tick(now))
+                Some(pipeline.handle_tick(source.now()))
             }
         };
         if let Some(o) = &out {
             publish(o)?;
             pipeline.after_publish();
             published += 1;
+            speed_mps = o.status.speed_mps;
             if live && o.status.flags & crate::status::daemon_flags::HEARTBEAT == 0 {
-                latency.record(system_time_ns(SystemTime::now()) - o.status.frame_t_ns);
+                latency.record(wall_ns() - o.status.frame_t_ns);
             }
             last_publish = Instant::now();
             if last_level != Some(o.status.level) {
@@ -774,7 +667,7 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
                     sd_notify::notify(&[sd_notify::NotifyState::Status(&format!("level {level}"))]);
             }
         }
-        // The loop's chores (watchdog, late joiners, control requests) at most every
+        // The loop's chores (watchdog, late joiners, control, the recording) at most every
         // CHORES_EVERY, not after every frame: between a status's notification and the
         // next blocking read the loop does only what cannot wait (and, one status in
         // thirty, the safe-heading ring it kept off the frame → status path).
@@ -789,48 +682,35 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
         // Late joiners get their history sample (status, envelope) on the next send or
         // here: twice a second, off the per-frame path.
         if last_connections.elapsed() >= Duration::from_millis(500) {
-            let _ = publisher.update_connections();
-            let _ = envelope_pub.update_connections();
+            let _ = services.status.update_connections();
+            let _ = services.envelope.update_connections();
             last_connections = Instant::now();
         }
-
-        // Control requests: cheap to poll, rare to arrive.
-        while let Ok(Some(req)) = server.receive() {
+        if let Some(r) = recorder.as_mut() {
+            r.flush(false);
+        }
+        if let Some(sock) = control_socket.as_mut() {
+            sock.poll(Instant::now(), |peer, line| {
+                switcher.answer(peer, line, &mut pipeline, &services, speed_mps)
+            });
+        }
+        // Read-only control requests: cheap to poll, rare to arrive; a bounded number per
+        // pass, so a flood cannot hold the loop.
+        for _ in 0..CONTROL_REQUESTS_PER_PASS {
+            let Ok(Some(req)) = services.control.receive() else {
+                break;
+            };
             let mut resp = ControlResponse {
                 result: RESULT_OK,
-                active: 0,
+                active: pipeline.monitor.active_index() as u32,
                 implement_count: implement_count as u32,
                 _pad: 0,
                 implements: names,
                 counters: DaemonCounters::default(),
             };
-            match req.command {
-                COMMAND_LIST | COMMAND_COUNTERS => {}
-                COMMAND_SET_IMPLEMENT => {
-                    let wanted = req.name();
-                    let idx = if wanted == "none" {
-                        Some(0)
-                    } else {
-                        cfg.implements
-                            .iter()
-                            .position(|i| i.name == wanted)
-                            .map(|i| i + 1)
-                    };
-                    match idx {
-                        Some(i) if pipeline.monitor.set_active(i) => {
-                            tracing::info!(implement = wanted, "active implement switched");
-                            if let Err(e) =
-                                send_envelope(&pipeline.monitor.envelopes()[i].to_cbor())
-                            {
-                                tracing::warn!(error = %e, "envelope not republished");
-                            }
-                        }
-                        _ => resp.result = RESULT_UNKNOWN_IMPLEMENT,
-                    }
-                }
-                _ => resp.result = RESULT_BAD_REQUEST,
+            if !matches!(req.command, COMMAND_LIST | COMMAND_COUNTERS) {
+                resp.result = RESULT_BAD_REQUEST;
             }
-            resp.active = pipeline.monitor.active_index() as u32;
             let c = &mut resp.counters;
             let ic = pipeline.input.counters;
             c.frames = ic.frames;
@@ -841,12 +721,20 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
             c.remote = ic.remote;
             c.error_frames = ic.error_frames;
             c.degraded_fields = ic.degraded_fields;
-            c.bad_log_lines = match &source {
-                Source::Log(l) => l.bad_lines,
-                Source::Can(_) => 0,
-            };
+            c.bad_log_lines = source.bad_lines();
             c.bus_downs = bus_downs;
             c.published = published;
+            let sc = switcher.counters;
+            c.switches = sc.switches;
+            c.switches_denied = sc.denied;
+            c.switches_refused = sc.refused;
+            c.control_dropped = control_socket.as_ref().map_or(0, |s| s.counters.dropped);
+            if let Some((uid, pid, t)) = sc.last {
+                c.last_switch_uid = uid;
+                c.last_switch_pid = pid;
+                c.last_switch_unix_s = t;
+            }
+            c.record_lost_frames = recorder.as_ref().map_or(0, |r| r.lost);
             latency.fill(c);
             let profiles = pipeline.input.profiles();
             c.sensor_count = profiles.len().min(16) as u32;
@@ -861,16 +749,23 @@ pub fn run(cfg: &VehicleConfig, settings: &DaemonSettings, opts: RunOptions) -> 
         }
     }
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
-    if let Some(mut w) = recorder {
-        use std::io::Write as _;
-        let _ = w.flush();
-    }
     tracing::info!(
         frames = pipeline.input.counters.frames,
         used = pipeline.input.counters.used,
         wrong_source = pipeline.input.counters.wrong_source,
+        switches = switcher.counters.switches,
         "rollwatchd stopping"
     );
-    // Ports, services and the node drop here, removing their shared memory.
-    Ok(())
+    // Ports, services, the node and the control socket drop here, removing their files.
+    drop(control_socket);
+    match recorder {
+        Some(r) => r.finish(),
+        None => Ok(()),
+    }
+}
+
+/// Removes the iceoryx2 resources dead earlier instances left, so their services can be
+/// created or taken over.
+fn clean_stale(ice: &Config) {
+    crate::services::clean_stale_nodes(ice);
 }

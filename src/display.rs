@@ -14,6 +14,7 @@ use ratatui::widgets::canvas::{Canvas, Circle, Points};
 use ratatui::widgets::{Block, Borders, Paragraph};
 
 use crate::envelope::Envelope;
+use crate::guard::{Distrust, Guard};
 use crate::status::{StabilityStatus, daemon_flags};
 
 /// What the band shows.
@@ -53,7 +54,8 @@ impl Band {
 /// Display settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DisplayConfig {
-    /// No status for this long: the daemon is quiet, show FAULT and grey the values.
+    /// A status older than this (on the monotonic clock): the daemon is quiet, show
+    /// FAULT and grey the values.
     pub stale_ns: i64,
     /// NO_COLOR: bold/inverse instead of colours.
     pub monochrome: bool,
@@ -78,18 +80,17 @@ pub struct Alarm {
     pub sound: bool,
 }
 
-/// Everything the display shows.
+/// Everything the display shows. Times are the display's CLOCK_MONOTONIC, ns.
 pub struct DisplayState {
     pub cfg: DisplayConfig,
-    last: Option<(StabilityStatus, i64)>,
+    /// The stream's trust: freshness, one publisher, contiguous sequence.
+    guard: Guard,
     envelope: Option<Envelope>,
     trail: VecDeque<(f64, f64, i64)>,
     /// (time, level) of the last 60 s, one entry per second.
     history: VecDeque<(i64, Band)>,
     acked_until_ns: i64,
     last_band: Band,
-    /// The daemon has been seen at least once.
-    seen: bool,
 }
 
 /// The flags worth a line on the screen (everything but the heartbeat marker).
@@ -101,13 +102,12 @@ impl DisplayState {
     pub fn new(cfg: DisplayConfig) -> DisplayState {
         DisplayState {
             cfg,
-            last: None,
+            guard: Guard::new(cfg.stale_ns),
             envelope: None,
             trail: VecDeque::new(),
             history: VecDeque::new(),
             acked_until_ns: 0,
             last_band: Band::Waiting,
-            seen: false,
         }
     }
 
@@ -115,24 +115,34 @@ impl DisplayState {
         self.envelope = Some(e);
     }
 
-    /// The daemon's status is stale (or was never seen) at `now`.
+    /// A (new) connection to the status service, which admits `max_publishers`.
+    pub fn connected(&mut self, max_publishers: usize) {
+        self.guard.connected(max_publishers);
+    }
+
+    /// Why the newest status is not to be believed at `now` (stale, foreign, a gap), or
+    /// `None` when it is.
+    pub fn distrust(&self, now_ns: i64) -> Option<Distrust> {
+        self.guard.judge(now_ns).err()
+    }
+
+    /// The daemon's status is not to be believed (or was never seen) at `now`.
     pub fn stale(&self, now_ns: i64) -> bool {
-        self.last
-            .is_none_or(|(_, t)| now_ns - t > self.cfg.stale_ns)
+        self.distrust(now_ns).is_some()
     }
 
     pub fn band(&self, now_ns: i64) -> Band {
-        match self.last {
-            None => Band::Waiting,
-            Some(_) if self.stale(now_ns) => Band::Fault,
-            Some((s, _)) => Band::of_level(s.level),
+        match self.guard.judge(now_ns) {
+            Err(Distrust::NoData) => Band::Waiting,
+            Err(_) => Band::Fault,
+            Ok(s) => Band::of_level(s.level),
         }
     }
 
-    /// Feeds one status received at `now`; says whether to sound the alarm.
-    pub fn handle_status(&mut self, s: StabilityStatus, now_ns: i64) -> Alarm {
-        self.seen = true;
-        self.last = Some((s, now_ns));
+    /// Feeds one status received at `now` from publisher `from`; says whether to sound
+    /// the alarm.
+    pub fn handle_status(&mut self, s: StabilityStatus, from: u128, now_ns: i64) -> Alarm {
+        self.guard.receive(from, &s);
         if s.beta_eff_deg.is_finite() && s.sigma_eff_deg.is_finite() {
             self.trail
                 .push_back((s.sigma_eff_deg, s.beta_eff_deg, now_ns));
@@ -290,9 +300,9 @@ impl DisplayState {
                 "—".to_string()
             }
         };
-        match self.last {
+        match self.guard.newest() {
             None => lines.push(Line::from("waiting for rollwatchd …")),
-            Some((s, t)) => {
+            Some(s) => {
                 let pct = s.beta_deg.to_radians().tan() * 100.0;
                 let row = |k: &str, v: String| {
                     Line::from(vec![
@@ -342,21 +352,19 @@ impl DisplayState {
                     "implement/model",
                     format!("{imp} / {}", s.model as char),
                 ));
-                let age_ms = (now_ns - t) / 1_000_000;
-                lines.push(row(
-                    "data age",
-                    format!(
-                        "{} ms",
-                        if s.data_age_ms == u32::MAX {
-                            age_ms
-                        } else {
-                            age_ms + i64::from(s.data_age_ms)
-                        }
-                    ),
-                ));
-                let mut words = flag_words(s.flags);
-                if stale {
-                    words.insert(0, "NO DATA FROM ROLLWATCHD");
+                // The status's own age (monotonic) plus its slope's age at the daemon;
+                // a negative age is another clock's, shown as such, never as fresh.
+                let age_ms = self.guard.age_ms(now_ns).unwrap_or(0);
+                let data_age = if s.data_age_ms == u32::MAX || age_ms < 0 {
+                    age_ms
+                } else {
+                    age_ms + i64::from(s.data_age_ms)
+                };
+                lines.push(row("data age", format!("{data_age} ms")));
+                let mut words: Vec<String> =
+                    flag_words(s.flags).into_iter().map(String::from).collect();
+                if let Some(d) = self.distrust(now_ns) {
+                    words.insert(0, d.words());
                 }
                 if !words.is_empty() {
                     lines.push(Line::from(""));
@@ -379,7 +387,7 @@ impl DisplayState {
         let r = 60.0;
         let stale = self.stale(now_ns);
         let env = self.envelope.as_ref();
-        let last = self.last.map(|(s, _)| s);
+        let last = self.guard.newest().copied();
         let trail: Vec<(f64, f64)> = self.trail.iter().map(|(s, b, _)| polar(*s, *b)).collect();
         let canvas = Canvas::default()
             .block(

@@ -3,21 +3,15 @@
 //! the alarm bell/command. The view itself is `display`.
 
 use std::io::Write;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use crossterm::event::{self, Event, KeyCode, KeyModifiers};
 use iceoryx2::prelude::*;
 
+use crate::clock::monotonic_ns as now_ns;
 use crate::display::{DisplayConfig, DisplayState};
 use crate::envelope::Envelope;
 use crate::status::StabilityStatus;
-
-fn now_ns() -> i64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_nanos() as i64)
-        .unwrap_or(0)
-}
 
 /// Terminal options.
 pub struct TerminalOptions {
@@ -29,11 +23,12 @@ type StatusSub = iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityS
 type EnvSub = iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>;
 type Listen = iceoryx2::port::listener::Listener<ipc::Service>;
 
-/// Opens (or re-opens, after a daemon restart) the services; `None` while absent.
+/// Opens (or re-opens, after a daemon restart) the services; `None` while absent. Also
+/// how many publishers the status service admits (rollwatchd creates it for one).
 fn connect(
     node: &Node<ipc::Service>,
     cfg: &crate::vehicle::VehicleConfig,
-) -> Option<(StatusSub, Listen, Option<EnvSub>)> {
+) -> Option<(StatusSub, Listen, Option<EnvSub>, usize)> {
     let st: ServiceName = cfg.daemon.status_service.as_str().try_into().ok()?;
     let en: ServiceName = cfg.daemon.envelope_service.as_str().try_into().ok()?;
     let s = node
@@ -50,7 +45,8 @@ fn connect(
         .open()
         .ok()
         .and_then(|s| s.subscriber_builder().create().ok());
-    Some((sub, listener, env))
+    let max_publishers = s.static_config().max_publishers();
+    Some((sub, listener, env, max_publishers))
 }
 
 /// Runs the full-screen display until q / Ctrl-C (or `stop` says so).
@@ -59,7 +55,7 @@ pub fn run(
     args: &TerminalOptions,
     stop: Option<&dyn Fn() -> bool>,
 ) -> Result<(), String> {
-    let ice = crate::daemon::iceoryx2_config(&cfg.daemon)?;
+    let ice = crate::services::iceoryx2_config(&cfg.daemon)?;
     let node = NodeBuilder::new()
         .config(&ice)
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -70,9 +66,18 @@ pub fn run(
         monochrome: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
         ..DisplayConfig::default()
     });
-    // ratatui::init puts the terminal in raw mode on the alternate screen and restores
-    // it on panic; restore() below on every normal exit.
-    let mut terminal = ratatui::init();
+    use std::io::IsTerminal;
+    if !(std::io::stdin().is_terminal() && std::io::stdout().is_terminal()) {
+        return Err(
+            "rollwatch-display needs a terminal (its standard input and output are not one); \
+             for scripts and services without a screen use --json or --once"
+                .into(),
+        );
+    }
+    // ratatui puts the terminal in raw mode on the alternate screen and restores it on
+    // panic; restore() below on every normal exit.
+    let mut terminal =
+        ratatui::try_init().map_err(|e| format!("rollwatch-display: the terminal: {e}"))?;
     let mut conn = None;
     let mut last_try = Instant::now() - Duration::from_secs(1);
     let mut last_draw = Instant::now() - Duration::from_secs(1);
@@ -84,14 +89,20 @@ pub fn run(
             if conn.is_none() && last_try.elapsed() >= Duration::from_millis(500) {
                 last_try = Instant::now();
                 conn = connect(&node, cfg);
+                if let Some(c) = &conn {
+                    state.connected(c.3);
+                }
             }
             let mut sound = false;
             let mut lost = false;
-            if let Some((sub, listener, env)) = &conn {
+            if let Some((sub, listener, env, _)) = &conn {
                 let _ = listener.timed_wait(|_| {}, Duration::from_millis(50));
                 loop {
                     match sub.receive() {
-                        Ok(Some(s)) => sound |= state.handle_status(*s, now_ns()).sound,
+                        Ok(Some(s)) => {
+                            let from = s.header().publisher_id().value();
+                            sound |= state.handle_status(*s, from, now_ns()).sound;
+                        }
                         Ok(None) => break,
                         Err(_) => {
                             lost = true;

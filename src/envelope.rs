@@ -227,6 +227,29 @@ impl AnyModel {
     }
 }
 
+/// Every envelope a configuration needs, generated (never read from disk: a limit that
+/// came from a file could have been planted): the bare tractor first, then each
+/// `[[implement]]` in order — the index the monitor, the status and the control use.
+pub fn for_configuration(
+    cfg: &VehicleConfig,
+    model: ModelKind,
+) -> Result<Vec<Envelope>, EnvelopeError> {
+    std::iter::once(None)
+        .chain(cfg.implements.iter().map(|i| Some(i.name.clone())))
+        .map(|implement| {
+            Envelope::generate(
+                cfg,
+                &EnvelopeRequest {
+                    model,
+                    pivot: PivotCase::Stop,
+                    implement,
+                    ..EnvelopeRequest::default()
+                },
+            )
+        })
+        .collect()
+}
+
 impl Envelope {
     /// Generates the envelope the request describes for this configuration.
     pub fn generate(cfg: &VehicleConfig, req: &EnvelopeRequest) -> Result<Envelope, EnvelopeError> {

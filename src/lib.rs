@@ -6,18 +6,25 @@
 
 pub mod calibrate;
 pub mod can;
+pub mod clock;
 pub mod config;
 pub mod control;
+pub mod control_socket;
 pub mod daemon;
 pub mod display;
 pub mod display_terminal;
 pub mod envelope;
 pub mod estimator;
+pub mod guard;
 pub mod model;
 pub mod monitor;
 pub mod pipeline;
 pub mod plot;
 pub mod replay;
+pub mod services;
 pub mod simulate;
+pub mod source;
+pub mod state_file;
 pub mod status;
+pub mod switching;
 pub mod vehicle;

@@ -269,30 +269,25 @@ pub fn replay<R: BufRead>(
     Ok(sum)
 }
 
-/// The pipeline for a configuration, all envelopes (through the cache in `cache_dir`,
-/// if any), with `implement` (or the configuration's `active_implement`; "none" = bare
-/// tractor) active. The one way the daemon, the replay and the tools build the core.
-pub fn pipeline_with_cache(
-    cfg: &VehicleConfig,
-    implement: Option<&str>,
-    cache_dir: Option<&std::path::Path>,
-) -> Result<Pipeline, String> {
-    let envs = crate::daemon::envelopes(cfg, cfg.model, cache_dir)?;
-    let wanted = implement.or(cfg.active_implement.as_deref());
-    let active = match wanted {
-        None | Some("none") => 0,
-        Some(n) => {
-            cfg.implements
-                .iter()
-                .position(|i| i.name == n)
-                .ok_or_else(|| format!("implement \"{n}\" is not in the configuration"))?
-                + 1
-        }
-    };
+/// The pipeline for a configuration, all its envelopes generated, with `implement` (or
+/// the configuration's `active_implement`; "none" = bare tractor) active. The one way
+/// the daemon, the replay and the tools build the core.
+pub fn pipeline_for(cfg: &VehicleConfig, implement: Option<&str>) -> Result<Pipeline, String> {
+    let envs = crate::envelope::for_configuration(cfg, cfg.model).map_err(|e| e.to_string())?;
+    let active = implement_index(cfg, implement.or(cfg.active_implement.as_deref()))?;
     Ok(Pipeline::new(cfg, cfg.model, envs, active))
 }
 
-/// [`pipeline_with_cache`] without a cache.
-pub fn pipeline_for(cfg: &VehicleConfig, implement: Option<&str>) -> Result<Pipeline, String> {
-    pipeline_with_cache(cfg, implement, None)
+/// The envelope index of an implement name: 0 for `None` or "none" (the bare tractor),
+/// then the `[[implement]]` list in order.
+pub fn implement_index(cfg: &VehicleConfig, name: Option<&str>) -> Result<usize, String> {
+    match name {
+        None | Some("none") => Ok(0),
+        Some(n) => cfg
+            .implements
+            .iter()
+            .position(|i| i.name == n)
+            .map(|i| i + 1)
+            .ok_or_else(|| format!("implement \"{n}\" is not in the configuration")),
+    }
 }

@@ -9,9 +9,9 @@ use crate::monitor::{Assessment, Level};
 use crate::vehicle::ModelKind;
 
 /// Layout version carried in every sample.
-pub const STATUS_VERSION: u32 = 1;
+pub const STATUS_VERSION: u32 = 2;
 /// The iceoryx2 type name (openers are matched on it, its size and alignment).
-pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v1";
+pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v2";
 
 /// Daemon-level flags, above the estimator's (`estimator::flags`, bits 0..15).
 pub mod daemon_flags {
@@ -24,7 +24,7 @@ pub mod daemon_flags {
 /// One status sample. All angles in degrees, NaN where unknown.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("rollwatch.StabilityStatus.v1")]
+#[type_name("rollwatch.StabilityStatus.v2")]
 pub struct StabilityStatus {
     /// [`STATUS_VERSION`].
     pub version: u32,
@@ -40,8 +40,13 @@ pub struct StabilityStatus {
     pub sequence: u64,
     /// Receive time of the newest frame used, ns since the Unix epoch.
     pub frame_t_ns: i64,
-    /// When this sample was published, ns since the Unix epoch.
+    /// When this sample was published, ns since the Unix epoch (for logs; it can be
+    /// stepped: never judge freshness with it).
     pub publish_t_ns: i64,
+    /// When this sample was published, CLOCK_MONOTONIC ns of the daemon's host: a
+    /// client's freshness test is its own CLOCK_MONOTONIC minus this (see
+    /// [`crate::guard`]; negative means another clock, i.e. not this host's daemon).
+    pub publish_mono_ns: i64,
     pub beta_deg: f64,
     pub sigma_deg: f64,
     pub beta_eff_deg: f64,
@@ -96,6 +101,7 @@ impl StabilityStatus {
             sequence,
             frame_t_ns,
             publish_t_ns,
+            publish_mono_ns: 0,
             beta_deg: a.beta_deg,
             sigma_deg: a.sigma_deg,
             beta_eff_deg: a.beta_eff_deg,
@@ -241,6 +247,7 @@ impl StabilityStatus {
         m.insert("level".into(), self.level().name().into());
         m.insert("frame_t_ns".into(), self.frame_t_ns.into());
         m.insert("publish_t_ns".into(), self.publish_t_ns.into());
+        m.insert("publish_mono_ns".into(), self.publish_mono_ns.into());
         for (k, v) in VALUE_NAMES.iter().zip(self.values()) {
             m.insert(
                 (*k).into(),
@@ -306,6 +313,7 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
         f!(sequence),
         f!(frame_t_ns),
         f!(publish_t_ns),
+        f!(publish_mono_ns),
         f!(beta_deg),
         f!(sigma_deg),
         f!(beta_eff_deg),

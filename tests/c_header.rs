@@ -42,6 +42,6 @@ fn c_header_layout_matches_rust() {
     }
     assert_eq!(
         std::mem::size_of::<rollwatch::status::StabilityStatus>(),
-        168
+        176
     );
 }

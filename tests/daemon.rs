@@ -24,9 +24,9 @@ fn dir(tag: &str) -> PathBuf {
 /// The default configuration, isolated: own iceoryx2 prefix and cache.
 fn config(d: &Path, prefix: &str) -> PathBuf {
     let text = format!(
-        "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncache_dir = \"{}\"\nheartbeat_ms = 50\n",
+        "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 50\n",
         include_str!("../config/rollwatch.toml"),
-        d.join("cache").display()
+        d.join("control.sock").display()
     );
     let p = d.join("rollwatch.toml");
     std::fs::write(&p, text).unwrap();
@@ -63,7 +63,7 @@ fn daemon(cfg: &Path, source: &str, extra: &[&str]) -> Child {
 
 fn offline(cfg: &Path, log: &Path) -> Vec<StabilityStatus> {
     let cfg = rollwatch::config::load(cfg).unwrap();
-    let envs = rollwatch::daemon::envelopes(&cfg, cfg.model, None).unwrap();
+    let envs = rollwatch::envelope::for_configuration(&cfg, cfg.model).unwrap();
     let mut p = Pipeline::new(&cfg, cfg.model, envs, 0);
     let mut r = LogReader::new(std::io::BufReader::new(std::fs::File::open(log).unwrap()));
     let mut out = vec![];
@@ -122,7 +122,11 @@ fn daemon_on_a_log_publishes_what_the_offline_pipeline_computes() {
     assert!(levels.contains(&1) && levels.contains(&3), "{levels:?}");
     assert!(levels.windows(2).all(|w| w[1] >= w[0]), "{levels:?}");
     assert!(frames.windows(2).all(|w| w[1].sequence > w[0].sequence));
-    assert!(frames.iter().all(|s| s.version == 1 && s.model == b'B'));
+    assert!(
+        frames
+            .iter()
+            .all(|s| s.version == rollwatch::status::STATUS_VERSION && s.model == b'B')
+    );
     remove_shm(&prefix);
 }
 
@@ -185,34 +189,6 @@ fn invalid_configuration_exits_78_naming_the_key() {
         .unwrap();
     assert_eq!(o.status.code(), Some(78));
     assert!(String::from_utf8_lossy(&o.stderr).contains("[tractor] mass_kg = -1: must be > 0"));
-}
-
-#[test]
-fn corrupt_envelope_cache_is_rebuilt_never_trusted() {
-    let d = dir("cache");
-    let prefix = format!("rwt{}c_", std::process::id());
-    let cfg_path = config(&d, &prefix);
-    let cfg = rollwatch::config::load(&cfg_path).unwrap();
-    let cache = d.join("cache");
-    let first = rollwatch::daemon::envelopes(&cfg, cfg.model, Some(&cache)).unwrap();
-    let files: Vec<_> = std::fs::read_dir(&cache)
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .collect();
-    assert_eq!(files.len(), 2, "bare tractor + sprayer");
-    for f in &files {
-        let mut b = std::fs::read(f).unwrap();
-        let n = b.len();
-        b[n / 2] ^= 0xFF;
-        std::fs::write(f, b).unwrap();
-    }
-    let again = rollwatch::daemon::envelopes(&cfg, cfg.model, Some(&cache)).unwrap();
-    assert_eq!(first, again);
-    // And the rebuilt files are valid again.
-    for f in &files {
-        assert!(rollwatch::envelope::Envelope::from_cbor(&std::fs::read(f).unwrap()).is_ok());
-    }
 }
 
 /// 20 s of a steady 12° slope at 100 Hz.
@@ -455,7 +431,7 @@ fn python_subscriber_with_the_official_bindings_receives_the_status() {
     assert!(
         lines
             .iter()
-            .all(|l| l.contains(" OK beta=12.000") && l.ends_with("version=1")),
+            .all(|l| l.contains(" OK beta=12.000") && l.ends_with("version=2")),
         "{out}"
     );
     unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };
@@ -501,7 +477,7 @@ fn unrelated_frames_of_a_paced_replay_change_nothing_and_do_not_hold_it() {
     // The slope log with engine traffic (EEC1 from SA 0x00, a spoofed SSI2 from SA 0x33)
     // between its frames, and 30 s more of engine traffic after its last frame.
     let d = dir("filtered");
-    let prefix = format!("rwt{}f_", std::process::id());
+    let prefix = format!("rwt{}u_", std::process::id());
     let cfg = config(&d, &prefix);
     let mut log = String::new();
     for i in 0..300 {
@@ -545,9 +521,9 @@ fn stamp_now_replays_a_log_as_if_received_now() {
     let prefix = format!("rwt{}s_", std::process::id());
     let cfg = config(&d, &prefix);
     let log = slope_log(&d);
-    let before_ns = rollwatch::can::socket::system_time_ns(std::time::SystemTime::now());
+    let before_ns = rollwatch::clock::wall_ns();
     let frames = run_to_end(&cfg, &log, &["--stamp-now"], &prefix);
-    let after_ns = rollwatch::can::socket::system_time_ns(std::time::SystemTime::now());
+    let after_ns = rollwatch::clock::wall_ns();
     assert!(frames.len() >= 280, "received {} statuses", frames.len());
     // The log is from 2023; every status carries the moment its frame was handed over.
     assert!(

@@ -13,8 +13,9 @@ fn json_mode_prints_every_field_with_its_type() {
     std::fs::write(
         &cfg,
         format!(
-            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\n",
-            include_str!("../config/rollwatch.toml")
+            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\n",
+            include_str!("../config/rollwatch.toml"),
+            d.join("control.sock").display()
         ),
     )
     .unwrap();

@@ -5,7 +5,7 @@
 
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
-use rollwatch::display::{DisplayConfig, DisplayState};
+use rollwatch::display::{Alarm, DisplayConfig, DisplayState};
 use rollwatch::envelope::{Envelope, EnvelopeRequest};
 use rollwatch::status::StabilityStatus;
 
@@ -35,6 +35,22 @@ fn status(level: u8, beta: f64, sigma: f64, margin: f64, ttl: f64, flags: u32) -
     a.flags = flags;
     a.envelope = 1;
     StabilityStatus::from_assessment(&a, rollwatch::vehicle::ModelKind::B, 5_000_000, 0, 1, 0, 0)
+}
+
+/// The one daemon: its samples numbered in order, each published at the time it is fed
+/// (the display's monotonic clock).
+#[derive(Default)]
+struct Daemon {
+    seq: u64,
+}
+
+impl Daemon {
+    fn feed(&mut self, s: &mut DisplayState, mut st: StabilityStatus, t: i64) -> Alarm {
+        self.seq += 1;
+        st.sequence = self.seq;
+        st.publish_mono_ns = t;
+        s.handle_status(st, 1, t)
+    }
 }
 
 fn screen(state: &DisplayState, now: i64) -> ratatui::buffer::Buffer {
@@ -98,8 +114,9 @@ fn screens_for_each_level_render_and_save_as_png() {
     ] {
         let mut s = DisplayState::new(DisplayConfig::default());
         s.set_envelope(env.clone());
+        let mut d = Daemon::default();
         for k in 0..30 {
-            s.handle_status(st, t0 + k * 100_000_000);
+            d.feed(&mut s, st, t0 + k * 100_000_000);
         }
         let now = t0 + 3_000_000_000 + if stale { 2_000_000_000 } else { 0 };
         let buf = screen(&s, now);
@@ -129,7 +146,7 @@ fn monochrome_uses_no_colour() {
         monochrome: true,
         ..DisplayConfig::default()
     });
-    s.handle_status(status(3, 21.5, -55.0, 1.2, 0.4, 0), 0);
+    Daemon::default().feed(&mut s, status(3, 21.5, -55.0, 1.2, 0.4, 0), 0);
     let buf = screen(&s, 0);
     let band_cell = &buf[(50, 2)];
     assert_eq!(band_cell.bg, ratatui::style::Color::Reset);
@@ -143,7 +160,7 @@ fn monochrome_uses_no_colour() {
 #[test]
 fn layout_fits_80_by_24() {
     let mut s = DisplayState::new(DisplayConfig::default());
-    s.handle_status(status(1, 15.0, 90.0, 12.0, f64::NAN, 0), 0);
+    Daemon::default().feed(&mut s, status(1, 15.0, 90.0, 12.0, f64::NAN, 0), 0);
     let mut t = Terminal::new(TestBackend::new(80, 24)).unwrap();
     t.draw(|f| s.render(f, 0)).unwrap();
     let txt = text(t.backend().buffer());
@@ -157,23 +174,73 @@ fn layout_fits_80_by_24() {
 #[test]
 fn alarm_rings_on_warning_and_danger_and_acknowledge_never_silences_danger() {
     let mut s = DisplayState::new(DisplayConfig::default());
+    let mut d = Daemon::default();
     assert!(
-        !s.handle_status(status(0, 5.0, 90.0, 20.0, f64::NAN, 0), 0)
+        !d.feed(&mut s, status(0, 5.0, 90.0, 20.0, f64::NAN, 0), 0)
             .sound
     );
     assert!(
-        s.handle_status(status(2, 25.0, 90.0, 5.0, f64::NAN, 0), 1)
+        d.feed(&mut s, status(2, 25.0, 90.0, 5.0, f64::NAN, 0), 1)
             .sound
     );
-    s.handle_status(status(0, 5.0, 90.0, 20.0, f64::NAN, 0), 2);
+    d.feed(&mut s, status(0, 5.0, 90.0, 20.0, f64::NAN, 0), 2);
     s.acknowledge(3);
     assert!(
-        !s.handle_status(status(2, 25.0, 90.0, 5.0, f64::NAN, 0), 4)
+        !d.feed(&mut s, status(2, 25.0, 90.0, 5.0, f64::NAN, 0), 4)
             .sound,
         "acknowledged WARNING rang"
     );
     assert!(
-        s.handle_status(status(3, 26.0, 90.0, 1.0, 0.5, 0), 5).sound,
+        d.feed(&mut s, status(3, 26.0, 90.0, 1.0, 0.5, 0), 5).sound,
         "DANGER silenced"
     );
+}
+
+/// What the client's checks find wrong shows as FAULT with its reason, never the level
+/// the sample claims: two publishers interleaved, a gap, a sample from another clock, an
+/// old sample (a dead daemon's history, seen by a display that starts late).
+#[test]
+fn untrusted_samples_show_fault_with_the_reason() {
+    let ok = status(0, 6.0, 90.0, 27.0, f64::NAN, 0);
+    let at = |mut st: StabilityStatus, seq: u64, mono: i64| {
+        st.sequence = seq;
+        st.publish_mono_ns = mono;
+        st
+    };
+    let t = 50_000_000_000i64;
+    let shows = |s: &DisplayState, now: i64, words: &str| {
+        let txt = text(&screen(s, now));
+        assert!(
+            txt.contains(rollwatch::display::big_text("FAULT", 200)[0].trim_end())
+                && txt.contains(words),
+            "{words}:\n{txt}"
+        );
+    };
+    let mut s = DisplayState::new(DisplayConfig::default());
+    s.connected(1);
+    s.handle_status(at(ok, 1, t), 7, t);
+    s.handle_status(at(ok, 2, t), 8, t);
+    s.handle_status(at(ok, 3, t), 7, t);
+    shows(&s, t, "FOREIGN PUBLISHER");
+
+    let mut s = DisplayState::new(DisplayConfig::default());
+    s.connected(1);
+    s.handle_status(at(ok, 1, t), 7, t);
+    s.handle_status(at(ok, 9, t), 7, t);
+    shows(&s, t, "STATUS GAP (expected 2, got 9)");
+
+    let mut s = DisplayState::new(DisplayConfig::default());
+    s.connected(1);
+    s.handle_status(at(ok, 1, t + 3_600_000_000_000), 7, t);
+    shows(&s, t, "CLOCK MISMATCH");
+
+    let mut s = DisplayState::new(DisplayConfig::default());
+    s.connected(1);
+    s.handle_status(at(ok, 1, t - 5_000_000_000), 7, t);
+    shows(&s, t, "NO DATA FROM ROLLWATCHD");
+
+    let mut s = DisplayState::new(DisplayConfig::default());
+    s.connected(2);
+    s.handle_status(at(ok, 1, t), 7, t);
+    shows(&s, t, "FOREIGN PUBLISHER");
 }

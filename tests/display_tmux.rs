@@ -26,6 +26,11 @@ struct Rig {
 
 impl Rig {
     fn new(tag: &str) -> Rig {
+        Rig::with_env(tag, "")
+    }
+
+    /// The display started with `env` (`VAR=value …`) before its command.
+    fn with_env(tag: &str, env: &str) -> Rig {
         let d = std::env::temp_dir().join(format!("rollwatch-disp-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         let prefix = format!("rwdt{}{tag}_", std::process::id());
@@ -33,7 +38,10 @@ impl Rig {
             "active_implement = \"none\"",
             "active_implement = \"sprayer\"",
             1,
-        ) + &format!("\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 100\n");
+        ) + &format!(
+            "\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 100\ncontrol_socket = \"{}\"\n",
+            d.join("control.sock").display()
+        );
         let cfg = d.join("rollwatch.toml");
         std::fs::write(&cfg, text).unwrap();
         let session = format!("rwdisp{}{tag}", std::process::id());
@@ -42,7 +50,7 @@ impl Rig {
             .stderr(Stdio::null())
             .status();
         let cmd = format!(
-            "{} --config {} --stale-ms 1000",
+            "{env} {} --config {} --stale-ms 1000",
             env!("CARGO_BIN_EXE_rollwatch-display"),
             cfg.display()
         );
@@ -219,6 +227,58 @@ fn killed_daemon_shows_fault_within_the_timeout_and_clears_after_restart() {
     });
     unsafe { libc::kill(d.id() as i32, libc::SIGTERM) };
     d.wait().unwrap();
+}
+
+/// The daemon dies, then the display's wall clock is stepped back two hours (libfaketime;
+/// a GNSS or NTP correction does the same): the display stays FAULT and never shows a
+/// negative data age — freshness is judged on the monotonic clock.
+#[test]
+fn wall_clock_stepped_back_two_hours_after_the_daemon_died_keeps_fault() {
+    if !have_tmux() {
+        return;
+    }
+    const LIB: &str = "/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1";
+    if !std::path::Path::new(LIB).exists() {
+        assert!(
+            std::env::var("CI").is_err(),
+            "libfaketime is required in CI"
+        );
+        eprintln!("SKIPPED: libfaketime not installed (apt-get install faketime)");
+        return;
+    }
+    let offset = std::env::temp_dir().join(format!("rollwatch-faketime-{}", std::process::id()));
+    std::fs::write(&offset, "+0\n").unwrap();
+    let rig = Rig::with_env(
+        "f",
+        &format!(
+            "env LD_PRELOAD={LIB} FAKETIME_TIMESTAMP_FILE={} FAKETIME_NO_CACHE=1 \
+             FAKETIME_DONT_FAKE_MONOTONIC=1",
+            offset.display()
+        ),
+    );
+    let mut d = rig.daemon(true);
+    rig.wait_for("a level", Duration::from_secs(10), |s| {
+        s.contains(&band("CAUTION")) || s.contains(&band("OK"))
+    });
+    unsafe { libc::kill(d.id() as i32, libc::SIGKILL) };
+    d.wait().unwrap();
+    rig.wait_for("FAULT", Duration::from_secs(3), |s| {
+        s.contains(&band("FAULT"))
+    });
+    std::fs::write(&offset, "-2h\n").unwrap();
+    let end = Instant::now() + Duration::from_secs(5);
+    let mut screens = 0;
+    while Instant::now() < end {
+        let s = rig.screen();
+        assert!(
+            s.contains(&band("FAULT")) && !s.contains("data age        -"),
+            "after the clock step:\n{s}"
+        );
+        screens += 1;
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    assert!(screens >= 20);
+    let _ = std::fs::remove_file(&offset);
 }
 
 #[test]

@@ -25,9 +25,9 @@ fn dir(tag: &str) -> PathBuf {
 
 fn config(d: &Path, prefix: &str, extra: &str) -> PathBuf {
     let text = format!(
-        "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncache_dir = \"{}\"\nheartbeat_ms = 50\n",
+        "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 50\n",
         include_str!("../config/rollwatch.toml").replacen("model = \"B\"", extra, 1),
-        d.join("cache").display()
+        d.join("control.sock").display()
     );
     let p = d.join("rollwatch.toml");
     std::fs::write(&p, text).unwrap();
@@ -288,60 +288,84 @@ fn survives_sigterm_during_envelope_generation_clean_exit_no_shared_memory() {
     remove_shm(&prefix);
 }
 
-/// The cache cannot be written (the disk is full): the daemon says so and runs on the
-/// envelope it generated; nothing half-written is left to be trusted later.
+/// The disk is full when an implement switch is to be stored: the switch is refused
+/// (with the reason), the active implement stays, the daemon runs on. The daemon runs in
+/// a mount namespace of its own whose state directory is a full 16 kB tmpfs.
 #[test]
-fn survives_disk_full_when_writing_the_envelope_cache() {
+fn survives_disk_full_when_storing_the_implement_choice() {
     let d = dir("full");
     let prefix = format!("rwr{}f_", std::process::id());
-    let cfg_path = config(&d, &prefix, "model = \"B\"");
-    let cfg = rollwatch::config::load(&cfg_path).unwrap();
-    let cache = d.join("cache");
-    std::fs::create_dir_all(&cache).unwrap();
-    let mut names = vec![];
-    for imp in std::iter::once(None).chain(cfg.implements.iter().map(|i| Some(i.name.clone()))) {
-        let req = rollwatch::envelope::EnvelopeRequest {
-            model: cfg.model,
-            implement: imp,
-            ..Default::default()
-        };
-        let hash = rollwatch::envelope::Envelope::expected_input_hash(&cfg, &req).unwrap();
-        let hex: String = hash.iter().map(|b| format!("{b:02x}")).collect();
-        // Every write of the cache file's temporary goes to /dev/full: ENOSPC.
-        std::os::unix::fs::symlink("/dev/full", cache.join(format!("envelope-{hex}.cbor.tmp")))
-            .unwrap();
-        names.push(format!("envelope-{hex}.cbor"));
+    let state = d.join("state");
+    std::fs::create_dir_all(&state).unwrap();
+    let cfg = config(&d, &prefix, "model = \"B\"");
+    let mut text = std::fs::read_to_string(&cfg).unwrap();
+    text.push_str(&format!("state_dir = \"{}\"\n", state.display()));
+    std::fs::write(&cfg, text).unwrap();
+    let script = format!(
+        "mount -t tmpfs -o size=16k tmpfs '{s}' || exit 99; head -c 65536 /dev/zero > \
+         '{s}/filler' 2>/dev/null; exec '{bin}' --config '{cfg}' --source log:- --speed 0 \
+         --log-level info",
+        s = state.display(),
+        bin = env!("CARGO_BIN_EXE_rollwatchd"),
+        cfg = cfg.display()
+    );
+    let mut child = Command::new("unshare")
+        .args(["--mount", "sh", "-c", &script])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    if let Some(st) = child.try_wait().unwrap() {
+        assert!(
+            std::env::var("CI").is_err(),
+            "a mount namespace with a tmpfs is needed in CI: {st:?}"
+        );
+        eprintln!("SKIPPED: no mount namespace here ({st:?})");
+        return;
     }
+    let mut stdin = child.stdin.take().unwrap();
+    let child = Daemon::new(child);
     let node = node(&prefix);
-    let (child, mut stdin) = daemon_on_pipe(&cfg_path);
     let sub = status_subscriber(&node);
     let mut got = vec![];
-    for i in 0..50 {
-        stdin
-            .write_all(common::ssi2_line(now_s() + i as f64 * 1e-3, 12.0, 90.0).as_bytes())
-            .unwrap();
-    }
-    stdin.flush().unwrap();
-    drain(&sub, Duration::from_millis(500), &mut got);
-    assert!(!got.is_empty(), "the daemon runs without its cache");
-    // Its limits are the real envelope's.
-    let env = rollwatch::envelope::Envelope::generate(&cfg, &Default::default()).unwrap();
-    let s = got.last().unwrap().1;
+    let feed = |stdin: &mut ChildStdin, got: &mut Vec<(Instant, StabilityStatus)>| {
+        for i in 0..30 {
+            stdin
+                .write_all(common::ssi2_line(now_s() + i as f64 * 1e-3, 12.0, 90.0).as_bytes())
+                .unwrap();
+        }
+        stdin.flush().unwrap();
+        drain(&sub, Duration::from_millis(300), got);
+    };
+    feed(&mut stdin, &mut got);
+    let o = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+        .args(["implement", "set", "sprayer", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&o.stderr);
+    println!("{:?}: {said}", o.status);
+    assert_eq!(o.status.code(), Some(75), "{said}");
     assert!(
-        (s.beta1_deg - env.limits_at(s.sigma_eff_deg).beta1_deg).abs() < 1e-6
-            || s.beta1_deg.is_nan()
+        said.contains("cannot store the choice") && said.contains("No space left on device"),
+        "{said}"
+    );
+    got.clear();
+    feed(&mut stdin, &mut got);
+    assert!(!got.is_empty(), "the daemon runs on");
+    assert!(
+        got.iter().all(|(_, s)| s.implement == 0),
+        "the implement stays"
     );
     drop(stdin);
     let out = child.stop();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("could not cache the envelope"), "{err}");
-    assert!(err.contains("No space left on device"), "{err}");
-    for n in names {
-        assert!(
-            !cache.join(&n).exists(),
-            "no cache file from a failed write"
-        );
-    }
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     drop(sub);
     drop(node);
     remove_shm(&prefix);
@@ -365,4 +389,287 @@ fn survives_unreadable_configuration_file() {
         err.contains(&d.display().to_string()) && err.contains("cannot read"),
         "{err}"
     );
+}
+
+/// `rollwatch status --json` of the daemon on `cfg`.
+fn counters(cfg: &Path) -> serde_json::Value {
+    let o = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+        .arg("status")
+        .arg("--config")
+        .arg(cfg)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// The writer of `--source log:-` stalls in the middle of a line: heartbeats go on (the
+/// inclinometer ages into FAULT), control requests are answered, and the line, once
+/// finished, is read whole.
+#[test]
+fn survives_a_partial_line_on_stdin_heartbeats_and_control_go_on() {
+    let d = dir("partial");
+    let prefix = format!("rwr{}p_", std::process::id());
+    let cfg = config(&d, &prefix, "model = \"B\"");
+    let node = node(&prefix);
+    let (child, mut stdin) = daemon_on_pipe(&cfg);
+    let sub = status_subscriber(&node);
+    let mut got = vec![];
+    for i in 0..50 {
+        stdin
+            .write_all(common::ssi2_line(now_s() + i as f64 * 1e-3, 12.0, 90.0).as_bytes())
+            .unwrap();
+    }
+    stdin.flush().unwrap();
+    drain(&sub, Duration::from_millis(300), &mut got);
+    let line = common::ssi2_line(now_s(), 12.0, 90.0);
+    let (head, tail) = line.split_at(20);
+    stdin.write_all(head.as_bytes()).unwrap();
+    stdin.flush().unwrap();
+    let stalled = Instant::now();
+    let mut during = vec![];
+    drain(&sub, Duration::from_millis(800), &mut during);
+    let asked = Instant::now();
+    let v = counters(&cfg);
+    let answered_ms = asked.elapsed().as_secs_f64() * 1e3;
+    drain(&sub, Duration::from_millis(700), &mut during);
+    println!(
+        "stalled mid-line {:?}: {} statuses, status answered in {answered_ms:.0} ms",
+        stalled.elapsed(),
+        during.len()
+    );
+    assert!(
+        during.len() >= 15,
+        "heartbeats while stalled: {}",
+        during.len()
+    );
+    assert!(
+        during.iter().any(|(_, s)| s.level == FAULT),
+        "the silent inclinometer turns FAULT"
+    );
+    assert!(v["frames"].as_u64().unwrap() >= 50);
+    let before = v["used"].as_u64().unwrap();
+    stdin.write_all(tail.as_bytes()).unwrap();
+    stdin.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    let v = counters(&cfg);
+    assert_eq!(
+        v["used"].as_u64().unwrap(),
+        before + 1,
+        "the finished line is a frame"
+    );
+    assert_eq!(v["bad_log_lines"].as_u64().unwrap(), 0);
+    drop(stdin);
+    assert!(child.stop().status.success());
+    drop(sub);
+    drop(node);
+    remove_shm(&prefix);
+}
+
+/// Replay speeds that cannot work are a usage error naming --speed, never a panic.
+#[test]
+fn survives_absurd_replay_speeds_with_a_usage_error_not_a_panic() {
+    let d = dir("speed");
+    let cfg = config(&d, &format!("rwr{}v_", std::process::id()), "model = \"B\"");
+    let log = d.join("one.log");
+    std::fs::write(&log, common::ssi2_line(1_700_000_000.0, 5.0, 0.0)).unwrap();
+    for speed in ["1e-300", "1e300", "-1", "NaN", "inf"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--source")
+            .arg(format!("log:{}", log.display()))
+            .arg(format!("--speed={speed}"))
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "--speed {speed}: {err}");
+        assert!(err.contains("--speed"), "--speed {speed}: {err}");
+    }
+}
+
+/// A `--record` file that cannot be written (/dev/full): the daemon runs, warns, counts
+/// the frames it lost, and its exit status says the recording is incomplete (74).
+#[test]
+fn survives_a_recorder_that_cannot_write_warns_counts_and_fails_the_exit_status() {
+    let d = dir("record");
+    let cfg = config(&d, &format!("rwr{}r_", std::process::id()), "model = \"B\"");
+    let log = d.join("slope.log");
+    let text: String = (0..500)
+        .map(|i| common::ssi2_line(1_700_000_000.0 + i as f64 * 0.01, 10.0, 90.0))
+        .collect();
+    std::fs::write(&log, text).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--source")
+        .arg(format!("log:{}", log.display()))
+        .args(["--speed", "0", "--exit-at-end", "--record", "/dev/full"])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    println!("{:?}: {err}", o.status);
+    assert_eq!(o.status.code(), Some(74), "{err}");
+    assert!(
+        err.contains("/dev/full") && err.contains("No space left on device"),
+        "{err}"
+    );
+    assert!(
+        err.contains("500 of 500 frames could not be written"),
+        "{err}"
+    );
+}
+
+/// Configuration files that are not configurations: a FIFO (would block for ever), a
+/// symlink to /dev/zero (never ends), a 200 MB file, names of absurd length. Each is
+/// refused at once with the reason, exit 78.
+#[test]
+fn survives_hostile_configuration_files_fifo_device_huge_and_long_names() {
+    let d = dir("hostile");
+    let fifo = d.join("fifo.toml");
+    let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
+    let zero = d.join("zero.toml");
+    std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+    let huge = d.join("huge.toml");
+    std::fs::File::create(&huge)
+        .unwrap()
+        .set_len(200 << 20)
+        .unwrap();
+    let base = include_str!("../config/rollwatch.toml");
+    let long_name = d.join("long-name.toml");
+    std::fs::write(
+        &long_name,
+        base.replacen(
+            "name = \"Paper tractor",
+            &format!("name = \"{}", "x".repeat(500_000)),
+            1,
+        ),
+    )
+    .unwrap();
+    let long_implement = d.join("long-implement.toml");
+    std::fs::write(
+        &long_implement,
+        base.replacen(
+            "name = \"sprayer\"",
+            &format!("name = \"{}\"", "s".repeat(48)),
+            1,
+        ),
+    )
+    .unwrap();
+    for (file, why) in [
+        (&fifo, "not a regular file (a FIFO)"),
+        (&zero, "not a regular file (a device)"),
+        (&huge, "larger than the 1048576 bytes"),
+        (&long_name, "a name has at most 128"),
+        (&long_implement, "an implement name has at most 47 bytes"),
+    ] {
+        let started = Instant::now();
+        let o = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+            .arg("--config")
+            .arg(file)
+            .args(["--source", "log:-"])
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(78), "{}: {err}", file.display());
+        assert!(err.contains(why), "{}: {err}", file.display());
+        assert!(
+            started.elapsed() < Duration::from_secs(5),
+            "{}",
+            file.display()
+        );
+    }
+}
+
+/// Peak resident memory of a process, kB.
+fn peak_rss_kb(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .unwrap()
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap()
+}
+
+/// A 300 MB candump "line" on the live pipe: read through in bounded memory, counted as
+/// one bad line; the frames after it are used.
+#[test]
+fn survives_a_300_mb_candump_line_in_bounded_memory_counted_as_bad() {
+    let d = dir("longline");
+    let prefix = format!("rwr{}l_", std::process::id());
+    let cfg = config(&d, &prefix, "model = \"B\"");
+    let node = node(&prefix);
+    let (child, mut stdin) = daemon_on_pipe(&cfg);
+    let _sub = status_subscriber(&node);
+    let chunk = vec![b'A'; 1 << 20];
+    for _ in 0..300 {
+        stdin.write_all(&chunk).unwrap();
+    }
+    stdin.write_all(b"\n").unwrap();
+    for i in 0..20 {
+        stdin
+            .write_all(common::ssi2_line(now_s() + i as f64 * 1e-3, 12.0, 90.0).as_bytes())
+            .unwrap();
+    }
+    stdin.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let v = counters(&cfg);
+    let peak = peak_rss_kb(child.id());
+    println!("after a 300 MB line: peak RSS {peak} kB, counters {v}");
+    assert_eq!(v["bad_log_lines"].as_u64(), Some(1));
+    assert_eq!(v["used"].as_u64(), Some(20));
+    assert!(peak < 64 * 1024, "peak RSS {peak} kB");
+    drop(stdin);
+    assert!(child.stop().status.success());
+    remove_shm(&prefix);
+}
+
+/// The operator display started without a terminal (a service with no TTY, a pipe): a
+/// clear error, not a panic.
+#[test]
+fn survives_the_display_started_without_a_terminal_with_a_clear_error() {
+    let d = dir("notty");
+    let cfg = config(&d, &format!("rwr{}n_", std::process::id()), "model = \"B\"");
+    let o = Command::new(env!("CARGO_BIN_EXE_rollwatch-display"))
+        .arg("--config")
+        .arg(&cfg)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("needs a terminal") && err.contains("--json"),
+        "{err}"
+    );
+}
+
+/// The daemon's log written into a pipe or a file has no colour codes.
+#[test]
+fn survives_the_daemon_logging_into_a_pipe_without_colour_codes() {
+    let d = dir("ansi");
+    let cfg = config(&d, &format!("rwr{}c_", std::process::id()), "model = \"B\"");
+    let o = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+        .arg("--config")
+        .arg(&cfg)
+        .args([
+            "--source",
+            "log:/nonexistent/bus.log",
+            "--log-level",
+            "info",
+        ])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("/nonexistent/bus.log"), "{err}");
+    assert!(!err.contains('\u{1b}'), "colour codes in a pipe: {err:?}");
 }

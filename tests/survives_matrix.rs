@@ -1,6 +1,7 @@
 //! README's "What it survives" table is checked against the tests that actually run:
 //! every test it names exists (as `fn name(` in that file), every `survives_*` test of
-//! tests/robustness.rs is in the table, and every bench or fuzz target it names exists.
+//! tests/robustness.rs and tests/integrity.rs is in the table, and every bench or fuzz
+//! target it names exists.
 
 const README: &str = include_str!("../README.md");
 
@@ -61,14 +62,19 @@ fn every_row_names_a_test_or_figure_that_exists() {
 #[test]
 fn every_survives_test_is_in_the_table() {
     let table: String = rows().join("\n");
-    for line in read("tests/robustness.rs").lines() {
-        if let Some(rest) = line.strip_prefix("fn survives_") {
-            let name = format!("survives_{}", rest.split('(').next().unwrap());
-            assert!(
-                table.contains(&format!("tests/robustness.rs::{name}")),
-                "{name} is not in README's table"
-            );
+    for file in ["tests/robustness.rs", "tests/integrity.rs"] {
+        let mut found = 0;
+        for line in read(file).lines() {
+            if let Some(rest) = line.strip_prefix("fn survives_") {
+                let name = format!("survives_{}", rest.split('(').next().unwrap());
+                assert!(
+                    table.contains(&format!("{file}::{name}")),
+                    "{file}::{name} is not in README's table"
+                );
+                found += 1;
+            }
         }
+        assert!(found >= 5, "{file}: {found} survives_ tests");
     }
     for target in [
         "decoders",

@@ -13,9 +13,8 @@ use std::time::{Duration, Instant, SystemTime};
 use rollwatch::can::candump::parse_frame;
 use rollwatch::can::frame::Frame;
 use rollwatch::can::input::SensorInput;
-use rollwatch::can::socket::{
-    CanSender, CanSource, SocketConfig, SocketEvent, interface_up, system_time_ns,
-};
+use rollwatch::can::socket::{CanSender, CanSource, SocketConfig, SocketEvent, interface_up};
+use rollwatch::clock::system_time_ns;
 
 fn have_vcan(iface: &str) -> bool {
     if interface_up(iface) == Some(true) {
@@ -391,8 +390,9 @@ mod daemon_on_vcan {
         std::fs::create_dir_all(&d).unwrap();
         let prefix = format!("rwv{}{tag}_", std::process::id());
         let text = format!(
-            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 50\n",
-            include_str!("../config/rollwatch.toml")
+            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 50\ncontrol_socket = \"{}\"\n",
+            include_str!("../config/rollwatch.toml"),
+            d.join("control.sock").display()
         );
         let p = d.join("rollwatch.toml");
         std::fs::write(&p, text).unwrap();
@@ -479,7 +479,7 @@ mod daemon_on_vcan {
             .collect();
         // Offline: the same core over the daemon's own recording (kernel timestamps).
         let c = rollwatch::config::load(&cfg).unwrap();
-        let envs = rollwatch::daemon::envelopes(&c, c.model, None).unwrap();
+        let envs = rollwatch::envelope::for_configuration(&c, c.model).unwrap();
         let mut p = rollwatch::pipeline::Pipeline::new(&c, c.model, envs, 0);
         let text = std::fs::read_to_string(&rec).unwrap();
         let mut want = vec![];
@@ -836,7 +836,10 @@ fn daemon_on_vcan_config(tag: &str) -> (std::path::PathBuf, String) {
         "active_implement = \"none\"",
         &format!("active_implement = \"{implement}\""),
         1,
-    ) + &format!("\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 100\n");
+    ) + &format!(
+        "\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 100\ncontrol_socket = \"{}\"\n",
+        d.join("control.sock").display()
+    );
     let p = d.join("rollwatch.toml");
     std::fs::write(&p, text).unwrap();
     (p, prefix)

@@ -28,7 +28,7 @@ fuzz_target!(|data: &[u8]| {
             std::path::Path::new("config/rollwatch.toml"),
         )
         .unwrap();
-        let envs = rollwatch::daemon::envelopes(&cfg, cfg.model, None).unwrap();
+        let envs = rollwatch::envelope::for_configuration(&cfg, cfg.model).unwrap();
         (cfg, envs)
     });
     let mut p = rollwatch::pipeline::Pipeline::new(cfg, cfg.model, envs.clone(), 0);

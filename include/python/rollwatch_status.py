@@ -1,23 +1,34 @@
 """rollwatch's StabilityStatus for Python subscribers (official iceoryx2 bindings).
 
     pip install iceoryx2==0.10.0
-    python3 rollwatch_status.py [--prefix PREFIX] [--count N]
+    python3 rollwatch_status.py [--prefix PREFIX] [--count N] [--stale-ms MS]
 
 Prints one line per status published by rollwatchd on "rollwatch/status". The
 structure mirrors src/status.rs and include/rollwatch_status.h field by field.
+
+A client believes a sample only after the checks rollwatch's own clients make
+(src/guard.rs, docs/daemon.md "Trust model"): fresh on the monotonic clock (never the
+wall clock, which can be stepped), from the one publisher the service admits, in an
+unbroken sequence. A sample that fails is printed as FAULT with the reason, and while
+nothing fresh arrives a FAULT line says for how long.
 """
 
 import argparse
 import ctypes
 import sys
+import time
 
 import iceoryx2 as iox2
 
 LEVELS = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"]
+STATUS_VERSION = 2
+# The daemon stamps before it sends, the client reads after it receives: on one host the
+# age is never negative beyond the clocks' granularity.
+FUTURE_TOLERANCE_NS = 1_000_000
 
 
 class StabilityStatus(ctypes.Structure):
-    """The C layout of rollwatch.StabilityStatus.v1 (168 bytes)."""
+    """The C layout of rollwatch.StabilityStatus.v2 (176 bytes)."""
 
     _fields_ = [
         ("version", ctypes.c_uint32),
@@ -28,6 +39,7 @@ class StabilityStatus(ctypes.Structure):
         ("sequence", ctypes.c_uint64),
         ("frame_t_ns", ctypes.c_int64),
         ("publish_t_ns", ctypes.c_int64),
+        ("publish_mono_ns", ctypes.c_int64),
         ("beta_deg", ctypes.c_double),
         ("sigma_deg", ctypes.c_double),
         ("beta_eff_deg", ctypes.c_double),
@@ -50,7 +62,51 @@ class StabilityStatus(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "rollwatch.StabilityStatus.v1"
+        return "rollwatch.StabilityStatus.v2"
+
+
+class Guard:
+    """The client's checks (the same rules as src/guard.rs)."""
+
+    def __init__(self, stale_ns: int, max_publishers: int):
+        self.stale_ns = stale_ns
+        self.foreign = max_publishers != 1
+        self.publisher = None
+        self.previous_publisher = None
+        self.newest = None
+        self.gap = None
+
+    def receive(self, publisher: int, s: StabilityStatus) -> None:
+        if self.publisher is not None and publisher != self.publisher:
+            if publisher == self.previous_publisher:
+                self.foreign = True  # two publishers alive, interleaving
+            self.previous_publisher, self.publisher = self.publisher, publisher
+            self.gap = None
+        elif self.publisher is None:
+            self.publisher = publisher
+            self.gap = None
+        else:
+            expected = self.newest.sequence + 1
+            self.gap = None if s.sequence == expected else (expected, s.sequence)
+        self.newest = s
+
+    def judge(self, now_mono_ns: int):
+        """None when the newest sample may be believed, else the reason why not."""
+        s = self.newest
+        if s is None:
+            return "no data from rollwatchd yet"
+        if s.version != STATUS_VERSION:
+            return f"status layout version {s.version}, this client reads {STATUS_VERSION}"
+        if self.foreign:
+            return "foreign publisher on rollwatch/status"
+        age = now_mono_ns - s.publish_mono_ns
+        if age < -FUTURE_TOLERANCE_NS:
+            return f"status stamped {-age // 1_000_000} ms ahead of this host's monotonic clock"
+        if age > self.stale_ns:
+            return f"no data from rollwatchd for {age // 1_000_000} ms"
+        if self.gap is not None:
+            return f"gap in the status sequence (expected {self.gap[0]}, got {self.gap[1]})"
+        return None
 
 
 def main() -> int:
@@ -58,8 +114,9 @@ def main() -> int:
     ap.add_argument("--prefix", default=None, help="iceoryx2 prefix ([daemon] iceoryx2_prefix)")
     ap.add_argument("--count", type=int, default=10, help="statuses to print, then exit")
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait in all")
+    ap.add_argument("--stale-ms", type=int, default=1000, help="older than this is not believed")
     args = ap.parse_args()
-    assert ctypes.sizeof(StabilityStatus) == 168
+    assert ctypes.sizeof(StabilityStatus) == 176
 
     config = iox2.config.default()
     if args.prefix:
@@ -70,18 +127,31 @@ def main() -> int:
         .publish_subscribe(StabilityStatus)
         .open()
     )
+    guard = Guard(args.stale_ms * 1_000_000, service.static_config.max_publishers)
     subscriber = service.subscriber_builder().create()
     seen = 0
-    waited = 0.0
-    while seen < args.count and waited < args.timeout:
+    started = time.monotonic()
+    last_silence = None
+    while seen < args.count and time.monotonic() - started < args.timeout:
         sample = subscriber.receive()
+        now = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
         if sample is None:
+            why = guard.judge(now)
+            if why is not None and (last_silence is None or now - last_silence >= 1_000_000_000):
+                if time.monotonic() - started >= args.stale_ms / 1000:
+                    print(f"FAULT {why}")
+                    last_silence = now
             node.wait(iox2.Duration.from_millis(10))
-            waited += 0.01
             continue
         s = sample.payload().contents
-        print(f"{s.sequence} {LEVELS[min(s.level, 4)]} beta={s.beta_deg:.3f} margin={s.margin1_deg:.3f} version={s.version}")
-        seen += 1
+        guard.receive(sample.header.publisher_id.value, s)
+        why = guard.judge(now)
+        if why is None:
+            print(f"{s.sequence} {LEVELS[min(s.level, 4)]} beta={s.beta_deg:.3f} margin={s.margin1_deg:.3f} version={s.version}")
+            seen += 1
+            last_silence = None
+        else:
+            print(f"{s.sequence} FAULT {why}")
     return 0 if seen >= args.count else 1
 
 

@@ -48,6 +48,7 @@ fn main() -> ExitCode {
             true,
             args.once,
             if args.once { 5.0 } else { 86_400.0 },
+            args.stale_ms,
         ) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {

@@ -63,9 +63,15 @@ fn init_logging(cli: Option<&str>, config: Option<&str>) {
             return;
         }
     }
+    // Colour codes only for a terminal that wants them (not into pipes, files or the
+    // journal's stderr capture).
+    use std::io::IsTerminal;
+    let colour = std::io::stderr().is_terminal()
+        && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(colour)
         .init();
 }
 
@@ -96,10 +102,6 @@ fn main() -> ExitCode {
             }
         },
     };
-    if !(args.speed >= 0.0 && args.speed.is_finite()) {
-        eprintln!("error: --speed {}: must be >= 0", args.speed);
-        return ExitCode::from(2);
-    }
     if let Err(e) = source.check() {
         eprintln!("error: {e}");
         return ExitCode::from(2);
@@ -112,9 +114,9 @@ fn main() -> ExitCode {
     match daemon::run(&cfg, &cfg.daemon, opts) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
+            // To the journal under systemd, to stderr otherwise (once).
             tracing::error!("{e}");
-            eprintln!("error: {e}");
-            ExitCode::from(1)
+            ExitCode::from(e.exit_code())
         }
     }
 }

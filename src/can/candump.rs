@@ -264,11 +264,21 @@ pub struct ReadCounts {
     pub bad: u64,
 }
 
+/// The longest line a log may have, bytes (a candump line of a classic frame is under
+/// 60); a longer one is counted as bad and skipped without being held in memory.
+pub const MAX_LINE_BYTES: usize = 4096;
+
 /// Reads a log line by line, reusing one buffer. Bad lines are handed to the caller
-/// (who reports them) and counted; reading goes on.
+/// (who reports them) and counted; reading goes on. An input that times out in the
+/// middle of a line (a pipe whose writer is slow) keeps what it has of the line: the
+/// next call continues it.
 pub struct LogReader<R> {
     input: R,
-    buf: String,
+    buf: Vec<u8>,
+    /// The line in `buf` was returned: the next call starts a new one.
+    returned: bool,
+    /// Inside a line longer than [`MAX_LINE_BYTES`]: discarding up to its newline.
+    skipping: bool,
     line_no: usize,
     pub counts: ReadCounts,
 }
@@ -277,37 +287,85 @@ impl<R: BufRead> LogReader<R> {
     pub fn new(input: R) -> LogReader<R> {
         LogReader {
             input,
-            buf: String::with_capacity(128),
+            buf: Vec::with_capacity(128),
+            returned: false,
+            skipping: false,
             line_no: 0,
             counts: ReadCounts::default(),
         }
     }
 
+    /// Appends input to the current line up to its newline: `Ok(true)` with a whole line
+    /// (or the last one, unterminated, at the end), `Ok(false)` at the end with nothing.
+    fn fill_line(&mut self) -> io::Result<bool> {
+        loop {
+            let avail = match self.input.fill_buf() {
+                Ok(a) => a,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(e),
+            };
+            if avail.is_empty() {
+                return Ok(!self.buf.is_empty() || self.skipping);
+            }
+            let (take, done) = match memchr::memchr(b'\n', avail) {
+                Some(i) => (i + 1, true),
+                None => (avail.len(), false),
+            };
+            if !self.skipping {
+                // The line's length without its newline.
+                if self.buf.len() + take - usize::from(done) > MAX_LINE_BYTES {
+                    self.skipping = true;
+                    self.buf.clear();
+                } else {
+                    self.buf.extend_from_slice(&avail[..take]);
+                }
+            }
+            self.input.consume(take);
+            if done {
+                return Ok(true);
+            }
+        }
+    }
+
     /// The next line: `None` at the end, `Some(Err(_))` for an I/O error (which ends
-    /// the log), `Some(Ok(Err(line_error)))` for a line that did not parse.
+    /// the log, except `TimedOut`/`WouldBlock`: call again to go on with the same line),
+    /// `Some(Ok(Err(line_error)))` for a line that did not parse.
     #[allow(clippy::type_complexity)]
     pub fn next_record(&mut self) -> Option<io::Result<Result<Record<'_>, LineError>>> {
-        self.buf.clear();
-        match self.input.read_line(&mut self.buf) {
-            Ok(0) => return None,
-            Ok(_) => {}
-            Err(e) if e.kind() == io::ErrorKind::InvalidData => {
-                self.line_no += 1;
-                self.counts.lines += 1;
+        if self.returned {
+            self.buf.clear();
+            self.returned = false;
+        }
+        match self.fill_line() {
+            Ok(true) => {}
+            Ok(false) => return None,
+            Err(e) => return Some(Err(e)),
+        }
+        self.returned = true;
+        self.line_no += 1;
+        self.counts.lines += 1;
+        let bad = |me: &mut Self, reason: &'static str| {
+            me.counts.bad += 1;
+            Some(Ok(Err(LineError {
+                line: me.line_no,
+                reason,
+            })))
+        };
+        if self.skipping {
+            self.skipping = false;
+            return bad(self, "line longer than 4096 bytes");
+        }
+        let end = self.buf.len() - usize::from(self.buf.last() == Some(&b'\n'));
+        let line = match std::str::from_utf8(&self.buf[..end]) {
+            Ok(l) => l,
+            Err(_) => {
                 self.counts.bad += 1;
-                // Skip the rest of the undecodable line.
-                let mut skip = Vec::new();
-                let _ = self.input.read_until(b'\n', &mut skip);
                 return Some(Ok(Err(LineError {
                     line: self.line_no,
                     reason: "line is not valid UTF-8",
                 })));
             }
-            Err(e) => return Some(Err(e)),
-        }
-        self.line_no += 1;
-        self.counts.lines += 1;
-        let line = self.buf.strip_suffix('\n').unwrap_or(&self.buf);
+        };
         let r = match parse_line(line) {
             Ok(rec) => {
                 match rec {
@@ -426,5 +484,100 @@ mod tests {
         assert_eq!(r.counts.frames, 2);
         assert_eq!(r.counts.bad, 1);
         assert_eq!(r.counts.lines, 5);
+    }
+
+    /// Gives its chunks one by one, with a timeout between each: a pipe whose writer
+    /// stalls in the middle of lines.
+    struct Stalling {
+        chunks: Vec<Vec<u8>>,
+        timed_out: bool,
+    }
+
+    impl io::Read for Stalling {
+        fn read(&mut self, _: &mut [u8]) -> io::Result<usize> {
+            unreachable!()
+        }
+    }
+
+    impl io::BufRead for Stalling {
+        fn fill_buf(&mut self) -> io::Result<&[u8]> {
+            if !self.timed_out && !self.chunks.is_empty() {
+                self.timed_out = true;
+                return Err(io::ErrorKind::TimedOut.into());
+            }
+            self.timed_out = false;
+            Ok(self.chunks.first().map_or(&[][..], |c| c.as_slice()))
+        }
+
+        fn consume(&mut self, n: usize) {
+            let c = &mut self.chunks[0];
+            c.drain(..n);
+            if c.is_empty() {
+                self.chunks.remove(0);
+            }
+        }
+    }
+
+    #[test]
+    fn a_line_interrupted_by_timeouts_is_continued_not_lost() {
+        let line = "(1700000000.000100) can0 0CF029E2#F8FC7CA97D840002\n";
+        let chunks: Vec<Vec<u8>> = line
+            .as_bytes()
+            .chunks(7)
+            .map(<[u8]>::to_vec)
+            .chain([b"(1700000000.000200) can0 123#00\n".to_vec()])
+            .collect();
+        let mut r = LogReader::new(Stalling {
+            chunks,
+            timed_out: false,
+        });
+        let mut frames = vec![];
+        let mut timeouts = 0;
+        while let Some(rec) = r.next_record() {
+            match rec {
+                Err(e) if e.kind() == io::ErrorKind::TimedOut => timeouts += 1,
+                Err(e) => panic!("{e}"),
+                Ok(Ok(Record::Frame(f))) => frames.push(f.frame.id),
+                Ok(other) => panic!("{:?}", other.map(|_| ())),
+            }
+        }
+        assert!(timeouts >= 8, "{timeouts}");
+        assert_eq!(frames, [0x0CF029E2, 0x123]);
+        assert_eq!((r.counts.lines, r.counts.bad), (2, 0));
+    }
+
+    #[test]
+    fn a_line_longer_than_the_limit_is_one_bad_line_and_not_kept() {
+        let mut log = vec![b'A'; 10 * MAX_LINE_BYTES];
+        log.extend_from_slice(b"\n(1700000000.000100) can0 123#00\n");
+        log.extend(std::iter::repeat_n(b'B', MAX_LINE_BYTES + 1));
+        let mut r = LogReader::new(io::BufReader::with_capacity(1000, log.as_slice()));
+        let mut seen = vec![];
+        while let Some(rec) = r.next_record() {
+            match rec.unwrap() {
+                Ok(Record::Frame(f)) => seen.push(format!("frame {:X}", f.frame.id)),
+                Ok(_) => {}
+                Err(e) => seen.push(format!("bad {} {}", e.line, e.reason)),
+            }
+            assert!(
+                r.buf.capacity() <= 2 * MAX_LINE_BYTES + 2,
+                "{}",
+                r.buf.capacity()
+            );
+        }
+        assert_eq!(
+            seen,
+            [
+                "bad 1 line longer than 4096 bytes",
+                "frame 123",
+                "bad 3 line longer than 4096 bytes"
+            ]
+        );
+        // Exactly the limit is a line (here a bad one for its content, not its length).
+        let mut exact = vec![b'C'; MAX_LINE_BYTES];
+        exact.push(b'\n');
+        let mut r = LogReader::new(exact.as_slice());
+        let e = r.next_record().unwrap().unwrap().unwrap_err();
+        assert_ne!(e.reason, "line longer than 4096 bytes");
     }
 }

@@ -6,7 +6,9 @@
 //! Nothing here is fatal.
 
 use std::io;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime};
+
+use crate::clock::system_time_ns;
 
 use socketcan::{
     CanDataFrame, CanFilter, CanFrame, CanSocket, EmbeddedFrame, ExtendedId, Frame as _, Id,
@@ -80,14 +82,6 @@ pub struct CanSource {
     retry_at: Instant,
     bus_off: bool,
     pub counters: SocketCounters,
-}
-
-/// ns since the Unix epoch of a SystemTime (negative before 1970).
-pub fn system_time_ns(t: SystemTime) -> i64 {
-    match t.duration_since(UNIX_EPOCH) {
-        Ok(d) => d.as_nanos() as i64,
-        Err(e) => -(e.duration().as_nanos() as i64),
-    }
 }
 
 /// Is the interface administratively up? `None`: it does not exist.

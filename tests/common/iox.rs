@@ -14,8 +14,19 @@ pub type StatusSubscriber =
 /// A node on its own prefix (tests never share iceoryx2 resources), without iceoryx2's
 /// signal handling (the test harness owns the signals).
 pub fn node(prefix: &str) -> Node<ipc::Service> {
+    node_at(prefix, None)
+}
+
+/// As [`node`], with iceoryx2's root path at `root` (a daemon that runs as another user
+/// gets a root path of its own).
+pub fn node_at(prefix: &str, root: Option<&std::path::Path>) -> Node<ipc::Service> {
     let mut c = Config::default();
     c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
+    if let Some(r) = root {
+        let r = format!("{}/", r.display());
+        c.global
+            .set_root_path(&iceoryx2::prelude::Path::new(r.as_bytes()).unwrap());
+    }
     NodeBuilder::new()
         .config(&c)
         .signal_handling_mode(SignalHandlingMode::Disabled)

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod iox;
+pub mod rig;
 
 use rollwatch::can::input::Measurement;
 use rollwatch::can::profile::{AngleConvention, Reading};

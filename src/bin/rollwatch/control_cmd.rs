@@ -1,13 +1,12 @@
 //! `rollwatch implement list|set NAME` and `rollwatch status`: clients of rollwatchd's
-//! control service.
+//! read-only control service (iceoryx2) and, for `set`, of its control socket, where the
+//! daemon checks who asks (root or the admin group).
 
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use rollwatch::control::{
-    COMMAND_COUNTERS, COMMAND_LIST, COMMAND_SET_IMPLEMENT, ControlRequest, ControlResponse,
-    RESULT_OK, RESULT_UNKNOWN_IMPLEMENT,
-};
+use rollwatch::control::{COMMAND_COUNTERS, COMMAND_LIST, ControlRequest, ControlResponse};
+use rollwatch::control_socket::{self, ClientError};
 use rollwatch::vehicle::VehicleConfig;
 
 pub fn request(
@@ -15,7 +14,7 @@ pub fn request(
     req: ControlRequest,
     wait_s: f64,
 ) -> Result<ControlResponse, String> {
-    let ice = rollwatch::daemon::iceoryx2_config(&cfg.daemon)?;
+    let ice = rollwatch::services::iceoryx2_config(&cfg.daemon)?;
     let node = NodeBuilder::new()
         .config(&ice)
         .create::<ipc::Service>()
@@ -71,18 +70,43 @@ pub fn list(cfg: &VehicleConfig) -> Result<(), String> {
     Ok(())
 }
 
-pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), String> {
-    let r = request(cfg, ControlRequest::new(COMMAND_SET_IMPLEMENT, name), 3.0)?;
-    match r.result {
-        RESULT_OK => {
-            println!("active implement: {name}");
+/// Exit statuses of `rollwatch implement set` (sysexits): refused by the rules (already
+/// active, too soon, moving, could not be stored), not authorised, no such implement, no
+/// daemon listening.
+pub const EXIT_REFUSED: u8 = 75;
+pub const EXIT_DENIED: u8 = 77;
+pub const EXIT_UNKNOWN: u8 = 64;
+pub const EXIT_NO_DAEMON: u8 = 69;
+
+/// Asks rollwatchd, on its control socket, to switch to `name`.
+pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
+    let Some(path) = &cfg.daemon.control_socket else {
+        return Err((
+            EXIT_NO_DAEMON,
+            "implement switching is disabled: [daemon] control_socket is empty".into(),
+        ));
+    };
+    let answer = control_socket::request(path, &format!("set {name}"), Duration::from_secs(3))
+        .map_err(|e| match e {
+            ClientError::NotRunning(m) => (EXIT_NO_DAEMON, m),
+            ClientError::Io(m) => (1, m),
+        })?;
+    let (word, rest) = answer.split_once(' ').unwrap_or((answer.as_str(), ""));
+    match word {
+        "ok" => {
+            println!("active implement: {rest}");
             Ok(())
         }
-        RESULT_UNKNOWN_IMPLEMENT => Err(format!(
-            "rollwatchd knows no implement \"{name}\" (known: {})",
-            r.implement_names().join(", ")
+        "denied" => Err((EXIT_DENIED, format!("rollwatchd denied the switch: {rest}"))),
+        "refused" => Err((
+            EXIT_REFUSED,
+            format!("rollwatchd refused the switch: {rest}"),
         )),
-        other => Err(format!("rollwatchd refused the request (code {other})")),
+        "unknown" => Err((
+            EXIT_UNKNOWN,
+            format!("rollwatchd knows no implement \"{name}\" {rest}"),
+        )),
+        _ => Err((1, format!("rollwatchd: {answer}"))),
     }
 }
 
@@ -101,6 +125,12 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), String> {
             "unused_known": c.unused_known, "unrelated": c.unrelated, "remote": c.remote,
             "error_frames": c.error_frames, "degraded_fields": c.degraded_fields,
             "bad_log_lines": c.bad_log_lines, "bus_downs": c.bus_downs, "published": c.published,
+            "switches": c.switches, "switches_denied": c.switches_denied,
+            "switches_refused": c.switches_refused, "control_dropped": c.control_dropped,
+            "last_switch": (c.last_switch_unix_s > 0).then(|| serde_json::json!({
+                "uid": c.last_switch_uid, "pid": c.last_switch_pid, "unix_s": c.last_switch_unix_s,
+            })),
+            "record_lost_frames": c.record_lost_frames,
             "latency_ns": {"p50": c.latency_p50_ns, "p99": c.latency_p99_ns, "p999": c.latency_p999_ns, "max": c.latency_max_ns, "samples": c.latency_samples},
             "sensors": sensors,
         });
@@ -116,6 +146,22 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), String> {
         "degraded fields {}, bad log lines {}, bus losses {}, statuses published {}",
         c.degraded_fields, c.bad_log_lines, c.bus_downs, c.published
     );
+    println!(
+        "implement switches {}, denied {}, refused {}, control connections dropped {}",
+        c.switches, c.switches_denied, c.switches_refused, c.control_dropped
+    );
+    if c.last_switch_unix_s > 0 {
+        println!(
+            "last switch by uid {} (pid {}) at {} s since the epoch",
+            c.last_switch_uid, c.last_switch_pid, c.last_switch_unix_s
+        );
+    }
+    if c.record_lost_frames > 0 {
+        println!(
+            "RECORDING INCOMPLETE: {} frames could not be written",
+            c.record_lost_frames
+        );
+    }
     if c.latency_samples > 0 {
         println!(
             "frame → publish latency: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs ({} samples)",

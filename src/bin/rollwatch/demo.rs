@@ -31,7 +31,9 @@ pub fn run(root: &Path, scenario: &str, seconds: Option<f64>, json: bool) -> Res
         rollwatch::config::load(&root.join("config/rollwatch.toml")).map_err(|e| e.to_string())?;
     cfg.active_implement = sc.scenario.implement.clone().filter(|n| n != "none");
     cfg.daemon.iceoryx2_prefix = Some(format!("rwdemo{}_", std::process::id()));
-    cfg.daemon.cache_dir = None;
+    // In this process, for this terminal only: no control socket, nothing persisted.
+    cfg.daemon.control_socket = None;
+    cfg.daemon.state_dir = None;
     eprintln!(
         "rollwatch demo: {} — {}",
         sc.scenario.name, sc.scenario.description
@@ -69,12 +71,13 @@ pub fn run(root: &Path, scenario: &str, seconds: Option<f64>, json: bool) -> Res
         };
         rollwatch::display_terminal::run(&cfg, &opts, Some(&stop))
     } else {
-        crate::watch::run_until(&cfg, json, false, 10.0, Some(&stop))
+        crate::watch::run_until(&cfg, json, false, 10.0, 1000, Some(&stop))
     };
     daemon::request_stop();
     let ran = daemon_thread
         .join()
-        .map_err(|_| "the daemon thread panicked".to_string())?;
+        .map_err(|_| "the daemon thread panicked".to_string())?
+        .map_err(|e| e.to_string());
     if let Some(p) = &cfg.daemon.iceoryx2_prefix {
         for f in std::fs::read_dir("/dev/shm")
             .into_iter()

@@ -114,6 +114,10 @@ enum Command {
         /// How long to wait for the daemon, seconds.
         #[arg(long, default_value_t = 5.0)]
         wait: f64,
+        /// A status older than this (ms, on the monotonic clock) is not believed: a FAULT
+        /// line "no data from rollwatchd" instead, repeated every second while it lasts.
+        #[arg(long, default_value_t = 1000)]
+        stale_ms: u64,
     },
     /// List or switch rollwatchd's active implement.
     Implement {
@@ -230,8 +234,13 @@ enum PivotArg {
 enum ImplementAction {
     /// The implements rollwatchd knows (* = active).
     List,
-    /// Switch the active implement (`none` for the bare tractor).
-    Set { name: String },
+    /// Switch the active implement (`none` for the bare tractor): asks rollwatchd on its
+    /// control socket; only root and the admin group may, and not while moving. Exit 0
+    /// switched, 64 unknown implement, 69 no daemon, 75 refused, 77 not authorised.
+    Set {
+        /// An [[implement]] name of the configuration, or `none`.
+        name: String,
+    },
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -309,12 +318,11 @@ fn main() -> ExitCode {
         } => decode_cmd(&log, config.as_deref(), format, summary),
         Command::Implement { action, config } => config::load(&config)
             .map_err(Failure::from)
-            .and_then(|cfg| {
-                match action {
-                    ImplementAction::List => control_cmd::list(&cfg),
-                    ImplementAction::Set { name } => control_cmd::set(&cfg, &name),
+            .and_then(|cfg| match action {
+                ImplementAction::List => control_cmd::list(&cfg).map_err(|e| Failure::new(1, e)),
+                ImplementAction::Set { name } => {
+                    control_cmd::set(&cfg, &name).map_err(|(code, e)| Failure::new(code, e))
                 }
-                .map_err(|e| Failure::new(1, e))
             }),
         Command::Status { config, json } => config::load(&config)
             .map_err(Failure::from)
@@ -358,9 +366,12 @@ fn main() -> ExitCode {
             json,
             once,
             wait,
+            stale_ms,
         } => config::load(&config)
             .map_err(Failure::from)
-            .and_then(|cfg| watch::run(&cfg, json, once, wait).map_err(|e| Failure::new(1, e))),
+            .and_then(|cfg| {
+                watch::run(&cfg, json, once, wait, stale_ms).map_err(|e| Failure::new(1, e))
+            }),
         Command::Calibrate {
             method,
             config,

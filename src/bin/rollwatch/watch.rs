@@ -1,11 +1,16 @@
 //! `rollwatch watch`: subscribe to rollwatchd's status and print it, a line or a JSON
 //! object per sample (`--once`: the current status, then exit — for scripts and health
-//! checks). Blocks on the iceoryx2 event service; never busy-polls.
+//! checks). Every sample passes the client's checks (`rollwatch::guard`: fresh on the
+//! monotonic clock, one publisher, contiguous): one that fails prints as FAULT with the
+//! reason, and while nothing fresh arrives a FAULT line "no data from rollwatchd for N ms"
+//! is printed every second. Blocks on the iceoryx2 event service; never busy-polls.
 
 use std::io::Write;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
+use rollwatch::clock::monotonic_ns;
+use rollwatch::guard::{Distrust, Guard};
 use rollwatch::status::StabilityStatus;
 use rollwatch::vehicle::VehicleConfig;
 
@@ -31,8 +36,51 @@ fn line(s: &StabilityStatus) -> String {
     )
 }
 
-pub fn run(cfg: &VehicleConfig, as_json: bool, once: bool, wait_s: f64) -> Result<(), String> {
-    run_until(cfg, as_json, once, wait_s, None)
+/// The FAULT line for a status that is not believed (or missing).
+fn distrust_line(d: &Distrust, service: &str) -> String {
+    let why = match *d {
+        Distrust::NoData => "no data from rollwatchd yet".to_string(),
+        Distrust::Stale { age_ms } => format!("no data from rollwatchd for {age_ms} ms"),
+        Distrust::FromAnotherClock { ahead_ms } => format!(
+            "status stamped {ahead_ms} ms ahead of this host's monotonic clock: not this \
+             host's rollwatchd, not believed"
+        ),
+        Distrust::ForeignPublisher => {
+            format!("foreign publisher on {service}: not rollwatchd's stream, not believed")
+        }
+        Distrust::Gap { expected, got } => {
+            format!("gap in the status sequence (expected {expected}, got {got}): not believed")
+        }
+        Distrust::WrongVersion { found } => format!(
+            "status layout version {found}, this client reads {}: not believed",
+            rollwatch::status::STATUS_VERSION
+        ),
+    };
+    format!("{:<8} {why}", "FAULT")
+}
+
+fn distrust_json(d: &Distrust, s: Option<&StabilityStatus>, age_ms: Option<i64>) -> String {
+    let mut v = s.map_or_else(|| serde_json::json!({}), StabilityStatus::to_json);
+    v["level"] = "FAULT".into();
+    v["distrust"] = d.code().into();
+    v["reason"] = d.words().into();
+    if let Some(a) = age_ms {
+        v["age_ms"] = a.into();
+    }
+    if matches!(d, Distrust::Stale { .. } | Distrust::NoData) {
+        v["flags"] = serde_json::json!(["NO DATA FROM ROLLWATCHD"]);
+    }
+    v.to_string()
+}
+
+pub fn run(
+    cfg: &VehicleConfig,
+    as_json: bool,
+    once: bool,
+    wait_s: f64,
+    stale_ms: u64,
+) -> Result<(), String> {
+    run_until(cfg, as_json, once, wait_s, stale_ms, None)
 }
 
 /// As [`run`]; with `stop`, the caller handles signals and says when to end.
@@ -41,9 +89,10 @@ pub fn run_until(
     as_json: bool,
     once: bool,
     wait_s: f64,
+    stale_ms: u64,
     stop: Option<&dyn Fn() -> bool>,
 ) -> Result<(), String> {
-    let ice = rollwatch::daemon::iceoryx2_config(&cfg.daemon)?;
+    let ice = rollwatch::services::iceoryx2_config(&cfg.daemon)?;
     let mode = if stop.is_some() {
         SignalHandlingMode::Disabled
     } else {
@@ -55,12 +104,8 @@ pub fn run_until(
         .signal_handling_mode(mode)
         .create::<ipc::Service>()
         .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
-    let name: ServiceName = cfg
-        .daemon
-        .status_service
-        .as_str()
-        .try_into()
-        .map_err(|e| format!("{e:?}"))?;
+    let service = cfg.daemon.status_service.as_str();
+    let name: ServiceName = service.try_into().map_err(|e| format!("{e:?}"))?;
     let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
     let mut said = false;
     let (status, event) = loop {
@@ -74,18 +119,21 @@ pub fn run_until(
         }
         if Instant::now() > deadline {
             return Err(format!(
-                "no rollwatchd is publishing {} (waited {wait_s} s)",
-                cfg.daemon.status_service
+                "no rollwatchd is publishing {service} (waited {wait_s} s)"
             ));
         }
         if !said && !as_json {
             eprintln!("waiting for rollwatchd …");
             said = true;
         }
-        if node.wait(Duration::from_millis(200)).is_err() || stopped() {
+        // A relative sleep, then iceoryx2's termination check without waiting.
+        std::thread::sleep(Duration::from_millis(200));
+        if node.wait(Duration::ZERO).is_err() || stopped() {
             return Ok(());
         }
     };
+    let mut guard = Guard::new(stale_ms as i64 * 1_000_000);
+    guard.connected(status.static_config().max_publishers());
     let sub = status
         .subscriber_builder()
         .create()
@@ -97,18 +145,57 @@ pub fn run_until(
     let out = std::io::stdout();
     let mut out = out.lock();
     let started = Instant::now();
+    // When the last FAULT line for silence was printed.
+    let mut last_silence_line: Option<Instant> = None;
     loop {
+        let mut received = false;
         while let Some(s) = sub.receive().map_err(|e| format!("receive: {e:?}"))? {
-            let text = if as_json {
-                s.to_json().to_string()
-            } else {
-                line(&s)
+            received = true;
+            guard.receive(s.header().publisher_id().value(), &s);
+            let now = monotonic_ns();
+            let text = match guard.judge(now) {
+                Ok(s) if as_json => s.to_json().to_string(),
+                Ok(s) => line(s),
+                Err(d) if as_json => distrust_json(&d, Some(&s), guard.age_ms(now)),
+                Err(d) => distrust_line(&d, service),
             };
             if writeln!(out, "{text}").and_then(|_| out.flush()).is_err() {
                 return Ok(());
             }
             if once {
-                return Ok(());
+                return match guard.judge(now) {
+                    Ok(_) => Ok(()),
+                    Err(d) => Err(format!(
+                        "rollwatchd's status is not believed: {}",
+                        d.words()
+                    )),
+                };
+            }
+            last_silence_line = None;
+        }
+        // Nothing fresh: say so, once a second while it lasts.
+        let now = monotonic_ns();
+        if !received {
+            if let Err(d @ (Distrust::Stale { .. } | Distrust::NoData)) = guard.judge(now) {
+                let due = last_silence_line.is_none_or(|t| t.elapsed() >= Duration::from_secs(1));
+                let waited = started.elapsed() >= Duration::from_millis(stale_ms);
+                if due && waited {
+                    let text = if as_json {
+                        distrust_json(&d, None, guard.age_ms(now))
+                    } else {
+                        distrust_line(&d, service)
+                    };
+                    if writeln!(out, "{text}").and_then(|_| out.flush()).is_err() {
+                        return Ok(());
+                    }
+                    last_silence_line = Some(Instant::now());
+                    if once {
+                        return Err(format!(
+                            "rollwatchd's status is not believed: {}",
+                            d.words()
+                        ));
+                    }
+                }
             }
         }
         if once && started.elapsed().as_secs_f64() > wait_s {

@@ -1,0 +1,290 @@
+//! What a client must check before it believes a status: that it is fresh on the
+//! monotonic clock, that it comes from the one publisher rollwatchd allows, and that no
+//! sample went missing or was slipped in. Pure (times and publisher ids passed in), so
+//! the display, `rollwatch watch` and the tests apply the same rules; the Python example
+//! and the C header's documentation spell out the same ones.
+//!
+//! - **Fresh**: age = the client's CLOCK_MONOTONIC − the status's `publish_mono_ns`. Older
+//!   than the stale limit, or negative beyond a millisecond (another clock: not this
+//!   host's daemon, or a forged sample), is not fresh. The wall clock is never used: it
+//!   can be stepped by hours, either way.
+//! - **One publisher**: rollwatchd creates its status service for one publisher. A
+//!   service that admits more was not made by rollwatchd; samples from two publishers
+//!   interleaved means one of them is foreign. A new publisher after the old one went
+//!   quiet is a restarted daemon (the service allows one at a time).
+//! - **Contiguous**: every sample's `sequence` is the previous one's + 1 (per publisher;
+//!   the first sample after connecting or after a restart may be any). A jump or a repeat
+//!   is a gap: that sample is not trusted, the next contiguous one is.
+
+use crate::status::{STATUS_VERSION, StabilityStatus};
+
+/// How far in the future (on the monotonic clock) a sample may seem to be: the daemon
+/// stamps before it sends and the client reads after it receives, so on one host the age
+/// is never negative; this allows for nothing but the two reads' granularity.
+pub const FUTURE_TOLERANCE_NS: i64 = 1_000_000;
+
+/// Why a client does not believe what it last received (or has nothing to believe).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Distrust {
+    /// Nothing received yet.
+    NoData,
+    /// The newest sample is older than the stale limit (ms).
+    Stale { age_ms: i64 },
+    /// The newest sample is stamped in the future of this host's monotonic clock (ms).
+    FromAnotherClock { ahead_ms: i64 },
+    /// The service admits several publishers, or two have interleaved.
+    ForeignPublisher,
+    /// The newest sample did not follow its predecessor.
+    Gap { expected: u64, got: u64 },
+    /// A layout version this client does not read.
+    WrongVersion { found: u32 },
+}
+
+impl Distrust {
+    /// The words a display or a log line shows.
+    pub fn words(&self) -> String {
+        match *self {
+            Distrust::NoData => "NO DATA FROM ROLLWATCHD".into(),
+            Distrust::Stale { age_ms } => {
+                format!("NO DATA FROM ROLLWATCHD (for {age_ms} ms)")
+            }
+            Distrust::FromAnotherClock { ahead_ms } => {
+                format!("CLOCK MISMATCH (status {ahead_ms} ms in the future)")
+            }
+            Distrust::ForeignPublisher => "FOREIGN PUBLISHER".into(),
+            Distrust::Gap { expected, got } => {
+                format!("STATUS GAP (expected {expected}, got {got})")
+            }
+            Distrust::WrongVersion { found } => {
+                format!("STATUS VERSION {found} (this client reads {STATUS_VERSION})")
+            }
+        }
+    }
+
+    /// A short machine name (`rollwatch watch --json`).
+    pub fn code(&self) -> &'static str {
+        match self {
+            Distrust::NoData | Distrust::Stale { .. } => "no_data",
+            Distrust::FromAnotherClock { .. } => "clock_mismatch",
+            Distrust::ForeignPublisher => "foreign_publisher",
+            Distrust::Gap { .. } => "gap",
+            Distrust::WrongVersion { .. } => "wrong_version",
+        }
+    }
+}
+
+/// The client's view of one status stream.
+#[derive(Debug, Clone)]
+pub struct Guard {
+    stale_ns: i64,
+    /// The publisher of the newest sample, and the one before it changed.
+    publisher: Option<u128>,
+    previous_publisher: Option<u128>,
+    newest: Option<StabilityStatus>,
+    /// The service admits several publishers, or two interleaved: latched until the
+    /// next connection.
+    foreign: bool,
+    /// The newest sample broke the sequence.
+    gap: Option<(u64, u64)>,
+    pub gaps: u64,
+    pub publisher_changes: u64,
+}
+
+impl Guard {
+    pub fn new(stale_ns: i64) -> Guard {
+        Guard {
+            stale_ns,
+            publisher: None,
+            previous_publisher: None,
+            newest: None,
+            foreign: false,
+            gap: None,
+            gaps: 0,
+            publisher_changes: 0,
+        }
+    }
+
+    /// A (new) connection to a status service that admits `max_publishers`: rollwatchd
+    /// creates it for exactly one. Keeps the newest sample (its age still counts).
+    pub fn connected(&mut self, max_publishers: usize) {
+        self.foreign = max_publishers != 1;
+        self.gap = None;
+    }
+
+    /// One sample received from publisher `from`.
+    pub fn receive(&mut self, from: u128, s: &StabilityStatus) {
+        match self.publisher {
+            Some(p) if p != from => {
+                if self.previous_publisher == Some(from) {
+                    // Back to a publisher we had left: two are alive.
+                    self.foreign = true;
+                }
+                self.previous_publisher = Some(p);
+                self.publisher = Some(from);
+                self.publisher_changes += 1;
+                self.gap = None;
+            }
+            Some(_) => {
+                let expected = self
+                    .newest
+                    .map_or(s.sequence, |n| n.sequence.wrapping_add(1));
+                self.gap = (s.sequence != expected).then_some((expected, s.sequence));
+                if self.gap.is_some() {
+                    self.gaps += 1;
+                }
+            }
+            None => {
+                self.publisher = Some(from);
+                self.gap = None;
+            }
+        }
+        self.newest = Some(*s);
+    }
+
+    /// The newest sample, believed or not.
+    pub fn newest(&self) -> Option<&StabilityStatus> {
+        self.newest.as_ref()
+    }
+
+    /// The newest sample if it may be believed at `now_mono_ns`, else why not.
+    pub fn judge(&self, now_mono_ns: i64) -> Result<&StabilityStatus, Distrust> {
+        let Some(s) = &self.newest else {
+            return Err(Distrust::NoData);
+        };
+        if s.version != STATUS_VERSION {
+            return Err(Distrust::WrongVersion { found: s.version });
+        }
+        if self.foreign {
+            return Err(Distrust::ForeignPublisher);
+        }
+        let age_ns = now_mono_ns.saturating_sub(s.publish_mono_ns);
+        if age_ns < -FUTURE_TOLERANCE_NS {
+            return Err(Distrust::FromAnotherClock {
+                ahead_ms: -age_ns / 1_000_000,
+            });
+        }
+        if age_ns > self.stale_ns {
+            return Err(Distrust::Stale {
+                age_ms: age_ns / 1_000_000,
+            });
+        }
+        if let Some((expected, got)) = self.gap {
+            return Err(Distrust::Gap { expected, got });
+        }
+        Ok(s)
+    }
+
+    /// Age of the newest sample at `now_mono_ns`, ms (`None`: nothing received).
+    pub fn age_ms(&self, now_mono_ns: i64) -> Option<i64> {
+        self.newest
+            .map(|s| now_mono_ns.saturating_sub(s.publish_mono_ns) / 1_000_000)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::monitor::Monitor;
+    use crate::vehicle::ModelKind;
+
+    const MS: i64 = 1_000_000;
+
+    fn sample(seq: u64, mono: i64) -> StabilityStatus {
+        let mut s = StabilityStatus::from_assessment(
+            &Monitor::blind_assessment(),
+            ModelKind::B,
+            0,
+            0,
+            seq,
+            0,
+            0,
+        );
+        s.level = 0;
+        s.publish_mono_ns = mono;
+        s
+    }
+
+    #[test]
+    fn fresh_contiguous_samples_from_one_publisher_are_believed() {
+        let mut g = Guard::new(1000 * MS);
+        g.connected(1);
+        assert_eq!(g.judge(0), Err(Distrust::NoData));
+        for k in 0..10 {
+            g.receive(7, &sample(100 + k, k as i64 * 10 * MS));
+            assert!(g.judge(k as i64 * 10 * MS + MS).is_ok());
+        }
+    }
+
+    #[test]
+    fn age_is_monotonic_stale_and_future_samples_are_not_believed() {
+        let mut g = Guard::new(1000 * MS);
+        g.connected(1);
+        g.receive(7, &sample(1, 5_000 * MS));
+        assert!(g.judge(5_999 * MS).is_ok());
+        assert_eq!(g.judge(6_001 * MS), Err(Distrust::Stale { age_ms: 1001 }));
+        // A sample from another clock (or a forgery) stamped ahead of ours.
+        assert_eq!(
+            g.judge(4_000 * MS),
+            Err(Distrust::FromAnotherClock { ahead_ms: 1000 })
+        );
+    }
+
+    #[test]
+    fn a_jump_or_a_repeat_is_a_gap_until_the_next_contiguous_sample() {
+        let mut g = Guard::new(1000 * MS);
+        g.connected(1);
+        g.receive(7, &sample(1, 0));
+        g.receive(7, &sample(2, 0));
+        g.receive(7, &sample(5, 0));
+        assert_eq!(
+            g.judge(0),
+            Err(Distrust::Gap {
+                expected: 3,
+                got: 5
+            })
+        );
+        g.receive(7, &sample(6, 0));
+        assert!(g.judge(0).is_ok());
+        g.receive(7, &sample(6, 0));
+        assert_eq!(
+            g.judge(0),
+            Err(Distrust::Gap {
+                expected: 7,
+                got: 6
+            })
+        );
+        assert_eq!(g.gaps, 2);
+    }
+
+    #[test]
+    fn a_service_for_several_publishers_or_interleaved_publishers_are_foreign() {
+        let mut g = Guard::new(1000 * MS);
+        g.connected(2);
+        g.receive(7, &sample(1, 0));
+        assert_eq!(g.judge(0), Err(Distrust::ForeignPublisher));
+
+        let mut g = Guard::new(1000 * MS);
+        g.connected(1);
+        g.receive(7, &sample(1, 0));
+        g.receive(8, &sample(50, 0)); // a restarted daemon: believed
+        assert!(g.judge(0).is_ok());
+        g.receive(8, &sample(51, 0));
+        g.receive(7, &sample(2, 0)); // the first one again: two are alive
+        assert_eq!(g.judge(0), Err(Distrust::ForeignPublisher));
+        g.receive(8, &sample(52, 0));
+        assert_eq!(g.judge(0), Err(Distrust::ForeignPublisher), "latched");
+        g.connected(1);
+        g.receive(8, &sample(53, 0));
+        assert!(g.judge(0).is_ok(), "until the next connection");
+    }
+
+    #[test]
+    fn a_sample_of_another_layout_version_is_not_believed() {
+        let mut g = Guard::new(1000 * MS);
+        g.connected(1);
+        let mut s = sample(1, 0);
+        s.version = 1;
+        g.receive(7, &s);
+        assert_eq!(g.judge(0), Err(Distrust::WrongVersion { found: 1 }));
+    }
+}

@@ -1,0 +1,507 @@
+//! rollwatchd's iceoryx2 side: the configuration every participant must share, the node,
+//! and the services, each made for exactly one writer — one status publisher, one
+//! notifier, one envelope publisher, one control server — so no other process can
+//! publish beside the daemon (iceoryx2 refuses the second port).
+//!
+//! A service is created, or taken over only when it is what a dead rollwatchd left: a
+//! subscriber (the display) keeps a service alive after its creator died, and the
+//! restarted daemon must publish on it again. Taken over means: the same settings,
+//! admitting one writer, and no writer alive on it. Anything else — a live writer (a
+//! second daemon), a service made for several writers (not made by rollwatchd) — is
+//! refused, and the daemon does not start.
+
+use std::os::unix::fs::MetadataExt;
+use std::path::Path as FsPath;
+
+use iceoryx2::port::notifier::NotifierCreateError;
+use iceoryx2::port::publisher::PublisherCreateError;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeCreateError;
+use iceoryx2::service::builder::request_response::RequestResponseCreateError;
+use iceoryx2::service::port_factory::server::ServerCreateError;
+
+use crate::config::DaemonSettings;
+use crate::control::{ControlRequest, ControlResponse};
+use crate::status::StabilityStatus;
+
+/// Why the services could not be set up.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ServiceError {
+    /// Another live process writes on one of rollwatchd's services.
+    AlreadyRunning(String),
+    /// A service of rollwatchd's name that rollwatchd did not make.
+    Foreign(String),
+    /// iceoryx2 itself failed (its files, permissions, configuration).
+    Ipc(String),
+}
+
+impl std::fmt::Display for ServiceError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ServiceError::AlreadyRunning(m) | ServiceError::Foreign(m) | ServiceError::Ipc(m) => {
+                f.write_str(m)
+            }
+        }
+    }
+}
+
+/// The iceoryx2 configuration for these settings: iceoryx2's defaults (not a file found
+/// by search: every participant must agree), with the configured prefix and root path.
+pub fn iceoryx2_config(s: &DaemonSettings) -> Result<Config, String> {
+    let mut c = Config::default();
+    if let Some(p) = &s.iceoryx2_prefix {
+        c.global.prefix =
+            FileName::new(p.as_bytes()).map_err(|e| format!("iceoryx2 prefix {p:?}: {e:?}"))?;
+    }
+    if let Some(r) = &s.iceoryx2_root_path {
+        c.global.set_root_path(
+            &iceoryx2::prelude::Path::new(r.as_bytes())
+                .map_err(|e| format!("iceoryx2 root path {r:?}: {e:?}"))?,
+        );
+    }
+    Ok(c)
+}
+
+/// Removes what dead earlier instances left behind.
+pub fn clean_stale_nodes(cfg: &Config) {
+    let mut cleaned = 0;
+    let _ = Node::<ipc::Service>::list(cfg, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if cleaned > 0 {
+        tracing::info!(cleaned, "removed the iceoryx2 resources of dead nodes");
+    }
+}
+
+/// A node on `cfg`, without iceoryx2's signal handling. When iceoryx2 cannot make one,
+/// the error says which of its files or directories blocks it and who owns them.
+pub fn node(cfg: &Config) -> Result<Node<ipc::Service>, ServiceError> {
+    NodeBuilder::new()
+        .config(cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| ServiceError::Ipc(diagnose_node_failure(cfg, &format!("{e:?}"))))
+}
+
+/// Why iceoryx2 could not make a node, as far as its files tell: a directory of its root
+/// path this user cannot write (another user made it first), or its management file in
+/// /dev/shm, which every local user can write — and so damage or plant.
+fn diagnose_node_failure(cfg: &Config, error: &str) -> String {
+    let prefix = cfg.global.prefix.to_string();
+    let root = cfg.global.root_path().to_string();
+    let uid = unsafe { libc::geteuid() };
+    let mut m = format!("iceoryx2 cannot create a node ({error})");
+    let mut explained = false;
+    for dir in [
+        root.clone(),
+        format!("{root}nodes"),
+        format!("{root}services"),
+    ] {
+        let p = FsPath::new(&dir);
+        if p.exists() && !writable(p) {
+            m.push_str(&format!(
+                "; its directory {} is not writable by this user (uid {uid}): remove it, or \
+                 give it to this user; the systemd units give rollwatch directories of its own",
+                describe_file(p)
+            ));
+            explained = true;
+        }
+    }
+    for f in management_files(FsPath::new("/dev/shm"), &prefix) {
+        let blocked = !writable(FsPath::new(&f));
+        if blocked || !explained {
+            m.push_str(&format!(
+                "; its management file {} {}: stop every program of iceoryx2 prefix \
+                 \"{prefix}\", remove the file (as root or its owner), and run rollwatch under \
+                 its systemd units, which give it a /dev/shm of its own",
+                describe_file(FsPath::new(&f)),
+                if blocked {
+                    format!("is not writable by this user (uid {uid})")
+                } else {
+                    "may be damaged or planted (every local user can write it in a shared \
+                     /dev/shm)"
+                        .to_string()
+                }
+            ));
+            explained = true;
+        }
+    }
+    if !explained {
+        m.push_str(&format!(
+            "; no management file of prefix \"{prefix}\" in /dev/shm and the root path {root} \
+             is writable"
+        ));
+    }
+    m
+}
+
+fn writable(p: &FsPath) -> bool {
+    let Ok(c) = std::ffi::CString::new(p.as_os_str().as_encoded_bytes()) else {
+        return false;
+    };
+    // SAFETY: a NUL-terminated path.
+    unsafe { libc::access(c.as_ptr(), libc::W_OK) == 0 }
+}
+
+/// "PATH (owner uid N (name), mode 0NNN, N bytes)".
+fn describe_file(path: &FsPath) -> String {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) => format!(
+            "{} (owner uid {}{}, mode {:04o}, {} bytes)",
+            path.display(),
+            m.uid(),
+            user_name(m.uid()).map_or(String::new(), |n| format!(" ({n})")),
+            m.mode() & 0o7777,
+            m.len()
+        ),
+        Err(err) => format!("{} ({err})", path.display()),
+    }
+}
+
+/// The paths of iceoryx2's global management files of `prefix` in `dir`.
+pub fn management_files(dir: &FsPath, prefix: &str) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            name.starts_with(prefix) && name.ends_with(".global_mgmt")
+        })
+        .map(|e| e.path().display().to_string())
+        .collect()
+}
+
+/// The login name of `uid`, from the password database.
+pub fn user_name(uid: u32) -> Option<String> {
+    let mut buf = vec![0 as libc::c_char; 1024];
+    let mut pwd: libc::passwd = unsafe { std::mem::zeroed() };
+    let mut result: *mut libc::passwd = std::ptr::null_mut();
+    // SAFETY: getpwuid_r writes into our buffers of the lengths given.
+    let rc = unsafe { libc::getpwuid_r(uid, &mut pwd, buf.as_mut_ptr(), buf.len(), &mut result) };
+    if rc != 0 || result.is_null() {
+        return None;
+    }
+    // SAFETY: on success pw_name points to a NUL-terminated string inside `buf`.
+    let name = unsafe { std::ffi::CStr::from_ptr(pwd.pw_name) };
+    Some(name.to_string_lossy().into_owned())
+}
+
+/// Warns when the shared memory lives in a /dev/shm every local user may write (the
+/// systemd units give rollwatch its own).
+pub fn warn_if_shared_shm() {
+    if let Ok(m) = std::fs::metadata("/dev/shm") {
+        if m.mode() & 0o002 != 0 {
+            tracing::warn!(
+                "iceoryx2's shared memory is in a /dev/shm that every local user can write: any \
+                 of them can disturb or stop rollwatch (docs/daemon.md, \"Trust model\"); the \
+                 systemd units give rollwatchd and the display a /dev/shm of their own"
+            );
+        }
+    }
+}
+
+type StatusPublisher = iceoryx2::port::publisher::Publisher<ipc::Service, StabilityStatus, ()>;
+type EnvelopePublisher = iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>;
+type ControlServer =
+    iceoryx2::port::server::Server<ipc::Service, ControlRequest, (), ControlResponse, ()>;
+
+/// Event ids on the status service's event: every sample wakes the listeners.
+pub mod event_id {
+    /// A sample, same level as the previous one.
+    pub const SAMPLE: usize = 0;
+    /// A sample whose level differs from the previous one.
+    pub const LEVEL_CHANGED: usize = 1;
+    /// The active implement (and so the envelope) was switched.
+    pub const IMPLEMENT_SWITCHED: usize = 2;
+}
+
+/// The daemon's ports, one writer each.
+pub struct Services {
+    pub status: StatusPublisher,
+    pub notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    pub envelope: EnvelopePublisher,
+    pub control: ControlServer,
+}
+
+fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
+    name.try_into()
+        .map_err(|e| ServiceError::Ipc(format!("service name {name:?}: {e:?}")))
+}
+
+/// Who holds a service: how many writers it admits and the pids of the live ones.
+struct Holders {
+    max_writers: usize,
+    pids: Vec<i32>,
+}
+
+fn pid_of(id: &iceoryx2::identifiers::UniqueNodeId) -> i32 {
+    id.pid::<ipc::Service>().map_or(0, |p| p.value())
+}
+
+fn describe(pid: i32) -> String {
+    let comm = std::fs::read_to_string(format!("/proc/{pid}/comm")).unwrap_or_default();
+    let comm = comm.trim();
+    if comm.is_empty() {
+        format!("pid {pid}")
+    } else {
+        format!("pid {pid} ({comm})")
+    }
+}
+
+/// Opening an existing service of rollwatchd's name failed: when its settings differ from
+/// rollwatchd's (types, buffer sizes, port counts — the `Incompatible…` and
+/// `DoesNotSupport…` errors of each messaging pattern), another program made it.
+fn open_failure(name: &str, e: &dyn std::fmt::Debug, prefix: &str) -> ServiceError {
+    let why = format!("{e:?}");
+    if why.starts_with("Incompatible") || why.starts_with("DoesNotSupport") {
+        ServiceError::Foreign(format!(
+            "the iceoryx2 service {name} exists with other settings than rollwatchd's ({why}): \
+             another program made it (prefix \"{prefix}\"); refusing to start beside it"
+        ))
+    } else {
+        ServiceError::Ipc(format!("iceoryx2 service {name}: {why}"))
+    }
+}
+
+/// A service of ours that already exists may be taken over only if it admits one writer
+/// and none is alive on it.
+fn check_takeover(name: &str, what: &str, h: Holders, prefix: &str) -> Result<(), ServiceError> {
+    if h.max_writers != 1 {
+        return Err(ServiceError::Foreign(format!(
+            "the iceoryx2 service {name} exists and admits {} {what}s: rollwatchd makes it for \
+             one, so another program made it (prefix \"{prefix}\"); refusing to start beside it",
+            h.max_writers
+        )));
+    }
+    if let Some(pid) = h.pids.first() {
+        return Err(ServiceError::AlreadyRunning(format!(
+            "another rollwatchd is already running: {} is the {what} of {name} (iceoryx2 \
+             prefix \"{prefix}\"); stop it first, or give this instance its own [daemon] \
+             iceoryx2_prefix",
+            describe(*pid)
+        )));
+    }
+    Ok(())
+}
+
+impl Services {
+    /// Creates (or takes over from a dead instance) the status, event, envelope and
+    /// control services, each with its one writer; `envelope_len` sizes the envelope
+    /// publisher's first loan.
+    pub fn open(
+        node: &Node<ipc::Service>,
+        s: &DaemonSettings,
+        envelope_len: usize,
+    ) -> Result<Services, ServiceError> {
+        let prefix = node.config().global.prefix.to_string();
+        let ipc_err = |what: &str, e: &dyn std::fmt::Debug| {
+            ServiceError::Ipc(format!("iceoryx2 {what}: {e:?}"))
+        };
+        let raced = |name: &str, what: &str| {
+            ServiceError::AlreadyRunning(format!(
+                "another rollwatchd is already running: it took the {what} of {name} while this \
+                 one started (iceoryx2 prefix \"{prefix}\")"
+            ))
+        };
+
+        let status_name = service_name(&s.status_service)?;
+        let status_builder = || {
+            node.service_builder(&status_name)
+                .publish_subscribe::<StabilityStatus>()
+                .history_size(1)
+                .subscriber_max_buffer_size(16)
+                .max_subscribers(16)
+                .max_publishers(1)
+                .enable_safe_overflow(true)
+        };
+        let status_service = match status_builder().create() {
+            Ok(v) => v,
+            Err(PublishSubscribeCreateError::AlreadyExists) => {
+                let v = status_builder()
+                    .open()
+                    .map_err(|e| open_failure(&s.status_service, &e, &prefix))?;
+                let mut pids = vec![];
+                v.dynamic_config().list_publishers(|p| {
+                    pids.push(pid_of(&p.node_id));
+                    CallbackProgression::Continue
+                });
+                check_takeover(
+                    &s.status_service,
+                    "publisher",
+                    Holders {
+                        max_writers: v.static_config().max_publishers(),
+                        pids,
+                    },
+                    &prefix,
+                )?;
+                v
+            }
+            Err(PublishSubscribeCreateError::IsBeingCreatedByAnotherInstance) => {
+                return Err(raced(&s.status_service, "publisher"));
+            }
+            Err(e) => return Err(ipc_err(&format!("service {}", s.status_service), &e)),
+        };
+        let status = status_service
+            .publisher_builder()
+            .create()
+            .map_err(|e| match e {
+                PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                    raced(&s.status_service, "publisher")
+                }
+                e => ipc_err("status publisher", &e),
+            })?;
+
+        let event_builder = || node.service_builder(&status_name).event().max_notifiers(1);
+        let event_service = match event_builder().create() {
+            Ok(v) => v,
+            Err(EventCreateError::AlreadyExists) => {
+                let v = event_builder()
+                    .open()
+                    .map_err(|e| open_failure(&s.status_service, &e, &prefix))?;
+                let mut pids = vec![];
+                v.dynamic_config().list_notifiers(|n| {
+                    pids.push(pid_of(&n.node_id));
+                    CallbackProgression::Continue
+                });
+                check_takeover(
+                    &s.status_service,
+                    "notifier",
+                    Holders {
+                        max_writers: v.static_config().max_notifiers(),
+                        pids,
+                    },
+                    &prefix,
+                )?;
+                v
+            }
+            Err(EventCreateError::IsBeingCreatedByAnotherInstance) => {
+                return Err(raced(&s.status_service, "notifier"));
+            }
+            Err(e) => return Err(ipc_err(&format!("event service {}", s.status_service), &e)),
+        };
+        let notifier = event_service
+            .notifier_builder()
+            .create()
+            .map_err(|e| match e {
+                NotifierCreateError::ExceedsMaxSupportedNotifiers => {
+                    raced(&s.status_service, "notifier")
+                }
+                e => ipc_err("notifier", &e),
+            })?;
+
+        let envelope_name = service_name(&s.envelope_service)?;
+        let envelope_builder = || {
+            node.service_builder(&envelope_name)
+                .publish_subscribe::<[u8]>()
+                .history_size(1)
+                .subscriber_max_buffer_size(1)
+                .max_publishers(1)
+        };
+        let envelope_service = match envelope_builder().create() {
+            Ok(v) => v,
+            Err(PublishSubscribeCreateError::AlreadyExists) => {
+                let v = envelope_builder()
+                    .open()
+                    .map_err(|e| open_failure(&s.envelope_service, &e, &prefix))?;
+                let mut pids = vec![];
+                v.dynamic_config().list_publishers(|p| {
+                    pids.push(pid_of(&p.node_id));
+                    CallbackProgression::Continue
+                });
+                check_takeover(
+                    &s.envelope_service,
+                    "publisher",
+                    Holders {
+                        max_writers: v.static_config().max_publishers(),
+                        pids,
+                    },
+                    &prefix,
+                )?;
+                v
+            }
+            Err(PublishSubscribeCreateError::IsBeingCreatedByAnotherInstance) => {
+                return Err(raced(&s.envelope_service, "publisher"));
+            }
+            Err(e) => return Err(ipc_err(&format!("service {}", s.envelope_service), &e)),
+        };
+        let envelope = envelope_service
+            .publisher_builder()
+            .initial_max_slice_len(envelope_len)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| match e {
+                PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                    raced(&s.envelope_service, "publisher")
+                }
+                e => ipc_err("envelope publisher", &e),
+            })?;
+
+        let control_name = service_name(&s.control_service)?;
+        let control_builder = || {
+            node.service_builder(&control_name)
+                .request_response::<ControlRequest, ControlResponse>()
+                .max_servers(1)
+        };
+        let control_service = match control_builder().create() {
+            Ok(v) => v,
+            Err(RequestResponseCreateError::AlreadyExists) => {
+                let v = control_builder()
+                    .open()
+                    .map_err(|e| open_failure(&s.control_service, &e, &prefix))?;
+                let mut pids = vec![];
+                v.dynamic_config().list_servers(|p| {
+                    pids.push(pid_of(&p.node_id));
+                    CallbackProgression::Continue
+                });
+                check_takeover(
+                    &s.control_service,
+                    "server",
+                    Holders {
+                        max_writers: v.static_config().max_servers(),
+                        pids,
+                    },
+                    &prefix,
+                )?;
+                v
+            }
+            Err(RequestResponseCreateError::IsBeingCreatedByAnotherInstance) => {
+                return Err(raced(&s.control_service, "server"));
+            }
+            Err(e) => return Err(ipc_err(&format!("service {}", s.control_service), &e)),
+        };
+        let control = control_service
+            .server_builder()
+            .create()
+            .map_err(|e| match e {
+                ServerCreateError::ExceedsMaxSupportedServers => {
+                    raced(&s.control_service, "server")
+                }
+                e => ipc_err("control server", &e),
+            })?;
+        Ok(Services {
+            status,
+            notifier,
+            envelope,
+            control,
+        })
+    }
+
+    /// Sends an envelope blob to the envelope service's subscribers (history 1).
+    pub fn send_envelope(&self, blob: &[u8]) -> Result<(), String> {
+        let s = self
+            .envelope
+            .loan_slice_uninit(blob.len())
+            .map_err(|e| format!("envelope loan: {e:?}"))?;
+        s.write_from_slice(blob)
+            .send()
+            .map_err(|e| format!("envelope send: {e:?}"))?;
+        Ok(())
+    }
+}
