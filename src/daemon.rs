@@ -506,7 +506,7 @@ pub fn run(
     let envelope_blob = pipeline.monitor.active().to_cbor();
 
     let ice = crate::services::iceoryx2_config(settings).map_err(DaemonError::Failed)?;
-    crate::services::warn_if_shared_shm();
+    crate::services::warn_if_shared(&ice);
     clean_stale(&ice);
     let node = crate::services::node(&ice)?;
     let services = Services::open(&node, settings, envelope_blob.len())?;

@@ -193,15 +193,27 @@ pub fn user_name(uid: u32) -> Option<String> {
     Some(name.to_string_lossy().into_owned())
 }
 
-/// Warns when the shared memory lives in a /dev/shm every local user may write (the
-/// systemd units give rollwatch its own).
-pub fn warn_if_shared_shm() {
+/// Warns when others can reach rollwatch's iceoryx2 files: a /dev/shm every local user
+/// may write (the systemd units give rollwatch its own), or a root path another user
+/// owns or may write (someone made /tmp/iceoryx2 first).
+pub fn warn_if_shared(cfg: &Config) {
     if let Ok(m) = std::fs::metadata("/dev/shm") {
         if m.mode() & 0o002 != 0 {
             tracing::warn!(
                 "iceoryx2's shared memory is in a /dev/shm that every local user can write: any \
                  of them can disturb or stop rollwatch (docs/daemon.md, \"Trust model\"); the \
                  systemd units give rollwatchd and the display a /dev/shm of their own"
+            );
+        }
+    }
+    let root = cfg.global.root_path().to_string();
+    if let Ok(m) = std::fs::metadata(&root) {
+        let me = unsafe { libc::geteuid() };
+        if (m.uid() != me && m.uid() != 0) || m.mode() & 0o022 != 0 {
+            tracing::warn!(
+                "iceoryx2's root path {}: another user can change rollwatch's service files \
+                 there; it should be this user's (uid {me}) and writable by no one else",
+                describe_file(FsPath::new(&root))
             );
         }
     }

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Checks the units with systemd's own tools: `systemd-analyze verify` (with ExecStart
 # pointed at the freshly built binaries, since nothing is installed here) and the
-# offline security exposure score (target ≤ 2.5 for the daemon and the display).
+# offline security exposure score (target ≤ 2.0 for every unit), and that the daemon
+# and the display share a private /dev/shm while the daemon keeps no capability.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 bin=${1:?usage: check-units.sh TARGET_DIR (e.g. target/debug)}
@@ -21,9 +22,18 @@ if [ -n "$bad" ]; then
 fi
 echo "systemd-analyze verify: ok"
 fail=0
+# The trust model's part in the units: the daemon and the display share a /dev/shm of
+# rollwatch's own; the daemon keeps no capability.
 for u in rollwatchd.service rollwatch-display.service; do
+  grep -qx 'BindPaths=/run/rollwatch-ipc:/dev/shm' "$here/$u" || { echo "$u: no private /dev/shm" >&2; fail=1; }
+done
+grep -qx 'CapabilityBoundingSet=' "$here/rollwatchd.service" || { echo "rollwatchd.service keeps capabilities" >&2; fail=1; }
+if grep -q '^AmbientCapabilities=.' "$here/rollwatchd.service"; then echo "rollwatchd.service has ambient capabilities" >&2; fail=1; fi
+grep -q '^d /run/rollwatch-ipc 0700 rollwatch rollwatch' "$here/tmpfiles.d/rollwatch.conf" || { echo "tmpfiles.d: no /run/rollwatch-ipc" >&2; fail=1; }
+echo "private /dev/shm and no capabilities: $([ $fail = 0 ] && echo ok || echo FAILED)"
+for u in rollwatchd.service rollwatch-display.service rollwatch-vcan@vcan0.service; do
   score=$(cd "$tmp" && systemd-analyze security --offline=yes "./$u" 2>/dev/null | sed -n 's/.*Overall exposure level for [^:]*: \([0-9.]*\).*/\1/p')
-  echo "$u: exposure $score (target <= 2.5)"
-  awk -v s="$score" 'BEGIN { exit !(s != "" && s <= 2.5) }' || fail=1
+  echo "$u: exposure $score (target <= 2.0)"
+  awk -v s="$score" 'BEGIN { exit !(s != "" && s <= 2.0) }' || fail=1
 done
 exit $fail

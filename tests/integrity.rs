@@ -896,3 +896,68 @@ fn survives_a_gap_in_the_status_sequence_is_shown_as_fault() {
     drop(sq);
     remove_shm(&prefix);
 }
+
+/// What the systemd units do (BindPaths=/run/rollwatch-ipc:/dev/shm in the daemon's and
+/// the display's unit), done with unshare: another user damages the iceoryx2 management
+/// file in the host's /dev/shm, yet a daemon and a client in rollwatch's own /dev/shm
+/// run on, unreachable; the same daemon started on the host's /dev/shm cannot start.
+#[test]
+fn survives_a_damaged_host_shm_with_rollwatchs_own_shm_as_the_units_give_it() {
+    if !rig::is_root() {
+        return;
+    }
+    let d = rig::test_dir("ownshm");
+    let prefix = rig::prefix("o");
+    let cfg = rig::config(&d, &prefix, "", "");
+    let log = rig::steady_log(&d, "steady.log", 12.0, 90.0, 30.0);
+    let ipc = d.join("ipc");
+    std::fs::create_dir_all(&ipc).unwrap();
+    std::fs::set_permissions(&ipc, std::os::unix::fs::PermissionsExt::from_mode(0o700)).unwrap();
+    // The attack on the host's /dev/shm.
+    drop(node(&prefix));
+    for f in rollwatch::services::management_files(std::path::Path::new("/dev/shm"), &prefix) {
+        std::fs::write(&f, [0x5Au8; 16]).unwrap();
+    }
+    let host = rig::rollwatchd(&cfg, &["--source", "log:-"])
+        .output()
+        .unwrap();
+    assert_eq!(host.status.code(), Some(71), "{}", text(&host));
+    // rollwatch's own /dev/shm.
+    let script = format!(
+        "mount --bind '{ipc}' /dev/shm || exit 99; exec '{bin}' --config '{cfg}' --source \
+         'log:{log}'",
+        ipc = ipc.display(),
+        bin = env!("CARGO_BIN_EXE_rollwatchd"),
+        cfg = cfg.display(),
+        log = log.display()
+    );
+    let mut c = Command::new("unshare");
+    c.args(["--mount", "sh", "-c", &script])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let daemon = Daemon::new(c.spawn().unwrap());
+    std::thread::sleep(Duration::from_millis(500));
+    let watch = Command::new("nsenter")
+        .arg("--mount")
+        .arg(format!("--target={}", daemon.id()))
+        .arg(env!("CARGO_BIN_EXE_rollwatch"))
+        .args(["watch", "--json", "--once", "--wait", "10", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    println!("{}", text(&watch));
+    assert!(watch.status.success(), "{}", text(&watch));
+    let v: serde_json::Value = serde_json::from_slice(&watch.stdout).unwrap();
+    assert_eq!(v["level"], "OK");
+    assert!(
+        std::fs::read_dir(&ipc).unwrap().count() > 3,
+        "rollwatch's files are in its own directory"
+    );
+    let out = daemon.stop();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    remove_shm(&prefix);
+}

@@ -642,6 +642,132 @@ mod daemon_on_vcan {
         }
     }
 
+    /// The monitor only listens: on a bus where rollwatchd runs (and is asked to switch
+    /// its implement), every frame another socket sees is one this test sent.
+    #[test]
+    fn the_daemon_never_transmits_on_the_bus() {
+        if !have_vcan("vcan0") {
+            return;
+        }
+        let iface = "vcantx";
+        fresh_vcan(iface);
+        let (cfg, prefix) = isolated_config("tx");
+        let daemon = start(&cfg, iface, None);
+        let node = node(&prefix);
+        let sub = status_subscriber(&node);
+        let mut monitor = CanSource::new(SocketConfig::new(iface));
+        let tx = CanSender::open(iface).unwrap();
+        let texts = [
+            ssi2(12.0),
+            "0CF02DE2#007D007D007D0005".to_string(), // ACCS
+            "18FEF147#FF00FFFFFFFFFFFF".to_string(), // unrelated
+            "0CF029E2#R".to_string(),                // remote
+        ];
+        let mut sent = 0;
+        for i in 0..200 {
+            tx.send(&frame(&texts[i % texts.len()])).unwrap();
+            sent += 1;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let _ = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+            .args(["implement", "set", "sprayer", "--config"])
+            .arg(&cfg)
+            .output()
+            .unwrap();
+        let seen = collect(&mut monitor, sent + 1, Duration::from_secs(2));
+        assert_eq!(seen.len(), sent, "frames on the bus: only the test's");
+        let mut got = 0;
+        while sub.receive().unwrap().is_some() {
+            got += 1;
+        }
+        assert!(got > 0, "the daemon ran");
+        term(daemon);
+        ip(&format!("link del {iface}"));
+    }
+
+    /// SCHED_FIFO and mlockall from the limits alone (as the unit gives them:
+    /// LimitRTPRIO=90, LimitMEMLOCK=infinity) for a user without any capability.
+    #[test]
+    fn realtime_from_the_limits_alone_without_any_capability() {
+        if !have_vcan("vcan0") {
+            return;
+        }
+        let (cfg, prefix) = isolated_config("rt");
+        let mut text = std::fs::read_to_string(&cfg).unwrap();
+        let d = cfg.parent().unwrap();
+        let iox = d.join("iox");
+        std::fs::create_dir_all(&iox).unwrap();
+        text = text.replace(
+            "[daemon]\n",
+            &format!("[daemon]\niceoryx2_root_path = \"{}/\"\n", iox.display()),
+        );
+        text.push_str("\n[realtime]\npriority = 50\nmlockall = true\nrequired = true\n");
+        std::fs::write(&cfg, text).unwrap();
+        let chown = Command::new("chown")
+            .args(["-R", "65534:65534"])
+            .arg(d)
+            .status()
+            .unwrap();
+        assert!(chown.success());
+        let mut c = Command::new("prlimit");
+        c.args(["--rtprio=90", "--memlock=unlimited", "setpriv"])
+            .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+            .args(["--inh-caps=-all", "--bounding-set=-all"])
+            .arg(env!("CARGO_BIN_EXE_rollwatchd"))
+            .arg("--config")
+            .arg(&cfg)
+            .args(["--source", "can:vcan0", "--log-level", "info"])
+            .stderr(std::process::Stdio::piped());
+        let child = c.spawn().unwrap();
+        let pid = child.id();
+        std::thread::sleep(Duration::from_secs(3));
+        // prlimit execs setpriv execs rollwatchd: the same pid.
+        let sched = std::fs::read_to_string(format!("/proc/{pid}/sched")).unwrap_or_default();
+        let caps = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        unsafe { libc::kill(pid as i32, libc::SIGTERM) };
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        println!("{err}");
+        assert!(out.status.success(), "{err}");
+        assert!(err.contains("real-time settings applied"), "{err}");
+        let policy = sched
+            .lines()
+            .find(|l| l.starts_with("policy"))
+            .unwrap_or_default()
+            .to_string();
+        assert!(policy.ends_with(" 1"), "SCHED_FIFO: {policy}");
+        assert!(
+            caps.lines()
+                .any(|l| l.starts_with("CapEff:") && l.ends_with("0000000000000000")),
+            "no effective capability: {caps}"
+        );
+        let _ = prefix;
+    }
+
+    /// What rollwatch-vcan@.service runs (ip link add … type vcan) needs CAP_NET_ADMIN and
+    /// nothing else: as an unprivileged user with that one capability it works, without
+    /// it it does not.
+    #[test]
+    fn the_vcan_unit_needs_cap_net_admin_only() {
+        if !have_vcan("vcan0") {
+            return;
+        }
+        let run = |caps: &str| {
+            Command::new("setpriv")
+                .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+                .arg(format!("--inh-caps=-all{caps}"))
+                .arg(format!("--ambient-caps=-all{caps}"))
+                .arg(format!("--bounding-set=-all{caps}"))
+                .args(["ip", "link", "add", "dev", "vcanunit", "type", "vcan"])
+                .status()
+                .unwrap()
+                .success()
+        };
+        assert!(!run(""), "no capability: refused");
+        assert!(run(",+net_admin"), "CAP_NET_ADMIN: the link is made");
+        ip("link del vcanunit");
+    }
+
     #[test]
     fn bus_off_error_frame_gives_fault_bus_down_then_recovery_on_traffic() {
         if !have_vcan("vcan0") {
