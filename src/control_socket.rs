@@ -10,7 +10,8 @@
 //! ```
 //!
 //! It never blocks the frame loop: the listener and every connection are non-blocking;
-//! each poll takes new connections for at most [`POLL_BUDGET`] (and at most
+//! each poll (every 50 ms; every 10 ms while a backlog lasts) takes new connections for
+//! at most [`POLL_BUDGET`] (and at most
 //! [`MAX_ACCEPT_PER_POLL`]), at most [`MAX_PENDING`] wait for their line, each for at most
 //! [`LINE_TIMEOUT`]; what exceeds that is closed and counted. Under a flood the kernel's
 //! backlog fills and switches wait; the frame loop does not. The rules for who may switch
@@ -25,9 +26,10 @@ use std::time::{Duration, Instant};
 
 use crate::switching::Peer;
 
-/// The time a poll may spend taking new connections: the daemon polls at most every
-/// 10 ms, so a flood takes at most a tenth of its time (and delays a frame by at most
-/// this), while a few thousand requests a second are still answered.
+/// The time a poll may spend taking new connections: the daemon polls every 50 ms, and
+/// every 10 ms while connections keep coming, so a flood takes at most a tenth of its
+/// time (and delays a frame by at most this), while a few thousand requests a second are
+/// still answered.
 pub const POLL_BUDGET: Duration = Duration::from_millis(1);
 /// New connections taken per poll at most, whatever the budget.
 pub const MAX_ACCEPT_PER_POLL: usize = 256;
@@ -128,8 +130,10 @@ impl ControlSocket {
     }
 
     /// Takes what has arrived: new connections (bounded) and the lines of waiting ones,
-    /// each answered with `answer(peer, line)`. Never blocks.
-    pub fn poll(&mut self, now: Instant, mut answer: impl FnMut(&Peer, &str) -> String) {
+    /// each answered with `answer(peer, line)`. Never blocks. Returns whether more may be
+    /// waiting (the poll stopped at its budget, not at an empty backlog): the caller polls
+    /// again soon.
+    pub fn poll(&mut self, now: Instant, mut answer: impl FnMut(&Peer, &str) -> String) -> bool {
         // Connections still waiting for their line first, then new ones, each read at
         // once (a client writes its line right after connecting): only a slow one waits.
         let mut i = 0;
@@ -145,11 +149,11 @@ impl ControlSocket {
         let started = Instant::now();
         for _ in 0..MAX_ACCEPT_PER_POLL {
             if started.elapsed() >= POLL_BUDGET {
-                break;
+                return true;
             }
             let stream = match self.listener.accept() {
                 Ok((s, _)) => s,
-                Err(_) => break,
+                Err(_) => return false,
             };
             let (Ok(peer), Ok(())) = (peer_of(&stream), stream.set_nonblocking(true)) else {
                 self.counters.dropped += 1;
@@ -171,6 +175,7 @@ impl ControlSocket {
                 done => self.finish(p, done, &mut answer),
             }
         }
+        true
     }
 
     /// Answers a connection whose line is complete, or closes one that will not have one.

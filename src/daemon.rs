@@ -289,7 +289,9 @@ impl Recorder {
 /// How often the frame loop looks after the watchdog, late joiners and control requests
 /// while frames flow (an idle loop does it on every wake-up, at least every heartbeat).
 const CHORES_EVERY: Duration = Duration::from_millis(10);
-/// Read-only control requests (iceoryx2) answered per chores pass; more wait for the next.
+/// How often the control socket and the read-only control requests are looked at.
+const CONTROL_EVERY: Duration = Duration::from_millis(50);
+/// Read-only control requests (iceoryx2) answered per pass; more wait for the next.
 const CONTROL_REQUESTS_PER_PASS: usize = 8;
 /// At most one implement switch per this interval.
 const MIN_SWITCH_INTERVAL_NS: i64 = 1_000_000_000;
@@ -591,6 +593,8 @@ pub fn run(
     let mut last_level = None;
     let mut last_connections = Instant::now();
     let mut last_chores = Instant::now();
+    let mut last_control = Instant::now();
+    let mut control_backlog = false;
     let mut speed_mps = f64::NAN;
 
     let publish = |out: &Output| -> Result<(), DaemonError> {
@@ -689,8 +693,15 @@ pub fn run(
         if let Some(r) = recorder.as_mut() {
             r.flush(false);
         }
+        // The control socket and the read-only requests: a person waits for them, not
+        // the frames; every CONTROL_EVERY is soon enough and costs the loop little —
+        // every chores pass while a backlog of connections lasts.
+        if !control_backlog && last_control.elapsed() < CONTROL_EVERY {
+            continue;
+        }
+        last_control = Instant::now();
         if let Some(sock) = control_socket.as_mut() {
-            sock.poll(Instant::now(), |peer, line| {
+            control_backlog = sock.poll(Instant::now(), |peer, line| {
                 switcher.answer(peer, line, &mut pipeline, &services, speed_mps)
             });
         }

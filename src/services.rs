@@ -303,6 +303,55 @@ fn check_takeover(name: &str, what: &str, h: Holders, prefix: &str) -> Result<()
     Ok(())
 }
 
+/// What a failed `create()` says about the service.
+enum Exists {
+    /// It exists: see whether it may be taken over.
+    Yes,
+    /// Another process is creating it right now: another rollwatchd starting.
+    BeingCreated,
+    /// Something else went wrong.
+    No,
+}
+
+fn raced(name: &str, what: &str, prefix: &str) -> ServiceError {
+    ServiceError::AlreadyRunning(format!(
+        "another rollwatchd is already running: it took the {what} of {name} while this one \
+         started (iceoryx2 prefix \"{prefix}\")"
+    ))
+}
+
+/// Creates a service, or takes over the one a dead instance left: `create` and `open`
+/// with rollwatchd's settings, `exists` reads `create`'s error, `holders` says who writes
+/// on an existing one. `what` names the writer port ("publisher", "notifier", …).
+fn claim<S, CE: std::fmt::Debug, OE: std::fmt::Debug>(
+    name: &str,
+    what: &str,
+    prefix: &str,
+    create: impl FnOnce() -> Result<S, CE>,
+    exists: impl FnOnce(&CE) -> Exists,
+    open: impl FnOnce() -> Result<S, OE>,
+    holders: impl FnOnce(&S) -> Holders,
+) -> Result<S, ServiceError> {
+    let e = match create() {
+        Ok(v) => return Ok(v),
+        Err(e) => e,
+    };
+    match exists(&e) {
+        Exists::Yes => {
+            let v = open().map_err(|e| open_failure(name, &e, prefix))?;
+            check_takeover(name, what, holders(&v), prefix)?;
+            Ok(v)
+        }
+        Exists::BeingCreated => Err(raced(name, what, prefix)),
+        Exists::No => Err(ServiceError::Ipc(format!("iceoryx2 service {name}: {e:?}"))),
+    }
+}
+
+/// The pids of the nodes of some ports, from their node ids.
+fn pids<'a>(ids: impl IntoIterator<Item = &'a iceoryx2::identifiers::UniqueNodeId>) -> Vec<i32> {
+    ids.into_iter().map(pid_of).collect()
+}
+
 impl Services {
     /// Creates (or takes over from a dead instance) the status, event, envelope and
     /// control services, each with its one writer; `envelope_len` sizes the envelope
@@ -313,14 +362,8 @@ impl Services {
         envelope_len: usize,
     ) -> Result<Services, ServiceError> {
         let prefix = node.config().global.prefix.to_string();
-        let ipc_err = |what: &str, e: &dyn std::fmt::Debug| {
+        let port_err = |what: &str, e: &dyn std::fmt::Debug| {
             ServiceError::Ipc(format!("iceoryx2 {what}: {e:?}"))
-        };
-        let raced = |name: &str, what: &str| {
-            ServiceError::AlreadyRunning(format!(
-                "another rollwatchd is already running: it took the {what} of {name} while this \
-                 one started (iceoryx2 prefix \"{prefix}\")"
-            ))
         };
 
         let status_name = service_name(&s.status_service)?;
@@ -333,79 +376,72 @@ impl Services {
                 .max_publishers(1)
                 .enable_safe_overflow(true)
         };
-        let status_service = match status_builder().create() {
-            Ok(v) => v,
-            Err(PublishSubscribeCreateError::AlreadyExists) => {
-                let v = status_builder()
-                    .open()
-                    .map_err(|e| open_failure(&s.status_service, &e, &prefix))?;
-                let mut pids = vec![];
+        let pubsub_exists = |e: &PublishSubscribeCreateError| match e {
+            PublishSubscribeCreateError::AlreadyExists => Exists::Yes,
+            PublishSubscribeCreateError::IsBeingCreatedByAnotherInstance => Exists::BeingCreated,
+            _ => Exists::No,
+        };
+        let status_service = claim(
+            &s.status_service,
+            "publisher",
+            &prefix,
+            || status_builder().create(),
+            pubsub_exists,
+            || status_builder().open(),
+            |v| {
+                let mut ids = vec![];
                 v.dynamic_config().list_publishers(|p| {
-                    pids.push(pid_of(&p.node_id));
+                    ids.push(p.node_id);
                     CallbackProgression::Continue
                 });
-                check_takeover(
-                    &s.status_service,
-                    "publisher",
-                    Holders {
-                        max_writers: v.static_config().max_publishers(),
-                        pids,
-                    },
-                    &prefix,
-                )?;
-                v
-            }
-            Err(PublishSubscribeCreateError::IsBeingCreatedByAnotherInstance) => {
-                return Err(raced(&s.status_service, "publisher"));
-            }
-            Err(e) => return Err(ipc_err(&format!("service {}", s.status_service), &e)),
-        };
+                Holders {
+                    max_writers: v.static_config().max_publishers(),
+                    pids: pids(&ids),
+                }
+            },
+        )?;
         let status = status_service
             .publisher_builder()
             .create()
             .map_err(|e| match e {
                 PublisherCreateError::ExceedsMaxSupportedPublishers => {
-                    raced(&s.status_service, "publisher")
+                    raced(&s.status_service, "publisher", &prefix)
                 }
-                e => ipc_err("status publisher", &e),
+                e => port_err("status publisher", &e),
             })?;
 
         let event_builder = || node.service_builder(&status_name).event().max_notifiers(1);
-        let event_service = match event_builder().create() {
-            Ok(v) => v,
-            Err(EventCreateError::AlreadyExists) => {
-                let v = event_builder()
-                    .open()
-                    .map_err(|e| open_failure(&s.status_service, &e, &prefix))?;
-                let mut pids = vec![];
+        let event_service = claim(
+            &s.status_service,
+            "notifier",
+            &prefix,
+            || event_builder().create(),
+            |e| match e {
+                EventCreateError::AlreadyExists => Exists::Yes,
+                EventCreateError::IsBeingCreatedByAnotherInstance => Exists::BeingCreated,
+                _ => Exists::No,
+            },
+            || event_builder().open(),
+            |v| {
+                let mut ids = vec![];
                 v.dynamic_config().list_notifiers(|n| {
-                    pids.push(pid_of(&n.node_id));
+                    ids.push(n.node_id);
                     CallbackProgression::Continue
                 });
-                check_takeover(
-                    &s.status_service,
-                    "notifier",
-                    Holders {
-                        max_writers: v.static_config().max_notifiers(),
-                        pids,
-                    },
-                    &prefix,
-                )?;
-                v
-            }
-            Err(EventCreateError::IsBeingCreatedByAnotherInstance) => {
-                return Err(raced(&s.status_service, "notifier"));
-            }
-            Err(e) => return Err(ipc_err(&format!("event service {}", s.status_service), &e)),
-        };
+                Holders {
+                    max_writers: v.static_config().max_notifiers(),
+                    pids: pids(&ids),
+                }
+            },
+        )?;
         let notifier = event_service
             .notifier_builder()
             .create()
             .map_err(|e| match e {
                 NotifierCreateError::ExceedsMaxSupportedNotifiers => {
-                    raced(&s.status_service, "notifier")
+                    raced(&s.status_service, "notifier", &prefix)
                 }
-                e => ipc_err("notifier", &e),
+                e => port_err("notifier", &e),
             })?;
 
         let envelope_name = service_name(&s.envelope_service)?;
@@ -416,33 +452,25 @@ impl Services {
                 .subscriber_max_buffer_size(1)
                 .max_publishers(1)
         };
-        let envelope_service = match envelope_builder().create() {
-            Ok(v) => v,
-            Err(PublishSubscribeCreateError::AlreadyExists) => {
-                let v = envelope_builder()
-                    .open()
-                    .map_err(|e| open_failure(&s.envelope_service, &e, &prefix))?;
-                let mut pids = vec![];
+        let envelope_service = claim(
+            &s.envelope_service,
+            "publisher",
+            &prefix,
+            || envelope_builder().create(),
+            pubsub_exists,
+            || envelope_builder().open(),
+            |v| {
+                let mut ids = vec![];
                 v.dynamic_config().list_publishers(|p| {
-                    pids.push(pid_of(&p.node_id));
+                    ids.push(p.node_id);
                     CallbackProgression::Continue
                 });
-                check_takeover(
-                    &s.envelope_service,
-                    "publisher",
-                    Holders {
-                        max_writers: v.static_config().max_publishers(),
-                        pids,
-                    },
-                    &prefix,
-                )?;
-                v
-            }
-            Err(PublishSubscribeCreateError::IsBeingCreatedByAnotherInstance) => {
-                return Err(raced(&s.envelope_service, "publisher"));
-            }
-            Err(e) => return Err(ipc_err(&format!("service {}", s.envelope_service), &e)),
-        };
+                Holders {
+                    max_writers: v.static_config().max_publishers(),
+                    pids: pids(&ids),
+                }
+            },
+        )?;
         let envelope = envelope_service
             .publisher_builder()
             .initial_max_slice_len(envelope_len)
@@ -450,9 +478,9 @@ impl Services {
             .create()
             .map_err(|e| match e {
                 PublisherCreateError::ExceedsMaxSupportedPublishers => {
-                    raced(&s.envelope_service, "publisher")
+                    raced(&s.envelope_service, "publisher", &prefix)
                 }
-                e => ipc_err("envelope publisher", &e),
+                e => port_err("envelope publisher", &e),
             })?;
 
         let control_name = service_name(&s.control_service)?;
@@ -461,41 +489,37 @@ impl Services {
                 .request_response::<ControlRequest, ControlResponse>()
                 .max_servers(1)
         };
-        let control_service = match control_builder().create() {
-            Ok(v) => v,
-            Err(RequestResponseCreateError::AlreadyExists) => {
-                let v = control_builder()
-                    .open()
-                    .map_err(|e| open_failure(&s.control_service, &e, &prefix))?;
-                let mut pids = vec![];
+        let control_service = claim(
+            &s.control_service,
+            "server",
+            &prefix,
+            || control_builder().create(),
+            |e| match e {
+                RequestResponseCreateError::AlreadyExists => Exists::Yes,
+                RequestResponseCreateError::IsBeingCreatedByAnotherInstance => Exists::BeingCreated,
+                _ => Exists::No,
+            },
+            || control_builder().open(),
+            |v| {
+                let mut ids = vec![];
                 v.dynamic_config().list_servers(|p| {
-                    pids.push(pid_of(&p.node_id));
+                    ids.push(p.node_id);
                     CallbackProgression::Continue
                 });
-                check_takeover(
-                    &s.control_service,
-                    "server",
-                    Holders {
-                        max_writers: v.static_config().max_servers(),
-                        pids,
-                    },
-                    &prefix,
-                )?;
-                v
-            }
-            Err(RequestResponseCreateError::IsBeingCreatedByAnotherInstance) => {
-                return Err(raced(&s.control_service, "server"));
-            }
-            Err(e) => return Err(ipc_err(&format!("service {}", s.control_service), &e)),
-        };
+                Holders {
+                    max_writers: v.static_config().max_servers(),
+                    pids: pids(&ids),
+                }
+            },
+        )?;
         let control = control_service
             .server_builder()
             .create()
             .map_err(|e| match e {
                 ServerCreateError::ExceedsMaxSupportedServers => {
-                    raced(&s.control_service, "server")
+                    raced(&s.control_service, "server", &prefix)
                 }
-                e => ipc_err("control server", &e),
+                e => port_err("control server", &e),
             })?;
         Ok(Services {
             status,
