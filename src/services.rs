@@ -340,6 +340,10 @@ fn claim<S, CE: std::fmt::Debug, OE: std::fmt::Debug>(
         Exists::Yes => {
             let v = open().map_err(|e| open_failure(name, &e, prefix))?;
             check_takeover(name, what, holders(&v), prefix)?;
+            tracing::info!(
+                service = name,
+                "iceoryx2 service taken over from a dead instance (its subscribers kept it)"
+            );
             Ok(v)
         }
         Exists::BeingCreated => Err(raced(name, what, prefix)),
