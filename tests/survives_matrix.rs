@@ -91,3 +91,37 @@ fn every_survives_test_is_in_the_table() {
         read(&format!("fuzz/fuzz_targets/{target}.rs"));
     }
 }
+
+/// Every image README shows is in the repository (a `.gitignore` rule once kept the
+/// display's screenshots out, and the README showed broken images on every clone).
+#[test]
+fn every_image_the_readme_links_is_tracked_by_git() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let inside = std::process::Command::new("git")
+        .args(["-C", root, "rev-parse", "--is-inside-work-tree"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !inside {
+        assert!(std::env::var("CI").is_err(), "CI runs on a git clone");
+        eprintln!("SKIPPED: not a git work tree");
+        return;
+    }
+    let images: Vec<&str> = README
+        .split("![")
+        .skip(1)
+        .filter_map(|rest| rest.split_once("](")?.1.split_once(')').map(|(p, _)| p))
+        .filter(|p| !p.starts_with("http"))
+        .collect();
+    assert!(images.len() >= 4, "{images:?}");
+    for img in images {
+        let tracked = std::process::Command::new("git")
+            .args(["-C", root, "ls-files", "--error-unmatch", img])
+            .output()
+            .unwrap();
+        assert!(tracked.status.success(), "README shows {img}, which git does not track");
+        assert!(
+            std::path::Path::new(root).join(img).exists(),
+            "README shows {img}, which does not exist"
+        );
+    }
+}
