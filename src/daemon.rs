@@ -646,6 +646,11 @@ pub fn run(
                 pipeline.set_bus_down(false);
                 None
             }
+            Event::Restart => {
+                tracing::info!("the log starts again: the estimator and the monitor restart");
+                pipeline.restart();
+                None
+            }
             Event::End => {
                 if opts.exit_at_end {
                     break;

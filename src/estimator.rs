@@ -279,6 +279,16 @@ impl Estimator {
             mounts.r[i] = UnitQuaternion::from_euler_angles(r, p, y);
             mounts.reference[i] = s.inclination_reference;
         }
+        Estimator::with_mounts(cfg, mounts)
+    }
+
+    /// Forgets everything measured (a replayed drive starting again): as new, with the
+    /// same configuration and sensor mountings.
+    pub fn restart(&mut self) {
+        *self = Estimator::with_mounts(self.cfg, self.mounts.clone());
+    }
+
+    fn with_mounts(cfg: EstimatorConfig, mounts: Mounts) -> Estimator {
         Estimator {
             cfg,
             mounts,

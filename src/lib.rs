@@ -4,10 +4,12 @@
 //! the envelope they produce — plus thin adapters (plotting) used by the binaries. See
 //! ARCHITECTURE.md for the map.
 
+pub mod builtin_scenarios;
 pub mod calibrate;
 pub mod can;
 pub mod clock;
 pub mod config;
+pub mod config_source;
 pub mod control;
 pub mod control_socket;
 pub mod daemon;

@@ -234,6 +234,13 @@ impl Monitor {
         }
     }
 
+    /// Forgets the drive so far (a replayed drive starting again): levels, hold times,
+    /// rates and the ring as new; the same envelopes and active implement.
+    pub fn restart(&mut self) {
+        let envelopes = std::mem::take(&mut self.envelopes);
+        *self = Monitor::new(self.cfg, envelopes, self.active);
+    }
+
     /// Switches the active envelope (implement change): O(1).
     pub fn set_active(&mut self, index: usize) -> bool {
         if index < self.envelopes.len() {

@@ -105,6 +105,15 @@ impl Pipeline {
         Some(self.emit(f.t_ns, false))
     }
 
+    /// A replayed log starts again (`--loop`): the estimator and the monitor forget the
+    /// drive, so the jump from the log's end to its start is not taken for a real event
+    /// (the end's speed falling to the start's read as a hard brake). Counters and the
+    /// status sequence go on.
+    pub fn restart(&mut self) {
+        self.estimator.restart();
+        self.monitor.restart();
+    }
+
     /// Work that can wait until the status is out (a due refresh of the safe-heading
     /// ring): the daemon calls it after publishing, so it is not on the frame → status
     /// path. Whether and when it is called before the next step changes no status.

@@ -195,7 +195,12 @@ pub struct Truth {
 impl Scenario {
     pub fn load(path: &Path) -> Result<Scenario, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let s: Scenario = toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        Scenario::parse(&text, path)
+    }
+
+    /// A scenario from its text; `path` only labels errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Scenario, String> {
+        let s: Scenario = toml::from_str(text).map_err(|e| format!("{}: {e}", path.display()))?;
         for seg in &s.path {
             if !matches!(seg.kind.as_str(), "straight" | "turn" | "stop")
                 || seg.duration_s.is_nan()

@@ -75,6 +75,8 @@ pub enum Event {
     Down(String),
     Up,
     End,
+    /// A looping log starts again: what follows is a new drive.
+    Restart,
 }
 
 /// Standard input as a line source that never blocks the frame loop: with nothing
@@ -223,7 +225,7 @@ impl LogSource {
                                 self.reader = LogReader::new(input);
                                 let span = self.last_t_ns - self.first_t_ns.unwrap_or(0);
                                 self.offset_ns += span + 10_000_000;
-                                continue;
+                                return Event::Restart;
                             }
                             Err(e) => {
                                 tracing::error!(error = %e, "log reopen failed: ending the replay");

@@ -118,7 +118,10 @@ fn every_image_the_readme_links_is_tracked_by_git() {
             .args(["-C", root, "ls-files", "--error-unmatch", img])
             .output()
             .unwrap();
-        assert!(tracked.status.success(), "README shows {img}, which git does not track");
+        assert!(
+            tracked.status.success(),
+            "README shows {img}, which git does not track"
+        );
         assert!(
             std::path::Path::new(root).join(img).exists(),
             "README shows {img}, which does not exist"

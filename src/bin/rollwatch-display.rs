@@ -17,8 +17,10 @@ mod watch;
     about = "Operator warning display for rollwatchd"
 )]
 struct Args {
-    #[arg(long, default_value = "/etc/rollwatch/rollwatch.toml")]
-    config: PathBuf,
+    /// Configuration whose [daemon] settings name the services. Default:
+    /// $ROLLWATCH_CONFIG, /etc/rollwatch/rollwatch.toml, else the built-in defaults.
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// One JSON object per status on stdout instead of the screen.
     #[arg(long)]
     json: bool,
@@ -35,8 +37,12 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let cfg = match rollwatch::config::load(&args.config) {
-        Ok(c) => c,
+    let found = rollwatch::config_source::find(
+        args.config.as_deref(),
+        rollwatch::config_source::Fallback::BuiltIn,
+    );
+    let cfg = match found {
+        Ok((c, _)) => c,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(78);

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use rollwatch::config::{self, EXIT_CONFIG};
+use rollwatch::config::EXIT_CONFIG;
 use rollwatch::daemon::{self, RunOptions, SourceSpec};
 
 #[derive(Parser)]
@@ -15,9 +15,10 @@ use rollwatch::daemon::{self, RunOptions, SourceSpec};
     about = "Rollover-stability monitor daemon"
 )]
 struct Args {
-    /// Vehicle configuration (TOML).
-    #[arg(long, default_value = "/etc/rollwatch/rollwatch.toml")]
-    config: PathBuf,
+    /// Vehicle configuration (TOML). Default: $ROLLWATCH_CONFIG, else
+    /// /etc/rollwatch/rollwatch.toml; there is no built-in fallback for the daemon.
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// `can:IFACE` (default: the configuration's [daemon] interface) or `log:FILE`.
     #[arg(long)]
     source: Option<String>,
@@ -30,7 +31,8 @@ struct Args {
     /// With a log source: exit when the log ends.
     #[arg(long)]
     exit_at_end: bool,
-    /// With a log source: play it again and again.
+    /// With a log source: play it again and again; at each start the estimator and the
+    /// monitor start afresh (the log's end is not its start).
     #[arg(long = "loop")]
     looping: bool,
     /// With a log source: stamp each frame with the present time as it is handed to the
@@ -78,8 +80,12 @@ fn init_logging(cli: Option<&str>, config: Option<&str>) {
 fn main() -> ExitCode {
     let args = Args::parse();
     daemon::install_signal_handlers();
-    let cfg = match config::load(&args.config) {
-        Ok(c) => c,
+    let found = rollwatch::config_source::find(
+        args.config.as_deref(),
+        rollwatch::config_source::Fallback::Required,
+    );
+    let cfg = match found {
+        Ok((c, _)) => c,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(EXIT_CONFIG as u8);

@@ -1,57 +1,80 @@
 //! `rollwatch demo [SCENARIO]`: rollwatchd on a recorded scenario (real time, looping)
 //! and the full-screen display in the same terminal (status lines when stdout is not a
-//! terminal, JSON with --json). Needs no CAN and nothing installed: the
-//! daemon runs in this process on an isolated iceoryx2 prefix.
+//! terminal, JSON with --json). Needs no CAN, no configuration file, no checkout: the
+//! paper tractor and the scenarios are built in, the scenario's log is generated at
+//! start, and the daemon runs in this process on an isolated iceoryx2 prefix.
 
-use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use rollwatch::daemon::{self, RunOptions, SourceSpec};
 
-pub fn run(root: &Path, scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), String> {
-    let dir = root.join("replay");
-    let sc_path = dir.join(format!("{scenario}.toml"));
-    let log = dir.join(format!("{scenario}.log"));
-    let sc = rollwatch::simulate::Scenario::load(&sc_path).map_err(|e| {
-        let known: Vec<String> = std::fs::read_dir(&dir)
-            .map(|rd| {
-                rd.flatten()
-                    .filter_map(|e| {
-                        e.file_name()
-                            .to_str()
-                            .and_then(|n| n.strip_suffix(".expect.toml"))
-                            .map(str::to_string)
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
-        format!("{e} (scenarios: {})", known.join(", "))
-    })?;
-    let mut cfg =
-        rollwatch::config::load(&root.join("config/rollwatch.toml")).map_err(|e| e.to_string())?;
+/// Removes the generated log and the shared memory of the demo's prefix when the demo
+/// ends, whichever way.
+struct Cleanup {
+    log: std::path::PathBuf,
+    prefix: String,
+}
+
+impl Drop for Cleanup {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.log);
+        for f in std::fs::read_dir("/dev/shm")
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            if f.file_name().to_string_lossy().starts_with(&self.prefix) {
+                let _ = std::fs::remove_file(f.path());
+            }
+        }
+    }
+}
+
+pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), String> {
+    let (sc, origin) = rollwatch::builtin_scenarios::resolve(scenario)?;
+    let mut cfg = rollwatch::config_source::load_from(&rollwatch::config_source::Origin::BuiltIn)
+        .map_err(|e| e.to_string())?;
     cfg.active_implement = sc.scenario.implement.clone().filter(|n| n != "none");
-    cfg.daemon.iceoryx2_prefix = Some(format!("rwdemo{}_", std::process::id()));
+    let prefix = format!("rwdemo{}_", std::process::id());
+    cfg.daemon.iceoryx2_prefix = Some(prefix.clone());
     // In this process, for this terminal only: no control socket, nothing persisted.
     cfg.daemon.control_socket = None;
     cfg.daemon.state_dir = None;
+    // The scenario's log, as `rollwatch simulate` makes it (the committed logs of replay/
+    // are exactly this).
+    let (frames, _) = rollwatch::simulate::simulate(&sc, &cfg)?;
+    let dir = std::env::var_os("XDG_RUNTIME_DIR")
+        .map(std::path::PathBuf::from)
+        .filter(|d| d.is_dir())
+        .unwrap_or_else(std::env::temp_dir);
+    let log = dir.join(format!("rollwatch-demo-{}.log", std::process::id()));
+    let cleanup = Cleanup {
+        log: log.clone(),
+        prefix: prefix.clone(),
+    };
+    let mut text = Vec::with_capacity(frames.len() * 48);
+    for f in &frames {
+        rollwatch::can::candump::write_frame(&mut text, f).map_err(|e| e.to_string())?;
+    }
+    std::fs::write(&log, text).map_err(|e| format!("{}: {e}", log.display()))?;
     eprintln!(
         "rollwatch demo: {} — {}",
         sc.scenario.name, sc.scenario.description
     );
     eprintln!(
         "rollwatch demo: rollwatchd replays {} in real time, looping; Ctrl-C ends",
-        log.display()
+        origin.describe()
     );
     daemon::install_signal_handlers();
     let dcfg = cfg.clone();
-    let log2: PathBuf = log.clone();
+    let daemon_log = log.clone();
     let daemon_thread = std::thread::spawn(move || {
         daemon::run(
             &dcfg,
             &dcfg.daemon,
             RunOptions {
                 source: SourceSpec::Log {
-                    path: log2,
+                    path: daemon_log,
                     speed: 1.0,
                     looping: true,
                     stamp_now: false,
@@ -78,16 +101,6 @@ pub fn run(root: &Path, scenario: &str, seconds: Option<f64>, json: bool) -> Res
         .join()
         .map_err(|_| "the daemon thread panicked".to_string())?
         .map_err(|e| e.to_string());
-    if let Some(p) = &cfg.daemon.iceoryx2_prefix {
-        for f in std::fs::read_dir("/dev/shm")
-            .into_iter()
-            .flatten()
-            .flatten()
-        {
-            if f.file_name().to_string_lossy().starts_with(p.as_str()) {
-                let _ = std::fs::remove_file(f.path());
-            }
-        }
-    }
+    drop(cleanup);
     shown.and(ran)
 }

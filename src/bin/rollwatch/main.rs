@@ -16,6 +16,7 @@ mod suspension_cmd;
 mod watch;
 
 use rollwatch::config::{self, EXIT_CONFIG};
+use rollwatch::config_source::{self, Fallback};
 use rollwatch::envelope::{DEFAULT_STEP_DEG, Envelope, EnvelopeRequest};
 use rollwatch::model::rigid::PivotCase;
 use rollwatch::vehicle::{MassProperties, ModelKind, VehicleConfig};
@@ -36,7 +37,7 @@ enum Command {
     /// rollwatchd on a recorded scenario (real time, looping) with the status display:
     /// try rollwatch without a tractor.
     Demo {
-        /// A scenario of replay/ (without .toml).
+        /// A built-in scenario (contour-15, …, as in replay/) or a scenario file.
         #[arg(default_value = "turn-uphill-22-sprayer")]
         scenario: String,
         /// Stop after this many seconds (default: until Ctrl-C).
@@ -51,9 +52,10 @@ enum Command {
     /// Model C's front suspension: static state, stiffness, lock, roll-moment table and
     /// the roll-moment-vs-roll chart for several front loads (the paper's Figure 15).
     Suspension {
-        /// Vehicle configuration (TOML).
-        #[arg(long, default_value = "config/rollwatch.toml")]
-        config: PathBuf,
+        /// Vehicle configuration (TOML); see `rollwatch check-config --help` for where it
+        /// is looked for.
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// Also draw the chart to this .svg or .png file.
         #[arg(long)]
         plot: Option<PathBuf>,
@@ -63,8 +65,8 @@ enum Command {
         /// candump -l log file, or `-` for stdin (`candump -L can0 | rollwatch decode -`).
         #[arg(default_value = "-")]
         log: String,
-        /// Vehicle configuration whose sensor profiles to check (default:
-        /// config/rollwatch.toml if it exists).
+        /// Vehicle configuration whose sensor profiles to check (default: found as
+        /// `rollwatch check-config --help` says).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Output per decoded message.
@@ -81,9 +83,9 @@ enum Command {
         /// `level`: on level ground; `two-position`: stand, turn 180° on the spot, stand.
         #[arg(value_enum)]
         method: CalibrationMethod,
-        /// Vehicle configuration with the sensor profiles.
-        #[arg(long, default_value = "config/rollwatch.toml")]
-        config: PathBuf,
+        /// Vehicle configuration with the sensor profiles (a file, for --write).
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// Live: the CAN interface; the operator is guided through the steps.
         #[arg(long, conflicts_with = "log")]
         can: Option<String>,
@@ -105,10 +107,12 @@ enum Command {
     /// sample); `--once` prints the current status and exits.
     Watch {
         /// Configuration whose [daemon] settings name the services.
-        #[arg(long, default_value = "config/rollwatch.toml")]
-        config: PathBuf,
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// One JSON object per status instead of a text line.
         #[arg(long)]
         json: bool,
+        /// Print the current status and exit (0 if it is fresh and believed, else 1).
         #[arg(long)]
         once: bool,
         /// How long to wait for the daemon, seconds.
@@ -123,13 +127,17 @@ enum Command {
     Implement {
         #[command(subcommand)]
         action: ImplementAction,
-        #[arg(long, default_value = "config/rollwatch.toml", global = true)]
-        config: PathBuf,
+        /// Configuration whose [daemon] settings name the services and the control
+        /// socket.
+        #[arg(long, global = true)]
+        config: Option<PathBuf>,
     },
     /// rollwatchd's counters: frames per sensor, ignored, bad, bus losses, latency.
     Status {
-        #[arg(long, default_value = "config/rollwatch.toml")]
-        config: PathBuf,
+        /// Configuration whose [daemon] settings name the services.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// One JSON object instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -144,8 +152,9 @@ enum Command {
         /// Onto this interface (the default target; see --map).
         #[arg(long)]
         onto: Option<String>,
-        #[arg(long, default_value = "config/rollwatch.toml")]
-        config: PathBuf,
+        /// Vehicle configuration (offline).
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// Offline output: FILE.csv, FILE.jsonl or FILE.cbor (default: CSV on stdout).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -155,16 +164,18 @@ enum Command {
         /// Onto: speed factor (1 = recorded timing, 0 = as fast as possible).
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
-        /// Onto: start again at the end.
+        /// Onto: start again at the end, after 2.5 s of silence on the bus (a listening
+        /// monitor sees a dropout, not the end's speed jumping to the start's).
         #[arg(long = "loop")]
         looping: bool,
         /// Onto: send frames logged on FROM to TO (repeatable), e.g. can0=vcan0.
         #[arg(long)]
         map: Vec<String>,
     },
-    /// Generate a realistic candump log (and its truth) from a scenario file.
+    /// Generate a realistic candump log (and its truth) from a scenario.
     Simulate {
-        scenario: PathBuf,
+        /// A scenario file, or the name of a built-in one (contour-15, …).
+        scenario: String,
         /// The candump log to write.
         #[arg(long)]
         out: PathBuf,
@@ -172,22 +183,27 @@ enum Command {
         #[arg(long)]
         truth: Option<PathBuf>,
         /// Sensor addresses and the envelope come from this configuration.
-        #[arg(long, default_value = "config/rollwatch.toml")]
-        config: PathBuf,
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
-    /// Load and validate a configuration; print what it describes.
+    /// Load and validate a configuration; print which one is used and what it describes.
+    ///
+    /// Every program looks for its configuration in one order: --config FILE, then
+    /// $ROLLWATCH_CONFIG, then /etc/rollwatch/rollwatch.toml, then (rollwatch and
+    /// rollwatch-display only, never rollwatchd) the built-in paper tractor.
     CheckConfig {
         /// Vehicle configuration (TOML).
-        #[arg(long, default_value = "config/rollwatch.toml")]
-        config: PathBuf,
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
 }
 
 #[derive(clap::Args)]
 struct EnvelopeArgs {
-    /// Vehicle configuration (TOML).
-    #[arg(long, default_value = "config/rollwatch.toml")]
-    config: PathBuf,
+    /// Vehicle configuration (TOML); see `rollwatch check-config --help` for where it is
+    /// looked for.
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// Model; default: the configuration's `model`.
     #[arg(long, value_enum)]
     model: Option<ModelArg>,
@@ -297,6 +313,12 @@ impl From<config::ConfigError> for Failure {
     }
 }
 
+/// The configuration by the one search order (rollwatch falls back to the built-in paper
+/// tractor).
+fn load_config(flag: Option<&Path>) -> Result<VehicleConfig, Failure> {
+    Ok(config_source::find(flag, Fallback::BuiltIn)?.0)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -305,10 +327,9 @@ fn main() -> ExitCode {
             scenario,
             seconds,
             json,
-        } => demo::run(Path::new("."), &scenario, seconds, json).map_err(|e| Failure::new(1, e)),
-        Command::CheckConfig { config } => check_config(&config),
-        Command::Suspension { config, plot } => config::load(&config)
-            .map_err(Failure::from)
+        } => demo::run(&scenario, seconds, json).map_err(|e| Failure::new(1, e)),
+        Command::CheckConfig { config } => check_config(config.as_deref()),
+        Command::Suspension { config, plot } => load_config(config.as_deref())
             .and_then(|cfg| suspension_cmd::run(&cfg, plot.as_deref())),
         Command::Decode {
             log,
@@ -316,16 +337,15 @@ fn main() -> ExitCode {
             format,
             summary,
         } => decode_cmd(&log, config.as_deref(), format, summary),
-        Command::Implement { action, config } => config::load(&config)
-            .map_err(Failure::from)
-            .and_then(|cfg| match action {
+        Command::Implement { action, config } => {
+            load_config(config.as_deref()).and_then(|cfg| match action {
                 ImplementAction::List => control_cmd::list(&cfg).map_err(|e| Failure::new(1, e)),
                 ImplementAction::Set { name } => {
                     control_cmd::set(&cfg, &name).map_err(|(code, e)| Failure::new(code, e))
                 }
-            }),
-        Command::Status { config, json } => config::load(&config)
-            .map_err(Failure::from)
+            })
+        }
+        Command::Status { config, json } => load_config(config.as_deref())
             .and_then(|cfg| control_cmd::status(&cfg, json).map_err(|e| Failure::new(1, e))),
         Command::Replay {
             log,
@@ -338,12 +358,10 @@ fn main() -> ExitCode {
             looping,
             map,
         } => match (offline, onto) {
-            (true, None) => config::load(&config_path)
-                .map_err(Failure::from)
-                .and_then(|cfg| {
-                    replay_cmd::offline(&cfg, &log, out.as_deref(), implement.as_deref())
-                        .map_err(|e| Failure::new(1, e))
-                }),
+            (true, None) => load_config(config_path.as_deref()).and_then(|cfg| {
+                replay_cmd::offline(&cfg, &log, out.as_deref(), implement.as_deref())
+                    .map_err(|e| Failure::new(1, e))
+            }),
             (false, Some(iface)) if speed >= 0.0 && speed.is_finite() => {
                 replay_cmd::onto(&log, &iface, speed, looping, &map).map_err(|e| Failure::new(1, e))
             }
@@ -355,23 +373,18 @@ fn main() -> ExitCode {
             out,
             truth,
             config: config_path,
-        } => config::load(&config_path)
-            .map_err(Failure::from)
-            .and_then(|cfg| {
-                simulate_cmd(&cfg, &scenario, &out, truth.as_deref())
-                    .map_err(|e| Failure::new(1, e))
-            }),
+        } => load_config(config_path.as_deref()).and_then(|cfg| {
+            simulate_cmd(&cfg, &scenario, &out, truth.as_deref()).map_err(|e| Failure::new(1, e))
+        }),
         Command::Watch {
             config,
             json,
             once,
             wait,
             stale_ms,
-        } => config::load(&config)
-            .map_err(Failure::from)
-            .and_then(|cfg| {
-                watch::run(&cfg, json, once, wait, stale_ms).map_err(|e| Failure::new(1, e))
-            }),
+        } => load_config(config.as_deref()).and_then(|cfg| {
+            watch::run(&cfg, json, once, wait, stale_ms).map_err(|e| Failure::new(1, e))
+        }),
         Command::Calibrate {
             method,
             config,
@@ -382,7 +395,7 @@ fn main() -> ExitCode {
             write,
         } => calibrate_cmd(
             method,
-            &config,
+            config.as_deref(),
             can.as_deref(),
             seconds,
             log.as_deref(),
@@ -405,9 +418,7 @@ fn decode_cmd(
     format: DecodeFormatArg,
     summary: bool,
 ) -> Result<(), Failure> {
-    let default = Path::new("config/rollwatch.toml");
-    let config_path = config_path.or_else(|| default.exists().then_some(default));
-    let cfg = config_path.map(config::load).transpose()?;
+    let (cfg, origin) = config_source::find(config_path, Fallback::BuiltIn)?;
     let input: Box<dyn std::io::BufRead> = if log == "-" {
         Box::new(std::io::BufReader::new(std::io::stdin()))
     } else {
@@ -420,15 +431,8 @@ fn decode_cmd(
         DecodeFormatArg::Table => decode::DecodeFormat::Table,
         DecodeFormatArg::Jsonl => decode::DecodeFormat::Jsonl,
     };
-    let cfg_name = config_path.map(|p| p.display().to_string());
-    match decode::run(
-        input,
-        name,
-        cfg.as_ref(),
-        cfg_name.as_deref(),
-        format,
-        summary,
-    ) {
+    let cfg_name = origin.describe();
+    match decode::run(input, name, Some(&cfg), Some(&cfg_name), format, summary) {
         Ok(_) => Ok(()),
         // A closed pipe (`| head`) is not an error.
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
@@ -438,14 +442,26 @@ fn decode_cmd(
 
 fn calibrate_cmd(
     method: CalibrationMethod,
-    config_path: &Path,
+    config_flag: Option<&Path>,
     can: Option<&str>,
     seconds: f64,
     log: Option<&Path>,
     windows: Vec<(f64, f64)>,
     write: bool,
 ) -> Result<(), Failure> {
-    let cfg = config::load(config_path)?;
+    let (cfg, origin) = config_source::find(config_flag, Fallback::BuiltIn)?;
+    let config_path = match (origin.path(), write) {
+        (Some(p), _) => p.to_path_buf(),
+        (None, false) => PathBuf::from("(built-in)"),
+        (None, true) => {
+            return Err(Failure::new(
+                2,
+                "--write needs a configuration file to write into: give --config FILE (the \
+                 built-in paper tractor cannot be written)",
+            ));
+        }
+    };
+    let config_path = config_path.as_path();
     let source = match (can, log) {
         (Some(iface), None) => calibrate::Source::Can { iface, seconds },
         (None, Some(path)) => calibrate::Source::Log { path, windows },
@@ -472,37 +488,60 @@ fn calibrate_cmd(
 
 fn simulate_cmd(
     cfg: &rollwatch::vehicle::VehicleConfig,
-    scenario: &Path,
+    scenario: &str,
     out: &Path,
     truth: Option<&Path>,
 ) -> Result<(), String> {
-    let sc = rollwatch::simulate::Scenario::load(scenario)?;
+    let (sc, origin) = rollwatch::builtin_scenarios::resolve(scenario)?;
     let (frames, t) = rollwatch::simulate::simulate(&sc, cfg)?;
-    let mut w = std::io::BufWriter::new(
-        std::fs::File::create(out).map_err(|e| format!("{}: {e}", out.display()))?,
-    );
-    for f in &frames {
-        rollwatch::can::candump::write_frame(&mut w, f).map_err(|e| e.to_string())?;
+    let to_stdout = out.as_os_str() == "-";
+    let sink: Box<dyn Write> = if to_stdout {
+        Box::new(std::io::stdout().lock())
+    } else {
+        Box::new(std::fs::File::create(out).map_err(|e| format!("{}: {e}", out.display()))?)
+    };
+    let mut w = std::io::BufWriter::new(sink);
+    let written = frames
+        .iter()
+        .try_for_each(|f| rollwatch::can::candump::write_frame(&mut w, f))
+        .and_then(|_| w.flush());
+    match written {
+        Ok(()) => {}
+        // A reader that has seen enough (`| head`) ends the output, not the run.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+        Err(e) => return Err(format!("{}: {e}", out.display())),
     }
-    w.flush().map_err(|e| e.to_string())?;
     if let Some(p) = truth {
         std::fs::write(p, rollwatch::simulate::truth_csv(&t))
             .map_err(|e| format!("{}: {e}", p.display()))?;
     }
     eprintln!(
-        "rollwatch: {}: {} frames over {:.1} s → {}",
+        "rollwatch: {} ({}): {} frames over {:.1} s → {}",
         sc.scenario.name,
+        origin.describe(),
         frames.len(),
         sc.duration_s(),
-        out.display()
+        if to_stdout {
+            "standard output".to_string()
+        } else {
+            out.display().to_string()
+        }
     );
     Ok(())
 }
 
-fn check_config(path: &Path) -> Result<(), Failure> {
-    let cfg = config::load(path)?;
+fn check_config(flag: Option<&Path>) -> Result<(), Failure> {
+    let origin = config_source::locate(flag, Fallback::BuiltIn)?;
+    let cfg = config_source::load_from(&origin)?;
     let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "{}: ok", path.display());
+    let _ = writeln!(out, "using {}", origin.describe());
+    let _ = writeln!(
+        out,
+        "{}: ok",
+        origin
+            .path()
+            .map_or("(built-in)".into(), |p| p.display().to_string())
+    );
     let _ = writeln!(out, "vehicle: {}", cfg.name);
     let _ = writeln!(out, "model: {}", cfg.model.label());
     for imp in std::iter::once(None).chain(cfg.implements.iter().map(Some)) {
@@ -535,7 +574,7 @@ fn check_config(path: &Path) -> Result<(), Failure> {
 }
 
 fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
-    let cfg = config::load(&args.config)?;
+    let cfg = load_config(args.config.as_deref())?;
     let model = match args.model {
         None => cfg.model,
         Some(ModelArg::A) => ModelKind::A,
@@ -552,8 +591,7 @@ fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
                 return Err(Failure::new(
                     2,
                     format!(
-                        "--implement {name}: not in {} (known: {}; or none)",
-                        args.config.display(),
+                        "--implement {name}: not in the configuration (known: {}; or none)",
                         if known.is_empty() {
                             "none defined".into()
                         } else {

@@ -137,6 +137,10 @@ pub fn offline(
     Ok(())
 }
 
+/// The bus's silence between two loops of `--onto --loop`: longer than the estimator's
+/// 2 s window for differentiating speed, so nothing spans the break.
+pub const LOOP_PAUSE: Duration = Duration::from_millis(2500);
+
 pub fn onto(
     log: &Path,
     iface: &str,
@@ -218,6 +222,13 @@ pub fn onto(
         }
         if !looping {
             break;
+        }
+        // The log's end is not its start: a silence between the loops, so a monitor
+        // listening on the bus sees a dropout, not the end's speed and heading jumping
+        // to the start's (a brake and a turn that never happened).
+        let pause_end = Instant::now() + LOOP_PAUSE;
+        while Instant::now() < pause_end && !STOP.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(20));
         }
     }
     let mut err = std::io::stderr().lock();

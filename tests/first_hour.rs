@@ -1,0 +1,175 @@
+//! A new user's first hour, as they live it: the binaries installed and run from an empty
+//! folder, a looping demo, pipes and `-`, decoding what `candump` prints, replay
+//! summaries that say what happened, the same exit status for the same situation.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::iox::{Daemon, node, remove_shm, status_subscriber};
+use common::rig;
+
+/// The three binaries copied into `dir/bin`, as `cargo install` leaves them.
+fn installed(dir: &Path) -> PathBuf {
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    for (name, exe) in [
+        ("rollwatch", env!("CARGO_BIN_EXE_rollwatch")),
+        ("rollwatchd", env!("CARGO_BIN_EXE_rollwatchd")),
+        ("rollwatch-display", env!("CARGO_BIN_EXE_rollwatch-display")),
+    ] {
+        std::fs::copy(exe, bin.join(name)).unwrap();
+    }
+    bin
+}
+
+/// `bin/NAME ARGS` run in `cwd` with no ROLLWATCH_CONFIG.
+fn run_in(cwd: &Path, bin: &Path, name: &str, args: &[&str]) -> std::process::Output {
+    Command::new(bin.join(name))
+        .args(args)
+        .current_dir(cwd)
+        .env_remove("ROLLWATCH_CONFIG")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap()
+}
+
+fn text(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr)
+}
+
+/// Installed and run from an empty folder: every command that needs only a vehicle uses
+/// the built-in paper tractor (and says so), the demo runs its built-in scenarios, and
+/// the daemon refuses to run without a configuration of its own.
+#[test]
+fn installed_binaries_work_from_an_empty_folder() {
+    let d = rig::test_dir("installed");
+    let bin = installed(&d);
+    let empty = d.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let system = Path::new(rollwatch::config_source::SYSTEM_CONFIG).exists();
+
+    let o = run_in(&empty, &bin, "rollwatch", &["check-config"]);
+    assert!(o.status.success(), "{}", text(&o));
+    if system {
+        eprintln!(
+            "note: {} exists here; it is the one used",
+            rollwatch::config_source::SYSTEM_CONFIG
+        );
+    } else {
+        assert!(
+            text(&o).contains("using the built-in paper tractor"),
+            "{}",
+            text(&o)
+        );
+    }
+    let mine = d.join("mine.toml");
+    std::fs::write(&mine, rollwatch::config_source::BUILT_IN).unwrap();
+    let o = Command::new(bin.join("rollwatch"))
+        .arg("check-config")
+        .current_dir(&empty)
+        .env("ROLLWATCH_CONFIG", &mine)
+        .output()
+        .unwrap();
+    assert!(
+        text(&o).contains(&format!("using {} ($ROLLWATCH_CONFIG)", mine.display())),
+        "{}",
+        text(&o)
+    );
+
+    let o = run_in(&empty, &bin, "rollwatch", &["envelope"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("min β1"), "{}", text(&o));
+
+    let o = run_in(
+        &empty,
+        &bin,
+        "rollwatch",
+        &["simulate", "contour-15", "--out", "-"],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(
+        o.stdout,
+        std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/replay/contour-15.log"
+        ))
+        .unwrap(),
+        "the built-in scenario makes the committed log"
+    );
+
+    let o = run_in(
+        &empty,
+        &bin,
+        "rollwatch",
+        &["demo", "contour-15", "--seconds", "3", "--json"],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(lines.len() > 30, "{} status lines", lines.len());
+    assert!(lines.iter().any(|v| v["level"] == "OK"), "{}", text(&o));
+    assert_eq!(
+        std::fs::read_dir(&empty).unwrap().count(),
+        0,
+        "nothing left in the folder"
+    );
+
+    if !system {
+        let o = run_in(&empty, &bin, "rollwatchd", &["--source", "log:-"]);
+        assert_eq!(o.status.code(), Some(78), "{}", text(&o));
+        assert!(text(&o).contains("no configuration"), "{}", text(&o));
+    }
+}
+
+/// `--loop` on contour-15 (15° side slope, OK throughout): the jump from the log's end
+/// (2 m/s) to its start (standing) was read as a hard brake — β_eff 28.6°, CAUTION for 40 s
+/// beside a 12.3° margin. Now the estimator and the monitor restart with the log.
+#[test]
+fn a_looping_log_restarts_cleanly_without_an_invented_brake() {
+    let d = rig::test_dir("loop");
+    let prefix = rig::prefix("l");
+    let cfg = rig::config(&d, &prefix, "", "");
+    let log = format!("log:{}/replay/contour-15.log", env!("CARGO_MANIFEST_DIR"));
+    // Ten times real time: 60 s of scenario, two and a half loops.
+    let daemon = Daemon::new(
+        rig::rollwatchd(&cfg, &["--source", &log, "--loop", "--speed", "10"])
+            .spawn()
+            .unwrap(),
+    );
+    let node = node(&prefix);
+    let sub = status_subscriber(&node);
+    let end = std::time::Instant::now() + Duration::from_secs(6);
+    let mut got = vec![];
+    while std::time::Instant::now() < end {
+        while let Some(s) = sub.receive().unwrap() {
+            got.push(*s);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let out = daemon.stop();
+    let err = String::from_utf8_lossy(&out.stderr);
+    let live: Vec<_> = got.iter().filter(|s| s.level < 4).collect();
+    let max_beta_eff = live.iter().map(|s| s.beta_eff_deg).fold(0.0, f64::max);
+    let raised = live.iter().filter(|s| s.level > 0).count();
+    println!(
+        "{} statuses ({} live), max β_eff {max_beta_eff:.2}°, {raised} above OK",
+        got.len(),
+        live.len()
+    );
+    assert!(live.len() > 5000, "{} statuses", live.len());
+    // One pass offline: all OK, β_eff at most 16.14°.
+    assert!(max_beta_eff < 16.7, "β_eff {max_beta_eff}° at a wrap");
+    assert_eq!(
+        raised, 0,
+        "a level above OK on a drive that is OK throughout"
+    );
+    drop(sub);
+    drop(node);
+    remove_shm(&prefix);
+    assert!(err.is_empty() || !err.contains("ERROR"), "{err}");
+}
