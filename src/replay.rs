@@ -43,6 +43,8 @@ pub struct ReplaySummary {
     pub max_level: u8,
     /// Statuses that were FAULT.
     pub faults: u64,
+    /// Statuses per level, OK … FAULT.
+    pub levels: [u64; 5],
 }
 
 pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,flags,data_age_ms,implement";
@@ -211,7 +213,34 @@ impl<W: Write> TimelineWriter<W> {
 }
 
 impl ReplaySummary {
+    /// "levels: OK 7359, FAULT 1; highest level OK", or, when the monitor was blind
+    /// throughout, "every status FAULT (…): no level reached".
+    pub fn levels_text(&self) -> String {
+        const NAMES: [&str; 5] = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"];
+        let total: u64 = self.levels.iter().sum();
+        if total == 0 {
+            return "no status".into();
+        }
+        if self.levels[4] == total {
+            return format!(
+                "every status FAULT ({total}): the monitor was blind throughout, no level reached"
+            );
+        }
+        let counts: Vec<String> = NAMES
+            .iter()
+            .zip(self.levels)
+            .filter(|(_, n)| *n > 0)
+            .map(|(l, n)| format!("{l} {n}"))
+            .collect();
+        format!(
+            "levels: {}; highest level {}",
+            counts.join(", "),
+            NAMES[usize::from(self.max_level.min(3))]
+        )
+    }
+
     fn tally(&mut self, level: u8) {
+        self.levels[usize::from(level.min(4))] += 1;
         if level >= 4 {
             self.faults += 1;
         } else {

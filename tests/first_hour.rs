@@ -173,3 +173,106 @@ fn a_looping_log_restarts_cleanly_without_an_invented_brake() {
     remove_shm(&prefix);
     assert!(err.is_empty() || !err.contains("ERROR"), "{err}");
 }
+
+fn rollwatch(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env_remove("ROLLWATCH_CONFIG")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap()
+}
+
+/// The summary of an offline replay says what happened: the scenario's implement (the
+/// sprayer, from the scenario file beside the log) and its levels; a log on which the
+/// monitor was blind throughout says so instead of "highest level OK".
+#[test]
+fn offline_replay_summaries_say_what_happened() {
+    let o = rollwatch(&[
+        "replay",
+        "replay/turn-uphill-22-sprayer.log",
+        "--offline",
+        "--out",
+        "/dev/null",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("implement sprayer (from replay/turn-uphill-22-sprayer.toml)"),
+        "{err}"
+    );
+    assert!(err.contains("highest level DANGER"), "{err}");
+    let o = rollwatch(&[
+        "replay",
+        "replay/turn-uphill-22-sprayer.log",
+        "--offline",
+        "--out",
+        "/dev/null",
+        "--implement",
+        "none",
+    ]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("implement none (--implement)"));
+    let jd = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/real-logs/john-deere-idle-10s.candump.log"
+    );
+    if Path::new(jd).exists() {
+        let o = rollwatch(&["replay", jd, "--offline", "--out", "/dev/null"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("every status FAULT (403)"), "{err}");
+        assert!(!err.contains("highest level OK"), "{err}");
+    }
+}
+
+/// `-` is standard output wherever a file is written, a name without an extension takes
+/// --format, and a reader that closes the pipe early ends the output quietly.
+#[test]
+fn dash_is_standard_output_and_a_closed_pipe_ends_quietly() {
+    let o = rollwatch(&["envelope", "--cbor", "-"]);
+    assert!(o.status.success());
+    rollwatch::envelope::Envelope::from_cbor(&o.stdout).expect("the blob on stdout");
+    let o = rollwatch(&[
+        "replay",
+        "replay/contour-15.log",
+        "--offline",
+        "--out",
+        "-",
+        "--format",
+        "jsonl",
+    ]);
+    assert!(o.status.success());
+    let first = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .next()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).is_ok());
+    assert_eq!(first, Some(true));
+    let o = rollwatch(&[
+        "replay",
+        "replay/contour-15.log",
+        "--offline",
+        "--out",
+        "/dev/null",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    for args in [
+        &["replay", "replay/contour-15.log", "--offline"][..],
+        &["simulate", "contour-15", "--out", "-"][..],
+        &["decode", "replay/contour-15.log"][..],
+    ] {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut two = [0u8; 64];
+        std::io::Read::read_exact(c.stdout.as_mut().unwrap(), &mut two).unwrap();
+        drop(c.stdout.take());
+        let o = c.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{args:?}: {:?} {err}", o.status);
+        assert!(!err.contains("error"), "{args:?}: {err}");
+    }
+}

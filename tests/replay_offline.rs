@@ -60,7 +60,7 @@ fn jsonl_and_cbor_timelines_are_readable() {
     assert_eq!(n, rows.len());
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
-        stderr.contains("heartbeats") && stderr.contains("FAULT statuses"),
+        stderr.contains("heartbeats") && stderr.contains("levels: ") && stderr.contains(", FAULT "),
         "{stderr}"
     );
 }

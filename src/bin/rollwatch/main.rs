@@ -142,23 +142,28 @@ enum Command {
         json: bool,
     },
     /// Replay a candump log: offline through the daemon's core (status timeline), or
-    /// onto a (v)CAN interface with its recorded timing.
+    /// onto a (v)CAN interface with its recorded timing. One of --offline and --onto.
     Replay {
         /// candump -l log, or `-` for stdin.
         log: PathBuf,
         /// Offline: no bus, no iceoryx2, as fast as possible.
         #[arg(long, conflicts_with = "onto")]
         offline: bool,
-        /// Onto this interface (the default target; see --map).
+        /// Onto this interface: every frame goes there (or as --map says).
         #[arg(long)]
         onto: Option<String>,
         /// Vehicle configuration (offline).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Offline output: FILE.csv, FILE.jsonl or FILE.cbor (default: CSV on stdout).
+        /// Offline output: a file (FILE.csv, FILE.jsonl or FILE.cbor), or `-` for
+        /// standard output (the default).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Offline: the active implement (default: the configuration's).
+        /// Offline output format (default: by --out's extension, else CSV).
+        #[arg(long, value_enum)]
+        format: Option<TimelineArg>,
+        /// Offline: the active implement (default: the scenario's when the log comes
+        /// with one, X.toml beside X.log; else the configuration's).
         #[arg(long)]
         implement: Option<String>,
         /// Onto: speed factor (1 = recorded timing, 0 = as fast as possible).
@@ -223,7 +228,8 @@ struct EnvelopeArgs {
     /// Also draw the rollover chart (polar + Cartesian) to this .svg or .png file.
     #[arg(long)]
     plot: Option<PathBuf>,
-    /// Also write the envelope as a CBOR blob to this file.
+    /// Also write the envelope as a CBOR blob to this file (`-`: to standard output,
+    /// instead of the table).
     #[arg(long)]
     cbor: Option<PathBuf>,
 }
@@ -277,6 +283,23 @@ fn parse_window(s: &str) -> Result<(f64, f64), String> {
         return Err("the window must have FROM < TO".into());
     }
     Ok((a, b))
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum TimelineArg {
+    Csv,
+    Jsonl,
+    Cbor,
+}
+
+impl TimelineArg {
+    fn format(self) -> rollwatch::replay::TimelineFormat {
+        match self {
+            TimelineArg::Csv => rollwatch::replay::TimelineFormat::Csv,
+            TimelineArg::Jsonl => rollwatch::replay::TimelineFormat::Jsonl,
+            TimelineArg::Cbor => rollwatch::replay::TimelineFormat::Cbor,
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -353,14 +376,21 @@ fn main() -> ExitCode {
             onto,
             config: config_path,
             out,
+            format,
             implement,
             speed,
             looping,
             map,
         } => match (offline, onto) {
             (true, None) => load_config(config_path.as_deref()).and_then(|cfg| {
-                replay_cmd::offline(&cfg, &log, out.as_deref(), implement.as_deref())
-                    .map_err(|e| Failure::new(1, e))
+                replay_cmd::offline(
+                    &cfg,
+                    &log,
+                    out.as_deref(),
+                    format.map(TimelineArg::format),
+                    implement.as_deref(),
+                )
+                .map_err(|e| Failure::new(1, e))
             }),
             (false, Some(iface)) if speed >= 0.0 && speed.is_finite() => {
                 replay_cmd::onto(&log, &iface, speed, looping, &map).map_err(|e| Failure::new(1, e))
@@ -632,7 +662,8 @@ fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
         started.elapsed().as_secs_f64() * 1e3
     );
 
-    if let Some(path) = &args.cbor {
+    let cbor_to_stdout = args.cbor.as_deref().is_some_and(|p| p.as_os_str() == "-");
+    if let Some(path) = args.cbor.as_deref().filter(|_| !cbor_to_stdout) {
         std::fs::write(path, env.to_cbor()).map_err(|e| {
             Failure::new(
                 1,
@@ -646,15 +677,30 @@ fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
         eprintln!("rollwatch: chart written to {}", path.display());
     }
 
-    let mut out = std::io::stdout().lock();
-    let text = match args.format {
-        Format::Table => table(&cfg, &env),
-        Format::Csv => csv(&env),
-        Format::Json => json(&env),
+    // Standard output carries the blob (`--cbor -`) or the table, CSV or JSON.
+    let bytes = if cbor_to_stdout {
+        env.to_cbor()
+    } else {
+        match args.format {
+            Format::Table => table(&cfg, &env),
+            Format::Csv => csv(&env),
+            Format::Json => json(&env),
+        }
+        .into_bytes()
     };
-    out.write_all(text.as_bytes())
-        .and_then(|_| out.flush())
-        .map_err(|e| Failure::new(1, format!("cannot write to stdout: {e}")))
+    write_stdout(&bytes)
+}
+
+/// Writes `bytes` to standard output; a reader that closed it early (`| head`) ends the
+/// output quietly, as cat does.
+fn write_stdout(bytes: &[u8]) -> Result<(), Failure> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(bytes).and_then(|_| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(Failure::new(1, format!("standard output: {e}")))
+        }
+        _ => Ok(()),
+    }
 }
 
 fn table(cfg: &VehicleConfig, env: &Envelope) -> String {

@@ -62,10 +62,61 @@ impl<R: BufRead> BufRead for Counting<R> {
     }
 }
 
+/// Where the offline timeline goes and in which format: `--format` when given, else the
+/// file's extension (.csv, .jsonl, .cbor), else CSV (`-`, /dev/null, a name without one).
+fn timeline_sink(
+    out: Option<&Path>,
+    format: Option<TimelineFormat>,
+) -> Result<(TimelineFormat, Box<dyn Write>, String), String> {
+    let named = out.filter(|p| p.as_os_str() != "-");
+    let format = match (format, named.and_then(|p| p.extension())) {
+        (Some(f), _) => f,
+        (None, None) => TimelineFormat::Csv,
+        (None, Some(_)) => {
+            let p = named.unwrap_or(Path::new(""));
+            TimelineFormat::of_path(p).ok_or_else(|| {
+                format!(
+                    "{}: --out must end in .csv, .jsonl or .cbor, or give --format",
+                    p.display()
+                )
+            })?
+        }
+    };
+    Ok(match named {
+        None => (
+            format,
+            Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
+            "standard output".into(),
+        ),
+        Some(p) => {
+            let file = std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?;
+            (
+                format,
+                Box::new(std::io::BufWriter::with_capacity(1 << 16, file)),
+                p.display().to_string(),
+            )
+        }
+    })
+}
+
+/// The implement of the scenario a log comes with (`X.toml` beside `X.log`), if any.
+fn scenario_implement(log: &Path) -> Option<(String, std::path::PathBuf)> {
+    let sc_path = log.with_extension("toml");
+    if log.as_os_str() == "-" || !sc_path.is_file() {
+        return None;
+    }
+    let sc = rollwatch::simulate::Scenario::load(&sc_path).ok()?;
+    Some((
+        sc.scenario.implement.unwrap_or_else(|| "none".into()),
+        sc_path,
+    ))
+}
+
 pub fn offline(
     cfg: &VehicleConfig,
     log: &Path,
     out: Option<&Path>,
+    format: Option<TimelineFormat>,
     implement: Option<&str>,
 ) -> Result<(), String> {
     let (input, len) = open(log)?;
@@ -84,55 +135,77 @@ pub fn offline(
         bar: bar.clone(),
         n: 0,
     };
-    let mut pipeline = pipeline_for(cfg, implement)?;
-    let (format, sink): (TimelineFormat, Box<dyn Write>) = match out {
-        None => (
-            TimelineFormat::Csv,
-            Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
+    // The implement: --implement, else the scenario's the log comes with, else the
+    // configuration's.
+    let from_scenario = implement
+        .is_none()
+        .then(|| scenario_implement(log))
+        .flatten();
+    let (implement, why) = match (implement, &from_scenario) {
+        (Some(i), _) => (Some(i), "--implement".to_string()),
+        (None, Some((i, p))) => (Some(i.as_str()), format!("from {}", p.display())),
+        (None, None) => (
+            cfg.active_implement.as_deref(),
+            "the configuration's".to_string(),
         ),
-        Some(p) => {
-            let f = TimelineFormat::of_path(p).ok_or_else(|| {
-                format!("{}: --out must end in .csv, .jsonl or .cbor", p.display())
-            })?;
-            let file = std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?;
-            (
-                f,
-                Box::new(std::io::BufWriter::with_capacity(1 << 16, file)),
-            )
-        }
     };
+    let mut pipeline = pipeline_for(cfg, implement)?;
+    let (format, sink, sink_name) = timeline_sink(out, format)?;
     let mut w = TimelineWriter::new(sink, format);
     let started = Instant::now();
     let mut shown = 0;
     let name = log.display().to_string();
-    let sum = replay(
+    // An error of the output is the output's, not the log's.
+    let mut sink_error: Option<std::io::Error> = None;
+    let result = replay(
         &mut pipeline,
         input,
         cfg.daemon.heartbeat_ms as i64 * 1_000_000,
-        |o, t| w.write(&o.status, t),
+        |o, t| {
+            w.write(&o.status, t).map_err(|e| {
+                let kind = e.kind();
+                sink_error = Some(e);
+                std::io::Error::from(kind)
+            })
+        },
         |line, reason| {
             if shown < 20 {
                 eprintln!("rollwatch: {name}:{line}: skipped: {reason}");
             }
             shown += 1;
         },
-    )
-    .map_err(|e| format!("{name}: {e}"))?;
-    w.finish().map_err(|e| e.to_string())?;
+    );
+    let finished = match result {
+        Ok(sum) => w.finish().map(|_| sum),
+        Err(e) => match sink_error.take() {
+            Some(s) => Err(s),
+            None => return Err(format!("{name}: {e}")),
+        },
+    };
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    let sum = match finished {
+        Ok(sum) => sum,
+        // The reader of our output has seen enough (`| head`): end quietly, as cat does.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+        Err(e) => return Err(format!("{sink_name}: {e}")),
+    };
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
-        "rollwatch: {} frames ({} bad lines) → {} statuses + {} heartbeats in {:.3} s ({:.2} M frames/s); highest level {}, {} FAULT statuses",
+        "rollwatch: {} frames ({} bad lines) → {} statuses + {} heartbeats in {:.3} s ({:.2} M frames/s)",
         sum.frames,
         sum.bad_lines,
         sum.statuses,
         sum.heartbeats,
         secs,
         sum.frames as f64 / secs / 1e6,
-        ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"][usize::from(sum.max_level.min(4))],
-        sum.faults
+    );
+    eprintln!(
+        "rollwatch: implement {} ({why}), model {}; {}",
+        implement.unwrap_or("none"),
+        cfg.model.label(),
+        sum.levels_text()
     );
     Ok(())
 }
