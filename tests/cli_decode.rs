@@ -48,7 +48,13 @@ fn jsonl_from_stdin_has_names_units_and_not_available() {
     assert_eq!(lines[0]["signals"]["pitch_fom"], "functional");
     // The spoofed SSI2 is decoded (it is on the bus) but belongs to no sensor.
     assert_eq!(lines[1]["sensor"], serde_json::Value::Null);
-    assert_eq!(lines[2]["signals"]["deviation_rad"], "not available");
+    // Typed: a number or null, and why not in "unavailable"; degrees by default.
+    assert_eq!(
+        lines[2]["signals"]["deviation_deg"],
+        serde_json::Value::Null
+    );
+    assert_eq!(lines[2]["unavailable"]["deviation_deg"], "not available");
+    assert!((lines[2]["signals"]["heading_deg"].as_f64().unwrap() - 132.6626).abs() < 1e-3);
     assert_eq!(lines[2]["signals"]["reference"], "magnetic");
     // The broken line is reported with its number and skipped.
     let err = String::from_utf8(o.stderr).unwrap();
@@ -64,7 +70,14 @@ fn table_names_each_signal() {
         "{out}"
     );
     assert!(
-        out.contains("heading_rad=2.3154") && out.contains("variation_rad=not available"),
+        out.contains("heading_deg=132.6626") && out.contains("variation_deg=not available"),
+        "{out}"
+    );
+    // SI on request.
+    let o = decode(&["-", "--si"], Some(LOG));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        out.contains("heading_rad=2.3154") && out.contains("pitch_rad=0.0000"),
         "{out}"
     );
 }
@@ -77,7 +90,16 @@ fn summary_lists_pgns_sensors_and_what_is_missing() {
         out.contains("6 lines: 4 frames, 1 comments, 0 blank, 1 bad"),
         "{out}"
     );
-    assert!(out.contains("61481    0xE2        1  SSI2"), "{out}");
+    assert!(
+        out.contains("61481   0x0F029  0xE2        1  SSI2"),
+        "{out}"
+    );
+    assert!(
+        out.contains(
+            "61444   0x0F004  0x00        1  EEC1 electronic engine controller 1 (not decoded)"
+        ),
+        "{out}"
+    );
     assert!(
         out.contains("inclinometer") && out.contains("found"),
         "{out}"
@@ -96,5 +118,101 @@ fn missing_log_file_is_a_clear_error() {
         String::from_utf8(o.stderr)
             .unwrap()
             .contains("/nonexistent.log: cannot open the log")
+    );
+}
+
+/// What `candump can0` prints on a terminal (no timestamps) is read, and the output says
+/// the frames had none.
+#[test]
+fn candumps_terminal_output_is_read_and_said_to_have_no_timestamps() {
+    let text = "  can0  0CF029E2   [8]  00 00 7D 00 00 7D 00 05\n  can0  18FEF100   [8]  FF 00 FF FF FF FF FF FF\n";
+    let o = decode(&["-", "--format", "jsonl"], Some(text));
+    assert!(o.status.success());
+    let out = String::from_utf8(o.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_str(out.lines().next().unwrap()).unwrap();
+    assert_eq!(v["message"], "SSI2");
+    assert_eq!(v["t_ns"], serde_json::Value::Null);
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert!(err.contains("2 frames without timestamps"), "{err}");
+    let o = decode(&["-"], Some(text));
+    assert!(String::from_utf8(o.stdout).unwrap().starts_with("- can0"));
+}
+
+/// A file that is not a candump log (here random bytes) stops after a run of bad lines,
+/// with a clear error and exit 65, instead of "0 frames, 80 568 bad lines".
+#[test]
+fn a_binary_file_stops_with_a_clear_error() {
+    let f = std::env::temp_dir().join(format!("rw-decode-bin-{}", std::process::id()));
+    let mut bytes = vec![0u8; 200_000];
+    let mut x = 0x2545_F491_u32;
+    for b in bytes.iter_mut() {
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        *b = x as u8;
+    }
+    std::fs::write(&f, bytes).unwrap();
+    let o = decode(&[f.to_str().unwrap()], None);
+    assert_eq!(o.status.code(), Some(65));
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert!(err.contains("not a candump log"), "{err}");
+}
+
+/// The summary as one JSON object; on the NMEA 2000 recording it names what on the bus
+/// could serve the roles the configuration's sensors do not fill.
+#[test]
+fn summary_in_json_and_what_on_the_bus_could_serve() {
+    let log = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/real-logs/nmea2000-heading-attitude.candump.log"
+    );
+    if !std::path::Path::new(log).exists() {
+        assert!(
+            std::env::var("CI").is_err(),
+            "shared/real-logs is needed in CI"
+        );
+        return;
+    }
+    let o = decode(&[log, "--summary", "--format", "jsonl"], None);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let incl = &v["roles"]["inclination"];
+    assert_eq!(incl["found"], false);
+    assert_eq!(incl["seen_on_the_bus"][0]["message"], "N2K_127257");
+    assert_eq!(incl["seen_on_the_bus"][0]["sa"], 0xCC);
+    let o = decode(&[log, "--summary"], None);
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        out.contains(
+            "[[sensor]] role = \"inclination\", message = \"N2K_127257\", source_address = 0xCC"
+        ),
+        "{out}"
+    );
+}
+
+/// `rollwatch decode` with a terminal on standard input says it reads standard input.
+#[test]
+fn decode_on_a_terminal_says_it_reads_standard_input() {
+    let ok = Command::new("script").arg("--version").output().is_ok();
+    if !ok {
+        assert!(
+            std::env::var("CI").is_err(),
+            "script (util-linux) is needed in CI"
+        );
+        return;
+    }
+    let o = Command::new("script")
+        .args(["-qec"])
+        .arg(format!(
+            "timeout 1 {} decode",
+            env!("CARGO_BIN_EXE_rollwatch")
+        ))
+        .arg("/dev/null")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("reading a candump log from standard input"),
+        "{out}"
     );
 }

@@ -1,4 +1,8 @@
 //! The `candump -l` log format: `(1547753511.478075) can0 18EEFF47#4D74300400340220`.
+//! Also, for the tools that only look (`rollwatch decode`), what `candump can0` prints on
+//! a terminal — `can0  18EEFF47   [8]  4D 74 30 04 00 34 02 20`, optionally after a
+//! `(seconds.fraction)` of `candump -t a` — which has no timestamp of its own
+//! ([`parse_display_line`]).
 //!
 //! Read: data, remote (`123#R`, `123#R5`) and error frames (id with CAN_ERR_FLAG,
 //! `20000080#…`), comment lines starting with `#`, blank lines. A line that does not
@@ -133,6 +137,74 @@ pub fn parse_line(line: &str) -> Result<Record<'_>, &'static str> {
     Ok(Record::Frame(LogFrame { iface, frame }))
 }
 
+/// Parses a line of candump's display format: `[(SECONDS.FRACTION)] IFACE ID [LEN] BYTES…`
+/// (or `remote request` for a remote frame; an ASCII column `'…'` after the bytes is
+/// ignored). `Ok((record, timed))`: `timed` is false without a timestamp (the default
+/// display), and the frame's time is then 0.
+pub fn parse_display_line(line: &str) -> Result<(Record<'_>, bool), &'static str> {
+    let line = line.strip_suffix('\r').unwrap_or(line);
+    let mut words = line.split_ascii_whitespace().peekable();
+    let mut t_ns = 0i64;
+    let mut timed = false;
+    match words.peek() {
+        None => return Ok((Record::Blank, false)),
+        Some(w) if w.starts_with('#') => return Ok((Record::Comment(line), false)),
+        Some(w) if w.starts_with('(') => {
+            let w = words.next().unwrap_or_default();
+            // Only `candump -t a` (absolute seconds): the same as a `-l` log's stamp.
+            match parse_line(&format!("{w} x 000#")) {
+                Ok(Record::Frame(f)) => t_ns = f.frame.t_ns,
+                _ => return Err("a timestamp other than candump -t a's (seconds.fraction)"),
+            }
+            timed = true;
+        }
+        Some(_) => {}
+    }
+    let iface_str = words.next().ok_or("missing interface name")?;
+    let mut iface = IfaceName::new();
+    iface
+        .push_str(iface_str)
+        .map_err(|_| "interface name longer than 15 bytes")?;
+    let id_str = words.next().ok_or("missing identifier")?;
+    let len_str = words.next().ok_or("missing [LEN]")?;
+    let len: usize = len_str
+        .strip_prefix('[')
+        .and_then(|l| l.strip_suffix(']'))
+        .and_then(|l| l.parse().ok())
+        .ok_or("expected [LEN] after the identifier")?;
+    if len > 8 {
+        return Err("CAN FD frames are not supported");
+    }
+    let mut text: heapless::String<40> = heapless::String::new();
+    text.push_str(id_str).map_err(|_| "identifier too long")?;
+    text.push('#').map_err(|_| "identifier too long")?;
+    match words.peek() {
+        Some(&"remote") => {
+            text.push('R').map_err(|_| "identifier too long")?;
+            if len > 0 {
+                text.push(char::from(b"0123456789"[len]))
+                    .map_err(|_| "identifier too long")?;
+            }
+        }
+        _ => {
+            for _ in 0..len {
+                let b = words.next().ok_or("fewer data bytes than [LEN] says")?;
+                if b.len() != 2 {
+                    return Err("data bytes must be two hex digits each");
+                }
+                text.push_str(b).map_err(|_| "more than 8 data bytes")?;
+            }
+            if let Some(extra) = words.next() {
+                if !extra.starts_with('\'') {
+                    return Err("more data bytes than [LEN] says");
+                }
+            }
+        }
+    }
+    let frame = parse_frame(text.as_bytes(), t_ns)?;
+    Ok((Record::Frame(LogFrame { iface, frame }), timed))
+}
+
 /// Parses `ID#DATA` (the cansend syntax, classic CAN only).
 pub fn parse_frame(b: &[u8], t_ns: i64) -> Result<Frame, &'static str> {
     let hash = b
@@ -262,6 +334,8 @@ pub struct ReadCounts {
     pub comments: u64,
     pub blank: u64,
     pub bad: u64,
+    /// Frames without a timestamp (candump's display format).
+    pub untimed: u64,
 }
 
 /// The longest line a log may have, bytes (a candump line of a classic frame is under
@@ -279,6 +353,10 @@ pub struct LogReader<R> {
     returned: bool,
     /// Inside a line longer than [`MAX_LINE_BYTES`]: discarding up to its newline.
     skipping: bool,
+    /// Also read candump's display format ([`parse_display_line`]).
+    display_format: bool,
+    /// The last line read had no timestamp (display format).
+    last_untimed: bool,
     line_no: usize,
     pub counts: ReadCounts,
 }
@@ -290,9 +368,23 @@ impl<R: BufRead> LogReader<R> {
             buf: Vec::with_capacity(128),
             returned: false,
             skipping: false,
+            display_format: false,
+            last_untimed: false,
             line_no: 0,
             counts: ReadCounts::default(),
         }
+    }
+
+    /// Also reads what `candump` prints on a terminal (for tools that only look: its
+    /// frames have no timestamp unless `-t a` was given).
+    pub fn with_display_format(mut self) -> LogReader<R> {
+        self.display_format = true;
+        self
+    }
+
+    /// The last line read was a frame without a timestamp (candump's default display).
+    pub fn last_untimed(&self) -> bool {
+        self.last_untimed
     }
 
     /// Appends input to the current line up to its newline: `Ok(true)` with a whole line
@@ -366,7 +458,20 @@ impl<R: BufRead> LogReader<R> {
                 })));
             }
         };
-        let r = match parse_line(line) {
+        self.last_untimed = false;
+        let parsed = match parse_line(line) {
+            Err(_) if self.display_format && !line.contains('#') => {
+                parse_display_line(line).map(|(rec, timed)| {
+                    if matches!(rec, Record::Frame(_)) && !timed {
+                        self.last_untimed = true;
+                        self.counts.untimed += 1;
+                    }
+                    rec
+                })
+            }
+            other => other,
+        };
+        let r = match parsed {
             Ok(rec) => {
                 match rec {
                     Record::Frame(_) => self.counts.frames += 1,
@@ -579,5 +684,42 @@ mod tests {
         let mut r = LogReader::new(exact.as_slice());
         let e = r.next_record().unwrap().unwrap().unwrap_err();
         assert_ne!(e.reason, "line longer than 4096 bytes");
+    }
+
+    #[test]
+    fn candumps_display_format_is_read_when_asked() {
+        let log = "  can0  18FEF147   [8]  FF 00 FF FF FF FF FF FF\n\
+                   (1700000000.250000) can1  123   [2]  11 22   '..'\n\
+                   can0  0CF029E2   [2]  remote request\n\
+                   can0  0CF029E2   [12]  00 00 00 00 00 00 00 00 00 00 00 00\n";
+        let mut r = LogReader::new(log.as_bytes()).with_display_format();
+        let mut seen = vec![];
+        while let Some(rec) = r.next_record() {
+            match rec.unwrap() {
+                Ok(Record::Frame(f)) => seen.push(format!(
+                    "{} {:X} {:?} {} {}",
+                    f.iface,
+                    f.frame.id,
+                    f.frame.kind,
+                    f.frame.t_ns,
+                    r.last_untimed()
+                )),
+                Ok(_) => {}
+                Err(e) => seen.push(format!("bad {}", e.reason)),
+            }
+        }
+        assert_eq!(
+            seen,
+            [
+                "can0 18FEF147 Data 0 true",
+                "can1 123 Data 1700000000250000000 false",
+                "can0 CF029E2 Remote 0 true",
+                "bad CAN FD frames are not supported"
+            ]
+        );
+        assert_eq!(r.counts.untimed, 2);
+        // Without asking, a display line is a bad line, as before.
+        let mut strict = LogReader::new(log.as_bytes());
+        assert!(strict.next_record().unwrap().unwrap().is_err());
     }
 }

@@ -223,7 +223,7 @@ fn state(s: State2) -> &'static str {
 
 fn reference(r: nmea2000::HeadingReference) -> &'static str {
     match r {
-        nmea2000::HeadingReference::True => "true",
+        nmea2000::HeadingReference::True => "true north",
         nmea2000::HeadingReference::Magnetic => "magnetic",
         nmea2000::HeadingReference::Error => "error",
         nmea2000::HeadingReference::NotAvailable => "not available",

@@ -9,6 +9,7 @@ pub mod input;
 pub mod j1939;
 pub mod message;
 pub mod nmea2000;
+pub mod pgn_names;
 pub mod profile;
 pub mod signal;
 pub mod socket;

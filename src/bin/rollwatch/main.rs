@@ -73,9 +73,12 @@ enum Command {
         #[arg(long, value_enum, default_value = "table")]
         format: DecodeFormatArg,
         /// Only a summary: frames per PGN and source address, sensors found and missing,
-        /// bad lines, ignored frames.
+        /// what could serve a missing role, bad lines, ignored frames.
         #[arg(long)]
         summary: bool,
+        /// Radians and m/s instead of degrees and km/h.
+        #[arg(long)]
+        si: bool,
     },
     /// Calibrate the mounting of the tilt sensors (level ground, or two positions 180°
     /// apart), from live CAN or a candump log.
@@ -359,7 +362,8 @@ fn main() -> ExitCode {
             config,
             format,
             summary,
-        } => decode_cmd(&log, config.as_deref(), format, summary),
+            si,
+        } => decode_cmd(&log, config.as_deref(), format, summary, si),
         Command::Implement { action, config } => {
             load_config(config.as_deref()).and_then(|cfg| match action {
                 ImplementAction::List => control_cmd::list(&cfg).map_err(|e| Failure::new(1, e)),
@@ -447,9 +451,18 @@ fn decode_cmd(
     config_path: Option<&Path>,
     format: DecodeFormatArg,
     summary: bool,
+    si: bool,
 ) -> Result<(), Failure> {
     let (cfg, origin) = config_source::find(config_path, Fallback::BuiltIn)?;
     let input: Box<dyn std::io::BufRead> = if log == "-" {
+        use std::io::IsTerminal;
+        if std::io::stdin().is_terminal() {
+            eprintln!(
+                "rollwatch decode: reading a candump log from standard input (Ctrl-D ends it; \
+                 `rollwatch decode FILE` decodes a file, `candump -L can0 | rollwatch decode` a \
+                 live bus)"
+            );
+        }
         Box::new(std::io::BufReader::new(std::io::stdin()))
     } else {
         let f = std::fs::File::open(log)
@@ -457,16 +470,21 @@ fn decode_cmd(
         Box::new(std::io::BufReader::with_capacity(1 << 16, f))
     };
     let name = if log == "-" { "stdin" } else { log };
-    let format = match format {
-        DecodeFormatArg::Table => decode::DecodeFormat::Table,
-        DecodeFormatArg::Jsonl => decode::DecodeFormat::Jsonl,
+    let opts = decode::DecodeOptions {
+        format: match format {
+            DecodeFormatArg::Table => decode::DecodeFormat::Table,
+            DecodeFormatArg::Jsonl => decode::DecodeFormat::Jsonl,
+        },
+        summary,
+        si,
     };
     let cfg_name = origin.describe();
-    match decode::run(input, name, Some(&cfg), Some(&cfg_name), format, summary) {
-        Ok(_) => Ok(()),
+    match decode::run(input, name, Some(&cfg), Some(&cfg_name), opts) {
+        Ok(()) => Ok(()),
         // A closed pipe (`| head`) is not an error.
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        Err(e) => Err(Failure::new(1, format!("{name}: {e}"))),
+        Err(decode::DecodeError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(decode::DecodeError::Io(e)) => Err(Failure::new(1, format!("{name}: {e}"))),
+        Err(decode::DecodeError::NotALog(m)) => Err(Failure::new(65, m)),
     }
 }
 
