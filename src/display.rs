@@ -63,6 +63,9 @@ pub struct DisplayConfig {
     pub ack_ns: i64,
 }
 
+/// The smallest terminal the whole screen fits; below it only the band and a note.
+pub const MIN_SIZE: (u16, u16) = (80, 24);
+
 impl Default for DisplayConfig {
     fn default() -> Self {
         DisplayConfig {
@@ -91,6 +94,9 @@ pub struct DisplayState {
     history: VecDeque<(i64, Band)>,
     acked_until_ns: i64,
     last_band: Band,
+    /// Implement names by envelope index (0 = none), from the configuration: shown
+    /// when the envelope blob (which carries the name) has not arrived.
+    implement_names: Vec<String>,
 }
 
 /// The flags worth a line on the screen (everything but the heartbeat marker).
@@ -108,7 +114,13 @@ impl DisplayState {
             history: VecDeque::new(),
             acked_until_ns: 0,
             last_band: Band::Waiting,
+            implement_names: vec!["none".into()],
         }
+    }
+
+    /// The implements by envelope index, "none" first, as the configuration lists them.
+    pub fn set_implement_names(&mut self, names: Vec<String>) {
+        self.implement_names = names;
     }
 
     pub fn set_envelope(&mut self, e: Envelope) {
@@ -223,13 +235,31 @@ impl DisplayState {
     pub fn render(&self, f: &mut Frame, now_ns: i64) {
         let area = f.area();
         let band = self.band(now_ns);
+        if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
+            // Never a truncated screen: the level, and what is missing.
+            let rows = Layout::default()
+                .direction(Direction::Vertical)
+                .constraints([Constraint::Min(1), Constraint::Length(2)])
+                .split(area);
+            self.render_band(f, rows[0], band, now_ns);
+            let note = format!(
+                "terminal {}×{}: too small for the display ({}×{} needed)",
+                area.width, area.height, MIN_SIZE.0, MIN_SIZE.1
+            );
+            f.render_widget(
+                Paragraph::new(vec![Line::from(note), Line::from(self.margin_line(now_ns))])
+                    .wrap(ratatui::widgets::Wrap { trim: true }),
+                rows[1],
+            );
+            return;
+        }
         let big = area.height >= 30;
         let rows = Layout::default()
             .direction(Direction::Vertical)
             .constraints([
                 Constraint::Length(if big { 7 } else { 5 }),
                 Constraint::Min(10),
-                Constraint::Length(3),
+                Constraint::Length(if big { 5 } else { 4 }),
                 Constraint::Length(1),
             ])
             .split(area);
@@ -329,25 +359,11 @@ impl DisplayState {
                 ));
                 lines.push(row(
                     "time to limit",
-                    if s.time_to_limit_s.is_finite() {
-                        format!("{:.1} s", s.time_to_limit_s)
-                    } else {
-                        "not closing".into()
-                    },
+                    crate::status::time_to_limit_words(s.time_to_limit_s),
                 ));
                 lines.push(row("heading", format!("{} °", num(s.heading_deg, 0))));
                 lines.push(row("speed", format!("{} km/h", num(s.speed_mps * 3.6, 1))));
-                let imp = self
-                    .envelope
-                    .as_ref()
-                    .and_then(|e| e.meta.implement.clone())
-                    .unwrap_or_else(|| {
-                        if s.implement == 0 {
-                            "none".into()
-                        } else {
-                            format!("#{}", s.implement)
-                        }
-                    });
+                let imp = self.implement_name(s.implement);
                 lines.push(row(
                     "implement/model",
                     format!("{imp} / {}", s.model as char),
@@ -393,7 +409,7 @@ impl DisplayState {
             .block(
                 Block::default()
                     .borders(Borders::ALL)
-                    .title(" rollover chart: σ around (0 = front uphill), β radial "),
+                    .title(" rollover chart: uphill as seen from the seat "),
             )
             .marker(Marker::Braille)
             .x_bounds([-r * 1.1, r * 1.1])
@@ -461,25 +477,122 @@ impl DisplayState {
                         ctx.print(x + 3.0, y, Line::from("you"));
                     }
                 }
-                ctx.print(-3.0, r * 1.02, Line::from("0°"));
-                ctx.print(r * 0.95, 0.0, Line::from("+90°"));
-                ctx.print(-r * 1.08, 0.0, Line::from("-90°"));
+                // Where uphill is, in words, and the slope rings' scale.
+                ctx.print(-9.0, r * 1.04, Line::from("front uphill"));
+                ctx.print(-9.0, -r * 1.08, Line::from("rear uphill"));
+                ctx.print(-r * 1.08, 3.0, Line::from("left"));
+                ctx.print(-r * 1.08, -3.0, Line::from("uphill"));
+                ctx.print(r * 0.9, 3.0, Line::from("right"));
+                ctx.print(r * 0.9, -3.0, Line::from("uphill"));
+                for ring in [20.0, 40.0] {
+                    ctx.print(1.0, ring + 1.0, Line::from(format!("{ring:.0}°")));
+                }
+                ctx.print(-r, -r * 0.98, Line::from("red: 1st wheel lifts  blue: 2nd"));
             });
         f.render_widget(canvas, area);
     }
 
-    fn render_history(&self, f: &mut Frame, area: Rect) {
-        let mut spans = Vec::new();
-        let w = area.width.saturating_sub(2) as usize;
-        let pad = 60usize.saturating_sub(self.history.len());
-        let per = (w / 60).max(1);
-        spans.push(Span::raw(" ".repeat(pad * per)));
-        for (_, b) in &self.history {
-            spans.push(Span::styled(" ".repeat(per), self.style_of(*b)));
+    /// The name of the implement at envelope `index`: the configuration's (the daemon
+    /// finds the same configuration), else the envelope blob's, else its number.
+    fn implement_name(&self, index: u8) -> String {
+        self.implement_names
+            .get(usize::from(index))
+            .cloned()
+            .or_else(|| {
+                self.envelope
+                    .as_ref()
+                    .and_then(|e| e.meta.implement.clone())
+            })
+            .unwrap_or_else(|| format!("#{index}"))
+    }
+
+    /// "margin to lift 12.3 °" (or why there is none), for the small-terminal note.
+    fn margin_line(&self, now_ns: i64) -> String {
+        match (self.guard.judge(now_ns), self.guard.newest()) {
+            (Ok(s), _) if s.margin1_deg.is_finite() => {
+                format!("margin to lift {:.1} °", s.margin1_deg)
+            }
+            (Err(d), _) => d.words(),
+            _ => "no margin".into(),
         }
+    }
+
+    /// The last 60 s, one column per second over the whole width (the newest on the
+    /// right), a mark per level that reads without colour too, and a time axis.
+    fn render_history(&self, f: &mut Frame, area: Rect) {
+        let w = area.width.saturating_sub(2) as usize;
+        let bars = area.height.saturating_sub(3).max(1) as usize;
+        let now = self.history.back().map(|(t, _)| *t);
+        // Cell x shows the second that many seconds before the newest.
+        let band_at = |x: usize| -> Option<Band> {
+            let ago = 59 - (x * 60 / w.max(1)).min(59);
+            let t_newest = now?;
+            // The entry that covers that second (entries start a second apart; a gap of
+            // more than a second shows as no data).
+            self.history
+                .iter()
+                .rev()
+                .map(|(t, b)| ((t_newest - t) / 1_000_000_000, *b))
+                .find(|(age, _)| *age >= ago as i64)
+                .filter(|(age, _)| age - ago as i64 <= 1)
+                .map(|(_, b)| b)
+        };
+        let mark = |b: Band| match b {
+            Band::Waiting => ' ',
+            Band::Ok => '▁',
+            Band::Caution => '▄',
+            Band::Warning => '▆',
+            Band::Danger => '█',
+            Band::Fault => '╳',
+        };
+        let mut lines = Vec::new();
+        for _ in 0..bars {
+            let spans: Vec<Span> = (0..w)
+                .map(|x| match band_at(x) {
+                    Some(b) => {
+                        let style = if self.cfg.monochrome {
+                            Style::default().add_modifier(Modifier::BOLD)
+                        } else {
+                            let bg = self.style_of(b).bg.unwrap_or(Color::Reset);
+                            Style::default().fg(bg)
+                        };
+                        Span::styled(mark(b).to_string(), style)
+                    }
+                    None => Span::raw(" "),
+                })
+                .collect();
+            lines.push(Line::from(spans));
+        }
+        // The axis: −60 s on the left, now on the right.
+        let mut axis = vec![' '; w];
+        for (frac, label) in [
+            (0.0, "-60 s"),
+            (0.25, "-45 s"),
+            (0.5, "-30 s"),
+            (0.75, "-15 s"),
+        ] {
+            let at = (frac * w as f64) as usize;
+            for (i, c) in label.chars().enumerate() {
+                if at + i < w {
+                    axis[at + i] = c;
+                }
+            }
+        }
+        for (i, c) in "now".chars().rev().enumerate() {
+            if i < w {
+                axis[w - 1 - i] = c;
+            }
+        }
+        lines.push(
+            Line::from(axis.into_iter().collect::<String>())
+                .style(Style::default().fg(Color::DarkGray)),
+        );
         f.render_widget(
-            Paragraph::new(Line::from(spans))
-                .block(Block::default().borders(Borders::ALL).title(" last 60 s ")),
+            Paragraph::new(lines).block(
+                Block::default()
+                    .borders(Borders::ALL)
+                    .title(" last 60 s: ▁ OK  ▄ CAUTION  ▆ WARNING  █ DANGER  ╳ FAULT "),
+            ),
             area,
         );
     }
@@ -495,9 +608,11 @@ fn rank(b: Band) -> u8 {
     }
 }
 
+/// Chart coordinates of (σ, β) as the driver sees the slope: the tractor's front up,
+/// its left on the left — σ = +90° (left side uphill) is drawn on the left.
 fn polar(sigma_deg: f64, beta_deg: f64) -> (f64, f64) {
     let s = sigma_deg.to_radians();
-    (beta_deg * s.sin(), beta_deg * s.cos())
+    (-beta_deg * s.sin(), beta_deg * s.cos())
 }
 
 /// A five-row block font for the band word, shrunk to plain text when too wide.

@@ -66,6 +66,11 @@ pub fn run(
         monochrome: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
         ..DisplayConfig::default()
     });
+    state.set_implement_names(
+        std::iter::once("none".to_string())
+            .chain(cfg.implements.iter().map(|i| i.name.clone()))
+            .collect(),
+    );
     use std::io::IsTerminal;
     if !(std::io::stdin().is_terminal() && std::io::stdout().is_terminal()) {
         return Err(

@@ -177,6 +177,16 @@ impl StabilityStatus {
     }
 }
 
+/// The time to the limit in words, the same everywhere (display, `rollwatch watch`):
+/// "not closing" when the margin is not closing (NaN), else seconds.
+pub fn time_to_limit_words(t_s: f64) -> String {
+    if t_s.is_finite() {
+        format!("{t_s:.1} s")
+    } else {
+        "not closing".into()
+    }
+}
+
 /// Names of [`StabilityStatus::values`], in order (units in the names).
 pub const VALUE_NAMES: [&str; 14] = [
     "beta_deg",

@@ -244,3 +244,104 @@ fn untrusted_samples_show_fault_with_the_reason() {
     s.handle_status(at(ok, 1, t), 7, t);
     shows(&s, t, "FOREIGN PUBLISHER");
 }
+
+fn screen_of(state: &DisplayState, w: u16, h: u16, now: i64) -> String {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| state.render(f, now)).unwrap();
+    text(t.backend().buffer())
+}
+
+/// 60 s of WARNING then DANGER at 120 columns: the history strip spans the whole width
+/// (not 60 cells of it), has a time axis, and reads without colour.
+#[test]
+fn the_history_strip_spans_the_width_with_a_time_axis_and_reads_without_colour() {
+    for monochrome in [false, true] {
+        let mut s = DisplayState::new(DisplayConfig {
+            monochrome,
+            ..DisplayConfig::default()
+        });
+        let mut d = Daemon::default();
+        let t0 = 1_000_000_000_000i64;
+        for k in 0..61 {
+            let level = if k < 30 { 2 } else { 3 };
+            d.feed(
+                &mut s,
+                status(level, 25.0, 90.0, 3.0, f64::NAN, 0),
+                t0 + k * 1_000_000_000,
+            );
+        }
+        let txt = screen_of(&s, 120, 36, t0 + 60_000_000_000);
+        let strip: Vec<&str> = txt
+            .lines()
+            .skip_while(|l| !l.contains("last 60 s"))
+            .skip(1)
+            .take_while(|l| !l.contains("-60 s"))
+            .collect();
+        assert!(!strip.is_empty(), "{txt}");
+        for row in &strip {
+            let marks = row.chars().filter(|c| "▆█".contains(*c)).count();
+            assert!(
+                marks >= 110,
+                "{marks} of 118 cells used (monochrome {monochrome}):\n{txt}"
+            );
+        }
+        assert!(
+            txt.contains("-60 s") && txt.contains("-30 s") && txt.contains("now"),
+            "{txt}"
+        );
+    }
+}
+
+/// A terminal below 80×24 shows the band and says it is too small, never a truncated
+/// screen.
+#[test]
+fn a_terminal_below_80_by_24_shows_the_band_and_says_so() {
+    let mut s = DisplayState::new(DisplayConfig::default());
+    Daemon::default().feed(&mut s, status(3, 21.5, -55.0, 1.2, 0.4, 0), 0);
+    let txt = screen_of(&s, 60, 20, 0);
+    assert!(
+        txt.contains(rollwatch::display::big_text("DANGER", 200)[0].trim_end()),
+        "{txt}"
+    );
+    assert!(
+        txt.contains("too small") && txt.contains("80×24 needed"),
+        "{txt}"
+    );
+    assert!(txt.contains("margin to lift 1.2"), "{txt}");
+}
+
+/// The chart as the driver sees it: with the left side uphill (σ = +90°) "you" is on
+/// the left, and the sides are named.
+#[test]
+fn the_chart_puts_left_uphill_on_the_left_and_names_the_sides() {
+    let mut s = DisplayState::new(DisplayConfig::default());
+    Daemon::default().feed(&mut s, status(1, 15.0, 88.0, 12.0, f64::NAN, 0), 0);
+    let txt = screen_of(&s, 100, 32, 0);
+    let you = txt
+        .lines()
+        .find(|l| l.contains("you"))
+        .expect("you on the chart");
+    let chart = &you[you.rfind("││").expect("the chart's border") + "││".len()..];
+    let mid = chart.chars().count() / 2;
+    let at = chart[..chart.find("you").unwrap()].chars().count();
+    assert!(
+        at < mid,
+        "left uphill drawn on the right ({at} of {}):\n{txt}",
+        2 * mid
+    );
+    for words in ["front uphill", "left", "right", "uphill"] {
+        assert!(txt.contains(words), "{words}:\n{txt}");
+    }
+}
+
+/// Without the envelope blob (a display that joined late, a daemon being restarted) the
+/// implement is named from the configuration, never "#1".
+#[test]
+fn the_implement_is_named_from_the_configuration_without_the_envelope() {
+    let mut s = DisplayState::new(DisplayConfig::default());
+    s.set_implement_names(vec!["none".into(), "sprayer".into()]);
+    Daemon::default().feed(&mut s, status(0, 6.0, 90.0, 27.0, f64::NAN, 0), 0);
+    let txt = screen_of(&s, 100, 32, 0);
+    assert!(txt.contains("sprayer / B") && !txt.contains("#1"), "{txt}");
+    assert!(txt.contains("not closing"), "{txt}");
+}

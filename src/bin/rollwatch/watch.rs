@@ -23,7 +23,7 @@ fn line(s: &StabilityStatus) -> String {
         }
     };
     format!(
-        "{:<8} β {}° ({} %) σ {}°  β_eff {}°  margin {}°  ratio {}  time to limit {} s  {}",
+        "{:<8} β {}° ({} %) σ {}°  β_eff {}°  margin {}°  ratio {}  time to limit {}  {}",
         s.level().name(),
         f(s.beta_deg, 1),
         f(s.beta_deg.to_radians().tan() * 100.0, 0),
@@ -31,7 +31,7 @@ fn line(s: &StabilityStatus) -> String {
         f(s.beta_eff_deg, 1),
         f(s.margin1_deg, 1),
         f(s.ratio, 2),
-        f(s.time_to_limit_s, 1),
+        rollwatch::status::time_to_limit_words(s.time_to_limit_s),
         rollwatch::status::flag_words(s.flags).join(", ")
     )
 }
