@@ -258,7 +258,7 @@ fn subscriber_process_killed_and_restarted_leaves_the_daemon_unaffected() {
             .arg("--config")
             .arg(&cfg)
             .arg("--json")
-            .args(["--wait", "15"]);
+            .args(["--all", "--wait", "15"]);
         if once {
             c.arg("--once");
         }

@@ -111,7 +111,12 @@ fn installed_binaries_work_from_an_empty_folder() {
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
-    assert!(lines.len() > 30, "{} status lines", lines.len());
+    // On a change of level and otherwise four a second.
+    assert!(
+        (6..=20).contains(&lines.len()),
+        "{} status lines",
+        lines.len()
+    );
     assert!(lines.iter().any(|v| v["level"] == "OK"), "{}", text(&o));
     assert_eq!(
         std::fs::read_dir(&empty).unwrap().count(),
@@ -275,4 +280,60 @@ fn dash_is_standard_output_and_a_closed_pipe_ends_quietly() {
         assert!(o.status.success(), "{args:?}: {:?} {err}", o.status);
         assert!(!err.contains("error"), "{args:?}: {err}");
     }
+}
+
+/// `rollwatch watch` prints on a change of level and otherwise four lines a second
+/// (`--all`: every sample, ~100 a second here); `rollwatch status` names the configured
+/// sensors and flags one that sent nothing.
+#[test]
+fn watch_is_readable_and_status_names_the_sensors() {
+    let d = rig::test_dir("watchrate");
+    let prefix = rig::prefix("r");
+    let cfg = rig::config(&d, &prefix, "", "");
+    let log = rig::steady_log(&d, "steady.log", 12.0, 90.0, 30.0);
+    let daemon = Daemon::new(
+        rig::rollwatchd(&cfg, &["--source", &format!("log:{}", log.display())])
+            .spawn()
+            .unwrap(),
+    );
+    let node = node(&prefix);
+    let _sub = status_subscriber(&node);
+    let count = |extra: &[&str]| {
+        let mut c = rig::rollwatch(&cfg, &["watch", "--wait", "10"]);
+        c.args(extra).stdout(Stdio::piped()).stderr(Stdio::null());
+        let mut child = c.spawn().unwrap();
+        std::thread::sleep(Duration::from_secs(2));
+        let _ = child.kill();
+        let out = child.wait_with_output().unwrap();
+        String::from_utf8_lossy(&out.stdout).lines().count()
+    };
+    let quiet = count(&[]);
+    let all = count(&["--all"]);
+    println!("2 s of watch: {quiet} lines, --all {all}");
+    assert!((2..=12).contains(&quiet), "{quiet} lines in 2 s");
+    assert!(all > 100, "{all} lines with --all");
+    let o = rig::rollwatch(&cfg, &["status"]).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("inclinometer") && out.contains("inclination"),
+        "{out}"
+    );
+    assert!(
+        out.lines()
+            .any(|l| l.contains("imu-rate") && l.contains("NO FRAMES")),
+        "{out}"
+    );
+    assert!(daemon.stop().status.success());
+    remove_shm(&prefix);
+}
+
+/// `rollwatch calibrate level --can IFACE` checks the interface before it asks the
+/// operator to do anything.
+#[test]
+fn calibrate_checks_the_interface_before_asking_anything() {
+    let o = rollwatch(&["calibrate", "level", "--can", "nosuchcan0"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("nosuchcan0: no such CAN interface"), "{err}");
+    assert!(!err.contains("press Enter"), "{err}");
 }

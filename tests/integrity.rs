@@ -65,7 +65,7 @@ fn survives_daemon_killed_and_clock_stepped_back_watch_prints_fault_not_a_stale_
         .spawn()
         .unwrap(),
     );
-    let mut watch = rig::rollwatch(&cfg, &["watch", "--wait", "20"]);
+    let mut watch = rig::rollwatch(&cfg, &["watch", "--all", "--wait", "20"]);
     rig::with_faketime(&mut watch, lib, &offset);
     let mut watch = watch.stdout(Stdio::piped()).spawn().unwrap();
     let rx = lines_of(&mut watch);
@@ -480,7 +480,7 @@ fn survives_the_daemons_own_user_cannot_loosen_the_limits_only_the_admin_group_s
     let mut daemon = rig::rollwatchd(&cfg, &["--source", &format!("log:{}", log.display())]);
     rig::as_user(&mut daemon, NOBODY, NOBODY, &[]);
     let daemon = Daemon::new(daemon.spawn().unwrap());
-    let mut watch = rig::rollwatch(&cfg, &["watch", "--json", "--wait", "20"]);
+    let mut watch = rig::rollwatch(&cfg, &["watch", "--json", "--all", "--wait", "20"]);
     rig::as_user(&mut watch, NOBODY, NOBODY, &[]);
     let mut watch = watch.stdout(Stdio::piped()).spawn().unwrap();
     let rx = lines_of(&mut watch);
@@ -825,7 +825,7 @@ fn watch_json_while(
     ms: u64,
     mut feed: impl FnMut(u64),
 ) -> Vec<serde_json::Value> {
-    let mut w = rig::rollwatch(cfg, &["watch", "--json", "--wait", "10"])
+    let mut w = rig::rollwatch(cfg, &["watch", "--json", "--all", "--wait", "10"])
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();

@@ -49,13 +49,15 @@ fn main() -> ExitCode {
         }
     };
     if args.json || args.once {
-        return match watch::run(
-            &cfg,
-            true,
-            args.once,
-            if args.once { 5.0 } else { 86_400.0 },
-            args.stale_ms,
-        ) {
+        // One JSON object per status, every one: scripts read this.
+        let opts = watch::WatchOptions {
+            json: true,
+            once: args.once,
+            all: true,
+            wait_s: if args.once { 5.0 } else { 86_400.0 },
+            stale_ms: args.stale_ms,
+        };
+        return match watch::run(&cfg, opts) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e}");

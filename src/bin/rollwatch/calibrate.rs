@@ -40,18 +40,27 @@ fn tilt_sensors(cfg: &VehicleConfig) -> Vec<usize> {
         .collect()
 }
 
+/// The CAN interface, open and up, before the operator is asked to do anything.
+fn open_can(cfg: &VehicleConfig, iface: &str) -> Result<CanSource, String> {
+    let mut sc = SocketConfig::new(iface);
+    sc.filters = SensorInput::new(&cfg.sensors).can_filters().to_vec();
+    let src = CanSource::new(sc);
+    if !src.is_up() {
+        return Err(match rollwatch::can::socket::interface_up(iface) {
+            None => format!("{iface}: no such CAN interface (`ip link show` lists them)"),
+            Some(false) => format!("{iface}: the CAN interface is down (`ip link set {iface} up`)"),
+            Some(true) => format!("{iface}: cannot open the CAN interface"),
+        });
+    }
+    Ok(src)
+}
+
 fn collect_can(
     cfg: &VehicleConfig,
-    iface: &str,
+    src: &mut CanSource,
     seconds: f64,
 ) -> Result<[UpAverager; MAX_SENSORS], String> {
     let mut input = SensorInput::new(&cfg.sensors);
-    let mut sc = SocketConfig::new(iface);
-    sc.filters = input.can_filters().to_vec();
-    let mut src = CanSource::new(sc);
-    if !src.is_up() {
-        return Err(format!("{iface}: CAN interface not available"));
-    }
     let mut avg = [UpAverager::default(); MAX_SENSORS];
     let end = Instant::now() + Duration::from_secs_f64(seconds);
     while Instant::now() < end {
@@ -136,20 +145,21 @@ pub fn run(
     }
     let sets: Vec<[UpAverager; MAX_SENSORS]> = match source {
         Source::Can { iface, seconds } => {
+            let mut src = open_can(cfg, iface)?;
             if two_positions {
                 prompt("Position 1: stop the tractor and let it stand still")?;
                 eprintln!("measuring for {seconds} s …");
-                let a = collect_can(cfg, iface, seconds)?;
+                let a = collect_can(cfg, &mut src, seconds)?;
                 prompt(
                     "Position 2: turn the tractor 180° on the same spot (wheels in the same tracks), stop, stand still",
                 )?;
                 eprintln!("measuring for {seconds} s …");
-                let b = collect_can(cfg, iface, seconds)?;
+                let b = collect_can(cfg, &mut src, seconds)?;
                 vec![a, b]
             } else {
                 prompt("Stand the tractor still on level ground")?;
                 eprintln!("measuring for {seconds} s …");
-                vec![collect_can(cfg, iface, seconds)?]
+                vec![collect_can(cfg, &mut src, seconds)?]
             }
         }
         Source::Log { path, windows } => {

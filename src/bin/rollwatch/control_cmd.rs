@@ -117,7 +117,13 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), String> {
     let active = names.get(r.active as usize).copied().unwrap_or("?");
     if json {
         let sensors: Vec<_> = (0..c.sensor_count as usize)
-            .map(|i| serde_json::json!({"pgn": c.sensor_pgn[i], "sa": c.sensor_sa[i], "frames": c.sensor_frames[i]}))
+            .map(|i| {
+                let (name, role, message) = sensor_of(cfg, c.sensor_pgn[i], c.sensor_sa[i], i);
+                serde_json::json!({
+                    "name": name, "role": role, "message": message,
+                    "pgn": c.sensor_pgn[i], "sa": c.sensor_sa[i], "frames": c.sensor_frames[i],
+                })
+            })
             .collect();
         let v = serde_json::json!({
             "active_implement": active,
@@ -172,11 +178,41 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), String> {
             c.latency_samples
         );
     }
+    println!("sensors:");
     for i in 0..c.sensor_count as usize {
+        let (name, role, message) = sensor_of(cfg, c.sensor_pgn[i], c.sensor_sa[i], i);
         println!(
-            "  PGN {:<6} SA 0x{:02X}  {} frames",
-            c.sensor_pgn[i], c.sensor_sa[i], c.sensor_frames[i]
+            "  {:<16} {:<13} {:<12} PGN {:<6} SA 0x{:02X}  {:>9} frames{}",
+            name.unwrap_or("?"),
+            role.unwrap_or("?"),
+            message.unwrap_or("?"),
+            c.sensor_pgn[i],
+            c.sensor_sa[i],
+            c.sensor_frames[i],
+            if c.sensor_frames[i] == 0 {
+                "  NO FRAMES: is it on the bus, at this address?"
+            } else {
+                ""
+            }
         );
     }
     Ok(())
+}
+
+/// The configured sensor the daemon reports as its `i`-th (name, role, message), when
+/// this configuration has it at the same PGN and address.
+fn sensor_of(
+    cfg: &VehicleConfig,
+    pgn: u32,
+    sa: u8,
+    i: usize,
+) -> (Option<&str>, Option<&str>, Option<&str>) {
+    match cfg.sensors.get(i) {
+        Some(s) if s.layout.pgn() == pgn && s.source_address == sa => (
+            Some(s.name.as_str()),
+            Some(s.role.name()),
+            Some(s.layout.name()),
+        ),
+        _ => (None, None, None),
+    }
 }

@@ -94,7 +94,14 @@ pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), Strin
         };
         rollwatch::display_terminal::run(&cfg, &opts, Some(&stop))
     } else {
-        crate::watch::run_until(&cfg, json, false, 10.0, 1000, Some(&stop))
+        let opts = crate::watch::WatchOptions {
+            json,
+            once: false,
+            all: false,
+            wait_s: 10.0,
+            stale_ms: 1000,
+        };
+        crate::watch::run_until(&cfg, opts, Some(&stop))
     };
     daemon::request_stop();
     let ran = daemon_thread

@@ -106,8 +106,9 @@ enum Command {
         #[arg(long)]
         write: bool,
     },
-    /// Print rollwatchd's status as it is published (a line, or `--json` one object per
-    /// sample); `--once` prints the current status and exits.
+    /// Print rollwatchd's status: a line (or `--json` an object) on every change of level
+    /// and otherwise at most four a second; `--all` every sample; `--once` the current
+    /// status, then exit.
     Watch {
         /// Configuration whose [daemon] settings name the services.
         #[arg(long)]
@@ -118,6 +119,9 @@ enum Command {
         /// Print the current status and exit (0 if it is fresh and believed, else 1).
         #[arg(long)]
         once: bool,
+        /// Every sample (about 300 a second), not only changes and four a second.
+        #[arg(long)]
+        all: bool,
         /// How long to wait for the daemon, seconds.
         #[arg(long, default_value_t = 5.0)]
         wait: f64,
@@ -414,10 +418,18 @@ fn main() -> ExitCode {
             config,
             json,
             once,
+            all,
             wait,
             stale_ms,
         } => load_config(config.as_deref()).and_then(|cfg| {
-            watch::run(&cfg, json, once, wait, stale_ms).map_err(|e| Failure::new(1, e))
+            let opts = watch::WatchOptions {
+                json,
+                once,
+                all,
+                wait_s: wait,
+                stale_ms,
+            };
+            watch::run(&cfg, opts).map_err(|e| Failure::new(1, e))
         }),
         Command::Calibrate {
             method,

@@ -1,6 +1,6 @@
 //! `rollwatch watch`: subscribe to rollwatchd's status and print it, a line or a JSON
-//! object per sample (`--once`: the current status, then exit — for scripts and health
-//! checks). Every sample passes the client's checks (`rollwatch::guard`: fresh on the
+//! object — on every change of level and otherwise at most four a second (`--all`: every
+//! sample; `--once`: the current status, then exit — for scripts and health checks). Every sample passes the client's checks (`rollwatch::guard`: fresh on the
 //! monotonic clock, one publisher, contiguous): one that fails prints as FAULT with the
 //! reason, and while nothing fresh arrives a FAULT line "no data from rollwatchd for N ms"
 //! is printed every second. Blocks on the iceoryx2 event service; never busy-polls.
@@ -73,25 +73,39 @@ fn distrust_json(d: &Distrust, s: Option<&StabilityStatus>, age_ms: Option<i64>)
     v.to_string()
 }
 
-pub fn run(
-    cfg: &VehicleConfig,
-    as_json: bool,
-    once: bool,
-    wait_s: f64,
-    stale_ms: u64,
-) -> Result<(), String> {
-    run_until(cfg, as_json, once, wait_s, stale_ms, None)
+/// What `watch` prints, and how often.
+#[derive(Clone, Copy)]
+pub struct WatchOptions {
+    pub json: bool,
+    /// The current status, then exit.
+    pub once: bool,
+    /// Every sample, not only changes of level and four a second.
+    pub all: bool,
+    /// How long to wait for the daemon, s.
+    pub wait_s: f64,
+    pub stale_ms: u64,
+}
+
+/// Between two lines of the same level, at least this (unless `--all`).
+const QUIET_EVERY: Duration = Duration::from_millis(250);
+
+pub fn run(cfg: &VehicleConfig, opts: WatchOptions) -> Result<(), String> {
+    run_until(cfg, opts, None)
 }
 
 /// As [`run`]; with `stop`, the caller handles signals and says when to end.
 pub fn run_until(
     cfg: &VehicleConfig,
-    as_json: bool,
-    once: bool,
-    wait_s: f64,
-    stale_ms: u64,
+    opts: WatchOptions,
     stop: Option<&dyn Fn() -> bool>,
 ) -> Result<(), String> {
+    let WatchOptions {
+        json: as_json,
+        once,
+        all,
+        wait_s,
+        stale_ms,
+    } = opts;
     let ice = rollwatch::services::iceoryx2_config(&cfg.daemon)?;
     let mode = if stop.is_some() {
         SignalHandlingMode::Disabled
@@ -147,12 +161,27 @@ pub fn run_until(
     let started = Instant::now();
     // When the last FAULT line for silence was printed.
     let mut last_silence_line: Option<Instant> = None;
+    // The last line printed: when, and its level (or why it was not believed).
+    let mut last_line: Option<(Instant, String)> = None;
     loop {
         let mut received = false;
         while let Some(s) = sub.receive().map_err(|e| format!("receive: {e:?}"))? {
             received = true;
             guard.receive(s.header().publisher_id().value(), &s);
             let now = monotonic_ns();
+            let kind = match guard.judge(now) {
+                Ok(s) => s.level().name().to_string(),
+                Err(d) => d.code().to_string(),
+            };
+            let due = all
+                || once
+                || last_line
+                    .as_ref()
+                    .is_none_or(|(t, k)| *k != kind || t.elapsed() >= QUIET_EVERY);
+            if !due {
+                continue;
+            }
+            last_line = Some((Instant::now(), kind));
             let text = match guard.judge(now) {
                 Ok(s) if as_json => s.to_json().to_string(),
                 Ok(s) => line(s),
