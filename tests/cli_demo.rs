@@ -16,7 +16,12 @@ fn demo_runs_the_daemon_on_a_scenario_and_shows_the_status() {
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
-    assert!(statuses.len() > 100, "{} statuses in 3 s", statuses.len());
+    // As `rollwatch watch` prints: on a change of level and four a second.
+    assert!(
+        (6..=30).contains(&statuses.len()),
+        "{} statuses in 3 s",
+        statuses.len()
+    );
     // On the 22° slope with the sprayer, contouring: CAUTION, with a real margin.
     let last = statuses.last().unwrap();
     assert_eq!(last["level"], "CAUTION");
