@@ -98,8 +98,9 @@ pub const MAX_NAME_CHARS: usize = 128;
 /// The longest implement name, bytes: it must fit the control service's name field.
 pub const MAX_IMPLEMENT_NAME_BYTES: usize = 47;
 
-/// A configuration problem, located in its file.
-#[derive(Debug, Clone, PartialEq)]
+/// A configuration problem, located in its file; `also` holds the others found in the
+/// same file (every one is reported, not only the first).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ConfigError {
     pub file: PathBuf,
     /// 1-based line and column; 0 when the problem has no place (unreadable file).
@@ -108,12 +109,52 @@ pub struct ConfigError {
     /// Dotted key path, e.g. `tractor.cg_height_m`; empty for syntax errors.
     pub key: String,
     /// The offending value as written, when there is one.
-    pub value: Option<String>,
+    pub value: Option<Box<str>>,
     pub message: String,
+    /// Further problems of the same file, in the order found.
+    pub also: Box<[ConfigError]>,
+}
+
+impl ConfigError {
+    /// The first of `errors` in file order, carrying the others; `Ok` when there are
+    /// none.
+    fn combine(errors: Vec<ConfigError>) -> Result<(), ConfigError> {
+        let mut errors: Vec<ConfigError> = errors
+            .into_iter()
+            .flat_map(|mut e| {
+                let also = std::mem::take(&mut e.also);
+                std::iter::once(e).chain(also.into_vec())
+            })
+            .collect();
+        if errors.is_empty() {
+            return Ok(());
+        }
+        errors.sort_by_key(|e| (e.line, e.column));
+        let mut first = errors.remove(0);
+        first.also = errors.into_boxed_slice();
+        Err(first)
+    }
+
+    /// This problem and the others, one per item.
+    pub fn all(&self) -> impl Iterator<Item = &ConfigError> {
+        std::iter::once(self).chain(self.also.iter())
+    }
 }
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.fmt_one(f)?;
+        for e in &self.also {
+            // The binaries print "error: " before the first line.
+            write!(f, "\nerror: ")?;
+            e.fmt_one(f)?;
+        }
+        Ok(())
+    }
+}
+
+impl ConfigError {
+    fn fmt_one(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}", self.file.display())?;
         if self.line > 0 {
             write!(f, ":{}:{}", self.line, self.column)?;
@@ -160,6 +201,7 @@ pub fn load(path: &Path) -> Result<VehicleConfig, ConfigError> {
         key: String::new(),
         value: None,
         message: format!("cannot read the configuration: {why}"),
+        also: Box::default(),
     })?;
     parse(&text, path)
 }
@@ -231,6 +273,7 @@ impl Locator<'_> {
             key: key.to_string(),
             value: None,
             message,
+            also: Box::default(),
         }
     }
 
@@ -250,6 +293,7 @@ impl Locator<'_> {
             key: String::new(),
             value: None,
             message,
+            also: Box::default(),
         }
     }
 }
@@ -412,10 +456,57 @@ struct RawImplement {
     cg_height_m: Spanned<f64>,
 }
 
-/// Checks one number against an open or closed range and explains the unit.
+/// Checks the numbers of one table against open or closed ranges and explains the unit;
+/// `num_*` record a problem and go on (NaN for the value), so that every bad value of
+/// the table is reported; a range whose bound is NaN (its own value was bad) is not
+/// checked, so one mistake does not cause others.
 struct Check<'a, 'b> {
     locate: &'a Locator<'b>,
     table: &'a str,
+    errors: std::cell::RefCell<Vec<ConfigError>>,
+}
+
+impl<'a, 'b> Check<'a, 'b> {
+    fn new(locate: &'a Locator<'b>, table: &'a str) -> Check<'a, 'b> {
+        Check {
+            locate,
+            table,
+            errors: Default::default(),
+        }
+    }
+
+    fn note(&self, e: ConfigError) {
+        self.errors.borrow_mut().push(e);
+    }
+
+    fn num_range(
+        &self,
+        name: &str,
+        v: &Spanned<f64>,
+        lo: f64,
+        lo_inclusive: bool,
+        hi: f64,
+        what: &str,
+    ) -> f64 {
+        let checked = if lo.is_nan() || hi.is_nan() {
+            self.range(name, v, f64::MIN, true, f64::MAX, what)
+        } else {
+            self.range(name, v, lo, lo_inclusive, hi, what)
+        };
+        checked.unwrap_or_else(|e| {
+            self.note(e);
+            f64::NAN
+        })
+    }
+
+    fn num_positive(&self, name: &str, v: &Spanned<f64>, hi: f64, what: &str) -> f64 {
+        self.num_range(name, v, 0.0, false, hi, what)
+    }
+
+    /// Every problem noted, or `Ok`.
+    fn done(self) -> Result<(), ConfigError> {
+        ConfigError::combine(self.errors.into_inner())
+    }
 }
 
 impl Check<'_, '_> {
@@ -425,7 +516,7 @@ impl Check<'_, '_> {
 
     fn fail(&self, name: &str, v: &Spanned<f64>, why: String) -> ConfigError {
         let mut e = self.locate.at(v.span(), &self.key(name), why);
-        e.value = Some(v.get_ref().to_string());
+        e.value = Some(v.get_ref().to_string().into());
         e
     }
 
@@ -457,16 +548,11 @@ impl Check<'_, '_> {
         }
         Ok(x)
     }
+}
 
-    fn positive(
-        &self,
-        name: &str,
-        v: &Spanned<f64>,
-        hi: f64,
-        what: &str,
-    ) -> Result<f64, ConfigError> {
-        self.range(name, v, 0.0, false, hi, what)
-    }
+/// The value of `r`, or `None` with its error kept in `errs`.
+fn kept<T>(errs: &mut Vec<ConfigError>, r: Result<T, ConfigError>) -> Option<T> {
+    r.map_err(|e| errs.push(e)).ok()
 }
 
 /// A vehicle, sensor or layout name: at most [`MAX_NAME_CHARS`] characters, none of them
@@ -492,8 +578,13 @@ fn check_name(
 
 impl RawConfig {
     fn validate(self, locate: &Locator<'_>) -> Result<VehicleConfig, ConfigError> {
+        // Every problem of the file is collected, each table and item checked even when
+        // an earlier one failed; what depends on a bad part is not checked.
+        let mut errs: Vec<ConfigError> = Vec::new();
         if let Some(n) = &self.name {
-            check_name(locate, n.span(), "name", n.get_ref())?;
+            if let Err(e) = check_name(locate, n.span(), "name", n.get_ref()) {
+                errs.push(e);
+            }
         }
         let model = match self.model.get_ref().as_str() {
             "A" | "a" => ModelKind::A,
@@ -501,18 +592,20 @@ impl RawConfig {
             "C" | "c" => ModelKind::C,
             "triangle" => ModelKind::Triangle,
             other => {
-                return Err(locate.at(
+                errs.push(locate.at(
                     self.model.span(),
                     "model",
                     format!("\"{other}\": must be \"A\", \"B\", \"C\" or \"triangle\""),
                 ));
+                ModelKind::B
             }
         };
-        let tractor = self.tractor.validate(locate)?;
+        let tractor = kept(&mut errs, self.tractor.validate(locate));
         let tyres_span = self.tyres.as_ref().map(|t| t.front_vertical_n_per_m.span());
-        let tyres = self.tyres.map(|t| t.validate(locate)).transpose()?;
-        if tyres.is_none() && matches!(model, ModelKind::B | ModelKind::C) {
-            return Err(locate.at(
+        let tyres_given = self.tyres.is_some();
+        let tyres = self.tyres.and_then(|t| kept(&mut errs, t.validate(locate)));
+        if !tyres_given && matches!(model, ModelKind::B | ModelKind::C) {
+            errs.push(locate.at(
                 self.model.span(),
                 "model",
                 format!(
@@ -525,12 +618,13 @@ impl RawConfig {
             .suspension
             .as_ref()
             .map(|s| s.roll_centre_height_m.span());
-        let suspension = self
-            .suspension
-            .map(|s| s.validate(&tractor, locate))
-            .transpose()?;
-        if suspension.is_none() && model == ModelKind::C {
-            return Err(locate.at(
+        let suspension_given = self.suspension.is_some();
+        let suspension = match (&tractor, self.suspension) {
+            (Some(t), Some(s)) => kept(&mut errs, s.validate(t, locate)),
+            _ => None,
+        };
+        if !suspension_given && model == ModelKind::C {
+            errs.push(locate.at(
                 self.model.span(),
                 "model",
                 "\"C\" needs the front suspension: add a [suspension] table".to_string(),
@@ -539,9 +633,11 @@ impl RawConfig {
 
         let mut implements: Vec<Implement> = Vec::with_capacity(self.implement.len());
         for raw in &self.implement {
-            let imp = raw.get_ref().validate(locate)?;
+            let Some(imp) = kept(&mut errs, raw.get_ref().validate(locate)) else {
+                continue;
+            };
             if implements.iter().any(|i| i.name == imp.name) {
-                return Err(locate.at(
+                errs.push(locate.at(
                     raw.get_ref().name.span(),
                     "implement.name",
                     format!("\"{}\": two implements have this name", imp.name),
@@ -549,13 +645,15 @@ impl RawConfig {
             }
             // An implement may hang outside the wheelbase, but the tractor carrying it
             // must still stand on four wheels on level ground.
-            check_support(&tractor, Some(&imp)).map_err(|why| {
-                locate.at(
-                    raw.span(),
-                    "implement",
-                    format!("\"{}\": with this implement {why}", imp.name),
-                )
-            })?;
+            if let Some(t) = &tractor {
+                if let Err(why) = check_support(t, Some(&imp)) {
+                    errs.push(locate.at(
+                        raw.span(),
+                        "implement",
+                        format!("\"{}\": with this implement {why}", imp.name),
+                    ));
+                }
+            }
             implements.push(imp);
         }
 
@@ -568,7 +666,7 @@ impl RawConfig {
                         .iter()
                         .map(|i| format!("\"{}\"", i.name))
                         .collect();
-                    return Err(locate.at(
+                    errs.push(locate.at(
                         s.span(),
                         "active_implement",
                         format!(
@@ -586,24 +684,30 @@ impl RawConfig {
             }
         };
 
-        if let (Some(t), Some(span)) = (&tyres, tyres_span) {
+        // Whether the tyres and the suspension hold the load: only of parts that are
+        // themselves right.
+        let parts_ok = errs.is_empty();
+        if let (true, Some(tractor), Some(t), Some(span)) = (parts_ok, &tractor, &tyres, tyres_span)
+        {
             for imp in std::iter::once(None).chain(implements.iter().map(Some)) {
-                tyres_hold(&tractor, t, imp).map_err(|why| {
+                if let Err(why) = tyres_hold(tractor, t, imp) {
                     let with = imp
                         .map(|i| format!(" with implement \"{}\"", i.name))
                         .unwrap_or_default();
-                    locate.at(span.clone(), "tyres", format!("{why}{with}"))
-                })?;
+                    errs.push(locate.at(span.clone(), "tyres", format!("{why}{with}")));
+                }
             }
         }
-        if let (Some(s), Some(span)) = (&suspension, suspension_span) {
+        if let (true, Some(tractor), Some(s), Some(span)) =
+            (parts_ok, &tractor, &suspension, suspension_span)
+        {
             for imp in std::iter::once(None).chain(implements.iter().map(Some)) {
-                suspension_holds(&tractor, tyres.as_ref(), s, imp).map_err(|why| {
+                if let Err(why) = suspension_holds(tractor, tyres.as_ref(), s, imp) {
                     let with = imp
                         .map(|i| format!(" with implement \"{}\"", i.name))
                         .unwrap_or_default();
-                    locate.at(span.clone(), "suspension", format!("{why}{with}"))
-                })?;
+                    errs.push(locate.at(span.clone(), "suspension", format!("{why}{with}")));
+                }
             }
         }
         let mut daemon = DaemonSettings::default();
@@ -615,7 +719,7 @@ impl RawConfig {
             if let Some(h) = &d.heartbeat_ms {
                 let v = *h.get_ref();
                 if !(10..=5000).contains(&v) {
-                    return Err(locate.at(
+                    errs.push(locate.at(
                         h.span(),
                         "daemon.heartbeat_ms",
                         format!("{v}: must be 10..=5000 ms"),
@@ -645,7 +749,7 @@ impl RawConfig {
                     && v.bytes()
                         .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b));
                 if !ok {
-                    return Err(locate.at(
+                    errs.push(locate.at(
                         g.span(),
                         "daemon.admin_group",
                         format!("\"{v}\": must be a group name (letters, digits, . _ -; up to 32)"),
@@ -661,7 +765,7 @@ impl RawConfig {
             if let Some(p) = &r.priority {
                 let v = *p.get_ref();
                 if !(0..=99).contains(&v) {
-                    return Err(locate.at(
+                    errs.push(locate.at(
                         p.span(),
                         "realtime.priority",
                         format!("{v}: must be 0 (off) or a SCHED_FIFO priority 1..=99"),
@@ -672,7 +776,7 @@ impl RawConfig {
             if let Some(c) = &r.cpu {
                 let v = *c.get_ref();
                 if !(0..1024).contains(&v) {
-                    return Err(locate.at(
+                    errs.push(locate.at(
                         c.span(),
                         "realtime.cpu",
                         format!("{v}: not a CPU number"),
@@ -683,8 +787,15 @@ impl RawConfig {
             daemon.realtime.mlockall = r.mlockall;
             daemon.realtime.required = r.required;
         }
-        let layouts = validate_layouts(&self.can_layout, locate)?;
-        let sensors = validate_sensors(&self.sensor, &layouts, locate)?;
+        let layouts = kept(&mut errs, validate_layouts(&self.can_layout, locate));
+        let sensors = layouts
+            .as_ref()
+            .and_then(|l| kept(&mut errs, validate_sensors(&self.sensor, l, locate)));
+        ConfigError::combine(errs)?;
+        let (Some(tractor), Some(layouts), Some(sensors)) = (tractor, layouts, sensors) else {
+            // Each is None only after an error, and there was none.
+            return Err(locate.at(0..0, "", "internal: a part without an error".into()));
+        };
 
         Ok(VehicleConfig {
             daemon,
@@ -709,118 +820,126 @@ fn validate_layouts(
     locate: &Locator<'_>,
 ) -> Result<Vec<CustomLayout>, ConfigError> {
     let mut out: Vec<CustomLayout> = Vec::new();
+    let mut errors = Vec::new();
     for l in raw {
-        let l = l.get_ref();
-        let name = l.name.get_ref().trim().to_string();
-        check_name(locate, l.name.span(), "can_layout.name", &name)?;
-        if name.is_empty() || MessageKind::by_name(&name).is_some() {
-            return Err(locate.at(
-                l.name.span(),
-                "can_layout.name",
-                format!("\"{name}\": must be non-empty and not the name of a built-in message"),
-            ));
-        }
-        if out.iter().any(|o| o.name == name) {
-            return Err(locate.at(
-                l.name.span(),
-                "can_layout.name",
-                format!("\"{name}\": two layouts have this name"),
-            ));
-        }
-        let pgn = *l.pgn.get_ref();
-        let pf = (pgn >> 8) & 0xFF;
-        if !(0..=0x3FFFF).contains(&pgn) || (pf < 240 && pgn & 0xFF != 0) {
-            return Err(locate.at(
-                l.pgn.span(),
-                "can_layout.pgn",
-                format!("{pgn}: not a J1939 PGN (0..=262143; a PDU1 PGN, PF < 240, has 0 in its low byte)"),
-            ));
-        }
-        if l.signal.is_empty() {
-            return Err(locate.at(
-                l.name.span(),
-                "can_layout.signal",
-                format!("\"{name}\": a layout needs at least one [[can_layout.signal]]"),
-            ));
-        }
-        let mut signals = Vec::new();
-        for sig in &l.signal {
-            let sig = sig.get_ref();
-            let quantity = Quantity::by_name(sig.quantity.get_ref()).ok_or_else(|| {
-                let known: Vec<_> = Quantity::ALL.iter().map(|q| q.name()).collect();
-                locate.at(
-                    sig.quantity.span(),
-                    "can_layout.signal.quantity",
-                    format!(
-                        "\"{}\": unknown quantity (known: {})",
-                        sig.quantity.get_ref(),
-                        known.join(", ")
-                    ),
-                )
-            })?;
-            let byte = *sig.byte_offset.get_ref();
-            let bit = sig.bit_offset.as_ref().map_or(0, |b| *b.get_ref());
-            let len = *sig.bit_length.get_ref();
-            if !(0..8).contains(&byte) || !(0..8).contains(&bit) {
+        let one = (|| -> Result<CustomLayout, ConfigError> {
+            let l = l.get_ref();
+            let name = l.name.get_ref().trim().to_string();
+            check_name(locate, l.name.span(), "can_layout.name", &name)?;
+            if name.is_empty() || MessageKind::by_name(&name).is_some() {
                 return Err(locate.at(
-                    sig.byte_offset.span(),
-                    "can_layout.signal.byte_offset",
-                    "byte_offset must be 0..7 and bit_offset 0..7".into(),
+                    l.name.span(),
+                    "can_layout.name",
+                    format!("\"{name}\": must be non-empty and not the name of a built-in message"),
                 ));
             }
-            if !(1..=32).contains(&len) || byte * 8 + bit + len > 64 {
+            if out.iter().any(|o| o.name == name) {
                 return Err(locate.at(
-                    sig.bit_length.span(),
-                    "can_layout.signal.bit_length",
-                    format!("{len}: must be 1..32 bits and end inside the 8 data bytes"),
+                    l.name.span(),
+                    "can_layout.name",
+                    format!("\"{name}\": two layouts have this name"),
                 ));
             }
-            let scale = *sig.scale.get_ref();
-            if !scale.is_finite() || scale == 0.0 {
+            let pgn = *l.pgn.get_ref();
+            let pf = (pgn >> 8) & 0xFF;
+            if !(0..=0x3FFFF).contains(&pgn) || (pf < 240 && pgn & 0xFF != 0) {
                 return Err(locate.at(
-                    sig.scale.span(),
-                    "can_layout.signal.scale",
-                    format!("{scale}: must be finite and non-zero"),
+                    l.pgn.span(),
+                    "can_layout.pgn",
+                    format!("{pgn}: not a J1939 PGN (0..=262143; a PDU1 PGN, PF < 240, has 0 in its low byte)"),
                 ));
             }
-            let offset = sig.offset.as_ref().map_or(0.0, |o| *o.get_ref());
-            if !offset.is_finite() {
+            if l.signal.is_empty() {
                 return Err(locate.at(
-                    sig.byte_offset.span(),
-                    "can_layout.signal.offset",
-                    "must be finite".into(),
+                    l.name.span(),
+                    "can_layout.signal",
+                    format!("\"{name}\": a layout needs at least one [[can_layout.signal]]"),
                 ));
             }
-            let not_available = match sig.not_available.as_ref().map(|n| n.get_ref().as_str()) {
-                None if sig.signed => NotAvailableRule::Nmea2000,
-                None => NotAvailableRule::J1939,
-                Some("j1939") => NotAvailableRule::J1939,
-                Some("nmea2000") => NotAvailableRule::Nmea2000,
-                Some("none") => NotAvailableRule::None,
-                Some(other) => {
+            let mut signals = Vec::new();
+            for sig in &l.signal {
+                let sig = sig.get_ref();
+                let quantity = Quantity::by_name(sig.quantity.get_ref()).ok_or_else(|| {
+                    let known: Vec<_> = Quantity::ALL.iter().map(|q| q.name()).collect();
+                    locate.at(
+                        sig.quantity.span(),
+                        "can_layout.signal.quantity",
+                        format!(
+                            "\"{}\": unknown quantity (known: {})",
+                            sig.quantity.get_ref(),
+                            known.join(", ")
+                        ),
+                    )
+                })?;
+                let byte = *sig.byte_offset.get_ref();
+                let bit = sig.bit_offset.as_ref().map_or(0, |b| *b.get_ref());
+                let len = *sig.bit_length.get_ref();
+                if !(0..8).contains(&byte) || !(0..8).contains(&bit) {
                     return Err(locate.at(
-                        sig.not_available.as_ref().unwrap().span(),
-                        "can_layout.signal.not_available",
-                        format!("\"{other}\": must be \"j1939\", \"nmea2000\" or \"none\""),
+                        sig.byte_offset.span(),
+                        "can_layout.signal.byte_offset",
+                        "byte_offset must be 0..7 and bit_offset 0..7".into(),
                     ));
                 }
-            };
-            signals.push(CustomSignal {
-                quantity,
-                start_bit: (byte * 8 + bit) as u32,
-                bit_length: len as u32,
-                signed: sig.signed,
-                scale,
-                offset,
-                not_available,
-            });
+                if !(1..=32).contains(&len) || byte * 8 + bit + len > 64 {
+                    return Err(locate.at(
+                        sig.bit_length.span(),
+                        "can_layout.signal.bit_length",
+                        format!("{len}: must be 1..32 bits and end inside the 8 data bytes"),
+                    ));
+                }
+                let scale = *sig.scale.get_ref();
+                if !scale.is_finite() || scale == 0.0 {
+                    return Err(locate.at(
+                        sig.scale.span(),
+                        "can_layout.signal.scale",
+                        format!("{scale}: must be finite and non-zero"),
+                    ));
+                }
+                let offset = sig.offset.as_ref().map_or(0.0, |o| *o.get_ref());
+                if !offset.is_finite() {
+                    return Err(locate.at(
+                        sig.byte_offset.span(),
+                        "can_layout.signal.offset",
+                        "must be finite".into(),
+                    ));
+                }
+                let not_available = match sig.not_available.as_ref().map(|n| n.get_ref().as_str()) {
+                    None if sig.signed => NotAvailableRule::Nmea2000,
+                    None => NotAvailableRule::J1939,
+                    Some("j1939") => NotAvailableRule::J1939,
+                    Some("nmea2000") => NotAvailableRule::Nmea2000,
+                    Some("none") => NotAvailableRule::None,
+                    Some(other) => {
+                        return Err(locate.at(
+                            sig.not_available.as_ref().unwrap().span(),
+                            "can_layout.signal.not_available",
+                            format!("\"{other}\": must be \"j1939\", \"nmea2000\" or \"none\""),
+                        ));
+                    }
+                };
+                signals.push(CustomSignal {
+                    quantity,
+                    start_bit: (byte * 8 + bit) as u32,
+                    bit_length: len as u32,
+                    signed: sig.signed,
+                    scale,
+                    offset,
+                    not_available,
+                });
+            }
+            Ok(CustomLayout {
+                name,
+                pgn: pgn as u32,
+                signals,
+            })
+        })();
+        match one {
+            Ok(x) => out.push(x),
+            Err(e) => errors.push(e),
         }
-        out.push(CustomLayout {
-            name,
-            pgn: pgn as u32,
-            signals,
-        });
     }
+    ConfigError::combine(errors)?;
     Ok(out)
 }
 
@@ -837,174 +956,182 @@ fn validate_sensors(
         ));
     }
     let mut out: Vec<SensorProfile> = Vec::new();
+    let mut errors = Vec::new();
     for (i, s) in raw.iter().enumerate() {
-        let s = s.get_ref();
-        let role = Role::by_name(s.role.get_ref()).ok_or_else(|| {
-            let known: Vec<_> = Role::ALL.iter().map(|r| r.name()).collect();
-            locate.at(
-                s.role.span(),
-                "sensor.role",
-                format!(
-                    "\"{}\": unknown role (known: {})",
-                    s.role.get_ref(),
-                    known.join(", ")
-                ),
-            )
-        })?;
-        let sa = *s.source_address.get_ref();
-        if !(0..=253).contains(&sa) {
-            return Err(locate.at(
-                s.source_address.span(),
-                "sensor.source_address",
-                format!("{sa}: must be a J1939 source address 0..=253 (0x00..0xFD; 254 is the null address, 255 global)"),
-            ));
-        }
-        let wanted = s.message.get_ref().as_str();
-        let layout = if let Some(kind) = MessageKind::by_name(wanted) {
-            if !role.builtin_messages().contains(&kind) {
-                let ok: Vec<_> = role.builtin_messages().iter().map(|m| m.name()).collect();
+        let one = (|| -> Result<SensorProfile, ConfigError> {
+            let s = s.get_ref();
+            let role = Role::by_name(s.role.get_ref()).ok_or_else(|| {
+                let known: Vec<_> = Role::ALL.iter().map(|r| r.name()).collect();
+                locate.at(
+                    s.role.span(),
+                    "sensor.role",
+                    format!(
+                        "\"{}\": unknown role (known: {})",
+                        s.role.get_ref(),
+                        known.join(", ")
+                    ),
+                )
+            })?;
+            let sa = *s.source_address.get_ref();
+            if !(0..=253).contains(&sa) {
                 return Err(locate.at(
-                    s.message.span(),
-                    "sensor.message",
-                    format!("\"{wanted}\" cannot serve the {} role (built-in messages that can: {}; or a [[can_layout]])", role.name(), ok.join(", ")),
+                    s.source_address.span(),
+                    "sensor.source_address",
+                    format!("{sa}: must be a J1939 source address 0..=253 (0x00..0xFD; 254 is the null address, 255 global)"),
                 ));
             }
-            Layout::Builtin(kind)
-        } else if let Some(custom) = layouts.iter().find(|l| l.name == wanted) {
-            if let Some(bad) = custom
-                .signals
-                .iter()
-                .find(|sig| !role.quantities().contains(&sig.quantity))
-            {
+            let wanted = s.message.get_ref().as_str();
+            let layout = if let Some(kind) = MessageKind::by_name(wanted) {
+                if !role.builtin_messages().contains(&kind) {
+                    let ok: Vec<_> = role.builtin_messages().iter().map(|m| m.name()).collect();
+                    return Err(locate.at(
+                        s.message.span(),
+                        "sensor.message",
+                        format!("\"{wanted}\" cannot serve the {} role (built-in messages that can: {}; or a [[can_layout]])", role.name(), ok.join(", ")),
+                    ));
+                }
+                Layout::Builtin(kind)
+            } else if let Some(custom) = layouts.iter().find(|l| l.name == wanted) {
+                if let Some(bad) = custom
+                    .signals
+                    .iter()
+                    .find(|sig| !role.quantities().contains(&sig.quantity))
+                {
+                    return Err(locate.at(
+                        s.message.span(),
+                        "sensor.message",
+                        format!(
+                            "layout \"{wanted}\" has a {} signal, which the {} role does not use",
+                            bad.quantity.name(),
+                            role.name()
+                        ),
+                    ));
+                }
+                Layout::Custom(custom.clone())
+            } else {
+                let mut known: Vec<String> = MessageKind::ALL
+                    .iter()
+                    .map(|m| m.name().to_string())
+                    .collect();
+                known.extend(layouts.iter().map(|l| l.name.clone()));
                 return Err(locate.at(
                     s.message.span(),
                     "sensor.message",
                     format!(
-                        "layout \"{wanted}\" has a {} signal, which the {} role does not use",
-                        bad.quantity.name(),
-                        role.name()
+                        "\"{wanted}\": no built-in message or [[can_layout]] has this name (known: {})",
+                        known.join(", ")
+                    ),
+                ));
+            };
+            let axes = match &s.axes {
+                None if matches!(layout, Layout::Builtin(k) if k.pgn() >= 0x1F000) => AxisMap::X_FORWARD_Y_RIGHT_Z_DOWN,
+                None => AxisMap::IDENTITY,
+                Some(a) => AxisMap::parse(a.get_ref()).ok_or_else(|| {
+                    locate.at(
+                        a.span(),
+                        "sensor.axes",
+                        format!("{:?}: must name the body axis of sensor X, Y, Z as a signed permutation, e.g. [\"+x\", \"-y\", \"-z\"]", a.get_ref()),
+                    )
+                })?,
+            };
+            let angle_convention = match s.angle_convention.as_ref().map(|c| c.get_ref().as_str()) {
+                None | Some("euler") => AngleConvention::Euler,
+                Some("per_axis") => AngleConvention::PerAxis,
+                Some(other) => {
+                    return Err(locate.at(
+                        s.angle_convention.as_ref().unwrap().span(),
+                        "sensor.angle_convention",
+                        format!("\"{other}\": must be \"euler\" or \"per_axis\""),
+                    ));
+                }
+            };
+            let mounting_rpy_deg = match &s.mounting_rpy_deg {
+                None => [0.0; 3],
+                Some(m) => match m.get_ref().as_slice() {
+                    [r, p, y] if [r, p, y].iter().all(|v| v.is_finite() && v.abs() <= 180.0) => {
+                        [*r, *p, *y]
+                    }
+                    _ => {
+                        return Err(locate.at(
+                            m.span(),
+                            "sensor.mounting_rpy_deg",
+                            format!(
+                                "{:?}: must be [roll, pitch, yaw] in degrees, each within ±180",
+                                m.get_ref()
+                            ),
+                        ));
+                    }
+                },
+            };
+            let inclination_reference = match s
+                .inclination_reference
+                .as_ref()
+                .map(|c| c.get_ref().as_str())
+            {
+                None | Some("gravity") => InclinationReference::Gravity,
+                Some("specific_force") => InclinationReference::SpecificForce,
+                Some(other) => {
+                    return Err(locate.at(
+                        s.inclination_reference.as_ref().unwrap().span(),
+                        "sensor.inclination_reference",
+                        format!("\"{other}\": must be \"gravity\" (compensated sensor) or \"specific_force\" (pendulum / accelerometer type)"),
+                    ));
+                }
+            };
+            if let Some(n) = &s.name {
+                check_name(locate, n.span(), "sensor.name", n.get_ref())?;
+            }
+            let name = s.name.as_ref().map_or_else(
+                || format!("{}-{}", role.name(), i + 1),
+                |n| n.get_ref().clone(),
+            );
+            if out.iter().any(|o| o.name == name) {
+                return Err(locate.at(
+                    s.role.span(),
+                    "sensor.name",
+                    format!("\"{name}\": two sensors have this name"),
+                ));
+            }
+            let profile = SensorProfile {
+                name,
+                role,
+                source_address: sa as u8,
+                layout,
+                axes,
+                angle_convention,
+                mounting_rpy_deg,
+                inclination_reference,
+            };
+            if out.iter().any(|o| {
+                o.role == profile.role
+                    && o.layout.pgn() == profile.layout.pgn()
+                    && o.source_address == profile.source_address
+            }) {
+                return Err(locate.at(
+                    s.role.span(),
+                    "sensor",
+                    format!(
+                        "the {} sensor at source address {sa} on PGN {} is configured twice",
+                        role.name(),
+                        profile.layout.pgn()
                     ),
                 ));
             }
-            Layout::Custom(custom.clone())
-        } else {
-            let mut known: Vec<String> = MessageKind::ALL
-                .iter()
-                .map(|m| m.name().to_string())
-                .collect();
-            known.extend(layouts.iter().map(|l| l.name.clone()));
-            return Err(locate.at(
-                s.message.span(),
-                "sensor.message",
-                format!(
-                    "\"{wanted}\": no built-in message or [[can_layout]] has this name (known: {})",
-                    known.join(", ")
-                ),
-            ));
-        };
-        let axes = match &s.axes {
-            None if matches!(layout, Layout::Builtin(k) if k.pgn() >= 0x1F000) => AxisMap::X_FORWARD_Y_RIGHT_Z_DOWN,
-            None => AxisMap::IDENTITY,
-            Some(a) => AxisMap::parse(a.get_ref()).ok_or_else(|| {
-                locate.at(
-                    a.span(),
-                    "sensor.axes",
-                    format!("{:?}: must name the body axis of sensor X, Y, Z as a signed permutation, e.g. [\"+x\", \"-y\", \"-z\"]", a.get_ref()),
-                )
-            })?,
-        };
-        let angle_convention = match s.angle_convention.as_ref().map(|c| c.get_ref().as_str()) {
-            None | Some("euler") => AngleConvention::Euler,
-            Some("per_axis") => AngleConvention::PerAxis,
-            Some(other) => {
+            if role != Role::Speed && out.iter().any(|o| o.role == role) {
                 return Err(locate.at(
-                    s.angle_convention.as_ref().unwrap().span(),
-                    "sensor.angle_convention",
-                    format!("\"{other}\": must be \"euler\" or \"per_axis\""),
+                    s.role.span(),
+                    "sensor.role",
+                    format!("a second {} sensor: only speed may have several sources (the first listed is preferred)", role.name()),
                 ));
             }
-        };
-        let mounting_rpy_deg = match &s.mounting_rpy_deg {
-            None => [0.0; 3],
-            Some(m) => match m.get_ref().as_slice() {
-                [r, p, y] if [r, p, y].iter().all(|v| v.is_finite() && v.abs() <= 180.0) => {
-                    [*r, *p, *y]
-                }
-                _ => {
-                    return Err(locate.at(
-                        m.span(),
-                        "sensor.mounting_rpy_deg",
-                        format!(
-                            "{:?}: must be [roll, pitch, yaw] in degrees, each within ±180",
-                            m.get_ref()
-                        ),
-                    ));
-                }
-            },
-        };
-        let inclination_reference = match s
-            .inclination_reference
-            .as_ref()
-            .map(|c| c.get_ref().as_str())
-        {
-            None | Some("gravity") => InclinationReference::Gravity,
-            Some("specific_force") => InclinationReference::SpecificForce,
-            Some(other) => {
-                return Err(locate.at(
-                    s.inclination_reference.as_ref().unwrap().span(),
-                    "sensor.inclination_reference",
-                    format!("\"{other}\": must be \"gravity\" (compensated sensor) or \"specific_force\" (pendulum / accelerometer type)"),
-                ));
-            }
-        };
-        if let Some(n) = &s.name {
-            check_name(locate, n.span(), "sensor.name", n.get_ref())?;
+            Ok(profile)
+        })();
+        match one {
+            Ok(x) => out.push(x),
+            Err(e) => errors.push(e),
         }
-        let name = s.name.as_ref().map_or_else(
-            || format!("{}-{}", role.name(), i + 1),
-            |n| n.get_ref().clone(),
-        );
-        if out.iter().any(|o| o.name == name) {
-            return Err(locate.at(
-                s.role.span(),
-                "sensor.name",
-                format!("\"{name}\": two sensors have this name"),
-            ));
-        }
-        let profile = SensorProfile {
-            name,
-            role,
-            source_address: sa as u8,
-            layout,
-            axes,
-            angle_convention,
-            mounting_rpy_deg,
-            inclination_reference,
-        };
-        if out.iter().any(|o| {
-            o.role == profile.role
-                && o.layout.pgn() == profile.layout.pgn()
-                && o.source_address == profile.source_address
-        }) {
-            return Err(locate.at(
-                s.role.span(),
-                "sensor",
-                format!(
-                    "the {} sensor at source address {sa} on PGN {} is configured twice",
-                    role.name(),
-                    profile.layout.pgn()
-                ),
-            ));
-        }
-        if role != Role::Speed && out.iter().any(|o| o.role == role) {
-            return Err(locate.at(
-                s.role.span(),
-                "sensor.role",
-                format!("a second {} sensor: only speed may have several sources (the first listed is preferred)", role.name()),
-            ));
-        }
-        out.push(profile);
     }
+    ConfigError::combine(errors)?;
     Ok(out)
 }
 
@@ -1077,97 +1204,94 @@ fn check_support(tractor: &Tractor, implement: Option<&Implement>) -> Result<(),
 
 impl RawTractor {
     fn validate(&self, locate: &Locator<'_>) -> Result<Tractor, ConfigError> {
-        let c = Check {
-            locate,
-            table: "tractor",
-        };
-        let wheelbase_m = c.positive(
+        let c = Check::new(locate, "tractor");
+        let wheelbase_m = c.num_positive(
             "wheelbase_m",
             &self.wheelbase_m,
             10.0,
             "metres, rear to front axle",
-        )?;
-        let front_half_track_m = c.positive(
+        );
+        let front_half_track_m = c.num_positive(
             "front_half_track_m",
             &self.front_half_track_m,
             3.0,
             "metres, HALF the front track",
-        )?;
-        let rear_half_track_m = c.positive(
+        );
+        let rear_half_track_m = c.num_positive(
             "rear_half_track_m",
             &self.rear_half_track_m,
             3.0,
             "metres, HALF the rear track",
-        )?;
-        let pivot_height_m = c.positive(
+        );
+        let pivot_height_m = c.num_positive(
             "pivot_height_m",
             &self.pivot_height_m,
             3.0,
             "metres above ground",
-        )?;
+        );
         let t = Tractor {
-            mass_kg: c.positive("mass_kg", &self.mass_kg, 100_000.0, "kilograms")?,
+            mass_kg: c.num_positive("mass_kg", &self.mass_kg, 100_000.0, "kilograms"),
             wheelbase_m,
             front_half_track_m,
             rear_half_track_m,
-            cg_x_from_rear_axle_m: c.range(
+            cg_x_from_rear_axle_m: c.num_range(
                 "cg_x_from_rear_axle_m",
                 &self.cg_x_from_rear_axle_m,
                 0.0,
                 false,
                 wheelbase_m,
                 "metres ahead of the rear axle, inside the wheelbase",
-            )?,
-            cg_y_m: c.range(
+            ),
+            cg_y_m: c.num_range(
                 "cg_y_m",
                 &self.cg_y_m,
                 -rear_half_track_m,
                 false,
                 rear_half_track_m,
                 "metres, left positive, inside the rear track",
-            )?,
-            cg_height_m: c.positive(
+            ),
+            cg_height_m: c.num_positive(
                 "cg_height_m",
                 &self.cg_height_m,
                 5.0,
                 "metres above ground",
-            )?,
+            ),
             pivot_height_m,
-            pivot_stop_deg: c.range(
+            pivot_stop_deg: c.num_range(
                 "pivot_stop_deg",
                 &self.pivot_stop_deg,
                 0.0,
                 true,
                 30.0,
                 "degrees",
-            )?,
-            rear_roll_centre_height_m: c.range(
+            ),
+            rear_roll_centre_height_m: c.num_range(
                 "rear_roll_centre_height_m",
                 &self.rear_roll_centre_height_m,
                 0.0,
                 true,
                 pivot_height_m,
                 "metres above ground, at most the pivot height",
-            )?,
-            front_tyre_width_m: c.range(
+            ),
+            front_tyre_width_m: c.num_range(
                 "front_tyre_width_m",
                 &self.front_tyre_width_m,
                 0.0,
                 false,
                 2.0 * front_half_track_m,
                 "metres; the tyres may not cross the centre line",
-            )?,
-            rear_tyre_width_m: c.range(
+            ),
+            rear_tyre_width_m: c.num_range(
                 "rear_tyre_width_m",
                 &self.rear_tyre_width_m,
                 0.0,
                 false,
                 2.0 * rear_half_track_m,
                 "metres; the tyres may not cross the centre line",
-            )?,
+            ),
         };
         if t.cg_x_from_rear_axle_m >= t.wheelbase_m {
-            return Err(c.fail(
+            c.note(c.fail(
                 "cg_x_from_rear_axle_m",
                 &self.cg_x_from_rear_axle_m,
                 format!(
@@ -1177,7 +1301,7 @@ impl RawTractor {
             ));
         }
         if t.cg_y_m.abs() >= t.rear_half_track_m {
-            return Err(c.fail(
+            c.note(c.fail(
                 "cg_y_m",
                 &self.cg_y_m,
                 format!(
@@ -1186,56 +1310,53 @@ impl RawTractor {
                 ),
             ));
         }
+        c.done()?;
         Ok(t)
     }
 }
 
 impl RawTyres {
     fn validate(&self, locate: &Locator<'_>) -> Result<Tyres, ConfigError> {
-        let c = Check {
-            locate,
-            table: "tyres",
-        };
+        let c = Check::new(locate, "tyres");
         const MAX: f64 = 1.0e8;
-        Ok(Tyres {
-            front_vertical_n_per_m: c.positive(
+        let t = Tyres {
+            front_vertical_n_per_m: c.num_positive(
                 "front_vertical_n_per_m",
                 &self.front_vertical_n_per_m,
                 MAX,
                 "N/m per tyre",
-            )?,
-            front_lateral_n_per_m: c.positive(
+            ),
+            front_lateral_n_per_m: c.num_positive(
                 "front_lateral_n_per_m",
                 &self.front_lateral_n_per_m,
                 MAX,
                 "N/m per tyre",
-            )?,
-            rear_vertical_n_per_m: c.positive(
+            ),
+            rear_vertical_n_per_m: c.num_positive(
                 "rear_vertical_n_per_m",
                 &self.rear_vertical_n_per_m,
                 MAX,
                 "N/m per tyre",
-            )?,
-            rear_lateral_n_per_m: c.positive(
+            ),
+            rear_lateral_n_per_m: c.num_positive(
                 "rear_lateral_n_per_m",
                 &self.rear_lateral_n_per_m,
                 MAX,
                 "N/m per tyre",
-            )?,
-        })
+            ),
+        };
+        c.done()?;
+        Ok(t)
     }
 }
 
 impl RawSuspension {
     fn validate(&self, tractor: &Tractor, locate: &Locator<'_>) -> Result<Suspension, ConfigError> {
-        let c = Check {
-            locate,
-            table: "suspension",
-        };
+        let c = Check::new(locate, "suspension");
         if let Some(t) = &self.front_half_track_m
             && *t.get_ref() != tractor.front_half_track_m
         {
-            return Err(c.fail(
+            c.note(c.fail(
                 "front_half_track_m",
                 t,
                 format!(
@@ -1244,20 +1365,20 @@ impl RawSuspension {
                 ),
             ));
         }
-        let piston_area_m2 = c.positive(
+        let piston_area_m2 = c.num_positive(
             "piston_area_m2",
             &self.piston_area_m2,
             0.1,
             "square metres, the bore of one actuator",
-        )?;
-        let rod_area_m2 = c.positive(
+        );
+        let rod_area_m2 = c.num_positive(
             "rod_area_m2",
             &self.rod_area_m2,
             0.1,
             "square metres, the rod of one actuator",
-        )?;
+        );
         if rod_area_m2 >= piston_area_m2 {
-            return Err(c.fail(
+            c.note(c.fail(
                 "rod_area_m2",
                 &self.rod_area_m2,
                 format!(
@@ -1271,82 +1392,82 @@ impl RawSuspension {
                 "free" => Heave::Free,
                 "blocked" => Heave::Blocked,
                 other => {
-                    return Err(locate.at(
+                    c.note(locate.at(
                         h.span(),
                         "suspension.heave",
                         format!("\"{other}\": must be \"free\" or \"blocked\""),
                     ));
+                    Heave::default()
                 }
             },
         };
-        Ok(Suspension {
+        let s = Suspension {
             heave,
             roll_stop_deg: match &self.roll_stop_deg {
                 None => 8.0,
-                Some(v) => c.positive(
+                Some(v) => c.num_positive(
                     "roll_stop_deg",
                     v,
                     30.0,
                     "degrees of body roll relative to the front wheels at the end of stroke",
-                )?,
+                ),
             },
-            roll_centre_height_m: c.positive(
+            roll_centre_height_m: c.num_positive(
                 "roll_centre_height_m",
                 &self.roll_centre_height_m,
                 tractor.cg_height_m,
                 "metres above ground, below the centre of gravity",
-            )?,
-            tank_volume_m3: c.positive(
+            ),
+            tank_volume_m3: c.num_positive(
                 "tank_volume_m3",
                 &self.tank_volume_m3,
                 0.1,
                 "cubic metres of gas at the precharge, per tank",
-            )?,
-            tank_precharge_pa: c.positive(
+            ),
+            tank_precharge_pa: c.num_positive(
                 "tank_precharge_pa",
                 &self.tank_precharge_pa,
                 1.0e8,
                 "pascals, absolute",
-            )?,
+            ),
             piston_area_m2,
             rod_area_m2,
-            gas_exponent: c.range(
+            gas_exponent: c.num_range(
                 "gas_exponent",
                 &self.gas_exponent,
                 1.0,
                 true,
                 1.67,
                 "isentropic exponent: 1.4 for nitrogen, 1.0 isothermal",
-            )?,
+            ),
             actuator_lever_arm_m: match &self.actuator_lever_arm_m {
                 None => tractor.front_half_track_m,
-                Some(v) => c.positive(
+                Some(v) => c.num_positive(
                     "actuator_lever_arm_m",
                     v,
                     tractor.front_half_track_m,
                     "metres from the centre line, at most the half track",
-                )?,
+                ),
             },
-        })
+        };
+        c.done()?;
+        Ok(s)
     }
 }
 
 impl RawImplement {
     fn validate(&self, locate: &Locator<'_>) -> Result<Implement, ConfigError> {
-        let c = Check {
-            locate,
-            table: "implement",
-        };
+        let c = Check::new(locate, "implement");
         let name = self.name.get_ref().trim().to_string();
         if name.is_empty() || name == "none" {
-            return Err(locate.at(
+            c.note(locate.at(
                 self.name.span(),
                 "implement.name",
                 "must be a non-empty name other than \"none\"".to_string(),
             ));
         }
         if name.len() > MAX_IMPLEMENT_NAME_BYTES || name.chars().any(char::is_control) {
-            return Err(locate.at(
+            c.note(locate.at(
                 self.name.span(),
                 "implement.name",
                 format!(
@@ -1356,32 +1477,34 @@ impl RawImplement {
                 ),
             ));
         }
-        Ok(Implement {
+        let imp = Implement {
             name,
-            mass_kg: c.positive("mass_kg", &self.mass_kg, 50_000.0, "kilograms")?,
-            cg_x_from_rear_axle_m: c.range(
+            mass_kg: c.num_positive("mass_kg", &self.mass_kg, 50_000.0, "kilograms"),
+            cg_x_from_rear_axle_m: c.num_range(
                 "cg_x_from_rear_axle_m",
                 &self.cg_x_from_rear_axle_m,
                 -20.0,
                 true,
                 20.0,
                 "metres ahead of the rear axle; negative behind it",
-            )?,
-            cg_y_m: c.range(
+            ),
+            cg_y_m: c.num_range(
                 "cg_y_m",
                 &self.cg_y_m,
                 -10.0,
                 true,
                 10.0,
                 "metres, left positive",
-            )?,
-            cg_height_m: c.positive(
+            ),
+            cg_height_m: c.num_positive(
                 "cg_height_m",
                 &self.cg_height_m,
                 10.0,
                 "metres above ground",
-            )?,
-        })
+            ),
+        };
+        c.done()?;
+        Ok(imp)
     }
 }
 

@@ -90,6 +90,7 @@ pub fn locate_with(
                 "no configuration: give --config FILE, set ${ENV_VAR}, or install {}",
                 system.display()
             ),
+            also: Box::default(),
         }),
     }
 }

@@ -582,8 +582,10 @@ pub fn run(
         startup_ms = started.elapsed().as_millis() as u64,
         envelopes = pipeline.monitor.envelopes().len(),
         implement = implement_name(cfg, pipeline.monitor.active_index()),
-        source = ?opts.source,
-        control_socket = ?control_socket.as_ref().map(|s| s.path().display().to_string()),
+        source = %opts.source,
+        control_socket = %control_socket
+            .as_ref()
+            .map_or("none".to_string(), |s| s.path().display().to_string()),
         "rollwatchd ready"
     );
     // Pinged from this loop only: a stuck loop stops the pings and systemd restarts us.

@@ -8,6 +8,7 @@ use std::sync::OnceLock;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::envelope::Envelope;
 
@@ -32,6 +33,11 @@ impl std::error::Error for PlotError {}
 
 fn err<E: std::fmt::Display>(e: E) -> PlotError {
     PlotError(e.to_string())
+}
+
+/// A chart file that could not be written, named.
+fn written<E: std::fmt::Display>(path: &Path, e: E) -> PlotError {
+    PlotError(format!("{}: cannot write the chart: {e}", path.display()))
 }
 
 /// Fonts looked for, in order, when `ROLLWATCH_FONT` does not name one.
@@ -78,7 +84,18 @@ pub enum ChartFormat {
 
 /// The format a plot path asks for; an error naming the path otherwise. Checked before
 /// any work is done, so a typo does not cost an envelope generation.
+/// The chart's format by its file's extension, once its folder is known to exist (said
+/// before any work is done).
 pub fn chart_format(path: &Path) -> Result<ChartFormat, PlotError> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if !dir.is_dir() {
+            return Err(PlotError(format!(
+                "{}: cannot write the chart: no folder {}",
+                path.display(),
+                dir.display()
+            )));
+        }
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -101,12 +118,12 @@ pub fn write_chart(env: &Envelope, path: &Path) -> Result<(), PlotError> {
         ChartFormat::Svg => {
             let root = SVGBackend::new(path, (WIDTH, HEIGHT)).into_drawing_area();
             draw(env, &root)?;
-            root.present().map_err(err)
+            root.present().map_err(|e| written(path, e))
         }
         ChartFormat::Png => {
             let root = BitMapBackend::new(path, (WIDTH, HEIGHT)).into_drawing_area();
             draw(env, &root)?;
-            root.present().map_err(err)
+            root.present().map_err(|e| written(path, e))
         }
     }
 }
@@ -160,9 +177,36 @@ fn beta_extent(env: &Envelope) -> f64 {
     ((max / 10.0).ceil() * 10.0).clamp(10.0, 90.0)
 }
 
+/// Chart coordinates of (σ, β) as the operator's display draws them, seen from the seat:
+/// σ = 0 (front uphill) up, σ = +90° (left side uphill) on the left.
 fn polar_xy(sigma_deg: f64, beta_deg: f64) -> (f64, f64) {
     let s = sigma_deg.to_radians();
-    (beta_deg * s.sin(), beta_deg * s.cos())
+    (-beta_deg * s.sin(), beta_deg * s.cos())
+}
+
+/// The spoke along which the ring labels stand clear of both curves: the one whose
+/// nearest curve, within ±8° of it (a label's width), is farthest from every ring.
+fn quiet_spoke(env: &Envelope, r: f64) -> f64 {
+    let rings: Vec<f64> = (1..=(r / 10.0) as usize).map(|k| 10.0 * k as f64).collect();
+    let gap_at = |s: f64| {
+        let l = env.limits_at(s);
+        rings
+            .iter()
+            .flat_map(|ring| [(l.beta1_deg - ring).abs(), (l.beta2_deg - ring).abs()])
+            .fold(f64::INFINITY, f64::min)
+    };
+    (0..72)
+        .map(|k| -177.5 + 5.0 * k as f64)
+        .map(|s| {
+            let gap = (-16..=16)
+                .map(|d| gap_at(s + 0.5 * d as f64))
+                .fold(f64::INFINITY, f64::min);
+            (s, gap)
+        })
+        .fold((22.5, f64::NEG_INFINITY), |best, c| {
+            if c.1 > best.1 { c } else { best }
+        })
+        .0
 }
 
 fn draw_polar<DB: DrawingBackend>(
@@ -176,23 +220,27 @@ where
     let pad = r * 0.16;
     let mut chart = ChartBuilder::on(area)
         .margin(10)
-        .caption("polar: σ around (0° = front uphill), β radial", (FONT, 16))
+        .caption(
+            "polar, seen from the seat: 0° front uphill, +90° left side uphill",
+            (FONT, 16),
+        )
         .build_cartesian_2d(-r - pad..r + pad, -r - pad..r + pad)
         .map_err(err)?;
     let grid = ShapeStyle::from(&GRID_COLOUR).stroke_width(1);
     let label = (FONT, 13).into_font().color(&BLACK);
 
-    // Rings every 10° of slope, labelled along the σ = 180° ray... at the top-right.
+    // Rings every 10° of slope, labelled along the spoke where no curve passes near.
+    let label_spoke = quiet_spoke(env, r);
     let mut ring = 10.0;
     while ring <= r + 1e-9 {
         let pts: Vec<(f64, f64)> = (0..=360).map(|d| polar_xy(d as f64, ring)).collect();
         chart.draw_series(LineSeries::new(pts, grid)).map_err(err)?;
-        let (x, y) = polar_xy(22.5, ring);
+        let (x, y) = polar_xy(label_spoke, ring);
         chart
             .draw_series(std::iter::once(Text::new(
                 format!("{ring:.0}°"),
                 (x, y),
-                label.clone(),
+                label.clone().pos(Pos::new(HPos::Center, VPos::Center)),
             )))
             .map_err(err)?;
         ring += 10.0;
@@ -221,13 +269,19 @@ where
     let curve = |which: fn(&crate::envelope::NodeLimits) -> f64| -> Vec<(f64, f64)> {
         env.nodes().map(|(s, n)| polar_xy(s, which(n))).collect()
     };
+    // The minima are dots on the curves and words in the legend (a label on the chart
+    // would cross the other curve).
+    let (m1, m2) = (env.min_beta1(), env.min_beta2());
     chart
         .draw_series(LineSeries::new(
             curve(|n| n.beta2_deg),
             BETA2_COLOUR.stroke_width(2),
         ))
         .map_err(err)?
-        .label("β2: second wheel lifts")
+        .label(format!(
+            "β2: second wheel lifts (min {:.1}° at σ {:+.1}°)",
+            m2.beta_deg, m2.sigma_deg
+        ))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BETA2_COLOUR.stroke_width(2)));
     chart
         .draw_series(LineSeries::new(
@@ -235,26 +289,15 @@ where
             BETA1_COLOUR.stroke_width(2),
         ))
         .map_err(err)?
-        .label("β1: first wheel lifts")
+        .label(format!(
+            "β1: first wheel lifts (min {:.1}° at σ {:+.1}°)",
+            m1.beta_deg, m1.sigma_deg
+        ))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BETA1_COLOUR.stroke_width(2)));
-
-    for (min, colour, name) in [
-        (env.min_beta1(), BETA1_COLOUR, "β1"),
-        (env.min_beta2(), BETA2_COLOUR, "β2"),
-    ] {
+    for (min, colour) in [(m1, BETA1_COLOUR), (m2, BETA2_COLOUR)] {
         let (x, y) = polar_xy(min.sigma_deg, min.beta_deg);
         chart
             .draw_series(std::iter::once(Circle::new((x, y), 5, colour.filled())))
-            .map_err(err)?;
-        chart
-            .draw_series(std::iter::once(Text::new(
-                format!(
-                    "min {name} {:.1}° at σ {:+.1}°",
-                    min.beta_deg, min.sigma_deg
-                ),
-                (x + pad * 0.1, y - pad * 0.1),
-                (FONT, 13).into_font().color(&colour),
-            )))
             .map_err(err)?;
     }
     chart
@@ -422,12 +465,12 @@ pub fn write_suspension_chart(
         ChartFormat::Svg => {
             let root = SVGBackend::new(path, (1000, 700)).into_drawing_area();
             draw_moments(title, curves, &root)?;
-            root.present().map_err(err)
+            root.present().map_err(|e| written(path, e))
         }
         ChartFormat::Png => {
             let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
             draw_moments(title, curves, &root)?;
-            root.present().map_err(err)
+            root.present().map_err(|e| written(path, e))
         }
     }
 }
@@ -512,4 +555,38 @@ where
         .draw()
         .map_err(err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    /// The ring labels stand clear of both curves: on the paper's envelopes (bare and
+    /// with the sprayer) no curve comes within a label's half height of any ring, ±8°
+    /// of σ around the labels' spoke (a 13-px label is about 3° of slope tall at this
+    /// chart's 4.3 px per degree).
+    #[test]
+    fn ring_labels_stand_clear_of_the_curves() {
+        let cfg = crate::config_source::load_from(&crate::config_source::Origin::BuiltIn).unwrap();
+        for implement in [None, Some("sprayer".to_string())] {
+            let env = crate::envelope::Envelope::generate(
+                &cfg,
+                &crate::envelope::EnvelopeRequest {
+                    implement,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let r = super::beta_extent(&env);
+            let s = super::quiet_spoke(&env, r);
+            let gap = (-16..=16)
+                .map(|d| env.limits_at(s + 0.5 * f64::from(d)))
+                .flat_map(|l| {
+                    (1..=(r / 10.0) as usize).flat_map(move |k| {
+                        let ring = 10.0 * k as f64;
+                        [(l.beta1_deg - ring).abs(), (l.beta2_deg - ring).abs()]
+                    })
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(gap >= 1.5, "spoke {s}: a curve {gap:.2}° from a ring label");
+        }
+    }
 }

@@ -278,9 +278,14 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         },
     )
     .map_err(|e| e.to_string())?;
-    let need = |role, kind| {
-        sa_of(cfg, role, kind)
-            .ok_or_else(|| format!("the configuration has no {role:?} sensor on {kind:?}"))
+    let need = |role: Role, kind: MessageKind| {
+        sa_of(cfg, role, kind).ok_or_else(|| {
+            format!(
+                "the configuration has no {} sensor on {} (the simulator sends those)",
+                role.name(),
+                kind.name()
+            )
+        })
     };
     let sa_incl = need(Role::Inclination, MessageKind::Ssi2)?;
     let sa_rate = need(Role::AngularRate, MessageKind::Ari)?;

@@ -31,6 +31,34 @@ pub enum SourceSpec {
     },
 }
 
+impl std::fmt::Display for SourceSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SourceSpec::Can(i) => write!(f, "can:{i}"),
+            SourceSpec::Log {
+                path,
+                speed,
+                looping,
+                stamp_now,
+            } => {
+                write!(f, "log:{}", path.display())?;
+                if *speed == 0.0 {
+                    write!(f, ", as fast as it reads")?;
+                } else if *speed != 1.0 {
+                    write!(f, ", {speed}× its timing")?;
+                }
+                if *looping {
+                    write!(f, ", looping")?;
+                }
+                if *stamp_now {
+                    write!(f, ", stamped as handed over")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 /// The slowest and fastest replay speeds (besides 0, as fast as possible): a millionth of
 /// real time would hold every frame for days, and a duration that large overflows.
 pub const MIN_SPEED: f64 = 1e-3;

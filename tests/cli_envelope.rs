@@ -116,7 +116,7 @@ fn svg_plot_is_a_valid_svg_with_title_and_legend() {
         "β1: first wheel lifts",
         "β2: second wheel lifts",
         "slope angle β (deg)",
-        "min β1",
+        "wheel lifts (min ",
     ] {
         assert!(texts.contains(want), "SVG lacks {want:?}");
     }

@@ -262,3 +262,41 @@ fn model_c_without_suspension_is_refused() {
     assert_eq!(e.key, "model");
     assert!(e.to_string().contains("[suspension]"), "{e}");
 }
+
+/// Every problem of a file is reported, each with its place — not only the first — and
+/// one bad value does not cause reports about the values that depend on it.
+#[test]
+fn every_problem_of_a_file_is_reported_at_once() {
+    let text = with("mass_kg = 3000.0", "mass_kg = -3000.0")
+        .replacen("cg_height_m = 0.8", "cg_height_m = 80.0", 1)
+        .replacen("mass_kg = 600.0", "mass_kg = 0.0", 1)
+        .replacen("role = \"heading\"", "role = \"compass\"", 1)
+        + "\n[daemon]\nheartbeat_ms = 1\n";
+    let e = error(&text);
+    let all: Vec<String> = e.all().map(|x| x.to_string()).collect();
+    println!("{e}");
+    assert_eq!(all.len(), 5, "{all:#?}");
+    assert!(
+        all[0].contains("[tractor] mass_kg = -3000: must be > 0"),
+        "{}",
+        all[0]
+    );
+    assert!(all[1].contains("[tractor] cg_height_m = 80"), "{}", all[1]);
+    // In the order of the file.
+    let lines: Vec<usize> = e.all().map(|x| x.line).collect();
+    assert!(lines.windows(2).all(|w| w[0] <= w[1]), "{lines:?}");
+    assert!(
+        all.iter().any(|m| m.contains("[implement] mass_kg = 0")),
+        "{all:#?}"
+    );
+    assert!(
+        all.iter().any(|m| m.contains("\"compass\": unknown role")),
+        "{all:#?}"
+    );
+    assert!(all.iter().any(|m| m.contains("heartbeat_ms")), "{all:#?}");
+    // Printed as the binaries print it: one "error: " line each.
+    assert_eq!(format!("error: {e}").matches("error: ").count(), 5);
+    // A bad wheelbase does not also report the centre of gravity checked against it.
+    let e = error(&with("wheelbase_m = 2.2", "wheelbase_m = -2.2"));
+    assert_eq!(e.all().count(), 1, "{e}");
+}

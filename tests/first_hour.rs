@@ -337,3 +337,126 @@ fn calibrate_checks_the_interface_before_asking_anything() {
     assert!(err.contains("nosuchcan0: no such CAN interface"), "{err}");
     assert!(!err.contains("press Enter"), "{err}");
 }
+
+/// Every option and argument of every command has a one-line description in `-h`.
+#[test]
+fn every_option_of_every_command_has_a_description() {
+    let help = |bin: &str, args: &[&str]| {
+        let o = Command::new(bin).args(args).arg("-h").output().unwrap();
+        assert!(o.status.success(), "{bin} {args:?} -h");
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let top = help(env!("CARGO_BIN_EXE_rollwatch"), &[]);
+    let subcommands: Vec<String> = top
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| !l.is_empty())
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .filter(|c| c != "help")
+        .collect();
+    assert!(subcommands.len() >= 11, "{subcommands:?}");
+    let mut pages = vec![
+        (env!("CARGO_BIN_EXE_rollwatchd"), vec![]),
+        (env!("CARGO_BIN_EXE_rollwatch-display"), vec![]),
+        (env!("CARGO_BIN_EXE_rollwatch"), vec!["implement", "list"]),
+        (env!("CARGO_BIN_EXE_rollwatch"), vec!["implement", "set"]),
+    ];
+    for c in &subcommands {
+        pages.push((env!("CARGO_BIN_EXE_rollwatch"), vec![c.as_str()]));
+    }
+    let mut checked = 0;
+    for (bin, args) in pages {
+        let page = help(bin, &args);
+        let mut section = false;
+        for l in page.lines() {
+            if l.starts_with("Options:") || l.starts_with("Arguments:") {
+                section = true;
+                continue;
+            }
+            if l.trim().is_empty() || !l.starts_with(' ') {
+                section = false;
+                continue;
+            }
+            if !section {
+                continue;
+            }
+            // "  -x, --flag <VALUE>   what it does": the flag, then two spaces and words.
+            let body = l.trim_start();
+            let described = body
+                .split_once("  ")
+                .is_some_and(|(_, rest)| !rest.trim().is_empty());
+            assert!(described, "{bin} {args:?}: no description: {l:?}");
+            checked += 1;
+        }
+    }
+    assert!(checked > 60, "{checked} options checked");
+}
+
+/// The same situation gets the same exit status everywhere (a missing input is 66), and
+/// messages name files and things, not internal types.
+#[test]
+fn the_same_situation_gets_the_same_exit_status_and_plain_words() {
+    let missing = "/nonexistent/input.log";
+    for args in [
+        vec!["replay", missing, "--offline"],
+        vec!["replay", missing, "--onto", "vcan0"],
+        vec!["decode", missing],
+        vec![
+            "simulate",
+            "/nonexistent/scenario.toml",
+            "--out",
+            "/dev/null",
+        ],
+        vec!["demo", "/nonexistent/scenario.toml"],
+        vec!["calibrate", "level", "--log", missing, "--window", "1:2"],
+    ] {
+        let o = rollwatch(&args);
+        assert_eq!(o.status.code(), Some(66), "{args:?}: {}", text(&o));
+        assert!(text(&o).contains("/nonexistent/"), "{args:?}: {}", text(&o));
+    }
+    let d = rig::test_dir("exits");
+    let cfg = rig::config(&d, &rig::prefix("x"), "", "");
+    let o = rig::rollwatchd(&cfg, &["--source", &format!("log:{missing}")])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(66), "{}", text(&o));
+    let o = rollwatch(&["envelope", "--plot", "/nonexistent/dir/e.svg"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o)
+            .contains("/nonexistent/dir/e.svg: cannot write the chart: no folder /nonexistent/dir"),
+        "{}",
+        text(&o)
+    );
+    // No daemon: said in words.
+    let o = rig::rollwatch(&cfg, &["status"]).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).contains("no rollwatchd answers"), "{}", text(&o));
+    assert!(!text(&o).contains("DoesNotExist"), "{}", text(&o));
+    // The daemon's start line names its source plainly.
+    let log = rig::steady_log(&d, "s.log", 5.0, 0.0, 1.0);
+    let o = rig::rollwatchd(
+        &cfg,
+        &[
+            "--source",
+            &format!("log:{}", log.display()),
+            "--speed",
+            "0",
+            "--exit-at-end",
+            "--log-level",
+            "info",
+        ],
+    )
+    .output()
+    .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(&format!(
+            "source=log:{}, as fast as it reads",
+            log.display()
+        )),
+        "{err}"
+    );
+    assert!(!err.contains("Log {"), "{err}");
+}

@@ -27,7 +27,8 @@ struct Args {
     /// Print the current status and exit.
     #[arg(long)]
     once: bool,
-    /// No status for this long (ms): the daemon is quiet, show FAULT.
+    /// A status older than this (ms, on the monotonic clock): the daemon is quiet, show
+    /// FAULT.
     #[arg(long, default_value_t = 1000)]
     stale_ms: u64,
     /// Run this (sh -c) on entering WARNING or DANGER, besides the terminal bell.

@@ -108,6 +108,13 @@ fn main() -> ExitCode {
             }
         },
     };
+    // A missing input is exit 66, as for every rollwatch program.
+    if let SourceSpec::Log { path, .. } = &source {
+        if path.as_os_str() != "-" && !path.exists() {
+            eprintln!("error: {}: no such log (--source log:…)", path.display());
+            return ExitCode::from(66);
+        }
+    }
     if let Err(e) = source.check() {
         eprintln!("error: {e}");
         return ExitCode::from(2);

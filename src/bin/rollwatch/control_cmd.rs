@@ -34,9 +34,10 @@ pub fn request(
         {
             Ok(s) => break s,
             Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
-            Err(e) => {
+            Err(_) => {
                 return Err(format!(
-                    "no rollwatchd serves {} ({e:?})",
+                    "no rollwatchd answers on {} (is it running, with this configuration's \
+                     [daemon] iceoryx2_prefix? waited {wait_s} s)",
                     cfg.daemon.control_service
                 ));
             }

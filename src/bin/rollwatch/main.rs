@@ -343,6 +343,20 @@ impl From<config::ConfigError> for Failure {
     }
 }
 
+/// Exit status of a missing input file, the same for every command (sysexits EX_NOINPUT).
+const EXIT_NO_INPUT: u8 = 66;
+
+/// A missing input file is exit 66 everywhere, said before anything else happens.
+fn require_input(path: &Path, what: &str) -> Result<(), Failure> {
+    if path.as_os_str() == "-" || path.exists() {
+        return Ok(());
+    }
+    Err(Failure::new(
+        EXIT_NO_INPUT,
+        format!("{}: no such {what}", path.display()),
+    ))
+}
+
 /// The configuration by the one search order (rollwatch falls back to the built-in paper
 /// tractor).
 fn load_config(flag: Option<&Path>) -> Result<VehicleConfig, Failure> {
@@ -357,7 +371,10 @@ fn main() -> ExitCode {
             scenario,
             seconds,
             json,
-        } => demo::run(&scenario, seconds, json).map_err(|e| Failure::new(1, e)),
+        } => match rollwatch::builtin_scenarios::resolve(&scenario) {
+            Err(e) => Err(Failure::new(EXIT_NO_INPUT, e)),
+            Ok(_) => demo::run(&scenario, seconds, json).map_err(|e| Failure::new(1, e)),
+        },
         Command::CheckConfig { config } => check_config(config.as_deref()),
         Command::Suspension { config, plot } => load_config(config.as_deref())
             .and_then(|cfg| suspension_cmd::run(&cfg, plot.as_deref())),
@@ -389,7 +406,7 @@ fn main() -> ExitCode {
             speed,
             looping,
             map,
-        } => match (offline, onto) {
+        } => require_input(&log, "log").and_then(|_| match (offline, onto) {
             (true, None) => load_config(config_path.as_deref()).and_then(|cfg| {
                 replay_cmd::offline(
                     &cfg,
@@ -405,15 +422,19 @@ fn main() -> ExitCode {
             }
             (false, Some(_)) => Err(Failure::new(2, "--speed must be >= 0")),
             _ => Err(Failure::new(2, "give --offline or --onto IFACE")),
-        },
+        }),
         Command::Simulate {
             scenario,
             out,
             truth,
             config: config_path,
-        } => load_config(config_path.as_deref()).and_then(|cfg| {
-            simulate_cmd(&cfg, &scenario, &out, truth.as_deref()).map_err(|e| Failure::new(1, e))
-        }),
+        } => match rollwatch::builtin_scenarios::resolve(&scenario) {
+            Err(e) => Err(Failure::new(EXIT_NO_INPUT, e)),
+            Ok(_) => load_config(config_path.as_deref()).and_then(|cfg| {
+                simulate_cmd(&cfg, &scenario, &out, truth.as_deref())
+                    .map_err(|e| Failure::new(1, e))
+            }),
+        },
         Command::Watch {
             config,
             json,
@@ -478,7 +499,7 @@ fn decode_cmd(
         Box::new(std::io::BufReader::new(std::io::stdin()))
     } else {
         let f = std::fs::File::open(log)
-            .map_err(|e| Failure::new(66, format!("{log}: cannot open the log: {e}")))?;
+            .map_err(|e| Failure::new(EXIT_NO_INPUT, format!("{log}: cannot open the log: {e}")))?;
         Box::new(std::io::BufReader::with_capacity(1 << 16, f))
     };
     let name = if log == "-" { "stdin" } else { log };
@@ -509,6 +530,9 @@ fn calibrate_cmd(
     windows: Vec<(f64, f64)>,
     write: bool,
 ) -> Result<(), Failure> {
+    if let Some(l) = log {
+        require_input(l, "log")?;
+    }
     let (cfg, origin) = config_source::find(config_flag, Fallback::BuiltIn)?;
     let config_path = match (origin.path(), write) {
         (Some(p), _) => p.to_path_buf(),
