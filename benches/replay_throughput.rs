@@ -1,22 +1,49 @@
-//! Offline replay throughput (issue #8 target: ≥ 2 million frames/s end to end — decode +
-//! estimate + monitor + CSV output to a sink — on one core), beside python-can +
-//! cantools decoding the same log (a typical user's tool), when those are installed
+//! Offline replay throughput (issue #16.12 targets, on the 2-core CI machine: ≥ 2.5 M
+//! frames/s with CSV output, ≥ 1.5 M frames/s with JSON lines, `rollwatch replay`
+//! end to end with process start), on a log where every sensor frame yields a status:
+//! the fast-turn scenario of `rollwatch simulate` (100 Hz SSI2 + ARI + ACCS, 10 Hz
+//! heading and speed, engine traffic) repeated to half a million frames. Beside it, the
+//! same log's stages in process (reading, the core, each format into a sink), and
+//! python-can + cantools decoding it (a typical user's tool) when installed
 //! (`pip install python-can cantools`). `cargo bench --bench replay_throughput`.
 
 use std::io::Write;
+use std::path::Path;
 use std::time::Instant;
 
 use rollwatch::can::candump::{LogReader, Record, write_frame};
-use rollwatch::replay::{TimelineFormat, TimelineWriter, pipeline_for, replay};
+use rollwatch::replay::{pipeline_for, replay};
+use rollwatch::timeline::{TimelineFormat, TimelineWriter};
+
+const FRAMES: usize = 500_000;
+const RUNS: usize = 7;
+
+/// Median and spread of `RUNS` runs of `f`, in M frames/s.
+fn measure(frames: usize, mut f: impl FnMut()) -> (f64, f64, f64) {
+    let mut rates: Vec<f64> = (0..RUNS)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            frames as f64 / t.elapsed().as_secs_f64() / 1e6
+        })
+        .collect();
+    rates.sort_by(f64::total_cmp);
+    (rates[RUNS / 2], rates[0], rates[RUNS - 1])
+}
+
+fn line(what: &str, (median, lo, hi): (f64, f64, f64), target: Option<f64>) {
+    let verdict = match target {
+        Some(t) if median >= t => format!("   target ≥ {t} M: met"),
+        Some(t) => format!("   target ≥ {t} M: NOT MET"),
+        None => String::new(),
+    };
+    println!("  {what:<58} {median:>5.2} M frames/s  ({lo:.2}–{hi:.2}){verdict}");
+}
 
 fn main() {
     let root = env!("CARGO_MANIFEST_DIR");
-    let cfg = rollwatch::config::load(std::path::Path::new(&format!(
-        "{root}/config/rollwatch.toml"
-    )))
-    .unwrap();
-    // About a million frames: the fast-turn scenario (sensors + 200 frames/s of unrelated
-    // traffic) end to end, again and again, time shifted.
+    let cfg_path = format!("{root}/config/rollwatch.toml");
+    let cfg = rollwatch::config::load(Path::new(&cfg_path)).unwrap();
     let base = std::fs::read(format!("{root}/replay/fast-turn-flat.log")).unwrap();
     let mut frames = vec![];
     let mut r = LogReader::new(&base[..]);
@@ -25,69 +52,150 @@ fn main() {
             frames.push(f);
         }
     }
+    // The scenario again and again, each time later by its length (and a gap shorter
+    // than a heartbeat), to FRAMES frames.
     let span = frames.last().unwrap().frame.t_ns - frames[0].frame.t_ns + 10_000_000;
     let mut log = Vec::new();
-    let reps = 1_000_000 / frames.len() + 1;
-    for k in 0..reps {
-        for f in &frames {
-            let mut f = f.clone();
-            f.frame.t_ns += k as i64 * span;
-            write_frame(&mut log, &f).unwrap();
-        }
+    for (k, f) in frames.iter().cycle().take(FRAMES).enumerate() {
+        let mut f = f.clone();
+        f.frame.t_ns += (k / frames.len()) as i64 * span;
+        write_frame(&mut log, &f).unwrap();
     }
-    let n = (frames.len() * reps) as f64;
-    let mut runs = vec![];
-    for _ in 0..5 {
-        let mut p = pipeline_for(&cfg, None).unwrap();
-        let mut w = TimelineWriter::new(
-            std::io::BufWriter::with_capacity(1 << 16, std::io::sink()),
-            TimelineFormat::Csv,
-        );
-        let t = Instant::now();
-        replay(
-            &mut p,
-            &log[..],
-            100_000_000,
-            |o, t| w.write(&o.status, t),
-            |_, _| {},
-        )
-        .unwrap();
-        w.finish().unwrap();
-        runs.push(n / t.elapsed().as_secs_f64());
-    }
-    runs.sort_by(f64::total_cmp);
-    let median = runs[2];
+    let dir = std::env::temp_dir().join(format!("rollwatch-throughput-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log_path = dir.join("drive.log");
+    std::fs::write(&log_path, &log).unwrap();
+
+    let heartbeat_ns = cfg.daemon.heartbeat_ms as i64 * 1_000_000;
+    let mut statuses = 0;
+    let mut p = pipeline_for(&cfg, None).unwrap();
+    replay(
+        &mut p,
+        &log[..],
+        heartbeat_ns,
+        |_, _| {
+            statuses += 1;
+            Ok(())
+        },
+        |_, _| {},
+    )
+    .unwrap();
     println!(
-        "offline replay, {:.0} frames ({:.1} MB of candump text), decode + estimate + monitor + CSV to a sink, one core:",
-        n,
+        "offline replay of {FRAMES} frames ({:.1} MB of candump text, {statuses} statuses), median of {RUNS} runs (slowest–fastest):",
         log.len() as f64 / 1e6
     );
+
+    println!("rollwatch replay LOG --offline, one process each (start-up included):");
+    let bin = env!("CARGO_BIN_EXE_rollwatch");
+    let run = |out: &Path, format: &str| {
+        let o = std::process::Command::new(bin)
+            .args([
+                "replay",
+                "--offline",
+                "--config",
+                &cfg_path,
+                "--format",
+                format,
+            ])
+            .arg(&log_path)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let csv_file = dir.join("timeline.csv");
+    let jsonl_file = dir.join("timeline.jsonl");
+    let csv_end_to_end = measure(FRAMES, || run(&csv_file, "csv"));
+    line("--out FILE.csv", csv_end_to_end, Some(2.5));
+    line(
+        "--out FILE.jsonl",
+        measure(FRAMES, || run(&jsonl_file, "jsonl")),
+        Some(1.5),
+    );
+    let null = Path::new("/dev/null");
+    line(
+        "--format csv --out /dev/null",
+        measure(FRAMES, || run(null, "csv")),
+        None,
+    );
+    line(
+        "--format jsonl --out /dev/null",
+        measure(FRAMES, || run(null, "jsonl")),
+        None,
+    );
+    let (csv_size, jsonl_size) = (
+        std::fs::metadata(&csv_file).unwrap().len(),
+        std::fs::metadata(&jsonl_file).unwrap().len(),
+    );
     println!(
-        "  median of 5: {:.2} M frames/s (target ≥ 2 M frames/s); runs {:?}",
-        median / 1e6,
-        runs.iter()
-            .map(|r| format!("{:.2}", r / 1e6))
-            .collect::<Vec<_>>()
+        "  (the timelines: {:.0} MB of CSV, {:.0} MB of JSON lines)",
+        csv_size as f64 / 1e6,
+        jsonl_size as f64 / 1e6
     );
 
-    // The same log's first 100 000 frames through python-can + cantools.
+    println!("its stages, in process, the log in memory (no start-up):");
+    line(
+        "reading and parsing the log",
+        measure(FRAMES, || {
+            let mut r = LogReader::new(&log[..]);
+            let mut n = 0u64;
+            while let Some(rec) = r.next_record() {
+                n += u64::from(matches!(rec, Ok(Ok(Record::Frame(_)))));
+            }
+            assert_eq!(n as usize, FRAMES);
+        }),
+        None,
+    );
+    line(
+        "+ input stage, estimator, monitor (no output)",
+        measure(FRAMES, || {
+            let mut p = pipeline_for(&cfg, None).unwrap();
+            replay(&mut p, &log[..], heartbeat_ns, |_, _| Ok(()), |_, _| {}).unwrap();
+        }),
+        None,
+    );
+    for (name, format) in [
+        ("+ CSV into a sink", TimelineFormat::Csv),
+        ("+ JSON lines into a sink", TimelineFormat::Jsonl),
+        ("+ CBOR into a sink", TimelineFormat::Cbor),
+    ] {
+        line(
+            name,
+            measure(FRAMES, || {
+                let mut p = pipeline_for(&cfg, None).unwrap();
+                let mut w = TimelineWriter::new(std::io::sink(), format);
+                replay(
+                    &mut p,
+                    &log[..],
+                    heartbeat_ns,
+                    |o, t| w.write(&o.status, t),
+                    |_, _| {},
+                )
+                .unwrap();
+                w.finish().unwrap();
+            }),
+            None,
+        );
+    }
+
+    // The first 100 000 frames through python-can + cantools.
     let sub: Vec<u8> = log
         .split(|&b| b == b'\n')
         .take(100_000)
         .flat_map(|l| l.iter().copied().chain([b'\n']))
         .collect();
-    let path =
-        std::env::temp_dir().join(format!("rollwatch-throughput-{}.log", std::process::id()));
-    std::fs::File::create(&path)
+    let sub_path = dir.join("first-100k.log");
+    std::fs::File::create(&sub_path)
         .unwrap()
         .write_all(&sub)
         .unwrap();
     let o = std::process::Command::new("python3")
         .arg(format!("{root}/benches/python/decode_log.py"))
         .arg(format!("{root}/benches/python/rollwatch.dbc"))
-        .arg(&path)
+        .arg(&sub_path)
         .output();
-    let _ = std::fs::remove_file(&path);
+    let _ = std::fs::remove_dir_all(&dir);
     match o {
         Ok(o) if o.status.success() => {
             let text = String::from_utf8_lossy(&o.stdout);
@@ -95,16 +203,14 @@ fn main() {
                 .split_whitespace()
                 .map(|x| x.parse().unwrap())
                 .collect();
-            let py = f[0] / f[2];
+            let py = f[0] / f[2] / 1e6;
             println!(
-                "python-can + cantools, decoding only ({} of {} frames in the DBC): {:.3} M frames/s",
-                f[1],
-                f[0],
-                py / 1e6
+                "python-can + cantools, decoding only ({} of {} frames in the DBC): {py:.3} M frames/s",
+                f[1], f[0],
             );
             println!(
-                "  ratio: rollwatch end to end is {:.0}× python-can + cantools decoding alone",
-                median / py
+                "  ratio: `rollwatch replay --out FILE.csv` end to end is {:.0}× python-can + cantools decoding alone",
+                csv_end_to_end.0 / py
             );
         }
         _ => println!(

@@ -235,19 +235,27 @@ pub fn for_configuration(
     model: ModelKind,
 ) -> Result<Vec<Envelope>, EnvelopeError> {
     std::iter::once(None)
-        .chain(cfg.implements.iter().map(|i| Some(i.name.clone())))
-        .map(|implement| {
-            Envelope::generate(
-                cfg,
-                &EnvelopeRequest {
-                    model,
-                    pivot: PivotCase::Stop,
-                    implement,
-                    ..EnvelopeRequest::default()
-                },
-            )
-        })
+        .chain(cfg.implements.iter().map(|i| Some(i.name.as_str())))
+        .map(|implement| for_implement(cfg, model, implement))
         .collect()
+}
+
+/// The envelope of one implement (`None`: the bare tractor), exactly as
+/// [`for_configuration`] generates it.
+pub fn for_implement(
+    cfg: &VehicleConfig,
+    model: ModelKind,
+    implement: Option<&str>,
+) -> Result<Envelope, EnvelopeError> {
+    Envelope::generate(
+        cfg,
+        &EnvelopeRequest {
+            model,
+            pivot: PivotCase::Stop,
+            implement: implement.map(str::to_string),
+            ..EnvelopeRequest::default()
+        },
+    )
 }
 
 impl Envelope {

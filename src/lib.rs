@@ -29,4 +29,5 @@ pub mod source;
 pub mod state_file;
 pub mod status;
 pub mod switching;
+pub mod timeline;
 pub mod vehicle;

@@ -154,6 +154,10 @@ impl Assessment {
 pub struct Monitor {
     cfg: MonitorConfig,
     envelopes: Vec<Envelope>,
+    /// The implement index of `envelopes[0]`: 0 when it holds every implement's, the
+    /// active one's when it holds only that ([`Monitor::with_one`]).
+    first: usize,
+    /// Position in `envelopes`.
     active: usize,
     current: Assessment,
     /// Since when the relaxed level has been below the current one.
@@ -222,6 +226,7 @@ impl Monitor {
         Monitor {
             cfg,
             envelopes,
+            first: 0,
             active,
             current: Assessment::blind(0, flags::NO_TERRAIN, active as u8),
             lower_since_ns: None,
@@ -234,17 +239,33 @@ impl Monitor {
         }
     }
 
+    /// A monitor that holds only the envelope of implement `index` (an offline replay,
+    /// which cannot switch: the others are not generated). Its statuses name `index`.
+    pub fn with_one(cfg: MonitorConfig, envelope: Envelope, index: usize) -> Monitor {
+        let mut m = Monitor::new(cfg, vec![envelope], 0);
+        m.first = index;
+        m.current = Assessment::blind(0, flags::NO_TERRAIN, index as u8);
+        m
+    }
+
     /// Forgets the drive so far (a replayed drive starting again): levels, hold times,
     /// rates and the ring as new; the same envelopes and active implement.
     pub fn restart(&mut self) {
         let envelopes = std::mem::take(&mut self.envelopes);
+        let first = self.first;
         *self = Monitor::new(self.cfg, envelopes, self.active);
+        self.first = first;
+        self.current = Assessment::blind(0, flags::NO_TERRAIN, self.active_index() as u8);
     }
 
-    /// Switches the active envelope (implement change): O(1).
+    /// Switches the active envelope (implement change): O(1). False for an implement
+    /// whose envelope it does not hold.
     pub fn set_active(&mut self, index: usize) -> bool {
-        if index < self.envelopes.len() {
-            self.active = index;
+        let Some(position) = index.checked_sub(self.first) else {
+            return false;
+        };
+        if position < self.envelopes.len() {
+            self.active = position;
             self.sectors_t_ns = None;
             self.ring_valid = false;
             true
@@ -253,8 +274,9 @@ impl Monitor {
         }
     }
 
+    /// The active implement's index (0 = bare tractor, then the `[[implement]]` list).
     pub fn active_index(&self) -> usize {
-        self.active
+        self.first + self.active
     }
 
     pub fn active(&self) -> &Envelope {
@@ -296,7 +318,7 @@ impl Monitor {
         let env = &self.envelopes[self.active];
         let (Some(ter), Some(eff)) = (e.terrain, e.effective) else {
             // Blind: FAULT at once, never a stale OK.
-            self.current = Assessment::blind(now_ns, e.flags, self.active as u8);
+            self.current = Assessment::blind(now_ns, e.flags, self.active_index() as u8);
             self.lower_since_ns = None;
             self.prev_margin = None;
             self.rate_dps = 0.0;
@@ -415,7 +437,7 @@ impl Monitor {
             speed_mps: e.speed_mps.unwrap_or(f64::NAN),
             yaw_rate_dps: e.yaw_rate_dps.unwrap_or(f64::NAN),
             flags: e.flags,
-            envelope: self.active as u8,
+            envelope: self.active_index() as u8,
         };
         &self.current
     }

@@ -38,16 +38,33 @@ impl Pipeline {
         envelopes: Vec<Envelope>,
         active: usize,
     ) -> Pipeline {
+        let monitor = Monitor::new(MonitorConfig::default(), envelopes, active);
+        Pipeline::with_monitor(cfg, model, monitor)
+    }
+
+    fn with_monitor(cfg: &VehicleConfig, model: ModelKind, monitor: Monitor) -> Pipeline {
         Pipeline {
             input: SensorInput::new(&cfg.sensors),
             estimator: Estimator::new(EstimatorConfig::default(), &cfg.sensors),
-            monitor: Monitor::new(MonitorConfig::default(), envelopes, active),
+            monitor,
             model,
             sequence: 0,
             last_frame_t_ns: 0,
             last_level: None,
             bus_down: false,
         }
+    }
+
+    /// A pipeline with only the envelope of implement `index` (an offline replay: it
+    /// cannot switch implements, so the others are not generated).
+    pub fn with_one_envelope(
+        cfg: &VehicleConfig,
+        model: ModelKind,
+        envelope: Envelope,
+        index: usize,
+    ) -> Pipeline {
+        let monitor = Monitor::with_one(MonitorConfig::default(), envelope, index);
+        Pipeline::with_monitor(cfg, model, monitor)
     }
 
     /// The bus went away (or came back): statuses say so, and while it is down the

@@ -207,6 +207,11 @@ pub const VALUE_NAMES: [&str; 14] = [
 
 /// Flag bits in words, as tools and the display show them.
 pub fn flag_words(flags: u32) -> Vec<&'static str> {
+    flag_word_iter(flags).collect()
+}
+
+/// [`flag_words`] without a `Vec` (per status in a timeline).
+pub fn flag_word_iter(flags: u32) -> impl Iterator<Item = &'static str> {
     use crate::estimator::flags as ef;
     const NAMES: [(u32, &str); 11] = [
         (ef::STALE_INCLINATION, "NO INCLINOMETER DATA"),
@@ -223,9 +228,8 @@ pub fn flag_words(flags: u32) -> Vec<&'static str> {
     ];
     NAMES
         .iter()
-        .filter(|(b, _)| flags & b != 0)
+        .filter(move |(b, _)| flags & b != 0)
         .map(|(_, n)| *n)
-        .collect()
 }
 
 impl StabilityStatus {

@@ -50,14 +50,63 @@ impl std::fmt::Display for LineError {
 
 impl std::error::Error for LineError {}
 
+/// Bad lines in a row after which the input is taken for something else than a candump
+/// log (a binary file, the wrong file): the tools stop with [`NotALog`] instead of
+/// reporting 0 frames and thousands of bad lines.
+pub const NOT_A_LOG_RUN: u64 = 100;
+
+/// Tracks the current run of bad lines; a good line ends it.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct BadRun {
+    first: Option<LineError>,
+    len: u64,
+}
+
+impl BadRun {
+    /// A line parsed: the run is over.
+    #[inline]
+    pub fn good(&mut self) {
+        self.first = None;
+        self.len = 0;
+    }
+
+    /// A bad line: `Err` once [`NOT_A_LOG_RUN`] of them came in a row.
+    pub fn bad(&mut self, e: LineError) -> Result<(), NotALog> {
+        let first = *self.first.get_or_insert(e);
+        self.len += 1;
+        if self.len >= NOT_A_LOG_RUN {
+            return Err(NotALog {
+                first,
+                last_line: e.line,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The input is not a candump log: a run of bad lines from `first` to `last_line`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NotALog {
+    pub first: LineError,
+    pub last_line: usize,
+}
+
+impl std::fmt::Display for NotALog {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "not a candump log: lines {} to {} are all bad (line {}: {}); rollwatch reads \
+             candump -l and -L logs and what candump prints on a terminal",
+            self.first.line, self.last_line, self.first.line, self.first.reason
+        )
+    }
+}
+
+impl std::error::Error for NotALog {}
+
 #[inline]
 fn hex(b: u8) -> Option<u8> {
-    match b {
-        b'0'..=b'9' => Some(b - b'0'),
-        b'a'..=b'f' => Some(b - b'a' + 10),
-        b'A'..=b'F' => Some(b - b'A' + 10),
-        _ => None,
-    }
+    Some(HEX[usize::from(b)]).filter(|&d| d < 16)
 }
 
 /// Parses one line (without its newline).
@@ -205,8 +254,62 @@ pub fn parse_display_line(line: &str) -> Result<(Record<'_>, bool), &'static str
     Ok((Record::Frame(LogFrame { iface, frame }), timed))
 }
 
+/// The value of each hex digit, 0xFF for any other byte.
+const HEX: [u8; 256] = {
+    let mut t = [0xFF; 256];
+    let mut i = 0;
+    while i < 10 {
+        t[b'0' as usize + i] = i as u8;
+        i += 1;
+    }
+    let mut i = 0;
+    while i < 6 {
+        t[b'a' as usize + i] = 10 + i as u8;
+        t[b'A' as usize + i] = 10 + i as u8;
+        i += 1;
+    }
+    t
+};
+
+/// The common frame, `XXXXXXXX#` and up to 8 whole bytes (a 29-bit data frame), read
+/// without branching per digit; `None` for anything else, left to [`parse_frame`]'s
+/// general path (which also says what is wrong).
+#[inline]
+fn parse_extended_data_frame(b: &[u8], t_ns: i64) -> Option<Frame> {
+    let (digits, rest) = b.split_first_chunk::<8>()?;
+    let (&hash, data) = rest.split_first()?;
+    if hash != b'#' || data.len() % 2 != 0 || data.len() > 16 {
+        return None;
+    }
+    let mut invalid = 0u8;
+    let mut id = 0u32;
+    for &c in digits {
+        let d = HEX[usize::from(c)];
+        invalid |= d;
+        id = (id << 4) | u32::from(d & 0x0F);
+    }
+    let mut frame = Frame {
+        id,
+        extended: true,
+        kind: FrameKind::Data,
+        len: (data.len() / 2) as u8,
+        data: [0; 8],
+        t_ns,
+    };
+    for (byte, pair) in frame.data.iter_mut().zip(data.chunks_exact(2)) {
+        let (hi, lo) = (HEX[usize::from(pair[0])], HEX[usize::from(pair[1])]);
+        invalid |= hi | lo;
+        *byte = (hi << 4) | (lo & 0x0F);
+    }
+    // A digit is at most 0x0F; the error flag and ids above 29 bits take the long way.
+    (invalid & 0xF0 == 0 && id <= 0x1FFF_FFFF).then_some(frame)
+}
+
 /// Parses `ID#DATA` (the cansend syntax, classic CAN only).
 pub fn parse_frame(b: &[u8], t_ns: i64) -> Result<Frame, &'static str> {
+    if let Some(f) = parse_extended_data_frame(b, t_ns) {
+        return Ok(f);
+    }
     let hash = b
         .iter()
         .position(|&c| c == b'#')
@@ -338,6 +441,50 @@ pub struct ReadCounts {
     pub untimed: u64,
 }
 
+/// One line (without its newline) as a record, counted in `counts`.
+fn classify<'a>(
+    line: &'a [u8],
+    line_no: usize,
+    display_format: bool,
+    counts: &mut ReadCounts,
+    last_untimed: &mut bool,
+) -> Result<Record<'a>, LineError> {
+    *last_untimed = false;
+    let bad = |counts: &mut ReadCounts, reason| {
+        counts.bad += 1;
+        Err(LineError {
+            line: line_no,
+            reason,
+        })
+    };
+    let Ok(line) = std::str::from_utf8(line) else {
+        return bad(counts, "line is not valid UTF-8");
+    };
+    let parsed = match parse_line(line) {
+        Err(_) if display_format && !line.contains('#') => {
+            parse_display_line(line).map(|(rec, timed)| {
+                if matches!(rec, Record::Frame(_)) && !timed {
+                    *last_untimed = true;
+                    counts.untimed += 1;
+                }
+                rec
+            })
+        }
+        other => other,
+    };
+    match parsed {
+        Ok(rec) => {
+            match rec {
+                Record::Frame(_) => counts.frames += 1,
+                Record::Comment(_) => counts.comments += 1,
+                Record::Blank => counts.blank += 1,
+            }
+            Ok(rec)
+        }
+        Err(reason) => bad(counts, reason),
+    }
+}
+
 /// The longest line a log may have, bytes (a candump line of a classic frame is under
 /// 60); a longer one is counted as bad and skipped without being held in memory.
 pub const MAX_LINE_BYTES: usize = 4096;
@@ -351,6 +498,9 @@ pub struct LogReader<R> {
     buf: Vec<u8>,
     /// The line in `buf` was returned: the next call starts a new one.
     returned: bool,
+    /// Bytes of the input's buffer the line last returned lies in (parsed in place),
+    /// consumed at the next call.
+    pending: usize,
     /// Inside a line longer than [`MAX_LINE_BYTES`]: discarding up to its newline.
     skipping: bool,
     /// Also read candump's display format ([`parse_display_line`]).
@@ -367,6 +517,7 @@ impl<R: BufRead> LogReader<R> {
             input,
             buf: Vec::with_capacity(128),
             returned: false,
+            pending: 0,
             skipping: false,
             display_format: false,
             last_untimed: false,
@@ -424,9 +575,25 @@ impl<R: BufRead> LogReader<R> {
     /// `Some(Ok(Err(line_error)))` for a line that did not parse.
     #[allow(clippy::type_complexity)]
     pub fn next_record(&mut self) -> Option<io::Result<Result<Record<'_>, LineError>>> {
+        if self.pending > 0 {
+            self.input.consume(self.pending);
+            self.pending = 0;
+        }
         if self.returned {
             self.buf.clear();
             self.returned = false;
+        }
+        // The common case: a whole line in the input's buffer, parsed where it lies (it is
+        // consumed at the next call). Else it is gathered in `buf`.
+        if self.buf.is_empty() && !self.skipping {
+            let whole = match self.input.fill_buf() {
+                Ok(avail) => memchr::memchr(b'\n', avail).filter(|&i| i <= MAX_LINE_BYTES),
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => None,
+                Err(e) => return Some(Err(e)),
+            };
+            if let Some(i) = whole {
+                return Some(self.line_in_place(i));
+            }
         }
         match self.fill_line() {
             Ok(true) => {}
@@ -436,59 +603,44 @@ impl<R: BufRead> LogReader<R> {
         self.returned = true;
         self.line_no += 1;
         self.counts.lines += 1;
-        let bad = |me: &mut Self, reason: &'static str| {
-            me.counts.bad += 1;
-            Some(Ok(Err(LineError {
-                line: me.line_no,
-                reason,
-            })))
-        };
         if self.skipping {
             self.skipping = false;
-            return bad(self, "line longer than 4096 bytes");
+            self.counts.bad += 1;
+            return Some(Ok(Err(LineError {
+                line: self.line_no,
+                reason: "line longer than 4096 bytes",
+            })));
         }
         let end = self.buf.len() - usize::from(self.buf.last() == Some(&b'\n'));
-        let line = match std::str::from_utf8(&self.buf[..end]) {
-            Ok(l) => l,
-            Err(_) => {
-                self.counts.bad += 1;
-                return Some(Ok(Err(LineError {
-                    line: self.line_no,
-                    reason: "line is not valid UTF-8",
-                })));
-            }
-        };
-        self.last_untimed = false;
-        let parsed = match parse_line(line) {
-            Err(_) if self.display_format && !line.contains('#') => {
-                parse_display_line(line).map(|(rec, timed)| {
-                    if matches!(rec, Record::Frame(_)) && !timed {
-                        self.last_untimed = true;
-                        self.counts.untimed += 1;
-                    }
-                    rec
-                })
-            }
-            other => other,
-        };
-        let r = match parsed {
-            Ok(rec) => {
-                match rec {
-                    Record::Frame(_) => self.counts.frames += 1,
-                    Record::Comment(_) => self.counts.comments += 1,
-                    Record::Blank => self.counts.blank += 1,
-                }
-                Ok(rec)
-            }
-            Err(reason) => {
-                self.counts.bad += 1;
-                Err(LineError {
-                    line: self.line_no,
-                    reason,
-                })
-            }
-        };
-        Some(Ok(r))
+        Some(Ok(classify(
+            &self.buf[..end],
+            self.line_no,
+            self.display_format,
+            &mut self.counts,
+            &mut self.last_untimed,
+        )))
+    }
+
+    /// The line of `i` bytes (then a newline) at the start of the input's buffer, parsed
+    /// where it lies. The buffer is asked for again: one that was not consumed is not
+    /// refilled, so it holds the same bytes.
+    fn line_in_place(&mut self, i: usize) -> io::Result<Result<Record<'_>, LineError>> {
+        let avail = self.input.fill_buf()?;
+        if avail.get(i) != Some(&b'\n') {
+            return Err(io::Error::other(
+                "the input's buffer changed without being consumed",
+            ));
+        }
+        self.pending = i + 1;
+        self.line_no += 1;
+        self.counts.lines += 1;
+        Ok(classify(
+            &avail[..i],
+            self.line_no,
+            self.display_format,
+            &mut self.counts,
+            &mut self.last_untimed,
+        ))
     }
 
     /// The number of the line last read.
@@ -591,11 +743,13 @@ mod tests {
         assert_eq!(r.counts.lines, 5);
     }
 
-    /// Gives its chunks one by one, with a timeout between each: a pipe whose writer
-    /// stalls in the middle of lines.
+    /// Gives its chunks one by one, with a timeout before each (as a reader with a read
+    /// timeout does when it has to read: a pipe whose writer stalls in the middle of
+    /// lines); a chunk not yet consumed is given again without I/O, as `BufReader` does.
     struct Stalling {
         chunks: Vec<Vec<u8>>,
-        timed_out: bool,
+        /// The first chunk was given (it is in the buffer).
+        buffered: bool,
     }
 
     impl io::Read for Stalling {
@@ -606,11 +760,10 @@ mod tests {
 
     impl io::BufRead for Stalling {
         fn fill_buf(&mut self) -> io::Result<&[u8]> {
-            if !self.timed_out && !self.chunks.is_empty() {
-                self.timed_out = true;
+            if !self.buffered && !self.chunks.is_empty() {
+                self.buffered = true;
                 return Err(io::ErrorKind::TimedOut.into());
             }
-            self.timed_out = false;
             Ok(self.chunks.first().map_or(&[][..], |c| c.as_slice()))
         }
 
@@ -619,6 +772,7 @@ mod tests {
             c.drain(..n);
             if c.is_empty() {
                 self.chunks.remove(0);
+                self.buffered = false;
             }
         }
     }
@@ -634,7 +788,7 @@ mod tests {
             .collect();
         let mut r = LogReader::new(Stalling {
             chunks,
-            timed_out: false,
+            buffered: false,
         });
         let mut frames = vec![];
         let mut timeouts = 0;

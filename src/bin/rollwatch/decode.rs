@@ -8,7 +8,7 @@ use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 
-use rollwatch::can::candump::{LogReader, Record};
+use rollwatch::can::candump::{BadRun, LogReader, Record};
 use rollwatch::can::input::SensorInput;
 use rollwatch::can::j1939::J1939Id;
 use rollwatch::can::message::{FieldValue, MessageKind};
@@ -18,8 +18,6 @@ use rollwatch::vehicle::VehicleConfig;
 
 /// How many bad lines are shown at most (the rest are counted).
 const BAD_LINES_SHOWN: usize = 20;
-/// This many bad lines in a row: not a candump log (a binary file, the wrong file).
-const BAD_RUN_LIMIT: u64 = 100;
 
 #[derive(Clone, Copy, PartialEq, Eq)]
 pub enum DecodeFormat {
@@ -208,7 +206,7 @@ pub fn run(
     let mut by_pgn: BTreeMap<(u32, u8), u64> = BTreeMap::new();
     let mut standard_frames = 0u64;
     let mut shown_bad = 0usize;
-    let mut bad_run: Option<(usize, u64, &'static str)> = None;
+    let mut bad_run = BadRun::default();
     let mut first_t: Option<i64> = None;
     let mut last_t = 0i64;
 
@@ -222,20 +220,13 @@ pub fn run(
                     eprintln!("rollwatch: {source_name}:{}: skipped: {}", e.line, e.reason);
                 }
                 shown_bad += 1;
-                let run = bad_run.get_or_insert((e.line, 0, e.reason));
-                run.1 += 1;
-                if run.1 >= BAD_RUN_LIMIT {
-                    return Err(DecodeError::NotALog(format!(
-                        "{source_name}: not a candump log: lines {} to {} are all bad (line {}: {}); \
-                         rollwatch reads candump -l and -L logs and what candump prints on a \
-                         terminal",
-                        run.0, e.line, run.0, run.2
-                    )));
+                if let Err(n) = bad_run.bad(e) {
+                    return Err(DecodeError::NotALog(format!("{source_name}: {n}")));
                 }
                 continue;
             }
         };
-        bad_run = None;
+        bad_run.good();
         let untimed = reader.last_untimed();
         let f = lf.frame;
         if !untimed {

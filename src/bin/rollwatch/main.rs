@@ -300,11 +300,11 @@ enum TimelineArg {
 }
 
 impl TimelineArg {
-    fn format(self) -> rollwatch::replay::TimelineFormat {
+    fn format(self) -> rollwatch::timeline::TimelineFormat {
         match self {
-            TimelineArg::Csv => rollwatch::replay::TimelineFormat::Csv,
-            TimelineArg::Jsonl => rollwatch::replay::TimelineFormat::Jsonl,
-            TimelineArg::Cbor => rollwatch::replay::TimelineFormat::Cbor,
+            TimelineArg::Csv => rollwatch::timeline::TimelineFormat::Csv,
+            TimelineArg::Jsonl => rollwatch::timeline::TimelineFormat::Jsonl,
+            TimelineArg::Cbor => rollwatch::timeline::TimelineFormat::Cbor,
         }
     }
 }
@@ -343,8 +343,16 @@ impl From<config::ConfigError> for Failure {
     }
 }
 
+impl From<String> for Failure {
+    fn from(message: String) -> Self {
+        Failure::new(1, message)
+    }
+}
+
 /// Exit status of a missing input file, the same for every command (sysexits EX_NOINPUT).
 const EXIT_NO_INPUT: u8 = 66;
+/// Exit status of an input that is not a candump log (sysexits EX_DATAERR).
+const EXIT_NOT_A_LOG: u8 = 65;
 
 /// A missing input file is exit 66 everywhere, said before anything else happens.
 fn require_input(path: &Path, what: &str) -> Result<(), Failure> {
@@ -415,10 +423,9 @@ fn main() -> ExitCode {
                     format.map(TimelineArg::format),
                     implement.as_deref(),
                 )
-                .map_err(|e| Failure::new(1, e))
             }),
             (false, Some(iface)) if speed >= 0.0 && speed.is_finite() => {
-                replay_cmd::onto(&log, &iface, speed, looping, &map).map_err(|e| Failure::new(1, e))
+                replay_cmd::onto(&log, &iface, speed, looping, &map)
             }
             (false, Some(_)) => Err(Failure::new(2, "--speed must be >= 0")),
             _ => Err(Failure::new(2, "give --offline or --onto IFACE")),
@@ -517,7 +524,7 @@ fn decode_cmd(
         // A closed pipe (`| head`) is not an error.
         Err(decode::DecodeError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         Err(decode::DecodeError::Io(e)) => Err(Failure::new(1, format!("{name}: {e}"))),
-        Err(decode::DecodeError::NotALog(m)) => Err(Failure::new(65, m)),
+        Err(decode::DecodeError::NotALog(m)) => Err(Failure::new(EXIT_NOT_A_LOG, m)),
     }
 }
 

@@ -2,14 +2,17 @@
 //! interface with its recorded timing.
 
 use std::collections::HashMap;
-use std::io::{BufRead, IsTerminal, Write};
+use std::io::{IsTerminal, Write};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use rollwatch::can::candump::{LogReader, Record};
+use rollwatch::can::candump::{BadRun, LogReader, Record};
 use rollwatch::can::socket::CanSender;
-use rollwatch::replay::{TimelineFormat, TimelineWriter, pipeline_for, replay};
+use rollwatch::replay::{ReplayError, pipeline_for, replay};
+
+use crate::{EXIT_NOT_A_LOG, Failure};
+use rollwatch::timeline::{TimelineFormat, TimelineWriter};
 use rollwatch::vehicle::VehicleConfig;
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -18,56 +21,59 @@ extern "C" fn on_sigint(_: libc::c_int) {
     STOP.store(true, Ordering::Relaxed);
 }
 
-fn open(log: &Path) -> Result<(Box<dyn BufRead>, u64), String> {
-    if log.as_os_str() == "-" {
-        return Ok((Box::new(std::io::BufReader::new(std::io::stdin())), 0));
-    }
-    let f = std::fs::File::open(log).map_err(|e| format!("{}: {e}", log.display()))?;
-    let len = f.metadata().map(|m| m.len()).unwrap_or(0);
-    Ok((Box::new(std::io::BufReader::with_capacity(1 << 16, f)), len))
+/// The log (`-`: standard input) and its length when known. A `BufReader` of its own
+/// type, so that reading a line is inlined; only refills go through the `dyn Read`.
+fn open(log: &Path) -> Result<(std::io::BufReader<Counting>, u64), String> {
+    let (inner, len): (Box<dyn std::io::Read>, u64) = if log.as_os_str() == "-" {
+        (Box::new(std::io::stdin()), 0)
+    } else {
+        let f = std::fs::File::open(log).map_err(|e| format!("{}: {e}", log.display()))?;
+        let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+        (Box::new(f), len)
+    };
+    let input = Counting {
+        inner,
+        bar: None,
+        n: 0,
+    };
+    Ok((std::io::BufReader::with_capacity(1 << 16, input), len))
 }
 
 /// Counts bytes read, for the progress bar.
-struct Counting<R> {
-    inner: R,
+struct Counting {
+    inner: Box<dyn std::io::Read>,
     bar: Option<indicatif::ProgressBar>,
     n: u64,
 }
 
-impl<R: std::io::Read> std::io::Read for Counting<R> {
+impl std::io::Read for Counting {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         let k = self.inner.read(buf)?;
         self.n += k as u64;
         if let Some(b) = &self.bar {
-            if self.n & 0xFFFFF < k as u64 {
-                b.set_position(self.n);
-            }
+            b.set_position(self.n);
         }
         Ok(k)
     }
 }
 
-impl<R: BufRead> BufRead for Counting<R> {
-    fn fill_buf(&mut self) -> std::io::Result<&[u8]> {
-        self.inner.fill_buf()
-    }
-    fn consume(&mut self, amt: usize) {
-        self.n += amt as u64;
-        if let Some(b) = &self.bar {
-            if self.n & 0xFFFFF < amt as u64 {
-                b.set_position(self.n);
-            }
-        }
-        self.inner.consume(amt)
-    }
+/// Where the offline timeline goes, in which format.
+struct TimelineSink {
+    format: TimelineFormat,
+    /// Unbuffered: the [`TimelineWriter`] gathers its rows itself, on a thread of its own.
+    out: Box<dyn Write + Send>,
+    /// For messages: the path or "standard output".
+    name: String,
+    /// The file the output replaces, being deleted.
+    _discard: Option<Discard>,
 }
 
-/// Where the offline timeline goes and in which format: `--format` when given, else the
-/// file's extension (.csv, .jsonl, .cbor), else CSV (`-`, /dev/null, a name without one).
+/// `--format` when given, else the file's extension (.csv, .jsonl, .cbor), else CSV
+/// (`-`, /dev/null, a name without one).
 fn timeline_sink(
     out: Option<&Path>,
     format: Option<TimelineFormat>,
-) -> Result<(TimelineFormat, Box<dyn Write>, String), String> {
+) -> Result<TimelineSink, String> {
     let named = out.filter(|p| p.as_os_str() != "-");
     let format = match (format, named.and_then(|p| p.extension())) {
         (Some(f), _) => f,
@@ -83,20 +89,87 @@ fn timeline_sink(
         }
     };
     Ok(match named {
-        None => (
+        None => TimelineSink {
             format,
-            Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
-            "standard output".into(),
-        ),
+            out: Box::new(std::io::stdout()),
+            name: "standard output".into(),
+            _discard: None,
+        },
         Some(p) => {
-            let file = std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?;
-            (
+            let (file, discard) =
+                create_replacing(p).map_err(|e| format!("{}: {e}", p.display()))?;
+            TimelineSink {
                 format,
-                Box::new(std::io::BufWriter::with_capacity(1 << 16, file)),
-                p.display().to_string(),
-            )
+                out: Box::new(file),
+                name: p.display().to_string(),
+                _discard: discard,
+            }
         }
     })
+}
+
+/// The previous file at an output's path, being deleted on a thread of its own; waited
+/// for when dropped, so that none is left behind however the replay ends.
+struct Discard(Option<std::thread::JoinHandle<()>>);
+
+impl Drop for Discard {
+    fn drop(&mut self) {
+        if let Some(h) = self.0.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// `File::create(path)`, except that a previous timeline there (a regular file of ours,
+/// with no other link) is renamed aside and deleted on a thread of its own: truncating
+/// a 200 MB file in place blocks for 0.1–0.15 s on ext4 (its blocks are discarded), a
+/// third of a whole replay. What a reader sees is the same as with truncation: the path
+/// holds the new, growing timeline from the start; its permissions are the old file's.
+/// Anything else (a symlink, a device like /dev/null, a file of another user, a folder
+/// we may not write in) is opened and truncated as usual.
+fn create_replacing(path: &Path) -> std::io::Result<(std::fs::File, Option<Discard>)> {
+    use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
+    let old = std::fs::symlink_metadata(path).ok().filter(|m| {
+        // SAFETY: geteuid has no preconditions.
+        m.file_type().is_file() && m.nlink() == 1 && m.uid() == unsafe { libc::geteuid() }
+    });
+    if let Some(m) = old {
+        let mut aside = path.as_os_str().to_owned();
+        aside.push(format!(".rollwatch-old-{}", std::process::id()));
+        let aside = std::path::PathBuf::from(aside);
+        if std::fs::rename(path, &aside).is_ok() {
+            let mode = m.permissions().mode() & 0o7777;
+            let created = std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .mode(mode)
+                .open(path);
+            let file = match created {
+                Ok(f) => f,
+                Err(e) => {
+                    // Put the old file back: nothing changed.
+                    let _ = std::fs::rename(&aside, path);
+                    return Err(e);
+                }
+            };
+            // The umask may have narrowed the mode: the old file's, exactly.
+            let _ = file.set_permissions(std::fs::Permissions::from_mode(mode));
+            let discard = std::thread::Builder::new().name("discard".into()).spawn({
+                let aside = aside.clone();
+                move || {
+                    let _ = std::fs::remove_file(aside);
+                }
+            });
+            return Ok(match discard {
+                Ok(h) => (file, Some(Discard(Some(h)))),
+                Err(_) => {
+                    let _ = std::fs::remove_file(aside);
+                    (file, None)
+                }
+            });
+        }
+    }
+    Ok((std::fs::File::create(path)?, None))
 }
 
 /// The implement of the scenario a log comes with (`X.toml` beside `X.log`), if any.
@@ -118,8 +191,8 @@ pub fn offline(
     out: Option<&Path>,
     format: Option<TimelineFormat>,
     implement: Option<&str>,
-) -> Result<(), String> {
-    let (input, len) = open(log)?;
+) -> Result<(), Failure> {
+    let (mut input, len) = open(log)?;
     let bar = (std::io::stderr().is_terminal() && len > 8 << 20).then(|| {
         let b = indicatif::ProgressBar::new(len);
         b.set_style(
@@ -130,11 +203,7 @@ pub fn offline(
         );
         b
     });
-    let input = Counting {
-        inner: input,
-        bar: bar.clone(),
-        n: 0,
-    };
+    input.get_mut().bar = bar.clone();
     // The implement: --implement, else the scenario's the log comes with, else the
     // configuration's.
     let from_scenario = implement
@@ -150,8 +219,16 @@ pub fn offline(
         ),
     };
     let mut pipeline = pipeline_for(cfg, implement)?;
-    let (format, sink, sink_name) = timeline_sink(out, format)?;
-    let mut w = TimelineWriter::new(sink, format);
+    // `_discard` lives to the end: the file replaced is gone when the replay returns.
+    let TimelineSink {
+        format,
+        out: sink,
+        name: sink_name,
+        _discard,
+    } = timeline_sink(out, format)?;
+    let mut w = TimelineWriter::new(sink, format)
+        .in_background()
+        .map_err(|e| format!("cannot start the writing thread: {e}"))?;
     let started = Instant::now();
     let mut shown = 0;
     let name = log.display().to_string();
@@ -177,9 +254,12 @@ pub fn offline(
     );
     let finished = match result {
         Ok(sum) => w.finish().map(|_| sum),
-        Err(e) => match sink_error.take() {
-            Some(s) => Err(s),
-            None => return Err(format!("{name}: {e}")),
+        Err(e) => match (sink_error.take(), e) {
+            (Some(s), _) => Err(s),
+            (None, ReplayError::NotALog(n)) => {
+                return Err(Failure::new(EXIT_NOT_A_LOG, format!("{name}: {n}")));
+            }
+            (None, e) => return Err(format!("{name}: {e}").into()),
         },
     };
     if let Some(b) = bar {
@@ -189,7 +269,7 @@ pub fn offline(
         Ok(sum) => sum,
         // The reader of our output has seen enough (`| head`): end quietly, as cat does.
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
-        Err(e) => return Err(format!("{sink_name}: {e}")),
+        Err(e) => return Err(format!("{sink_name}: {e}").into()),
     };
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
@@ -220,7 +300,7 @@ pub fn onto(
     speed: f64,
     looping: bool,
     maps: &[String],
-) -> Result<(), String> {
+) -> Result<(), Failure> {
     // SAFETY: the handler only stores to an atomic.
     unsafe {
         libc::signal(libc::SIGINT, on_sigint as *const () as libc::sighandler_t);
@@ -242,23 +322,32 @@ pub fn onto(
         let (input, _) = open(log)?;
         let mut reader = LogReader::new(input);
         let mut t0: Option<(i64, Instant)> = None;
+        let mut bad_run = BadRun::default();
+        let mut shown = 0;
         while let Some(rec) = reader.next_record() {
             if STOP.load(Ordering::Relaxed) {
                 break 'outer;
             }
-            let lf = match rec.map_err(|e| e.to_string())? {
+            let lf = match rec.map_err(|e| format!("{}: {e}", log.display()))? {
                 Ok(Record::Frame(lf)) => lf,
                 Ok(_) => continue,
                 Err(e) => {
-                    eprintln!(
-                        "rollwatch: {}:{}: skipped: {}",
-                        log.display(),
-                        e.line,
-                        e.reason
-                    );
+                    if shown < 20 {
+                        eprintln!(
+                            "rollwatch: {}:{}: skipped: {}",
+                            log.display(),
+                            e.line,
+                            e.reason
+                        );
+                    }
+                    shown += 1;
+                    bad_run.bad(e).map_err(|n| {
+                        Failure::new(EXIT_NOT_A_LOG, format!("{}: {n}", log.display()))
+                    })?;
                     continue;
                 }
             };
+            bad_run.good();
             if lf.frame.kind == rollwatch::can::frame::FrameKind::Error {
                 continue;
             }
