@@ -13,7 +13,7 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 use crate::can::candump::{IfaceName, LogFrame};
-use crate::can::frame::Frame;
+use crate::can::frame::{Frame, FrameKind};
 use crate::clock::{monotonic_ns, wall_ns};
 use crate::config::DaemonSettings;
 use crate::control::{
@@ -626,7 +626,7 @@ pub fn run(
                 if let Some(r) = recorder.as_mut() {
                     r.record(&f);
                 }
-                if pipeline.bus_down() && source.is_up() {
+                if f.kind != FrameKind::Error && pipeline.bus_down() && source.is_up() {
                     // Traffic again after a bus-off (the controller recovered without the
                     // link going down): the bus is back.
                     tracing::info!("CAN traffic again: bus up");

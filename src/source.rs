@@ -320,7 +320,9 @@ impl LogSource {
 
 /// Where the daemon's frames come from.
 pub enum Source {
-    Can(Box<CanSource>),
+    /// A socket, and an error frame held back for the next call (a bus-off is said
+    /// first, as `Down`, and its frame handed over after).
+    Can(Box<CanSource>, Option<Frame>),
     Log(Box<LogSource>),
 }
 
@@ -337,7 +339,7 @@ impl Source {
                 let mut sc = SocketConfig::new(iface);
                 sc.filters = filters;
                 sc.read_timeout = timeout;
-                Source::Can(Box::new(CanSource::new(sc)))
+                Source::Can(Box::new(CanSource::new(sc)), None)
             }
             SourceSpec::Log {
                 path,
@@ -376,11 +378,22 @@ impl Source {
     /// The next event, blocking at most `max_wait`.
     pub fn next(&mut self, max_wait: Duration) -> Event {
         match self {
-            Source::Can(c) => match c.poll() {
+            Source::Can(_, held) if held.is_some() => {
+                held.take().map_or(Event::Idle(wall_ns()), Event::Frame)
+            }
+            // Error frames go on like any frame: counted by the input stage and recorded,
+            // as in a replay of the same traffic.
+            Source::Can(c, held) => match c.poll() {
                 SocketEvent::Frame(f) => Event::Frame(f),
                 SocketEvent::Timeout => Event::Idle(wall_ns()),
-                SocketEvent::BusError { bus_off: true, .. } => Event::Down("bus-off".into()),
-                SocketEvent::BusError { .. } => Event::Idle(wall_ns()),
+                SocketEvent::BusError {
+                    frame,
+                    bus_off: true,
+                } => {
+                    *held = Some(frame);
+                    Event::Down("bus-off".into())
+                }
+                SocketEvent::BusError { frame, .. } => Event::Frame(frame),
                 SocketEvent::Down { reason } => Event::Down(reason),
                 SocketEvent::Up => Event::Up,
             },
@@ -390,7 +403,7 @@ impl Source {
 
     pub fn is_up(&self) -> bool {
         match self {
-            Source::Can(c) => c.is_up(),
+            Source::Can(c, _) => c.is_up(),
             Source::Log(_) => true,
         }
     }
@@ -401,7 +414,7 @@ impl Source {
     pub fn now(&self) -> i64 {
         match self {
             Source::Log(l) => l.now_log(),
-            Source::Can(_) => wall_ns(),
+            Source::Can(..) => wall_ns(),
         }
     }
 
@@ -409,7 +422,7 @@ impl Source {
     pub fn bad_lines(&self) -> u64 {
         match self {
             Source::Log(l) => l.bad_lines,
-            Source::Can(_) => 0,
+            Source::Can(..) => 0,
         }
     }
 }

@@ -768,6 +768,47 @@ mod daemon_on_vcan {
         ip("link del vcanunit");
     }
 
+    /// Error frames that are not bus-off (a controller's error-passive report, a
+    /// protocol violation) are counted by `rollwatch status` as in a replay of the same
+    /// traffic — they used to vanish on live CAN (`Event::Idle`), 0 error frames shown —
+    /// and recorded in the black box; the level and the statuses go on.
+    #[test]
+    fn error_frames_are_counted_and_recorded_on_live_can() {
+        if !have_vcan("vcan0") {
+            return;
+        }
+        let iface = "rwerr";
+        fresh_vcan(iface);
+        let (cfg, prefix) = isolated_config("err");
+        let rec = cfg.with_file_name("black-box.log");
+        let node = node(&prefix);
+        let daemon = start(&cfg, iface, Some(&rec));
+        let sub = status_subscriber(&node);
+        let tx = CanSender::open(iface).unwrap();
+        wait_for_status(&sub, Some(&tx), &|s| s.level == 0, "OK on a 10° slope");
+        send_error_frame(iface, 0x04); // CAN_ERR_CRTL
+        send_error_frame(iface, 0x08); // CAN_ERR_PROT
+        send_error_frame(iface, 0x80); // CAN_ERR_BUSERROR
+        let after = wait_for_status(&sub, Some(&tx), &|s| s.level == 0, "OK after the errors");
+        assert_eq!(after.flags & daemon_flags::BUS_DOWN, 0);
+        let o = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+            .arg("status")
+            .arg("--json")
+            .arg("--config")
+            .arg(&cfg)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["error_frames"], 3, "{v}");
+        term(daemon);
+        let text = std::fs::read_to_string(&rec).unwrap();
+        for id in ["20000004#", "20000008#", "20000080#"] {
+            assert!(text.contains(id), "{id} not in the black box:\n{text}");
+        }
+        ip(&format!("link del {iface}"));
+    }
+
     #[test]
     fn bus_off_error_frame_gives_fault_bus_down_then_recovery_on_traffic() {
         if !have_vcan("vcan0") {

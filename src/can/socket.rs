@@ -51,9 +51,10 @@ pub enum SocketEvent {
     Frame(Frame),
     /// Nothing arrived within the read timeout (or the link is still down).
     Timeout,
-    /// An error frame: counted; `bus_off` also marks the link down until the controller
-    /// restarts or a frame arrives.
-    BusError { class: u32, bus_off: bool },
+    /// An error frame (its id the error class bits, its data the details): counted;
+    /// `bus_off` also marks the link down until the controller restarts or a frame
+    /// arrives.
+    BusError { frame: Frame, bus_off: bool },
     /// The interface went away or down; the source will reopen it.
     Down { reason: String },
     /// The interface is (back) up and open.
@@ -200,8 +201,19 @@ impl CanSource {
             } else {
                 tracing::debug!(iface = %self.cfg.iface, class, "CAN error frame");
             }
+            let d = frame.data();
+            let n = d.len().min(8);
+            let mut e = Frame {
+                id: class,
+                extended: true,
+                kind: FrameKind::Error,
+                len: n as u8,
+                data: [0; 8],
+                t_ns,
+            };
+            e.data[..n].copy_from_slice(&d[..n]);
             return SocketEvent::BusError {
-                class,
+                frame: e,
                 bus_off: class & ERR_BUSOFF != 0,
             };
         }
@@ -321,13 +333,11 @@ mod tests {
         let mut s = source();
         let e = CanErrorFrame::new_error(ERR_BUSOFF, &[0; 8]).unwrap();
         let ev = s.on_frame(&CanFrame::Error(e), 1);
-        assert_eq!(
+        assert!(matches!(
             ev,
-            SocketEvent::BusError {
-                class: ERR_BUSOFF,
-                bus_off: true
-            }
-        );
+            SocketEvent::BusError { frame, bus_off: true }
+                if frame.id == ERR_BUSOFF && frame.kind == FrameKind::Error && frame.t_ns == 1
+        ));
         assert!(s.bus_off);
         assert_eq!((s.counters.error_frames, s.counters.bus_off), (1, 1));
         let e = CanErrorFrame::new_error(ERR_CRTL, &[0, 0x04, 0, 0, 0, 0, 0, 0]).unwrap();
