@@ -1,7 +1,7 @@
 /* rollwatch_status.h: the C layout of rollwatch's StabilityStatus, as published by
  * rollwatchd on the iceoryx2 service "rollwatch/status" (type name
  * "rollwatch.StabilityStatus.v2"). Kept in sync with src/status.rs by
- * tests/c_header.rs, which compiles a C program against this header and compares
+ * tests/it/c_header.rs, which compiles a C program against this header and compares
  * every offset and size with Rust's.
  *
  * Angles in degrees, NaN where unknown. frame_t_ns and publish_t_ns: ns since the Unix

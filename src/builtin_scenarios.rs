@@ -1,7 +1,7 @@
 //! The recorded scenarios of `replay/`, built into the binaries so that `rollwatch demo`
 //! and `rollwatch simulate NAME` work from any folder. Only their definitions are built
 //! in: a log is generated from its scenario when needed (the generator is deterministic;
-//! tests/scenarios.rs checks that the committed logs are exactly what it makes).
+//! tests/it/scenarios.rs checks that the committed logs are exactly what it makes).
 
 use std::path::{Path, PathBuf};
 

@@ -2,7 +2,7 @@
 //! FAULT on stale input and recovery, the worse of effective and terrain, time to limit,
 //! safe headings, implement switch.
 
-mod common;
+use crate::common;
 
 use common::*;
 use rollwatch::envelope::{Envelope, EnvelopeRequest};

@@ -2,9 +2,9 @@
 //! compute. Each test is an attack or an accident tried as a local user would try it —
 //! a stepped clock, a killed daemon, a second daemon, a foreign publisher, a planted
 //! envelope, a damaged iceoryx2 file — and one row of README's "What it survives" table
-//! (tests/survives_matrix.rs keeps the two in step).
+//! (tests/it/survives_matrix.rs keeps the two in step).
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};

@@ -156,7 +156,7 @@ fn cbor_file_decodes_to_the_same_envelope() {
 #[test]
 fn bad_config_exits_78_with_the_place() {
     let path = tmp("bad.toml");
-    let text = include_str!("../config/rollwatch.toml").replacen(
+    let text = include_str!("../../config/rollwatch.toml").replacen(
         "cg_height_m = 0.8",
         "cg_height_m = -0.8",
         1,

@@ -1,6 +1,6 @@
 //! The estimator on synthetic inputs with known truth (issue #5 acceptance).
 
-mod common;
+use crate::common;
 
 use common::*;
 use rollwatch::estimator::{Estimator, EstimatorConfig, flags};
@@ -189,7 +189,7 @@ fn slope_aspect_follows_heading_and_orientation() {
 fn mounting_misalignment_is_removed() {
     // A sensor mounted rolled 2° and pitched −1.5°: with that mounting configured, level
     // ground reads level.
-    let text = include_str!("../config/rollwatch.toml").replacen(
+    let text = include_str!("../../config/rollwatch.toml").replacen(
         "angle_convention = \"euler\"",
         "angle_convention = \"euler\"\nmounting_rpy_deg = [2.0, -1.5, 0.0]",
         1,

@@ -3,7 +3,7 @@
 //! pipeline exactly; a missing CAN interface gives FAULT "bus down"; SIGTERM exits 0 and
 //! leaves no shared memory behind.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -25,7 +25,7 @@ fn dir(tag: &str) -> PathBuf {
 fn config(d: &Path, prefix: &str) -> PathBuf {
     let text = format!(
         "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 50\n",
-        include_str!("../config/rollwatch.toml"),
+        include_str!("../../config/rollwatch.toml"),
         d.join("control.sock").display()
     );
     let p = d.join("rollwatch.toml");
@@ -179,7 +179,11 @@ fn invalid_configuration_exits_78_naming_the_key() {
     let p = d.join("bad.toml");
     std::fs::write(
         &p,
-        include_str!("../config/rollwatch.toml").replacen("mass_kg = 3000.0", "mass_kg = -1.0", 1),
+        include_str!("../../config/rollwatch.toml").replacen(
+            "mass_kg = 3000.0",
+            "mass_kg = -1.0",
+            1,
+        ),
     )
     .unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))

@@ -289,7 +289,7 @@ proptest! {
     /// Model C of a random symmetric tractor (centred CG) with the blocked heave (a
     /// hardening suspension) has a symmetric envelope to 1e-4° wherever its limits are
     /// below 45°. The paper's tractor is symmetric to 1e-6° with either heave
-    /// (tests/model_c.rs). Not asserted, and listed in docs/models.md as a limit: with
+    /// (tests/it/model_c.rs). Not asserted, and listed in docs/models.md as a limit: with
     /// the heave free, a soft suspension (light or tall tractors, large tanks, small
     /// actuators) softens toward saturation and the body can stand in more than one roll
     /// equilibrium; this property found envelopes that differ between σ and −σ by up to

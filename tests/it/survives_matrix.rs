@@ -1,9 +1,9 @@
 //! README's "What it survives" table is checked against the tests that actually run:
 //! every test it names exists (as `fn name(` in that file), every `survives_*` test of
-//! tests/robustness.rs and tests/integrity.rs is in the table, and every bench or fuzz
+//! tests/it/robustness.rs and tests/it/integrity.rs is in the table, and every bench or fuzz
 //! target it names exists.
 
-const README: &str = include_str!("../README.md");
+const README: &str = include_str!("../../README.md");
 
 /// The table's rows: everything between the section heading and the next heading.
 fn rows() -> Vec<&'static str> {
@@ -62,7 +62,7 @@ fn every_row_names_a_test_or_figure_that_exists() {
 #[test]
 fn every_survives_test_is_in_the_table() {
     let table: String = rows().join("\n");
-    for file in ["tests/robustness.rs", "tests/integrity.rs"] {
+    for file in ["tests/it/robustness.rs", "tests/it/integrity.rs"] {
         let mut found = 0;
         for line in read(file).lines() {
             if let Some(rest) = line.strip_prefix("fn survives_") {

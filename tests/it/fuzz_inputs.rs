@@ -97,7 +97,7 @@ proptest! {
 /// syntax errors.
 #[test]
 fn configuration_loader_survives_mutated_default() {
-    let base = include_str!("../config/rollwatch.toml");
+    let base = include_str!("../../config/rollwatch.toml");
     let mut runner = proptest::test_runner::TestRunner::new(config());
     runner
         .run(&(0..base.len(), any::<u8>()), |(pos, byte)| {

@@ -1,10 +1,10 @@
 //! What rollwatchd survives, on this host (no CAN needed): the daemon reads a live pipe
 //! (`--source log:-`, as `candump -L can0 | rollwatchd --source log:-` would feed it)
 //! and a subscriber in this process watches what it publishes. Each test is one row of
-//! README's "What it survives" table (tests/survives_matrix.rs keeps the two in step);
+//! README's "What it survives" table (tests/it/survives_matrix.rs keeps the two in step);
 //! the rows that need a bus run in the vcan VM (tests/vcan.rs).
 
-mod common;
+use crate::common;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -26,7 +26,7 @@ fn dir(tag: &str) -> PathBuf {
 fn config(d: &Path, prefix: &str, extra: &str) -> PathBuf {
     let text = format!(
         "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 50\n",
-        include_str!("../config/rollwatch.toml").replacen("model = \"B\"", extra, 1),
+        include_str!("../../config/rollwatch.toml").replacen("model = \"B\"", extra, 1),
         d.join("control.sock").display()
     );
     let p = d.join("rollwatch.toml");
@@ -539,7 +539,7 @@ fn survives_hostile_configuration_files_fifo_device_huge_and_long_names() {
         .unwrap()
         .set_len(200 << 20)
         .unwrap();
-    let base = include_str!("../config/rollwatch.toml");
+    let base = include_str!("../../config/rollwatch.toml");
     let long_name = d.join("long-name.toml");
     std::fs::write(
         &long_name,

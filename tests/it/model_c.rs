@@ -1,7 +1,7 @@
 //! Model C (suspended front axle, paper section 5 and Appendix) on the paper's tractor:
 //! the acceptance numbers, whole-vehicle equilibrium of every accepted state, C against
 //! B over the σ grid, and the same properties as model B. The reading is in
-//! docs/models.md; `cargo test --test model_c -- --nocapture` prints the figures.
+//! docs/models.md; `cargo test --test it model_c:: -- --nocapture` prints the figures.
 
 use std::path::Path;
 

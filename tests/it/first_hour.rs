@@ -2,7 +2,7 @@
 //! folder, a looping demo, pipes and `-`, decoding what `candump` prints, replay
 //! summaries that say what happened, the same exit status for the same situation.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -2,7 +2,7 @@
 //! down on a 5° slope is found by the two-position method, written into the
 //! configuration, and the estimator then reads the ground's true slope.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 
@@ -57,7 +57,7 @@ fn two_position_calibration_from_a_log_is_found_and_written() {
     let log_path = dir.join("cal.log");
     std::fs::write(&log_path, log).unwrap();
     let cfg_path = dir.join("rollwatch.toml");
-    std::fs::write(&cfg_path, include_str!("../config/rollwatch.toml")).unwrap();
+    std::fs::write(&cfg_path, include_str!("../../config/rollwatch.toml")).unwrap();
 
     let o = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
         .args(["calibrate", "two-position", "--config"])

@@ -6,7 +6,7 @@ use std::path::Path;
 use rollwatch::config::{ConfigError, parse};
 use rollwatch::vehicle::ModelKind;
 
-const DEFAULT: &str = include_str!("../config/rollwatch.toml");
+const DEFAULT: &str = include_str!("../../config/rollwatch.toml");
 
 fn with(from: &str, to: &str) -> String {
     assert!(

@@ -34,7 +34,7 @@ impl Rig {
         let d = std::env::temp_dir().join(format!("rollwatch-disp-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         let prefix = format!("rwdt{}{tag}_", std::process::id());
-        let text = include_str!("../config/rollwatch.toml").replacen(
+        let text = include_str!("../../config/rollwatch.toml").replacen(
             "active_implement = \"none\"",
             "active_implement = \"sprayer\"",
             1,

@@ -1,6 +1,6 @@
 //! The display's screens for OK, WARNING, DANGER and FAULT, rendered from its real view
 //! code into a terminal buffer and then to PNG. `ROLLWATCH_WRITE_SCREENSHOTS=1 cargo test
-//! --test display_screens` refreshes docs/screenshots/; otherwise they go to a temporary
+//! --test it display_screens::` refreshes docs/screenshots/; otherwise they go to a temporary
 //! folder and are only checked.
 
 use ratatui::Terminal;

@@ -11,7 +11,7 @@ use rollwatch::can::profile::{AngleConvention, Reading};
 use rollwatch::config::parse;
 use rollwatch::vehicle::VehicleConfig;
 
-const DEFAULT: &str = include_str!("../config/rollwatch.toml");
+const DEFAULT: &str = include_str!("../../config/rollwatch.toml");
 
 fn cfg(text: &str) -> VehicleConfig {
     parse(text, Path::new("test.toml")).unwrap()

@@ -14,7 +14,7 @@ fn json_mode_prints_every_field_with_its_type() {
         &cfg,
         format!(
             "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\n",
-            include_str!("../config/rollwatch.toml"),
+            include_str!("../../config/rollwatch.toml"),
             d.join("control.sock").display()
         ),
     )

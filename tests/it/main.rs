@@ -1,0 +1,34 @@
+//! The integration tests, one binary (one link instead of one per file): each module is
+//! what a `tests/NAME.rs` was. Apart: `tests/vcan.rs` (real SocketCAN, run in the VM by
+//! .ci/run) and `tests/no_alloc.rs` (a counting global allocator, alone in its process).
+//! `cargo test --test it MODULE::` runs one module.
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod c_header;
+mod can_decode;
+mod can_input;
+mod cli_calibrate;
+mod cli_decode;
+mod cli_demo;
+mod cli_envelope;
+mod config_errors;
+mod daemon;
+mod display_json;
+mod display_screens;
+mod display_tmux;
+mod envelope_cbor;
+mod envelope_properties;
+mod estimator;
+mod first_hour;
+mod fuzz_inputs;
+mod integrity;
+mod model_c;
+mod monitor;
+mod paper_numbers;
+mod real_logs;
+mod replay_offline;
+mod robustness;
+mod scenarios;
+mod survives_matrix;
