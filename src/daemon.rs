@@ -362,7 +362,7 @@ impl Switcher<'_> {
             return "error unknown request (expected: set NAME)".into();
         };
         let wanted = crate::replay::implement_index(self.cfg, Some(name)).ok();
-        let active = pipeline.monitor.active_index();
+        let active = pipeline.active_implement();
         let now = monotonic_ns();
         match self.policy.decide(peer, wanted, active, speed_mps, now) {
             Decision::Switch(to) => {
@@ -376,7 +376,7 @@ impl Switcher<'_> {
                     }
                 }
                 let from = implement_name(self.cfg, active);
-                pipeline.monitor.set_active(to);
+                pipeline.set_implement(to);
                 self.policy.switched(now);
                 self.counters.switches += 1;
                 self.counters.last = Some((peer.uid, peer.pid, wall_ns() / 1_000_000_000));
@@ -389,7 +389,7 @@ impl Switcher<'_> {
                     persisted = self.state.is_some(),
                     "active implement switched"
                 );
-                if let Err(e) = services.send_envelope(&pipeline.monitor.active().to_cbor()) {
+                if let Err(e) = services.send_envelope(&pipeline.active_envelope().to_cbor()) {
                     tracing::warn!(error = %e, "envelope not republished");
                 }
                 let _ = services
@@ -505,7 +505,7 @@ pub fn run(
         tracing::info!("stop requested during start-up");
         return Ok(());
     }
-    let envelope_blob = pipeline.monitor.active().to_cbor();
+    let envelope_blob = pipeline.active_envelope().to_cbor();
 
     let ice = crate::services::iceoryx2_config(settings).map_err(DaemonError::Failed)?;
     crate::services::warn_if_shared(&ice);
@@ -562,7 +562,7 @@ pub fn run(
     );
 
     let heartbeat = Duration::from_millis(settings.heartbeat_ms);
-    let filters = pipeline.input.can_filters().to_vec();
+    let filters = pipeline.can_filters().to_vec();
     let mut source = Source::open(&opts.source, filters, heartbeat).map_err(DaemonError::Failed)?;
     if !source.is_up() {
         tracing::warn!("CAN interface not available: publishing FAULT (bus down) and retrying");
@@ -580,8 +580,8 @@ pub fn run(
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
     tracing::info!(
         startup_ms = started.elapsed().as_millis() as u64,
-        envelopes = pipeline.monitor.envelopes().len(),
-        implement = implement_name(cfg, pipeline.monitor.active_index()),
+        envelopes = pipeline.envelope_count(),
+        implement = implement_name(cfg, pipeline.active_implement()),
         source = %opts.source,
         control_socket = %control_socket
             .as_ref()
@@ -720,7 +720,7 @@ pub fn run(
             };
             let mut resp = ControlResponse {
                 result: RESULT_OK,
-                active: pipeline.monitor.active_index() as u32,
+                active: pipeline.active_implement() as u32,
                 implement_count: implement_count as u32,
                 _pad: 0,
                 implements: names,
@@ -730,7 +730,7 @@ pub fn run(
                 resp.result = RESULT_BAD_REQUEST;
             }
             let c = &mut resp.counters;
-            let ic = pipeline.input.counters;
+            let ic = pipeline.counters();
             c.frames = ic.frames;
             c.used = ic.used;
             c.wrong_source = ic.wrong_source;
@@ -754,12 +754,12 @@ pub fn run(
             }
             c.record_lost_frames = recorder.as_ref().map_or(0, |r| r.lost);
             latency.fill(c);
-            let profiles = pipeline.input.profiles();
-            c.sensor_count = profiles.len().min(16) as u32;
-            for (i, p) in profiles.iter().take(16).enumerate() {
-                c.sensor_frames[i] = pipeline.input.per_sensor[i].frames;
+            c.sensor_count = 0;
+            for (i, (p, n)) in pipeline.sensors().take(16).enumerate() {
+                c.sensor_frames[i] = n.frames;
                 c.sensor_pgn[i] = p.layout.pgn();
                 c.sensor_sa[i] = p.source_address;
+                c.sensor_count = i as u32 + 1;
             }
             if let Err(e) = req.send_copy(resp) {
                 tracing::warn!(error = ?e, "control response not sent");
@@ -768,9 +768,9 @@ pub fn run(
     }
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
     tracing::info!(
-        frames = pipeline.input.counters.frames,
-        used = pipeline.input.counters.used,
-        wrong_source = pipeline.input.counters.wrong_source,
+        frames = pipeline.counters().frames,
+        used = pipeline.counters().used,
+        wrong_source = pipeline.counters().wrong_source,
         switches = switcher.counters.switches,
         "rollwatchd stopping"
     );

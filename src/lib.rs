@@ -13,6 +13,7 @@ pub mod config_source;
 pub mod control;
 pub mod control_socket;
 pub mod daemon;
+pub mod daemon_settings;
 pub mod display;
 pub mod display_terminal;
 pub mod envelope;

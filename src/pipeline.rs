@@ -4,7 +4,8 @@
 //! why an offline replay of the daemon's own recording reproduces its output exactly.
 
 use crate::can::frame::Frame;
-use crate::can::input::SensorInput;
+use crate::can::input::{InputCounters, MAX_SENSORS, SensorCounters, SensorInput};
+use crate::can::profile::SensorProfile;
 use crate::envelope::Envelope;
 use crate::estimator::{Estimator, EstimatorConfig};
 use crate::monitor::{Level, Monitor, MonitorConfig};
@@ -19,10 +20,12 @@ pub struct Output {
     pub level_changed: bool,
 }
 
+/// Its stages are private: callers drive it with frames and ticks and read what it
+/// exposes below, so what the core does is decided here, not by the daemon's loop.
 pub struct Pipeline {
-    pub input: SensorInput,
-    pub estimator: Estimator,
-    pub monitor: Monitor,
+    input: SensorInput,
+    estimator: Estimator,
+    monitor: Monitor,
     model: ModelKind,
     sequence: u64,
     last_frame_t_ns: i64,
@@ -75,6 +78,41 @@ impl Pipeline {
 
     pub fn bus_down(&self) -> bool {
         self.bus_down
+    }
+
+    /// The active implement's envelope index (0 the bare tractor).
+    pub fn active_implement(&self) -> usize {
+        self.monitor.active_index()
+    }
+
+    /// Switches to the envelope of implement `index`; false if the pipeline holds none.
+    pub fn set_implement(&mut self, index: usize) -> bool {
+        self.monitor.set_active(index)
+    }
+
+    /// The envelope in use.
+    pub fn active_envelope(&self) -> &Envelope {
+        self.monitor.active()
+    }
+
+    /// How many envelopes it holds (one per implement it can switch to).
+    pub fn envelope_count(&self) -> usize {
+        self.monitor.envelopes().len()
+    }
+
+    /// The kernel acceptance filters (id, mask) of the configured sensors.
+    pub fn can_filters(&self) -> heapless::Vec<(u32, u32), MAX_SENSORS> {
+        self.input.can_filters()
+    }
+
+    /// Where every frame went (each in exactly one bucket).
+    pub fn counters(&self) -> InputCounters {
+        self.input.counters
+    }
+
+    /// The configured sensors and each one's tallies, in configuration order.
+    pub fn sensors(&self) -> impl Iterator<Item = (&SensorProfile, &SensorCounters)> {
+        self.input.profiles().iter().zip(&self.input.per_sensor)
     }
 
     fn emit(&mut self, now_ns: i64, heartbeat: bool) -> Output {

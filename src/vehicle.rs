@@ -93,8 +93,8 @@ pub struct Suspension {
     /// Figure A1 is not in the paper: the default puts them at the wheels (t_f).
     pub actuator_lever_arm_m: f64,
     /// How the body heaves as it rolls: the reading of eq. (A2), see
-    /// [`crate::model::suspension::Heave`].
-    pub heave: crate::model::suspension::Heave,
+    /// [`Heave`].
+    pub heave: Heave,
     /// End of the actuators' stroke, as a roll of the body relative to the front wheels;
     /// the axle is rigid in roll past it. Not in the paper: the default is the pivoting
     /// axle's bump stop of Table 1 (8°).
@@ -131,7 +131,7 @@ pub struct VehicleConfig {
     pub layouts: Vec<crate::can::profile::CustomLayout>,
     /// `[daemon]` settings (defaults when absent).
     #[serde(skip)]
-    pub daemon: crate::config::DaemonSettings,
+    pub daemon: crate::daemon_settings::DaemonSettings,
 }
 
 impl VehicleConfig {
@@ -240,5 +240,25 @@ mod tests {
         let sum: f64 = loads.iter().sum();
         assert!((sum - 3000.0 * GRAVITY_MPS2).abs() < 1e-9);
         assert!(loads.iter().all(|&f| f > 0.0));
+    }
+}
+
+/// How the body moves vertically at the front while it rolls on the suspension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Heave {
+    /// The actuators' summed force stays equal to the front load.
+    #[default]
+    Free,
+    /// Pure roll (eq. A2 with Δl_L = −Δl_R); hydraulic lock when a gas volume reaches zero.
+    Blocked,
+}
+
+impl Heave {
+    pub fn label(self) -> &'static str {
+        match self {
+            Heave::Free => "free",
+            Heave::Blocked => "blocked",
+        }
     }
 }

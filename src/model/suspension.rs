@@ -22,29 +22,9 @@
 //! The gas follows the isentrope through (P_initial, V_initial) at every load (A1, A3);
 //! Table A1 gives no tank size, so the oil reserve is taken as never running out.
 
-use serde::{Deserialize, Serialize};
-
 use crate::vehicle::Suspension;
 
-/// How the body moves vertically at the front while it rolls on the suspension.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Heave {
-    /// The actuators' summed force stays equal to the front load.
-    #[default]
-    Free,
-    /// Pure roll (eq. A2 with Δl_L = −Δl_R); hydraulic lock when a gas volume reaches zero.
-    Blocked,
-}
-
-impl Heave {
-    pub fn label(self) -> &'static str {
-        match self {
-            Heave::Free => "free",
-            Heave::Blocked => "blocked",
-        }
-    }
-}
+pub use crate::vehicle::Heave;
 
 /// The lock is placed where the compressed gas is down to this share of V_stat: the
 /// pressure there is 10^(3k) times the static one, the moment some 10⁷ N·m, rigid for

@@ -1,0 +1,70 @@
+//! The `[daemon]` table of a configuration as plain data: what rollwatchd and the clients
+//! need to find each other and how the daemon runs. Apart from `config` (which parses and
+//! checks it) so that `vehicle`, which carries it, does not depend on the parser.
+
+use std::path::PathBuf;
+
+/// The daemon's control socket unless `[daemon] control_socket` says otherwise (systemd's
+/// RuntimeDirectory=rollwatch makes /run/rollwatch).
+pub const DEFAULT_CONTROL_SOCKET: &str = "/run/rollwatch/control.sock";
+/// The group whose members may switch the implement.
+pub const DEFAULT_ADMIN_GROUP: &str = "rollwatch-admin";
+
+/// Daemon settings (`[daemon]` in the configuration), with defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaemonSettings {
+    pub interface: String,
+    pub heartbeat_ms: u64,
+    pub status_service: String,
+    pub envelope_service: String,
+    pub control_service: String,
+    /// iceoryx2 file prefix and root path, to isolate instances (tests, displays).
+    pub iceoryx2_prefix: Option<String>,
+    pub iceoryx2_root_path: Option<String>,
+    /// Accepted for old configurations and ignored: envelopes are generated at every
+    /// start, never read from disk (a cached limit could have been planted).
+    pub cache_dir: Option<PathBuf>,
+    /// The control socket that takes implement switches (`None`: switching disabled).
+    pub control_socket: Option<PathBuf>,
+    /// Members of this group (and root) may switch the implement.
+    pub admin_group: String,
+    /// Where the active implement is persisted (default: systemd's $STATE_DIRECTORY;
+    /// neither: not persisted).
+    pub state_dir: Option<PathBuf>,
+    pub realtime: RealtimeSettings,
+    /// tracing filter (e.g. "info", "rollwatch=debug"); RUST_LOG and --log-level win.
+    pub log_level: Option<String>,
+}
+
+/// `[realtime]`: scheduling for the frame loop, applied at start.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RealtimeSettings {
+    /// SCHED_FIFO priority 1..=99; 0 leaves the normal scheduler.
+    pub priority: u8,
+    /// Pin the daemon to this CPU.
+    pub cpu: Option<usize>,
+    /// Lock all memory (no page faults on the frame path).
+    pub mlockall: bool,
+    /// Refuse to start when a setting cannot be applied (else: a warning).
+    pub required: bool,
+}
+
+impl Default for DaemonSettings {
+    fn default() -> Self {
+        DaemonSettings {
+            interface: "can0".into(),
+            heartbeat_ms: 100,
+            status_service: "rollwatch/status".into(),
+            envelope_service: "rollwatch/envelope".into(),
+            control_service: "rollwatch/control".into(),
+            iceoryx2_prefix: None,
+            iceoryx2_root_path: None,
+            cache_dir: None,
+            control_socket: Some(PathBuf::from(DEFAULT_CONTROL_SOCKET)),
+            admin_group: DEFAULT_ADMIN_GROUP.into(),
+            state_dir: None,
+            realtime: RealtimeSettings::default(),
+            log_level: None,
+        }
+    }
+}

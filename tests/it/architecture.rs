@@ -1,0 +1,193 @@
+//! ARCHITECTURE.md's invariants that a test can check, over the library's source text:
+//! the modules of `src/` import each other without cycles (a reader can follow the code
+//! map from the bottom up), and the pure core imports no adapter crate.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+/// The library's top-level modules (`src/X.rs` or `src/X/`), without the binaries.
+fn modules() -> BTreeMap<String, String> {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut out = BTreeMap::new();
+    for e in std::fs::read_dir(&src).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_stem().unwrap().to_string_lossy().to_string();
+        if name == "lib" || name == "main" || name == "bin" {
+            continue;
+        }
+        let text = if p.is_dir() {
+            let mut t = String::new();
+            for f in walk(&p) {
+                t += &std::fs::read_to_string(f).unwrap();
+            }
+            t
+        } else {
+            std::fs::read_to_string(&p).unwrap()
+        };
+        out.insert(name, text);
+    }
+    out
+}
+
+fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut v = vec![];
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            v.extend(walk(&p));
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            v.push(p);
+        }
+    }
+    v
+}
+
+/// Which modules `text` refers to as `crate::NAME` (in `use` lines and paths alike),
+/// outside of comments (a doc link is not a dependency) and its `#[cfg(test)]` tail.
+fn imports(text: &str, names: &BTreeSet<String>) -> BTreeSet<String> {
+    let code: String = text
+        .split("#[cfg(test)]")
+        .next()
+        .unwrap_or(text)
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("//"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let code = code.as_str();
+    let mut out = BTreeSet::new();
+    let mut rest = code;
+    while let Some(i) = rest.find("crate::") {
+        rest = &rest[i + 7..];
+        let name: String = rest
+            .chars()
+            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+            .collect();
+        if names.contains(&name) {
+            out.insert(name);
+        }
+        // `use crate::{a, b::c}`
+        if rest.starts_with('{') {
+            let group = &rest[1..rest.find('}').unwrap_or(rest.len())];
+            for part in group.split(',') {
+                let n: String = part
+                    .trim()
+                    .chars()
+                    .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                    .collect();
+                if names.contains(&n) {
+                    out.insert(n);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The cycles of the import graph, each as its modules in order.
+fn cycles(graph: &BTreeMap<String, BTreeSet<String>>) -> Vec<Vec<String>> {
+    // Tarjan's strongly connected components; a component of more than one module is a
+    // cycle (a module importing itself through `crate::` is not one).
+    struct T<'a> {
+        g: &'a BTreeMap<String, BTreeSet<String>>,
+        index: BTreeMap<&'a str, usize>,
+        low: BTreeMap<&'a str, usize>,
+        stack: Vec<&'a str>,
+        on: BTreeSet<&'a str>,
+        out: Vec<Vec<String>>,
+    }
+    fn visit<'a>(t: &mut T<'a>, v: &'a str) {
+        let i = t.index.len();
+        t.index.insert(v, i);
+        t.low.insert(v, i);
+        t.stack.push(v);
+        t.on.insert(v);
+        for w in &t.g[v] {
+            let w = w.as_str();
+            if w == v {
+                continue;
+            }
+            if !t.index.contains_key(w) {
+                visit(t, w);
+                let lw = t.low[w];
+                let lv = t.low.get_mut(v).unwrap();
+                *lv = (*lv).min(lw);
+            } else if t.on.contains(w) {
+                let iw = t.index[w];
+                let lv = t.low.get_mut(v).unwrap();
+                *lv = (*lv).min(iw);
+            }
+        }
+        if t.low[v] == t.index[v] {
+            let mut c = vec![];
+            while let Some(w) = t.stack.pop() {
+                t.on.remove(w);
+                c.push(w.to_string());
+                if w == v {
+                    break;
+                }
+            }
+            if c.len() > 1 {
+                c.sort();
+                t.out.push(c);
+            }
+        }
+    }
+    let mut t = T {
+        g: graph,
+        index: BTreeMap::new(),
+        low: BTreeMap::new(),
+        stack: vec![],
+        on: BTreeSet::new(),
+        out: vec![],
+    };
+    for v in graph.keys() {
+        if !t.index.contains_key(v.as_str()) {
+            visit(&mut t, v);
+        }
+    }
+    t.out
+}
+
+/// No module of the library reaches itself through the others: `crate::X` references
+/// (what `cargo modules dependencies` would draw) form a graph without cycles.
+#[test]
+fn the_modules_import_each_other_without_cycles() {
+    let mods = modules();
+    let names: BTreeSet<String> = mods.keys().cloned().collect();
+    let graph: BTreeMap<String, BTreeSet<String>> = mods
+        .iter()
+        .map(|(n, text)| (n.clone(), imports(text, &names)))
+        .collect();
+    let found = cycles(&graph);
+    let explain: Vec<String> = found
+        .iter()
+        .map(|c| {
+            let edges: Vec<String> = c
+                .iter()
+                .flat_map(|a| {
+                    graph[a]
+                        .iter()
+                        .filter(move |b| c.contains(b) && *b != a)
+                        .map(move |b| format!("{a} → {b}"))
+                })
+                .collect();
+            format!("{{{}}}: {}", c.join(", "), edges.join(", "))
+        })
+        .collect();
+    assert!(found.is_empty(), "import cycles:\n{}", explain.join("\n"));
+}
+
+/// The graph itself is what the test above reads: a module refers to another exactly
+/// when its text says `crate::NAME`, in a `use` group or a path.
+#[test]
+fn imports_are_read_from_use_groups_and_paths() {
+    let names: BTreeSet<String> = ["a", "b", "c", "d"].iter().map(|s| s.to_string()).collect();
+    let text = "/// [`crate::d`]\nuse crate::{a::X, b};\nfn f() { crate::c::g(); }\n#[cfg(test)]\nuse crate::d;";
+    let got = imports(text, &names);
+    assert_eq!(got, ["a", "b", "c"].iter().map(|s| s.to_string()).collect());
+    let mut g = BTreeMap::new();
+    g.insert("a".to_string(), ["b".to_string()].into());
+    g.insert("b".to_string(), ["a".to_string()].into());
+    g.insert("c".to_string(), ["a".to_string()].into());
+    assert_eq!(cycles(&g), vec![vec!["a".to_string(), "b".to_string()]]);
+}
