@@ -634,9 +634,7 @@ pub fn run(
                 }
                 pipeline.handle_frame(&f)
             }
-            Event::Idle(now) => {
-                (last_publish.elapsed() >= heartbeat).then(|| pipeline.handle_tick(now))
-            }
+            Event::Idle(_) => None,
             Event::Down(reason) => {
                 tracing::warn!(%reason, "CAN down");
                 bus_downs += 1;
@@ -661,6 +659,11 @@ pub fn run(
                 Some(pipeline.handle_tick(source.now()))
             }
         };
+        // One heartbeat rule for every event: a heartbeat without a status, whatever came
+        // (silence, or frames that make none — error frames, other traffic).
+        let out = out.or_else(|| {
+            (last_publish.elapsed() >= heartbeat).then(|| pipeline.handle_tick(source.now()))
+        });
         if let Some(o) = &out {
             publish(o)?;
             pipeline.after_publish();

@@ -809,6 +809,50 @@ mod daemon_on_vcan {
         ip(&format!("link del {iface}"));
     }
 
+    /// A bus that carries only error frames (the sensors silent, the controller
+    /// reporting protocol errors every 2 ms): the heartbeats go on and turn FAULT when the
+    /// inclinometer is stale — frames that make no status never hold a heartbeat back.
+    #[test]
+    fn heartbeats_go_on_through_a_flood_of_error_frames() {
+        if !have_vcan("vcan0") {
+            return;
+        }
+        let iface = "rwflood";
+        fresh_vcan(iface);
+        let (cfg, prefix) = isolated_config("flood");
+        let node = node(&prefix);
+        let daemon = start(&cfg, iface, None);
+        let sub = status_subscriber(&node);
+        let tx = CanSender::open(iface).unwrap();
+        wait_for_status(&sub, Some(&tx), &|s| s.level == 0, "OK on a 10° slope");
+        let end = Instant::now() + Duration::from_secs(2);
+        let mut got = vec![];
+        while Instant::now() < end {
+            send_error_frame(iface, 0x08); // CAN_ERR_PROT
+            while let Some(s) = sub.receive().unwrap() {
+                got.push(*s);
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let heartbeats = got
+            .iter()
+            .filter(|s| s.flags & daemon_flags::HEARTBEAT != 0)
+            .count();
+        println!(
+            "{} statuses in 2 s of error frames, {heartbeats} heartbeats",
+            got.len()
+        );
+        // 50 ms heartbeats: 40 in 2 s.
+        assert!(heartbeats >= 30, "{heartbeats} heartbeats in 2 s");
+        assert!(
+            got.last().is_some_and(|s| s.level == 4),
+            "FAULT once the inclinometer is stale: {:?}",
+            got.last().map(|s| s.level)
+        );
+        term(daemon);
+        ip(&format!("link del {iface}"));
+    }
+
     #[test]
     fn bus_off_error_frame_gives_fault_bus_down_then_recovery_on_traffic() {
         if !have_vcan("vcan0") {
