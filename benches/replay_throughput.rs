@@ -66,13 +66,11 @@ fn main() {
     let log_path = dir.join("drive.log");
     std::fs::write(&log_path, &log).unwrap();
 
-    let heartbeat_ns = cfg.daemon.heartbeat_ms as i64 * 1_000_000;
     let mut statuses = 0;
     let mut p = pipeline_for(&cfg, None).unwrap();
     replay(
         &mut p,
         &log[..],
-        heartbeat_ns,
         |_, _| {
             statuses += 1;
             Ok(())
@@ -151,7 +149,7 @@ fn main() {
         "+ input stage, estimator, monitor (no output)",
         measure(FRAMES, || {
             let mut p = pipeline_for(&cfg, None).unwrap();
-            replay(&mut p, &log[..], heartbeat_ns, |_, _| Ok(()), |_, _| {}).unwrap();
+            replay(&mut p, &log[..], |_, _| Ok(()), |_, _| {}).unwrap();
         }),
         None,
     );
@@ -165,14 +163,7 @@ fn main() {
             measure(FRAMES, || {
                 let mut p = pipeline_for(&cfg, None).unwrap();
                 let mut w = TimelineWriter::new(std::io::sink(), format);
-                replay(
-                    &mut p,
-                    &log[..],
-                    heartbeat_ns,
-                    |o, t| w.write(&o.status, t),
-                    |_, _| {},
-                )
-                .unwrap();
+                replay(&mut p, &log[..], |o, t| w.write(&o.status, t), |_, _| {}).unwrap();
                 w.finish().unwrap();
             }),
             None,

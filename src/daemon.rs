@@ -591,7 +591,9 @@ pub fn run(
     // Pinged from this loop only: a stuck loop stops the pings and systemd restarts us.
     let watchdog_every = sd_notify::watchdog_enabled().map(|d| d / 2);
     let mut last_ping = Instant::now();
-    let mut last_publish = Instant::now();
+    // The pipeline schedules the heartbeats (in the source's time base); this starts it.
+    let _ = pipeline.handle_timeout(source.now());
+    let heartbeat_ns = heartbeat.as_nanos() as i64;
     let mut last_level = None;
     let mut last_connections = Instant::now();
     let mut last_chores = Instant::now();
@@ -621,7 +623,11 @@ pub fn run(
     };
 
     while !stop_requested() {
-        let out = match source.next(heartbeat) {
+        // Until the next heartbeat is due, at most a heartbeat.
+        let wait = pipeline.poll_timeout().map_or(heartbeat, |due| {
+            Duration::from_nanos(due.saturating_sub(source.now()).clamp(0, heartbeat_ns) as u64)
+        });
+        let out = match source.next(wait) {
             Event::Frame(f) => {
                 if let Some(r) = recorder.as_mut() {
                     r.record(&f);
@@ -659,11 +665,9 @@ pub fn run(
                 Some(pipeline.handle_tick(source.now()))
             }
         };
-        // One heartbeat rule for every event: a heartbeat without a status, whatever came
-        // (silence, or frames that make none — error frames, other traffic).
-        let out = out.or_else(|| {
-            (last_publish.elapsed() >= heartbeat).then(|| pipeline.handle_tick(source.now()))
-        });
+        // The heartbeat, when the pipeline's schedule says, after every event: silence or
+        // frames that make no status (error frames, other traffic) alike.
+        let out = out.or_else(|| pipeline.handle_timeout(source.now()));
         if let Some(o) = &out {
             publish(o)?;
             pipeline.after_publish();
@@ -672,7 +676,6 @@ pub fn run(
             if live && o.status.flags & crate::status::daemon_flags::HEARTBEAT == 0 {
                 latency.record(wall_ns() - o.status.frame_t_ns);
             }
-            last_publish = Instant::now();
             if last_level != Some(o.status.level) {
                 last_level = Some(o.status.level);
                 let level = o.status.level().name();

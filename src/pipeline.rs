@@ -31,6 +31,12 @@ pub struct Pipeline {
     last_frame_t_ns: i64,
     last_level: Option<Level>,
     bus_down: bool,
+    /// A status at least every this long of the pipeline's time (`[daemon]
+    /// heartbeat_ms`).
+    heartbeat_ns: i64,
+    /// When the next heartbeat is due: a heartbeat after the last status; `None` until
+    /// the first frame or timeout starts the schedule.
+    due_ns: Option<i64>,
 }
 
 impl Pipeline {
@@ -55,6 +61,8 @@ impl Pipeline {
             last_frame_t_ns: 0,
             last_level: None,
             bus_down: false,
+            heartbeat_ns: cfg.daemon.heartbeat_ms as i64 * 1_000_000,
+            due_ns: None,
         }
     }
 
@@ -141,6 +149,7 @@ impl Pipeline {
         );
         let level_changed = self.last_level != Some(a.level);
         self.last_level = Some(a.level);
+        self.due_ns = Some(now_ns.saturating_add(self.heartbeat_ns));
         Output {
             status,
             level_changed,
@@ -151,6 +160,9 @@ impl Pipeline {
     pub fn handle_frame(&mut self, f: &Frame) -> Option<Output> {
         let ms = self.input.handle_frame(f);
         if ms.is_empty() {
+            // Nothing used yet: the heartbeats count from the first frame.
+            self.due_ns
+                .get_or_insert(f.t_ns.saturating_add(self.heartbeat_ns));
             return None;
         }
         for m in &ms {
@@ -176,9 +188,33 @@ impl Pipeline {
         self.monitor.refresh_ring();
     }
 
-    /// Nothing new: a heartbeat judged at `now_ns` (freshness, FAULT on stale input).
+    /// A status now, whatever the schedule (the bus went down, a log ended): a heartbeat
+    /// judged at `now_ns` (freshness, FAULT on stale input).
     pub fn handle_tick(&mut self, now_ns: i64) -> Output {
         self.emit(now_ns, true)
+    }
+
+    /// When the pipeline next wants [`Pipeline::handle_timeout`]: the heartbeat due a
+    /// heartbeat after the last status (`None` before the first frame or timeout). The
+    /// one schedule of heartbeats, for the daemon and the offline replay alike.
+    pub fn poll_timeout(&self) -> Option<i64> {
+        self.due_ns
+    }
+
+    /// Time has reached `now_ns` (the frames' time base): the heartbeat, judged at
+    /// `now_ns`, if one is due. The first call only starts the schedule. A clock that
+    /// went back more than two heartbeats before the last status (a wall clock stepped
+    /// back) gets a heartbeat at once and the schedule from then, so a step never
+    /// silences the daemon; one that jumped ahead gets one heartbeat, not a burst. An
+    /// offline replay calls it at each due time in turn, as a paced source's idle wake-ups
+    /// do live.
+    pub fn handle_timeout(&mut self, now_ns: i64) -> Option<Output> {
+        let Some(due) = self.due_ns else {
+            self.due_ns = Some(now_ns.saturating_add(self.heartbeat_ns));
+            return None;
+        };
+        let went_back = now_ns < due.saturating_sub(self.heartbeat_ns.saturating_mul(3));
+        (now_ns >= due || went_back).then(|| self.emit(now_ns, true))
     }
 }
 

@@ -92,13 +92,11 @@ impl std::fmt::Display for ReplayError {
 pub fn replay<R: BufRead>(
     pipeline: &mut Pipeline,
     input: R,
-    heartbeat_ns: i64,
     mut sink: impl FnMut(&Output, i64) -> io::Result<()>,
     mut bad_line: impl FnMut(usize, &'static str),
 ) -> Result<ReplaySummary, ReplayError> {
     let mut reader = LogReader::new(input);
     let mut sum = ReplaySummary::default();
-    let mut last_status_t: Option<i64> = None;
     let mut bad_run = BadRun::default();
     while let Some(rec) = reader.next_record() {
         let lf = match rec? {
@@ -114,25 +112,20 @@ pub fn replay<R: BufRead>(
         bad_run.good();
         sum.frames += 1;
         let t = lf.frame.t_ns;
-        // Heartbeats the daemon would have sent during the silence before this frame.
-        if let Some(mut last) = last_status_t {
-            while t - last >= heartbeat_ns {
-                last += heartbeat_ns;
-                let o = pipeline.handle_tick(last);
-                sum.heartbeats += 1;
-                sum.tally(o.status.level);
-                sink(&o, last)?;
-            }
-            last_status_t = Some(last);
+        // The heartbeats the daemon would have sent during the silence before this frame:
+        // time advanced to each due time in turn, as a paced source's wake-ups do live.
+        while let Some(due) = pipeline.poll_timeout().filter(|&due| due <= t) {
+            let Some(o) = pipeline.handle_timeout(due) else {
+                break;
+            };
+            sum.heartbeats += 1;
+            sum.tally(o.status.level);
+            sink(&o, due)?;
         }
         if let Some(o) = pipeline.handle_frame(&lf.frame) {
             sum.statuses += 1;
             sum.tally(o.status.level);
             sink(&o, t)?;
-            last_status_t = Some(t);
-        } else if last_status_t.is_none() {
-            // Nothing used yet: heartbeats count from the first frame.
-            last_status_t = Some(t);
         }
     }
     sum.lines = reader.counts.lines;

@@ -55,7 +55,6 @@ fn run(name: &str) -> (Scenario, Vec<(f64, u8, f64)>) {
     replay(
         &mut p,
         &committed[..],
-        100_000_000,
         |o, t| {
             out.push(((t - t0) as f64 * 1e-9, o.status.level, o.status.beta_deg));
             Ok(())
@@ -223,7 +222,6 @@ fn real_tractor_recording_is_blind_fault_never_a_margin() {
     let sum = replay(
         &mut p,
         &bytes[..],
-        100_000_000,
         |o, _| {
             n += 1;
             assert_eq!(o.status.level, 4, "not FAULT");

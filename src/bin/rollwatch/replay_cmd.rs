@@ -237,7 +237,6 @@ pub fn offline(
     let result = replay(
         &mut pipeline,
         input,
-        cfg.daemon.heartbeat_ms as i64 * 1_000_000,
         |o, t| {
             w.write(&o.status, t).map_err(|e| {
                 let kind = e.kind();
