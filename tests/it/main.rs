@@ -24,6 +24,7 @@ mod envelope_properties;
 mod estimator;
 mod first_hour;
 mod fuzz_inputs;
+mod heartbeats;
 mod integrity;
 mod model_c;
 mod monitor;
