@@ -41,7 +41,6 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use iceoryx2::prelude::*;
-use rollwatch::status::StabilityStatus;
 
 fn now_ns() -> i64 {
     SystemTime::now()
@@ -517,7 +516,7 @@ fn run_once(o: &Opts, run: usize) -> Figures {
         let name: ServiceName = "rollwatch/status".try_into().unwrap();
         let svc = node
             .service_builder(&name)
-            .publish_subscribe::<StabilityStatus>()
+            .publish_subscribe::<rollwatch::services::StatusSample>()
             .open()
             .unwrap();
         let ev = node.service_builder(&name).event().open().unwrap();

@@ -1,6 +1,6 @@
 /* rollwatch_status.h: the C layout of rollwatch's StabilityStatus, as published by
  * rollwatchd on the iceoryx2 service "rollwatch/status" (type name
- * "rollwatch.StabilityStatus.v2"). Kept in sync with src/status.rs by
+ * "rollwatch.StabilityStatus.v2"). Kept in sync with crates/rollwatch-core/src/status.rs by
  * tests/it/c_header.rs, which compiles a C program against this header and compares
  * every offset and size with Rust's.
  *

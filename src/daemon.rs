@@ -607,7 +607,7 @@ pub fn run(
         st.publish_mono_ns = monotonic_ns();
         services
             .status
-            .send_copy(st)
+            .send_copy(crate::services::StatusSample(st))
             .map_err(|e| DaemonError::Ipc(format!("status send: {e:?}")))?;
         // Every sample wakes blocked displays; the event id says whether the level
         // changed.

@@ -11,7 +11,6 @@ use iceoryx2::prelude::*;
 use crate::clock::monotonic_ns as now_ns;
 use crate::display::{DisplayConfig, DisplayState};
 use crate::envelope::Envelope;
-use crate::status::StabilityStatus;
 
 /// Terminal options.
 pub struct TerminalOptions {
@@ -19,7 +18,8 @@ pub struct TerminalOptions {
     pub alarm_command: Option<String>,
 }
 
-type StatusSub = iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()>;
+type StatusSub =
+    iceoryx2::port::subscriber::Subscriber<ipc::Service, crate::services::StatusSample, ()>;
 type EnvSub = iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>;
 type Listen = iceoryx2::port::listener::Listener<ipc::Service>;
 
@@ -33,7 +33,7 @@ fn connect(
     let en: ServiceName = cfg.daemon.envelope_service.as_str().try_into().ok()?;
     let s = node
         .service_builder(&st)
-        .publish_subscribe::<StabilityStatus>()
+        .publish_subscribe::<crate::services::StatusSample>()
         .open()
         .ok()?;
     let e = node.service_builder(&st).event().open().ok()?;
@@ -106,7 +106,7 @@ pub fn run(
                     match sub.receive() {
                         Ok(Some(s)) => {
                             let from = s.header().publisher_id().value();
-                            sound |= state.handle_status(*s, from, now_ns()).sound;
+                            sound |= state.handle_status(s.0, from, now_ns()).sound;
                         }
                         Ok(None) => break,
                         Err(_) => {

@@ -1,8 +1,13 @@
 //! rollwatch: an onboard rollover-stability monitor for farm tractors.
 //!
-//! The library is the pure core — configuration, the paper's static rollover models and
-//! the envelope they produce — plus thin adapters (plotting) used by the binaries. See
-//! ARCHITECTURE.md for the map.
+//! The library is the adapters around the pure core (`rollwatch_core`, whose modules are
+//! re-exported here under their old paths): configuration files, candump logs, SocketCAN,
+//! iceoryx2, the daemon's loop, the replay, the display, plots. See ARCHITECTURE.md for the
+//! map.
+
+pub use rollwatch_core::{
+    daemon_settings, envelope, estimator, model, monitor, pipeline, status, vehicle,
+};
 
 pub mod builtin_scenarios;
 pub mod calibrate;
@@ -13,22 +18,14 @@ pub mod config_source;
 pub mod control;
 pub mod control_socket;
 pub mod daemon;
-pub mod daemon_settings;
 pub mod display;
 pub mod display_terminal;
-pub mod envelope;
-pub mod estimator;
 pub mod guard;
-pub mod model;
-pub mod monitor;
-pub mod pipeline;
 pub mod plot;
 pub mod replay;
 pub mod services;
 pub mod simulate;
 pub mod source;
 pub mod state_file;
-pub mod status;
 pub mod switching;
 pub mod timeline;
-pub mod vehicle;

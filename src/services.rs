@@ -23,7 +23,7 @@ use iceoryx2::service::port_factory::server::ServerCreateError;
 
 use crate::config::DaemonSettings;
 use crate::control::{ControlRequest, ControlResponse};
-use crate::status::StabilityStatus;
+use crate::status::{STATUS_TYPE_NAME, StabilityStatus};
 
 /// Why the services could not be set up.
 #[derive(Debug, Clone, PartialEq)]
@@ -219,7 +219,30 @@ pub fn warn_if_shared(cfg: &Config) {
     }
 }
 
-type StatusPublisher = iceoryx2::port::publisher::Publisher<ipc::Service, StabilityStatus, ()>;
+/// The status as iceoryx2 carries it: the core's [`StabilityStatus`] (plain data that
+/// knows nothing of iceoryx2) under its versioned type name, [`STATUS_TYPE_NAME`]. The
+/// same bytes, size and alignment: what C, C++ and Python subscribers open.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(transparent)]
+pub struct StatusSample(pub StabilityStatus);
+
+// SAFETY: `StabilityStatus` is `#[repr(C)]`, numbers only (no pointer, reference or
+// handle), with explicit padding; `StatusSample` is that layout (`repr(transparent)`).
+// The type name is the one the C header and the Python mirror use.
+unsafe impl ZeroCopySend for StatusSample {
+    unsafe fn type_name() -> &'static str {
+        STATUS_TYPE_NAME
+    }
+}
+
+impl std::ops::Deref for StatusSample {
+    type Target = StabilityStatus;
+    fn deref(&self) -> &StabilityStatus {
+        &self.0
+    }
+}
+
+type StatusPublisher = iceoryx2::port::publisher::Publisher<ipc::Service, StatusSample, ()>;
 type EnvelopePublisher = iceoryx2::port::publisher::Publisher<ipc::Service, [u8], ()>;
 type ControlServer =
     iceoryx2::port::server::Server<ipc::Service, ControlRequest, (), ControlResponse, ()>;
@@ -373,7 +396,7 @@ impl Services {
         let status_name = service_name(&s.status_service)?;
         let status_builder = || {
             node.service_builder(&status_name)
-                .publish_subscribe::<StabilityStatus>()
+                .publish_subscribe::<StatusSample>()
                 .history_size(1)
                 .subscriber_max_buffer_size(16)
                 .max_subscribers(16)

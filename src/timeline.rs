@@ -254,10 +254,53 @@ fn write_csv(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
     r.byte(b'\n');
 }
 
+/// One JSON object (the shape of `rollwatch watch --json`, `rollwatch-display --json`
+/// and `rollwatch replay --out F.jsonl`): NaN as null, flags in words.
+pub fn status_json(s: &StabilityStatus) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    m.insert("sequence".into(), s.sequence.into());
+    m.insert("level".into(), s.level().name().into());
+    m.insert("frame_t_ns".into(), s.frame_t_ns.into());
+    m.insert("publish_t_ns".into(), s.publish_t_ns.into());
+    m.insert("publish_mono_ns".into(), s.publish_mono_ns.into());
+    for (k, v) in crate::status::VALUE_NAMES.iter().zip(s.values()) {
+        m.insert(
+            (*k).into(),
+            if v.is_finite() {
+                v.into()
+            } else {
+                serde_json::Value::Null
+            },
+        );
+    }
+    let pct = s.beta_deg.to_radians().tan() * 100.0;
+    m.insert(
+        "slope_pct".into(),
+        if pct.is_finite() {
+            pct.into()
+        } else {
+            serde_json::Value::Null
+        },
+    );
+    m.insert(
+        "data_age_ms".into(),
+        if s.data_age_ms == u32::MAX {
+            serde_json::Value::Null
+        } else {
+            s.data_age_ms.into()
+        },
+    );
+    m.insert("implement".into(), s.implement.into());
+    m.insert("model".into(), (s.model as char).to_string().into());
+    m.insert("flag_bits".into(), s.flags.into());
+    m.insert("flags".into(), crate::status::flag_words(s.flags).into());
+    serde_json::Value::Object(m)
+}
+
 /// A status as one JSON object with the replay time `t_ns` (the shape of
-/// [`StabilityStatus::to_json`] plus `t_ns`).
+/// [`status_json`] plus `t_ns`).
 pub fn json_value(s: &StabilityStatus, t_ns: i64) -> serde_json::Value {
-    let mut v = s.to_json();
+    let mut v = status_json(s);
     v["t_ns"] = t_ns.into();
     v
 }

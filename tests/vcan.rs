@@ -463,7 +463,7 @@ mod daemon_on_vcan {
         let mut played = false;
         while Instant::now() < end {
             while let Some(s) = sub.receive().unwrap() {
-                got.push(*s);
+                got.push(s.0);
             }
             if !played && player.try_wait().unwrap().is_some() {
                 played = true;
@@ -589,7 +589,7 @@ mod daemon_on_vcan {
             }
             while let Some(s) = sub.receive().unwrap() {
                 if pred(&s) {
-                    return *s;
+                    return s.0;
                 }
             }
             assert!(Instant::now() < end, "timed out waiting for {what}");

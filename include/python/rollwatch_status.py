@@ -4,7 +4,7 @@
     python3 rollwatch_status.py [--prefix PREFIX] [--count N] [--stale-ms MS]
 
 Prints one line per status published by rollwatchd on "rollwatch/status". The
-structure mirrors src/status.rs and include/rollwatch_status.h field by field.
+structure mirrors crates/rollwatch-core/src/status.rs and include/rollwatch_status.h field by field.
 
 A client believes a sample only after the checks rollwatch's own clients make
 (src/guard.rs, docs/daemon.md "Trust model"): fresh on the monotonic clock (never the

@@ -1,13 +1,18 @@
-//! ARCHITECTURE.md's invariants that a test can check, over the library's source text:
-//! the modules of `src/` import each other without cycles (a reader can follow the code
-//! map from the bottom up), and the pure core imports no adapter crate.
+//! ARCHITECTURE.md's invariants that a test can check, over the source text and
+//! Cargo.lock: within each crate the modules import each other without cycles (a reader
+//! can follow the code map from the bottom up); the core (`crates/rollwatch-core`)
+//! depends on no adapter crate, directly or not, and touches no file, socket, process or
+//! clock.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-/// The library's top-level modules (`src/X.rs` or `src/X/`), without the binaries.
-fn modules() -> BTreeMap<String, String> {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+/// The crates' source folders, relative to the workspace root.
+const CRATE_SOURCES: [&str; 2] = ["src", "crates/rollwatch-core/src"];
+
+/// A library's top-level modules (`SRC/X.rs` or `SRC/X/`), without the binaries.
+fn modules(src: &str) -> BTreeMap<String, String> {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join(src);
     let mut out = BTreeMap::new();
     for e in std::fs::read_dir(&src).unwrap() {
         let p = e.unwrap().path();
@@ -148,33 +153,137 @@ fn cycles(graph: &BTreeMap<String, BTreeSet<String>>) -> Vec<Vec<String>> {
     t.out
 }
 
-/// No module of the library reaches itself through the others: `crate::X` references
-/// (what `cargo modules dependencies` would draw) form a graph without cycles.
+/// No module of a crate reaches itself through the others: `crate::X` references
+/// (what `cargo modules dependencies` would draw) form a graph without cycles, in the
+/// core and in the adapters' crate alike.
 #[test]
 fn the_modules_import_each_other_without_cycles() {
-    let mods = modules();
-    let names: BTreeSet<String> = mods.keys().cloned().collect();
-    let graph: BTreeMap<String, BTreeSet<String>> = mods
+    for src in CRATE_SOURCES {
+        let mods = modules(src);
+        assert!(mods.len() > 5, "{src}: too few modules found");
+        let names: BTreeSet<String> = mods.keys().cloned().collect();
+        let graph: BTreeMap<String, BTreeSet<String>> = mods
+            .iter()
+            .map(|(n, text)| (n.clone(), imports(text, &names)))
+            .collect();
+        let found = cycles(&graph);
+        let explain: Vec<String> = found
+            .iter()
+            .map(|c| {
+                let edges: Vec<String> = c
+                    .iter()
+                    .flat_map(|a| {
+                        graph[a]
+                            .iter()
+                            .filter(move |b| c.contains(b) && *b != a)
+                            .map(move |b| format!("{a} → {b}"))
+                    })
+                    .collect();
+                format!("{{{}}}: {}", c.join(", "), edges.join(", "))
+            })
+            .collect();
+        assert!(
+            found.is_empty(),
+            "{src}: import cycles:\n{}",
+            explain.join("\n")
+        );
+    }
+}
+
+/// The packages `root` depends on, directly or not, by Cargo.lock (normal, build and dev
+/// dependencies alike: the lock file does not tell them apart, so this is the stricter
+/// check).
+fn lock_closure(lock: &str, root: &str) -> BTreeSet<String> {
+    let lock: toml::Table = toml::from_str(lock).unwrap();
+    let packages = lock["package"].as_array().unwrap();
+    let deps: BTreeMap<&str, Vec<&str>> = packages
         .iter()
-        .map(|(n, text)| (n.clone(), imports(text, &names)))
-        .collect();
-    let found = cycles(&graph);
-    let explain: Vec<String> = found
-        .iter()
-        .map(|c| {
-            let edges: Vec<String> = c
-                .iter()
-                .flat_map(|a| {
-                    graph[a]
-                        .iter()
-                        .filter(move |b| c.contains(b) && *b != a)
-                        .map(move |b| format!("{a} → {b}"))
+        .map(|p| {
+            let name = p["name"].as_str().unwrap();
+            let d = p
+                .get("dependencies")
+                .and_then(|d| d.as_array())
+                .map(|d| {
+                    d.iter()
+                        // "name" or "name version" when the lock holds two versions.
+                        .map(|x| x.as_str().unwrap().split(' ').next().unwrap())
+                        .collect()
                 })
-                .collect();
-            format!("{{{}}}: {}", c.join(", "), edges.join(", "))
+                .unwrap_or_default();
+            (name, d)
         })
         .collect();
-    assert!(found.is_empty(), "import cycles:\n{}", explain.join("\n"));
+    let mut seen = BTreeSet::new();
+    let mut todo = vec![root];
+    while let Some(p) = todo.pop() {
+        for d in deps.get(p).into_iter().flatten() {
+            if seen.insert(d.to_string()) {
+                todo.push(d);
+            }
+        }
+    }
+    seen
+}
+
+/// The adapter crates: IPC, CAN sockets, terminal, command line, plots, logging set-up,
+/// file formats of the edges, systemd.
+const ADAPTER_CRATES: [&str; 13] = [
+    "iceoryx2",
+    "socketcan",
+    "clap",
+    "ratatui",
+    "crossterm",
+    "plotters",
+    "tracing-subscriber",
+    "tracing-journald",
+    "toml",
+    "toml_edit",
+    "serde_json",
+    "indicatif",
+    "sd-notify",
+];
+
+/// The core is the core: none of the adapter crates is among its dependencies, however
+/// deep (checked on Cargo.lock, so a crate that pulls one in transitively is caught too).
+#[test]
+fn the_core_depends_on_no_adapter_crate() {
+    let lock =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.lock")).unwrap();
+    let core = lock_closure(&lock, "rollwatch-core");
+    assert!(core.contains("nalgebra"), "the closure is read: {core:?}");
+    let bad: Vec<&str> = ADAPTER_CRATES
+        .iter()
+        .copied()
+        .filter(|c| core.contains(*c))
+        .collect();
+    assert!(bad.is_empty(), "rollwatch-core depends on {bad:?}");
+    // And the check sees an adapter where there is one.
+    let adapters = lock_closure(&lock, "rollwatch");
+    assert!(adapters.contains("iceoryx2") && adapters.contains("rollwatch-core"));
+}
+
+/// The core touches no file, socket, process, environment or clock: time comes in with
+/// the frames and `handle_timeout(now)`. (Its one use of `std` beyond data structures is
+/// the envelope generator's worker threads, `std::thread::scope`.)
+#[test]
+fn the_core_reads_no_file_socket_or_clock() {
+    let forbidden = [
+        "std::fs",
+        "std::net",
+        "std::process",
+        "std::env",
+        "std::io",
+        "SystemTime",
+        "Instant",
+        "libc::",
+    ];
+    for (name, text) in modules("crates/rollwatch-core/src") {
+        for line in text.lines().filter(|l| !l.trim_start().starts_with("//")) {
+            for f in forbidden {
+                assert!(!line.contains(f), "core module {name} uses {f}: {line}");
+            }
+        }
+    }
 }
 
 /// The graph itself is what the test above reads: a module refers to another exactly

@@ -1,4 +1,4 @@
-//! include/rollwatch_status.h matches src/status.rs: a C program compiled with gcc prints
+//! include/rollwatch_status.h matches crates/rollwatch-core/src/status.rs: a C program compiled with gcc prints
 //! offsetof/sizeof of every field, compared with Rust's.
 
 use std::process::Command;
@@ -43,5 +43,38 @@ fn c_header_layout_matches_rust() {
     assert_eq!(
         std::mem::size_of::<rollwatch::status::StabilityStatus>(),
         176
+    );
+}
+
+/// What iceoryx2 carries is the core's struct under its versioned type name: the same
+/// size and alignment (openers are matched on all three), the name the C header and the
+/// Python mirror give.
+#[test]
+fn the_iceoryx2_sample_is_the_status_under_its_versioned_name() {
+    use iceoryx2::prelude::ZeroCopySend;
+    use rollwatch::services::StatusSample;
+    use rollwatch::status::{STATUS_TYPE_NAME, STATUS_VERSION, StabilityStatus};
+    assert_eq!(
+        unsafe { <StatusSample as ZeroCopySend>::type_name() },
+        STATUS_TYPE_NAME
+    );
+    assert!(STATUS_TYPE_NAME.ends_with(&format!(".v{STATUS_VERSION}")));
+    assert_eq!(
+        std::mem::size_of::<StatusSample>(),
+        std::mem::size_of::<StabilityStatus>()
+    );
+    assert_eq!(
+        std::mem::align_of::<StatusSample>(),
+        std::mem::align_of::<StabilityStatus>()
+    );
+    let header = std::fs::read_to_string("include/rollwatch_status.h").unwrap();
+    assert!(
+        header.contains(STATUS_TYPE_NAME),
+        "the C header names the type"
+    );
+    let py = std::fs::read_to_string("include/python/rollwatch_status.py").unwrap();
+    assert!(
+        py.contains(STATUS_TYPE_NAME),
+        "the Python mirror names the type"
     );
 }

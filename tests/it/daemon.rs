@@ -206,7 +206,11 @@ fn steady_log(d: &Path) -> PathBuf {
 }
 
 fn receive_some(
-    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, StabilityStatus, ()>,
+    sub: &iceoryx2::port::subscriber::Subscriber<
+        ipc::Service,
+        rollwatch::services::StatusSample,
+        (),
+    >,
     n: usize,
     within: Duration,
 ) -> Vec<StabilityStatus> {
@@ -214,7 +218,7 @@ fn receive_some(
     let mut got = vec![];
     while got.len() < n && Instant::now() < end {
         while let Some(s) = sub.receive().unwrap() {
-            got.push(*s);
+            got.push(s.0);
         }
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -456,11 +460,11 @@ fn run_to_end(cfg: &Path, log: &Path, extra: &[&str], prefix: &str) -> Vec<Stabi
     let end = Instant::now() + Duration::from_secs(60);
     loop {
         while let Some(s) = sub.receive().unwrap() {
-            got.push(*s);
+            got.push(s.0);
         }
         if let Some(st) = child.try_wait().unwrap() {
             while let Some(s) = sub.receive().unwrap() {
-                got.push(*s);
+                got.push(s.0);
             }
             assert!(
                 st.success(),

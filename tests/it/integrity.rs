@@ -115,7 +115,7 @@ fn receive_from(sub: &common::iox::StatusSubscriber, d: Duration) -> Vec<(u128, 
     let mut got = vec![];
     while Instant::now() < end {
         while let Some(s) = sub.receive().unwrap() {
-            got.push((s.header().publisher_id().value(), *s));
+            got.push((s.header().publisher_id().value(), s.0));
         }
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -757,7 +757,11 @@ fn cpu_ticks(pid: u32) -> u64 {
 struct Squatter {
     _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
     publishers: Vec<
-        iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, StabilityStatus, ()>,
+        iceoryx2::port::publisher::Publisher<
+            iceoryx2::prelude::ipc::Service,
+            rollwatch::services::StatusSample,
+            (),
+        >,
     >,
     notifier: iceoryx2::port::notifier::Notifier<iceoryx2::prelude::ipc::Service>,
     sequence: Vec<u64>,
@@ -769,7 +773,7 @@ impl Squatter {
         let name: iceoryx2::prelude::ServiceName = "rollwatch/status".try_into().unwrap();
         let service = node
             .service_builder(&name)
-            .publish_subscribe::<StabilityStatus>()
+            .publish_subscribe::<rollwatch::services::StatusSample>()
             .history_size(1)
             .subscriber_max_buffer_size(16)
             .max_publishers(publishers)
@@ -814,7 +818,9 @@ impl Squatter {
             rollwatch::clock::wall_ns(),
         );
         s.publish_mono_ns = rollwatch::clock::monotonic_ns();
-        self.publishers[k].send_copy(s).unwrap();
+        self.publishers[k]
+            .send_copy(rollwatch::services::StatusSample(s))
+            .unwrap();
         let _ = self.notifier.notify_with_custom_event_id(EventId::new(0));
     }
 }

@@ -60,7 +60,7 @@ fn drain(sub: &StatusSubscriber, d: Duration, out: &mut Vec<(Instant, StabilityS
     let end = Instant::now() + d;
     while Instant::now() < end {
         while let Some(s) = sub.receive().unwrap() {
-            out.push((Instant::now(), *s));
+            out.push((Instant::now(), s.0));
         }
         std::thread::sleep(Duration::from_millis(2));
     }

@@ -60,7 +60,7 @@ fn distrust_line(d: &Distrust, service: &str) -> String {
 }
 
 fn distrust_json(d: &Distrust, s: Option<&StabilityStatus>, age_ms: Option<i64>) -> String {
-    let mut v = s.map_or_else(|| serde_json::json!({}), StabilityStatus::to_json);
+    let mut v = s.map_or_else(|| serde_json::json!({}), rollwatch::timeline::status_json);
     v["level"] = "FAULT".into();
     v["distrust"] = d.code().into();
     v["reason"] = d.words().into();
@@ -125,7 +125,7 @@ pub fn run_until(
     let (status, event) = loop {
         let s = node
             .service_builder(&name)
-            .publish_subscribe::<StabilityStatus>()
+            .publish_subscribe::<rollwatch::services::StatusSample>()
             .open();
         let e = node.service_builder(&name).event().open();
         if let (Ok(s), Ok(e)) = (s, e) {
@@ -183,7 +183,7 @@ pub fn run_until(
             }
             last_line = Some((Instant::now(), kind));
             let text = match guard.judge(now) {
-                Ok(s) if as_json => s.to_json().to_string(),
+                Ok(s) if as_json => rollwatch::timeline::status_json(s).to_string(),
                 Ok(s) => line(s),
                 Err(d) if as_json => distrust_json(&d, Some(&s), guard.age_ms(now)),
                 Err(d) => distrust_line(&d, service),

@@ -3,8 +3,6 @@
 //! (`include/rollwatch_status.h`, kept in sync by a test). Versioned by its `version`
 //! field and its iceoryx2 type name.
 
-use iceoryx2::prelude::ZeroCopySend;
-
 use crate::monitor::{Assessment, Level};
 use crate::vehicle::ModelKind;
 
@@ -22,9 +20,8 @@ pub mod daemon_flags {
 }
 
 /// One status sample. All angles in degrees, NaN where unknown.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
-#[type_name("rollwatch.StabilityStatus.v2")]
 pub struct StabilityStatus {
     /// [`STATUS_VERSION`].
     pub version: u32,
@@ -251,49 +248,6 @@ impl StabilityStatus {
             self.speed_mps,
             self.yaw_rate_dps,
         ]
-    }
-
-    /// One JSON object (the shape of `rollwatch watch --json`, `rollwatch-display --json`
-    /// and `rollwatch replay --out F.jsonl`): NaN as null, flags in words.
-    pub fn to_json(&self) -> serde_json::Value {
-        let mut m = serde_json::Map::new();
-        m.insert("sequence".into(), self.sequence.into());
-        m.insert("level".into(), self.level().name().into());
-        m.insert("frame_t_ns".into(), self.frame_t_ns.into());
-        m.insert("publish_t_ns".into(), self.publish_t_ns.into());
-        m.insert("publish_mono_ns".into(), self.publish_mono_ns.into());
-        for (k, v) in VALUE_NAMES.iter().zip(self.values()) {
-            m.insert(
-                (*k).into(),
-                if v.is_finite() {
-                    v.into()
-                } else {
-                    serde_json::Value::Null
-                },
-            );
-        }
-        let pct = self.beta_deg.to_radians().tan() * 100.0;
-        m.insert(
-            "slope_pct".into(),
-            if pct.is_finite() {
-                pct.into()
-            } else {
-                serde_json::Value::Null
-            },
-        );
-        m.insert(
-            "data_age_ms".into(),
-            if self.data_age_ms == u32::MAX {
-                serde_json::Value::Null
-            } else {
-                self.data_age_ms.into()
-            },
-        );
-        m.insert("implement".into(), self.implement.into());
-        m.insert("model".into(), (self.model as char).to_string().into());
-        m.insert("flag_bits".into(), self.flags.into());
-        m.insert("flags".into(), flag_words(self.flags).into());
-        serde_json::Value::Object(m)
     }
 }
 

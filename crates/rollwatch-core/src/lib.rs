@@ -1,0 +1,16 @@
+//! rollwatch's pure core, sans-IO in the manner of smoltcp and quinn-proto: the vehicle
+//! and its implements, the paper's rollover models and the envelope they give, the CAN
+//! decoders and the input stage, the estimator, the monitor, and the `Pipeline` that
+//! joins them, fed with frames and timestamps and asked for statuses. Nothing here opens
+//! a socket or a file or reads a clock; the adapters (SocketCAN, candump logs, iceoryx2,
+//! the terminal) live in the `rollwatch` crate around it. See ARCHITECTURE.md.
+
+pub mod can;
+pub mod daemon_settings;
+pub mod envelope;
+pub mod estimator;
+pub mod model;
+pub mod monitor;
+pub mod pipeline;
+pub mod status;
+pub mod vehicle;
