@@ -2,7 +2,14 @@
 //! need to find each other and how the daemon runs. Apart from `config` (which parses and
 //! checks it) so that `vehicle`, which carries it, does not depend on the parser.
 
-use std::path::PathBuf;
+use alloc::string::String;
+
+/// A file system path: std's where there is one; a string on a `no_std` target, where
+/// the daemon's files do not exist.
+#[cfg(any(test, feature = "std"))]
+pub type PathBuf = std::path::PathBuf;
+#[cfg(not(any(test, feature = "std")))]
+pub type PathBuf = String;
 
 /// The daemon's control socket unless `[daemon] control_socket` says otherwise (systemd's
 /// RuntimeDirectory=rollwatch makes /run/rollwatch).

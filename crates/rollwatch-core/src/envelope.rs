@@ -10,7 +10,13 @@
 //! SHA-256 of the vehicle inputs it came from and of its own body, so a cache can be
 //! matched to a configuration and a tampered blob is refused.
 
-use std::fmt;
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
+use alloc::format;
+use alloc::string::{String, ToString};
+use alloc::vec::Vec;
+
+use core::fmt;
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -32,12 +38,12 @@ pub const CBOR_VERSION: u32 = 2;
 
 /// Search range for β: up to just short of a vertical wall.
 const BETA_LO_RAD: f64 = 1e-4;
-const BETA_HI_RAD: f64 = 89.99 * std::f64::consts::PI / 180.0;
+const BETA_HI_RAD: f64 = 89.99 * core::f64::consts::PI / 180.0;
 /// Scan step of the cold (unhinted) search.
-const SCAN_STEP_RAD: f64 = 0.25 * std::f64::consts::PI / 180.0;
+const SCAN_STEP_RAD: f64 = 0.25 * core::f64::consts::PI / 180.0;
 /// Half-width of the warm-start bracket around the neighbour's answer.
 const WARM_DELTA_DEG: f64 = 0.3;
-const WARM_DELTA_RAD: f64 = WARM_DELTA_DEG * std::f64::consts::PI / 180.0;
+const WARM_DELTA_RAD: f64 = WARM_DELTA_DEG * core::f64::consts::PI / 180.0;
 /// β tolerance: far below what matters, tight enough for 1e-6° symmetry.
 const BETA_XTOL_RAD: f64 = 1e-11;
 /// The first-lift guard probes the margin at this many places below the warm β1, in
@@ -96,7 +102,7 @@ impl fmt::Display for EnvelopeError {
     }
 }
 
-impl std::error::Error for EnvelopeError {}
+impl core::error::Error for EnvelopeError {}
 
 /// Where an envelope came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -234,7 +240,7 @@ pub fn for_configuration(
     cfg: &VehicleConfig,
     model: ModelKind,
 ) -> Result<Vec<Envelope>, EnvelopeError> {
-    std::iter::once(None)
+    core::iter::once(None)
         .chain(cfg.implements.iter().map(|i| Some(i.name.as_str())))
         .map(|implement| for_implement(cfg, model, implement))
         .collect()
@@ -345,6 +351,7 @@ impl Envelope {
             }
             Ok(out)
         };
+        #[cfg(feature = "std")]
         let chunks: Vec<Result<Vec<NodeLimits>, EnvelopeError>> = std::thread::scope(|scope| {
             let handles: Vec<_> = bounds
                 .windows(2)
@@ -362,6 +369,10 @@ impl Envelope {
             );
             all
         });
+        // No threads: the same chunks, one after the other (the same table).
+        #[cfg(not(feature = "std"))]
+        let chunks: Vec<Result<Vec<NodeLimits>, EnvelopeError>> =
+            bounds.windows(2).map(|w| solve_range(w[0], w[1])).collect();
         let mut nodes = Vec::with_capacity(count);
         for c in chunks {
             nodes.extend(c?);
@@ -458,7 +469,7 @@ impl Envelope {
     /// allocation. NaN in, NaN out.
     #[inline]
     pub fn limits_at(&self, sigma_deg: f64) -> Limits {
-        let x = (sigma_deg + 180.0).rem_euclid(360.0) / self.step_deg;
+        let x = crate::math::rem_euclid(sigma_deg + 180.0, 360.0) / self.step_deg;
         if !x.is_finite() {
             return Limits {
                 beta1_deg: f64::NAN,
@@ -657,7 +668,7 @@ impl fmt::Display for CborError {
     }
 }
 
-impl std::error::Error for CborError {}
+impl core::error::Error for CborError {}
 
 #[derive(Serialize, Deserialize)]
 struct CborFile {
@@ -944,6 +955,64 @@ impl Default for EnvelopeRequest {
             pivot: PivotCase::Stop,
             implement: None,
             step_deg: DEFAULT_STEP_DEG,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The generator as the core builds it in either configuration: with `std` on two
+    //! threads, without it (`cargo test -p rollwatch-core --no-default-features`, as CI
+    //! runs it) the same chunks one after the other. Both must give the paper's numbers.
+    use super::*;
+    use crate::daemon_settings::DaemonSettings;
+    use crate::vehicle::Tractor;
+
+    fn paper() -> VehicleConfig {
+        VehicleConfig {
+            name: "paper tractor".into(),
+            model: ModelKind::A,
+            tractor: Tractor {
+                mass_kg: 3000.0,
+                wheelbase_m: 2.2,
+                front_half_track_m: 0.7,
+                rear_half_track_m: 0.6,
+                cg_x_from_rear_axle_m: 1.0,
+                cg_y_m: 0.0,
+                cg_height_m: 0.8,
+                pivot_height_m: 0.45,
+                pivot_stop_deg: 8.0,
+                rear_roll_centre_height_m: 0.02,
+                front_tyre_width_m: 0.30,
+                rear_tyre_width_m: 0.42,
+            },
+            tyres: None,
+            suspension: None,
+            implements: Vec::new(),
+            active_implement: None,
+            sensors: Vec::new(),
+            layouts: Vec::new(),
+            daemon: DaemonSettings::default(),
+        }
+    }
+
+    #[test]
+    fn the_generator_gives_the_papers_model_a_minimum_in_this_configuration() {
+        let e = for_implement(&paper(), ModelKind::A, None).unwrap();
+        let m = e.min_beta1();
+        assert!((m.beta_deg - 30.8).abs() < 0.2, "min β1 {}", m.beta_deg);
+        assert!(
+            (m.sigma_deg.abs() - 105.0).abs() < 1.5,
+            "at σ {}",
+            m.sigma_deg
+        );
+        // The table is whole and symmetric (the tractor is): both chunks were solved.
+        for s in [-170.0, -105.0, -30.0] {
+            let (a, b) = (e.limits_at(s), e.limits_at(-s));
+            assert!(
+                (a.beta1_deg - b.beta1_deg).abs() < 1e-6,
+                "σ {s}: {a:?} {b:?}"
+            );
         }
     }
 }

@@ -16,6 +16,9 @@
 //! low-pass-filtered kinematic acceleration (speed derivative, speed × yaw rate), so
 //! engine vibration is not amplified into it; group delay of that filter: 2τ = 80 ms.
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
+
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::can::input::{MAX_SENSORS, Measurement};
@@ -185,7 +188,7 @@ impl Mahony {
     /// Aligns the attitude with a gravity-only specific force.
     fn align(&mut self, f_grav: &Vector3<f64>) {
         self.q = UnitQuaternion::rotation_between(f_grav, &Vector3::z()).unwrap_or_else(|| {
-            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), core::f64::consts::PI)
         });
         self.initialised = true;
     }
@@ -448,7 +451,7 @@ impl Estimator {
                 self.update_kinematics(t);
             }
             Reading::Heading { deg: Some(h), .. } => {
-                self.heading_deg = h.rem_euclid(360.0);
+                self.heading_deg = crate::math::rem_euclid(h, 360.0);
                 self.heading_t_ns = Some(t);
             }
             // Readings with a missing component carry nothing usable; the input stage
@@ -553,7 +556,7 @@ impl Estimator {
         // Uphill lies σ to the left of the heading; the fall line is opposite.
         let aspect = match (heading, terrain) {
             (Some(h), Some(t)) if t.sigma_deg.is_finite() => {
-                Some((h - t.sigma_deg + 180.0).rem_euclid(360.0))
+                Some(crate::math::rem_euclid(h - t.sigma_deg + 180.0, 360.0))
             }
             _ => None,
         };

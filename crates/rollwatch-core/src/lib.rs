@@ -5,10 +5,15 @@
 //! a socket or a file or reads a clock; the adapters (SocketCAN, candump logs, iceoryx2,
 //! the terminal) live in the `rollwatch` crate around it. See ARCHITECTURE.md.
 
+#![cfg_attr(not(any(test, feature = "std")), no_std)]
+
+extern crate alloc;
+
 pub mod can;
 pub mod daemon_settings;
 pub mod envelope;
 pub mod estimator;
+pub mod math;
 pub mod model;
 pub mod monitor;
 pub mod pipeline;

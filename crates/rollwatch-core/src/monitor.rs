@@ -8,6 +8,11 @@
 //! on a slope and vanish within a fraction of a second as the steering unwinds; a monitor
 //! that trusts that relief warns too late.
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
+use alloc::vec;
+use alloc::vec::Vec;
+
 use crate::envelope::Envelope;
 use crate::estimator::{Estimate, flags};
 
@@ -251,7 +256,7 @@ impl Monitor {
     /// Forgets the drive so far (a replayed drive starting again): levels, hold times,
     /// rates and the ring as new; the same envelopes and active implement.
     pub fn restart(&mut self) {
-        let envelopes = std::mem::take(&mut self.envelopes);
+        let envelopes = core::mem::take(&mut self.envelopes);
         let first = self.first;
         *self = Monitor::new(self.cfg, envelopes, self.active);
         self.first = first;

@@ -3,6 +3,8 @@
 //! ticks pass "now" in; nothing allocates per frame. Same input, same statuses — which is
 //! why an offline replay of the daemon's own recording reproduces its output exactly.
 
+use alloc::vec::Vec;
+
 use crate::can::frame::Frame;
 use crate::can::input::{InputCounters, MAX_SENSORS, SensorCounters, SensorInput};
 use crate::can::profile::SensorProfile;

@@ -3,6 +3,10 @@
 //! (`include/rollwatch_status.h`, kept in sync by a test). Versioned by its `version`
 //! field and its iceoryx2 type name.
 
+use alloc::string::String;
+use alloc::vec::Vec;
+use alloc::{format, vec};
+
 use crate::monitor::{Assessment, Level};
 use crate::vehicle::ModelKind;
 
@@ -253,7 +257,7 @@ impl StabilityStatus {
 
 /// Field names, offsets and sizes, for the C header test.
 pub fn layout() -> Vec<(&'static str, usize, usize)> {
-    use std::mem::{offset_of, size_of_val};
+    use core::mem::{offset_of, size_of_val};
     let s = StabilityStatus::from_assessment(
         &crate::monitor::Monitor::blind_assessment(),
         ModelKind::B,

@@ -5,6 +5,9 @@
 //! structs are plain data in SI units with the unit in every field name. Frame of the
 //! paper: origin mid rear axle at ground level, x forward, y to the LEFT, z up.
 
+use alloc::string::String;
+use alloc::vec::Vec;
+
 use serde::{Deserialize, Serialize};
 
 /// Standard gravity, m/s².

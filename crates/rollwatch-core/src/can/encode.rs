@@ -2,6 +2,11 @@
 //! generator and tests. Values are rounded to the field's resolution and clamped to its
 //! valid range.
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
+use alloc::vec;
+use alloc::vec::Vec;
+
 use super::frame::Frame;
 
 fn j1939_raw(v: f64, scale: f64, offset: f64, max_raw: u32) -> u32 {
@@ -57,7 +62,7 @@ pub fn ground_speed(sa: u8, speed_mps: f64, t_ns: i64) -> Frame {
 
 /// NMEA 2000 127250 vessel heading (deg, true).
 pub fn vessel_heading(sa: u8, heading_deg: f64, t_ns: i64) -> Frame {
-    let raw = (heading_deg.rem_euclid(360.0).to_radians() / 1e-4).round() as u32;
+    let raw = (crate::math::rem_euclid(heading_deg, 360.0).to_radians() / 1e-4).round() as u32;
     let mut d = vec![0xFF];
     d.extend(le(raw.min(0xFFFD), 2));
     d.extend([0xFF, 0x7F, 0xFF, 0x7F, 0xFC]);

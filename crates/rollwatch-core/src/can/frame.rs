@@ -1,7 +1,7 @@
 //! A classic CAN frame with its receive time: what every adapter (socket, candump log,
 //! simulator) hands to the core.
 
-use std::fmt;
+use core::fmt;
 
 /// CAN_EFF_FLAG, CAN_RTR_FLAG, CAN_ERR_FLAG of `linux/can.h`.
 pub const EFF_FLAG: u32 = 0x8000_0000;

@@ -3,6 +3,9 @@
 //! and `[[can_layout]]` tables (see `config.rs`); turns a decoded payload into a
 //! [`Reading`] in the body frame (ISO 8855: x forward, y left, z up).
 
+use alloc::string::String;
+use alloc::vec::Vec;
+
 use serde::{Deserialize, Serialize};
 
 use super::message::{Message, MessageKind};

@@ -6,6 +6,11 @@
 //! Each equilibrium reduces to a monotone 1-D root in a roll angle, solved in a narrow
 //! bracket (the residual turns back beyond about 0.25 rad, where false roots lie).
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
+use alloc::format;
+use alloc::string::String;
+
 use super::limit::root_near;
 use super::{Chassis, LimitModel, Margin, Orientation, Tilt, TyreStiffness, Wheel};
 

@@ -2,6 +2,9 @@
 //! method. Never a bare Newton from a fixed start (it converges to non-physical roots,
 //! e.g. β = 325°, where β1 > ~45°, and diverges for model B from poor starts).
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
+
 /// A margin is "up" (the wheels in question still carry load) only when strictly
 /// positive; NaN (no equilibrium) counts as down, which is the conservative reading.
 #[inline]

@@ -10,6 +10,9 @@
 //!
 //! Internally everything is SI with angles in radians.
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
+
 pub mod compliant;
 pub mod limit;
 pub mod rigid;
@@ -100,7 +103,7 @@ impl Orientation {
     pub fn new(sigma_rad: f64) -> Orientation {
         // sin(π) is 1.2e-16, not 0: decide the side on the wrapped σ itself.
         let wrapped = wrap_pi(sigma_rad);
-        let side = if wrapped == 0.0 || wrapped == std::f64::consts::PI {
+        let side = if wrapped == 0.0 || wrapped == core::f64::consts::PI {
             0.0
         } else {
             wrapped.signum()
@@ -136,7 +139,7 @@ pub(crate) fn first_sigma_without_loaded_stance(
 
 /// Wraps an angle into (−π, π].
 pub fn wrap_pi(a: f64) -> f64 {
-    use std::f64::consts::PI;
+    use core::f64::consts::PI;
     let mut x = a % (2.0 * PI);
     if x <= -PI {
         x += 2.0 * PI;
@@ -345,7 +348,7 @@ pub trait LimitModel: Sync {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::f64::consts::PI;
+    use core::f64::consts::PI;
 
     #[test]
     fn wrap_pi_lands_in_half_open_interval() {

@@ -2,6 +2,9 @@
 //! by a longitudinal pivot at height h_f. The rear roll centre is at the ground (h_r = 0)
 //! whatever the configuration says, as the paper does for rigid tyres.
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
+
 use super::{Chassis, LimitModel, Margin, Orientation, Tilt, Wheel};
 
 /// Body roll relative to the front axle in the three-wheel state (section 3.2).

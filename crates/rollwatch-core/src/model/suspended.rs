@@ -26,6 +26,11 @@
 //! the CG height, which depends weakly on ρ_r). The residual is the whole-vehicle roll
 //! balance; a 1-D bracketed root as in model B.
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
+use alloc::format;
+use alloc::string::String;
+
 use super::compliant::CompliantModel;
 use super::limit::secant_near;
 use super::suspension::HydroPneumatic;
@@ -43,7 +48,7 @@ const MAX_WHEEL_ROLL_SIN: f64 = 0.5;
 /// A lifted wheel may "touch" by this share of the weight (the state at β1 itself).
 const LIFTED_TOLERANCE: f64 = 1e-6;
 /// Step and reach of the three-wheel branch's continuation from the four-wheel seed.
-const CONTINUATION_STEP_RAD: f64 = 0.005 * std::f64::consts::PI / 180.0;
+const CONTINUATION_STEP_RAD: f64 = 0.005 * core::f64::consts::PI / 180.0;
 const CONTINUATION_MAX_STEPS: f64 = 400.0;
 
 #[derive(Debug, Clone, Copy)]

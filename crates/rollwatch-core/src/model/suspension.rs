@@ -22,6 +22,11 @@
 //! The gas follows the isentrope through (P_initial, V_initial) at every load (A1, A3);
 //! Table A1 gives no tank size, so the oil reserve is taken as never running out.
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
+use alloc::format;
+use alloc::string::String;
+
 use crate::vehicle::Suspension;
 
 pub use crate::vehicle::Heave;
