@@ -27,7 +27,7 @@ use crate::state_file::StateFile;
 use crate::switching::{Decision, Peer, SwitchPolicy};
 use crate::vehicle::VehicleConfig;
 
-pub use crate::source::{Event, Source, SourceSpec};
+pub use crate::source::{Event, FrameSource, SourceSpec};
 
 /// Why the daemon stopped other than cleanly; each kind has its exit status (the table in
 /// docs/daemon.md).
@@ -563,7 +563,8 @@ pub fn run(
 
     let heartbeat = Duration::from_millis(settings.heartbeat_ms);
     let filters = pipeline.can_filters().to_vec();
-    let mut source = Source::open(&opts.source, filters, heartbeat).map_err(DaemonError::Failed)?;
+    let mut source =
+        crate::source::open(&opts.source, filters, heartbeat).map_err(DaemonError::Failed)?;
     if !source.is_up() {
         tracing::warn!("CAN interface not available: publishing FAULT (bus down) and retrying");
         pipeline.set_bus_down(true);
@@ -593,7 +594,6 @@ pub fn run(
     let mut last_ping = Instant::now();
     // The pipeline schedules the heartbeats (in the source's time base); this starts it.
     let _ = pipeline.handle_timeout(source.now());
-    let heartbeat_ns = heartbeat.as_nanos() as i64;
     let mut last_level = None;
     let mut last_connections = Instant::now();
     let mut last_chores = Instant::now();
@@ -625,7 +625,7 @@ pub fn run(
     while !stop_requested() {
         // Until the next heartbeat is due, at most a heartbeat.
         let wait = pipeline.poll_timeout().map_or(heartbeat, |due| {
-            Duration::from_nanos(due.saturating_sub(source.now()).clamp(0, heartbeat_ns) as u64)
+            due.saturating_duration_since(source.now()).min(heartbeat)
         });
         let out = match source.next(wait) {
             Event::Frame(f) => {
@@ -645,7 +645,7 @@ pub fn run(
                 tracing::warn!(%reason, "CAN down");
                 bus_downs += 1;
                 pipeline.set_bus_down(true);
-                Some(pipeline.handle_tick(wall_ns()))
+                Some(pipeline.handle_tick(source.now()))
             }
             Event::Up => {
                 tracing::info!("CAN up");

@@ -6,7 +6,7 @@
 //! map.
 
 pub use rollwatch_core::{
-    daemon_settings, envelope, estimator, model, monitor, pipeline, status, vehicle,
+    daemon_settings, envelope, estimator, math, model, monitor, pipeline, status, time, vehicle,
 };
 
 pub mod builtin_scenarios;

@@ -114,13 +114,14 @@ pub fn replay<R: BufRead>(
         let t = lf.frame.t_ns;
         // The heartbeats the daemon would have sent during the silence before this frame:
         // time advanced to each due time in turn, as a paced source's wake-ups do live.
-        while let Some(due) = pipeline.poll_timeout().filter(|&due| due <= t) {
+        let at = lf.frame.timestamp();
+        while let Some(due) = pipeline.poll_timeout().filter(|&due| due <= at) {
             let Some(o) = pipeline.handle_timeout(due) else {
                 break;
             };
             sum.heartbeats += 1;
             sum.tally(o.status.level);
-            sink(&o, due)?;
+            sink(&o, due.as_ns())?;
         }
         if let Some(o) = pipeline.handle_frame(&lf.frame) {
             sum.statuses += 1;

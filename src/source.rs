@@ -11,6 +11,7 @@ use crate::can::candump::{LogFrame, LogReader, Record};
 use crate::can::frame::{Frame, FrameKind};
 use crate::can::socket::{CanSource, SocketConfig, SocketEvent};
 use crate::clock::wall_ns;
+use crate::time::Timestamp;
 
 /// Where frames come from.
 #[derive(Debug, Clone, PartialEq)]
@@ -99,7 +100,7 @@ impl SourceSpec {
 pub enum Event {
     Frame(Frame),
     /// Nothing new; "now" in the source's time base.
-    Idle(i64),
+    Idle(Timestamp),
     Down(String),
     Up,
     End,
@@ -268,7 +269,7 @@ impl LogSource {
                     }
                     Some(Err(e)) if e.kind() == std::io::ErrorKind::TimedOut => {
                         // A silent pipe: nothing yet, not the end.
-                        return Event::Idle(self.now_log());
+                        return Event::Idle(Timestamp::from_ns(self.now_log()));
                     }
                     Some(Err(e)) => {
                         tracing::error!(error = %e, "log read error: ending the replay");
@@ -304,7 +305,7 @@ impl LogSource {
                 let wait = (due - now).min(max_wait);
                 std::thread::sleep(wait);
                 if Instant::now() < due {
-                    return Event::Idle(self.now_log());
+                    return Event::Idle(Timestamp::from_ns(self.now_log()));
                 }
             }
         }
@@ -318,111 +319,125 @@ impl LogSource {
     }
 }
 
-/// Where the daemon's frames come from.
-pub enum Source {
-    /// A socket, and an error frame held back for the next call (a bus-off is said
-    /// first, as `Down`, and its frame handed over after).
-    Can(Box<CanSource>, Option<Frame>),
-    Log(Box<LogSource>),
-}
-
-impl Source {
-    /// Opens the source; `filters` are the sensors' acceptance filters, `timeout` the
-    /// longest a `next` may block.
-    pub fn open(
-        spec: &SourceSpec,
-        filters: Vec<(u32, u32)>,
-        timeout: Duration,
-    ) -> Result<Source, String> {
-        Ok(match spec {
-            SourceSpec::Can(iface) => {
-                let mut sc = SocketConfig::new(iface);
-                sc.filters = filters;
-                sc.read_timeout = timeout;
-                Source::Can(Box::new(CanSource::new(sc)), None)
-            }
-            SourceSpec::Log {
-                path,
-                speed,
-                looping,
-                stamp_now,
-            } => {
-                let input: Box<dyn BufRead> = if path.as_os_str() == "-" {
-                    Box::new(PollingStdin::new())
-                } else {
-                    Box::new(std::io::BufReader::new(
-                        std::fs::File::open(path)
-                            .map_err(|e| format!("{}: {e}", path.display()))?,
-                    ))
-                };
-                Source::Log(Box::new(LogSource {
-                    reader: LogReader::new(input),
-                    path: path.clone(),
-                    looping: *looping,
-                    offset_ns: 0,
-                    first_t_ns: None,
-                    last_t_ns: 0,
-                    speed: *speed,
-                    start: None,
-                    pending: None,
-                    last_handed: None,
-                    stamp_now: *stamp_now,
-                    filters,
-                    done: false,
-                    bad_lines: 0,
-                }))
-            }
-        })
-    }
-
+/// What the daemon's loop reads frames from — a SocketCAN socket ([`CanFrames`]), a
+/// candump log played with its timing or standard input ([`LogSource`]) — as embedded-can's
+/// `Frame` is what an ECU's driver gives: the loop knows only this, and a new source (a
+/// vendor's CAN driver, a network tap) is one more implementation.
+pub trait FrameSource {
     /// The next event, blocking at most `max_wait`.
-    pub fn next(&mut self, max_wait: Duration) -> Event {
-        match self {
-            Source::Can(_, held) if held.is_some() => {
-                held.take().map_or(Event::Idle(wall_ns()), Event::Frame)
-            }
-            // Error frames go on like any frame: counted by the input stage and recorded,
-            // as in a replay of the same traffic.
-            Source::Can(c, held) => match c.poll() {
-                SocketEvent::Frame(f) => Event::Frame(f),
-                SocketEvent::Timeout => Event::Idle(wall_ns()),
-                SocketEvent::BusError {
-                    frame,
-                    bus_off: true,
-                } => {
-                    *held = Some(frame);
-                    Event::Down("bus-off".into())
-                }
-                SocketEvent::BusError { frame, .. } => Event::Frame(frame),
-                SocketEvent::Down { reason } => Event::Down(reason),
-                SocketEvent::Up => Event::Up,
-            },
-            Source::Log(l) => l.next(max_wait),
-        }
+    fn next(&mut self, max_wait: Duration) -> Event;
+    /// "Now" in the frames' time base: a log's own time, the wall clock for a socket (the
+    /// kernel stamps frames on it).
+    fn now(&self) -> Timestamp;
+    /// Whether the bus is up (a log's always is).
+    fn is_up(&self) -> bool {
+        true
     }
-
-    pub fn is_up(&self) -> bool {
-        match self {
-            Source::Can(c, _) => c.is_up(),
-            Source::Log(_) => true,
-        }
+    /// Lines of a log that did not parse (0 for a socket).
+    fn bad_lines(&self) -> u64 {
+        0
     }
 }
 
-impl Source {
-    /// The source's "now": a log's own time base, the wall clock for a socket.
-    pub fn now(&self) -> i64 {
-        match self {
-            Source::Log(l) => l.now_log(),
-            Source::Can(..) => wall_ns(),
+/// A SocketCAN socket as a frame source: error frames handed on like any frame; a
+/// bus-off said first, as `Down`, and its frame held back for the next call.
+pub struct CanFrames {
+    socket: CanSource,
+    held: Option<Frame>,
+}
+
+impl FrameSource for CanFrames {
+    fn next(&mut self, _max_wait: Duration) -> Event {
+        if let Some(f) = self.held.take() {
+            return Event::Frame(f);
+        }
+        // Error frames go on like any frame: counted by the input stage and recorded,
+        // as in a replay of the same traffic.
+        match self.socket.poll() {
+            SocketEvent::Frame(f) => Event::Frame(f),
+            SocketEvent::Timeout => Event::Idle(self.now()),
+            SocketEvent::BusError {
+                frame,
+                bus_off: true,
+            } => {
+                self.held = Some(frame);
+                Event::Down("bus-off".into())
+            }
+            SocketEvent::BusError { frame, .. } => Event::Frame(frame),
+            SocketEvent::Down { reason } => Event::Down(reason),
+            SocketEvent::Up => Event::Up,
         }
     }
 
-    /// Lines of a log that did not parse (0 for a socket).
-    pub fn bad_lines(&self) -> u64 {
-        match self {
-            Source::Log(l) => l.bad_lines,
-            Source::Can(..) => 0,
-        }
+    fn now(&self) -> Timestamp {
+        Timestamp::from_ns(wall_ns())
     }
+
+    fn is_up(&self) -> bool {
+        self.socket.is_up()
+    }
+}
+
+impl FrameSource for LogSource {
+    fn next(&mut self, max_wait: Duration) -> Event {
+        LogSource::next(self, max_wait)
+    }
+
+    fn now(&self) -> Timestamp {
+        Timestamp::from_ns(self.now_log())
+    }
+
+    fn bad_lines(&self) -> u64 {
+        self.bad_lines
+    }
+}
+
+/// Opens the source `spec` names; `filters` are the sensors' acceptance filters,
+/// `timeout` the longest a `next` may block.
+pub fn open(
+    spec: &SourceSpec,
+    filters: Vec<(u32, u32)>,
+    timeout: Duration,
+) -> Result<Box<dyn FrameSource>, String> {
+    Ok(match spec {
+        SourceSpec::Can(iface) => {
+            let mut sc = SocketConfig::new(iface);
+            sc.filters = filters;
+            sc.read_timeout = timeout;
+            Box::new(CanFrames {
+                socket: CanSource::new(sc),
+                held: None,
+            })
+        }
+        SourceSpec::Log {
+            path,
+            speed,
+            looping,
+            stamp_now,
+        } => {
+            let input: Box<dyn BufRead> = if path.as_os_str() == "-" {
+                Box::new(PollingStdin::new())
+            } else {
+                Box::new(std::io::BufReader::new(
+                    std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?,
+                ))
+            };
+            Box::new(LogSource {
+                reader: LogReader::new(input),
+                path: path.clone(),
+                looping: *looping,
+                offset_ns: 0,
+                first_t_ns: None,
+                last_t_ns: 0,
+                speed: *speed,
+                start: None,
+                pending: None,
+                last_handed: None,
+                stamp_now: *stamp_now,
+                filters,
+                done: false,
+                bad_lines: 0,
+            })
+        }
+    })
 }

@@ -39,7 +39,10 @@ fuzz_target!(|data: &[u8]| {
         let mut d = [0u8; 8];
         d.copy_from_slice(&chunk[3..11]);
         if chunk[2] == 0xFF {
-            in_range(&p.handle_tick(t_ns).status);
+            in_range(
+                &p.handle_tick(rollwatch::time::Timestamp::from_ns(t_ns))
+                    .status,
+            );
             continue;
         }
         let f = Frame {

@@ -8,32 +8,44 @@ use rollwatch::can::frame::Frame;
 use rollwatch::pipeline::Pipeline;
 use rollwatch::replay::pipeline_for;
 use rollwatch::status::daemon_flags::HEARTBEAT;
+use rollwatch::time::Timestamp;
+use std::time::Duration;
 
-const MS: i64 = 1_000_000;
+/// `ms` milliseconds after the epoch.
+fn at(ms: u64) -> Timestamp {
+    Timestamp::from_ns(0) + Duration::from_millis(ms)
+}
 
 /// The paper tractor's pipeline with a 100 ms heartbeat.
-fn pipeline() -> (Pipeline, i64) {
+fn pipeline() -> (Pipeline, Duration) {
     let mut cfg = common::paper_config();
     cfg.daemon.heartbeat_ms = 100;
-    (pipeline_for(&cfg, None).unwrap(), 100 * MS)
+    (
+        pipeline_for(&cfg, None).unwrap(),
+        Duration::from_millis(100),
+    )
 }
 
 /// A frame no sensor accepts: it makes no status.
-fn unrelated(t_ns: i64) -> Frame {
-    Frame::data(0x1234_5678, true, &[0; 8], t_ns).unwrap()
+fn unrelated(t: Timestamp) -> Frame {
+    Frame::data(0x1234_5678, true, &[0; 8], t.as_ns()).unwrap()
 }
 
 #[test]
 fn the_first_timeout_starts_the_schedule_and_a_heartbeat_follows_each_period() {
     let (mut p, hb) = pipeline();
     assert_eq!(p.poll_timeout(), None, "no schedule before time is known");
-    let t0 = 5_000 * MS;
+    let t0 = at(5_000);
     assert!(
         p.handle_timeout(t0).is_none(),
         "the first call only starts it"
     );
     assert_eq!(p.poll_timeout(), Some(t0 + hb));
-    assert!(p.handle_timeout(t0 + hb - 1).is_none(), "not yet due");
+    assert!(
+        p.handle_timeout(t0 + hb - Duration::from_nanos(1))
+            .is_none(),
+        "not yet due"
+    );
     let o = p.handle_timeout(t0 + hb).expect("due: a heartbeat");
     assert_ne!(o.status.flags & HEARTBEAT, 0);
     assert_eq!(
@@ -46,7 +58,7 @@ fn the_first_timeout_starts_the_schedule_and_a_heartbeat_follows_each_period() {
 #[test]
 fn a_frame_that_makes_no_status_starts_the_schedule_from_its_time() {
     let (mut p, hb) = pipeline();
-    let t0 = 7_000 * MS;
+    let t0 = at(7_000);
     assert!(p.handle_frame(&unrelated(t0)).is_none());
     assert_eq!(p.poll_timeout(), Some(t0 + hb));
     // More such frames do not push the heartbeat back.
@@ -57,11 +69,11 @@ fn a_frame_that_makes_no_status_starts_the_schedule_from_its_time() {
 #[test]
 fn a_clock_stepped_back_gets_a_heartbeat_at_once_not_silence() {
     let (mut p, hb) = pipeline();
-    let t0 = 1_000_000 * MS;
+    let t0 = at(1_000_000_000);
     p.handle_timeout(t0);
     p.handle_timeout(t0 + hb).unwrap();
     // Back an hour: waiting for t0 + 2 hb would be an hour of silence.
-    let back = t0 - 3_600_000 * MS;
+    let back = t0 - Duration::from_secs(3_600);
     assert!(p.handle_timeout(back).is_some(), "a heartbeat at once");
     assert_eq!(
         p.poll_timeout(),
@@ -78,9 +90,9 @@ fn a_clock_stepped_back_gets_a_heartbeat_at_once_not_silence() {
 #[test]
 fn a_clock_stepped_ahead_gets_one_heartbeat_not_a_burst() {
     let (mut p, hb) = pipeline();
-    let t0 = 1_000 * MS;
+    let t0 = at(1_000);
     p.handle_timeout(t0);
-    let ahead = t0 + 3_600_000 * MS;
+    let ahead = t0 + Duration::from_secs(3_600);
     assert!(p.handle_timeout(ahead).is_some());
     assert!(
         p.handle_timeout(ahead).is_none(),

@@ -692,7 +692,9 @@ fn survives_a_flood_of_switch_requests_rate_limited_and_the_statuses_keep_coming
             cpu0 = Some(cpu_ticks(daemon.id()));
         }
         while let Some(s) = sub.receive().unwrap() {
-            got.push((Instant::now(), s.sequence));
+            // The daemon's own send time (CLOCK_MONOTONIC): a gap is the daemon's, not
+            // this busy test process's scheduling.
+            got.push((s.publish_mono_ns, s.sequence));
         }
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -707,7 +709,7 @@ fn survives_a_flood_of_switch_requests_rate_limited_and_the_statuses_keep_coming
     }
     let max_gap_ms = got
         .windows(2)
-        .map(|w| (w[1].0 - w[0].0).as_secs_f64() * 1e3)
+        .map(|w| (w[1].0 - w[0].0) as f64 * 1e-6)
         .fold(0.0, f64::max);
     let total: u64 = answers.values().sum::<u64>() + hammered;
     println!(

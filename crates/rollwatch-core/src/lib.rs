@@ -18,4 +18,5 @@ pub mod model;
 pub mod monitor;
 pub mod pipeline;
 pub mod status;
+pub mod time;
 pub mod vehicle;

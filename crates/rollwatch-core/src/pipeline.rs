@@ -1,9 +1,11 @@
 //! The per-frame core the daemon, the offline replay and the tests all drive: frame →
 //! input stage → estimator → monitor → status sample. Pure: frames carry their time,
-//! ticks pass "now" in; nothing allocates per frame. Same input, same statuses — which is
+//! `handle_timeout(now)` passes "now" in and `poll_timeout()` says when it wants it; nothing allocates per frame. Same input, same statuses — which is
 //! why an offline replay of the daemon's own recording reproduces its output exactly.
 
 use alloc::vec::Vec;
+
+use core::time::Duration;
 
 use crate::can::frame::Frame;
 use crate::can::input::{InputCounters, MAX_SENSORS, SensorCounters, SensorInput};
@@ -12,6 +14,7 @@ use crate::envelope::Envelope;
 use crate::estimator::{Estimator, EstimatorConfig};
 use crate::monitor::{Level, Monitor, MonitorConfig};
 use crate::status::{StabilityStatus, daemon_flags};
+use crate::time::Timestamp;
 use crate::vehicle::{ModelKind, VehicleConfig};
 
 /// What one step produced.
@@ -22,7 +25,7 @@ pub struct Output {
     pub level_changed: bool,
 }
 
-/// Its stages are private: callers drive it with frames and ticks and read what it
+/// Its stages are private: callers drive it with frames and timeouts and read what it
 /// exposes below, so what the core does is decided here, not by the daemon's loop.
 pub struct Pipeline {
     input: SensorInput,
@@ -35,10 +38,10 @@ pub struct Pipeline {
     bus_down: bool,
     /// A status at least every this long of the pipeline's time (`[daemon]
     /// heartbeat_ms`).
-    heartbeat_ns: i64,
+    heartbeat: Duration,
     /// When the next heartbeat is due: a heartbeat after the last status; `None` until
     /// the first frame or timeout starts the schedule.
-    due_ns: Option<i64>,
+    due: Option<Timestamp>,
 }
 
 impl Pipeline {
@@ -63,8 +66,8 @@ impl Pipeline {
             last_frame_t_ns: 0,
             last_level: None,
             bus_down: false,
-            heartbeat_ns: cfg.daemon.heartbeat_ms as i64 * 1_000_000,
-            due_ns: None,
+            heartbeat: Duration::from_millis(cfg.daemon.heartbeat_ms),
+            due: None,
         }
     }
 
@@ -151,7 +154,7 @@ impl Pipeline {
         );
         let level_changed = self.last_level != Some(a.level);
         self.last_level = Some(a.level);
-        self.due_ns = Some(now_ns.saturating_add(self.heartbeat_ns));
+        self.due = Some(Timestamp::from_ns(now_ns) + self.heartbeat);
         Output {
             status,
             level_changed,
@@ -163,8 +166,7 @@ impl Pipeline {
         let ms = self.input.handle_frame(f);
         if ms.is_empty() {
             // Nothing used yet: the heartbeats count from the first frame.
-            self.due_ns
-                .get_or_insert(f.t_ns.saturating_add(self.heartbeat_ns));
+            self.due.get_or_insert(f.timestamp() + self.heartbeat);
             return None;
         }
         for m in &ms {
@@ -191,32 +193,32 @@ impl Pipeline {
     }
 
     /// A status now, whatever the schedule (the bus went down, a log ended): a heartbeat
-    /// judged at `now_ns` (freshness, FAULT on stale input).
-    pub fn handle_tick(&mut self, now_ns: i64) -> Output {
-        self.emit(now_ns, true)
+    /// judged at `now` (freshness, FAULT on stale input).
+    pub fn handle_tick(&mut self, now: Timestamp) -> Output {
+        self.emit(now.as_ns(), true)
     }
 
     /// When the pipeline next wants [`Pipeline::handle_timeout`]: the heartbeat due a
     /// heartbeat after the last status (`None` before the first frame or timeout). The
     /// one schedule of heartbeats, for the daemon and the offline replay alike.
-    pub fn poll_timeout(&self) -> Option<i64> {
-        self.due_ns
+    pub fn poll_timeout(&self) -> Option<Timestamp> {
+        self.due
     }
 
-    /// Time has reached `now_ns` (the frames' time base): the heartbeat, judged at
-    /// `now_ns`, if one is due. The first call only starts the schedule. A clock that
+    /// Time has reached `now` (the frames' time base): the heartbeat, judged at `now`, if
+    /// one is due. The first call only starts the schedule. A clock that
     /// went back more than two heartbeats before the last status (a wall clock stepped
     /// back) gets a heartbeat at once and the schedule from then, so a step never
     /// silences the daemon; one that jumped ahead gets one heartbeat, not a burst. An
     /// offline replay calls it at each due time in turn, as a paced source's idle wake-ups
     /// do live.
-    pub fn handle_timeout(&mut self, now_ns: i64) -> Option<Output> {
-        let Some(due) = self.due_ns else {
-            self.due_ns = Some(now_ns.saturating_add(self.heartbeat_ns));
+    pub fn handle_timeout(&mut self, now: Timestamp) -> Option<Output> {
+        let Some(due) = self.due else {
+            self.due = Some(now + self.heartbeat);
             return None;
         };
-        let went_back = now_ns < due.saturating_sub(self.heartbeat_ns.saturating_mul(3));
-        (now_ns >= due || went_back).then(|| self.emit(now_ns, true))
+        let went_back = now < due - self.heartbeat.saturating_mul(3);
+        (now >= due || went_back).then(|| self.emit(now.as_ns(), true))
     }
 }
 

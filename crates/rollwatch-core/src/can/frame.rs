@@ -59,6 +59,14 @@ impl Frame {
         })
     }
 
+    /// When it was received (or recorded), as the core's [`Timestamp`].
+    ///
+    /// [`Timestamp`]: crate::time::Timestamp
+    #[inline]
+    pub fn timestamp(&self) -> crate::time::Timestamp {
+        crate::time::Timestamp::from_ns(self.t_ns)
+    }
+
     /// The data bytes actually carried.
     #[inline]
     pub fn payload(&self) -> &[u8] {
