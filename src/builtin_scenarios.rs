@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::simulate::Scenario;
+use crate::simulate::{Scenario, ScenarioError};
 
 /// Name and scenario text of each.
 pub const SCENARIOS: [(&str, &str); 6] = [
@@ -52,7 +52,7 @@ impl ScenarioOrigin {
 
 /// The scenario `arg` names: an existing file, else a built-in scenario by its name —
 /// `contour-15`, `contour-15.toml` and `replay/contour-15.toml` all name the same one.
-pub fn resolve(arg: &str) -> Result<(Scenario, ScenarioOrigin), String> {
+pub fn resolve(arg: &str) -> Result<(Scenario, ScenarioOrigin), ScenarioError> {
     let path = Path::new(arg);
     if path.is_file() {
         return Ok((
@@ -69,10 +69,10 @@ pub fn resolve(arg: &str) -> Result<(Scenario, ScenarioOrigin), String> {
             Scenario::parse(text, &Path::new("replay").join(format!("{n}.toml")))?,
             ScenarioOrigin::BuiltIn(n),
         )),
-        None => Err(format!(
-            "{arg}: no such scenario file, and no built-in scenario of that name (built in: {})",
-            names().join(", ")
-        )),
+        None => Err(ScenarioError::NotFound {
+            arg: arg.to_string(),
+            built_in: names(),
+        }),
     }
 }
 
@@ -100,7 +100,7 @@ mod tests {
                 sc.scenario.name
             );
         }
-        let e = super::resolve("nowhere").unwrap_err();
+        let e = super::resolve("nowhere").unwrap_err().to_string();
         assert!(e.contains("built in: contour-15, downhill-25"), "{e}");
     }
 }

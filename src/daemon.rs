@@ -47,14 +47,15 @@ pub enum DaemonError {
     Failed(String),
 }
 
-impl DaemonError {
-    pub fn exit_code(&self) -> u8 {
+impl crate::exit::ExitStatus for DaemonError {
+    fn exit_status(&self) -> u8 {
+        use crate::exit;
         match self {
-            DaemonError::Usage(_) => 2,
-            DaemonError::AlreadyRunning(_) => 73,
-            DaemonError::Ipc(_) => 71,
-            DaemonError::RecordingIncomplete(_) => 74,
-            DaemonError::Failed(_) => 1,
+            DaemonError::Usage(_) => exit::USAGE,
+            DaemonError::AlreadyRunning(_) => exit::CANNOT_CREATE,
+            DaemonError::Ipc(_) => exit::OS_ERROR,
+            DaemonError::RecordingIncomplete(_) => exit::IO_ERROR,
+            DaemonError::Failed(_) => exit::FAILED,
         }
     }
 }

@@ -20,6 +20,7 @@ pub mod control_socket;
 pub mod daemon;
 pub mod display;
 pub mod display_terminal;
+pub mod exit;
 pub mod guard;
 pub mod plot;
 pub mod replay;

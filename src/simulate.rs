@@ -7,7 +7,7 @@
 //! the local gradient gives slope and aspect under the tractor). The body follows the
 //! ground plane (the tyres' own roll is not simulated).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::Deserialize;
@@ -192,25 +192,74 @@ pub struct Truth {
     pub level: Level,
 }
 
+/// Why a scenario could not be had.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScenarioError {
+    /// Neither a file nor a built-in scenario of that name.
+    NotFound {
+        arg: String,
+        built_in: Vec<&'static str>,
+    },
+    /// The file exists but cannot be read.
+    Unreadable { path: PathBuf, error: String },
+    /// The file does not parse, or a value is out of its range.
+    Invalid { path: PathBuf, message: String },
+}
+
+impl std::fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ScenarioError::NotFound { arg, built_in } => write!(
+                f,
+                "{arg}: no such scenario file, and no built-in scenario of that name (built in: {})",
+                built_in.join(", ")
+            ),
+            ScenarioError::Unreadable { path, error } => write!(f, "{}: {error}", path.display()),
+            ScenarioError::Invalid { path, message } => {
+                write!(f, "{}: {message}", path.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+impl crate::exit::ExitStatus for ScenarioError {
+    fn exit_status(&self) -> u8 {
+        match self {
+            ScenarioError::NotFound { .. } | ScenarioError::Unreadable { .. } => {
+                crate::exit::NO_INPUT
+            }
+            ScenarioError::Invalid { .. } => crate::exit::DATA_ERROR,
+        }
+    }
+}
+
 impl Scenario {
-    pub fn load(path: &Path) -> Result<Scenario, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Unreadable {
+            path: path.to_path_buf(),
+            error: e.to_string(),
+        })?;
         Scenario::parse(&text, path)
     }
 
     /// A scenario from its text; `path` only labels errors.
-    pub fn parse(text: &str, path: &Path) -> Result<Scenario, String> {
-        let s: Scenario = toml::from_str(text).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn parse(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
+        let invalid = |message: String| ScenarioError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        };
+        let s: Scenario = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
         for seg in &s.path {
             if !matches!(seg.kind.as_str(), "straight" | "turn" | "stop")
                 || seg.duration_s.is_nan()
                 || seg.duration_s <= 0.0
             {
-                return Err(format!(
-                    "{}: path segment {:?}: kind must be straight|turn|stop and duration_s > 0",
-                    path.display(),
+                return Err(invalid(format!(
+                    "path segment {:?}: kind must be straight|turn|stop and duration_s > 0",
                     seg.kind
-                ));
+                )));
             }
         }
         for f in &s.fault {
@@ -219,18 +268,14 @@ impl Scenario {
                 "dropout" | "stuck" | "degraded" | "unrelated_traffic"
             ) || f.to_s < f.from_s
             {
-                return Err(format!(
-                    "{}: fault {:?}: kind must be dropout|stuck|degraded|unrelated_traffic and to_s >= from_s",
-                    path.display(),
+                return Err(invalid(format!(
+                    "fault {:?}: kind must be dropout|stuck|degraded|unrelated_traffic and to_s >= from_s",
                     f.kind
-                ));
+                )));
             }
         }
         if !(0.0..=60.0).contains(&s.terrain.slope_deg) {
-            return Err(format!(
-                "{}: [terrain] slope_deg must be 0..60",
-                path.display()
-            ));
+            return Err(invalid("[terrain] slope_deg must be 0..60".into()));
         }
         Ok(s)
     }

@@ -5,6 +5,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use rollwatch::exit::ExitStatus;
+
 use clap::Parser;
 
 #[path = "rollwatch/watch.rs"]
@@ -46,7 +48,7 @@ fn main() -> ExitCode {
         Ok((c, _)) => c,
         Err(e) => {
             eprintln!("error: {e}");
-            return ExitCode::from(78);
+            return ExitCode::from(e.exit_status());
         }
     };
     if args.json || args.once {
@@ -62,7 +64,7 @@ fn main() -> ExitCode {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e}");
-                ExitCode::from(1)
+                ExitCode::from(rollwatch::exit::FAILED)
             }
         };
     }
@@ -70,7 +72,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::from(1)
+            ExitCode::from(rollwatch::exit::FAILED)
         }
     }
 }

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use rollwatch::config::EXIT_CONFIG;
 use rollwatch::daemon::{self, RunOptions, SourceSpec};
+use rollwatch::exit::{self, ExitStatus};
 
 #[derive(Parser)]
 #[command(
@@ -88,7 +88,7 @@ fn main() -> ExitCode {
         Ok((c, _)) => c,
         Err(e) => {
             eprintln!("error: {e}");
-            return ExitCode::from(EXIT_CONFIG as u8);
+            return ExitCode::from(e.exit_status());
         }
     };
     init_logging(args.log_level.as_deref(), cfg.daemon.log_level.as_deref());
@@ -104,7 +104,7 @@ fn main() -> ExitCode {
             },
             _ => {
                 eprintln!("error: --source {s}: expected can:IFACE or log:FILE");
-                return ExitCode::from(2);
+                return ExitCode::from(exit::USAGE);
             }
         },
     };
@@ -112,12 +112,12 @@ fn main() -> ExitCode {
     if let SourceSpec::Log { path, .. } = &source {
         if path.as_os_str() != "-" && !path.exists() {
             eprintln!("error: {}: no such log (--source log:…)", path.display());
-            return ExitCode::from(66);
+            return ExitCode::from(exit::NO_INPUT);
         }
     }
     if let Err(e) = source.check() {
         eprintln!("error: {e}");
-        return ExitCode::from(2);
+        return ExitCode::from(exit::USAGE);
     }
     let opts = RunOptions {
         source,
@@ -129,7 +129,7 @@ fn main() -> ExitCode {
         Err(e) => {
             // To the journal under systemd, to stderr otherwise (once).
             tracing::error!("{e}");
-            ExitCode::from(e.exit_code())
+            ExitCode::from(e.exit_status())
         }
     }
 }

@@ -460,3 +460,30 @@ fn the_same_situation_gets_the_same_exit_status_and_plain_words() {
     );
     assert!(!err.contains("Log {"), "{err}");
 }
+
+/// A scenario file that is there but does not parse is invalid input (65), not a missing
+/// one (66): the status comes from the error's type, not from which command saw it.
+#[test]
+fn an_invalid_scenario_is_a_data_error_and_a_missing_one_no_input() {
+    let d = rig::test_dir("bad-scenario");
+    let bad = d.join("bad.toml");
+    std::fs::write(&bad, "bogus = 1\n").unwrap();
+    let bad = bad.to_str().unwrap();
+    let out = d.join("o.log");
+    let out = out.to_str().unwrap();
+    for args in [
+        vec!["simulate", bad, "--out", out],
+        vec!["demo", bad, "--seconds", "1"],
+    ] {
+        let o = rollwatch(&args);
+        assert_eq!(o.status.code(), Some(65), "{args:?}: {}", text(&o));
+        assert!(
+            text(&o).contains("bad.toml") && text(&o).contains("bogus"),
+            "{args:?}: {}",
+            text(&o)
+        );
+    }
+    let o = rollwatch(&["simulate", "no-such-scenario", "--out", out]);
+    assert_eq!(o.status.code(), Some(66), "{}", text(&o));
+    assert!(text(&o).contains("built in: contour-15"), "{}", text(&o));
+}

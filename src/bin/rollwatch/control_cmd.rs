@@ -74,10 +74,10 @@ pub fn list(cfg: &VehicleConfig) -> Result<(), String> {
 /// Exit statuses of `rollwatch implement set` (sysexits): refused by the rules (already
 /// active, too soon, moving, could not be stored), not authorised, no such implement, no
 /// daemon listening.
-pub const EXIT_REFUSED: u8 = 75;
-pub const EXIT_DENIED: u8 = 77;
-pub const EXIT_UNKNOWN: u8 = 64;
-pub const EXIT_NO_DAEMON: u8 = 69;
+pub const EXIT_REFUSED: u8 = rollwatch::exit::TEMPORARY;
+pub const EXIT_DENIED: u8 = rollwatch::exit::NO_PERMISSION;
+pub const EXIT_UNKNOWN: u8 = rollwatch::exit::NO_SUCH_IMPLEMENT;
+pub const EXIT_NO_DAEMON: u8 = rollwatch::exit::UNAVAILABLE;
 
 /// Asks rollwatchd, on its control socket, to switch to `name`.
 pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {

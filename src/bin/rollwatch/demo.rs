@@ -30,7 +30,7 @@ impl Drop for Cleanup {
     }
 }
 
-pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), String> {
+pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), crate::Failure> {
     let (sc, origin) = rollwatch::builtin_scenarios::resolve(scenario)?;
     let mut cfg = rollwatch::config_source::load_from(&rollwatch::config_source::Origin::BuiltIn)
         .map_err(|e| e.to_string())?;
@@ -109,5 +109,5 @@ pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), Strin
         .map_err(|_| "the daemon thread panicked".to_string())?
         .map_err(|e| e.to_string());
     drop(cleanup);
-    shown.and(ran)
+    Ok(shown.and(ran)?)
 }

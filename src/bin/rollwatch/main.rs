@@ -15,9 +15,10 @@ mod replay_cmd;
 mod suspension_cmd;
 mod watch;
 
-use rollwatch::config::{self, EXIT_CONFIG};
+use rollwatch::config;
 use rollwatch::config_source::{self, Fallback};
 use rollwatch::envelope::{DEFAULT_STEP_DEG, Envelope, EnvelopeRequest};
+use rollwatch::exit::ExitStatus;
 use rollwatch::model::rigid::PivotCase;
 use rollwatch::vehicle::{MassProperties, ModelKind, VehicleConfig};
 
@@ -339,7 +340,13 @@ impl Failure {
 
 impl From<config::ConfigError> for Failure {
     fn from(e: config::ConfigError) -> Self {
-        Failure::new(EXIT_CONFIG as u8, e.to_string())
+        Failure::new(e.exit_status(), e.to_string())
+    }
+}
+
+impl From<rollwatch::simulate::ScenarioError> for Failure {
+    fn from(e: rollwatch::simulate::ScenarioError) -> Self {
+        Failure::new(e.exit_status(), e.to_string())
     }
 }
 
@@ -349,10 +356,10 @@ impl From<String> for Failure {
     }
 }
 
-/// Exit status of a missing input file, the same for every command (sysexits EX_NOINPUT).
-const EXIT_NO_INPUT: u8 = 66;
-/// Exit status of an input that is not a candump log (sysexits EX_DATAERR).
-const EXIT_NOT_A_LOG: u8 = 65;
+/// Exit status of a missing input file, the same for every command.
+const EXIT_NO_INPUT: u8 = rollwatch::exit::NO_INPUT;
+/// Exit status of an input that is not a candump log.
+const EXIT_NOT_A_LOG: u8 = rollwatch::exit::DATA_ERROR;
 
 /// A missing input file is exit 66 everywhere, said before anything else happens.
 fn require_input(path: &Path, what: &str) -> Result<(), Failure> {
@@ -379,10 +386,7 @@ fn main() -> ExitCode {
             scenario,
             seconds,
             json,
-        } => match rollwatch::builtin_scenarios::resolve(&scenario) {
-            Err(e) => Err(Failure::new(EXIT_NO_INPUT, e)),
-            Ok(_) => demo::run(&scenario, seconds, json).map_err(|e| Failure::new(1, e)),
-        },
+        } => demo::run(&scenario, seconds, json),
         Command::CheckConfig { config } => check_config(config.as_deref()),
         Command::Suspension { config, plot } => load_config(config.as_deref())
             .and_then(|cfg| suspension_cmd::run(&cfg, plot.as_deref())),
@@ -435,13 +439,8 @@ fn main() -> ExitCode {
             out,
             truth,
             config: config_path,
-        } => match rollwatch::builtin_scenarios::resolve(&scenario) {
-            Err(e) => Err(Failure::new(EXIT_NO_INPUT, e)),
-            Ok(_) => load_config(config_path.as_deref()).and_then(|cfg| {
-                simulate_cmd(&cfg, &scenario, &out, truth.as_deref())
-                    .map_err(|e| Failure::new(1, e))
-            }),
-        },
+        } => load_config(config_path.as_deref())
+            .and_then(|cfg| simulate_cmd(&cfg, &scenario, &out, truth.as_deref())),
         Command::Watch {
             config,
             json,
@@ -582,7 +581,7 @@ fn simulate_cmd(
     scenario: &str,
     out: &Path,
     truth: Option<&Path>,
-) -> Result<(), String> {
+) -> Result<(), Failure> {
     let (sc, origin) = rollwatch::builtin_scenarios::resolve(scenario)?;
     let (frames, t) = rollwatch::simulate::simulate(&sc, cfg)?;
     let to_stdout = out.as_os_str() == "-";
@@ -600,7 +599,7 @@ fn simulate_cmd(
         Ok(()) => {}
         // A reader that has seen enough (`| head`) ends the output, not the run.
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
-        Err(e) => return Err(format!("{}: {e}", out.display())),
+        Err(e) => return Err(format!("{}: {e}", out.display()).into()),
     }
     if let Some(p) = truth {
         std::fs::write(p, rollwatch::simulate::truth_csv(&t))
