@@ -60,11 +60,22 @@ struct Pending {
     deadline: Instant,
 }
 
+/// What the daemon answers a request line: now, or later (a switch whose choice is being
+/// stored off the frame loop: the connection waits, the loop does not).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reply {
+    Now(String),
+    /// The answer comes with [`ControlSocket::reply_later`]; one such at a time.
+    Later,
+}
+
 /// The daemon's end.
 pub struct ControlSocket {
     listener: UnixListener,
     path: PathBuf,
     pending: Vec<Pending>,
+    /// The connection whose answer was deferred ([`Reply::Later`]).
+    awaiting: Option<UnixStream>,
     pub counters: SocketCounters,
 }
 
@@ -121,6 +132,7 @@ impl ControlSocket {
             listener,
             path: path.to_path_buf(),
             pending: Vec::with_capacity(MAX_PENDING),
+            awaiting: None,
             counters: SocketCounters::default(),
         })
     }
@@ -133,7 +145,7 @@ impl ControlSocket {
     /// each answered with `answer(peer, line)`. Never blocks. Returns whether more may be
     /// waiting (the poll stopped at its budget, not at an empty backlog): the caller polls
     /// again soon.
-    pub fn poll(&mut self, now: Instant, mut answer: impl FnMut(&Peer, &str) -> String) -> bool {
+    pub fn poll(&mut self, now: Instant, mut answer: impl FnMut(&Peer, &str) -> Reply) -> bool {
         // Connections still waiting for their line first, then new ones, each read at
         // once (a client writes its line right after connecting): only a slow one waits.
         let mut i = 0;
@@ -183,23 +195,39 @@ impl ControlSocket {
         &mut self,
         p: Pending,
         done: Progress,
-        answer: &mut impl FnMut(&Peer, &str) -> String,
+        answer: &mut impl FnMut(&Peer, &str) -> Reply,
     ) {
         let line = match done {
             Progress::Line(end) => std::str::from_utf8(&p.buf[..end]).ok(),
             _ => None,
         };
         match line {
-            Some(line) => {
-                let mut reply = answer(&p.peer, line.trim_end_matches('\r'));
-                reply.push('\n');
-                let _ = (&p.stream).write_all(reply.as_bytes());
-                self.counters.answered += 1;
-            }
+            Some(line) => match answer(&p.peer, line.trim_end_matches('\r')) {
+                Reply::Now(mut reply) => {
+                    reply.push('\n');
+                    let _ = (&p.stream).write_all(reply.as_bytes());
+                    self.counters.answered += 1;
+                }
+                Reply::Later if self.awaiting.is_none() => self.awaiting = Some(p.stream),
+                Reply::Later => {
+                    let _ = (&p.stream).write_all(b"error busy\n");
+                    self.counters.dropped += 1;
+                }
+            },
             None => {
                 let _ = (&p.stream).write_all(b"error no request line\n");
                 self.counters.dropped += 1;
             }
+        }
+    }
+}
+
+impl ControlSocket {
+    /// Answers the connection whose answer was deferred, if it is still there.
+    pub fn reply_later(&mut self, reply: &str) {
+        if let Some(stream) = self.awaiting.take() {
+            let _ = (&stream).write_all(format!("{reply}\n").as_bytes());
+            self.counters.answered += 1;
         }
     }
 }
@@ -343,6 +371,33 @@ mod tests {
     }
 
     /// Polls until `f` returns true or a second passes.
+    #[test]
+    fn a_deferred_answer_reaches_its_client_after_the_poll() {
+        let d = std::env::temp_dir().join(format!("rw-cs-later-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        let p = d.join("control.sock");
+        let mut s = ControlSocket::bind(&p).unwrap();
+        let client = {
+            let p = p.clone();
+            std::thread::spawn(move || request(&p, "set sprayer", Duration::from_secs(5)))
+        };
+        let mut asked = false;
+        poll_until(&mut s, |s| {
+            s.poll(Instant::now(), |_, _| {
+                asked = true;
+                Reply::Later
+            });
+            asked
+        });
+        // The loop goes on; the answer comes when the choice is stored.
+        std::thread::sleep(Duration::from_millis(100));
+        assert!(!client.is_finished(), "answered before the reply");
+        s.reply_later("ok sprayer");
+        assert_eq!(client.join().unwrap().unwrap(), "ok sprayer");
+        assert_eq!(s.counters.answered, 1);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
     fn poll_until(s: &mut ControlSocket, mut f: impl FnMut(&mut ControlSocket) -> bool) {
         let end = Instant::now() + Duration::from_secs(2);
         while Instant::now() < end && !f(s) {
@@ -364,7 +419,7 @@ mod tests {
         poll_until(&mut s, |s| {
             s.poll(Instant::now(), |peer, line| {
                 seen = Some((peer.clone(), line.to_string()));
-                "ok sprayer".into()
+                Reply::Now("ok sprayer".into())
             });
             seen.is_some()
         });

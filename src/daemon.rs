@@ -20,7 +20,7 @@ use crate::control::{
     COMMAND_COUNTERS, COMMAND_LIST, ControlResponse, DaemonCounters, LatencyHistogram,
     RESULT_BAD_REQUEST, RESULT_OK,
 };
-use crate::control_socket::{BindError, ControlSocket};
+use crate::control_socket::{BindError, ControlSocket, Reply};
 use crate::pipeline::{Output, Pipeline};
 use crate::services::{ServiceError, Services, event_id};
 use crate::state_file::StateFile;
@@ -324,9 +324,46 @@ struct Switcher<'a> {
     cfg: &'a VehicleConfig,
     policy: SwitchPolicy,
     state: Option<StateFile>,
+    /// Where the choice is stored: a thread of its own, so the frame loop never waits
+    /// for a disk (two fsyncs took 24–100 ms, once ~400 ms, on a busy test machine, and
+    /// held every status that long).
+    store: Option<StoreThread>,
+    /// The switch whose choice is being stored: applied, and answered, once it is.
+    in_flight: Option<InFlight>,
     counters: SwitchCounters,
     last_log: Option<Instant>,
     unlogged: u64,
+}
+
+/// The state-file writer: a choice in, whether it is stored out.
+struct StoreThread {
+    jobs: std::sync::mpsc::Sender<(String, Peer, i64)>,
+    done: std::sync::mpsc::Receiver<std::io::Result<()>>,
+}
+
+impl StoreThread {
+    fn spawn(state: StateFile) -> StoreThread {
+        let (jobs, rx) = std::sync::mpsc::channel::<(String, Peer, i64)>();
+        let (tx, done) = std::sync::mpsc::channel();
+        std::thread::Builder::new()
+            .name("rollwatchd-store".into())
+            .spawn(move || {
+                for (name, peer, unix_s) in rx {
+                    if tx.send(state.store(&name, &peer, unix_s)).is_err() {
+                        break;
+                    }
+                }
+            })
+            .expect("the state-file thread starts");
+        StoreThread { jobs, done }
+    }
+}
+
+/// A switch decided and being stored.
+struct InFlight {
+    to: usize,
+    name: String,
+    peer: Peer,
 }
 
 impl Switcher<'_> {
@@ -349,7 +386,8 @@ impl Switcher<'_> {
         self.unlogged = 0;
     }
 
-    /// Answers one control-socket line.
+    /// Answers one control-socket line: at once, or (a switch to be stored) once the
+    /// choice is stored, from [`Switcher::poll_store`].
     fn answer(
         &mut self,
         peer: &Peer,
@@ -357,65 +395,146 @@ impl Switcher<'_> {
         pipeline: &mut Pipeline,
         services: &Services,
         speed_mps: f64,
-    ) -> String {
+    ) -> Reply {
         let Some(name) = line.strip_prefix("set ").map(str::trim) else {
             self.counters.refused += 1;
-            return "error unknown request (expected: set NAME)".into();
+            return Reply::Now("error unknown request (expected: set NAME)".into());
         };
+        if self.in_flight.is_some() {
+            self.counters.refused += 1;
+            let why = "another switch is being stored";
+            self.log_refusal(peer, "refused", why);
+            return Reply::Now(format!("refused {why}"));
+        }
+        Reply::Now(
+            match self.decide(peer, name, pipeline, services, speed_mps) {
+                Some(reply) => reply,
+                None => return Reply::Later,
+            },
+        )
+    }
+
+    /// The rules' answer; `None`: the switch is being stored.
+    fn decide(
+        &mut self,
+        peer: &Peer,
+        name: &str,
+        pipeline: &mut Pipeline,
+        services: &Services,
+        speed_mps: f64,
+    ) -> Option<String> {
         let wanted = crate::replay::implement_index(self.cfg, Some(name)).ok();
         let active = pipeline.active_implement();
         let now = monotonic_ns();
-        match self.policy.decide(peer, wanted, active, speed_mps, now) {
-            Decision::Switch(to) => {
-                if let Some(state) = &self.state {
-                    if let Err(e) = state.store(name, peer, wall_ns() / 1_000_000_000) {
+        Some(
+            match self.policy.decide(peer, wanted, active, speed_mps, now) {
+                Decision::Switch(to) => {
+                    if let Some(store) = &self.store {
+                        let job = (name.to_string(), peer.clone(), wall_ns() / 1_000_000_000);
+                        if store.jobs.send(job).is_ok() {
+                            self.in_flight = Some(InFlight {
+                                to,
+                                name: name.to_string(),
+                                peer: peer.clone(),
+                            });
+                            return None;
+                        }
                         self.counters.refused += 1;
-                        let why =
-                            format!("cannot store the choice in {}: {e}", state.path().display());
-                        self.log_refusal(peer, "refused", &why);
-                        return format!("refused {why}");
+                        return Some("refused the state-file writer has stopped".into());
                     }
+                    self.apply(to, name, peer, pipeline, services, speed_mps)
                 }
-                let from = implement_name(self.cfg, active);
-                pipeline.set_implement(to);
-                self.policy.switched(now);
-                self.counters.switches += 1;
-                self.counters.last = Some((peer.uid, peer.pid, wall_ns() / 1_000_000_000));
-                tracing::warn!(
-                    uid = peer.uid,
-                    pid = peer.pid,
-                    from,
-                    to = name,
-                    speed_mps,
-                    persisted = self.state.is_some(),
-                    "active implement switched"
-                );
-                if let Err(e) = services.send_envelope(&pipeline.active_envelope().to_cbor()) {
-                    tracing::warn!(error = %e, "envelope not republished");
+                Decision::Denied(why) => {
+                    self.counters.denied += 1;
+                    self.log_refusal(peer, "denied", &why);
+                    format!("denied {why}")
                 }
-                let _ = services
-                    .notifier
-                    .notify_with_custom_event_id(EventId::new(event_id::IMPLEMENT_SWITCHED));
-                format!("ok {name}")
+                Decision::Refused(why) => {
+                    self.counters.refused += 1;
+                    self.log_refusal(peer, "refused", &why);
+                    format!("refused {why}")
+                }
+                Decision::Unknown => {
+                    self.counters.refused += 1;
+                    let known: Vec<&str> = std::iter::once("none")
+                        .chain(self.cfg.implements.iter().map(|i| i.name.as_str()))
+                        .collect();
+                    format!("unknown (known: {})", known.join(", "))
+                }
+            },
+        )
+    }
+
+    /// Switches to `to` (its choice stored, or nothing to store): the pipeline, the
+    /// counters, the log, the envelope republished and the displays told.
+    fn apply(
+        &mut self,
+        to: usize,
+        name: &str,
+        peer: &Peer,
+        pipeline: &mut Pipeline,
+        services: &Services,
+        speed_mps: f64,
+    ) -> String {
+        let from = implement_name(self.cfg, pipeline.active_implement());
+        pipeline.set_implement(to);
+        self.policy.switched(monotonic_ns());
+        self.counters.switches += 1;
+        self.counters.last = Some((peer.uid, peer.pid, wall_ns() / 1_000_000_000));
+        tracing::warn!(
+            uid = peer.uid,
+            pid = peer.pid,
+            from,
+            to = name,
+            speed_mps,
+            persisted = self.state.is_some(),
+            "active implement switched"
+        );
+        if let Err(e) = services.send_envelope(&pipeline.active_envelope().to_cbor()) {
+            tracing::warn!(error = %e, "envelope not republished");
+        }
+        let _ = services
+            .notifier
+            .notify_with_custom_event_id(EventId::new(event_id::IMPLEMENT_SWITCHED));
+        format!("ok {name}")
+    }
+
+    /// The switch being stored, when the writer has done: applied and answered "ok", or
+    /// refused with the reason it could not be stored. Never waits.
+    fn poll_store(
+        &mut self,
+        sock: &mut ControlSocket,
+        pipeline: &mut Pipeline,
+        services: &Services,
+        speed_mps: f64,
+    ) {
+        let (Some(store), Some(_)) = (&self.store, &self.in_flight) else {
+            return;
+        };
+        let stored = match store.done.try_recv() {
+            Ok(r) => r.map_err(|e| e.to_string()),
+            Err(std::sync::mpsc::TryRecvError::Empty) => return,
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                Err("the state-file writer has stopped".into())
             }
-            Decision::Denied(why) => {
-                self.counters.denied += 1;
-                self.log_refusal(peer, "denied", &why);
-                format!("denied {why}")
-            }
-            Decision::Refused(why) => {
+        };
+        let Some(f) = self.in_flight.take() else {
+            return;
+        };
+        let reply = match stored {
+            Ok(()) => self.apply(f.to, &f.name, &f.peer, pipeline, services, speed_mps),
+            Err(e) => {
                 self.counters.refused += 1;
-                self.log_refusal(peer, "refused", &why);
+                let path = self.state.as_ref().map(|s| s.path().display().to_string());
+                let why = format!(
+                    "cannot store the choice in {}: {e}",
+                    path.unwrap_or_default()
+                );
+                self.log_refusal(&f.peer, "refused", &why);
                 format!("refused {why}")
             }
-            Decision::Unknown => {
-                self.counters.refused += 1;
-                let known: Vec<&str> = std::iter::once("none")
-                    .chain(self.cfg.implements.iter().map(|i| i.name.as_str()))
-                    .collect();
-                format!("unknown (known: {})", known.join(", "))
-            }
-        }
+        };
+        sock.reply_later(&reply);
     }
 }
 
@@ -532,6 +651,8 @@ pub fn run(
     let mut switcher = Switcher {
         cfg,
         policy,
+        store: state.clone().map(StoreThread::spawn),
+        in_flight: None,
         state,
         counters: SwitchCounters::default(),
         last_log: None,
@@ -710,6 +831,10 @@ pub fn run(
         // The control socket and the read-only requests: a person waits for them, not
         // the frames; every CONTROL_EVERY is soon enough and costs the loop little —
         // every chores pass while a backlog of connections lasts.
+        // A switch whose choice the writer has stored since: applied and answered now.
+        if let Some(sock) = control_socket.as_mut() {
+            switcher.poll_store(sock, &mut pipeline, &services, speed_mps);
+        }
         if !control_backlog && last_control.elapsed() < CONTROL_EVERY {
             continue;
         }
