@@ -966,26 +966,13 @@ mod tests {
     //! runs it) the same chunks one after the other. Both must give the paper's numbers.
     use super::*;
     use crate::daemon_settings::DaemonSettings;
-    use crate::vehicle::Tractor;
+    use crate::vehicle::tests::paper_tractor;
 
     fn paper() -> VehicleConfig {
         VehicleConfig {
             name: "paper tractor".into(),
             model: ModelKind::A,
-            tractor: Tractor {
-                mass_kg: 3000.0,
-                wheelbase_m: 2.2,
-                front_half_track_m: 0.7,
-                rear_half_track_m: 0.6,
-                cg_x_from_rear_axle_m: 1.0,
-                cg_y_m: 0.0,
-                cg_height_m: 0.8,
-                pivot_height_m: 0.45,
-                pivot_stop_deg: 8.0,
-                rear_roll_centre_height_m: 0.02,
-                front_tyre_width_m: 0.30,
-                rear_tyre_width_m: 0.42,
-            },
+            tractor: paper_tractor(),
             tyres: None,
             suspension: None,
             implements: Vec::new(),

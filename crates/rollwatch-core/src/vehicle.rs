@@ -199,10 +199,11 @@ impl MassProperties {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn paper_tractor() -> Tractor {
+    /// The paper's tractor (Table 1), for the core's unit tests.
+    pub(crate) fn paper_tractor() -> Tractor {
         Tractor {
             mass_kg: 3000.0,
             wheelbase_m: 2.2,
