@@ -42,6 +42,7 @@ pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 pub const MAX_NAME_CHARS: usize = 128;
 /// The longest implement name, bytes: it must fit the control service's name field.
 pub const MAX_IMPLEMENT_NAME_BYTES: usize = 47;
+const _: () = assert!(MAX_IMPLEMENT_NAME_BYTES < crate::control::NAME_LEN);
 
 /// A configuration problem, located in its file; `also` holds the others found in the
 /// same file (every one is reported, not only the first).

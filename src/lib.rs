@@ -1,13 +1,14 @@
 //! rollwatch: an onboard rollover-stability monitor for farm tractors.
 //!
-//! The library is the adapters around the pure core (`rollwatch_core`, whose modules are
-//! re-exported here under their old paths): configuration files, candump logs, SocketCAN,
-//! iceoryx2, the daemon's loop, the replay, the display, plots. See ARCHITECTURE.md for the
-//! map.
+//! The library is the adapters around the pure core (`rollwatch_core`) and the iceoryx2
+//! crate (`rollwatch_ipc`), both re-exported here under their old paths: configuration
+//! files, candump logs, SocketCAN, the daemon's loop, the replay, the display, plots. See
+//! ARCHITECTURE.md for the map.
 
 pub use rollwatch_core::{
     daemon_settings, envelope, estimator, math, model, monitor, pipeline, status, time, vehicle,
 };
+pub use rollwatch_ipc::{control, guard, services};
 
 pub mod builtin_scenarios;
 pub mod calibrate;
@@ -15,16 +16,13 @@ pub mod can;
 pub mod clock;
 pub mod config;
 pub mod config_source;
-pub mod control;
 pub mod control_socket;
 pub mod daemon;
 pub mod display;
 pub mod display_terminal;
 pub mod exit;
-pub mod guard;
 pub mod plot;
 pub mod replay;
-pub mod services;
 pub mod simulate;
 pub mod source;
 pub mod state_file;

@@ -8,7 +8,11 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 /// The crates' source folders, relative to the workspace root.
-const CRATE_SOURCES: [&str; 2] = ["src", "crates/rollwatch-core/src"];
+const CRATE_SOURCES: [&str; 3] = [
+    "src",
+    "crates/rollwatch-core/src",
+    "crates/rollwatch-ipc/src",
+];
 
 /// A library's top-level modules (`SRC/X.rs` or `SRC/X/`), without the binaries.
 fn modules(src: &str) -> BTreeMap<String, String> {
@@ -160,7 +164,7 @@ fn cycles(graph: &BTreeMap<String, BTreeSet<String>>) -> Vec<Vec<String>> {
 fn the_modules_import_each_other_without_cycles() {
     for src in CRATE_SOURCES {
         let mods = modules(src);
-        assert!(mods.len() > 5, "{src}: too few modules found");
+        assert!(mods.len() >= 3, "{src}: too few modules found");
         let names: BTreeSet<String> = mods.keys().cloned().collect();
         let graph: BTreeMap<String, BTreeSet<String>> = mods
             .iter()
@@ -260,6 +264,23 @@ fn the_core_depends_on_no_adapter_crate() {
     // And the check sees an adapter where there is one.
     let adapters = lock_closure(&lock, "rollwatch");
     assert!(adapters.contains("iceoryx2") && adapters.contains("rollwatch-core"));
+    // A client of the services needs the core and iceoryx2, not the daemon's or the
+    // terminal's crates (toml it has: iceoryx2 reads its own configuration files).
+    let ipc = lock_closure(&lock, "rollwatch-ipc");
+    assert!(ipc.contains("iceoryx2") && ipc.contains("rollwatch-core"));
+    let bad: Vec<&str> = [
+        "rollwatch",
+        "socketcan",
+        "clap",
+        "ratatui",
+        "crossterm",
+        "plotters",
+        "tracing-subscriber",
+    ]
+    .into_iter()
+    .filter(|c| ipc.contains(*c))
+    .collect();
+    assert!(bad.is_empty(), "rollwatch-ipc depends on {bad:?}");
 }
 
 /// The core touches no file, socket, process, environment or clock: time comes in with

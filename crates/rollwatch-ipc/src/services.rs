@@ -21,8 +21,8 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeCreateError;
 use iceoryx2::service::builder::request_response::RequestResponseCreateError;
 use iceoryx2::service::port_factory::server::ServerCreateError;
 
-use crate::config::DaemonSettings;
 use crate::control::{ControlRequest, ControlResponse};
+use crate::daemon_settings::DaemonSettings;
 use crate::status::{STATUS_TYPE_NAME, StabilityStatus};
 
 /// Why the services could not be set up.

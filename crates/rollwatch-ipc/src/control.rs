@@ -13,7 +13,6 @@ pub const RESULT_BAD_REQUEST: u32 = 2;
 
 pub const MAX_IMPLEMENTS: usize = 8;
 pub const NAME_LEN: usize = 48;
-const _: () = assert!(crate::config::MAX_IMPLEMENT_NAME_BYTES < NAME_LEN);
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]

@@ -1,0 +1,14 @@
+//! rollwatch's iceoryx2 side, shared by the daemon and its clients: the configuration
+//! every participant must share and the services made for one writer each (`services`),
+//! the status as iceoryx2 carries it (`services::StatusSample`), the read-only control
+//! service's payloads (`control`), and what a client checks before it believes a sample
+//! (`guard`). Built on the pure core; no daemon, terminal or command line here.
+
+pub mod control;
+pub mod guard;
+pub mod services;
+
+// The core's modules these files name as `crate::…`.
+pub(crate) use rollwatch_core::{daemon_settings, status};
+#[cfg(test)]
+pub(crate) use rollwatch_core::{monitor, vehicle};
