@@ -105,8 +105,27 @@ pub fn angle_diff(a: f64, b: f64) -> f64 {
     (a - b + 180.0).rem_euclid(360.0) - 180.0
 }
 
+/// The default configuration, config/rollwatch.toml: the paper's tractor (Tables 1–3, A1).
 pub fn paper_config() -> rollwatch::vehicle::VehicleConfig {
-    rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap()
+    rollwatch::config::load(std::path::Path::new("config/rollwatch.toml"))
+        .expect("the default configuration loads")
+}
+
+/// The envelope of `cfg` for `model` (`pivot`: model A's three-wheel case), bare or with
+/// `implement`, on the default σ grid.
+pub fn envelope(
+    cfg: &rollwatch::vehicle::VehicleConfig,
+    model: rollwatch::vehicle::ModelKind,
+    pivot: rollwatch::model::rigid::PivotCase,
+    implement: Option<&str>,
+) -> rollwatch::envelope::Envelope {
+    let req = rollwatch::envelope::EnvelopeRequest {
+        model,
+        pivot,
+        implement: implement.map(str::to_string),
+        ..Default::default()
+    };
+    rollwatch::envelope::Envelope::generate(cfg, &req).expect("envelope generates")
 }
 
 /// `ID#DATA` of an SSI2 frame from the configured inclinometer (SA 0xE2) on a slope.

@@ -15,22 +15,11 @@ use rollwatch::can::candump::{LogReader, Record};
 use rollwatch::pipeline::Pipeline;
 use rollwatch::status::{StabilityStatus, daemon_flags};
 
-fn dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rollwatch-daemon-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::rig;
 
-/// The default configuration, isolated: own iceoryx2 prefix and cache.
+/// The default configuration, isolated (own iceoryx2 prefix, control socket, state).
 fn config(d: &Path, prefix: &str) -> PathBuf {
-    let text = format!(
-        "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 50\n",
-        include_str!("../../config/rollwatch.toml"),
-        d.join("control.sock").display()
-    );
-    let p = d.join("rollwatch.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    rig::config(d, prefix, "", "")
 }
 
 /// SSI2 frames at 100 Hz on a slope rising from 5° to 26° at σ = 90°, 3 s.
@@ -101,7 +90,7 @@ fn assert_each_equals_offline(frames: &[StabilityStatus], want: &[StabilityStatu
 
 #[test]
 fn daemon_on_a_log_publishes_what_the_offline_pipeline_computes() {
-    let d = dir("log");
+    let d = rig::test_dir("log");
     let prefix = format!("rwt{}a_", std::process::id());
     let cfg = config(&d, &prefix);
     let log = slope_log(&d);
@@ -132,7 +121,7 @@ fn daemon_on_a_log_publishes_what_the_offline_pipeline_computes() {
 
 #[test]
 fn missing_interface_is_fault_bus_down_and_sigterm_exits_cleanly() {
-    let d = dir("busdown");
+    let d = rig::test_dir("busdown");
     let prefix = format!("rwt{}b_", std::process::id());
     let cfg = config(&d, &prefix);
     let node = node(&prefix);
@@ -175,7 +164,7 @@ fn missing_interface_is_fault_bus_down_and_sigterm_exits_cleanly() {
 
 #[test]
 fn invalid_configuration_exits_78_naming_the_key() {
-    let d = dir("badcfg");
+    let d = rig::test_dir("badcfg");
     let p = d.join("bad.toml");
     std::fs::write(
         &p,
@@ -197,12 +186,7 @@ fn invalid_configuration_exits_78_naming_the_key() {
 
 /// 20 s of a steady 12° slope at 100 Hz.
 fn steady_log(d: &Path) -> PathBuf {
-    let log: String = (0..2000)
-        .map(|i| common::ssi2_line(1_700_000_000.0 + i as f64 * 0.01, 12.0, 90.0))
-        .collect();
-    let p = d.join("steady.log");
-    std::fs::write(&p, log).unwrap();
-    p
+    rig::steady_log(d, "steady.log", 12.0, 90.0, 20.0)
 }
 
 fn receive_some(
@@ -227,7 +211,7 @@ fn receive_some(
 
 #[test]
 fn daemon_sigkill_and_restart_the_subscriber_resumes() {
-    let d = dir("kill");
+    let d = rig::test_dir("kill");
     let prefix = format!("rwt{}d_", std::process::id());
     let cfg = config(&d, &prefix);
     let log = steady_log(&d);
@@ -255,7 +239,7 @@ fn daemon_sigkill_and_restart_the_subscriber_resumes() {
 
 #[test]
 fn subscriber_process_killed_and_restarted_leaves_the_daemon_unaffected() {
-    let d = dir("subkill");
+    let d = rig::test_dir("subkill");
     let prefix = format!("rwt{}e_", std::process::id());
     let cfg = config(&d, &prefix);
     let log = steady_log(&d);
@@ -302,7 +286,7 @@ fn subscriber_process_killed_and_restarted_leaves_the_daemon_unaffected() {
 
 #[test]
 fn control_service_lists_switches_implements_and_reports_counters() {
-    let d = dir("control");
+    let d = rig::test_dir("control");
     let prefix = format!("rwt{}f_", std::process::id());
     let cfg = config(&d, &prefix);
     let log = steady_log(&d);
@@ -347,7 +331,7 @@ fn control_service_lists_switches_implements_and_reports_counters() {
 
 #[test]
 fn realtime_required_but_impossible_refuses_to_start() {
-    let d = dir("rt");
+    let d = rig::test_dir("rt");
     let prefix = format!("rwt{}g_", std::process::id());
     let cfg = config(&d, &prefix);
     let mut text = std::fs::read_to_string(&cfg).unwrap();
@@ -369,7 +353,7 @@ fn realtime_required_but_impossible_refuses_to_start() {
 
 #[test]
 fn realtime_best_effort_starts_with_a_warning_or_applied() {
-    let d = dir("rt2");
+    let d = rig::test_dir("rt2");
     let prefix = format!("rwt{}h_", std::process::id());
     let cfg = config(&d, &prefix);
     let mut text = std::fs::read_to_string(&cfg).unwrap();
@@ -412,7 +396,7 @@ fn python_subscriber_with_the_official_bindings_receives_the_status() {
         eprintln!("SKIPPED: python3 -m pip install iceoryx2==0.10.0 to run this test");
         return;
     }
-    let d = dir("py");
+    let d = rig::test_dir("py");
     let prefix = format!("rwt{}i_", std::process::id());
     let cfg = config(&d, &prefix);
     let log = steady_log(&d);
@@ -484,7 +468,7 @@ fn run_to_end(cfg: &Path, log: &Path, extra: &[&str], prefix: &str) -> Vec<Stabi
 fn unrelated_frames_of_a_paced_replay_change_nothing_and_do_not_hold_it() {
     // The slope log with engine traffic (EEC1 from SA 0x00, a spoofed SSI2 from SA 0x33)
     // between its frames, and 30 s more of engine traffic after its last frame.
-    let d = dir("filtered");
+    let d = rig::test_dir("filtered");
     let prefix = format!("rwt{}u_", std::process::id());
     let cfg = config(&d, &prefix);
     let mut log = String::new();
@@ -525,7 +509,7 @@ fn unrelated_frames_of_a_paced_replay_change_nothing_and_do_not_hold_it() {
 
 #[test]
 fn stamp_now_replays_a_log_as_if_received_now() {
-    let d = dir("stamp");
+    let d = rig::test_dir("stamp");
     let prefix = format!("rwt{}s_", std::process::id());
     let cfg = config(&d, &prefix);
     let log = slope_log(&d);
@@ -556,7 +540,7 @@ fn stamp_now_replays_a_log_as_if_received_now() {
 
 #[test]
 fn stamp_now_refuses_an_unpaced_file() {
-    let d = dir("stamp0");
+    let d = rig::test_dir("stamp0");
     let cfg = config(&d, &format!("rwt{}z_", std::process::id()));
     let log = slope_log(&d);
     let out = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))

@@ -3,6 +3,8 @@
 //! --test it display_screens::` refreshes docs/screenshots/; otherwise they go to a temporary
 //! folder and are only checked.
 
+use crate::common;
+
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use rollwatch::display::{Alarm, DisplayConfig, DisplayState};
@@ -73,7 +75,7 @@ fn text(buf: &ratatui::buffer::Buffer) -> String {
 
 #[test]
 fn screens_for_each_level_render_and_save_as_png() {
-    let cfg = rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    let cfg = common::paper_config();
     let env = Envelope::generate(
         &cfg,
         &EnvelopeRequest {

@@ -1,14 +1,14 @@
 //! The envelope's CBOR blob round-trips bit-exactly; a tampered, truncated or
 //! wrong-version blob is refused.
 
-use std::path::Path;
+use crate::common;
 
 use rollwatch::envelope::{CBOR_VERSION, CborError, Envelope, EnvelopeRequest};
 use rollwatch::model::rigid::PivotCase;
 use rollwatch::vehicle::ModelKind;
 
 fn envelope(implement: Option<&str>) -> Envelope {
-    let cfg = rollwatch::config::load(Path::new("config/rollwatch.toml")).unwrap();
+    let cfg = common::paper_config();
     let req = EnvelopeRequest {
         model: ModelKind::B,
         pivot: PivotCase::Stop,

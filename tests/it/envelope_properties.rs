@@ -2,17 +2,13 @@
 //! cold full scan, lookup semantics (interpolation, wrap, jumps), and proptest
 //! monotonicity over random tractors.
 
-use std::path::Path;
+use crate::common;
 
 use proptest::prelude::*;
 use rollwatch::envelope::{Envelope, EnvelopeRequest};
 use rollwatch::model::rigid::PivotCase;
 use rollwatch::model::suspension::Heave;
 use rollwatch::vehicle::{ModelKind, Suspension, Tractor, Tyres, VehicleConfig};
-
-fn paper() -> VehicleConfig {
-    rollwatch::config::load(Path::new("config/rollwatch.toml")).unwrap()
-}
 
 fn req(model: ModelKind, step_deg: f64) -> EnvelopeRequest {
     EnvelopeRequest {
@@ -26,7 +22,7 @@ fn req(model: ModelKind, step_deg: f64) -> EnvelopeRequest {
 #[test]
 fn symmetric_tractor_gives_symmetric_envelope_to_1e_6_deg() {
     for model in [ModelKind::A, ModelKind::B, ModelKind::Triangle] {
-        let e = Envelope::generate(&paper(), &req(model, 0.1)).unwrap();
+        let e = Envelope::generate(&common::paper_config(), &req(model, 0.1)).unwrap();
         let nodes: Vec<_> = e.nodes().collect();
         let n = nodes.len() - 1;
         for i in 0..=n {
@@ -57,7 +53,7 @@ fn symmetric_tractor_gives_symmetric_envelope_to_1e_6_deg() {
 fn warm_started_generator_matches_cold_full_scan() {
     // Every node of a 1° grid, for each model, with and without the implement: the warm
     // start must never latch onto a later crossing than the full scan from β = 0 finds.
-    let cfg = paper();
+    let cfg = common::paper_config();
     for model in [ModelKind::A, ModelKind::B, ModelKind::Triangle] {
         for implement in [None, Some("sprayer".to_string())] {
             let r = EnvelopeRequest {
@@ -80,7 +76,7 @@ fn warm_started_generator_matches_cold_full_scan() {
 
 #[test]
 fn lookup_interpolates_linearly_and_hits_nodes_exactly() {
-    let e = Envelope::generate(&paper(), &req(ModelKind::B, 1.0)).unwrap();
+    let e = Envelope::generate(&common::paper_config(), &req(ModelKind::B, 1.0)).unwrap();
     let at = |s: f64| e.nodes().find(|(x, _)| *x == s).unwrap().1.beta1_deg;
     assert_eq!(e.limits_at(90.0).beta1_deg, at(90.0));
     let mid = e.limits_at(90.25).beta1_deg;
@@ -90,7 +86,7 @@ fn lookup_interpolates_linearly_and_hits_nodes_exactly() {
 
 #[test]
 fn lookup_wraps_around_the_circle() {
-    let e = Envelope::generate(&paper(), &req(ModelKind::A, 0.5)).unwrap();
+    let e = Envelope::generate(&common::paper_config(), &req(ModelKind::A, 0.5)).unwrap();
     for s in [-170.3, -45.0, 10.1, 135.7] {
         // Equal up to the rounding of σ ± 360 itself.
         for wrapped in [s + 360.0, s - 720.0] {
@@ -112,7 +108,7 @@ fn lookup_wraps_around_the_circle() {
 fn lookup_never_blends_across_the_contact_point_jump() {
     // With an offset CG the w/6 shift makes β1 jump at σ = 0: just above 0 the lookup
     // must use the σ → 0⁺ limit, not a blend with the σ = 0 (no shift) value.
-    let cfg = paper();
+    let cfg = common::paper_config();
     let r = EnvelopeRequest {
         implement: Some("sprayer".into()),
         ..req(ModelKind::A, 1.0)
@@ -140,14 +136,14 @@ fn lookup_never_blends_across_the_contact_point_jump() {
 
 #[test]
 fn step_must_divide_360() {
-    assert!(Envelope::generate(&paper(), &req(ModelKind::A, 0.7)).is_err());
-    assert!(Envelope::generate(&paper(), &req(ModelKind::A, 0.0)).is_err());
-    assert!(Envelope::generate(&paper(), &req(ModelKind::A, -1.0)).is_err());
+    assert!(Envelope::generate(&common::paper_config(), &req(ModelKind::A, 0.7)).is_err());
+    assert!(Envelope::generate(&common::paper_config(), &req(ModelKind::A, 0.0)).is_err());
+    assert!(Envelope::generate(&common::paper_config(), &req(ModelKind::A, -1.0)).is_err());
 }
 
 #[test]
 fn default_grid_has_3601_points() {
-    let e = Envelope::generate(&paper(), &req(ModelKind::A, 0.1)).unwrap();
+    let e = Envelope::generate(&common::paper_config(), &req(ModelKind::A, 0.1)).unwrap();
     assert_eq!(e.nodes().count(), 3601);
 }
 
@@ -335,7 +331,7 @@ fn model_b_wider_rear_track_lowers_offset_cg_pitch_limit_by_only_1e_4_deg() {
         front_tyre_width_m: 0.15,
         rear_tyre_width_m: 0.15,
     };
-    let mut cfg = paper();
+    let mut cfg = common::paper_config();
     cfg.tractor = tractor;
     cfg.tyres = Some(Tyres {
         front_vertical_n_per_m: 1e5,

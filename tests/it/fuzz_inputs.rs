@@ -3,6 +3,8 @@
 //! panicking, and what they accept is consistent. CI runs a short pass (seconds); set
 //! ROLLWATCH_FUZZ_CASES for a long run (figures in the issue notes).
 
+use crate::common;
+
 use proptest::prelude::*;
 use rollwatch::can::candump::{Record, format_frame, parse_line};
 use rollwatch::can::frame::{Frame, FrameKind};
@@ -64,7 +66,7 @@ proptest! {
 
     #[test]
     fn input_stage_takes_any_frame(id in any::<u32>(), extended in any::<bool>(), kind in 0u8..3, len in 0u8..=8, data in any::<[u8; 8]>(), t_ns in any::<i64>()) {
-        let cfg = rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+        let cfg = common::paper_config();
         let mut input = SensorInput::new(&cfg.sensors);
         let f = Frame {
             id: if extended { id & 0x1FFF_FFFF } else { id & 0x7FF },

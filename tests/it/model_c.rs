@@ -3,6 +3,8 @@
 //! B over the σ grid, and the same properties as model B. The reading is in
 //! docs/models.md; `cargo test --test it model_c:: -- --nocapture` prints the figures.
 
+use crate::common;
+
 use std::path::Path;
 
 use proptest::prelude::*;
@@ -12,23 +14,15 @@ use rollwatch::model::suspension::Heave;
 use rollwatch::model::{Orientation, Tilt, Wheel};
 use rollwatch::vehicle::{GRAVITY_MPS2, MassProperties, ModelKind, VehicleConfig};
 
-fn paper() -> VehicleConfig {
-    rollwatch::config::load(Path::new("config/rollwatch.toml")).expect("default config loads")
-}
-
 fn with_heave(heave: Heave) -> VehicleConfig {
-    let mut cfg = paper();
+    let mut cfg = common::paper_config();
     cfg.suspension.as_mut().expect("[suspension]").heave = heave;
     cfg
 }
 
 fn envelope(cfg: &VehicleConfig, model: ModelKind, implement: Option<&str>) -> Envelope {
-    let req = EnvelopeRequest {
-        model,
-        implement: implement.map(str::to_string),
-        ..EnvelopeRequest::default()
-    };
-    Envelope::generate(cfg, &req).expect("envelope generates")
+    let pivot = EnvelopeRequest::default().pivot;
+    common::envelope(cfg, model, pivot, implement)
 }
 
 fn model_c(cfg: &VehicleConfig, implement: Option<&str>) -> SuspendedModel {
@@ -52,19 +46,19 @@ fn assert_near(what: &str, got: f64, want: f64, tol: f64) {
 
 #[test]
 fn c_min_beta1_is_within_1_deg_of_34_0() {
-    let e = envelope(&paper(), ModelKind::C, None);
+    let e = envelope(&common::paper_config(), ModelKind::C, None);
     assert_near("C min β1", e.min_beta1().beta_deg, 34.0, 1.0);
 }
 
 #[test]
 fn c_min_beta2_is_within_1_deg_of_38_2() {
-    let e = envelope(&paper(), ModelKind::C, None);
+    let e = envelope(&common::paper_config(), ModelKind::C, None);
     assert_near("C min β2", e.min_beta2().beta_deg, 38.2, 1.0);
 }
 
 #[test]
 fn c_with_implement_min_beta1_is_within_1_deg_of_26_1() {
-    let e = envelope(&paper(), ModelKind::C, Some("sprayer"));
+    let e = envelope(&common::paper_config(), ModelKind::C, Some("sprayer"));
     assert_near("C+implement min β1", e.min_beta1().beta_deg, 26.1, 1.0);
 }
 
@@ -73,7 +67,7 @@ fn c_with_implement_min_beta1_is_within_1_deg_of_26_1() {
 /// that bound rather than the paper's number.
 #[test]
 fn c_with_implement_min_beta2_is_below_the_equilibrium_bound() {
-    let e = envelope(&paper(), ModelKind::C, Some("sprayer"));
+    let e = envelope(&common::paper_config(), ModelKind::C, Some("sprayer"));
     let got = e.min_beta2().beta_deg;
     println!("C+implement min β2: {got:.2}° (paper 37.7°, bound 35.75°)");
     assert!(got <= 35.75, "{got}");
@@ -220,7 +214,7 @@ proptest! {
 /// which then lifts a wheel up to 1.56° earlier than model B's; elsewhere C ≥ B − 0.4°.
 #[test]
 fn model_c_is_at_least_model_b_but_for_narrow_bands() {
-    let cfg = paper();
+    let cfg = common::paper_config();
     let b = envelope(&cfg, ModelKind::B, None);
     let c = envelope(&cfg, ModelKind::C, None);
     let mut worst = [(0.0f64, 0.0f64); 2];
@@ -309,7 +303,7 @@ fn assert_equals_cold_scan<'a>(
 
 #[test]
 fn warm_started_generator_equals_the_cold_scan() {
-    let cfg = paper();
+    let cfg = common::paper_config();
     for imp in [None, Some("sprayer")] {
         let req = EnvelopeRequest {
             model: ModelKind::C,
@@ -324,7 +318,7 @@ fn warm_started_generator_equals_the_cold_scan() {
 #[test]
 fn the_limiting_wheel_of_the_three_wheel_state_is_the_uphill_front_one() {
     // paper-reading.md: the tractor tips about its downhill edge.
-    let cfg = paper();
+    let cfg = common::paper_config();
     let m = model_c(&cfg, None);
     let e = envelope(&cfg, ModelKind::C, None);
     let min = e.min_beta2();
@@ -353,7 +347,7 @@ fn the_limiting_wheel_of_the_three_wheel_state_is_the_uphill_front_one() {
 
 #[test]
 fn envelope_cbor_round_trips_and_the_cache_key_covers_the_suspension() {
-    let cfg = paper();
+    let cfg = common::paper_config();
     let req = EnvelopeRequest {
         model: ModelKind::C,
         ..EnvelopeRequest::default()

@@ -2,24 +2,14 @@
 //! default 0.1° grid with the paper's tractor (config/rollwatch.toml = Tables 1–3).
 //! Tolerances are those of the acceptance list; paper-reading.md explains the reading.
 
-use std::path::Path;
+use crate::common;
 
-use rollwatch::envelope::{Envelope, EnvelopeRequest};
+use rollwatch::envelope::Envelope;
 use rollwatch::model::rigid::PivotCase;
-use rollwatch::vehicle::{ModelKind, VehicleConfig};
-
-fn paper() -> VehicleConfig {
-    rollwatch::config::load(Path::new("config/rollwatch.toml")).expect("default config loads")
-}
+use rollwatch::vehicle::ModelKind;
 
 fn envelope(model: ModelKind, pivot: PivotCase, implement: Option<&str>) -> Envelope {
-    let req = EnvelopeRequest {
-        model,
-        pivot,
-        implement: implement.map(str::to_string),
-        ..EnvelopeRequest::default()
-    };
-    Envelope::generate(&paper(), &req).expect("envelope generates")
+    common::envelope(&common::paper_config(), model, pivot, implement)
 }
 
 fn assert_near(what: &str, got: f64, want: f64, tol: f64) {

@@ -3,6 +3,8 @@
 //! and decode to what is known to be in them. Skipped, with a message, where shared/ is
 //! absent.
 
+use crate::common;
+
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 
@@ -127,7 +129,7 @@ fn nmea2000_log_decodes_heading_attitude_and_speed() {
 #[test]
 fn tractor_logs_have_no_slope_sensor() {
     let Some(dir) = logs_dir() else { return };
-    let cfg = rollwatch::config::load(Path::new("config/rollwatch.toml")).unwrap();
+    let cfg = common::paper_config();
     for name in &LOGS[..2] {
         let fr = frames(&dir.join(name));
         let mut input = SensorInput::new(&cfg.sensors);

@@ -16,13 +16,8 @@ use rollwatch::status::StabilityStatus;
 
 const FAULT: u8 = 4;
 
-fn dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rollwatch-robust-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
+/// The default configuration with `extra` for its model line, isolated on `prefix`, with
+/// no state directory (some tests add their own `state_dir`).
 fn config(d: &Path, prefix: &str, extra: &str) -> PathBuf {
     let text = format!(
         "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 50\n",
@@ -75,7 +70,7 @@ fn assert_physical(s: &StabilityStatus) {
 
 #[test]
 fn survives_inclinometer_silent_mid_slope_fault_within_timeout_never_stale_ok() {
-    let d = dir("silent");
+    let d = common::rig::test_dir("silent");
     let prefix = format!("rwr{}s_", std::process::id());
     let cfg = config(&d, &prefix, "model = \"B\"");
     let node = node(&prefix);
@@ -147,7 +142,7 @@ fn survives_inclinometer_silent_mid_slope_fault_within_timeout_never_stale_ok() 
 /// `rollwatch status` shows it, every status physical.
 #[test]
 fn survives_bad_frames_spoofing_and_clock_jumps_counted_outputs_physical() {
-    let d = dir("bad");
+    let d = common::rig::test_dir("bad");
     let prefix = format!("rwr{}b_", std::process::id());
     let cfg = config(&d, &prefix, "model = \"B\"");
     let node = node(&prefix);
@@ -262,7 +257,7 @@ fn survives_bad_frames_spoofing_and_clock_jumps_counted_outputs_physical() {
 
 #[test]
 fn survives_sigterm_during_envelope_generation_clean_exit_no_shared_memory() {
-    let d = dir("startup");
+    let d = common::rig::test_dir("startup");
     let prefix = format!("rwr{}t_", std::process::id());
     // Model C, cold cache: generating two envelopes takes ~200 ms.
     let cfg = config(&d, &prefix, "model = \"C\"");
@@ -293,7 +288,7 @@ fn survives_sigterm_during_envelope_generation_clean_exit_no_shared_memory() {
 /// a mount namespace of its own whose state directory is a full 16 kB tmpfs.
 #[test]
 fn survives_disk_full_when_storing_the_implement_choice() {
-    let d = dir("full");
+    let d = common::rig::test_dir("full");
     let prefix = format!("rwr{}f_", std::process::id());
     let state = d.join("state");
     std::fs::create_dir_all(&state).unwrap();
@@ -375,7 +370,7 @@ fn survives_disk_full_when_storing_the_implement_choice() {
 /// anything is shared.
 #[test]
 fn survives_unreadable_configuration_file() {
-    let d = dir("unreadable");
+    let d = common::rig::test_dir("unreadable");
     let out = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
         .arg("--config")
         .arg(&d)
@@ -409,7 +404,7 @@ fn counters(cfg: &Path) -> serde_json::Value {
 /// finished, is read whole.
 #[test]
 fn survives_a_partial_line_on_stdin_heartbeats_and_control_go_on() {
-    let d = dir("partial");
+    let d = common::rig::test_dir("partial");
     let prefix = format!("rwr{}p_", std::process::id());
     let cfg = config(&d, &prefix, "model = \"B\"");
     let node = node(&prefix);
@@ -470,7 +465,7 @@ fn survives_a_partial_line_on_stdin_heartbeats_and_control_go_on() {
 /// Replay speeds that cannot work are a usage error naming --speed, never a panic.
 #[test]
 fn survives_absurd_replay_speeds_with_a_usage_error_not_a_panic() {
-    let d = dir("speed");
+    let d = common::rig::test_dir("speed");
     let cfg = config(&d, &format!("rwr{}v_", std::process::id()), "model = \"B\"");
     let log = d.join("one.log");
     std::fs::write(&log, common::ssi2_line(1_700_000_000.0, 5.0, 0.0)).unwrap();
@@ -494,7 +489,7 @@ fn survives_absurd_replay_speeds_with_a_usage_error_not_a_panic() {
 /// the frames it lost, and its exit status says the recording is incomplete (74).
 #[test]
 fn survives_a_recorder_that_cannot_write_warns_counts_and_fails_the_exit_status() {
-    let d = dir("record");
+    let d = common::rig::test_dir("record");
     let cfg = config(&d, &format!("rwr{}r_", std::process::id()), "model = \"B\"");
     let log = d.join("slope.log");
     let text: String = (0..500)
@@ -528,7 +523,7 @@ fn survives_a_recorder_that_cannot_write_warns_counts_and_fails_the_exit_status(
 /// refused at once with the reason, exit 78.
 #[test]
 fn survives_hostile_configuration_files_fifo_device_huge_and_long_names() {
-    let d = dir("hostile");
+    let d = common::rig::test_dir("hostile");
     let fifo = d.join("fifo.toml");
     let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
     assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
@@ -600,7 +595,7 @@ fn peak_rss_kb(pid: u32) -> u64 {
 /// one bad line; the frames after it are used.
 #[test]
 fn survives_a_300_mb_candump_line_in_bounded_memory_counted_as_bad() {
-    let d = dir("longline");
+    let d = common::rig::test_dir("longline");
     let prefix = format!("rwr{}l_", std::process::id());
     let cfg = config(&d, &prefix, "model = \"B\"");
     let node = node(&prefix);
@@ -633,7 +628,7 @@ fn survives_a_300_mb_candump_line_in_bounded_memory_counted_as_bad() {
 /// clear error, not a panic.
 #[test]
 fn survives_the_display_started_without_a_terminal_with_a_clear_error() {
-    let d = dir("notty");
+    let d = common::rig::test_dir("notty");
     let cfg = config(&d, &format!("rwr{}n_", std::process::id()), "model = \"B\"");
     let o = Command::new(env!("CARGO_BIN_EXE_rollwatch-display"))
         .arg("--config")
@@ -654,7 +649,7 @@ fn survives_the_display_started_without_a_terminal_with_a_clear_error() {
 /// The daemon's log written into a pipe or a file has no colour codes.
 #[test]
 fn survives_the_daemon_logging_into_a_pipe_without_colour_codes() {
-    let d = dir("ansi");
+    let d = common::rig::test_dir("ansi");
     let cfg = config(&d, &format!("rwr{}c_", std::process::id()), "model = \"B\"");
     let o = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
         .arg("--config")
