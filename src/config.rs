@@ -25,10 +25,6 @@ use crate::vehicle::{
 
 pub use crate::daemon_settings::{DaemonSettings, RealtimeSettings};
 
-/// Exit status for a configuration error (sysexits EX_CONFIG), used by every binary: the
-/// table's entry, [`crate::exit::CONFIG`].
-pub const EXIT_CONFIG: i32 = crate::exit::CONFIG as i32;
-
 impl crate::exit::ExitStatus for ConfigError {
     fn exit_status(&self) -> u8 {
         crate::exit::CONFIG

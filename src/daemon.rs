@@ -406,12 +406,8 @@ impl Switcher<'_> {
             self.log_refusal(peer, "refused", why);
             return Reply::Now(format!("refused {why}"));
         }
-        Reply::Now(
-            match self.decide(peer, name, pipeline, services, speed_mps) {
-                Some(reply) => reply,
-                None => return Reply::Later,
-            },
-        )
+        self.decide(peer, name, pipeline, services, speed_mps)
+            .map_or(Reply::Later, Reply::Now)
     }
 
     /// The rules' answer; `None`: the switch is being stored.

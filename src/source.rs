@@ -243,7 +243,9 @@ impl LogSource {
                 .any(|&(id, mask)| f.id & mask == id & mask)
     }
 
-    fn next(&mut self, max_wait: Duration) -> Event {
+    /// The next frame at its due time, or what stands in its way (the body of
+    /// [`FrameSource::next`]).
+    fn next_event(&mut self, max_wait: Duration) -> Event {
         if self.pending.is_none() && !self.done {
             loop {
                 match self.reader.next_record() {
@@ -380,7 +382,7 @@ impl FrameSource for CanFrames {
 
 impl FrameSource for LogSource {
     fn next(&mut self, max_wait: Duration) -> Event {
-        LogSource::next(self, max_wait)
+        self.next_event(max_wait)
     }
 
     fn now(&self) -> Timestamp {

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::*;
 use rollwatch::control::{COMMAND_COUNTERS, COMMAND_LIST, ControlRequest, ControlResponse};
 use rollwatch::control_socket::{self, ClientError};
+use rollwatch::exit;
 use rollwatch::vehicle::VehicleConfig;
 
 pub fn request(
@@ -71,25 +72,17 @@ pub fn list(cfg: &VehicleConfig) -> Result<(), String> {
     Ok(())
 }
 
-/// Exit statuses of `rollwatch implement set` (sysexits): refused by the rules (already
-/// active, too soon, moving, could not be stored), not authorised, no such implement, no
-/// daemon listening.
-pub const EXIT_REFUSED: u8 = rollwatch::exit::TEMPORARY;
-pub const EXIT_DENIED: u8 = rollwatch::exit::NO_PERMISSION;
-pub const EXIT_UNKNOWN: u8 = rollwatch::exit::NO_SUCH_IMPLEMENT;
-pub const EXIT_NO_DAEMON: u8 = rollwatch::exit::UNAVAILABLE;
-
 /// Asks rollwatchd, on its control socket, to switch to `name`.
 pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
     let Some(path) = &cfg.daemon.control_socket else {
         return Err((
-            EXIT_NO_DAEMON,
+            exit::UNAVAILABLE,
             "implement switching is disabled: [daemon] control_socket is empty".into(),
         ));
     };
     let answer = control_socket::request(path, &format!("set {name}"), Duration::from_secs(3))
         .map_err(|e| match e {
-            ClientError::NotRunning(m) => (EXIT_NO_DAEMON, m),
+            ClientError::NotRunning(m) => (exit::UNAVAILABLE, m),
             ClientError::Io(m) => (1, m),
         })?;
     let (word, rest) = answer.split_once(' ').unwrap_or((answer.as_str(), ""));
@@ -98,13 +91,16 @@ pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
             println!("active implement: {rest}");
             Ok(())
         }
-        "denied" => Err((EXIT_DENIED, format!("rollwatchd denied the switch: {rest}"))),
+        "denied" => Err((
+            exit::NO_PERMISSION,
+            format!("rollwatchd denied the switch: {rest}"),
+        )),
         "refused" => Err((
-            EXIT_REFUSED,
+            exit::TEMPORARY,
             format!("rollwatchd refused the switch: {rest}"),
         )),
         "unknown" => Err((
-            EXIT_UNKNOWN,
+            exit::NO_SUCH_IMPLEMENT,
             format!("rollwatchd knows no implement \"{name}\" {rest}"),
         )),
         _ => Err((1, format!("rollwatchd: {answer}"))),

@@ -18,7 +18,7 @@ mod watch;
 use rollwatch::config;
 use rollwatch::config_source::{self, Fallback};
 use rollwatch::envelope::{DEFAULT_STEP_DEG, Envelope, EnvelopeRequest};
-use rollwatch::exit::ExitStatus;
+use rollwatch::exit::{self, ExitStatus};
 use rollwatch::model::rigid::PivotCase;
 use rollwatch::vehicle::{MassProperties, ModelKind, VehicleConfig};
 
@@ -356,18 +356,13 @@ impl From<String> for Failure {
     }
 }
 
-/// Exit status of a missing input file, the same for every command.
-const EXIT_NO_INPUT: u8 = rollwatch::exit::NO_INPUT;
-/// Exit status of an input that is not a candump log.
-const EXIT_NOT_A_LOG: u8 = rollwatch::exit::DATA_ERROR;
-
 /// A missing input file is exit 66 everywhere, said before anything else happens.
 fn require_input(path: &Path, what: &str) -> Result<(), Failure> {
     if path.as_os_str() == "-" || path.exists() {
         return Ok(());
     }
     Err(Failure::new(
-        EXIT_NO_INPUT,
+        exit::NO_INPUT,
         format!("{}: no such {what}", path.display()),
     ))
 }
@@ -504,8 +499,9 @@ fn decode_cmd(
         }
         Box::new(std::io::BufReader::new(std::io::stdin()))
     } else {
-        let f = std::fs::File::open(log)
-            .map_err(|e| Failure::new(EXIT_NO_INPUT, format!("{log}: cannot open the log: {e}")))?;
+        let f = std::fs::File::open(log).map_err(|e| {
+            Failure::new(exit::NO_INPUT, format!("{log}: cannot open the log: {e}"))
+        })?;
         Box::new(std::io::BufReader::with_capacity(1 << 16, f))
     };
     let name = if log == "-" { "stdin" } else { log };
@@ -523,7 +519,7 @@ fn decode_cmd(
         // A closed pipe (`| head`) is not an error.
         Err(decode::DecodeError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         Err(decode::DecodeError::Io(e)) => Err(Failure::new(1, format!("{name}: {e}"))),
-        Err(decode::DecodeError::NotALog(m)) => Err(Failure::new(EXIT_NOT_A_LOG, m)),
+        Err(decode::DecodeError::NotALog(m)) => Err(Failure::new(exit::DATA_ERROR, m)),
     }
 }
 

@@ -11,7 +11,8 @@ use rollwatch::can::candump::{BadRun, LogReader, Record};
 use rollwatch::can::socket::CanSender;
 use rollwatch::replay::{ReplayError, pipeline_for, replay};
 
-use crate::{EXIT_NOT_A_LOG, Failure};
+use crate::Failure;
+use rollwatch::exit;
 use rollwatch::timeline::{TimelineFormat, TimelineWriter};
 use rollwatch::vehicle::VehicleConfig;
 
@@ -256,7 +257,7 @@ pub fn offline(
         Err(e) => match (sink_error.take(), e) {
             (Some(s), _) => Err(s),
             (None, ReplayError::NotALog(n)) => {
-                return Err(Failure::new(EXIT_NOT_A_LOG, format!("{name}: {n}")));
+                return Err(Failure::new(exit::DATA_ERROR, format!("{name}: {n}")));
             }
             (None, e) => return Err(format!("{name}: {e}").into()),
         },
@@ -341,7 +342,7 @@ pub fn onto(
                     }
                     shown += 1;
                     bad_run.bad(e).map_err(|n| {
-                        Failure::new(EXIT_NOT_A_LOG, format!("{}: {n}", log.display()))
+                        Failure::new(exit::DATA_ERROR, format!("{}: {n}", log.display()))
                     })?;
                     continue;
                 }
