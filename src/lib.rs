@@ -6,12 +6,12 @@
 //! ARCHITECTURE.md for the map.
 
 pub use rollwatch_core::{
-    daemon_settings, envelope, estimator, math, model, monitor, pipeline, status, time, vehicle,
+    calibrate, daemon_settings, envelope, estimator, math, model, monitor, pipeline, status, time,
+    vehicle,
 };
 pub use rollwatch_ipc::{control, guard, services};
 
 pub mod builtin_scenarios;
-pub mod calibrate;
 pub mod can;
 pub mod clock;
 pub mod config;

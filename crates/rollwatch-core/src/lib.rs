@@ -9,6 +9,7 @@
 
 extern crate alloc;
 
+pub mod calibrate;
 pub mod can;
 pub mod daemon_settings;
 pub mod envelope;

@@ -11,6 +11,8 @@
 //! Yaw about z is not observable this way and is left at 0. Pure: fed readings, returns
 //! angles. `rollwatch calibrate` is the guided front end.
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
 use nalgebra::Vector3;
 
 use crate::can::profile::Reading;
