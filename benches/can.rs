@@ -5,10 +5,10 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use rollwatch::can::candump::{LogReader, parse_frame, parse_line};
-use rollwatch::can::input::SensorInput;
-use rollwatch::can::j1939::J1939Id;
-use rollwatch::can::message::decode;
+use rollwatch_core::can::input::SensorInput;
+use rollwatch_core::can::j1939::J1939Id;
+use rollwatch_core::can::message::decode;
+use rollwatch_io::can::candump::{LogReader, parse_frame, parse_line};
 
 fn decoding(c: &mut Criterion) {
     let ssi2 = parse_frame(b"0CF029E2#00007D00007D0005", 0).unwrap();
@@ -29,7 +29,7 @@ fn decoding(c: &mut Criterion) {
             )
         })
     });
-    let cfg = rollwatch::config::load(Path::new("config/rollwatch.toml")).unwrap();
+    let cfg = rollwatch_io::config::load(Path::new("config/rollwatch.toml")).unwrap();
     let mut input = SensorInput::new(&cfg.sensors);
     c.bench_function("input_stage_ssi2_to_measurement", |b| {
         b.iter(|| input.handle_frame(black_box(&ssi2)))

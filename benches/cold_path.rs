@@ -11,11 +11,11 @@
 
 use std::time::{Duration, Instant};
 
-use rollwatch::can::candump::parse_frame;
-use rollwatch::can::input::SensorInput;
-use rollwatch::envelope::{Envelope, EnvelopeRequest};
-use rollwatch::estimator::{Estimator, EstimatorConfig};
-use rollwatch::monitor::{Monitor, MonitorConfig};
+use rollwatch_core::can::input::SensorInput;
+use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
+use rollwatch_core::estimator::{Estimator, EstimatorConfig};
+use rollwatch_core::monitor::{Monitor, MonitorConfig};
+use rollwatch_io::can::candump::parse_frame;
 
 fn arg(name: &str, default: u64) -> u64 {
     let args: Vec<String> = std::env::args().collect();
@@ -44,7 +44,7 @@ fn quantiles(name: &str, mut v: Vec<u64>) {
 fn main() {
     let frames = arg("--frames", 3000) as usize;
     let sleep = Duration::from_micros(arg("--sleep-us", 3000));
-    let cfg = rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    let cfg = rollwatch_io::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
     let env = Envelope::generate(&cfg, &EnvelopeRequest::default()).unwrap();
     let mut input = SensorInput::new(&cfg.sensors);
     let mut est = Estimator::new(EstimatorConfig::default(), &cfg.sensors);

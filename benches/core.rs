@@ -4,14 +4,14 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rollwatch::can::candump::parse_frame;
-use rollwatch::can::input::SensorInput;
-use rollwatch::envelope::{Envelope, EnvelopeRequest};
-use rollwatch::estimator::{Estimator, EstimatorConfig};
-use rollwatch::monitor::{Monitor, MonitorConfig};
+use rollwatch_core::can::input::SensorInput;
+use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
+use rollwatch_core::estimator::{Estimator, EstimatorConfig};
+use rollwatch_core::monitor::{Monitor, MonitorConfig};
+use rollwatch_io::can::candump::parse_frame;
 
 fn core(c: &mut Criterion) {
-    let cfg = rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    let cfg = rollwatch_io::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
     let env = Envelope::generate(&cfg, &EnvelopeRequest::default()).unwrap();
     let mut input = SensorInput::new(&cfg.sensors);
     let mut est = Estimator::new(EstimatorConfig::default(), &cfg.sensors);

@@ -8,12 +8,12 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rollwatch::envelope::{Envelope, EnvelopeRequest};
-use rollwatch::model::rigid::PivotCase;
-use rollwatch::vehicle::ModelKind;
+use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
+use rollwatch_core::model::rigid::PivotCase;
+use rollwatch_core::vehicle::ModelKind;
 
 fn generation(c: &mut Criterion) {
-    let cfg = rollwatch::config::load(Path::new("config/rollwatch.toml")).unwrap();
+    let cfg = rollwatch_io::config::load(Path::new("config/rollwatch.toml")).unwrap();
     let mut g = c.benchmark_group("generate_0.1deg");
     g.sample_size(30);
     for (name, model, implement) in [
@@ -36,7 +36,7 @@ fn generation(c: &mut Criterion) {
     }
     // The other reading of the suspension's heave (docs/models.md).
     let mut blocked = cfg.clone();
-    blocked.suspension.as_mut().unwrap().heave = rollwatch::model::suspension::Heave::Blocked;
+    blocked.suspension.as_mut().unwrap().heave = rollwatch_core::model::suspension::Heave::Blocked;
     let req = EnvelopeRequest {
         model: ModelKind::C,
         ..EnvelopeRequest::default()
@@ -48,7 +48,7 @@ fn generation(c: &mut Criterion) {
 }
 
 fn lookup(c: &mut Criterion) {
-    let cfg = rollwatch::config::load(Path::new("config/rollwatch.toml")).unwrap();
+    let cfg = rollwatch_io::config::load(Path::new("config/rollwatch.toml")).unwrap();
     let env = Envelope::generate(&cfg, &EnvelopeRequest::default()).unwrap();
     // A spread of orientations so the branch predictor and cache see real use.
     let sigmas: Vec<f64> = (0..1024)

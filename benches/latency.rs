@@ -516,7 +516,7 @@ fn run_once(o: &Opts, run: usize) -> Figures {
         let name: ServiceName = "rollwatch/status".try_into().unwrap();
         let svc = node
             .service_builder(&name)
-            .publish_subscribe::<rollwatch::services::StatusSample>()
+            .publish_subscribe::<rollwatch_ipc::services::StatusSample>()
             .open()
             .unwrap();
         let ev = node.service_builder(&name).event().open().unwrap();
@@ -526,7 +526,7 @@ fn run_once(o: &Opts, run: usize) -> Figures {
             let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
             while let Some(s) = sub.receive().unwrap() {
                 let t = now_ns();
-                if s.flags & rollwatch::status::daemon_flags::HEARTBEAT == 0
+                if s.flags & rollwatch_core::status::daemon_flags::HEARTBEAT == 0
                     && s.frame_t_ns > warmup_ns
                 {
                     l2.lock().unwrap().push(t - s.frame_t_ns);
@@ -577,7 +577,7 @@ fn run_once(o: &Opts, run: usize) -> Figures {
     let mut stdin = child.stdin.take().unwrap();
     let sender = can
         .as_deref()
-        .map(|i| rollwatch::can::socket::CanSender::open(i).expect("CAN interface"));
+        .map(|i| rollwatch_io::can::socket::CanSender::open(i).expect("CAN interface"));
     let mut next = Instant::now();
     let mut i = 0u64;
     let mut samples: Vec<(f64, u64, usize, usize)> = vec![];
@@ -613,7 +613,7 @@ fn run_once(o: &Opts, run: usize) -> Figures {
             }
             match &sender {
                 Some(tx) => {
-                    let f = rollwatch::can::candump::parse_frame(text.as_bytes(), 0).unwrap();
+                    let f = rollwatch_io::can::candump::parse_frame(text.as_bytes(), 0).unwrap();
                     tx.send(&f).unwrap();
                 }
                 None => {

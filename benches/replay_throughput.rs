@@ -11,9 +11,9 @@ use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
-use rollwatch::can::candump::{LogReader, Record, write_frame};
-use rollwatch::replay::{pipeline_for, replay};
-use rollwatch::timeline::{TimelineFormat, TimelineWriter};
+use rollwatch_io::can::candump::{LogReader, Record, write_frame};
+use rollwatch_io::replay::{pipeline_for, replay};
+use rollwatch_io::timeline::{TimelineFormat, TimelineWriter};
 
 const FRAMES: usize = 500_000;
 const RUNS: usize = 7;
@@ -43,7 +43,7 @@ fn line(what: &str, (median, lo, hi): (f64, f64, f64), target: Option<f64>) {
 fn main() {
     let root = env!("CARGO_MANIFEST_DIR");
     let cfg_path = format!("{root}/config/rollwatch.toml");
-    let cfg = rollwatch::config::load(Path::new(&cfg_path)).unwrap();
+    let cfg = rollwatch_io::config::load(Path::new(&cfg_path)).unwrap();
     let base = std::fs::read(format!("{root}/replay/fast-turn-flat.log")).unwrap();
     let mut frames = vec![];
     let mut r = LogReader::new(&base[..]);

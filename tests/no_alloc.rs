@@ -32,15 +32,15 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static A: Counting = Counting;
 
-use rollwatch::can::candump::parse_frame;
-use rollwatch::can::input::SensorInput;
-use rollwatch::envelope::{Envelope, EnvelopeRequest};
-use rollwatch::estimator::{Estimator, EstimatorConfig};
-use rollwatch::monitor::{Monitor, MonitorConfig};
+use rollwatch_core::can::input::SensorInput;
+use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
+use rollwatch_core::estimator::{Estimator, EstimatorConfig};
+use rollwatch_core::monitor::{Monitor, MonitorConfig};
+use rollwatch_io::can::candump::parse_frame;
 
 #[test]
 fn per_frame_path_allocates_nothing() {
-    let cfg = rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    let cfg = rollwatch_io::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
     let env = Envelope::generate(
         &cfg,
         &EnvelopeRequest {

@@ -10,11 +10,11 @@ mod common;
 use std::process::Command;
 use std::time::{Duration, Instant, SystemTime};
 
-use rollwatch::can::candump::parse_frame;
-use rollwatch::can::frame::Frame;
-use rollwatch::can::input::SensorInput;
-use rollwatch::can::socket::{CanSender, CanSource, SocketConfig, SocketEvent, interface_up};
-use rollwatch::clock::system_time_ns;
+use rollwatch_core::can::frame::Frame;
+use rollwatch_core::can::input::SensorInput;
+use rollwatch_io::can::candump::parse_frame;
+use rollwatch_io::can::socket::{CanSender, CanSource, SocketConfig, SocketEvent, interface_up};
+use rollwatch_io::clock::system_time_ns;
 
 fn have_vcan(iface: &str) -> bool {
     if interface_up(iface) == Some(true) {
@@ -47,7 +47,7 @@ fn collect(src: &mut CanSource, n: usize, within: Duration) -> Vec<Frame> {
 }
 
 fn default_filters() -> Vec<(u32, u32)> {
-    let cfg = rollwatch::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    let cfg = rollwatch_io::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
     SensorInput::new(&cfg.sensors).can_filters().to_vec()
 }
 
@@ -258,10 +258,10 @@ fn candump_from_can_utils_reads_what_we_send() {
     let text = String::from_utf8(out.stdout).unwrap();
     let recs: Vec<_> = text
         .lines()
-        .map(|l| rollwatch::can::candump::parse_line(l).unwrap())
+        .map(|l| rollwatch_io::can::candump::parse_line(l).unwrap())
         .collect();
     assert_eq!(recs.len(), 2, "{text}");
-    let rollwatch::can::candump::Record::Frame(f) = &recs[0] else {
+    let rollwatch_io::can::candump::Record::Frame(f) = &recs[0] else {
         panic!()
     };
     assert_eq!((f.iface.as_str(), f.frame.id), ("vcan1", 0x0CF0_29E2));
@@ -287,11 +287,11 @@ fn canplayer_replays_a_log_we_wrote() {
         })
         .collect();
     for f in &frames {
-        let lf = rollwatch::can::candump::LogFrame {
+        let lf = rollwatch_io::can::candump::LogFrame {
             iface: "vcan1".try_into().unwrap(),
             frame: *f,
         };
-        rollwatch::can::candump::write_frame(&mut text, &lf).unwrap();
+        rollwatch_io::can::candump::write_frame(&mut text, &lf).unwrap();
     }
     let path = std::env::temp_dir().join(format!("rollwatch-canplayer-{}.log", std::process::id()));
     std::fs::write(&path, &text).unwrap();
@@ -383,7 +383,7 @@ fn live_level_calibration_on_vcan() {
 
 mod daemon_on_vcan {
     use super::*;
-    use rollwatch::status::{StabilityStatus, daemon_flags};
+    use rollwatch_core::status::{StabilityStatus, daemon_flags};
 
     fn isolated_config(tag: &str) -> (std::path::PathBuf, String) {
         let d = std::env::temp_dir().join(format!("rollwatch-vd-{tag}-{}", std::process::id()));
@@ -478,14 +478,14 @@ mod daemon_on_vcan {
             .filter(|s| s.flags & daemon_flags::HEARTBEAT == 0)
             .collect();
         // Offline: the same core over the daemon's own recording (kernel timestamps).
-        let c = rollwatch::config::load(&cfg).unwrap();
-        let envs = rollwatch::envelope::for_configuration(&c, c.model).unwrap();
-        let mut p = rollwatch::pipeline::Pipeline::new(&c, c.model, envs, 0);
+        let c = rollwatch_io::config::load(&cfg).unwrap();
+        let envs = rollwatch_core::envelope::for_configuration(&c, c.model).unwrap();
+        let mut p = rollwatch_core::pipeline::Pipeline::new(&c, c.model, envs, 0);
         let text = std::fs::read_to_string(&rec).unwrap();
         let mut want = vec![];
         for line in text.lines() {
-            if let rollwatch::can::candump::Record::Frame(lf) =
-                rollwatch::can::candump::parse_line(line).unwrap()
+            if let rollwatch_io::can::candump::Record::Frame(lf) =
+                rollwatch_io::can::candump::parse_line(line).unwrap()
             {
                 if let Some(o) = p.handle_frame(&lf.frame) {
                     want.push(o.status);

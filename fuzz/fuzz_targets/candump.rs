@@ -3,7 +3,7 @@
 //! to the same frame (to the microsecond candump prints).
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use rollwatch::can::candump::{LogReader, Record, format_frame, parse_line};
+use rollwatch_io::can::candump::{LogReader, Record, format_frame, parse_line};
 
 fuzz_target!(|data: &[u8]| {
     let mut reader = LogReader::new(data);

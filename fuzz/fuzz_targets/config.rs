@@ -7,7 +7,7 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    if let Ok(cfg) = rollwatch::config::parse(text, std::path::Path::new("fuzz.toml")) {
-        rollwatch::config::check_vehicle(&cfg).expect("an accepted vehicle is physical");
+    if let Ok(cfg) = rollwatch_io::config::parse(text, std::path::Path::new("fuzz.toml")) {
+        rollwatch_io::config::check_vehicle(&cfg).expect("an accepted vehicle is physical");
     }
 });

@@ -3,9 +3,9 @@
 //! decoded number is finite.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use rollwatch::can::j1939::J1939Id;
-use rollwatch::can::message::{self, FieldValue, MessageKind};
-use rollwatch::can::signal::Signal;
+use rollwatch_core::can::j1939::J1939Id;
+use rollwatch_core::can::message::{self, FieldValue, MessageKind};
+use rollwatch_core::can::signal::Signal;
 
 fn check(m: &message::Message) {
     for f in m.fields() {

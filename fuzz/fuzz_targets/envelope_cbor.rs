@@ -4,7 +4,7 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    if let Ok(env) = rollwatch::envelope::Envelope::from_cbor(data) {
+    if let Ok(env) = rollwatch_core::envelope::Envelope::from_cbor(data) {
         assert_eq!(env.to_cbor(), data);
         let _ = env.limits_at(12.3);
     }

@@ -3,15 +3,15 @@
 //! finite.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use rollwatch::can::frame::{Frame, FrameKind};
-use rollwatch::can::input::SensorInput;
+use rollwatch_core::can::frame::{Frame, FrameKind};
+use rollwatch_core::can::input::SensorInput;
 use std::sync::OnceLock;
 
-static CFG: OnceLock<rollwatch::vehicle::VehicleConfig> = OnceLock::new();
+static CFG: OnceLock<rollwatch_core::vehicle::VehicleConfig> = OnceLock::new();
 
 fuzz_target!(|data: &[u8]| {
     let cfg = CFG.get_or_init(|| {
-        rollwatch::config::parse(
+        rollwatch_io::config::parse(
             include_str!("../../config/rollwatch.toml"),
             std::path::Path::new("config/rollwatch.toml"),
         )

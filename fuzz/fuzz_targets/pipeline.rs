@@ -4,18 +4,18 @@
 //! status stays in physical range or says it does not know (NaN with FAULT).
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use rollwatch::can::frame::{Frame, FrameKind};
+use rollwatch_core::can::frame::{Frame, FrameKind};
 use std::sync::OnceLock;
 
 static CORE: OnceLock<(
-    rollwatch::vehicle::VehicleConfig,
-    Vec<rollwatch::envelope::Envelope>,
+    rollwatch_core::vehicle::VehicleConfig,
+    Vec<rollwatch_core::envelope::Envelope>,
 )> = OnceLock::new();
 const IDS: [u32; 6] = [
     0x0CF029E2, 0x0CF02AE2, 0x0CF02DE2, 0x09F1121C, 0x0CFE49F0, 0x18FEF100,
 ];
 
-fn in_range(s: &rollwatch::status::StabilityStatus) {
+fn in_range(s: &rollwatch_core::status::StabilityStatus) {
     if let Err(e) = s.check_physical() {
         panic!("unphysical status: {e}: {s:?}");
     }
@@ -23,15 +23,15 @@ fn in_range(s: &rollwatch::status::StabilityStatus) {
 
 fuzz_target!(|data: &[u8]| {
     let (cfg, envs) = CORE.get_or_init(|| {
-        let cfg = rollwatch::config::parse(
+        let cfg = rollwatch_io::config::parse(
             include_str!("../../config/rollwatch.toml"),
             std::path::Path::new("config/rollwatch.toml"),
         )
         .unwrap();
-        let envs = rollwatch::envelope::for_configuration(&cfg, cfg.model).unwrap();
+        let envs = rollwatch_core::envelope::for_configuration(&cfg, cfg.model).unwrap();
         (cfg, envs)
     });
-    let mut p = rollwatch::pipeline::Pipeline::new(cfg, cfg.model, envs.clone(), 0);
+    let mut p = rollwatch_core::pipeline::Pipeline::new(cfg, cfg.model, envs.clone(), 0);
     let mut t_ns: i64 = 1_700_000_000_000_000_000;
     for chunk in data.chunks_exact(11) {
         // Time moves by a signed step (ms), sometimes backwards.
@@ -40,7 +40,7 @@ fuzz_target!(|data: &[u8]| {
         d.copy_from_slice(&chunk[3..11]);
         if chunk[2] == 0xFF {
             in_range(
-                &p.handle_tick(rollwatch::time::Timestamp::from_ns(t_ns))
+                &p.handle_tick(rollwatch_core::time::Timestamp::from_ns(t_ns))
                     .status,
             );
             continue;

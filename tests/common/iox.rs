@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::*;
 
 pub type StatusSubscriber =
-    iceoryx2::port::subscriber::Subscriber<ipc::Service, rollwatch::services::StatusSample, ()>;
+    iceoryx2::port::subscriber::Subscriber<ipc::Service, rollwatch_ipc::services::StatusSample, ()>;
 
 /// A node on its own prefix (tests never share iceoryx2 resources), without iceoryx2's
 /// signal handling (the test harness owns the signals).
@@ -41,7 +41,7 @@ pub fn status_subscriber(node: &Node<ipc::Service>) -> StatusSubscriber {
     loop {
         if let Ok(s) = node
             .service_builder(&name)
-            .publish_subscribe::<rollwatch::services::StatusSample>()
+            .publish_subscribe::<rollwatch_ipc::services::StatusSample>()
             .open()
         {
             return s.subscriber_builder().buffer_size(16).create().unwrap();

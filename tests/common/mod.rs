@@ -5,9 +5,9 @@
 pub mod iox;
 pub mod rig;
 
-use rollwatch::can::input::Measurement;
-use rollwatch::can::profile::{AngleConvention, Reading};
-use rollwatch::vehicle::GRAVITY_MPS2;
+use rollwatch_core::can::input::Measurement;
+use rollwatch_core::can::profile::{AngleConvention, Reading};
+use rollwatch_core::vehicle::GRAVITY_MPS2;
 
 /// Sensor indices as in config/rollwatch.toml.
 pub const INCLINOMETER: u8 = 0;
@@ -106,32 +106,32 @@ pub fn angle_diff(a: f64, b: f64) -> f64 {
 }
 
 /// The default configuration, config/rollwatch.toml: the paper's tractor (Tables 1–3, A1).
-pub fn paper_config() -> rollwatch::vehicle::VehicleConfig {
-    rollwatch::config::load(std::path::Path::new("config/rollwatch.toml"))
+pub fn paper_config() -> rollwatch_core::vehicle::VehicleConfig {
+    rollwatch_io::config::load(std::path::Path::new("config/rollwatch.toml"))
         .expect("the default configuration loads")
 }
 
 /// The envelope of `cfg` for `model` (`pivot`: model A's three-wheel case), bare or with
 /// `implement`, on the default σ grid.
 pub fn envelope(
-    cfg: &rollwatch::vehicle::VehicleConfig,
-    model: rollwatch::vehicle::ModelKind,
-    pivot: rollwatch::model::rigid::PivotCase,
+    cfg: &rollwatch_core::vehicle::VehicleConfig,
+    model: rollwatch_core::vehicle::ModelKind,
+    pivot: rollwatch_core::model::rigid::PivotCase,
     implement: Option<&str>,
-) -> rollwatch::envelope::Envelope {
-    let req = rollwatch::envelope::EnvelopeRequest {
+) -> rollwatch_core::envelope::Envelope {
+    let req = rollwatch_core::envelope::EnvelopeRequest {
         model,
         pivot,
         implement: implement.map(str::to_string),
         ..Default::default()
     };
-    rollwatch::envelope::Envelope::generate(cfg, &req).expect("envelope generates")
+    rollwatch_core::envelope::Envelope::generate(cfg, &req).expect("envelope generates")
 }
 
 /// `ID#DATA` of an SSI2 frame from the configured inclinometer (SA 0xE2) on a slope.
 pub fn ssi2_text(beta_deg: f64, sigma_deg: f64) -> String {
     let (p, r) = euler_pitch_roll(up(beta_deg, sigma_deg));
-    let f = rollwatch::can::encode::ssi2(0xE2, p, r, 0, 0);
+    let f = rollwatch_core::can::encode::ssi2(0xE2, p, r, 0, 0);
     let data: String = f.payload().iter().map(|b| format!("{b:02X}")).collect();
     format!("{:08X}#{data}", f.id)
 }

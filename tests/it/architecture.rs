@@ -2,16 +2,19 @@
 //! Cargo.lock: within each crate the modules import each other without cycles (a reader
 //! can follow the code map from the bottom up); the core (`crates/rollwatch-core`)
 //! depends on no adapter crate, directly or not, and touches no file, socket, process or
-//! clock.
+//! clock; each crate uses only the crates of the layers below it.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 /// The crates' source folders, relative to the workspace root.
-const CRATE_SOURCES: [&str; 3] = [
-    "src",
+const CRATE_SOURCES: [&str; 6] = [
     "crates/rollwatch-core/src",
+    "crates/rollwatch-io/src",
     "crates/rollwatch-ipc/src",
+    "crates/rollwatchd/src",
+    "crates/rollwatch-display/src",
+    "crates/rollwatch-cli/src",
 ];
 
 /// A library's top-level modules (`SRC/X.rs` or `SRC/X/`), without the binaries.
@@ -158,8 +161,8 @@ fn cycles(graph: &BTreeMap<String, BTreeSet<String>>) -> Vec<Vec<String>> {
 }
 
 /// No module of a crate reaches itself through the others: `crate::X` references
-/// (what `cargo modules dependencies` would draw) form a graph without cycles, in the
-/// core and in the adapters' crate alike.
+/// (what `cargo modules dependencies` would draw) form a graph without cycles, in every
+/// crate of the workspace.
 #[test]
 fn the_modules_import_each_other_without_cycles() {
     for src in CRATE_SOURCES {
@@ -262,25 +265,123 @@ fn the_core_depends_on_no_adapter_crate() {
         .collect();
     assert!(bad.is_empty(), "rollwatch-core depends on {bad:?}");
     // And the check sees an adapter where there is one.
-    let adapters = lock_closure(&lock, "rollwatch");
-    assert!(adapters.contains("iceoryx2") && adapters.contains("rollwatch-core"));
-    // A client of the services needs the core and iceoryx2, not the daemon's or the
-    // terminal's crates (toml it has: iceoryx2 reads its own configuration files).
-    let ipc = lock_closure(&lock, "rollwatch-ipc");
-    assert!(ipc.contains("iceoryx2") && ipc.contains("rollwatch-core"));
-    let bad: Vec<&str> = [
+    let daemon = lock_closure(&lock, "rollwatchd");
+    assert!(daemon.contains("iceoryx2") && daemon.contains("rollwatch-core"));
+}
+
+/// The workspace's crates and the ones of them each may use: the layers of
+/// ARCHITECTURE.md, bottom up. A crate reaching sideways or up (the io crate into the
+/// daemon, the display into the tool) fails here.
+const LAYERS: [(&str, &[&str]); 7] = [
+    ("rollwatch-core", &[]),
+    ("rollwatch-io", &["rollwatch-core"]),
+    ("rollwatch-ipc", &["rollwatch-core"]),
+    (
+        "rollwatchd",
+        &["rollwatch-core", "rollwatch-io", "rollwatch-ipc"],
+    ),
+    (
+        "rollwatch-display",
+        &["rollwatch-core", "rollwatch-io", "rollwatch-ipc"],
+    ),
+    (
+        "rollwatch-cli",
+        &[
+            "rollwatch-core",
+            "rollwatch-io",
+            "rollwatch-ipc",
+            "rollwatchd",
+            "rollwatch-display",
+        ],
+    ),
+    (
         "rollwatch",
-        "socketcan",
-        "clap",
-        "ratatui",
-        "crossterm",
-        "plotters",
-        "tracing-subscriber",
-    ]
-    .into_iter()
-    .filter(|c| ipc.contains(*c))
-    .collect();
-    assert!(bad.is_empty(), "rollwatch-ipc depends on {bad:?}");
+        &[
+            "rollwatch-core",
+            "rollwatch-io",
+            "rollwatch-ipc",
+            "rollwatchd",
+            "rollwatch-display",
+            "rollwatch-cli",
+        ],
+    ),
+];
+
+/// What third-party crates each layer must not pull in, however deep: a client of the
+/// services needs the core and iceoryx2, not the daemon's or the terminal's crates (toml
+/// it has: iceoryx2 reads its own configuration files); the files-and-sockets crate has
+/// no iceoryx2, terminal, command line or plots; the daemon no terminal or plots.
+const FORBIDDEN: [(&str, &[&str]); 3] = [
+    (
+        "rollwatch-ipc",
+        &[
+            "socketcan",
+            "clap",
+            "ratatui",
+            "crossterm",
+            "plotters",
+            "tracing-subscriber",
+        ],
+    ),
+    (
+        "rollwatch-io",
+        &[
+            "iceoryx2",
+            "clap",
+            "ratatui",
+            "crossterm",
+            "plotters",
+            "tracing-subscriber",
+            "toml_edit",
+            "indicatif",
+            "sd-notify",
+        ],
+    ),
+    (
+        "rollwatchd",
+        &["ratatui", "crossterm", "plotters", "indicatif", "toml_edit"],
+    ),
+];
+
+#[test]
+fn each_crate_uses_only_the_crates_below_it() {
+    let lock =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.lock")).unwrap();
+    let ours: BTreeSet<&str> = LAYERS.iter().map(|(c, _)| *c).collect();
+    for (krate, allowed) in LAYERS {
+        let closure = lock_closure(&lock, krate);
+        let reached: BTreeSet<&str> = ours
+            .iter()
+            .copied()
+            .filter(|c| closure.contains(*c))
+            .collect();
+        let allowed: BTreeSet<&str> = allowed.iter().copied().collect();
+        assert!(
+            reached.is_subset(&allowed),
+            "{krate} reaches {:?}, beyond its layer",
+            reached.difference(&allowed).collect::<Vec<_>>()
+        );
+        if krate != "rollwatch-core" {
+            assert!(closure.contains("rollwatch-core"), "{krate}: closure read");
+        }
+    }
+    for (krate, banned) in FORBIDDEN {
+        let closure = lock_closure(&lock, krate);
+        let bad: Vec<&str> = banned
+            .iter()
+            .copied()
+            .filter(|c| closure.contains(*c))
+            .collect();
+        assert!(bad.is_empty(), "{krate} depends on {bad:?}");
+    }
+    // Every crate of the workspace is in the table.
+    let members = std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("crates"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect::<BTreeSet<_>>();
+    for m in &members {
+        assert!(ours.contains(m.as_str()), "crates/{m} is not in LAYERS");
+    }
 }
 
 /// The core touches no file, socket, process, environment or clock: time comes in with

@@ -5,7 +5,7 @@ use std::process::Command;
 
 #[test]
 fn c_header_layout_matches_rust() {
-    let fields = rollwatch::status::layout();
+    let fields = rollwatch_core::status::layout();
     let mut c = String::from(
         "#include <stdio.h>\n#include <stddef.h>\n#include \"rollwatch_status.h\"\nint main(void) {\n",
     );
@@ -33,15 +33,15 @@ fn c_header_layout_matches_rust() {
         lines.next().unwrap(),
         format!(
             "size {} {}",
-            std::mem::size_of::<rollwatch::status::StabilityStatus>(),
-            std::mem::align_of::<rollwatch::status::StabilityStatus>()
+            std::mem::size_of::<rollwatch_core::status::StabilityStatus>(),
+            std::mem::align_of::<rollwatch_core::status::StabilityStatus>()
         )
     );
     for ((name, off, size), line) in fields.iter().zip(lines) {
         assert_eq!(line, format!("{name} {off} {size}"), "field {name}");
     }
     assert_eq!(
-        std::mem::size_of::<rollwatch::status::StabilityStatus>(),
+        std::mem::size_of::<rollwatch_core::status::StabilityStatus>(),
         176
     );
 }
@@ -52,8 +52,8 @@ fn c_header_layout_matches_rust() {
 #[test]
 fn the_iceoryx2_sample_is_the_status_under_its_versioned_name() {
     use iceoryx2::prelude::ZeroCopySend;
-    use rollwatch::services::StatusSample;
-    use rollwatch::status::{STATUS_TYPE_NAME, STATUS_VERSION, StabilityStatus};
+    use rollwatch_core::status::{STATUS_TYPE_NAME, STATUS_VERSION, StabilityStatus};
+    use rollwatch_ipc::services::StatusSample;
     assert_eq!(
         unsafe { <StatusSample as ZeroCopySend>::type_name() },
         STATUS_TYPE_NAME

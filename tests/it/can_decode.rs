@@ -3,11 +3,11 @@
 //! yields "not available" / "error", never a number; short frames lose only the fields
 //! they do not hold.
 
-use rollwatch::can::candump::parse_frame;
-use rollwatch::can::j1939::{self, Direction, J1939Id};
-use rollwatch::can::message::{Message, decode};
-use rollwatch::can::nmea2000::{self, HeadingReference};
-use rollwatch::can::signal::{Fom, Signal, State2};
+use rollwatch_core::can::j1939::{self, Direction, J1939Id};
+use rollwatch_core::can::message::{Message, decode};
+use rollwatch_core::can::nmea2000::{self, HeadingReference};
+use rollwatch_core::can::signal::{Fom, Signal, State2};
+use rollwatch_io::can::candump::parse_frame;
 
 /// Decodes `ID#DATA` as a built-in message.
 fn msg(text: &str) -> Message {

@@ -5,11 +5,11 @@
 
 use std::path::Path;
 
-use rollwatch::can::candump::parse_frame;
-use rollwatch::can::input::SensorInput;
-use rollwatch::can::profile::{AngleConvention, Reading};
-use rollwatch::config::parse;
-use rollwatch::vehicle::VehicleConfig;
+use rollwatch_core::can::input::SensorInput;
+use rollwatch_core::can::profile::{AngleConvention, Reading};
+use rollwatch_core::vehicle::VehicleConfig;
+use rollwatch_io::can::candump::parse_frame;
+use rollwatch_io::config::parse;
 
 const DEFAULT: &str = include_str!("../../config/rollwatch.toml");
 

@@ -11,7 +11,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 fn ssi2(u: Vector3<f64>) -> String {
     let (p, r) = euler_pitch_roll([u.x, u.y, u.z]);
-    let f = rollwatch::can::encode::ssi2(0xE2, p, r, 0, 0);
+    let f = rollwatch_core::can::encode::ssi2(0xE2, p, r, 0, 0);
     format!(
         "{:08X}#{}",
         f.id,
@@ -82,7 +82,7 @@ fn two_position_calibration_from_a_log_is_found_and_written() {
         "{out}"
     );
 
-    let cfg = rollwatch::config::load(&cfg_path).unwrap();
+    let cfg = rollwatch_io::config::load(&cfg_path).unwrap();
     let incl = &cfg.sensors[0];
     assert!(
         (incl.mounting_rpy_deg[0] - 1.5).abs() < 0.002
@@ -106,16 +106,16 @@ fn two_position_calibration_from_a_log_is_found_and_written() {
     );
 
     // With the calibration, the misaligned sensor reads the ground's 5°.
-    let mut e = rollwatch::estimator::Estimator::new(Default::default(), &cfg.sensors);
+    let mut e = rollwatch_core::estimator::Estimator::new(Default::default(), &cfg.sensors);
     let u = ground(30.0);
     let (p, r) = euler_pitch_roll([u.x, u.y, u.z]);
-    e.handle_measurement(&rollwatch::can::input::Measurement {
+    e.handle_measurement(&rollwatch_core::can::input::Measurement {
         t_ns: 0,
         sensor: 0,
-        reading: rollwatch::can::profile::Reading::Inclination {
+        reading: rollwatch_core::can::profile::Reading::Inclination {
             pitch_deg: Some(p),
             roll_deg: Some(r),
-            convention: rollwatch::can::profile::AngleConvention::Euler,
+            convention: rollwatch_core::can::profile::AngleConvention::Euler,
             degraded: false,
         },
     });

@@ -147,7 +147,7 @@ fn cbor_file_decodes_to_the_same_envelope() {
         path.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let e = rollwatch::envelope::Envelope::from_cbor(&std::fs::read(&path).unwrap()).unwrap();
+    let e = rollwatch_core::envelope::Envelope::from_cbor(&std::fs::read(&path).unwrap()).unwrap();
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(v["min_beta1_deg"].as_f64().unwrap(), e.min_beta1().beta_deg);
     assert_eq!(v["input_hash"], e.input_hash_hex());

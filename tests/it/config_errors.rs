@@ -3,8 +3,8 @@
 
 use std::path::Path;
 
-use rollwatch::config::{ConfigError, parse};
-use rollwatch::vehicle::ModelKind;
+use rollwatch_core::vehicle::ModelKind;
+use rollwatch_io::config::{ConfigError, parse};
 
 const DEFAULT: &str = include_str!("../../config/rollwatch.toml");
 
@@ -175,7 +175,7 @@ fn duplicate_implement_names_are_refused() {
 
 #[test]
 fn unreadable_file_is_a_clear_error() {
-    let e = rollwatch::config::load(Path::new("/nonexistent/rollwatch.toml")).unwrap_err();
+    let e = rollwatch_io::config::load(Path::new("/nonexistent/rollwatch.toml")).unwrap_err();
     assert!(
         e.to_string()
             .contains("/nonexistent/rollwatch.toml: cannot read"),

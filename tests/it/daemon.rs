@@ -11,9 +11,9 @@ use std::time::{Duration, Instant};
 
 use common::iox::{node, remove_shm, shm_files, status_subscriber};
 use iceoryx2::prelude::*;
-use rollwatch::can::candump::{LogReader, Record};
-use rollwatch::pipeline::Pipeline;
-use rollwatch::status::{StabilityStatus, daemon_flags};
+use rollwatch_core::pipeline::Pipeline;
+use rollwatch_core::status::{StabilityStatus, daemon_flags};
+use rollwatch_io::can::candump::{LogReader, Record};
 
 use common::rig;
 
@@ -51,8 +51,8 @@ fn daemon(cfg: &Path, source: &str, extra: &[&str]) -> Child {
 }
 
 fn offline(cfg: &Path, log: &Path) -> Vec<StabilityStatus> {
-    let cfg = rollwatch::config::load(cfg).unwrap();
-    let envs = rollwatch::envelope::for_configuration(&cfg, cfg.model).unwrap();
+    let cfg = rollwatch_io::config::load(cfg).unwrap();
+    let envs = rollwatch_core::envelope::for_configuration(&cfg, cfg.model).unwrap();
     let mut p = Pipeline::new(&cfg, cfg.model, envs, 0);
     let mut r = LogReader::new(std::io::BufReader::new(std::fs::File::open(log).unwrap()));
     let mut out = vec![];
@@ -114,7 +114,7 @@ fn daemon_on_a_log_publishes_what_the_offline_pipeline_computes() {
     assert!(
         frames
             .iter()
-            .all(|s| s.version == rollwatch::status::STATUS_VERSION && s.model == b'B')
+            .all(|s| s.version == rollwatch_core::status::STATUS_VERSION && s.model == b'B')
     );
     remove_shm(&prefix);
 }
@@ -192,7 +192,7 @@ fn steady_log(d: &Path) -> PathBuf {
 fn receive_some(
     sub: &iceoryx2::port::subscriber::Subscriber<
         ipc::Service,
-        rollwatch::services::StatusSample,
+        rollwatch_ipc::services::StatusSample,
         (),
     >,
     n: usize,
@@ -513,9 +513,9 @@ fn stamp_now_replays_a_log_as_if_received_now() {
     let prefix = format!("rwt{}s_", std::process::id());
     let cfg = config(&d, &prefix);
     let log = slope_log(&d);
-    let before_ns = rollwatch::clock::wall_ns();
+    let before_ns = rollwatch_io::clock::wall_ns();
     let frames = run_to_end(&cfg, &log, &["--stamp-now"], &prefix);
-    let after_ns = rollwatch::clock::wall_ns();
+    let after_ns = rollwatch_io::clock::wall_ns();
     assert!(frames.len() >= 280, "received {} statuses", frames.len());
     // The log is from 2023; every status carries the moment its frame was handed over.
     assert!(

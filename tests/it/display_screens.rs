@@ -7,18 +7,18 @@ use crate::common;
 
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
-use rollwatch::display::{Alarm, DisplayConfig, DisplayState};
-use rollwatch::envelope::{Envelope, EnvelopeRequest};
-use rollwatch::status::StabilityStatus;
+use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
+use rollwatch_core::status::StabilityStatus;
+use rollwatch_display::view::{Alarm, DisplayConfig, DisplayState};
 
 fn status(level: u8, beta: f64, sigma: f64, margin: f64, ttl: f64, flags: u32) -> StabilityStatus {
-    let mut a = rollwatch::monitor::Monitor::blind_assessment();
+    let mut a = rollwatch_core::monitor::Monitor::blind_assessment();
     a.level = match level {
-        0 => rollwatch::monitor::Level::Ok,
-        1 => rollwatch::monitor::Level::Caution,
-        2 => rollwatch::monitor::Level::Warning,
-        3 => rollwatch::monitor::Level::Danger,
-        _ => rollwatch::monitor::Level::Fault,
+        0 => rollwatch_core::monitor::Level::Ok,
+        1 => rollwatch_core::monitor::Level::Caution,
+        2 => rollwatch_core::monitor::Level::Warning,
+        3 => rollwatch_core::monitor::Level::Danger,
+        _ => rollwatch_core::monitor::Level::Fault,
     };
     if level < 4 {
         a.beta_deg = beta;
@@ -36,7 +36,15 @@ fn status(level: u8, beta: f64, sigma: f64, margin: f64, ttl: f64, flags: u32) -
     }
     a.flags = flags;
     a.envelope = 1;
-    StabilityStatus::from_assessment(&a, rollwatch::vehicle::ModelKind::B, 5_000_000, 0, 1, 0, 0)
+    StabilityStatus::from_assessment(
+        &a,
+        rollwatch_core::vehicle::ModelKind::B,
+        5_000_000,
+        0,
+        1,
+        0,
+        0,
+    )
 }
 
 /// The one daemon: its samples numbered in order, each published at the time it is fed
@@ -124,7 +132,7 @@ fn screens_for_each_level_render_and_save_as_png() {
         let buf = screen(&s, now);
         let t = text(&buf);
         assert!(
-            t.contains(rollwatch::display::big_text(want, 200)[0].trim_end()),
+            t.contains(rollwatch_display::view::big_text(want, 200)[0].trim_end()),
             "{name}:\n{t}"
         );
         if name == "fault" {
@@ -136,7 +144,7 @@ fn screens_for_each_level_render_and_save_as_png() {
             assert!(t.contains("margin to lift"), "{t}");
         }
         let png = dir.join(format!("{name}.png"));
-        rollwatch::plot::write_terminal_png(&buf, &png).unwrap();
+        rollwatch_cli::plot::write_terminal_png(&buf, &png).unwrap();
         let img = image::open(&png).unwrap();
         assert_eq!((img.width(), img.height()), (1000, 640));
     }
@@ -167,7 +175,7 @@ fn layout_fits_80_by_24() {
     t.draw(|f| s.render(f, 0)).unwrap();
     let txt = text(t.backend().buffer());
     assert!(
-        txt.contains(rollwatch::display::big_text("CAUTION", 200)[0].trim_end())
+        txt.contains(rollwatch_display::view::big_text("CAUTION", 200)[0].trim_end())
             && txt.contains("margin to lift"),
         "{txt}"
     );
@@ -213,7 +221,7 @@ fn untrusted_samples_show_fault_with_the_reason() {
     let shows = |s: &DisplayState, now: i64, words: &str| {
         let txt = text(&screen(s, now));
         assert!(
-            txt.contains(rollwatch::display::big_text("FAULT", 200)[0].trim_end())
+            txt.contains(rollwatch_display::view::big_text("FAULT", 200)[0].trim_end())
                 && txt.contains(words),
             "{words}:\n{txt}"
         );
@@ -302,7 +310,7 @@ fn a_terminal_below_80_by_24_shows_the_band_and_says_so() {
     Daemon::default().feed(&mut s, status(3, 21.5, -55.0, 1.2, 0.4, 0), 0);
     let txt = screen_of(&s, 60, 20, 0);
     assert!(
-        txt.contains(rollwatch::display::big_text("DANGER", 200)[0].trim_end()),
+        txt.contains(rollwatch_display::view::big_text("DANGER", 200)[0].trim_end()),
         "{txt}"
     );
     assert!(

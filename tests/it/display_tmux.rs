@@ -147,7 +147,7 @@ impl Drop for Rig {
 
 /// The first row of the band's block letters for a word.
 fn band(word: &str) -> String {
-    rollwatch::display::big_text(word, 200)[0]
+    rollwatch_display::view::big_text(word, 200)[0]
         .trim_end()
         .to_string()
 }

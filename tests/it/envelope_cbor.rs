@@ -3,9 +3,9 @@
 
 use crate::common;
 
-use rollwatch::envelope::{CBOR_VERSION, CborError, Envelope, EnvelopeRequest};
-use rollwatch::model::rigid::PivotCase;
-use rollwatch::vehicle::ModelKind;
+use rollwatch_core::envelope::{CBOR_VERSION, CborError, Envelope, EnvelopeRequest};
+use rollwatch_core::model::rigid::PivotCase;
+use rollwatch_core::vehicle::ModelKind;
 
 fn envelope(implement: Option<&str>) -> Envelope {
     let cfg = common::paper_config();

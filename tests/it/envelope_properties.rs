@@ -5,10 +5,10 @@
 use crate::common;
 
 use proptest::prelude::*;
-use rollwatch::envelope::{Envelope, EnvelopeRequest};
-use rollwatch::model::rigid::PivotCase;
-use rollwatch::model::suspension::Heave;
-use rollwatch::vehicle::{ModelKind, Suspension, Tractor, Tyres, VehicleConfig};
+use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
+use rollwatch_core::model::rigid::PivotCase;
+use rollwatch_core::model::suspension::Heave;
+use rollwatch_core::vehicle::{ModelKind, Suspension, Tractor, Tyres, VehicleConfig};
 
 fn req(model: ModelKind, step_deg: f64) -> EnvelopeRequest {
     EnvelopeRequest {
@@ -227,7 +227,7 @@ fn tractor_strategy() -> impl Strategy<Value = VehicleConfig> {
         )
         // Only vehicles the configuration would accept (tyres that can hold the mass).
         .prop_filter("physically valid vehicle", |cfg| {
-            rollwatch::config::check_vehicle(cfg).is_ok()
+            rollwatch_io::config::check_vehicle(cfg).is_ok()
         })
 }
 
@@ -253,7 +253,7 @@ proptest! {
     fn raising_the_cg_never_raises_min_beta1(cfg in tractor_strategy(), dh in 0.02..0.5f64) {
         let mut higher = cfg.clone();
         higher.tractor.cg_height_m += dh;
-        prop_assume!(rollwatch::config::check_vehicle(&higher).is_ok());
+        prop_assume!(rollwatch_io::config::check_vehicle(&higher).is_ok());
         for model in MODELS {
             let lo = Envelope::generate(&cfg, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
             let hi = Envelope::generate(&higher, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
@@ -271,7 +271,7 @@ proptest! {
             let mut wider = base.clone();
             wider.tractor.front_half_track_m += dt;
             wider.tractor.rear_half_track_m += dt;
-            prop_assume!(rollwatch::config::check_vehicle(base).is_ok());
+            prop_assume!(rollwatch_io::config::check_vehicle(base).is_ok());
             let narrow = Envelope::generate(base, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
             let wide = Envelope::generate(&wider, &req(model, 2.0)).unwrap().min_beta1().beta_deg;
             prop_assert!(wide >= narrow - 1e-6, "{:?}: track +{} m lowered min β1 {} → {}", model, dt, narrow, wide);
@@ -295,7 +295,7 @@ proptest! {
         let mut centred = cfg.clone();
         centred.tractor.cg_y_m = 0.0;
         centred.suspension.as_mut().unwrap().heave = Heave::Blocked;
-        prop_assume!(rollwatch::config::check_vehicle(&centred).is_ok());
+        prop_assume!(rollwatch_io::config::check_vehicle(&centred).is_ok());
         let e = Envelope::generate(&centred, &req(ModelKind::C, 2.0)).unwrap();
         let nodes: Vec<_> = e.nodes().collect();
         let n = nodes.len() - 1;

@@ -3,7 +3,7 @@
 use crate::common;
 
 use common::*;
-use rollwatch::estimator::{Estimator, EstimatorConfig, flags};
+use rollwatch_core::estimator::{Estimator, EstimatorConfig, flags};
 
 const MS: i64 = 1_000_000;
 
@@ -173,10 +173,10 @@ fn slope_aspect_follows_heading_and_orientation() {
     // fall line at 120°.
     let mut e = estimator();
     e.handle_measurement(&inclination(0, 15.0, 90.0));
-    e.handle_measurement(&rollwatch::can::input::Measurement {
+    e.handle_measurement(&rollwatch_core::can::input::Measurement {
         t_ns: 0,
         sensor: HEADING,
-        reading: rollwatch::can::profile::Reading::Heading {
+        reading: rollwatch_core::can::profile::Reading::Heading {
             deg: Some(30.0),
             magnetic: Some(false),
         },
@@ -194,20 +194,20 @@ fn mounting_misalignment_is_removed() {
         "angle_convention = \"euler\"\nmounting_rpy_deg = [2.0, -1.5, 0.0]",
         1,
     );
-    let cfg = rollwatch::config::parse(&text, std::path::Path::new("t.toml")).unwrap();
+    let cfg = rollwatch_io::config::parse(&text, std::path::Path::new("t.toml")).unwrap();
     let mut e = Estimator::new(EstimatorConfig::default(), &cfg.sensors);
     // What the misaligned sensor reads on level ground: R⁻¹ · up.
     let r =
         nalgebra::UnitQuaternion::from_euler_angles(2f64.to_radians(), -1.5f64.to_radians(), 0.0);
     let us = r.inverse_transform_vector(&nalgebra::Vector3::z());
     let (p, rl) = euler_pitch_roll([us.x, us.y, us.z]);
-    e.handle_measurement(&rollwatch::can::input::Measurement {
+    e.handle_measurement(&rollwatch_core::can::input::Measurement {
         t_ns: 0,
         sensor: INCLINOMETER,
-        reading: rollwatch::can::profile::Reading::Inclination {
+        reading: rollwatch_core::can::profile::Reading::Inclination {
             pitch_deg: Some(p),
             roll_deg: Some(rl),
-            convention: rollwatch::can::profile::AngleConvention::Euler,
+            convention: rollwatch_core::can::profile::AngleConvention::Euler,
             degraded: false,
         },
     });

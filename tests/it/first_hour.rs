@@ -49,14 +49,14 @@ fn installed_binaries_work_from_an_empty_folder() {
     let bin = installed(&d);
     let empty = d.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let system = Path::new(rollwatch::config_source::SYSTEM_CONFIG).exists();
+    let system = Path::new(rollwatch_io::config_source::SYSTEM_CONFIG).exists();
 
     let o = run_in(&empty, &bin, "rollwatch", &["check-config"]);
     assert!(o.status.success(), "{}", text(&o));
     if system {
         eprintln!(
             "note: {} exists here; it is the one used",
-            rollwatch::config_source::SYSTEM_CONFIG
+            rollwatch_io::config_source::SYSTEM_CONFIG
         );
     } else {
         assert!(
@@ -66,7 +66,7 @@ fn installed_binaries_work_from_an_empty_folder() {
         );
     }
     let mine = d.join("mine.toml");
-    std::fs::write(&mine, rollwatch::config_source::BUILT_IN).unwrap();
+    std::fs::write(&mine, rollwatch_io::config_source::BUILT_IN).unwrap();
     let o = Command::new(bin.join("rollwatch"))
         .arg("check-config")
         .current_dir(&empty)
@@ -236,7 +236,7 @@ fn offline_replay_summaries_say_what_happened() {
 fn dash_is_standard_output_and_a_closed_pipe_ends_quietly() {
     let o = rollwatch(&["envelope", "--cbor", "-"]);
     assert!(o.status.success());
-    rollwatch::envelope::Envelope::from_cbor(&o.stdout).expect("the blob on stdout");
+    rollwatch_core::envelope::Envelope::from_cbor(&o.stdout).expect("the blob on stdout");
     let o = rollwatch(&[
         "replay",
         "replay/contour-15.log",

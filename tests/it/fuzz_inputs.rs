@@ -6,11 +6,11 @@
 use crate::common;
 
 use proptest::prelude::*;
-use rollwatch::can::candump::{Record, format_frame, parse_line};
-use rollwatch::can::frame::{Frame, FrameKind};
-use rollwatch::can::input::SensorInput;
-use rollwatch::can::message::{FieldValue, MessageKind};
-use rollwatch::can::signal::Signal;
+use rollwatch_core::can::frame::{Frame, FrameKind};
+use rollwatch_core::can::input::SensorInput;
+use rollwatch_core::can::message::{FieldValue, MessageKind};
+use rollwatch_core::can::signal::Signal;
+use rollwatch_io::can::candump::{Record, format_frame, parse_line};
 
 fn cases() -> u32 {
     std::env::var("ROLLWATCH_FUZZ_CASES")
@@ -86,12 +86,12 @@ proptest! {
 
     #[test]
     fn configuration_loader_takes_any_text(text in any::<String>()) {
-        let _ = rollwatch::config::parse(&text, std::path::Path::new("fuzz.toml"));
+        let _ = rollwatch_io::config::parse(&text, std::path::Path::new("fuzz.toml"));
     }
 
     #[test]
     fn envelope_cbor_decoder_takes_any_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
-        let _ = rollwatch::envelope::Envelope::from_cbor(&bytes);
+        let _ = rollwatch_core::envelope::Envelope::from_cbor(&bytes);
     }
 }
 
@@ -106,7 +106,7 @@ fn configuration_loader_survives_mutated_default() {
             let mut b = base.as_bytes().to_vec();
             b[pos] = byte;
             if let Ok(text) = String::from_utf8(b) {
-                let _ = rollwatch::config::parse(&text, std::path::Path::new("fuzz.toml"));
+                let _ = rollwatch_io::config::parse(&text, std::path::Path::new("fuzz.toml"));
             }
             Ok(())
         })

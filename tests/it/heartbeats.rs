@@ -4,11 +4,11 @@
 
 use crate::common;
 
-use rollwatch::can::frame::Frame;
-use rollwatch::pipeline::Pipeline;
-use rollwatch::replay::pipeline_for;
-use rollwatch::status::daemon_flags::HEARTBEAT;
-use rollwatch::time::Timestamp;
+use rollwatch_core::can::frame::Frame;
+use rollwatch_core::pipeline::Pipeline;
+use rollwatch_core::status::daemon_flags::HEARTBEAT;
+use rollwatch_core::time::Timestamp;
+use rollwatch_io::replay::pipeline_for;
 use std::time::Duration;
 
 /// `ms` milliseconds after the epoch.

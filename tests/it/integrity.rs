@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use common::iox::{Daemon, node, remove_shm, status_subscriber};
 use common::rig;
-use rollwatch::status::StabilityStatus;
+use rollwatch_core::status::StabilityStatus;
 
 /// Lines of a child's stdout as they arrive, with their arrival time.
 fn lines_of(child: &mut std::process::Child) -> mpsc::Receiver<(Instant, String)> {
@@ -327,15 +327,16 @@ fn survives_a_planted_envelope_cache_limits_come_from_the_solver() {
             .unwrap()
             .replacen("active_implement = \"none\"", "", 1);
     std::fs::write(&cfg_path, text).unwrap();
-    let cfg = rollwatch::config::load(&cfg_path).unwrap();
-    let req = rollwatch::envelope::EnvelopeRequest {
+    let cfg = rollwatch_io::config::load(&cfg_path).unwrap();
+    let req = rollwatch_core::envelope::EnvelopeRequest {
         model: cfg.model,
         implement: Some("sprayer".into()),
         ..Default::default()
     };
-    let honest = rollwatch::envelope::Envelope::generate(&cfg, &req).unwrap();
+    let honest = rollwatch_core::envelope::Envelope::generate(&cfg, &req).unwrap();
     let planted = raised_blob(&honest.to_cbor(), 1.6);
-    let forged = rollwatch::envelope::Envelope::from_cbor(&planted).expect("a well-formed blob");
+    let forged =
+        rollwatch_core::envelope::Envelope::from_cbor(&planted).expect("a well-formed blob");
     assert!(forged.limits_at(90.0).beta1_deg > honest.limits_at(90.0).beta1_deg + 10.0);
     std::fs::create_dir_all(&cache).unwrap();
     std::fs::write(
@@ -574,7 +575,7 @@ fn survives_a_restart_the_implement_choice_is_kept() {
     let mut ids = vec![];
     event.try_wait(|a| ids.push(a.id.as_value())).unwrap();
     assert!(
-        ids.contains(&rollwatch::services::event_id::IMPLEMENT_SWITCHED),
+        ids.contains(&rollwatch_ipc::services::event_id::IMPLEMENT_SWITCHED),
         "the switch is announced: {ids:?}"
     );
     let stored = std::fs::read_to_string(d.join("state/active-implement.toml")).unwrap();
@@ -668,7 +669,7 @@ fn survives_a_flood_of_switch_requests_rate_limited_and_the_statuses_keep_coming
                 let mut i = 0u64;
                 while !stop.load(std::sync::atomic::Ordering::Relaxed) {
                     let name = if (i + k) % 2 == 0 { "none" } else { "sprayer" };
-                    let a = rollwatch::control_socket::request(
+                    let a = rollwatchd::control_socket::request(
                         &sock,
                         &format!("set {name}"),
                         Duration::from_secs(1),
@@ -761,7 +762,7 @@ struct Squatter {
     publishers: Vec<
         iceoryx2::port::publisher::Publisher<
             iceoryx2::prelude::ipc::Service,
-            rollwatch::services::StatusSample,
+            rollwatch_ipc::services::StatusSample,
             (),
         >,
     >,
@@ -775,7 +776,7 @@ impl Squatter {
         let name: iceoryx2::prelude::ServiceName = "rollwatch/status".try_into().unwrap();
         let service = node
             .service_builder(&name)
-            .publish_subscribe::<rollwatch::services::StatusSample>()
+            .publish_subscribe::<rollwatch_ipc::services::StatusSample>()
             .history_size(1)
             .subscriber_max_buffer_size(16)
             .max_publishers(publishers)
@@ -803,25 +804,25 @@ impl Squatter {
     /// Publisher `k` sends a status of `level` with the next sequence number + `skip`.
     fn send(&mut self, k: usize, level: u8, skip: u64) {
         use iceoryx2::prelude::EventId;
-        let mut a = rollwatch::monitor::Monitor::blind_assessment();
+        let mut a = rollwatch_core::monitor::Monitor::blind_assessment();
         a.level = match level {
-            0 => rollwatch::monitor::Level::Ok,
-            _ => rollwatch::monitor::Level::Danger,
+            0 => rollwatch_core::monitor::Level::Ok,
+            _ => rollwatch_core::monitor::Level::Danger,
         };
         a.margin1_deg = if level == 0 { 25.0 } else { -1.7 };
         self.sequence[k] += 1 + skip;
         let mut s = StabilityStatus::from_assessment(
             &a,
-            rollwatch::vehicle::ModelKind::B,
+            rollwatch_core::vehicle::ModelKind::B,
             0,
             0,
             self.sequence[k],
-            rollwatch::clock::wall_ns(),
-            rollwatch::clock::wall_ns(),
+            rollwatch_io::clock::wall_ns(),
+            rollwatch_io::clock::wall_ns(),
         );
-        s.publish_mono_ns = rollwatch::clock::monotonic_ns();
+        s.publish_mono_ns = rollwatch_io::clock::monotonic_ns();
         self.publishers[k]
-            .send_copy(rollwatch::services::StatusSample(s))
+            .send_copy(rollwatch_ipc::services::StatusSample(s))
             .unwrap();
         let _ = self.notifier.notify_with_custom_event_id(EventId::new(0));
     }
@@ -923,7 +924,7 @@ fn survives_a_damaged_host_shm_with_rollwatchs_own_shm_as_the_units_give_it() {
     std::fs::set_permissions(&ipc, std::os::unix::fs::PermissionsExt::from_mode(0o700)).unwrap();
     // The attack on the host's /dev/shm.
     drop(node(&prefix));
-    for f in rollwatch::services::management_files(std::path::Path::new("/dev/shm"), &prefix) {
+    for f in rollwatch_ipc::services::management_files(std::path::Path::new("/dev/shm"), &prefix) {
         std::fs::write(&f, [0x5Au8; 16]).unwrap();
     }
     let host = rig::rollwatchd(&cfg, &["--source", "log:-"])

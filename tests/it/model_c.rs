@@ -8,11 +8,11 @@ use crate::common;
 use std::path::Path;
 
 use proptest::prelude::*;
-use rollwatch::envelope::{Envelope, EnvelopeRequest, NodeLimits};
-use rollwatch::model::suspended::{SuspendedModel, SuspendedState, SuspendedWarmStart};
-use rollwatch::model::suspension::Heave;
-use rollwatch::model::{Orientation, Tilt, Wheel};
-use rollwatch::vehicle::{GRAVITY_MPS2, MassProperties, ModelKind, VehicleConfig};
+use rollwatch_core::envelope::{Envelope, EnvelopeRequest, NodeLimits};
+use rollwatch_core::model::suspended::{SuspendedModel, SuspendedState, SuspendedWarmStart};
+use rollwatch_core::model::suspension::Heave;
+use rollwatch_core::model::{Orientation, Tilt, Wheel};
+use rollwatch_core::vehicle::{GRAVITY_MPS2, MassProperties, ModelKind, VehicleConfig};
 
 fn with_heave(heave: Heave) -> VehicleConfig {
     let mut cfg = common::paper_config();
@@ -376,7 +376,7 @@ fn envelope_cbor_round_trips_and_the_cache_key_covers_the_suspension() {
 /// where the lower one appears: β1 4.8° too high at σ = +50°, on the unsafe side, and not
 /// on the mirrored side, which the march enters from ±180°.
 fn tractor_whose_margin_dips_before_beta1() -> VehicleConfig {
-    rollwatch::config::load(Path::new("tests/data/model_c_dipping_margin.toml"))
+    rollwatch_io::config::load(Path::new("tests/data/model_c_dipping_margin.toml"))
         .expect("config loads")
 }
 
@@ -446,7 +446,7 @@ fn a_lower_first_lift_appearing_along_sigma_is_found_from_either_side() {
 /// some β on one side only (rounding), which read as "no three-wheel state": β2 18.911°
 /// at σ = +60° against 18.930° at −60°.
 fn tractor_with_a_spurious_three_wheel_root() -> VehicleConfig {
-    rollwatch::config::load(Path::new("tests/data/model_c_spurious_root.toml"))
+    rollwatch_io::config::load(Path::new("tests/data/model_c_spurious_root.toml"))
         .expect("config loads")
 }
 

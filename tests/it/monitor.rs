@@ -5,9 +5,9 @@
 use crate::common;
 
 use common::*;
-use rollwatch::envelope::{Envelope, EnvelopeRequest};
-use rollwatch::estimator::{Estimate, Estimator, EstimatorConfig, SlopeAngles, flags};
-use rollwatch::monitor::{Level, Monitor, MonitorConfig};
+use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
+use rollwatch_core::estimator::{Estimate, Estimator, EstimatorConfig, SlopeAngles, flags};
+use rollwatch_core::monitor::{Level, Monitor, MonitorConfig};
 
 const MS: i64 = 1_000_000;
 

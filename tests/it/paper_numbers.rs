@@ -4,9 +4,9 @@
 
 use crate::common;
 
-use rollwatch::envelope::Envelope;
-use rollwatch::model::rigid::PivotCase;
-use rollwatch::vehicle::ModelKind;
+use rollwatch_core::envelope::Envelope;
+use rollwatch_core::model::rigid::PivotCase;
+use rollwatch_core::vehicle::ModelKind;
 
 fn envelope(model: ModelKind, pivot: PivotCase, implement: Option<&str>) -> Envelope {
     common::envelope(&common::paper_config(), model, pivot, implement)
@@ -62,7 +62,7 @@ fn model_a_zone_one_front_pair_lifts_at_atan_b_over_h() {
     // Zone I: both front wheels lift together for |σ| < ~30°, at β1 = atan(b/h_G) at σ = 0.
     let e = envelope(ModelKind::A, PivotCase::Stop, None);
     let at0 = e.nodes().find(|(s, _)| *s == 0.0).unwrap().1;
-    assert_eq!(at0.first, rollwatch::model::FirstLift::FrontPair);
+    assert_eq!(at0.first, rollwatch_core::model::FirstLift::FrontPair);
     assert_near(
         "A β1(0°)",
         at0.beta1_deg,
@@ -151,7 +151,7 @@ fn front_straight_downhill_lifts_the_rear_pair_together() {
     // at once, at tan β = a / h_G for the rigid model.
     let e = envelope(ModelKind::A, PivotCase::Stop, None);
     let at180 = e.nodes().last().unwrap().1;
-    assert_eq!(at180.first, rollwatch::model::FirstLift::RearPair);
+    assert_eq!(at180.first, rollwatch_core::model::FirstLift::RearPair);
     assert_eq!(at180.beta2_deg, at180.beta1_deg);
     assert_near(
         "A β1(180°)",

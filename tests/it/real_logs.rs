@@ -8,11 +8,11 @@ use crate::common;
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 
-use rollwatch::can::candump::{LogReader, Record, format_frame, parse_line};
-use rollwatch::can::input::SensorInput;
-use rollwatch::can::j1939::J1939Id;
-use rollwatch::can::message::{Message, MessageKind, decode};
-use rollwatch::can::profile::Role;
+use rollwatch_core::can::input::SensorInput;
+use rollwatch_core::can::j1939::J1939Id;
+use rollwatch_core::can::message::{Message, MessageKind, decode};
+use rollwatch_core::can::profile::Role;
+use rollwatch_io::can::candump::{LogReader, Record, format_frame, parse_line};
 
 const LOGS: [&str; 3] = [
     "john-deere-idle-10s.candump.log",
@@ -33,7 +33,7 @@ fn logs_dir() -> Option<PathBuf> {
     }
 }
 
-fn frames(path: &Path) -> Vec<rollwatch::can::candump::LogFrame> {
+fn frames(path: &Path) -> Vec<rollwatch_io::can::candump::LogFrame> {
     let f = std::fs::File::open(path).unwrap();
     let mut r = LogReader::new(std::io::BufReader::new(f));
     let mut out = Vec::new();
@@ -82,7 +82,7 @@ fn candump_round_trip_is_identical_for_every_line() {
         let mut bytes = Vec::new();
         let mut r = LogReader::new(written.as_bytes());
         while let Some(rec) = r.next_record() {
-            rollwatch::can::candump::write_record(&mut bytes, &rec.unwrap().unwrap()).unwrap();
+            rollwatch_io::can::candump::write_record(&mut bytes, &rec.unwrap().unwrap()).unwrap();
         }
         assert_eq!(String::from_utf8(bytes).unwrap(), written, "{name}");
     }
@@ -112,7 +112,7 @@ fn nmea2000_log_decodes_heading_attitude_and_speed() {
     assert!((first.heading_rad.value().unwrap() - 2.3154).abs() < 1e-9);
     assert_eq!(
         first.reference,
-        Some(rollwatch::can::nmea2000::HeadingReference::Magnetic)
+        Some(rollwatch_core::can::nmea2000::HeadingReference::Magnetic)
     );
     let (lo, hi) = headings
         .iter()
@@ -137,7 +137,7 @@ fn tractor_logs_have_no_slope_sensor() {
             for m in input.handle_frame(&lf.frame) {
                 assert!(!matches!(
                     m.reading,
-                    rollwatch::can::profile::Reading::Inclination { .. }
+                    rollwatch_core::can::profile::Reading::Inclination { .. }
                 ));
             }
         }

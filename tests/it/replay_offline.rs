@@ -28,7 +28,7 @@ fn offline_replay_is_byte_identical_run_to_run() {
     let (x, y) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
     assert!(x.len() > 100_000 && x == y);
     let text = String::from_utf8(x).unwrap();
-    assert!(text.starts_with(rollwatch::timeline::CSV_HEADER));
+    assert!(text.starts_with(rollwatch_io::timeline::CSV_HEADER));
     assert!(text.lines().any(|l| l.contains(",WARNING,")));
 }
 
@@ -225,11 +225,11 @@ fn offline_replay_runs_model_c() {
         &out,
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let cfg = rollwatch::config::load(std::path::Path::new(&cfg_c)).unwrap();
-    let env = rollwatch::envelope::Envelope::generate(
+    let cfg = rollwatch_io::config::load(std::path::Path::new(&cfg_c)).unwrap();
+    let env = rollwatch_core::envelope::Envelope::generate(
         &cfg,
-        &rollwatch::envelope::EnvelopeRequest {
-            model: rollwatch::vehicle::ModelKind::C,
+        &rollwatch_core::envelope::EnvelopeRequest {
+            model: rollwatch_core::vehicle::ModelKind::C,
             implement: cfg.active_implement.clone(),
             ..Default::default()
         },

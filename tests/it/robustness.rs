@@ -12,7 +12,7 @@ use std::process::{ChildStdin, Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use common::iox::{Daemon, StatusSubscriber, node, remove_shm, shm_left, status_subscriber};
-use rollwatch::status::StabilityStatus;
+use rollwatch_core::status::StabilityStatus;
 
 const FAULT: u8 = 4;
 

@@ -5,8 +5,8 @@
 
 use std::path::{Path, PathBuf};
 
-use rollwatch::replay::{pipeline_for, replay};
-use rollwatch::simulate::{Scenario, simulate};
+use rollwatch_io::replay::{pipeline_for, replay};
+use rollwatch_io::simulate::{Scenario, simulate};
 
 #[derive(serde::Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -37,12 +37,12 @@ fn root() -> PathBuf {
 fn run(name: &str) -> (Scenario, Vec<(f64, u8, f64)>) {
     let dir = root().join("replay");
     let sc = Scenario::load(&dir.join(format!("{name}.toml"))).unwrap();
-    let cfg = rollwatch::config::load(&root().join("config/rollwatch.toml")).unwrap();
+    let cfg = rollwatch_io::config::load(&root().join("config/rollwatch.toml")).unwrap();
     // The committed log is exactly what the generator makes.
     let (frames, _) = simulate(&sc, &cfg).unwrap();
     let mut text = Vec::new();
     for f in &frames {
-        rollwatch::can::candump::write_frame(&mut text, f).unwrap();
+        rollwatch_io::can::candump::write_frame(&mut text, f).unwrap();
     }
     let committed = std::fs::read(dir.join(format!("{name}.log"))).unwrap();
     assert!(
@@ -216,7 +216,7 @@ fn real_tractor_recording_is_blind_fault_never_a_margin() {
         );
         return;
     };
-    let cfg = rollwatch::config::load(&root().join("config/rollwatch.toml")).unwrap();
+    let cfg = rollwatch_io::config::load(&root().join("config/rollwatch.toml")).unwrap();
     let mut p = pipeline_for(&cfg, None).unwrap();
     let mut n = 0;
     let sum = replay(

@@ -3,7 +3,8 @@
 //! decoders and the input stage, the estimator, the monitor, and the `Pipeline` that
 //! joins them, fed with frames and timestamps and asked for statuses. Nothing here opens
 //! a socket or a file or reads a clock; the adapters (SocketCAN, candump logs, iceoryx2,
-//! the terminal) live in the `rollwatch` crate around it. See ARCHITECTURE.md.
+//! the terminal) live in the crates around it (`rollwatch-io`, `rollwatch-ipc`, `rollwatchd`,
+//! `rollwatch-display`, `rollwatch-cli`). See ARCHITECTURE.md.
 
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 

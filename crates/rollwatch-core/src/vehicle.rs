@@ -1,7 +1,7 @@
 //! The vehicle: tractor, tyres and implements as the user configured them, and the
 //! combined rigid body (tractor + active implement) that the rollover models consume.
 //!
-//! Everything here is validated already (by the loader, `rollwatch::config`); the
+//! Everything here is validated already (by the loader, `rollwatch_io::config`); the
 //! structs are plain data in SI units with the unit in every field name. Frame of the
 //! paper: origin mid rear axle at ground level, x forward, y to the LEFT, z up.
 

@@ -1,7 +1,7 @@
 //! CAN input, pure: frames, the J1939 / ISOBUS and NMEA 2000 decoders, sensor profiles,
 //! the encoders the simulator and tests use, and the input stage that turns frames into
 //! measurements. Bytes and timestamps in, values out. The candump reader and the SocketCAN
-//! adapter are the `rollwatch` crate's (`rollwatch::can`).
+//! adapter are `rollwatch_io::can`'s.
 
 pub mod encode;
 pub mod frame;

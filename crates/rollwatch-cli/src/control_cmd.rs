@@ -1,0 +1,215 @@
+//! `rollwatch implement list|set NAME` and `rollwatch status`: clients of rollwatchd's
+//! read-only control service (iceoryx2) and, for `set`, of its control socket, where the
+//! daemon checks who asks (root or the admin group).
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use rollwatch_core::vehicle::VehicleConfig;
+use rollwatch_io::exit;
+use rollwatch_ipc::control::{COMMAND_COUNTERS, COMMAND_LIST, ControlRequest, ControlResponse};
+use rollwatchd::control_socket::{self, ClientError};
+
+pub fn request(
+    cfg: &VehicleConfig,
+    req: ControlRequest,
+    wait_s: f64,
+) -> Result<ControlResponse, String> {
+    let ice = rollwatch_ipc::services::iceoryx2_config(&cfg.daemon)?;
+    let node = NodeBuilder::new()
+        .config(&ice)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
+    let name: ServiceName = cfg
+        .daemon
+        .control_service
+        .as_str()
+        .try_into()
+        .map_err(|e| format!("{e:?}"))?;
+    let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
+    let service = loop {
+        match node
+            .service_builder(&name)
+            .request_response::<ControlRequest, ControlResponse>()
+            .open()
+        {
+            Ok(s) => break s,
+            Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
+            Err(_) => {
+                return Err(format!(
+                    "no rollwatchd answers on {} (is it running, with this configuration's \
+                     [daemon] iceoryx2_prefix? waited {wait_s} s)",
+                    cfg.daemon.control_service
+                ));
+            }
+        }
+    };
+    let client = service
+        .client_builder()
+        .create()
+        .map_err(|e| format!("client: {e:?}"))?;
+    let pending = client
+        .send_copy(req)
+        .map_err(|e| format!("request: {e:?}"))?;
+    loop {
+        if let Some(r) = pending.receive().map_err(|e| format!("response: {e:?}"))? {
+            return Ok(*r);
+        }
+        if Instant::now() > deadline {
+            return Err("rollwatchd did not answer".into());
+        }
+        if node.wait(Duration::from_millis(5)).is_err() {
+            return Err("interrupted".into());
+        }
+    }
+}
+
+pub fn list(cfg: &VehicleConfig) -> Result<(), String> {
+    let r = request(cfg, ControlRequest::new(COMMAND_LIST, ""), 3.0)?;
+    for (i, n) in r.implement_names().iter().enumerate() {
+        println!("{} {n}", if i as u32 == r.active { "*" } else { " " });
+    }
+    Ok(())
+}
+
+/// Asks rollwatchd, on its control socket, to switch to `name`.
+pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
+    let Some(path) = &cfg.daemon.control_socket else {
+        return Err((
+            exit::UNAVAILABLE,
+            "implement switching is disabled: [daemon] control_socket is empty".into(),
+        ));
+    };
+    let answer = control_socket::request(path, &format!("set {name}"), Duration::from_secs(3))
+        .map_err(|e| match e {
+            ClientError::NotRunning(m) => (exit::UNAVAILABLE, m),
+            ClientError::Io(m) => (1, m),
+        })?;
+    let (word, rest) = answer.split_once(' ').unwrap_or((answer.as_str(), ""));
+    match word {
+        "ok" => {
+            println!("active implement: {rest}");
+            Ok(())
+        }
+        "denied" => Err((
+            exit::NO_PERMISSION,
+            format!("rollwatchd denied the switch: {rest}"),
+        )),
+        "refused" => Err((
+            exit::TEMPORARY,
+            format!("rollwatchd refused the switch: {rest}"),
+        )),
+        "unknown" => Err((
+            exit::NO_SUCH_IMPLEMENT,
+            format!("rollwatchd knows no implement \"{name}\" {rest}"),
+        )),
+        _ => Err((1, format!("rollwatchd: {answer}"))),
+    }
+}
+
+pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), String> {
+    let r = request(cfg, ControlRequest::new(COMMAND_COUNTERS, ""), 3.0)?;
+    let c = &r.counters;
+    let names = r.implement_names();
+    let active = names.get(r.active as usize).copied().unwrap_or("?");
+    if json {
+        let sensors: Vec<_> = (0..c.sensor_count as usize)
+            .map(|i| {
+                let (name, role, message) = sensor_of(cfg, c.sensor_pgn[i], c.sensor_sa[i], i);
+                serde_json::json!({
+                    "name": name, "role": role, "message": message,
+                    "pgn": c.sensor_pgn[i], "sa": c.sensor_sa[i], "frames": c.sensor_frames[i],
+                })
+            })
+            .collect();
+        let v = serde_json::json!({
+            "active_implement": active,
+            "frames": c.frames, "used": c.used, "wrong_source": c.wrong_source,
+            "unused_known": c.unused_known, "unrelated": c.unrelated, "remote": c.remote,
+            "error_frames": c.error_frames, "degraded_fields": c.degraded_fields,
+            "bad_log_lines": c.bad_log_lines, "bus_downs": c.bus_downs, "published": c.published,
+            "switches": c.switches, "switches_denied": c.switches_denied,
+            "switches_refused": c.switches_refused, "control_dropped": c.control_dropped,
+            "last_switch": (c.last_switch_unix_s > 0).then(|| serde_json::json!({
+                "uid": c.last_switch_uid, "pid": c.last_switch_pid, "unix_s": c.last_switch_unix_s,
+            })),
+            "record_lost_frames": c.record_lost_frames,
+            "latency_ns": {"p50": c.latency_p50_ns, "p99": c.latency_p99_ns, "p999": c.latency_p999_ns, "max": c.latency_max_ns, "samples": c.latency_samples},
+            "sensors": sensors,
+        });
+        println!("{v}");
+        return Ok(());
+    }
+    println!("active implement: {active}");
+    println!(
+        "frames {}: used {}, wrong source (ignored) {}, known but unconfigured {}, unrelated {}, remote {}, error frames {}",
+        c.frames, c.used, c.wrong_source, c.unused_known, c.unrelated, c.remote, c.error_frames
+    );
+    println!(
+        "degraded fields {}, bad log lines {}, bus losses {}, statuses published {}",
+        c.degraded_fields, c.bad_log_lines, c.bus_downs, c.published
+    );
+    println!(
+        "implement switches {}, denied {}, refused {}, control connections dropped {}",
+        c.switches, c.switches_denied, c.switches_refused, c.control_dropped
+    );
+    if c.last_switch_unix_s > 0 {
+        println!(
+            "last switch by uid {} (pid {}) at {} s since the epoch",
+            c.last_switch_uid, c.last_switch_pid, c.last_switch_unix_s
+        );
+    }
+    if c.record_lost_frames > 0 {
+        println!(
+            "RECORDING INCOMPLETE: {} frames could not be written",
+            c.record_lost_frames
+        );
+    }
+    if c.latency_samples > 0 {
+        println!(
+            "frame → publish latency: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs ({} samples)",
+            c.latency_p50_ns as f64 / 1e3,
+            c.latency_p99_ns as f64 / 1e3,
+            c.latency_p999_ns as f64 / 1e3,
+            c.latency_max_ns as f64 / 1e3,
+            c.latency_samples
+        );
+    }
+    println!("sensors:");
+    for i in 0..c.sensor_count as usize {
+        let (name, role, message) = sensor_of(cfg, c.sensor_pgn[i], c.sensor_sa[i], i);
+        println!(
+            "  {:<16} {:<13} {:<12} PGN {:<6} SA 0x{:02X}  {:>9} frames{}",
+            name.unwrap_or("?"),
+            role.unwrap_or("?"),
+            message.unwrap_or("?"),
+            c.sensor_pgn[i],
+            c.sensor_sa[i],
+            c.sensor_frames[i],
+            if c.sensor_frames[i] == 0 {
+                "  NO FRAMES: is it on the bus, at this address?"
+            } else {
+                ""
+            }
+        );
+    }
+    Ok(())
+}
+
+/// The configured sensor the daemon reports as its `i`-th (name, role, message), when
+/// this configuration has it at the same PGN and address.
+fn sensor_of(
+    cfg: &VehicleConfig,
+    pgn: u32,
+    sa: u8,
+    i: usize,
+) -> (Option<&str>, Option<&str>, Option<&str>) {
+    match cfg.sensors.get(i) {
+        Some(s) if s.layout.pgn() == pgn && s.source_address == sa => (
+            Some(s.name.as_str()),
+            Some(s.role.name()),
+            Some(s.layout.name()),
+        ),
+        _ => (None, None, None),
+    }
+}

@@ -1,0 +1,414 @@
+//! `rollwatch replay`: a candump log offline through the daemon's core, or onto a (v)CAN
+//! interface with its recorded timing.
+
+use std::collections::HashMap;
+use std::io::{IsTerminal, Write};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use rollwatch_io::can::candump::{BadRun, LogReader, Record};
+use rollwatch_io::can::socket::CanSender;
+use rollwatch_io::replay::{ReplayError, pipeline_for, replay};
+
+use crate::Failure;
+use rollwatch_core::vehicle::VehicleConfig;
+use rollwatch_io::exit;
+use rollwatch_io::timeline::{TimelineFormat, TimelineWriter};
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_sigint(_: libc::c_int) {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+/// The log (`-`: standard input) and its length when known. A `BufReader` of its own
+/// type, so that reading a line is inlined; only refills go through the `dyn Read`.
+fn open(log: &Path) -> Result<(std::io::BufReader<Counting>, u64), String> {
+    let (inner, len): (Box<dyn std::io::Read>, u64) = if log.as_os_str() == "-" {
+        (Box::new(std::io::stdin()), 0)
+    } else {
+        let f = std::fs::File::open(log).map_err(|e| format!("{}: {e}", log.display()))?;
+        let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+        (Box::new(f), len)
+    };
+    let input = Counting {
+        inner,
+        bar: None,
+        n: 0,
+    };
+    Ok((std::io::BufReader::with_capacity(1 << 16, input), len))
+}
+
+/// Counts bytes read, for the progress bar.
+struct Counting {
+    inner: Box<dyn std::io::Read>,
+    bar: Option<indicatif::ProgressBar>,
+    n: u64,
+}
+
+impl std::io::Read for Counting {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let k = self.inner.read(buf)?;
+        self.n += k as u64;
+        if let Some(b) = &self.bar {
+            b.set_position(self.n);
+        }
+        Ok(k)
+    }
+}
+
+/// Where the offline timeline goes, in which format.
+struct TimelineSink {
+    format: TimelineFormat,
+    /// Unbuffered: the [`TimelineWriter`] gathers its rows itself, on a thread of its own.
+    out: Box<dyn Write + Send>,
+    /// For messages: the path or "standard output".
+    name: String,
+    /// The file the output replaces, being deleted.
+    _discard: Option<Discard>,
+}
+
+/// `--format` when given, else the file's extension (.csv, .jsonl, .cbor), else CSV
+/// (`-`, /dev/null, a name without one).
+fn timeline_sink(
+    out: Option<&Path>,
+    format: Option<TimelineFormat>,
+) -> Result<TimelineSink, String> {
+    let named = out.filter(|p| p.as_os_str() != "-");
+    let format = match (format, named.and_then(|p| p.extension())) {
+        (Some(f), _) => f,
+        (None, None) => TimelineFormat::Csv,
+        (None, Some(_)) => {
+            let p = named.unwrap_or(Path::new(""));
+            TimelineFormat::of_path(p).ok_or_else(|| {
+                format!(
+                    "{}: --out must end in .csv, .jsonl or .cbor, or give --format",
+                    p.display()
+                )
+            })?
+        }
+    };
+    Ok(match named {
+        None => TimelineSink {
+            format,
+            out: Box::new(std::io::stdout()),
+            name: "standard output".into(),
+            _discard: None,
+        },
+        Some(p) => {
+            let (file, discard) =
+                create_replacing(p).map_err(|e| format!("{}: {e}", p.display()))?;
+            TimelineSink {
+                format,
+                out: Box::new(file),
+                name: p.display().to_string(),
+                _discard: discard,
+            }
+        }
+    })
+}
+
+/// The previous file at an output's path, being deleted on a thread of its own; waited
+/// for when dropped, so that none is left behind however the replay ends.
+struct Discard(Option<std::thread::JoinHandle<()>>);
+
+impl Drop for Discard {
+    fn drop(&mut self) {
+        if let Some(h) = self.0.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// `File::create(path)`, except that a previous timeline there (a regular file of ours,
+/// with no other link) is renamed aside and deleted on a thread of its own: truncating
+/// a 200 MB file in place blocks for 0.1–0.15 s on ext4 (its blocks are discarded), a
+/// third of a whole replay. What a reader sees is the same as with truncation: the path
+/// holds the new, growing timeline from the start; its permissions are the old file's.
+/// Anything else (a symlink, a device like /dev/null, a file of another user, a folder
+/// we may not write in) is opened and truncated as usual.
+fn create_replacing(path: &Path) -> std::io::Result<(std::fs::File, Option<Discard>)> {
+    use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
+    let old = std::fs::symlink_metadata(path).ok().filter(|m| {
+        // SAFETY: geteuid has no preconditions.
+        m.file_type().is_file() && m.nlink() == 1 && m.uid() == unsafe { libc::geteuid() }
+    });
+    if let Some(m) = old {
+        let mut aside = path.as_os_str().to_owned();
+        aside.push(format!(".rollwatch-old-{}", std::process::id()));
+        let aside = std::path::PathBuf::from(aside);
+        if std::fs::rename(path, &aside).is_ok() {
+            let mode = m.permissions().mode() & 0o7777;
+            let created = std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .mode(mode)
+                .open(path);
+            let file = match created {
+                Ok(f) => f,
+                Err(e) => {
+                    // Put the old file back: nothing changed.
+                    let _ = std::fs::rename(&aside, path);
+                    return Err(e);
+                }
+            };
+            // The umask may have narrowed the mode: the old file's, exactly.
+            let _ = file.set_permissions(std::fs::Permissions::from_mode(mode));
+            let discard = std::thread::Builder::new().name("discard".into()).spawn({
+                let aside = aside.clone();
+                move || {
+                    let _ = std::fs::remove_file(aside);
+                }
+            });
+            return Ok(match discard {
+                Ok(h) => (file, Some(Discard(Some(h)))),
+                Err(_) => {
+                    let _ = std::fs::remove_file(aside);
+                    (file, None)
+                }
+            });
+        }
+    }
+    Ok((std::fs::File::create(path)?, None))
+}
+
+/// The implement of the scenario a log comes with (`X.toml` beside `X.log`), if any.
+fn scenario_implement(log: &Path) -> Option<(String, std::path::PathBuf)> {
+    let sc_path = log.with_extension("toml");
+    if log.as_os_str() == "-" || !sc_path.is_file() {
+        return None;
+    }
+    let sc = rollwatch_io::simulate::Scenario::load(&sc_path).ok()?;
+    Some((
+        sc.scenario.implement.unwrap_or_else(|| "none".into()),
+        sc_path,
+    ))
+}
+
+pub fn offline(
+    cfg: &VehicleConfig,
+    log: &Path,
+    out: Option<&Path>,
+    format: Option<TimelineFormat>,
+    implement: Option<&str>,
+) -> Result<(), Failure> {
+    let (mut input, len) = open(log)?;
+    let bar = (std::io::stderr().is_terminal() && len > 8 << 20).then(|| {
+        let b = indicatif::ProgressBar::new(len);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {bytes}/{total_bytes} {bytes_per_sec} eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    });
+    input.get_mut().bar = bar.clone();
+    // The implement: --implement, else the scenario's the log comes with, else the
+    // configuration's.
+    let from_scenario = implement
+        .is_none()
+        .then(|| scenario_implement(log))
+        .flatten();
+    let (implement, why) = match (implement, &from_scenario) {
+        (Some(i), _) => (Some(i), "--implement".to_string()),
+        (None, Some((i, p))) => (Some(i.as_str()), format!("from {}", p.display())),
+        (None, None) => (
+            cfg.active_implement.as_deref(),
+            "the configuration's".to_string(),
+        ),
+    };
+    let mut pipeline = pipeline_for(cfg, implement)?;
+    // `_discard` lives to the end: the file replaced is gone when the replay returns.
+    let TimelineSink {
+        format,
+        out: sink,
+        name: sink_name,
+        _discard,
+    } = timeline_sink(out, format)?;
+    let mut w = TimelineWriter::new(sink, format)
+        .in_background()
+        .map_err(|e| format!("cannot start the writing thread: {e}"))?;
+    let started = Instant::now();
+    let mut shown = 0;
+    let name = log.display().to_string();
+    // An error of the output is the output's, not the log's.
+    let mut sink_error: Option<std::io::Error> = None;
+    let result = replay(
+        &mut pipeline,
+        input,
+        |o, t| {
+            w.write(&o.status, t).map_err(|e| {
+                let kind = e.kind();
+                sink_error = Some(e);
+                std::io::Error::from(kind)
+            })
+        },
+        |line, reason| {
+            if shown < 20 {
+                eprintln!("rollwatch: {name}:{line}: skipped: {reason}");
+            }
+            shown += 1;
+        },
+    );
+    let finished = match result {
+        Ok(sum) => w.finish().map(|_| sum),
+        Err(e) => match (sink_error.take(), e) {
+            (Some(s), _) => Err(s),
+            (None, ReplayError::NotALog(n)) => {
+                return Err(Failure::new(exit::DATA_ERROR, format!("{name}: {n}")));
+            }
+            (None, e) => return Err(format!("{name}: {e}").into()),
+        },
+    };
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let sum = match finished {
+        Ok(sum) => sum,
+        // The reader of our output has seen enough (`| head`): end quietly, as cat does.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+        Err(e) => return Err(format!("{sink_name}: {e}").into()),
+    };
+    let secs = started.elapsed().as_secs_f64();
+    eprintln!(
+        "rollwatch: {} frames ({} bad lines) → {} statuses + {} heartbeats in {:.3} s ({:.2} M frames/s)",
+        sum.frames,
+        sum.bad_lines,
+        sum.statuses,
+        sum.heartbeats,
+        secs,
+        sum.frames as f64 / secs / 1e6,
+    );
+    eprintln!(
+        "rollwatch: implement {} ({why}), model {}; {}",
+        implement.unwrap_or("none"),
+        cfg.model.label(),
+        sum.levels_text()
+    );
+    Ok(())
+}
+
+/// The bus's silence between two loops of `--onto --loop`: longer than the estimator's
+/// 2 s window for differentiating speed, so nothing spans the break.
+pub const LOOP_PAUSE: Duration = Duration::from_millis(2500);
+
+pub fn onto(
+    log: &Path,
+    iface: &str,
+    speed: f64,
+    looping: bool,
+    maps: &[String],
+) -> Result<(), Failure> {
+    // SAFETY: the handler only stores to an atomic.
+    unsafe {
+        libc::signal(libc::SIGINT, on_sigint as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_sigint as *const () as libc::sighandler_t);
+    }
+    let mut map: HashMap<String, String> = HashMap::new();
+    for m in maps {
+        let (from, to) = m
+            .split_once('=')
+            .ok_or_else(|| format!("--map {m}: expected FROM=TO, e.g. can0=vcan0"))?;
+        map.insert(from.to_string(), to.to_string());
+    }
+    let mut senders: HashMap<String, CanSender> = HashMap::new();
+    let mut sent = 0u64;
+    let mut late_max = Duration::ZERO;
+    let mut late_sum = Duration::ZERO;
+    let started = Instant::now();
+    'outer: loop {
+        let (input, _) = open(log)?;
+        let mut reader = LogReader::new(input);
+        let mut t0: Option<(i64, Instant)> = None;
+        let mut bad_run = BadRun::default();
+        let mut shown = 0;
+        while let Some(rec) = reader.next_record() {
+            if STOP.load(Ordering::Relaxed) {
+                break 'outer;
+            }
+            let lf = match rec.map_err(|e| format!("{}: {e}", log.display()))? {
+                Ok(Record::Frame(lf)) => lf,
+                Ok(_) => continue,
+                Err(e) => {
+                    if shown < 20 {
+                        eprintln!(
+                            "rollwatch: {}:{}: skipped: {}",
+                            log.display(),
+                            e.line,
+                            e.reason
+                        );
+                    }
+                    shown += 1;
+                    bad_run.bad(e).map_err(|n| {
+                        Failure::new(exit::DATA_ERROR, format!("{}: {n}", log.display()))
+                    })?;
+                    continue;
+                }
+            };
+            bad_run.good();
+            if lf.frame.kind == rollwatch_core::can::frame::FrameKind::Error {
+                continue;
+            }
+            let (lt0, w0) = *t0.get_or_insert((lf.frame.t_ns, Instant::now()));
+            if speed > 0.0 {
+                // Absolute deadlines from the start: no drift accumulates.
+                let due = w0
+                    + Duration::from_secs_f64((lf.frame.t_ns - lt0).max(0) as f64 * 1e-9 / speed);
+                let now = Instant::now();
+                if due > now {
+                    std::thread::sleep(due - now);
+                }
+                let late = Instant::now().saturating_duration_since(due);
+                late_max = late_max.max(late);
+                late_sum += late;
+            }
+            let target =
+                map.get(lf.iface.as_str())
+                    .map(String::as_str)
+                    .unwrap_or(if map.is_empty() {
+                        iface
+                    } else {
+                        lf.iface.as_str()
+                    });
+            let target = if map.is_empty() { iface } else { target };
+            if !senders.contains_key(target) {
+                let s = CanSender::open(target).map_err(|e| format!("{target}: {e}"))?;
+                senders.insert(target.to_string(), s);
+            }
+            senders[target]
+                .send(&lf.frame)
+                .map_err(|e| format!("{target}: send: {e}"))?;
+            sent += 1;
+        }
+        if !looping {
+            break;
+        }
+        // The log's end is not its start: a silence between the loops, so a monitor
+        // listening on the bus sees a dropout, not the end's speed and heading jumping
+        // to the start's (a brake and a turn that never happened).
+        let pause_end = Instant::now() + LOOP_PAUSE;
+        while Instant::now() < pause_end && !STOP.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    let mut err = std::io::stderr().lock();
+    let _ = writeln!(
+        err,
+        "rollwatch: {sent} frames sent in {:.3} s{}; timing error: mean {:.1} µs, max {:.1} µs",
+        started.elapsed().as_secs_f64(),
+        if STOP.load(Ordering::Relaxed) {
+            " (stopped)"
+        } else {
+            ""
+        },
+        if sent > 0 {
+            late_sum.as_secs_f64() * 1e6 / sent as f64
+        } else {
+            0.0
+        },
+        late_max.as_secs_f64() * 1e6
+    );
+    Ok(())
+}

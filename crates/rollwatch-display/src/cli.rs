@@ -1,0 +1,86 @@
+//! rollwatch-display: the operator's warning display. A full-screen terminal UI fed by
+//! rollwatchd over iceoryx2 (blocks on the event service; redraws at most 20 times a
+//! second), or `--json` / `--once` for scripts.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use rollwatch_io::exit::ExitStatus;
+
+use clap::Parser;
+
+use crate::watch;
+
+#[derive(Parser)]
+#[command(
+    name = "rollwatch-display",
+    version,
+    about = "Operator warning display for rollwatchd"
+)]
+struct Args {
+    /// Configuration whose [daemon] settings name the services. Default:
+    /// $ROLLWATCH_CONFIG, /etc/rollwatch/rollwatch.toml, else the built-in defaults.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// One JSON object per status on stdout instead of the screen.
+    #[arg(long)]
+    json: bool,
+    /// Print the current status and exit.
+    #[arg(long)]
+    once: bool,
+    /// A status older than this (ms, on the monotonic clock): the daemon is quiet, show
+    /// FAULT.
+    #[arg(long, default_value_t = 1000)]
+    stale_ms: u64,
+    /// Run this (sh -c) on entering WARNING or DANGER, besides the terminal bell.
+    #[arg(long)]
+    alarm_command: Option<String>,
+}
+
+/// The binary's body.
+pub fn main() -> ExitCode {
+    let args = Args::parse();
+    let found = rollwatch_io::config_source::find(
+        args.config.as_deref(),
+        rollwatch_io::config_source::Fallback::BuiltIn,
+    );
+    let cfg = match found {
+        Ok((c, _)) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(e.exit_status());
+        }
+    };
+    if args.json || args.once {
+        // One JSON object per status, every one: scripts read this.
+        let opts = watch::WatchOptions {
+            json: true,
+            once: args.once,
+            all: true,
+            wait_s: if args.once { 5.0 } else { 86_400.0 },
+            stale_ms: args.stale_ms,
+        };
+        return match watch::run(&cfg, opts) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(rollwatch_io::exit::FAILED)
+            }
+        };
+    }
+    match tui(&cfg, &args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(rollwatch_io::exit::FAILED)
+        }
+    }
+}
+
+fn tui(cfg: &rollwatch_core::vehicle::VehicleConfig, args: &Args) -> Result<(), String> {
+    let opts = crate::terminal::TerminalOptions {
+        stale_ms: args.stale_ms,
+        alarm_command: args.alarm_command.clone(),
+    };
+    crate::terminal::run(cfg, &opts, None)
+}

@@ -1,0 +1,167 @@
+//! The display's terminal adapter: crossterm input, the ratatui terminal, iceoryx2
+//! subscribers (status, its event, the envelope), reconnection after a daemon restart,
+//! the alarm bell/command. The view itself is `display`.
+
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+use crossterm::event::{self, Event, KeyCode, KeyModifiers};
+use iceoryx2::prelude::*;
+
+use crate::view::{DisplayConfig, DisplayState};
+use rollwatch_core::envelope::Envelope;
+use rollwatch_io::clock::monotonic_ns as now_ns;
+
+/// Terminal options.
+pub struct TerminalOptions {
+    pub stale_ms: u64,
+    pub alarm_command: Option<String>,
+}
+
+type StatusSub =
+    iceoryx2::port::subscriber::Subscriber<ipc::Service, rollwatch_ipc::services::StatusSample, ()>;
+type EnvSub = iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>;
+type Listen = iceoryx2::port::listener::Listener<ipc::Service>;
+
+/// Opens (or re-opens, after a daemon restart) the services; `None` while absent. Also
+/// how many publishers the status service admits (rollwatchd creates it for one).
+fn connect(
+    node: &Node<ipc::Service>,
+    cfg: &rollwatch_core::vehicle::VehicleConfig,
+) -> Option<(StatusSub, Listen, Option<EnvSub>, usize)> {
+    let st: ServiceName = cfg.daemon.status_service.as_str().try_into().ok()?;
+    let en: ServiceName = cfg.daemon.envelope_service.as_str().try_into().ok()?;
+    let s = node
+        .service_builder(&st)
+        .publish_subscribe::<rollwatch_ipc::services::StatusSample>()
+        .open()
+        .ok()?;
+    let e = node.service_builder(&st).event().open().ok()?;
+    let sub = s.subscriber_builder().create().ok()?;
+    let listener = e.listener_builder().create().ok()?;
+    let env = node
+        .service_builder(&en)
+        .publish_subscribe::<[u8]>()
+        .open()
+        .ok()
+        .and_then(|s| s.subscriber_builder().create().ok());
+    let max_publishers = s.static_config().max_publishers();
+    Some((sub, listener, env, max_publishers))
+}
+
+/// Runs the full-screen display until q / Ctrl-C (or `stop` says so).
+pub fn run(
+    cfg: &rollwatch_core::vehicle::VehicleConfig,
+    args: &TerminalOptions,
+    stop: Option<&dyn Fn() -> bool>,
+) -> Result<(), String> {
+    let ice = rollwatch_ipc::services::iceoryx2_config(&cfg.daemon)?;
+    let node = NodeBuilder::new()
+        .config(&ice)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
+    let mut state = DisplayState::new(DisplayConfig {
+        stale_ns: args.stale_ms as i64 * 1_000_000,
+        monochrome: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
+        ..DisplayConfig::default()
+    });
+    state.set_implement_names(
+        std::iter::once("none".to_string())
+            .chain(cfg.implements.iter().map(|i| i.name.clone()))
+            .collect(),
+    );
+    use std::io::IsTerminal;
+    if !(std::io::stdin().is_terminal() && std::io::stdout().is_terminal()) {
+        return Err(
+            "rollwatch-display needs a terminal (its standard input and output are not one); \
+             for scripts and services without a screen use --json or --once"
+                .into(),
+        );
+    }
+    // ratatui puts the terminal in raw mode on the alternate screen and restores it on
+    // panic; restore() below on every normal exit.
+    let mut terminal =
+        ratatui::try_init().map_err(|e| format!("rollwatch-display: the terminal: {e}"))?;
+    let mut conn = None;
+    let mut last_try = Instant::now() - Duration::from_secs(1);
+    let mut last_draw = Instant::now() - Duration::from_secs(1);
+    let result = (|| -> Result<(), String> {
+        loop {
+            if stop.is_some_and(|f| f()) {
+                return Ok(());
+            }
+            if conn.is_none() && last_try.elapsed() >= Duration::from_millis(500) {
+                last_try = Instant::now();
+                conn = connect(&node, cfg);
+                if let Some(c) = &conn {
+                    state.connected(c.3);
+                }
+            }
+            let mut sound = false;
+            let mut lost = false;
+            if let Some((sub, listener, env, _)) = &conn {
+                let _ = listener.timed_wait(|_| {}, Duration::from_millis(50));
+                loop {
+                    match sub.receive() {
+                        Ok(Some(s)) => {
+                            let from = s.header().publisher_id().value();
+                            sound |= state.handle_status(s.0, from, now_ns()).sound;
+                        }
+                        Ok(None) => break,
+                        Err(_) => {
+                            lost = true;
+                            break;
+                        }
+                    }
+                }
+                if let Some(env) = env {
+                    while let Ok(Some(blob)) = env.receive() {
+                        if let Ok(e) = Envelope::from_cbor(blob.payload()) {
+                            state.set_envelope(e);
+                        }
+                    }
+                }
+            } else {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            // A restarted daemon: reconnect once our data goes stale.
+            if lost
+                || (conn.is_some()
+                    && state.stale(now_ns())
+                    && last_try.elapsed() >= Duration::from_secs(1))
+            {
+                conn = None;
+            }
+            sound |= state.tick(now_ns()).sound;
+            if sound {
+                print!("\x07");
+                let _ = std::io::stdout().flush();
+                if let Some(cmd) = &args.alarm_command {
+                    let _ = std::process::Command::new("sh").args(["-c", cmd]).spawn();
+                }
+            }
+            while event::poll(Duration::ZERO).map_err(|e| e.to_string())? {
+                if let Event::Key(k) = event::read().map_err(|e| e.to_string())? {
+                    match k.code {
+                        KeyCode::Char('q') => return Ok(()),
+                        KeyCode::Char('c') if k.modifiers.contains(KeyModifiers::CONTROL) => {
+                            return Ok(());
+                        }
+                        KeyCode::Char('a') => state.acknowledge(now_ns()),
+                        _ => {}
+                    }
+                }
+            }
+            if last_draw.elapsed() >= Duration::from_millis(50) {
+                let now = now_ns();
+                terminal
+                    .draw(|f| state.render(f, now))
+                    .map_err(|e| e.to_string())?;
+                last_draw = Instant::now();
+            }
+        }
+    })();
+    ratatui::restore();
+    result
+}

@@ -1,0 +1,163 @@
+//! Offline replay: the daemon's exact core ([`Pipeline`]) over a candump log, as fast as
+//! the machine goes, emitting the status timeline. Heartbeats are generated in log time
+//! exactly as the daemon would while a source is silent (every `heartbeat_ms` after the
+//! last status), so a dropout turns into FAULT offline as it does live. Deterministic:
+//! the same log and configuration give byte-identical output.
+
+use std::io::{self, BufRead};
+
+use crate::can::candump::{BadRun, LogReader, NotALog, Record};
+use rollwatch_core::pipeline::{Output, Pipeline};
+use rollwatch_core::vehicle::VehicleConfig;
+
+/// What a replay saw.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReplaySummary {
+    pub lines: u64,
+    pub frames: u64,
+    pub bad_lines: u64,
+    pub statuses: u64,
+    pub heartbeats: u64,
+    /// Highest level reached other than FAULT (0..3).
+    pub max_level: u8,
+    /// Statuses that were FAULT.
+    pub faults: u64,
+    /// Statuses per level, OK … FAULT.
+    pub levels: [u64; 5],
+}
+
+impl ReplaySummary {
+    /// "levels: OK 7359, FAULT 1; highest level OK", or, when the monitor was blind
+    /// throughout, "every status FAULT (…): no level reached".
+    pub fn levels_text(&self) -> String {
+        const NAMES: [&str; 5] = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"];
+        let total: u64 = self.levels.iter().sum();
+        if total == 0 {
+            return "no status".into();
+        }
+        if self.levels[4] == total {
+            return format!(
+                "every status FAULT ({total}): the monitor was blind throughout, no level reached"
+            );
+        }
+        let counts: Vec<String> = NAMES
+            .iter()
+            .zip(self.levels)
+            .filter(|(_, n)| *n > 0)
+            .map(|(l, n)| format!("{l} {n}"))
+            .collect();
+        format!(
+            "levels: {}; highest level {}",
+            counts.join(", "),
+            NAMES[usize::from(self.max_level.min(3))]
+        )
+    }
+
+    fn tally(&mut self, level: u8) {
+        self.levels[usize::from(level.min(4))] += 1;
+        if level >= 4 {
+            self.faults += 1;
+        } else {
+            self.max_level = self.max_level.max(level);
+        }
+    }
+}
+
+/// Why a replay stopped.
+#[derive(Debug)]
+pub enum ReplayError {
+    /// Reading the log, or the sink's error.
+    Io(io::Error),
+    /// A run of bad lines: the input is something else (a binary file, the wrong file).
+    NotALog(NotALog),
+}
+
+impl From<io::Error> for ReplayError {
+    fn from(e: io::Error) -> Self {
+        ReplayError::Io(e)
+    }
+}
+
+impl std::fmt::Display for ReplayError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ReplayError::Io(e) => e.fmt(f),
+            ReplayError::NotALog(n) => n.fmt(f),
+        }
+    }
+}
+
+/// Replays a log through `pipeline`, calling `sink(status, t_ns)` for every status
+/// (frame-triggered and heartbeats) and `bad_line(line, reason)` for a line skipped.
+pub fn replay<R: BufRead>(
+    pipeline: &mut Pipeline,
+    input: R,
+    mut sink: impl FnMut(&Output, i64) -> io::Result<()>,
+    mut bad_line: impl FnMut(usize, &'static str),
+) -> Result<ReplaySummary, ReplayError> {
+    let mut reader = LogReader::new(input);
+    let mut sum = ReplaySummary::default();
+    let mut bad_run = BadRun::default();
+    while let Some(rec) = reader.next_record() {
+        let lf = match rec? {
+            Ok(Record::Frame(lf)) => lf,
+            Ok(_) => continue,
+            Err(e) => {
+                sum.bad_lines += 1;
+                bad_line(e.line, e.reason);
+                bad_run.bad(e).map_err(ReplayError::NotALog)?;
+                continue;
+            }
+        };
+        bad_run.good();
+        sum.frames += 1;
+        let t = lf.frame.t_ns;
+        // The heartbeats the daemon would have sent during the silence before this frame:
+        // time advanced to each due time in turn, as a paced source's wake-ups do live.
+        let at = lf.frame.timestamp();
+        while let Some(due) = pipeline.poll_timeout().filter(|&due| due <= at) {
+            let Some(o) = pipeline.handle_timeout(due) else {
+                break;
+            };
+            sum.heartbeats += 1;
+            sum.tally(o.status.level);
+            sink(&o, due.as_ns())?;
+        }
+        if let Some(o) = pipeline.handle_frame(&lf.frame) {
+            sum.statuses += 1;
+            sum.tally(o.status.level);
+            sink(&o, t)?;
+        }
+    }
+    sum.lines = reader.counts.lines;
+    Ok(sum)
+}
+
+/// The pipeline for a configuration with `implement` (or the configuration's
+/// `active_implement`; "none" = bare tractor) active, holding that implement's envelope
+/// only: a replay cannot switch implements, so the others are not generated (a fifth of
+/// the start-up with four implements). The one way the replay and the tools build the
+/// core; the daemon builds it with every envelope, the same ones.
+pub fn pipeline_for(cfg: &VehicleConfig, implement: Option<&str>) -> Result<Pipeline, String> {
+    let active = implement_index(cfg, implement.or(cfg.active_implement.as_deref()))?;
+    let name = active
+        .checked_sub(1)
+        .map(|i| cfg.implements[i].name.as_str());
+    let env =
+        rollwatch_core::envelope::for_implement(cfg, cfg.model, name).map_err(|e| e.to_string())?;
+    Ok(Pipeline::with_one_envelope(cfg, cfg.model, env, active))
+}
+
+/// The envelope index of an implement name: 0 for `None` or "none" (the bare tractor),
+/// then the `[[implement]]` list in order.
+pub fn implement_index(cfg: &VehicleConfig, name: Option<&str>) -> Result<usize, String> {
+    match name {
+        None | Some("none") => Ok(0),
+        Some(n) => cfg
+            .implements
+            .iter()
+            .position(|i| i.name == n)
+            .map(|i| i + 1)
+            .ok_or_else(|| format!("implement \"{n}\" is not in the configuration")),
+    }
+}

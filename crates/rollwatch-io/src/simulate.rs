@@ -1,0 +1,609 @@
+//! Scenario generator: a tractor driven along a path over terrain, with the sensor set
+//! and rates of the configured profiles, mounting misalignment, noise, engine vibration,
+//! bus jitter and faults, written as a candump log; and the truth (β, σ, β_eff, σ_eff, the
+//! level the envelope implies). Deterministic for a given scenario (seeded noise).
+//!
+//! Terrain: a plane of a given slope and fall-line aspect, or a height grid (bilinear,
+//! the local gradient gives slope and aspect under the tractor). The body follows the
+//! ground plane (the tyres' own roll is not simulated).
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+use crate::can::candump::LogFrame;
+use rollwatch_core::can::encode;
+use rollwatch_core::can::frame::Frame;
+use rollwatch_core::can::message::MessageKind;
+use rollwatch_core::can::profile::{Layout, Role};
+use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
+use rollwatch_core::monitor::{Level, MonitorConfig, level_for};
+use rollwatch_core::vehicle::{GRAVITY_MPS2, VehicleConfig};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub scenario: Meta,
+    pub terrain: Terrain,
+    pub path: Vec<Segment>,
+    #[serde(default)]
+    pub sensors: Sensors,
+    #[serde(default)]
+    pub fault: Vec<Fault>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Meta {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default = "one")]
+    pub seed: u64,
+    /// The active implement ("none" or absent: bare tractor) for the truth level.
+    pub implement: Option<String>,
+    /// Start of the log, s since the epoch.
+    #[serde(default = "epoch")]
+    pub start_s: f64,
+}
+
+fn one() -> u64 {
+    1
+}
+fn epoch() -> f64 {
+    1_700_000_000.0
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Terrain {
+    /// A plane: its slope …
+    #[serde(default)]
+    pub slope_deg: f64,
+    /// … and the azimuth of its fall line (downhill), clockwise from north.
+    #[serde(default)]
+    pub aspect_deg: f64,
+    /// Or a height grid: rows from south to north, columns from west to east, metres,
+    /// `grid_cell_m` apart. The tractor starts at `start_xy_m` (east, north) from the
+    /// south-west corner.
+    pub grid_heights_m: Option<Vec<Vec<f64>>>,
+    #[serde(default = "ten")]
+    pub grid_cell_m: f64,
+    #[serde(default)]
+    pub start_xy_m: [f64; 2],
+}
+
+fn ten() -> f64 {
+    10.0
+}
+
+impl Terrain {
+    /// Slope (deg) and fall-line azimuth (deg) under the point (east, north) in metres.
+    pub fn slope_at(&self, x: f64, y: f64) -> (f64, f64) {
+        let Some(g) = &self.grid_heights_m else {
+            return (self.slope_deg, self.aspect_deg);
+        };
+        let (rows, cols) = (g.len(), g[0].len());
+        let c = self.grid_cell_m;
+        // Cell and position inside it, clamped to the grid.
+        let fx = (x / c).clamp(0.0, (cols - 1) as f64 - 1e-9);
+        let fy = (y / c).clamp(0.0, (rows - 1) as f64 - 1e-9);
+        let (i, j) = (fy.floor() as usize, fx.floor() as usize);
+        let (u, v) = (fx - j as f64, fy - i as f64);
+        let h = |r: usize, k: usize| g[r.min(rows - 1)][k.min(cols - 1)];
+        let (h00, h01, h10, h11) = (h(i, j), h(i, j + 1), h(i + 1, j), h(i + 1, j + 1));
+        // Bilinear gradient.
+        let dhdx = ((h01 - h00) * (1.0 - v) + (h11 - h10) * v) / c;
+        let dhdy = ((h10 - h00) * (1.0 - u) + (h11 - h01) * u) / c;
+        let slope = dhdx.hypot(dhdy).atan().to_degrees();
+        let aspect = (-dhdx).atan2(-dhdy).to_degrees().rem_euclid(360.0);
+        (slope, aspect)
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Segment {
+    /// "straight", "turn" or "stop".
+    pub kind: String,
+    pub duration_s: f64,
+    #[serde(default)]
+    pub speed_mps: f64,
+    /// Turns: yaw rate, positive = left (counter-clockwise seen from above).
+    #[serde(default)]
+    pub yaw_rate_dps: f64,
+    /// Sets the heading at the start of this segment (compass degrees).
+    pub heading_deg: Option<f64>,
+    /// Speed changes at most this fast.
+    #[serde(default = "accel")]
+    pub accel_mps2: f64,
+}
+
+fn accel() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sensors {
+    /// 0 disables a sensor.
+    pub inclinometer_hz: f64,
+    pub imu_hz: f64,
+    pub heading_hz: f64,
+    pub speed_hz: f64,
+    /// True mounting misalignment of the tilt sensors (roll, pitch, yaw deg).
+    pub mount_rpy_deg: [f64; 3],
+    pub angle_noise_deg: f64,
+    pub accel_noise_mps2: f64,
+    pub gyro_noise_dps: f64,
+    pub gyro_bias_dps: f64,
+    /// Engine vibration on the accelerometer: amplitude and frequency.
+    pub vibration_mps2: f64,
+    pub vibration_hz: f64,
+    /// Bus jitter: each frame is late by up to this.
+    pub jitter_ms: f64,
+}
+
+impl Default for Sensors {
+    fn default() -> Self {
+        Sensors {
+            inclinometer_hz: 100.0,
+            imu_hz: 100.0,
+            heading_hz: 10.0,
+            speed_hz: 10.0,
+            mount_rpy_deg: [0.0; 3],
+            angle_noise_deg: 0.02,
+            accel_noise_mps2: 0.2,
+            gyro_noise_dps: 0.05,
+            gyro_bias_dps: 0.1,
+            vibration_mps2: 0.5,
+            vibration_hz: 12.0,
+            jitter_ms: 0.3,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    /// "dropout", "stuck", "degraded" or "unrelated_traffic".
+    pub kind: String,
+    /// inclination | acceleration | angular_rate | heading | speed | all (dropout,
+    /// stuck, degraded).
+    #[serde(default)]
+    pub sensor: String,
+    pub from_s: f64,
+    pub to_s: f64,
+    /// unrelated_traffic: frames per second.
+    #[serde(default)]
+    pub rate_hz: f64,
+}
+
+/// One truth sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Truth {
+    pub t_s: f64,
+    pub beta_deg: f64,
+    pub sigma_deg: f64,
+    pub beta_eff_deg: f64,
+    pub sigma_eff_deg: f64,
+    pub beta1_deg: f64,
+    pub level: Level,
+}
+
+/// Why a scenario could not be had.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScenarioError {
+    /// Neither a file nor a built-in scenario of that name.
+    NotFound {
+        arg: String,
+        built_in: Vec<&'static str>,
+    },
+    /// The file exists but cannot be read.
+    Unreadable { path: PathBuf, error: String },
+    /// The file does not parse, or a value is out of its range.
+    Invalid { path: PathBuf, message: String },
+}
+
+impl std::fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ScenarioError::NotFound { arg, built_in } => write!(
+                f,
+                "{arg}: no such scenario file, and no built-in scenario of that name (built in: {})",
+                built_in.join(", ")
+            ),
+            ScenarioError::Unreadable { path, error } => write!(f, "{}: {error}", path.display()),
+            ScenarioError::Invalid { path, message } => {
+                write!(f, "{}: {message}", path.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+impl crate::exit::ExitStatus for ScenarioError {
+    fn exit_status(&self) -> u8 {
+        match self {
+            ScenarioError::NotFound { .. } | ScenarioError::Unreadable { .. } => {
+                crate::exit::NO_INPUT
+            }
+            ScenarioError::Invalid { .. } => crate::exit::DATA_ERROR,
+        }
+    }
+}
+
+impl Scenario {
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Unreadable {
+            path: path.to_path_buf(),
+            error: e.to_string(),
+        })?;
+        Scenario::parse(&text, path)
+    }
+
+    /// A scenario from its text; `path` only labels errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
+        let invalid = |message: String| ScenarioError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        };
+        let s: Scenario = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
+        for seg in &s.path {
+            if !matches!(seg.kind.as_str(), "straight" | "turn" | "stop")
+                || seg.duration_s.is_nan()
+                || seg.duration_s <= 0.0
+            {
+                return Err(invalid(format!(
+                    "path segment {:?}: kind must be straight|turn|stop and duration_s > 0",
+                    seg.kind
+                )));
+            }
+        }
+        for f in &s.fault {
+            if !matches!(
+                f.kind.as_str(),
+                "dropout" | "stuck" | "degraded" | "unrelated_traffic"
+            ) || f.to_s < f.from_s
+            {
+                return Err(invalid(format!(
+                    "fault {:?}: kind must be dropout|stuck|degraded|unrelated_traffic and to_s >= from_s",
+                    f.kind
+                )));
+            }
+        }
+        if !(0.0..=60.0).contains(&s.terrain.slope_deg) {
+            return Err(invalid("[terrain] slope_deg must be 0..60".into()));
+        }
+        Ok(s)
+    }
+
+    pub fn duration_s(&self) -> f64 {
+        self.path.iter().map(|s| s.duration_s).sum()
+    }
+}
+
+/// Deterministic noise (xorshift64* + Box–Muller).
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    fn gauss(&mut self) -> f64 {
+        let (a, b) = (self.uniform(), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+}
+
+fn sa_of(cfg: &VehicleConfig, role: Role, kind: MessageKind) -> Option<u8> {
+    cfg.sensors
+        .iter()
+        .find(|s| s.role == role && s.layout == Layout::Builtin(kind))
+        .map(|s| s.source_address)
+}
+
+fn wrap180(a: f64) -> f64 {
+    let x = (a + 180.0).rem_euclid(360.0) - 180.0;
+    if x == -180.0 { 180.0 } else { x }
+}
+
+/// Runs a scenario: the log (time-ordered) and the truth at 100 Hz.
+pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Vec<Truth>), String> {
+    let env = Envelope::generate(
+        cfg,
+        &EnvelopeRequest {
+            implement: sc.scenario.implement.clone().filter(|n| n != "none"),
+            ..EnvelopeRequest::default()
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let need = |role: Role, kind: MessageKind| {
+        sa_of(cfg, role, kind).ok_or_else(|| {
+            format!(
+                "the configuration has no {} sensor on {} (the simulator sends those)",
+                role.name(),
+                kind.name()
+            )
+        })
+    };
+    let sa_incl = need(Role::Inclination, MessageKind::Ssi2)?;
+    let sa_rate = need(Role::AngularRate, MessageKind::Ari)?;
+    let sa_acc = need(Role::Acceleration, MessageKind::Accs)?;
+    let sa_head = need(Role::Heading, MessageKind::VesselHeading)?;
+    let sa_speed = need(Role::Speed, MessageKind::GroundSpeed)?;
+    let s = &sc.sensors;
+    let mut rng = Rng(sc.scenario.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).max(1));
+    let mount = {
+        let [r, p, y] = s.mount_rpy_deg.map(f64::to_radians);
+        UnitQuaternion::from_euler_angles(r, p, y)
+    };
+    let dt = 0.001; // integration step
+    let t_end = sc.duration_s();
+    let t0_ns = (sc.scenario.start_s * 1e9) as i64;
+    let mut frames: Vec<Frame> = Vec::new();
+    let mut truth = Vec::new();
+    let mcfg = MonitorConfig::default();
+    let [mut px, mut py] = sc.terrain.start_xy_m;
+    let mut heading = sc.path.first().and_then(|p| p.heading_deg).unwrap_or(0.0);
+    let mut v = 0.0f64;
+    let mut seg_i = 0usize;
+    let mut seg_t = 0.0;
+    let mut next = [0.0f64; 4]; // inclinometer, imu, heading, speed
+    let mut stuck: [Option<Frame>; 5] = [None; 5];
+    let mut unrelated_next = 0.0;
+    let mut k = 0u64;
+    let fault_on = |kind: &str, sensor: &str, t: f64| {
+        sc.fault.iter().any(|f| {
+            f.kind == kind
+                && (f.sensor == sensor || f.sensor == "all")
+                && t >= f.from_s
+                && t < f.to_s
+        })
+    };
+    let mut truth_next = 0.0;
+    let mut t = 0.0;
+    while t < t_end {
+        let seg = &sc.path[seg_i];
+        if seg_t == 0.0 {
+            if let Some(h) = seg.heading_deg {
+                heading = h;
+            }
+        }
+        let (target_v, r_dps) = match seg.kind.as_str() {
+            "stop" => (0.0, 0.0),
+            "turn" => (seg.speed_mps, seg.yaw_rate_dps),
+            _ => (seg.speed_mps, 0.0),
+        };
+        let dv = (target_v - v).clamp(-seg.accel_mps2 * dt, seg.accel_mps2 * dt);
+        let v_dot = dv / dt;
+        v += dv;
+        heading = (heading - r_dps * dt).rem_euclid(360.0);
+        px += v * heading.to_radians().sin() * dt;
+        py += v * heading.to_radians().cos() * dt;
+        let (beta_t, aspect) = sc.terrain.slope_at(px, py);
+        let sigma = wrap180(heading - aspect + 180.0);
+        let (b, sg) = (beta_t.to_radians(), sigma.to_radians());
+        let up = Vector3::new(b.sin() * sg.cos(), b.sin() * sg.sin(), b.cos());
+        let a_kin = Vector3::new(v_dot, v * r_dps.to_radians(), 0.0);
+        let f = up * GRAVITY_MPS2 + a_kin;
+        if t >= truth_next - 1e-12 {
+            truth_next += 0.01;
+            let beta_eff = (f.z / f.norm()).acos().to_degrees();
+            let sigma_eff = if beta_eff < 0.5 {
+                f64::NAN
+            } else {
+                f.y.atan2(f.x).to_degrees()
+            };
+            let b1_eff = if sigma_eff.is_finite() {
+                env.limits_at(sigma_eff).beta1_deg
+            } else {
+                env.min_beta1().beta_deg
+            };
+            let b1_ter = if beta_t < 0.5 {
+                env.min_beta1().beta_deg
+            } else {
+                env.limits_at(sigma).beta1_deg
+            };
+            let ratio = (beta_eff / b1_eff).max(beta_t / b1_ter);
+            let margin = (b1_eff - beta_eff).min(b1_ter - beta_t);
+            truth.push(Truth {
+                t_s: t,
+                beta_deg: beta_t,
+                sigma_deg: if beta_t < 0.5 { f64::NAN } else { sigma },
+                beta_eff_deg: beta_eff,
+                sigma_eff_deg: sigma_eff,
+                beta1_deg: b1_eff.min(b1_ter),
+                level: level_for(&mcfg, ratio, margin, f64::INFINITY),
+            });
+        }
+        let t_ns = t0_ns + (t * 1e9) as i64;
+        let mut emit = |slot: usize, sensor: &str, mut fr: Frame, rng: &mut Rng| {
+            if fault_on("dropout", sensor, t) {
+                return;
+            }
+            if fault_on("stuck", sensor, t) {
+                if let Some(prev) = stuck[slot] {
+                    fr.data = prev.data;
+                }
+            } else {
+                stuck[slot] = Some(fr);
+            }
+            fr.t_ns = t_ns + (rng.uniform() * s.jitter_ms * 1e6) as i64;
+            frames.push(fr);
+        };
+        if s.inclinometer_hz > 0.0 && t >= next[0] - 1e-12 {
+            next[0] += 1.0 / s.inclinometer_hz;
+            let u = mount.inverse_transform_vector(&up);
+            let pitch = (-u.x).asin().to_degrees() + s.angle_noise_deg * rng.gauss();
+            let roll = u.y.atan2(u.z).to_degrees() + s.angle_noise_deg * rng.gauss();
+            let fom = if fault_on("degraded", "inclination", t) {
+                1
+            } else {
+                0
+            };
+            emit(
+                0,
+                "inclination",
+                encode::ssi2(sa_incl, pitch, roll, fom, 0),
+                &mut rng,
+            );
+        }
+        if s.imu_hz > 0.0 && t >= next[1] - 1e-12 {
+            next[1] += 1.0 / s.imu_hz;
+            let vib = s.vibration_mps2 * (2.0 * std::f64::consts::PI * s.vibration_hz * t).sin();
+            let fs = mount.inverse_transform_vector(&f);
+            let n = |rng: &mut Rng| s.accel_noise_mps2 * rng.gauss() + vib;
+            let (ax, ay, az) = (fs.x + n(&mut rng), fs.y + n(&mut rng), fs.z + n(&mut rng));
+            emit(
+                1,
+                "acceleration",
+                encode::accs(sa_acc, ax, ay, az, 0),
+                &mut rng,
+            );
+            let w = mount.inverse_transform_vector(&Vector3::new(0.0, 0.0, r_dps));
+            let g = |c: f64, rng: &mut Rng| c + s.gyro_bias_dps + s.gyro_noise_dps * rng.gauss();
+            // ARI order: pitch rate (y), roll rate (x), yaw rate (z).
+            let (gx, gy, gz) = (g(w.x, &mut rng), g(w.y, &mut rng), g(w.z, &mut rng));
+            emit(
+                2,
+                "angular_rate",
+                encode::ari(sa_rate, gy, gx, gz, 0),
+                &mut rng,
+            );
+        }
+        if s.heading_hz > 0.0 && t >= next[2] - 1e-12 {
+            next[2] += 1.0 / s.heading_hz;
+            emit(
+                3,
+                "heading",
+                encode::vessel_heading(sa_head, heading, 0),
+                &mut rng,
+            );
+        }
+        if s.speed_hz > 0.0 && t >= next[3] - 1e-12 {
+            next[3] += 1.0 / s.speed_hz;
+            emit(4, "speed", encode::ground_speed(sa_speed, v, 0), &mut rng);
+        }
+        for f in sc
+            .fault
+            .iter()
+            .filter(|f| f.kind == "unrelated_traffic" && t >= f.from_s && t < f.to_s)
+        {
+            while unrelated_next <= t && f.rate_hz > 0.0 {
+                unrelated_next += 1.0 / f.rate_hz;
+                // EEC1-like engine traffic from SA 0x00 with changing bytes.
+                k += 1;
+                let d = [
+                    0xF0,
+                    0xFF,
+                    (k & 0xFF) as u8,
+                    (k >> 8) as u8,
+                    0x00,
+                    0xFF,
+                    0xFF,
+                    0xFF,
+                ];
+                if let Some(mut fr) = Frame::data(0x0CF0_0400, true, &d, 0) {
+                    fr.t_ns = t_ns;
+                    frames.push(fr);
+                }
+            }
+        }
+        t += dt;
+        seg_t += dt;
+        if seg_t >= seg.duration_s - 1e-9 && seg_i + 1 < sc.path.len() {
+            seg_i += 1;
+            seg_t = 0.0;
+        }
+    }
+    frames.sort_by_key(|f| f.t_ns);
+    let iface: crate::can::candump::IfaceName = "can0".try_into().expect("short name");
+    Ok((
+        frames
+            .into_iter()
+            .map(|frame| LogFrame {
+                iface: iface.clone(),
+                frame,
+            })
+            .collect(),
+        truth,
+    ))
+}
+
+/// The truth as CSV.
+pub fn truth_csv(truth: &[Truth]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::from("t_s,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,level\n");
+    let f = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.4}")
+        } else {
+            String::new()
+        }
+    };
+    for t in truth {
+        let _ = writeln!(
+            s,
+            "{:.3},{},{},{},{},{},{}",
+            t.t_s,
+            f(t.beta_deg),
+            f(t.sigma_deg),
+            f(t.beta_eff_deg),
+            f(t.sigma_eff_deg),
+            f(t.beta1_deg),
+            t.level.name()
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_planar_grid_has_the_plane_slope_and_aspect() {
+        // Heights falling 0.2679 m per metre toward the east: 15°, fall line east (90°).
+        let drop = 15f64.to_radians().tan() * 10.0;
+        let row: Vec<f64> = (0..5).map(|k| -drop * k as f64).collect();
+        let t = Terrain {
+            slope_deg: 0.0,
+            aspect_deg: 0.0,
+            grid_heights_m: Some(vec![row.clone(), row.clone(), row]),
+            grid_cell_m: 10.0,
+            start_xy_m: [0.0, 0.0],
+        };
+        for (x, y) in [(5.0, 5.0), (33.0, 12.0), (-10.0, 100.0)] {
+            let (s, a) = t.slope_at(x, y);
+            assert!(
+                (s - 15.0).abs() < 1e-9 && (a - 90.0).abs() < 1e-9,
+                "{s} {a}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_hill_slopes_away_from_its_top() {
+        let g = vec![
+            vec![0.0, 0.0, 0.0],
+            vec![0.0, 5.0, 0.0],
+            vec![0.0, 0.0, 0.0],
+        ];
+        let t = Terrain {
+            slope_deg: 0.0,
+            aspect_deg: 0.0,
+            grid_heights_m: Some(g),
+            grid_cell_m: 10.0,
+            start_xy_m: [0.0; 2],
+        };
+        // South-west of the top the ground falls toward the south-west.
+        let (s, a) = t.slope_at(5.0, 5.0);
+        assert!(s > 10.0 && (a - 225.0).abs() < 1e-6, "{s} {a}");
+    }
+}

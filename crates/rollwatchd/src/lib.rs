@@ -1,0 +1,14 @@
+//! rollwatchd, the daemon: the run loop that drives the core's `Pipeline` from a frame
+//! source and publishes over iceoryx2, the control socket and the rules it applies, the
+//! persisted implement choice. `cli::main` is the `rollwatchd` binary's body. See
+//! ARCHITECTURE.md.
+
+pub mod cli;
+pub mod control_socket;
+pub mod daemon;
+pub mod state_file;
+pub mod switching;
+
+// An implement name the configuration accepts fits the control service's name field.
+const _: () =
+    assert!(rollwatch_io::config::MAX_IMPLEMENT_NAME_BYTES < rollwatch_ipc::control::NAME_LEN);
