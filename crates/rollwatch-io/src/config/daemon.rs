@@ -1,0 +1,94 @@
+//! The `[daemon]` and `[realtime]` tables: the daemon's settings over their defaults.
+
+use std::path::PathBuf;
+
+use toml::Spanned;
+
+use rollwatch_core::daemon_settings::DaemonSettings;
+
+use super::error::{ConfigError, Locator};
+use super::raw::*;
+
+/// The daemon's settings: the defaults, overridden by what the file gives; each bad
+/// value noted in `errs`.
+pub(super) fn settings(
+    raw: Option<&Spanned<RawDaemon>>,
+    realtime: Option<&Spanned<RawRealtime>>,
+    locate: &Locator<'_>,
+    errs: &mut Vec<ConfigError>,
+) -> DaemonSettings {
+    let mut daemon = DaemonSettings::default();
+    if let Some(d) = raw {
+        let d = d.get_ref();
+        if let Some(i) = &d.interface {
+            daemon.interface = i.clone();
+        }
+        if let Some(h) = &d.heartbeat_ms {
+            let v = *h.get_ref();
+            if !(10..=5000).contains(&v) {
+                errs.push(locate.at(
+                    h.span(),
+                    "daemon.heartbeat_ms",
+                    format!("{v}: must be 10..=5000 ms"),
+                ));
+            }
+            daemon.heartbeat_ms = v as u64;
+        }
+        if let Some(v) = &d.status_service {
+            daemon.status_service = v.clone();
+        }
+        if let Some(v) = &d.envelope_service {
+            daemon.envelope_service = v.clone();
+        }
+        if let Some(v) = &d.control_service {
+            daemon.control_service = v.clone();
+        }
+        daemon.iceoryx2_prefix = d.iceoryx2_prefix.clone();
+        daemon.iceoryx2_root_path = d.iceoryx2_root_path.clone();
+        daemon.cache_dir = d.cache_dir.as_ref().map(PathBuf::from);
+        if let Some(c) = &d.control_socket {
+            daemon.control_socket = (!c.is_empty()).then(|| PathBuf::from(c));
+        }
+        if let Some(g) = &d.admin_group {
+            let v = g.get_ref();
+            let ok = !v.is_empty()
+                && v.len() <= 32
+                && v.bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b));
+            if !ok {
+                errs.push(locate.at(
+                    g.span(),
+                    "daemon.admin_group",
+                    format!("\"{v}\": must be a group name (letters, digits, . _ -; up to 32)"),
+                ));
+            }
+            daemon.admin_group = v.clone();
+        }
+        daemon.state_dir = d.state_dir.as_ref().map(PathBuf::from);
+        daemon.log_level = d.log_level.clone();
+    }
+    if let Some(r) = realtime {
+        let r = r.get_ref();
+        if let Some(p) = &r.priority {
+            let v = *p.get_ref();
+            if !(0..=99).contains(&v) {
+                errs.push(locate.at(
+                    p.span(),
+                    "realtime.priority",
+                    format!("{v}: must be 0 (off) or a SCHED_FIFO priority 1..=99"),
+                ));
+            }
+            daemon.realtime.priority = v as u8;
+        }
+        if let Some(c) = &r.cpu {
+            let v = *c.get_ref();
+            if !(0..1024).contains(&v) {
+                errs.push(locate.at(c.span(), "realtime.cpu", format!("{v}: not a CPU number")));
+            }
+            daemon.realtime.cpu = Some(v as usize);
+        }
+        daemon.realtime.mlockall = r.mlockall;
+        daemon.realtime.required = r.required;
+    }
+    daemon
+}

@@ -1,0 +1,179 @@
+//! The file as a whole: every table checked (each even after an earlier one failed),
+//! what depends on another part checked once that part is right, then the plain
+//! [`VehicleConfig`] built.
+
+use rollwatch_core::vehicle::{Implement, ModelKind, VehicleConfig};
+
+use super::check::{check_name, kept};
+use super::error::{ConfigError, Locator};
+use super::raw::*;
+use super::sensors::{validate_layouts, validate_sensors};
+use super::vehicle::{check_support, suspension_holds, tyres_hold};
+
+impl RawConfig {
+    pub(super) fn validate(self, locate: &Locator<'_>) -> Result<VehicleConfig, ConfigError> {
+        // Every problem of the file is collected, each table and item checked even when
+        // an earlier one failed; what depends on a bad part is not checked.
+        let mut errs: Vec<ConfigError> = Vec::new();
+        if let Some(n) = &self.name {
+            if let Err(e) = check_name(locate, n.span(), "name", n.get_ref()) {
+                errs.push(e);
+            }
+        }
+        let model = match self.model.get_ref().as_str() {
+            "A" | "a" => ModelKind::A,
+            "B" | "b" => ModelKind::B,
+            "C" | "c" => ModelKind::C,
+            "triangle" => ModelKind::Triangle,
+            other => {
+                errs.push(locate.at(
+                    self.model.span(),
+                    "model",
+                    format!("\"{other}\": must be \"A\", \"B\", \"C\" or \"triangle\""),
+                ));
+                ModelKind::B
+            }
+        };
+        let tractor = kept(&mut errs, self.tractor.validate(locate));
+        let tyres_span = self.tyres.as_ref().map(|t| t.front_vertical_n_per_m.span());
+        let tyres_given = self.tyres.is_some();
+        let tyres = self.tyres.and_then(|t| kept(&mut errs, t.validate(locate)));
+        if !tyres_given && matches!(model, ModelKind::B | ModelKind::C) {
+            errs.push(locate.at(
+                self.model.span(),
+                "model",
+                format!(
+                    "\"{}\" needs the tyre stiffnesses: add a [tyres] table",
+                    model.label()
+                ),
+            ));
+        }
+        let suspension_span = self
+            .suspension
+            .as_ref()
+            .map(|s| s.roll_centre_height_m.span());
+        let suspension_given = self.suspension.is_some();
+        let suspension = match (&tractor, self.suspension) {
+            (Some(t), Some(s)) => kept(&mut errs, s.validate(t, locate)),
+            _ => None,
+        };
+        if !suspension_given && model == ModelKind::C {
+            errs.push(locate.at(
+                self.model.span(),
+                "model",
+                "\"C\" needs the front suspension: add a [suspension] table".to_string(),
+            ));
+        }
+
+        let mut implements: Vec<Implement> = Vec::with_capacity(self.implement.len());
+        for raw in &self.implement {
+            let Some(imp) = kept(&mut errs, raw.get_ref().validate(locate)) else {
+                continue;
+            };
+            if implements.iter().any(|i| i.name == imp.name) {
+                errs.push(locate.at(
+                    raw.get_ref().name.span(),
+                    "implement.name",
+                    format!("\"{}\": two implements have this name", imp.name),
+                ));
+            }
+            // An implement may hang outside the wheelbase, but the tractor carrying it
+            // must still stand on four wheels on level ground.
+            if let Some(t) = &tractor {
+                if let Err(why) = check_support(t, Some(&imp)) {
+                    errs.push(locate.at(
+                        raw.span(),
+                        "implement",
+                        format!("\"{}\": with this implement {why}", imp.name),
+                    ));
+                }
+            }
+            implements.push(imp);
+        }
+
+        let active_implement = match &self.active_implement {
+            None => None,
+            Some(s) if s.get_ref() == "none" => None,
+            Some(s) => {
+                if !implements.iter().any(|i| &i.name == s.get_ref()) {
+                    let known: Vec<_> = implements
+                        .iter()
+                        .map(|i| format!("\"{}\"", i.name))
+                        .collect();
+                    errs.push(locate.at(
+                        s.span(),
+                        "active_implement",
+                        format!(
+                            "\"{}\": no [[implement]] has this name (known: {}; or \"none\")",
+                            s.get_ref(),
+                            if known.is_empty() {
+                                "none defined".to_string()
+                            } else {
+                                known.join(", ")
+                            }
+                        ),
+                    ));
+                }
+                Some(s.get_ref().clone())
+            }
+        };
+
+        // Whether the tyres and the suspension hold the load: only of parts that are
+        // themselves right.
+        let parts_ok = errs.is_empty();
+        if let (true, Some(tractor), Some(t), Some(span)) = (parts_ok, &tractor, &tyres, tyres_span)
+        {
+            for imp in std::iter::once(None).chain(implements.iter().map(Some)) {
+                if let Err(why) = tyres_hold(tractor, t, imp) {
+                    let with = imp
+                        .map(|i| format!(" with implement \"{}\"", i.name))
+                        .unwrap_or_default();
+                    errs.push(locate.at(span.clone(), "tyres", format!("{why}{with}")));
+                }
+            }
+        }
+        if let (true, Some(tractor), Some(s), Some(span)) =
+            (parts_ok, &tractor, &suspension, suspension_span)
+        {
+            for imp in std::iter::once(None).chain(implements.iter().map(Some)) {
+                if let Err(why) = suspension_holds(tractor, tyres.as_ref(), s, imp) {
+                    let with = imp
+                        .map(|i| format!(" with implement \"{}\"", i.name))
+                        .unwrap_or_default();
+                    errs.push(locate.at(span.clone(), "suspension", format!("{why}{with}")));
+                }
+            }
+        }
+        let daemon = super::daemon::settings(
+            self.daemon.as_ref(),
+            self.realtime.as_ref(),
+            locate,
+            &mut errs,
+        );
+        let layouts = kept(&mut errs, validate_layouts(&self.can_layout, locate));
+        let sensors = layouts
+            .as_ref()
+            .and_then(|l| kept(&mut errs, validate_sensors(&self.sensor, l, locate)));
+        ConfigError::combine(errs)?;
+        let (Some(tractor), Some(layouts), Some(sensors)) = (tractor, layouts, sensors) else {
+            // Each is None only after an error, and there was none.
+            return Err(locate.at(0..0, "", "internal: a part without an error".into()));
+        };
+
+        Ok(VehicleConfig {
+            daemon,
+            sensors,
+            layouts,
+            name: self
+                .name
+                .map(|n| n.into_inner())
+                .unwrap_or_else(|| "unnamed tractor".to_string()),
+            model,
+            tractor,
+            tyres,
+            suspension,
+            implements,
+            active_implement,
+        })
+    }
+}

@@ -1,0 +1,101 @@
+//! Loading and validating the vehicle configuration (TOML).
+//!
+//! The file is parsed into a "raw" mirror of [`VehicleConfig`] whose values keep their
+//! byte spans, every value is checked, and only then is the plain [`VehicleConfig`] built.
+//! An error names the file, line and column, the key and the reason, in the manner of
+//! rustc: `config/rollwatch.toml:14:15: [tractor] cg_height_m = -0.8: must be > 0 (...)`.
+//! Unknown keys are errors, with the nearest known key suggested.
+
+use std::path::Path;
+
+use rollwatch_core::vehicle::VehicleConfig;
+
+use error::Locator;
+use raw::RawConfig;
+
+pub use rollwatch_core::daemon_settings::{DaemonSettings, RealtimeSettings};
+
+mod check;
+mod daemon;
+mod document;
+mod error;
+mod raw;
+mod sensors;
+mod vehicle;
+
+pub use error::ConfigError;
+pub use vehicle::check_vehicle;
+
+pub use rollwatch_core::daemon_settings::{DEFAULT_ADMIN_GROUP, DEFAULT_CONTROL_SOCKET};
+/// A configuration file is at most this large (a real one is a few kB).
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+/// The longest vehicle, sensor or layout name, characters.
+pub const MAX_NAME_CHARS: usize = 128;
+/// The longest implement name, bytes: it must fit the control service's name field
+/// (`rollwatch_ipc::control::NAME_LEN`, checked where both are known: rollwatchd).
+pub const MAX_IMPLEMENT_NAME_BYTES: usize = 47;
+
+/// Reads and validates a configuration file.
+pub fn load(path: &Path) -> Result<VehicleConfig, ConfigError> {
+    let text = read_text(path).map_err(|why| ConfigError {
+        file: path.to_path_buf(),
+        line: 0,
+        column: 0,
+        key: String::new(),
+        value: None,
+        message: format!("cannot read the configuration: {why}"),
+        also: Box::default(),
+    })?;
+    parse(&text, path)
+}
+
+/// The text of a configuration file: a regular file (not a FIFO, which would block, nor a
+/// device, which never ends) of at most [`MAX_CONFIG_BYTES`].
+fn read_text(path: &Path) -> Result<String, String> {
+    use std::io::Read;
+    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    // Non-blocking, so that opening a FIFO does not wait for a writer; then judged by
+    // what was opened, not by a name that may change in between.
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| e.to_string())?;
+    let meta = f.metadata().map_err(|e| e.to_string())?;
+    let t = meta.file_type();
+    if !t.is_file() {
+        let kind = if t.is_dir() {
+            "a directory"
+        } else if t.is_fifo() {
+            "a FIFO"
+        } else if t.is_char_device() || t.is_block_device() {
+            "a device"
+        } else if t.is_socket() {
+            "a socket"
+        } else {
+            "not a file"
+        };
+        return Err(format!("not a regular file ({kind})"));
+    }
+    let too_big = |n: u64| {
+        format!("{n} bytes: larger than the {MAX_CONFIG_BYTES} bytes a configuration may have")
+    };
+    if meta.len() > MAX_CONFIG_BYTES {
+        return Err(too_big(meta.len()));
+    }
+    let mut text = String::new();
+    f.take(MAX_CONFIG_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| e.to_string())?;
+    if text.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(too_big(text.len() as u64));
+    }
+    Ok(text)
+}
+
+/// Parses and validates configuration text; `file` only labels errors.
+pub fn parse(text: &str, file: &Path) -> Result<VehicleConfig, ConfigError> {
+    let locate = Locator { text, file };
+    let raw: RawConfig = toml::from_str(text).map_err(|e| locate.toml_error(&e))?;
+    raw.validate(&locate)
+}
