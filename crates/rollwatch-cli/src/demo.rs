@@ -6,7 +6,8 @@
 
 use std::time::{Duration, Instant};
 
-use rollwatchd::daemon::{self, RunOptions, SourceSpec};
+use rollwatchd::run_loop::{self, RunOptions, SourceSpec};
+use rollwatchd::signals;
 
 /// Removes the generated log and the shared memory of the demo's prefix when the demo
 /// ends, whichever way.
@@ -66,11 +67,11 @@ pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), crate
         "rollwatch demo: rollwatchd replays {} in real time, looping; Ctrl-C ends",
         origin.describe()
     );
-    daemon::install_signal_handlers();
+    signals::install_signal_handlers();
     let dcfg = cfg.clone();
     let daemon_log = log.clone();
     let daemon_thread = std::thread::spawn(move || {
-        daemon::run(
+        run_loop::run(
             &dcfg,
             &dcfg.daemon,
             RunOptions {
@@ -86,7 +87,7 @@ pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), crate
         )
     });
     let until = seconds.map(|s| Instant::now() + Duration::from_secs_f64(s));
-    let stop = move || daemon::stop_requested() || until.is_some_and(|u| Instant::now() >= u);
+    let stop = move || signals::stop_requested() || until.is_some_and(|u| Instant::now() >= u);
     use std::io::IsTerminal;
     let shown = if !json && std::io::stdout().is_terminal() {
         let opts = rollwatch_display::terminal::TerminalOptions {
@@ -104,7 +105,7 @@ pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), crate
         };
         rollwatch_display::watch::run_until(&cfg, opts, Some(&stop))
     };
-    daemon::request_stop();
+    signals::request_stop();
     let ran = daemon_thread
         .join()
         .map_err(|_| "the daemon thread panicked".to_string())?

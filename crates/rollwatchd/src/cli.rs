@@ -4,7 +4,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::daemon::{self, RunOptions, SourceSpec};
+use crate::run_loop::{self, RunOptions, SourceSpec};
+use crate::signals;
 use clap::Parser;
 use rollwatch_io::exit::{self, ExitStatus};
 
@@ -80,7 +81,7 @@ fn init_logging(cli: Option<&str>, config: Option<&str>) {
 /// The binary's body.
 pub fn main() -> ExitCode {
     let args = Args::parse();
-    daemon::install_signal_handlers();
+    signals::install_signal_handlers();
     let found = rollwatch_io::config_source::find(
         args.config.as_deref(),
         rollwatch_io::config_source::Fallback::Required,
@@ -125,7 +126,7 @@ pub fn main() -> ExitCode {
         record: args.record,
         exit_at_end: args.exit_at_end,
     };
-    match daemon::run(&cfg, &cfg.daemon, opts) {
+    match run_loop::run(&cfg, &cfg.daemon, opts) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             // To the journal under systemd, to stderr otherwise (once).

@@ -5,8 +5,13 @@
 
 pub mod cli;
 pub mod control_socket;
-pub mod daemon;
+pub mod error;
+pub mod realtime;
+mod recorder;
+pub mod run_loop;
+pub mod signals;
 pub mod state_file;
+mod switcher;
 pub mod switching;
 
 // An implement name the configuration accepts fits the control service's name field.

@@ -1,0 +1,398 @@
+//! The daemon's run loop: the adapters around [`Pipeline`] joined on one thread — the
+//! frame source (`rollwatch_io::source`), the iceoryx2 services
+//! (`rollwatch_ipc::services`), the control socket (`control_socket`, decided by
+//! `switcher`), the black box (`recorder`), systemd notification, the stop flag
+//! (`signals`). The loop waits on the source until the pipeline's `poll_timeout`, hands
+//! it every frame and every deadline, and publishes what comes out. No locks; the
+//! per-frame path allocates nothing in our code (the iceoryx2 loan is its one known,
+//! balanced allocation).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+use crate::control_socket::{BindError, ControlSocket};
+use crate::error::DaemonError;
+use crate::realtime::apply_realtime;
+use crate::recorder::Recorder;
+use crate::signals::stop_requested;
+use crate::state_file::StateFile;
+use crate::switcher::{
+    StoreThread, SwitchCounters, Switcher, group_id, implement_name, starting_implement,
+};
+use crate::switching::SwitchPolicy;
+use rollwatch_core::can::frame::FrameKind;
+use rollwatch_core::pipeline::{Output, Pipeline};
+use rollwatch_core::vehicle::VehicleConfig;
+use rollwatch_io::can::candump::IfaceName;
+use rollwatch_io::clock::{monotonic_ns, wall_ns};
+use rollwatch_io::config::DaemonSettings;
+use rollwatch_ipc::control::{
+    COMMAND_COUNTERS, COMMAND_LIST, ControlResponse, DaemonCounters, LatencyHistogram,
+    RESULT_BAD_REQUEST, RESULT_OK,
+};
+use rollwatch_ipc::services::{Services, event_id};
+
+pub use rollwatch_io::source::{Event, FrameSource, SourceSpec};
+
+/// How often the frame loop looks after the watchdog, late joiners and control requests
+/// while frames flow (an idle loop does it on every wake-up, at least every heartbeat).
+pub(crate) const CHORES_EVERY: Duration = Duration::from_millis(10);
+/// How often the control socket and the read-only control requests are looked at.
+pub(crate) const CONTROL_EVERY: Duration = Duration::from_millis(50);
+/// Read-only control requests (iceoryx2) answered per pass; more wait for the next.
+pub(crate) const CONTROL_REQUESTS_PER_PASS: usize = 8;
+/// At most one implement switch per this interval.
+pub(crate) const MIN_SWITCH_INTERVAL_NS: i64 = 1_000_000_000;
+/// Options of one daemon run.
+pub struct RunOptions {
+    pub source: SourceSpec,
+    /// Write every frame received (with its receive time) to this candump log: the
+    /// black-box recording an offline replay reproduces exactly.
+    pub record: Option<PathBuf>,
+    /// Exit when a log source ends (tests, replays); a CAN source never ends.
+    pub exit_at_end: bool,
+}
+
+/// Runs the daemon until SIGTERM/SIGINT (or the end of a log source).
+pub fn run(
+    cfg: &VehicleConfig,
+    settings: &DaemonSettings,
+    opts: RunOptions,
+) -> Result<(), DaemonError> {
+    let started = Instant::now();
+    opts.source.check().map_err(DaemonError::Usage)?;
+    apply_realtime(&settings.realtime).map_err(DaemonError::Failed)?;
+    if let Some(c) = &settings.cache_dir {
+        tracing::warn!(
+            cache_dir = %c.display(),
+            "[daemon] cache_dir is ignored: envelopes are generated at every start, never read \
+             from disk"
+        );
+    }
+    // systemd's StateDirectory= sets STATE_DIRECTORY.
+    let state = settings
+        .state_dir
+        .clone()
+        .or_else(|| std::env::var_os("STATE_DIRECTORY").map(PathBuf::from))
+        .and_then(|d| match std::fs::create_dir_all(&d) {
+            Ok(()) => Some(StateFile::in_dir(&d)),
+            Err(e) => {
+                tracing::warn!(dir = %d.display(), error = %e, "no state directory");
+                None
+            }
+        });
+    let envelopes = rollwatch_core::envelope::for_configuration(cfg, cfg.model)
+        .map_err(|e| DaemonError::Failed(e.to_string()))?;
+    let active = starting_implement(cfg, state.as_ref());
+    let policy = SwitchPolicy::new(
+        &settings.admin_group,
+        group_id(&settings.admin_group),
+        MIN_SWITCH_INTERVAL_NS,
+        &envelopes,
+    );
+    let mut pipeline = Pipeline::new(cfg, cfg.model, envelopes, active);
+    if stop_requested() {
+        // SIGTERM while the envelopes were generated: nothing is shared yet, nothing to
+        // clean up; READY was never sent.
+        tracing::info!("stop requested during start-up");
+        return Ok(());
+    }
+    let envelope_blob = pipeline.active_envelope().to_cbor();
+
+    let ice = rollwatch_ipc::services::iceoryx2_config(settings).map_err(DaemonError::Failed)?;
+    rollwatch_ipc::services::warn_if_shared(&ice);
+    clean_stale(&ice);
+    let node = rollwatch_ipc::services::node(&ice)?;
+    let services = Services::open(&node, settings, envelope_blob.len())?;
+    services
+        .send_envelope(&envelope_blob)
+        .map_err(DaemonError::Ipc)?;
+    let mut control_socket = match &settings.control_socket {
+        None => None,
+        Some(p) => match ControlSocket::bind(p) {
+            Ok(s) => Some(s),
+            Err(BindError::InUse(m)) => return Err(DaemonError::AlreadyRunning(m)),
+            Err(BindError::Other(m)) => {
+                tracing::warn!(
+                    "implement switching unavailable: control socket {m} ([daemon] control_socket)"
+                );
+                None
+            }
+        },
+    };
+    let mut switcher = Switcher {
+        cfg,
+        policy,
+        store: state.clone().map(StoreThread::spawn),
+        in_flight: None,
+        state,
+        counters: SwitchCounters::default(),
+        last_log: None,
+        unlogged: 0,
+    };
+    if switcher.state.is_none() && control_socket.is_some() {
+        tracing::warn!(
+            "the implement choice is not persisted: no state directory ([daemon] state_dir or \
+             systemd's StateDirectory=)"
+        );
+    }
+    let mut names =
+        [[0u8; rollwatch_ipc::control::NAME_LEN]; rollwatch_ipc::control::MAX_IMPLEMENTS + 1];
+    let implement_count =
+        (cfg.implements.len() + 1).min(rollwatch_ipc::control::MAX_IMPLEMENTS + 1);
+    for (i, n) in names.iter_mut().enumerate().take(implement_count) {
+        *n = rollwatch_ipc::control::name_field(implement_name(cfg, i));
+    }
+    let mut latency = LatencyHistogram::default();
+    let mut bus_downs = 0u64;
+    let mut published = 0u64;
+    // Frames stamped on reception (a socket, or a log stamped at hand-over) make the
+    // receive → published figures `rollwatch status` reports.
+    let live = matches!(
+        opts.source,
+        SourceSpec::Can(_)
+            | SourceSpec::Log {
+                stamp_now: true,
+                ..
+            }
+    );
+
+    let heartbeat = Duration::from_millis(settings.heartbeat_ms);
+    let filters = pipeline.can_filters().to_vec();
+    let mut source = rollwatch_io::source::open(&opts.source, filters, heartbeat)
+        .map_err(DaemonError::Failed)?;
+    if !source.is_up() {
+        tracing::warn!("CAN interface not available: publishing FAULT (bus down) and retrying");
+        pipeline.set_bus_down(true);
+    }
+    let iface_name: IfaceName = match &opts.source {
+        SourceSpec::Can(i) => i.as_str().try_into().unwrap_or_default(),
+        SourceSpec::Log { .. } => "log".try_into().unwrap_or_default(),
+    };
+    let mut recorder = match &opts.record {
+        Some(p) => Some(Recorder::create(p, iface_name)?),
+        None => None,
+    };
+
+    let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
+    tracing::info!(
+        startup_ms = started.elapsed().as_millis() as u64,
+        envelopes = pipeline.envelope_count(),
+        implement = implement_name(cfg, pipeline.active_implement()),
+        source = %opts.source,
+        control_socket = %control_socket
+            .as_ref()
+            .map_or("none".to_string(), |s| s.path().display().to_string()),
+        "rollwatchd ready"
+    );
+    // Pinged from this loop only: a stuck loop stops the pings and systemd restarts us.
+    let watchdog_every = sd_notify::watchdog_enabled().map(|d| d / 2);
+    let mut last_ping = Instant::now();
+    // The pipeline schedules the heartbeats (in the source's time base); this starts it.
+    let _ = pipeline.handle_timeout(source.now());
+    let mut last_level = None;
+    let mut last_connections = Instant::now();
+    let mut last_chores = Instant::now();
+    let mut last_control = Instant::now();
+    let mut control_backlog = false;
+    let mut speed_mps = f64::NAN;
+
+    let publish = |out: &Output| -> Result<(), DaemonError> {
+        let mut st = out.status;
+        st.publish_t_ns = wall_ns();
+        st.publish_mono_ns = monotonic_ns();
+        services
+            .status
+            .send_copy(rollwatch_ipc::services::StatusSample(st))
+            .map_err(|e| DaemonError::Ipc(format!("status send: {e:?}")))?;
+        // Every sample wakes blocked displays; the event id says whether the level
+        // changed.
+        let id = if out.level_changed {
+            event_id::LEVEL_CHANGED
+        } else {
+            event_id::SAMPLE
+        };
+        let _ = services
+            .notifier
+            .notify_with_custom_event_id(EventId::new(id));
+        Ok(())
+    };
+
+    while !stop_requested() {
+        // Until the next heartbeat is due, at most a heartbeat.
+        let wait = pipeline.poll_timeout().map_or(heartbeat, |due| {
+            due.saturating_duration_since(source.now()).min(heartbeat)
+        });
+        let out = match source.next(wait) {
+            Event::Frame(f) => {
+                if let Some(r) = recorder.as_mut() {
+                    r.record(&f);
+                }
+                if f.kind != FrameKind::Error && pipeline.bus_down() && source.is_up() {
+                    // Traffic again after a bus-off (the controller recovered without the
+                    // link going down): the bus is back.
+                    tracing::info!("CAN traffic again: bus up");
+                    pipeline.set_bus_down(false);
+                }
+                pipeline.handle_frame(&f)
+            }
+            Event::Idle(_) => None,
+            Event::Down(reason) => {
+                tracing::warn!(%reason, "CAN down");
+                bus_downs += 1;
+                pipeline.set_bus_down(true);
+                Some(pipeline.handle_tick(source.now()))
+            }
+            Event::Up => {
+                tracing::info!("CAN up");
+                pipeline.set_bus_down(false);
+                None
+            }
+            Event::Restart => {
+                tracing::info!("the log starts again: the estimator and the monitor restart");
+                pipeline.restart();
+                None
+            }
+            Event::End => {
+                if opts.exit_at_end {
+                    break;
+                }
+                std::thread::sleep(heartbeat);
+                Some(pipeline.handle_tick(source.now()))
+            }
+        };
+        // The heartbeat, when the pipeline's schedule says, after every event: silence or
+        // frames that make no status (error frames, other traffic) alike.
+        let out = out.or_else(|| pipeline.handle_timeout(source.now()));
+        if let Some(o) = &out {
+            publish(o)?;
+            pipeline.after_publish();
+            published += 1;
+            speed_mps = o.status.speed_mps;
+            if live && o.status.flags & rollwatch_core::status::daemon_flags::HEARTBEAT == 0 {
+                latency.record(wall_ns() - o.status.frame_t_ns);
+            }
+            if last_level != Some(o.status.level) {
+                last_level = Some(o.status.level);
+                let level = o.status.level().name();
+                tracing::info!(level, "level");
+                let _ =
+                    sd_notify::notify(&[sd_notify::NotifyState::Status(&format!("level {level}"))]);
+            }
+        }
+        // The loop's chores (watchdog, late joiners, control, the recording) at most every
+        // CHORES_EVERY, not after every frame: between a status's notification and the
+        // next blocking read the loop does only what cannot wait (and, one status in
+        // thirty, the safe-heading ring it kept off the frame → status path).
+        if last_chores.elapsed() < CHORES_EVERY {
+            continue;
+        }
+        last_chores = Instant::now();
+        if watchdog_every.is_some_and(|every| last_ping.elapsed() >= every) {
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
+            last_ping = Instant::now();
+        }
+        // Late joiners get their history sample (status, envelope) on the next send or
+        // here: twice a second, off the per-frame path.
+        if last_connections.elapsed() >= Duration::from_millis(500) {
+            let _ = services.status.update_connections();
+            let _ = services.envelope.update_connections();
+            last_connections = Instant::now();
+        }
+        if let Some(r) = recorder.as_mut() {
+            r.flush(false);
+        }
+        // The control socket and the read-only requests: a person waits for them, not
+        // the frames; every CONTROL_EVERY is soon enough and costs the loop little —
+        // every chores pass while a backlog of connections lasts.
+        // A switch whose choice the writer has stored since: applied and answered now.
+        if let Some(sock) = control_socket.as_mut() {
+            switcher.poll_store(sock, &mut pipeline, &services, speed_mps);
+        }
+        if !control_backlog && last_control.elapsed() < CONTROL_EVERY {
+            continue;
+        }
+        last_control = Instant::now();
+        if let Some(sock) = control_socket.as_mut() {
+            control_backlog = sock.poll(Instant::now(), |peer, line| {
+                switcher.answer(peer, line, &mut pipeline, &services, speed_mps)
+            });
+        }
+        // Read-only control requests: cheap to poll, rare to arrive; a bounded number per
+        // pass, so a flood cannot hold the loop.
+        for _ in 0..CONTROL_REQUESTS_PER_PASS {
+            let Ok(Some(req)) = services.control.receive() else {
+                break;
+            };
+            let mut resp = ControlResponse {
+                result: RESULT_OK,
+                active: pipeline.active_implement() as u32,
+                implement_count: implement_count as u32,
+                _pad: 0,
+                implements: names,
+                counters: DaemonCounters::default(),
+            };
+            if !matches!(req.command, COMMAND_LIST | COMMAND_COUNTERS) {
+                resp.result = RESULT_BAD_REQUEST;
+            }
+            let c = &mut resp.counters;
+            let ic = pipeline.counters();
+            c.frames = ic.frames;
+            c.used = ic.used;
+            c.wrong_source = ic.wrong_source;
+            c.unused_known = ic.unused_known;
+            c.unrelated = ic.unrelated;
+            c.remote = ic.remote;
+            c.error_frames = ic.error_frames;
+            c.degraded_fields = ic.degraded_fields;
+            c.bad_log_lines = source.bad_lines();
+            c.bus_downs = bus_downs;
+            c.published = published;
+            let sc = switcher.counters;
+            c.switches = sc.switches;
+            c.switches_denied = sc.denied;
+            c.switches_refused = sc.refused;
+            c.control_dropped = control_socket.as_ref().map_or(0, |s| s.counters.dropped);
+            if let Some((uid, pid, t)) = sc.last {
+                c.last_switch_uid = uid;
+                c.last_switch_pid = pid;
+                c.last_switch_unix_s = t;
+            }
+            c.record_lost_frames = recorder.as_ref().map_or(0, |r| r.lost);
+            latency.fill(c);
+            c.sensor_count = 0;
+            for (i, (p, n)) in pipeline.sensors().take(16).enumerate() {
+                c.sensor_frames[i] = n.frames;
+                c.sensor_pgn[i] = p.layout.pgn();
+                c.sensor_sa[i] = p.source_address;
+                c.sensor_count = i as u32 + 1;
+            }
+            if let Err(e) = req.send_copy(resp) {
+                tracing::warn!(error = ?e, "control response not sent");
+            }
+        }
+    }
+    let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
+    tracing::info!(
+        frames = pipeline.counters().frames,
+        used = pipeline.counters().used,
+        wrong_source = pipeline.counters().wrong_source,
+        switches = switcher.counters.switches,
+        "rollwatchd stopping"
+    );
+    // Ports, services, the node and the control socket drop here, removing their files.
+    drop(control_socket);
+    match recorder {
+        Some(r) => r.finish(),
+        None => Ok(()),
+    }
+}
+
+/// Removes the iceoryx2 resources dead earlier instances left, so their services can be
+/// created or taken over.
+pub(crate) fn clean_stale(ice: &Config) {
+    rollwatch_ipc::services::clean_stale_nodes(ice);
+}
