@@ -2,8 +2,12 @@
 //! or a candump log; prints the result and, with `--write`, stores it in the
 //! configuration (`mounting_rpy_deg` of each calibrated [[sensor]], comments kept).
 
+use crate::args::*;
+use crate::failure::*;
+use rollwatch_io::config_source::{self, Fallback};
+use std::path::{Path, PathBuf};
+
 use std::io::{BufRead, Write};
-use std::path::Path;
 use std::time::{Duration, Instant};
 
 use rollwatch_core::calibrate::{UpAverager, mounting_for_up, two_position};
@@ -243,4 +247,53 @@ pub fn write(
     rollwatch_io::config::parse(&new_text, path)
         .map_err(|e| format!("refusing to write an invalid configuration: {e}"))?;
     std::fs::write(path, new_text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+pub(crate) fn calibrate_cmd(
+    method: CalibrationMethod,
+    config_flag: Option<&Path>,
+    can: Option<&str>,
+    seconds: f64,
+    log: Option<&Path>,
+    windows: Vec<(f64, f64)>,
+    write: bool,
+) -> Result<(), Failure> {
+    if let Some(l) = log {
+        require_input(l, "log")?;
+    }
+    let (cfg, origin) = config_source::find(config_flag, Fallback::BuiltIn)?;
+    let config_path = match (origin.path(), write) {
+        (Some(p), _) => p.to_path_buf(),
+        (None, false) => PathBuf::from("(built-in)"),
+        (None, true) => {
+            return Err(Failure::new(
+                2,
+                "--write needs a configuration file to write into: give --config FILE (the \
+                 built-in paper tractor cannot be written)",
+            ));
+        }
+    };
+    let config_path = config_path.as_path();
+    let source = match (can, log) {
+        (Some(iface), None) => Source::Can { iface, seconds },
+        (None, Some(path)) => Source::Log { path, windows },
+        _ => {
+            return Err(Failure::new(
+                2,
+                "give either --can IFACE or --log FILE --window FROM:TO",
+            ));
+        }
+    };
+    let results = run(&cfg, method == CalibrationMethod::TwoPosition, source)
+        .map_err(|e| Failure::new(1, e))?;
+    if write {
+        self::write(config_path, &cfg, &results).map_err(|e| Failure::new(1, e))?;
+        eprintln!("rollwatch: mounting written to {}", config_path.display());
+    } else {
+        eprintln!(
+            "rollwatch: not written (add --write to store it in {})",
+            config_path.display()
+        );
+    }
+    Ok(())
 }

@@ -4,6 +4,12 @@
 //! what `candump` prints on a terminal (without timestamps unless `-t a`). Angles in
 //! degrees and speeds in km/h, as everywhere in rollwatch (`--si`: radians, m/s).
 
+use crate::args::*;
+use crate::failure::*;
+use rollwatch_io::config_source::{self, Fallback};
+use rollwatch_io::exit;
+use std::path::Path;
+
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
@@ -492,4 +498,47 @@ pub fn run(
         }
     }
     Ok(out.flush()?)
+}
+
+pub(crate) fn decode_cmd(
+    log: &str,
+    config_path: Option<&Path>,
+    format: DecodeFormatArg,
+    summary: bool,
+    si: bool,
+) -> Result<(), Failure> {
+    let (cfg, origin) = config_source::find(config_path, Fallback::BuiltIn)?;
+    let input: Box<dyn std::io::BufRead> = if log == "-" {
+        use std::io::IsTerminal;
+        if std::io::stdin().is_terminal() {
+            eprintln!(
+                "rollwatch decode: reading a candump log from standard input (Ctrl-D ends it; \
+                 `rollwatch decode FILE` decodes a file, `candump -L can0 | rollwatch decode` a \
+                 live bus)"
+            );
+        }
+        Box::new(std::io::BufReader::new(std::io::stdin()))
+    } else {
+        let f = std::fs::File::open(log).map_err(|e| {
+            Failure::new(exit::NO_INPUT, format!("{log}: cannot open the log: {e}"))
+        })?;
+        Box::new(std::io::BufReader::with_capacity(1 << 16, f))
+    };
+    let name = if log == "-" { "stdin" } else { log };
+    let opts = DecodeOptions {
+        format: match format {
+            DecodeFormatArg::Table => DecodeFormat::Table,
+            DecodeFormatArg::Jsonl => DecodeFormat::Jsonl,
+        },
+        summary,
+        si,
+    };
+    let cfg_name = origin.describe();
+    match run(input, name, Some(&cfg), Some(&cfg_name), opts) {
+        Ok(()) => Ok(()),
+        // A closed pipe (`| head`) is not an error.
+        Err(DecodeError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(DecodeError::Io(e)) => Err(Failure::new(1, format!("{name}: {e}"))),
+        Err(DecodeError::NotALog(m)) => Err(Failure::new(exit::DATA_ERROR, m)),
+    }
 }

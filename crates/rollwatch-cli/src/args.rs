@@ -1,0 +1,307 @@
+//! The command line: every subcommand and option, with the words `--help` shows.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use rollwatch_core::envelope::DEFAULT_STEP_DEG;
+
+#[derive(Parser)]
+#[command(
+    name = "rollwatch",
+    version,
+    about = "Rollover-stability monitor for farm tractors: tools"
+)]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    pub(crate) command: Command,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Command {
+    /// rollwatchd on a recorded scenario (real time, looping) with the status display:
+    /// try rollwatch without a tractor.
+    Demo {
+        /// A built-in scenario (contour-15, …, as in replay/) or a scenario file.
+        #[arg(default_value = "turn-uphill-22-sprayer")]
+        scenario: String,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// One JSON object per status instead of text lines.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Compute the rollover envelope β1(σ), β2(σ) of the configured tractor.
+    Envelope(EnvelopeArgs),
+    /// Model C's front suspension: static state, stiffness, lock, roll-moment table and
+    /// the roll-moment-vs-roll chart for several front loads (the paper's Figure 15).
+    Suspension {
+        /// Vehicle configuration (TOML); see `rollwatch check-config --help` for where it
+        /// is looked for.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Also draw the chart to this .svg or .png file.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+    },
+    /// Decode a candump log (or stdin with `-`) into named signals with units.
+    Decode {
+        /// candump -l log file, or `-` for stdin (`candump -L can0 | rollwatch decode -`).
+        #[arg(default_value = "-")]
+        log: String,
+        /// Vehicle configuration whose sensor profiles to check (default: found as
+        /// `rollwatch check-config --help` says).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output per decoded message.
+        #[arg(long, value_enum, default_value = "table")]
+        format: DecodeFormatArg,
+        /// Only a summary: frames per PGN and source address, sensors found and missing,
+        /// what could serve a missing role, bad lines, ignored frames.
+        #[arg(long)]
+        summary: bool,
+        /// Radians and m/s instead of degrees and km/h.
+        #[arg(long)]
+        si: bool,
+    },
+    /// Calibrate the mounting of the tilt sensors (level ground, or two positions 180°
+    /// apart), from live CAN or a candump log.
+    Calibrate {
+        /// `level`: on level ground; `two-position`: stand, turn 180° on the spot, stand.
+        #[arg(value_enum)]
+        method: CalibrationMethod,
+        /// Vehicle configuration with the sensor profiles (a file, for --write).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Live: the CAN interface; the operator is guided through the steps.
+        #[arg(long, conflicts_with = "log")]
+        can: Option<String>,
+        /// Seconds of standing still measured per position (live).
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        /// From a recording: a candump log …
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// … and the time windows (seconds from its first frame) when the tractor stood
+        /// still, `FROM:TO`; two for `two-position`.
+        #[arg(long = "window", value_parser = parse_window)]
+        windows: Vec<(f64, f64)>,
+        /// Store the result in the configuration file.
+        #[arg(long)]
+        write: bool,
+    },
+    /// Print rollwatchd's status: a line (or `--json` an object) on every change of level
+    /// and otherwise at most four a second; `--all` every sample; `--once` the current
+    /// status, then exit.
+    Watch {
+        /// Configuration whose [daemon] settings name the services.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// One JSON object per status instead of a text line.
+        #[arg(long)]
+        json: bool,
+        /// Print the current status and exit (0 if it is fresh and believed, else 1).
+        #[arg(long)]
+        once: bool,
+        /// Every sample (about 300 a second), not only changes and four a second.
+        #[arg(long)]
+        all: bool,
+        /// How long to wait for the daemon, seconds.
+        #[arg(long, default_value_t = 5.0)]
+        wait: f64,
+        /// A status older than this (ms, on the monotonic clock) is not believed: a FAULT
+        /// line "no data from rollwatchd" instead, repeated every second while it lasts.
+        #[arg(long, default_value_t = 1000)]
+        stale_ms: u64,
+    },
+    /// List or switch rollwatchd's active implement.
+    Implement {
+        #[command(subcommand)]
+        action: ImplementAction,
+        /// Configuration whose [daemon] settings name the services and the control
+        /// socket.
+        #[arg(long, global = true)]
+        config: Option<PathBuf>,
+    },
+    /// rollwatchd's counters: frames per sensor, ignored, bad, bus losses, latency.
+    Status {
+        /// Configuration whose [daemon] settings name the services.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// One JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Replay a candump log: offline through the daemon's core (status timeline), or
+    /// onto a (v)CAN interface with its recorded timing. One of --offline and --onto.
+    Replay {
+        /// candump -l log, or `-` for stdin.
+        log: PathBuf,
+        /// Offline: no bus, no iceoryx2, as fast as possible.
+        #[arg(long, conflicts_with = "onto")]
+        offline: bool,
+        /// Onto this interface: every frame goes there (or as --map says).
+        #[arg(long)]
+        onto: Option<String>,
+        /// Vehicle configuration (offline).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Offline output: a file (FILE.csv, FILE.jsonl or FILE.cbor), or `-` for
+        /// standard output (the default).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Offline output format (default: by --out's extension, else CSV).
+        #[arg(long, value_enum)]
+        format: Option<TimelineArg>,
+        /// Offline: the active implement (default: the scenario's when the log comes
+        /// with one, X.toml beside X.log; else the configuration's).
+        #[arg(long)]
+        implement: Option<String>,
+        /// Onto: speed factor (1 = recorded timing, 0 = as fast as possible).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Onto: start again at the end, after 2.5 s of silence on the bus (a listening
+        /// monitor sees a dropout, not the end's speed jumping to the start's).
+        #[arg(long = "loop")]
+        looping: bool,
+        /// Onto: send frames logged on FROM to TO (repeatable), e.g. can0=vcan0.
+        #[arg(long)]
+        map: Vec<String>,
+    },
+    /// Generate a realistic candump log (and its truth) from a scenario.
+    Simulate {
+        /// A scenario file, or the name of a built-in one (contour-15, …).
+        scenario: String,
+        /// The candump log to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the truth (t, β, σ, β_eff, σ_eff, β1, level) as CSV.
+        #[arg(long)]
+        truth: Option<PathBuf>,
+        /// Sensor addresses and the envelope come from this configuration.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Load and validate a configuration; print which one is used and what it describes.
+    ///
+    /// Every program looks for its configuration in one order: --config FILE, then
+    /// $ROLLWATCH_CONFIG, then /etc/rollwatch/rollwatch.toml, then (rollwatch and
+    /// rollwatch-display only, never rollwatchd) the built-in paper tractor.
+    CheckConfig {
+        /// Vehicle configuration (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+}
+
+#[derive(clap::Args)]
+pub(crate) struct EnvelopeArgs {
+    /// Vehicle configuration (TOML); see `rollwatch check-config --help` for where it is
+    /// looked for.
+    #[arg(long)]
+    pub(crate) config: Option<PathBuf>,
+    /// Model; default: the configuration's `model`.
+    #[arg(long, value_enum)]
+    pub(crate) model: Option<ModelArg>,
+    /// Implement name, or `none` for the bare tractor; default: `active_implement`.
+    #[arg(long)]
+    pub(crate) implement: Option<String>,
+    /// Model A's three-wheel case: body at the bump stop (the dangerous one) or not
+    /// pivoted.
+    #[arg(long, value_enum, default_value = "stop")]
+    pub(crate) pivot: PivotArg,
+    /// σ grid step, degrees (must divide 360).
+    #[arg(long, default_value_t = DEFAULT_STEP_DEG)]
+    pub(crate) step: f64,
+    /// Output on stdout.
+    #[arg(long, value_enum, default_value = "table")]
+    pub(crate) format: Format,
+    /// Also draw the rollover chart (polar + Cartesian) to this .svg or .png file.
+    #[arg(long)]
+    pub(crate) plot: Option<PathBuf>,
+    /// Also write the envelope as a CBOR blob to this file (`-`: to standard output,
+    /// instead of the table).
+    #[arg(long)]
+    pub(crate) cbor: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum ModelArg {
+    #[value(name = "A", alias = "a")]
+    A,
+    #[value(name = "B", alias = "b")]
+    B,
+    #[value(name = "C", alias = "c")]
+    C,
+    #[value(name = "triangle")]
+    Triangle,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum PivotArg {
+    Stop,
+    Zero,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum ImplementAction {
+    /// The implements rollwatchd knows (* = active).
+    List,
+    /// Switch the active implement (`none` for the bare tractor): asks rollwatchd on its
+    /// control socket; only root and the admin group may, and not while moving. Exit 0
+    /// switched, 64 unknown implement, 69 no daemon, 75 refused, 77 not authorised.
+    Set {
+        /// An [[implement]] name of the configuration, or `none`.
+        name: String,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum CalibrationMethod {
+    Level,
+    TwoPosition,
+}
+
+pub(crate) fn parse_window(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(':')
+        .ok_or("expected FROM:TO in seconds, e.g. 2:7")?;
+    let (a, b): (f64, f64) = (
+        a.trim().parse().map_err(|_| "FROM is not a number")?,
+        b.trim().parse().map_err(|_| "TO is not a number")?,
+    );
+    if !(a.is_finite() && b.is_finite() && b > a) {
+        return Err("the window must have FROM < TO".into());
+    }
+    Ok((a, b))
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum TimelineArg {
+    Csv,
+    Jsonl,
+    Cbor,
+}
+
+impl TimelineArg {
+    pub(crate) fn format(self) -> rollwatch_io::timeline::TimelineFormat {
+        match self {
+            TimelineArg::Csv => rollwatch_io::timeline::TimelineFormat::Csv,
+            TimelineArg::Jsonl => rollwatch_io::timeline::TimelineFormat::Jsonl,
+            TimelineArg::Cbor => rollwatch_io::timeline::TimelineFormat::Cbor,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum DecodeFormatArg {
+    Table,
+    Jsonl,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum Format {
+    Table,
+    Csv,
+    Json,
+}

@@ -1,0 +1,52 @@
+//! `rollwatch check-config`: where the configuration was found, and whether it holds.
+
+use std::io::Write;
+use std::path::Path;
+
+use rollwatch_core::vehicle::MassProperties;
+use rollwatch_io::config_source::{self, Fallback};
+
+use crate::failure::*;
+
+pub(crate) fn check_config(flag: Option<&Path>) -> Result<(), Failure> {
+    let origin = config_source::locate(flag, Fallback::BuiltIn)?;
+    let cfg = config_source::load_from(&origin)?;
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "using {}", origin.describe());
+    let _ = writeln!(
+        out,
+        "{}: ok",
+        origin
+            .path()
+            .map_or("(built-in)".into(), |p| p.display().to_string())
+    );
+    let _ = writeln!(out, "vehicle: {}", cfg.name);
+    let _ = writeln!(out, "model: {}", cfg.model.label());
+    for imp in std::iter::once(None).chain(cfg.implements.iter().map(Some)) {
+        let m = MassProperties::combine(&cfg.tractor, imp);
+        let active = imp.map(|i| i.name.as_str()) == cfg.active_implement.as_deref();
+        let _ = writeln!(
+            out,
+            "{} {:<12} mass {:.0} kg, CG {:.3} m ahead of the rear axle, {:+.3} m left, {:.3} m high",
+            if active { "*" } else { " " },
+            imp.map_or("(none)", |i| i.name.as_str()),
+            m.mass_kg,
+            m.cg_x_m,
+            m.cg_y_m,
+            m.cg_height_m
+        );
+    }
+    let _ = writeln!(out, "sensors:");
+    for s in &cfg.sensors {
+        let _ = writeln!(
+            out,
+            "  {:<16} {:<13} {:<20} SA 0x{:02X}  PGN {}",
+            s.name,
+            s.role.name(),
+            s.layout.name(),
+            s.source_address,
+            s.layout.pgn()
+        );
+    }
+    Ok(())
+}
