@@ -487,3 +487,33 @@ fn an_invalid_scenario_is_a_data_error_and_a_missing_one_no_input() {
     assert_eq!(o.status.code(), Some(66), "{}", text(&o));
     assert!(text(&o).contains("built in: contour-15"), "{}", text(&o));
 }
+
+/// An implement the configuration does not have is the same situation in every command
+/// that takes one: exit 64 (as `implement set` gives it), the known ones named.
+#[test]
+fn an_unknown_implement_is_exit_64_everywhere_with_the_known_ones_named() {
+    let log = format!("{}/replay/contour-15.log", env!("CARGO_MANIFEST_DIR"));
+    let out = rig::test_dir("no-such-implement").join("t.csv");
+    for args in [
+        vec!["envelope", "--implement", "nope"],
+        vec![
+            "replay",
+            &log,
+            "--offline",
+            "--out",
+            out.to_str().unwrap(),
+            "--implement",
+            "nope",
+        ],
+    ] {
+        let o = rollwatch(&args);
+        assert_eq!(o.status.code(), Some(64), "{args:?}: {}", text(&o));
+        assert!(
+            text(&o).contains(
+                "implement \"nope\" is not in the configuration (known: sprayer; or none)"
+            ),
+            "{args:?}: {}",
+            text(&o)
+        );
+    }
+}

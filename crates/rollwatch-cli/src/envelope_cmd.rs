@@ -22,20 +22,7 @@ pub(crate) fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
         None => cfg.active_implement.clone(),
         Some("none") => None,
         Some(name) => {
-            if cfg.implement(name).is_none() {
-                let known: Vec<&str> = cfg.implements.iter().map(|i| i.name.as_str()).collect();
-                return Err(Failure::new(
-                    2,
-                    format!(
-                        "--implement {name}: not in the configuration (known: {}; or none)",
-                        if known.is_empty() {
-                            "none defined".into()
-                        } else {
-                            known.join(", ")
-                        }
-                    ),
-                ));
-            }
+            rollwatch_io::replay::implement_index(&cfg, Some(name))?;
             Some(name.to_string())
         }
     };

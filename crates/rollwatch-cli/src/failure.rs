@@ -24,17 +24,23 @@ impl Failure {
     }
 }
 
-impl From<config::ConfigError> for Failure {
-    fn from(e: config::ConfigError) -> Self {
-        Failure::new(e.exit_status(), e.to_string())
-    }
+/// A typed error becomes a failure with the exit status its type gives.
+macro_rules! failure_from {
+    ($($t:ty),* $(,)?) => {$(
+        impl From<$t> for Failure {
+            fn from(e: $t) -> Self {
+                Failure::new(e.exit_status(), e.to_string())
+            }
+        }
+    )*};
 }
 
-impl From<rollwatch_io::simulate::ScenarioError> for Failure {
-    fn from(e: rollwatch_io::simulate::ScenarioError) -> Self {
-        Failure::new(e.exit_status(), e.to_string())
-    }
-}
+failure_from!(
+    config::ConfigError,
+    rollwatch_io::simulate::ScenarioError,
+    rollwatch_io::replay::PipelineError,
+    rollwatch_io::replay::NoSuchImplement,
+);
 
 impl From<String> for Failure {
     fn from(message: String) -> Self {

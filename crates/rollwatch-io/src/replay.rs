@@ -7,6 +7,8 @@
 use std::io::{self, BufRead};
 
 use crate::can::candump::{BadRun, LogReader, NotALog, Record};
+use crate::exit::{self, ExitStatus};
+use rollwatch_core::envelope::EnvelopeError;
 use rollwatch_core::pipeline::{Output, Pipeline};
 use rollwatch_core::vehicle::VehicleConfig;
 
@@ -138,19 +140,94 @@ pub fn replay<R: BufRead>(
 /// only: a replay cannot switch implements, so the others are not generated (a fifth of
 /// the start-up with four implements). The one way the replay and the tools build the
 /// core; the daemon builds it with every envelope, the same ones.
-pub fn pipeline_for(cfg: &VehicleConfig, implement: Option<&str>) -> Result<Pipeline, String> {
+pub fn pipeline_for(
+    cfg: &VehicleConfig,
+    implement: Option<&str>,
+) -> Result<Pipeline, PipelineError> {
     let active = implement_index(cfg, implement.or(cfg.active_implement.as_deref()))?;
     let name = active
         .checked_sub(1)
         .map(|i| cfg.implements[i].name.as_str());
-    let env =
-        rollwatch_core::envelope::for_implement(cfg, cfg.model, name).map_err(|e| e.to_string())?;
+    let env = rollwatch_core::envelope::for_implement(cfg, cfg.model, name)?;
     Ok(Pipeline::with_one_envelope(cfg, cfg.model, env, active))
+}
+
+/// Why the core for a replay could not be built.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PipelineError {
+    /// The implement asked for is not in the configuration (exit 64, as for `implement
+    /// set`).
+    NoSuchImplement(NoSuchImplement),
+    /// Its envelope could not be generated (exit 78: the configuration cannot work).
+    Envelope(EnvelopeError),
+}
+
+impl From<NoSuchImplement> for PipelineError {
+    fn from(e: NoSuchImplement) -> Self {
+        PipelineError::NoSuchImplement(e)
+    }
+}
+
+impl From<EnvelopeError> for PipelineError {
+    fn from(e: EnvelopeError) -> Self {
+        PipelineError::Envelope(e)
+    }
+}
+
+impl std::fmt::Display for PipelineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PipelineError::NoSuchImplement(e) => e.fmt(f),
+            PipelineError::Envelope(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for PipelineError {}
+
+impl ExitStatus for PipelineError {
+    fn exit_status(&self) -> u8 {
+        match self {
+            PipelineError::NoSuchImplement(e) => e.exit_status(),
+            PipelineError::Envelope(_) => exit::CONFIG,
+        }
+    }
+}
+
+/// An implement name the configuration does not have, with the ones it has.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NoSuchImplement {
+    pub name: String,
+    pub known: Vec<String>,
+}
+
+impl std::fmt::Display for NoSuchImplement {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "implement \"{}\" is not in the configuration (known: ",
+            self.name
+        )?;
+        if self.known.is_empty() {
+            f.write_str("none defined")?;
+        } else {
+            f.write_str(&self.known.join(", "))?;
+        }
+        f.write_str("; or none)")
+    }
+}
+
+impl std::error::Error for NoSuchImplement {}
+
+impl ExitStatus for NoSuchImplement {
+    fn exit_status(&self) -> u8 {
+        exit::NO_SUCH_IMPLEMENT
+    }
 }
 
 /// The envelope index of an implement name: 0 for `None` or "none" (the bare tractor),
 /// then the `[[implement]]` list in order.
-pub fn implement_index(cfg: &VehicleConfig, name: Option<&str>) -> Result<usize, String> {
+pub fn implement_index(cfg: &VehicleConfig, name: Option<&str>) -> Result<usize, NoSuchImplement> {
     match name {
         None | Some("none") => Ok(0),
         Some(n) => cfg
@@ -158,6 +235,9 @@ pub fn implement_index(cfg: &VehicleConfig, name: Option<&str>) -> Result<usize,
             .iter()
             .position(|i| i.name == n)
             .map(|i| i + 1)
-            .ok_or_else(|| format!("implement \"{n}\" is not in the configuration")),
+            .ok_or_else(|| NoSuchImplement {
+                name: n.to_string(),
+                known: cfg.implements.iter().map(|i| i.name.clone()).collect(),
+            }),
     }
 }

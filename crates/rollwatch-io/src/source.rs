@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use crate::can::candump::{LogFrame, LogReader, Record};
 use crate::can::socket::{CanSource, SocketConfig, SocketEvent};
 use crate::clock::wall_ns;
+use crate::exit::{self, ExitStatus};
 use rollwatch_core::can::frame::{Frame, FrameKind};
 use rollwatch_core::time::Timestamp;
 
@@ -66,10 +67,30 @@ pub const MIN_SPEED: f64 = 1e-3;
 pub const MAX_SPEED: f64 = 1e6;
 
 impl SourceSpec {
-    /// Refuses what cannot work: a speed outside 0 or [`MIN_SPEED`]..=[`MAX_SPEED`];
-    /// `--stamp-now` on a file at speed 0, which would hand every frame over at once, all
-    /// stamped with nearly the same instant.
-    pub fn check(&self) -> Result<(), String> {
+    /// `--source`'s text: `can:IFACE` or `log:FILE` (`-`: standard input), a log with
+    /// the replay options given beside it.
+    pub fn parse(
+        text: &str,
+        speed: f64,
+        looping: bool,
+        stamp_now: bool,
+    ) -> Result<SourceSpec, SourceError> {
+        match text.split_once(':') {
+            Some(("can", iface)) if !iface.is_empty() => Ok(SourceSpec::Can(iface.to_string())),
+            Some(("log", path)) if !path.is_empty() => Ok(SourceSpec::Log {
+                path: PathBuf::from(path),
+                speed,
+                looping,
+                stamp_now,
+            }),
+            _ => Err(SourceError::BadSpec(text.to_string())),
+        }
+    }
+
+    /// Refuses what cannot work: a log that does not exist; a speed outside 0 or
+    /// [`MIN_SPEED`]..=[`MAX_SPEED`]; `--stamp-now` on a file at speed 0, which would hand
+    /// every frame over at once, all stamped with nearly the same instant.
+    pub fn check(&self) -> Result<(), SourceError> {
         let SourceSpec::Log {
             path,
             speed,
@@ -79,20 +100,58 @@ impl SourceSpec {
         else {
             return Ok(());
         };
+        if path.as_os_str() != "-" && !path.exists() {
+            return Err(SourceError::NoSuchLog(path.clone()));
+        }
         if !(*speed == 0.0 || (MIN_SPEED..=MAX_SPEED).contains(speed)) {
-            return Err(format!(
+            return Err(SourceError::Usage(format!(
                 "--speed {speed}: must be 0 (as fast as possible) or between {MIN_SPEED} and \
                  {MAX_SPEED} (1 = the recorded timing)"
-            ));
+            )));
         }
         if *stamp_now && *speed == 0.0 && path.as_os_str() != "-" {
-            return Err(format!(
+            return Err(SourceError::Usage(format!(
                 "--stamp-now with --speed 0: {} would be handed over all at once; stamp a \
                  paced replay (--speed > 0) or standard input",
                 path.display()
-            ));
+            )));
         }
         Ok(())
+    }
+}
+
+/// Why a source cannot be had.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SourceError {
+    /// `--source` is neither `can:IFACE` nor `log:FILE` (exit 2).
+    BadSpec(String),
+    /// Options that cannot work together (exit 2).
+    Usage(String),
+    /// The log does not exist (exit 66).
+    NoSuchLog(PathBuf),
+    /// The log exists but cannot be opened (exit 66).
+    Unreadable { path: PathBuf, reason: String },
+}
+
+impl std::fmt::Display for SourceError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SourceError::BadSpec(s) => write!(f, "--source {s}: expected can:IFACE or log:FILE"),
+            SourceError::Usage(m) => f.write_str(m),
+            SourceError::NoSuchLog(p) => write!(f, "{}: no such log (--source log:…)", p.display()),
+            SourceError::Unreadable { path, reason } => write!(f, "{}: {reason}", path.display()),
+        }
+    }
+}
+
+impl std::error::Error for SourceError {}
+
+impl ExitStatus for SourceError {
+    fn exit_status(&self) -> u8 {
+        match self {
+            SourceError::BadSpec(_) | SourceError::Usage(_) => exit::USAGE,
+            SourceError::NoSuchLog(_) | SourceError::Unreadable { .. } => exit::NO_INPUT,
+        }
     }
 }
 
@@ -400,7 +459,7 @@ pub fn open(
     spec: &SourceSpec,
     filters: Vec<(u32, u32)>,
     timeout: Duration,
-) -> Result<Box<dyn FrameSource>, String> {
+) -> Result<Box<dyn FrameSource>, SourceError> {
     Ok(match spec {
         SourceSpec::Can(iface) => {
             let mut sc = SocketConfig::new(iface);
@@ -420,9 +479,12 @@ pub fn open(
             let input: Box<dyn BufRead> = if path.as_os_str() == "-" {
                 Box::new(PollingStdin::new())
             } else {
-                Box::new(std::io::BufReader::new(
-                    std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?,
-                ))
+                Box::new(std::io::BufReader::new(std::fs::File::open(path).map_err(
+                    |e| SourceError::Unreadable {
+                        path: path.clone(),
+                        reason: e.to_string(),
+                    },
+                )?))
             };
             Box::new(LogSource {
                 reader: LogReader::new(input),

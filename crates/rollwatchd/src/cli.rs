@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use crate::run_loop::{self, RunOptions, SourceSpec};
 use crate::signals;
 use clap::Parser;
-use rollwatch_io::exit::{self, ExitStatus};
+use rollwatch_io::exit::ExitStatus;
 
 #[derive(Parser)]
 #[command(
@@ -94,33 +94,19 @@ pub fn main() -> ExitCode {
         }
     };
     init_logging(args.log_level.as_deref(), cfg.daemon.log_level.as_deref());
-    let source = match args.source.as_deref() {
-        None => SourceSpec::Can(cfg.daemon.interface.clone()),
-        Some(s) => match s.split_once(':') {
-            Some(("can", iface)) if !iface.is_empty() => SourceSpec::Can(iface.to_string()),
-            Some(("log", path)) if !path.is_empty() => SourceSpec::Log {
-                path: PathBuf::from(path),
-                speed: args.speed,
-                looping: args.looping,
-                stamp_now: args.stamp_now,
-            },
-            _ => {
-                eprintln!("error: --source {s}: expected can:IFACE or log:FILE");
-                return ExitCode::from(exit::USAGE);
-            }
-        },
+    let spec = match args.source.as_deref() {
+        None => Ok(SourceSpec::Can(cfg.daemon.interface.clone())),
+        Some(s) => SourceSpec::parse(s, args.speed, args.looping, args.stamp_now),
     };
-    // A missing input is exit 66, as for every rollwatch program.
-    if let SourceSpec::Log { path, .. } = &source {
-        if path.as_os_str() != "-" && !path.exists() {
-            eprintln!("error: {}: no such log (--source log:…)", path.display());
-            return ExitCode::from(exit::NO_INPUT);
+    // A missing input is exit 66, as for every rollwatch program; options that cannot
+    // work, 2.
+    let source = match spec.and_then(|s| s.check().map(|()| s)) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(e.exit_status());
         }
-    }
-    if let Err(e) = source.check() {
-        eprintln!("error: {e}");
-        return ExitCode::from(exit::USAGE);
-    }
+    };
     let opts = RunOptions {
         source,
         record: args.record,

@@ -1,5 +1,6 @@
 //! Why the daemon stopped other than cleanly, and the exit status of each.
 
+use rollwatch_io::source::SourceError;
 use rollwatch_ipc::services::ServiceError;
 
 /// Why the daemon stopped other than cleanly; each kind has its exit status (the table in
@@ -16,8 +17,16 @@ pub enum DaemonError {
     /// The daemon ran and stopped, but the `--record` file lost frames (exit 74,
     /// EX_IOERR): a black box that cannot write must not look complete.
     RecordingIncomplete(String),
+    /// The frame source cannot be had (its own exit status: 2 or 66).
+    Source(SourceError),
     /// Anything else that stops it (exit 1).
     Failed(String),
+}
+
+impl From<SourceError> for DaemonError {
+    fn from(e: SourceError) -> Self {
+        DaemonError::Source(e)
+    }
 }
 
 impl rollwatch_io::exit::ExitStatus for DaemonError {
@@ -28,6 +37,7 @@ impl rollwatch_io::exit::ExitStatus for DaemonError {
             DaemonError::AlreadyRunning(_) => exit::CANNOT_CREATE,
             DaemonError::Ipc(_) => exit::OS_ERROR,
             DaemonError::RecordingIncomplete(_) => exit::IO_ERROR,
+            DaemonError::Source(e) => e.exit_status(),
             DaemonError::Failed(_) => exit::FAILED,
         }
     }
@@ -41,6 +51,7 @@ impl std::fmt::Display for DaemonError {
             | DaemonError::Ipc(m)
             | DaemonError::RecordingIncomplete(m)
             | DaemonError::Failed(m) => f.write_str(m),
+            DaemonError::Source(e) => e.fmt(f),
         }
     }
 }

@@ -63,7 +63,7 @@ pub fn run(
     opts: RunOptions,
 ) -> Result<(), DaemonError> {
     let started = Instant::now();
-    opts.source.check().map_err(DaemonError::Usage)?;
+    opts.source.check()?;
     apply_realtime(&settings.realtime).map_err(DaemonError::Failed)?;
     if let Some(c) = &settings.cache_dir {
         tracing::warn!(
@@ -162,8 +162,7 @@ pub fn run(
 
     let heartbeat = Duration::from_millis(settings.heartbeat_ms);
     let filters = pipeline.can_filters().to_vec();
-    let mut source = rollwatch_io::source::open(&opts.source, filters, heartbeat)
-        .map_err(DaemonError::Failed)?;
+    let mut source = rollwatch_io::source::open(&opts.source, filters, heartbeat)?;
     if !source.is_up() {
         tracing::warn!("CAN interface not available: publishing FAULT (bus down) and retrying");
         pipeline.set_bus_down(true);
