@@ -517,3 +517,26 @@ fn an_unknown_implement_is_exit_64_everywhere_with_the_known_ones_named() {
         );
     }
 }
+
+/// No daemon is the same situation for every client that needs one: exit 69 (as
+/// `implement set` gives it when nothing listens on the control socket), said in words.
+#[test]
+fn no_daemon_is_exit_69_for_every_client() {
+    let d = rig::test_dir("no-daemon");
+    let cfg = rig::config(&d, &rig::prefix("nodaemon"), "", "");
+    for args in [
+        vec!["status"],
+        vec!["implement", "list"],
+        vec!["watch", "--once"],
+    ] {
+        let o = rig::rollwatch(&cfg, &args).output().unwrap();
+        assert_eq!(o.status.code(), Some(69), "{args:?}: {}", text(&o));
+        assert!(text(&o).contains("no rollwatchd"), "{args:?}: {}", text(&o));
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_rollwatch-display"))
+        .args(["--config", cfg.to_str().unwrap(), "--once"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(69), "display --once: {}", text(&o));
+    assert!(text(&o).contains("no rollwatchd"), "{}", text(&o));
+}

@@ -8,24 +8,23 @@ use iceoryx2::prelude::*;
 use rollwatch_core::vehicle::VehicleConfig;
 use rollwatch_io::exit;
 use rollwatch_ipc::control::{COMMAND_COUNTERS, COMMAND_LIST, ControlRequest, ControlResponse};
-use rollwatchd::control_socket::{self, ClientError};
+use rollwatch_ipc::services::{ClientError, ServiceError};
+use rollwatchd::control_socket::{self, ClientError as SocketError};
 
 pub fn request(
     cfg: &VehicleConfig,
     req: ControlRequest,
     wait_s: f64,
-) -> Result<ControlResponse, String> {
+) -> Result<ControlResponse, ClientError> {
     let ice = rollwatch_ipc::services::iceoryx2_config(&cfg.daemon)?;
     let node = NodeBuilder::new()
         .config(&ice)
         .create::<ipc::Service>()
-        .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
-    let name: ServiceName = cfg
-        .daemon
-        .control_service
-        .as_str()
+        .map_err(|e| ServiceError::Ipc(format!("iceoryx2 node: {e:?}")))?;
+    let service = cfg.daemon.control_service.as_str();
+    let name: ServiceName = service
         .try_into()
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(|e| ServiceError::Settings(format!("service {service:?}: {e:?}")))?;
     let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
     let service = loop {
         match node
@@ -36,35 +35,38 @@ pub fn request(
             Ok(s) => break s,
             Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
             Err(_) => {
-                return Err(format!(
+                return Err(ClientError::NoDaemon(format!(
                     "no rollwatchd answers on {} (is it running, with this configuration's \
                      [daemon] iceoryx2_prefix? waited {wait_s} s)",
                     cfg.daemon.control_service
-                ));
+                )));
             }
         }
     };
     let client = service
         .client_builder()
         .create()
-        .map_err(|e| format!("client: {e:?}"))?;
+        .map_err(|e| ServiceError::Ipc(format!("client: {e:?}")))?;
     let pending = client
         .send_copy(req)
-        .map_err(|e| format!("request: {e:?}"))?;
+        .map_err(|e| ServiceError::Ipc(format!("request: {e:?}")))?;
     loop {
-        if let Some(r) = pending.receive().map_err(|e| format!("response: {e:?}"))? {
+        if let Some(r) = pending
+            .receive()
+            .map_err(|e| ServiceError::Ipc(format!("response: {e:?}")))?
+        {
             return Ok(*r);
         }
         if Instant::now() > deadline {
-            return Err("rollwatchd did not answer".into());
+            return Err(ClientError::Failed("rollwatchd did not answer".into()));
         }
         if node.wait(Duration::from_millis(5)).is_err() {
-            return Err("interrupted".into());
+            return Err(ClientError::Failed("interrupted".into()));
         }
     }
 }
 
-pub fn list(cfg: &VehicleConfig) -> Result<(), String> {
+pub fn list(cfg: &VehicleConfig) -> Result<(), ClientError> {
     let r = request(cfg, ControlRequest::new(COMMAND_LIST, ""), 3.0)?;
     for (i, n) in r.implement_names().iter().enumerate() {
         println!("{} {n}", if i as u32 == r.active { "*" } else { " " });
@@ -82,8 +84,8 @@ pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
     };
     let answer = control_socket::request(path, &format!("set {name}"), Duration::from_secs(3))
         .map_err(|e| match e {
-            ClientError::NotRunning(m) => (exit::UNAVAILABLE, m),
-            ClientError::Io(m) => (1, m),
+            SocketError::NotRunning(m) => (exit::UNAVAILABLE, m),
+            SocketError::Io(m) => (1, m),
         })?;
     let (word, rest) = answer.split_once(' ').unwrap_or((answer.as_str(), ""));
     match word {
@@ -107,7 +109,7 @@ pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
     }
 }
 
-pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), String> {
+pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
     let r = request(cfg, ControlRequest::new(COMMAND_COUNTERS, ""), 3.0)?;
     let c = &r.counters;
     let names = r.implement_names();

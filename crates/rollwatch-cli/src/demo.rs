@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 use rollwatchd::run_loop::{self, RunOptions, SourceSpec};
 use rollwatchd::signals;
 
+use crate::Failure;
+
 /// Removes the generated log and the shared memory of the demo's prefix when the demo
 /// ends, whichever way.
 struct Cleanup {
@@ -94,7 +96,7 @@ pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), crate
             stale_ms: 1000,
             alarm_command: None,
         };
-        rollwatch_display::terminal::run(&cfg, &opts, Some(&stop))
+        rollwatch_display::terminal::run(&cfg, &opts, Some(&stop)).map_err(Failure::from)
     } else {
         let opts = rollwatch_display::watch::WatchOptions {
             json,
@@ -103,13 +105,13 @@ pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), crate
             wait_s: 10.0,
             stale_ms: 1000,
         };
-        rollwatch_display::watch::run_until(&cfg, opts, Some(&stop))
+        rollwatch_display::watch::run_until(&cfg, opts, Some(&stop)).map_err(Failure::from)
     };
     signals::request_stop();
     let ran = daemon_thread
         .join()
         .map_err(|_| "the daemon thread panicked".to_string())?
-        .map_err(|e| e.to_string());
+        .map_err(Failure::from);
     drop(cleanup);
-    Ok(shown.and(ran)?)
+    shown.and(ran)
 }

@@ -5,6 +5,7 @@ use std::time::Instant;
 use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
 use rollwatch_core::model::rigid::PivotCase;
 use rollwatch_core::vehicle::{MassProperties, ModelKind, VehicleConfig};
+use rollwatch_io::exit::ExitStatus;
 
 use crate::args::*;
 use crate::failure::*;
@@ -22,7 +23,8 @@ pub(crate) fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
         None => cfg.active_implement.clone(),
         Some("none") => None,
         Some(name) => {
-            rollwatch_io::replay::implement_index(&cfg, Some(name))?;
+            rollwatch_io::replay::implement_index(&cfg, Some(name))
+                .map_err(|e| Failure::new(e.exit_status(), format!("--implement {name}: {e}")))?;
             Some(name.to_string())
         }
     };

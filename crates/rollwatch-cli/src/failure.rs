@@ -40,7 +40,18 @@ failure_from!(
     rollwatch_io::simulate::ScenarioError,
     rollwatch_io::replay::PipelineError,
     rollwatch_io::replay::NoSuchImplement,
+    rollwatch_display::error::DisplayError,
+    rollwatchd::error::DaemonError,
 );
+
+impl From<rollwatch_ipc::services::ClientError> for Failure {
+    fn from(e: rollwatch_ipc::services::ClientError) -> Self {
+        Failure::new(
+            rollwatch_display::error::client_exit_status(&e),
+            e.to_string(),
+        )
+    }
+}
 
 impl From<String> for Failure {
     fn from(message: String) -> Self {

@@ -51,14 +51,14 @@ pub fn main() -> ExitCode {
         } => decode_cmd(&log, config.as_deref(), format, summary, si),
         Command::Implement { action, config } => {
             load_config(config.as_deref()).and_then(|cfg| match action {
-                ImplementAction::List => control_cmd::list(&cfg).map_err(|e| Failure::new(1, e)),
+                ImplementAction::List => control_cmd::list(&cfg).map_err(Failure::from),
                 ImplementAction::Set { name } => {
                     control_cmd::set(&cfg, &name).map_err(|(code, e)| Failure::new(code, e))
                 }
             })
         }
         Command::Status { config, json } => load_config(config.as_deref())
-            .and_then(|cfg| control_cmd::status(&cfg, json).map_err(|e| Failure::new(1, e))),
+            .and_then(|cfg| control_cmd::status(&cfg, json).map_err(Failure::from)),
         Command::Replay {
             log,
             offline,
@@ -108,7 +108,7 @@ pub fn main() -> ExitCode {
                 wait_s: wait,
                 stale_ms,
             };
-            watch::run(&cfg, opts).map_err(|e| Failure::new(1, e))
+            watch::run(&cfg, opts).map_err(Failure::from)
         }),
         Command::Calibrate {
             method,

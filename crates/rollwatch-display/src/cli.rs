@@ -64,23 +64,19 @@ pub fn main() -> ExitCode {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e}");
-                ExitCode::from(rollwatch_io::exit::FAILED)
+                ExitCode::from(crate::error::client_exit_status(&e))
             }
         };
     }
-    match tui(&cfg, &args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(rollwatch_io::exit::FAILED)
-        }
-    }
-}
-
-fn tui(cfg: &rollwatch_core::vehicle::VehicleConfig, args: &Args) -> Result<(), String> {
     let opts = crate::terminal::TerminalOptions {
         stale_ms: args.stale_ms,
         alarm_command: args.alarm_command.clone(),
     };
-    crate::terminal::run(cfg, &opts, None)
+    match crate::terminal::run(&cfg, &opts, None) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_status())
+        }
+    }
 }

@@ -4,6 +4,7 @@
 //! share. `cli::main` is the `rollwatch-display` binary's body. See ARCHITECTURE.md.
 
 pub mod cli;
+pub mod error;
 pub mod terminal;
 pub mod view;
 pub mod watch;

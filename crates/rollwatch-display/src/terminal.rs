@@ -8,9 +8,11 @@ use std::time::{Duration, Instant};
 use crossterm::event::{self, Event, KeyCode, KeyModifiers};
 use iceoryx2::prelude::*;
 
+use crate::error::DisplayError;
 use crate::view::{DisplayConfig, DisplayState};
 use rollwatch_core::envelope::Envelope;
 use rollwatch_io::clock::monotonic_ns as now_ns;
+use rollwatch_ipc::services::ServiceError;
 
 /// Terminal options.
 pub struct TerminalOptions {
@@ -54,13 +56,13 @@ pub fn run(
     cfg: &rollwatch_core::vehicle::VehicleConfig,
     args: &TerminalOptions,
     stop: Option<&dyn Fn() -> bool>,
-) -> Result<(), String> {
+) -> Result<(), DisplayError> {
     let ice = rollwatch_ipc::services::iceoryx2_config(&cfg.daemon)?;
     let node = NodeBuilder::new()
         .config(&ice)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
+        .map_err(|e| ServiceError::Ipc(format!("iceoryx2 node: {e:?}")))?;
     let mut state = DisplayState::new(DisplayConfig {
         stale_ns: args.stale_ms as i64 * 1_000_000,
         monochrome: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
@@ -73,20 +75,15 @@ pub fn run(
     );
     use std::io::IsTerminal;
     if !(std::io::stdin().is_terminal() && std::io::stdout().is_terminal()) {
-        return Err(
-            "rollwatch-display needs a terminal (its standard input and output are not one); \
-             for scripts and services without a screen use --json or --once"
-                .into(),
-        );
+        return Err(DisplayError::NoTerminal);
     }
     // ratatui puts the terminal in raw mode on the alternate screen and restores it on
     // panic; restore() below on every normal exit.
-    let mut terminal =
-        ratatui::try_init().map_err(|e| format!("rollwatch-display: the terminal: {e}"))?;
+    let mut terminal = ratatui::try_init()?;
     let mut conn = None;
     let mut last_try = Instant::now() - Duration::from_secs(1);
     let mut last_draw = Instant::now() - Duration::from_secs(1);
-    let result = (|| -> Result<(), String> {
+    let result = (|| -> Result<(), DisplayError> {
         loop {
             if stop.is_some_and(|f| f()) {
                 return Ok(());
@@ -141,8 +138,8 @@ pub fn run(
                     let _ = std::process::Command::new("sh").args(["-c", cmd]).spawn();
                 }
             }
-            while event::poll(Duration::ZERO).map_err(|e| e.to_string())? {
-                if let Event::Key(k) = event::read().map_err(|e| e.to_string())? {
+            while event::poll(Duration::ZERO)? {
+                if let Event::Key(k) = event::read()? {
                     match k.code {
                         KeyCode::Char('q') => return Ok(()),
                         KeyCode::Char('c') if k.modifiers.contains(KeyModifiers::CONTROL) => {
@@ -155,9 +152,7 @@ pub fn run(
             }
             if last_draw.elapsed() >= Duration::from_millis(50) {
                 let now = now_ns();
-                terminal
-                    .draw(|f| state.render(f, now))
-                    .map_err(|e| e.to_string())?;
+                terminal.draw(|f| state.render(f, now))?;
                 last_draw = Instant::now();
             }
         }

@@ -13,6 +13,7 @@ use rollwatch_core::status::StabilityStatus;
 use rollwatch_core::vehicle::VehicleConfig;
 use rollwatch_io::clock::monotonic_ns;
 use rollwatch_ipc::guard::{Distrust, Guard};
+use rollwatch_ipc::services::{ClientError, ServiceError};
 
 fn line(s: &StabilityStatus) -> String {
     let f = |v: f64, p: usize| {
@@ -92,7 +93,7 @@ pub struct WatchOptions {
 /// Between two lines of the same level, at least this (unless `--all`).
 const QUIET_EVERY: Duration = Duration::from_millis(250);
 
-pub fn run(cfg: &VehicleConfig, opts: WatchOptions) -> Result<(), String> {
+pub fn run(cfg: &VehicleConfig, opts: WatchOptions) -> Result<(), ClientError> {
     run_until(cfg, opts, None)
 }
 
@@ -101,7 +102,7 @@ pub fn run_until(
     cfg: &VehicleConfig,
     opts: WatchOptions,
     stop: Option<&dyn Fn() -> bool>,
-) -> Result<(), String> {
+) -> Result<(), ClientError> {
     let WatchOptions {
         json: as_json,
         once,
@@ -120,9 +121,13 @@ pub fn run_until(
         .config(&ice)
         .signal_handling_mode(mode)
         .create::<ipc::Service>()
-        .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
+        .map_err(|e| ClientError::Service(ServiceError::Ipc(format!("iceoryx2 node: {e:?}"))))?;
     let service = cfg.daemon.status_service.as_str();
-    let name: ServiceName = service.try_into().map_err(|e| format!("{e:?}"))?;
+    let name: ServiceName = service.try_into().map_err(|e| {
+        ClientError::Service(ServiceError::Settings(format!(
+            "service {service:?}: {e:?}"
+        )))
+    })?;
     let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
     let mut said = false;
     let (status, event) = loop {
@@ -135,9 +140,9 @@ pub fn run_until(
             break (s, e);
         }
         if Instant::now() > deadline {
-            return Err(format!(
+            return Err(ClientError::NoDaemon(format!(
                 "no rollwatchd is publishing {service} (waited {wait_s} s)"
-            ));
+            )));
         }
         if !said && !as_json {
             eprintln!("waiting for rollwatchd …");
@@ -154,11 +159,11 @@ pub fn run_until(
     let sub = status
         .subscriber_builder()
         .create()
-        .map_err(|e| format!("subscriber: {e:?}"))?;
+        .map_err(|e| ClientError::Service(ServiceError::Ipc(format!("subscriber: {e:?}"))))?;
     let listener = event
         .listener_builder()
         .create()
-        .map_err(|e| format!("listener: {e:?}"))?;
+        .map_err(|e| ClientError::Service(ServiceError::Ipc(format!("listener: {e:?}"))))?;
     let out = std::io::stdout();
     let mut out = out.lock();
     let started = Instant::now();
@@ -168,7 +173,10 @@ pub fn run_until(
     let mut last_line: Option<(Instant, String)> = None;
     loop {
         let mut received = false;
-        while let Some(s) = sub.receive().map_err(|e| format!("receive: {e:?}"))? {
+        while let Some(s) = sub
+            .receive()
+            .map_err(|e| ClientError::Service(ServiceError::Ipc(format!("receive: {e:?}"))))?
+        {
             received = true;
             guard.receive(s.header().publisher_id().value(), &s);
             let now = monotonic_ns();
@@ -197,10 +205,10 @@ pub fn run_until(
             if once {
                 return match guard.judge(now) {
                     Ok(_) => Ok(()),
-                    Err(d) => Err(format!(
+                    Err(d) => Err(ClientError::Failed(format!(
                         "rollwatchd's status is not believed: {}",
                         d.words()
-                    )),
+                    ))),
                 };
             }
             last_silence_line = None;
@@ -222,16 +230,16 @@ pub fn run_until(
                     }
                     last_silence_line = Some(Instant::now());
                     if once {
-                        return Err(format!(
+                        return Err(ClientError::Failed(format!(
                             "rollwatchd's status is not believed: {}",
                             d.words()
-                        ));
+                        )));
                     }
                 }
             }
         }
         if once && started.elapsed().as_secs_f64() > wait_s {
-            return Err("rollwatchd published nothing".into());
+            return Err(ClientError::Failed("rollwatchd published nothing".into()));
         }
         let _ = listener.timed_wait(|_| {}, Duration::from_millis(200));
         if node.wait(Duration::ZERO).is_err() || stopped() {

@@ -14,7 +14,8 @@ pub const NO_SUCH_IMPLEMENT: u8 = 64;
 pub const DATA_ERROR: u8 = 65;
 /// An input file (log, scenario) does not exist or cannot be read (EX_NOINPUT).
 pub const NO_INPUT: u8 = 66;
-/// No daemon listening on the control socket (EX_UNAVAILABLE).
+/// No daemon: nothing on the control socket, no rollwatchd publishing or answering
+/// (EX_UNAVAILABLE).
 pub const UNAVAILABLE: u8 = 69;
 /// iceoryx2 cannot be set up (EX_OSERR).
 pub const OS_ERROR: u8 = 71;

@@ -34,31 +34,63 @@ pub enum ServiceError {
     Foreign(String),
     /// iceoryx2 itself failed (its files, permissions, configuration).
     Ipc(String),
+    /// The `[daemon]` settings name a prefix or root path iceoryx2 cannot use.
+    Settings(String),
 }
 
 impl std::fmt::Display for ServiceError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            ServiceError::AlreadyRunning(m) | ServiceError::Foreign(m) | ServiceError::Ipc(m) => {
-                f.write_str(m)
-            }
+            ServiceError::AlreadyRunning(m)
+            | ServiceError::Foreign(m)
+            | ServiceError::Ipc(m)
+            | ServiceError::Settings(m) => f.write_str(m),
         }
     }
 }
 
+/// Why a client of the services (a display, `watch`, `status`) got nothing it can use.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ClientError {
+    /// The settings or iceoryx2 itself.
+    Service(ServiceError),
+    /// No rollwatchd publishes or answers (waited as long as the client said).
+    NoDaemon(String),
+    /// It is there, but what came is not believed, or came too late.
+    Failed(String),
+}
+
+impl From<ServiceError> for ClientError {
+    fn from(e: ServiceError) -> Self {
+        ClientError::Service(e)
+    }
+}
+
+impl std::fmt::Display for ClientError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ClientError::Service(e) => e.fmt(f),
+            ClientError::NoDaemon(m) | ClientError::Failed(m) => f.write_str(m),
+        }
+    }
+}
+
+impl std::error::Error for ClientError {}
+
 /// The iceoryx2 configuration for these settings: iceoryx2's defaults (not a file found
 /// by search: every participant must agree), with the configured prefix and root path.
-pub fn iceoryx2_config(s: &DaemonSettings) -> Result<Config, String> {
+pub fn iceoryx2_config(s: &DaemonSettings) -> Result<Config, ServiceError> {
     let mut c = Config::default();
     if let Some(p) = &s.iceoryx2_prefix {
-        c.global.prefix =
-            FileName::new(p.as_bytes()).map_err(|e| format!("iceoryx2 prefix {p:?}: {e:?}"))?;
+        c.global.prefix = FileName::new(p.as_bytes()).map_err(|e| {
+            ServiceError::Settings(format!("[daemon] iceoryx2_prefix {p:?}: {e:?}"))
+        })?;
     }
     if let Some(r) = &s.iceoryx2_root_path {
-        c.global.set_root_path(
-            &iceoryx2::prelude::Path::new(r.as_bytes())
-                .map_err(|e| format!("iceoryx2 root path {r:?}: {e:?}"))?,
-        );
+        c.global
+            .set_root_path(&iceoryx2::prelude::Path::new(r.as_bytes()).map_err(|e| {
+                ServiceError::Settings(format!("[daemon] iceoryx2_root_path {r:?}: {e:?}"))
+            })?);
     }
     Ok(c)
 }
@@ -557,14 +589,14 @@ impl Services {
     }
 
     /// Sends an envelope blob to the envelope service's subscribers (history 1).
-    pub fn send_envelope(&self, blob: &[u8]) -> Result<(), String> {
+    pub fn send_envelope(&self, blob: &[u8]) -> Result<(), ServiceError> {
         let s = self
             .envelope
             .loan_slice_uninit(blob.len())
-            .map_err(|e| format!("envelope loan: {e:?}"))?;
+            .map_err(|e| ServiceError::Ipc(format!("envelope loan: {e:?}")))?;
         s.write_from_slice(blob)
             .send()
-            .map_err(|e| format!("envelope send: {e:?}"))?;
+            .map_err(|e| ServiceError::Ipc(format!("envelope send: {e:?}")))?;
         Ok(())
     }
 }

@@ -19,6 +19,8 @@ pub enum DaemonError {
     RecordingIncomplete(String),
     /// The frame source cannot be had (its own exit status: 2 or 66).
     Source(SourceError),
+    /// The configuration cannot work as given (exit 78).
+    Config(String),
     /// Anything else that stops it (exit 1).
     Failed(String),
 }
@@ -38,6 +40,7 @@ impl rollwatch_io::exit::ExitStatus for DaemonError {
             DaemonError::Ipc(_) => exit::OS_ERROR,
             DaemonError::RecordingIncomplete(_) => exit::IO_ERROR,
             DaemonError::Source(e) => e.exit_status(),
+            DaemonError::Config(_) => exit::CONFIG,
             DaemonError::Failed(_) => exit::FAILED,
         }
     }
@@ -50,6 +53,7 @@ impl std::fmt::Display for DaemonError {
             | DaemonError::AlreadyRunning(m)
             | DaemonError::Ipc(m)
             | DaemonError::RecordingIncomplete(m)
+            | DaemonError::Config(m)
             | DaemonError::Failed(m) => f.write_str(m),
             DaemonError::Source(e) => e.fmt(f),
         }
@@ -63,6 +67,7 @@ impl From<ServiceError> for DaemonError {
                 DaemonError::AlreadyRunning(m)
             }
             ServiceError::Ipc(m) => DaemonError::Ipc(m),
+            ServiceError::Settings(m) => DaemonError::Config(m),
         }
     }
 }

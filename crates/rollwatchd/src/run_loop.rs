@@ -102,14 +102,12 @@ pub fn run(
     }
     let envelope_blob = pipeline.active_envelope().to_cbor();
 
-    let ice = rollwatch_ipc::services::iceoryx2_config(settings).map_err(DaemonError::Failed)?;
+    let ice = rollwatch_ipc::services::iceoryx2_config(settings)?;
     rollwatch_ipc::services::warn_if_shared(&ice);
     clean_stale(&ice);
     let node = rollwatch_ipc::services::node(&ice)?;
     let services = Services::open(&node, settings, envelope_blob.len())?;
-    services
-        .send_envelope(&envelope_blob)
-        .map_err(DaemonError::Ipc)?;
+    services.send_envelope(&envelope_blob)?;
     let mut control_socket = match &settings.control_socket {
         None => None,
         Some(p) => match ControlSocket::bind(p) {
