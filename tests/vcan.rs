@@ -389,13 +389,10 @@ mod daemon_on_vcan {
         let d = std::env::temp_dir().join(format!("rollwatch-vd-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         let prefix = format!("rwv{}{tag}_", std::process::id());
-        let text = format!(
-            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 50\ncontrol_socket = \"{}\"\n",
-            include_str!("../config/rollwatch.toml"),
-            d.join("control.sock").display()
-        );
-        let p = d.join("rollwatch.toml");
-        std::fs::write(&p, text).unwrap();
+        let p = crate::common::rig::Config::new(&d, &prefix)
+            .heartbeat_ms(50)
+            .no_state_dir()
+            .write();
         (p, prefix)
     }
 
@@ -920,20 +917,20 @@ mod replay_on_vcan {
         println!("{err}");
     }
 
-    /// A scenario through rollwatchd on vcan0, replayed in real time.
-    fn scenario_levels(name: &str) -> Vec<(f64, u8)> {
+    /// A scenario through rollwatchd on `iface`, replayed in real time.
+    fn scenario_levels(name: &str, iface: &str) -> Vec<(f64, u8)> {
         let (cfg, prefix) = super::daemon_on_vcan_config(name);
         let node = crate::common::iox::node(&prefix);
         let daemon = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
             .arg("--config")
             .arg(&cfg)
-            .args(["--source", "can:vcan0", "--log-level", "error"])
+            .args(["--source", &format!("can:{iface}"), "--log-level", "error"])
             .spawn()
             .unwrap();
         let sub = crate::common::iox::status_subscriber(&node);
         let log = format!("{}/replay/{name}.log", env!("CARGO_MANIFEST_DIR"));
         let mut player = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
-            .args(["replay", &log, "--onto", "vcan0"])
+            .args(["replay", &log, "--onto", iface])
             .spawn()
             .unwrap();
         let t0 = Instant::now();
@@ -975,17 +972,38 @@ mod replay_on_vcan {
         }
         const LEVELS: [&str; 5] = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"];
         let lv = |n: &str| LEVELS.iter().position(|l| *l == n).unwrap() as u8;
-        for name in [
+        // The six at once, each on a bus of its own (real time: ~25 s rather than ~2 min
+        // one after the other); each daemon sees only its scenario's frames.
+        let names: [&'static str; 6] = [
             "level-field-work",
             "contour-15",
             "turn-uphill-22-sprayer",
             "downhill-25",
             "dropout-slope",
             "fast-turn-flat",
-        ] {
+        ];
+        let runs: Vec<_> = names
+            .into_iter()
+            .enumerate()
+            .map(|(i, name)| {
+                let iface = format!("rwsc{i}");
+                let _ = Command::new("ip")
+                    .args(["link", "del", &iface])
+                    .stderr(std::process::Stdio::null())
+                    .status();
+                super::ip(&format!("link add {iface} type vcan"));
+                super::ip(&format!("link set {iface} up"));
+                std::thread::spawn(move || {
+                    let st = scenario_levels(name, &iface);
+                    super::ip(&format!("link del {iface}"));
+                    st
+                })
+            })
+            .collect();
+        let results: Vec<_> = runs.into_iter().map(|h| h.join().unwrap()).collect();
+        for (name, st) in names.into_iter().zip(results) {
             let path = format!("{}/replay/{name}.expect.toml", env!("CARGO_MANIFEST_DIR"));
             let e: Expect = toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-            let st = scenario_levels(name);
             assert!(st.len() > 500, "{name}: {} statuses", st.len());
             // Ignore the start-up second (sensors not yet fresh), as the offline test does.
             let t_first = st.iter().find(|s| s.1 != 4).map(|s| s.0).unwrap_or(0.0);
@@ -1043,15 +1061,10 @@ fn daemon_on_vcan_config(tag: &str) -> (std::path::PathBuf, String) {
     } else {
         "none"
     };
-    let text = include_str!("../config/rollwatch.toml").replacen(
-        "active_implement = \"none\"",
-        &format!("active_implement = \"{implement}\""),
-        1,
-    ) + &format!(
-        "\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 100\ncontrol_socket = \"{}\"\n",
-        d.join("control.sock").display()
-    );
-    let p = d.join("rollwatch.toml");
-    std::fs::write(&p, text).unwrap();
+    let p = crate::common::rig::Config::new(&d, &prefix)
+        .active_implement(implement)
+        .heartbeat_ms(100)
+        .no_state_dir()
+        .write();
     (p, prefix)
 }

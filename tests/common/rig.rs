@@ -30,21 +30,97 @@ pub fn prefix(tag: &str) -> String {
 /// directory (in `d`), a 50 ms heartbeat, then `daemon_extra` (more `[daemon]` keys, or
 /// further tables).
 pub fn config(d: &Path, prefix: &str, top: &str, daemon_extra: &str) -> PathBuf {
-    let base = include_str!("../../config/rollwatch.toml");
-    let base = if top.is_empty() {
-        base.to_string()
-    } else {
-        base.replacen("model = \"B\"", top, 1)
-    };
-    let text = format!(
-        "{base}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 50\n\
-         control_socket = \"{}\"\nstate_dir = \"{}\"\n{daemon_extra}\n",
-        d.join("control.sock").display(),
-        d.join("state").display()
-    );
-    let p = d.join("rollwatch.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    let mut c = Config::new(d, prefix)
+        .heartbeat_ms(50)
+        .daemon_extra(daemon_extra);
+    if !top.is_empty() {
+        c = c.replace("model = \"B\"", top);
+    }
+    c.write()
+}
+
+/// A test's configuration, built from the default one: the one place the tests make
+/// theirs (isolated on its own iceoryx2 prefix and control socket, in the test's
+/// directory), whatever else they change.
+pub struct Config<'a> {
+    dir: &'a Path,
+    prefix: String,
+    replace: Vec<(String, String)>,
+    heartbeat_ms: Option<u64>,
+    state_dir: bool,
+    daemon_extra: String,
+}
+
+impl<'a> Config<'a> {
+    /// The default configuration in `dir`, on `prefix`, with a state directory there
+    /// and the default heartbeat.
+    pub fn new(dir: &'a Path, prefix: &str) -> Config<'a> {
+        Config {
+            dir,
+            prefix: prefix.to_string(),
+            replace: Vec::new(),
+            heartbeat_ms: None,
+            state_dir: true,
+            daemon_extra: String::new(),
+        }
+    }
+
+    /// The first `from` of the default file replaced by `to` (it must be there).
+    pub fn replace(mut self, from: &str, to: &str) -> Self {
+        self.replace.push((from.to_string(), to.to_string()));
+        self
+    }
+
+    /// The configuration's active implement.
+    pub fn active_implement(self, name: &str) -> Self {
+        self.replace(
+            "active_implement = \"none\"",
+            &format!("active_implement = \"{name}\""),
+        )
+    }
+
+    pub fn heartbeat_ms(mut self, ms: u64) -> Self {
+        self.heartbeat_ms = Some(ms);
+        self
+    }
+
+    /// No `state_dir` (the implement choice not persisted; a test may add its own).
+    pub fn no_state_dir(mut self) -> Self {
+        self.state_dir = false;
+        self
+    }
+
+    /// More `[daemon]` keys, or further tables, after the ones made here.
+    pub fn daemon_extra(mut self, text: &str) -> Self {
+        self.daemon_extra = text.to_string();
+        self
+    }
+
+    /// Writes `rollwatch.toml` in the directory and gives its path.
+    pub fn write(self) -> PathBuf {
+        let mut base = include_str!("../../config/rollwatch.toml").to_string();
+        for (from, to) in &self.replace {
+            assert!(
+                base.contains(from.as_str()),
+                "the default configuration has no {from:?}"
+            );
+            base = base.replacen(from.as_str(), to, 1);
+        }
+        let mut daemon = format!(
+            "[daemon]\niceoryx2_prefix = \"{}\"\ncontrol_socket = \"{}\"\n",
+            self.prefix,
+            self.dir.join("control.sock").display()
+        );
+        if let Some(ms) = self.heartbeat_ms {
+            daemon += &format!("heartbeat_ms = {ms}\n");
+        }
+        if self.state_dir {
+            daemon += &format!("state_dir = \"{}\"\n", self.dir.join("state").display());
+        }
+        let p = self.dir.join("rollwatch.toml");
+        std::fs::write(&p, format!("{base}\n{daemon}{}\n", self.daemon_extra)).unwrap();
+        p
+    }
 }
 
 pub fn now_s() -> f64 {

@@ -4,21 +4,13 @@
 use std::io::BufRead;
 use std::process::{Command, Stdio};
 
+use crate::common::rig;
+
 #[test]
 fn json_mode_prints_every_field_with_its_type() {
-    let d = std::env::temp_dir().join(format!("rollwatch-dj-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    let prefix = format!("rwdj{}_", std::process::id());
-    let cfg = d.join("c.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\n",
-            include_str!("../../config/rollwatch.toml"),
-            d.join("control.sock").display()
-        ),
-    )
-    .unwrap();
+    let d = rig::test_dir("display-json");
+    let prefix = rig::prefix("dj");
+    let cfg = rig::Config::new(&d, &prefix).no_state_dir().write();
     let mut daemon = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
         .arg("--config")
         .arg(&cfg)

@@ -3,6 +3,8 @@
 //! it the tests say SKIPPED, and fail under CI.
 
 use std::process::{Child, Command, Stdio};
+
+use crate::common::rig;
 use std::time::{Duration, Instant};
 
 fn have_tmux() -> bool {
@@ -34,16 +36,11 @@ impl Rig {
         let d = std::env::temp_dir().join(format!("rollwatch-disp-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         let prefix = format!("rwdt{}{tag}_", std::process::id());
-        let text = include_str!("../../config/rollwatch.toml").replacen(
-            "active_implement = \"none\"",
-            "active_implement = \"sprayer\"",
-            1,
-        ) + &format!(
-            "\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 100\ncontrol_socket = \"{}\"\n",
-            d.join("control.sock").display()
-        );
-        let cfg = d.join("rollwatch.toml");
-        std::fs::write(&cfg, text).unwrap();
+        let cfg = rig::Config::new(&d, &prefix)
+            .active_implement("sprayer")
+            .heartbeat_ms(100)
+            .no_state_dir()
+            .write();
         let session = format!("rwdisp{}{tag}", std::process::id());
         let _ = Command::new("tmux")
             .args(["kill-session", "-t", &session])

@@ -19,14 +19,11 @@ const FAULT: u8 = 4;
 /// The default configuration with `extra` for its model line, isolated on `prefix`, with
 /// no state directory (some tests add their own `state_dir`).
 fn config(d: &Path, prefix: &str, extra: &str) -> PathBuf {
-    let text = format!(
-        "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 50\n",
-        include_str!("../../config/rollwatch.toml").replacen("model = \"B\"", extra, 1),
-        d.join("control.sock").display()
-    );
-    let p = d.join("rollwatch.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    common::rig::Config::new(d, prefix)
+        .replace("model = \"B\"", extra)
+        .heartbeat_ms(50)
+        .no_state_dir()
+        .write()
 }
 
 fn daemon_on_pipe(cfg: &Path) -> (Daemon, ChildStdin) {
