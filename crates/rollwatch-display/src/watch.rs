@@ -121,13 +121,11 @@ pub fn run_until(
         .config(&ice)
         .signal_handling_mode(mode)
         .create::<ipc::Service>()
-        .map_err(|e| ClientError::Service(ServiceError::Ipc(format!("iceoryx2 node: {e:?}"))))?;
+        .map_err(|e| ServiceError::Ipc(format!("iceoryx2 node: {e:?}")))?;
     let service = cfg.daemon.status_service.as_str();
-    let name: ServiceName = service.try_into().map_err(|e| {
-        ClientError::Service(ServiceError::Settings(format!(
-            "service {service:?}: {e:?}"
-        )))
-    })?;
+    let name: ServiceName = service
+        .try_into()
+        .map_err(|e| ServiceError::Settings(format!("service {service:?}: {e:?}")))?;
     let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
     let mut said = false;
     let (status, event) = loop {
@@ -159,11 +157,11 @@ pub fn run_until(
     let sub = status
         .subscriber_builder()
         .create()
-        .map_err(|e| ClientError::Service(ServiceError::Ipc(format!("subscriber: {e:?}"))))?;
+        .map_err(|e| ServiceError::Ipc(format!("subscriber: {e:?}")))?;
     let listener = event
         .listener_builder()
         .create()
-        .map_err(|e| ClientError::Service(ServiceError::Ipc(format!("listener: {e:?}"))))?;
+        .map_err(|e| ServiceError::Ipc(format!("listener: {e:?}")))?;
     let out = std::io::stdout();
     let mut out = out.lock();
     let started = Instant::now();
@@ -175,7 +173,7 @@ pub fn run_until(
         let mut received = false;
         while let Some(s) = sub
             .receive()
-            .map_err(|e| ClientError::Service(ServiceError::Ipc(format!("receive: {e:?}"))))?
+            .map_err(|e| ServiceError::Ipc(format!("receive: {e:?}")))?
         {
             received = true;
             guard.receive(s.header().publisher_id().value(), &s);
