@@ -28,6 +28,7 @@ fn generation(c: &mut Criterion) {
             model,
             pivot: PivotCase::Stop,
             implement,
+            state: None,
             step_deg: 0.1,
         };
         g.bench_function(name, |b| {

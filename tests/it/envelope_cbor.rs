@@ -13,6 +13,7 @@ fn envelope(implement: Option<&str>) -> Envelope {
         model: ModelKind::B,
         pivot: PivotCase::Stop,
         implement: implement.map(str::to_string),
+        state: None,
         step_deg: 0.5,
     };
     Envelope::generate(&cfg, &req).unwrap()

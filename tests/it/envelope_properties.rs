@@ -15,6 +15,7 @@ fn req(model: ModelKind, step_deg: f64) -> EnvelopeRequest {
         model,
         pivot: PivotCase::Stop,
         implement: None,
+        state: None,
         step_deg,
     }
 }

@@ -20,6 +20,7 @@ mod display_json;
 mod display_screens;
 mod display_tmux;
 mod envelope_cbor;
+mod envelope_family;
 mod envelope_properties;
 mod estimator;
 mod first_hour;

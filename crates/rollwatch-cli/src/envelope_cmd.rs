@@ -35,6 +35,7 @@ pub(crate) fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
             PivotArg::Zero => PivotCase::Zero,
         },
         implement,
+        state: None,
         step_deg: args.step,
     };
 

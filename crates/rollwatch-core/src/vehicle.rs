@@ -104,14 +104,128 @@ pub struct Suspension {
     pub roll_stop_deg: f64,
 }
 
-/// An implement rigidly attached to the tractor body (paper Table 3).
+/// An implement attached to the tractor body (paper Table 3): rigid at its configured CG,
+/// unless it rides on a three-point hitch ([`Lift`]) or carries a measured payload
+/// ([`Payload`]); then its CG follows the live [`ImplementState`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Implement {
     pub name: String,
+    /// The implement, empty.
     pub mass_kg: f64,
     pub cg_x_from_rear_axle_m: f64,
     pub cg_y_m: f64,
+    /// With the hitch (if any) at 0 %, fully lowered.
     pub cg_height_m: f64,
+    /// The hitch it rides on; `None`: rigid in height. Skipped when absent, so a rigid
+    /// implement's envelope input hash is what it always was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lift: Option<Lift>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload: Option<Payload>,
+}
+
+/// Which three-point hitch an implement rides on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HitchSide {
+    /// ISOBUS rear hitch status, PGN 65093.
+    Rear,
+    /// ISOBUS front hitch status, PGN 65094.
+    Front,
+}
+
+impl HitchSide {
+    pub fn name(self) -> &'static str {
+        match self {
+            HitchSide::Rear => "rear",
+            HitchSide::Front => "front",
+        }
+    }
+}
+
+/// How the hitch moves the implement: a straight shift of its CG (and its payload's)
+/// from hitch position 0 % to 100 %, proportional to the position. Not the linkage's
+/// kinematics (docs/models.md).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Lift {
+    pub hitch: HitchSide,
+    /// CG rise over the full lift, m (≥ 0).
+    pub lift_m: f64,
+    /// CG shift forward over the full lift, m (negative: rearward).
+    pub lift_x_m: f64,
+}
+
+/// A tank or hopper on the implement whose fill is measured (`fill_level` sensor role):
+/// at fill f its mass is f/100 · capacity at its own CG (which moves with the hitch like
+/// the implement's). Liquid sloshing is not modelled.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Payload {
+    /// Mass when full, kg (> 0).
+    pub capacity_kg: f64,
+    pub cg_x_from_rear_axle_m: f64,
+    pub cg_y_m: f64,
+    /// At hitch 0 %.
+    pub cg_height_m: f64,
+}
+
+/// The live state of an implement: hitch position and payload fill, each 0–100 %.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ImplementState {
+    pub hitch_pct: f64,
+    pub fill_pct: f64,
+}
+
+impl ImplementState {
+    /// Hitch fully lowered, payload empty.
+    pub const LOWERED_EMPTY: ImplementState = ImplementState {
+        hitch_pct: 0.0,
+        fill_pct: 0.0,
+    };
+}
+
+impl Implement {
+    /// A rigid implement (no hitch, no payload): one CG, as the paper's Table 3.
+    pub fn rigid(name: &str, mass_kg: f64, cg_m: [f64; 3]) -> Implement {
+        Implement {
+            name: name.into(),
+            mass_kg,
+            cg_x_from_rear_axle_m: cg_m[0],
+            cg_y_m: cg_m[1],
+            cg_height_m: cg_m[2],
+            lift: None,
+            payload: None,
+        }
+    }
+
+    /// Its mass and CG depend on a live state: it rides on a hitch or carries a payload.
+    pub fn is_stateful(&self) -> bool {
+        self.lift.is_some() || self.payload.is_some()
+    }
+
+    /// The point masses it is at `state` (kg, CG x/y/z): the implement, then the payload
+    /// if it has one and it is not empty. Positions out of 0–100 % are clamped.
+    pub fn masses_at(&self, state: ImplementState) -> [(f64, [f64; 3]); 2] {
+        let h = state.hitch_pct.clamp(0.0, 100.0) / 100.0;
+        let f = state.fill_pct.clamp(0.0, 100.0) / 100.0;
+        let (dx, dz) = self
+            .lift
+            .map_or((0.0, 0.0), |l| (h * l.lift_x_m, h * l.lift_m));
+        let body = (
+            self.mass_kg,
+            [
+                self.cg_x_from_rear_axle_m + dx,
+                self.cg_y_m,
+                self.cg_height_m + dz,
+            ],
+        );
+        let payload = self.payload.map_or((0.0, [0.0; 3]), |p| {
+            (
+                f * p.capacity_kg,
+                [p.cg_x_from_rear_axle_m + dx, p.cg_y_m, p.cg_height_m + dz],
+            )
+        });
+        [body, payload]
+    }
 }
 
 /// A whole, validated vehicle configuration.
@@ -163,23 +277,52 @@ pub struct MassProperties {
 }
 
 impl MassProperties {
-    /// Combined mass and CG of the tractor and (optionally) one implement.
+    /// Combined mass and CG of the tractor and (optionally) one implement as configured:
+    /// a stateful one with its hitch lowered and its payload empty.
     pub fn combine(tractor: &Tractor, implement: Option<&Implement>) -> MassProperties {
-        let Some(imp) = implement else {
+        MassProperties::combine_at(tractor, implement, ImplementState::LOWERED_EMPTY)
+    }
+
+    /// Combined mass and CG of the tractor and (optionally) one implement at `state`
+    /// (ignored by a rigid implement).
+    pub fn combine_at(
+        tractor: &Tractor,
+        implement: Option<&Implement>,
+        state: ImplementState,
+    ) -> MassProperties {
+        let tractor_mass = (
+            tractor.mass_kg,
+            [
+                tractor.cg_x_from_rear_axle_m,
+                tractor.cg_y_m,
+                tractor.cg_height_m,
+            ],
+        );
+        let [body, payload] = implement.map_or([(0.0, [0.0; 3]); 2], |i| i.masses_at(state));
+        let parts = [tractor_mass, body, payload];
+        let m: f64 = parts.iter().map(|p| p.0).sum();
+        // A part of zero mass adds nothing (and leaves the bare tractor's CG bit for bit).
+        let avg = |k: usize| {
+            parts
+                .iter()
+                .filter(|p| p.0 > 0.0)
+                .map(|p| p.0 * p.1[k])
+                .sum::<f64>()
+                / m
+        };
+        if implement.is_none() {
             return MassProperties {
                 mass_kg: tractor.mass_kg,
                 cg_x_m: tractor.cg_x_from_rear_axle_m,
                 cg_y_m: tractor.cg_y_m,
                 cg_height_m: tractor.cg_height_m,
             };
-        };
-        let m = tractor.mass_kg + imp.mass_kg;
-        let avg = |t: f64, i: f64| (tractor.mass_kg * t + imp.mass_kg * i) / m;
+        }
         MassProperties {
             mass_kg: m,
-            cg_x_m: avg(tractor.cg_x_from_rear_axle_m, imp.cg_x_from_rear_axle_m),
-            cg_y_m: avg(tractor.cg_y_m, imp.cg_y_m),
-            cg_height_m: avg(tractor.cg_height_m, imp.cg_height_m),
+            cg_x_m: avg(0),
+            cg_y_m: avg(1),
+            cg_height_m: avg(2),
         }
     }
 
@@ -223,18 +366,60 @@ pub(crate) mod tests {
     #[test]
     fn table_3_implement_combines_as_paper_reading_says() {
         // paper-reading.md: 3600 kg, b = 1.3 m, y_G = +0.1 m, h_G = 0.767 m.
-        let imp = Implement {
-            name: "sprayer".into(),
-            mass_kg: 600.0,
-            cg_x_from_rear_axle_m: 2.8,
-            cg_y_m: 0.6,
-            cg_height_m: 0.6,
-        };
+        let imp = Implement::rigid("sprayer", 600.0, [2.8, 0.6, 0.6]);
         let m = MassProperties::combine(&paper_tractor(), Some(&imp));
         assert_eq!(m.mass_kg, 3600.0);
         assert!((m.cg_x_m - 1.3).abs() < 1e-12);
         assert!((m.cg_y_m - 0.1).abs() < 1e-12);
         assert!((m.cg_height_m - 0.76667).abs() < 1e-4);
+    }
+
+    /// The issue's mounted sprayer: 400 kg at (−1.0, 0, 0.5), lift 0.7 m, a 600 kg tank
+    /// at (−1.1, 0.1, 0.8).
+    pub(crate) fn mounted_sprayer() -> Implement {
+        Implement {
+            lift: Some(Lift {
+                hitch: HitchSide::Rear,
+                lift_m: 0.7,
+                lift_x_m: 0.0,
+            }),
+            payload: Some(Payload {
+                capacity_kg: 600.0,
+                cg_x_from_rear_axle_m: -1.1,
+                cg_y_m: 0.1,
+                cg_height_m: 0.8,
+            }),
+            ..Implement::rigid("mounted-sprayer", 400.0, [-1.0, 0.0, 0.5])
+        }
+    }
+
+    #[test]
+    fn a_stateful_implement_moves_the_cg_with_its_hitch_and_fill() {
+        let (t, imp) = (paper_tractor(), mounted_sprayer());
+        let at = |h, f| {
+            MassProperties::combine_at(
+                &t,
+                Some(&imp),
+                ImplementState {
+                    hitch_pct: h,
+                    fill_pct: f,
+                },
+            )
+        };
+        // Lowered, empty: the implement alone, as a rigid one would be.
+        let rigid =
+            MassProperties::combine(&t, Some(&Implement::rigid("r", 400.0, [-1.0, 0.0, 0.5])));
+        assert_eq!(at(0.0, 0.0), rigid);
+        assert_eq!(MassProperties::combine(&t, Some(&imp)), rigid);
+        // Raised and full, by hand: 3000·(1, 0, 0.8) + 400·(−1, 0, 1.2) + 600·(−1.1, 0.1, 1.5).
+        let full = at(100.0, 100.0);
+        assert_eq!(full.mass_kg, 4000.0);
+        assert!((full.cg_x_m - (3000.0 - 400.0 - 660.0) / 4000.0).abs() < 1e-12);
+        assert!((full.cg_y_m - 60.0 / 4000.0).abs() < 1e-12);
+        assert!((full.cg_height_m - (2400.0 + 480.0 + 900.0) / 4000.0).abs() < 1e-12);
+        // Half a tank: 300 kg of payload; out-of-range states are clamped.
+        assert_eq!(at(50.0, 50.0).mass_kg, 3700.0);
+        assert_eq!(at(150.0, -5.0), at(100.0, 0.0));
     }
 
     #[test]

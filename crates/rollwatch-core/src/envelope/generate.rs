@@ -15,7 +15,7 @@ use crate::model::rigid::{PivotCase, RigidModel};
 use crate::model::suspended::SuspendedModel;
 use crate::model::triangle::TriangleModel;
 use crate::model::{Chassis, FirstLift, LimitModel, Orientation, TyreStiffness, Wheel};
-use crate::vehicle::{MassProperties, ModelKind, VehicleConfig};
+use crate::vehicle::{ImplementState, MassProperties, ModelKind, VehicleConfig};
 
 use super::*;
 
@@ -24,9 +24,12 @@ const BETA_LO_RAD: f64 = 1e-4;
 const BETA_HI_RAD: f64 = 89.99 * core::f64::consts::PI / 180.0;
 /// Scan step of the cold (unhinted) search.
 const SCAN_STEP_RAD: f64 = 0.25 * core::f64::consts::PI / 180.0;
-/// Half-width of the warm-start bracket around the neighbour's answer.
+/// Half-width of the warm-start bracket around the neighbour's answer at the default σ
+/// step; a coarser step widens it in proportion (the neighbour is
+/// further away).
 const WARM_DELTA_DEG: f64 = 0.3;
-const WARM_DELTA_RAD: f64 = WARM_DELTA_DEG * core::f64::consts::PI / 180.0;
+/// Half-width of the bracket around a prediction from a neighbouring implement state.
+const PREDICTED_DELTA_RAD: f64 = 0.01 * core::f64::consts::PI / 180.0;
 /// β tolerance: far below what matters, tight enough for 1e-6° symmetry.
 const BETA_XTOL_RAD: f64 = 1e-11;
 /// The first-lift guard probes the margin at this many places below the warm β1, in
@@ -62,7 +65,15 @@ impl AnyModel {
                     .ok_or_else(|| EnvelopeError::UnknownImplement(name.clone()))?,
             ),
         };
-        let mass = MassProperties::combine(&cfg.tractor, implement);
+        // A state only means something to a stateful implement.
+        let state = req
+            .state
+            .filter(|_| implement.is_some_and(crate::vehicle::Implement::is_stateful));
+        let mass = MassProperties::combine_at(
+            &cfg.tractor,
+            implement,
+            state.unwrap_or(ImplementState::LOWERED_EMPTY),
+        );
         let chassis = Chassis::new(&cfg.tractor, &mass);
         let model = match req.model {
             ModelKind::A => AnyModel::Rigid(RigidModel::new(chassis, req.pivot)),
@@ -99,7 +110,8 @@ impl AnyModel {
             model: req.model,
             pivot: req.pivot,
             implement: req.implement.clone(),
-            input_hash: input_hash(cfg, req, implement).to_vec(),
+            state,
+            input_hash: input_hash(cfg, req, implement, state).to_vec(),
         };
         Ok((model, meta))
     }
@@ -139,13 +151,27 @@ pub fn for_implement(
 impl Envelope {
     /// Generates the envelope the request describes for this configuration.
     pub fn generate(cfg: &VehicleConfig, req: &EnvelopeRequest) -> Result<Envelope, EnvelopeError> {
+        Envelope::generate_seeded(cfg, req, None)
+    }
+
+    /// As [`Envelope::generate`], each chunk's σ march started from `seed`'s answer at
+    /// its first node (a neighbouring implement state's envelope on the same grid)
+    /// instead of a cold scan.
+    pub(super) fn generate_seeded(
+        cfg: &VehicleConfig,
+        req: &EnvelopeRequest,
+        seed: Option<&Envelope>,
+    ) -> Result<Envelope, EnvelopeError> {
         let n = grid_intervals(req.step_deg)?;
         let (model, meta) = AnyModel::build(cfg, req)?;
+        let seed = seed
+            .filter(|s| s.nodes.len() == n + 1)
+            .map(|s| &s.nodes[..]);
         match &model {
-            AnyModel::Rigid(m) => Envelope::tabulate(m, n, req.step_deg, meta),
-            AnyModel::Compliant(m) => Envelope::tabulate(m, n, req.step_deg, meta),
-            AnyModel::Triangle(m) => Envelope::tabulate(m, n, req.step_deg, meta),
-            AnyModel::Suspended(m) => Envelope::tabulate(m, n, req.step_deg, meta),
+            AnyModel::Rigid(m) => Envelope::tabulate_seeded(m, n, req.step_deg, meta, seed),
+            AnyModel::Compliant(m) => Envelope::tabulate_seeded(m, n, req.step_deg, meta, seed),
+            AnyModel::Triangle(m) => Envelope::tabulate_seeded(m, n, req.step_deg, meta, seed),
+            AnyModel::Suspended(m) => Envelope::tabulate_seeded(m, n, req.step_deg, meta, seed),
         }
     }
 
@@ -185,7 +211,19 @@ impl Envelope {
         step_deg: f64,
         meta: EnvelopeMeta,
     ) -> Result<Envelope, EnvelopeError> {
+        Envelope::tabulate_seeded(model, intervals, step_deg, meta, None)
+    }
+
+    /// [`Envelope::tabulate`] with each chunk's first node warm-started from `seed`.
+    fn tabulate_seeded<M: LimitModel>(
+        model: &M,
+        intervals: usize,
+        step_deg: f64,
+        meta: EnvelopeMeta,
+        seed: Option<&[NodeLimits]>,
+    ) -> Result<Envelope, EnvelopeError> {
         let sigma_deg = |i: usize| node_sigma_deg(i, step_deg);
+        let warm_delta_deg = WARM_DELTA_DEG * (step_deg / DEFAULT_STEP_DEG).max(1.0);
         let count = intervals + 1;
         let bounds: Vec<usize> = (0..=CHUNKS).map(|c| c * count / CHUNKS).collect();
         let sweep_nodes =
@@ -196,12 +234,27 @@ impl Envelope {
             // One per probe place, so each probe is warm-started from the same place eight
             // nodes back.
             let mut probe_scratch: [M::Scratch; GUARD_ORDER.len()] = Default::default();
-            let mut hint: Option<NodeLimits> = None;
+            let mut hint: Option<NodeLimits> = seed.map(|s| s[lo]);
             let mut out = Vec::with_capacity(hi - lo);
             for i in lo..hi {
                 let s = sigma_deg(i);
                 let o = Orientation::new(s.to_radians());
-                let start = hint.as_ref().map_or(Start::Cold, Start::Near);
+                // With a neighbouring state's envelope: this σ step's change there, added
+                // to this state's previous node (exact when the two states differ by a
+                // constant), which a tight bracket then holds.
+                let predicted = match (seed, hint) {
+                    (Some(nb), Some(h)) if i > lo && nb[i].first == nb[i - 1].first => {
+                        Some(NodeLimits {
+                            beta1_deg: h.beta1_deg + (nb[i].beta1_deg - nb[i - 1].beta1_deg),
+                            beta2_deg: h.beta2_deg + (nb[i].beta2_deg - nb[i - 1].beta2_deg),
+                            first: h.first,
+                        })
+                    }
+                    _ => None,
+                };
+                let start = hint.as_ref().map_or(Start::Cold, |h| {
+                    Start::Near(h, warm_delta_deg * core::f64::consts::PI / 180.0, predicted)
+                });
                 let mut r = solve_limits(model, &o, start, &mut scratch)
                     .ok_or(EnvelopeError::NoLimit { sigma_deg: s })?;
                 if let Some(h) = hint {
@@ -210,11 +263,11 @@ impl Envelope {
                     let lower = lower_first_lift(model, &o, &r, slots, &mut probe_scratch)
                         // The warm bracket lost the crossing and the scan found a lower
                         // one: it may have been there for a few nodes already.
-                        .or_else(|| (r.beta1_deg < h.beta1_deg - WARM_DELTA_DEG).then_some(r));
+                        .or_else(|| (r.beta1_deg < h.beta1_deg - warm_delta_deg).then_some(r));
                     if let Some(lower) = lower {
                         // The march followed a higher branch past the fold where this one
                         // appeared: walk back over those nodes along the lower branch.
-                        march_back(model, &sigma_deg, lo, &mut out, lower)?;
+                        march_back(model, &sigma_deg, lo, &mut out, lower, warm_delta_deg)?;
                         r = lower;
                     }
                 }
@@ -282,6 +335,7 @@ fn input_hash(
     cfg: &VehicleConfig,
     req: &EnvelopeRequest,
     implement: Option<&crate::vehicle::Implement>,
+    state: Option<ImplementState>,
 ) -> [u8; 32] {
     #[derive(Serialize)]
     struct Inputs<'a> {
@@ -291,6 +345,8 @@ fn input_hash(
         #[serde(skip_serializing_if = "Option::is_none")]
         suspension: Option<&'a crate::vehicle::Suspension>,
         implement: Option<&'a crate::vehicle::Implement>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        state: Option<ImplementState>,
         model: ModelKind,
         pivot: PivotCase,
         step_deg: f64,
@@ -305,6 +361,7 @@ fn input_hash(
             .as_ref()
             .filter(|_| req.model == ModelKind::C),
         implement,
+        state,
         model: req.model,
         pivot: req.pivot,
         step_deg: req.step_deg,
@@ -314,13 +371,102 @@ fn input_hash(
     Sha256::digest(&bytes).into()
 }
 
+/// One query of [`wheel_group_limits`]: the node's σ, the side it is approached from (0:
+/// the node itself), and its solved limits.
+pub(super) type GroupQuery = (f64, i8, NodeLimits);
+
+/// The wheel groups that can lift first: the front axle (a front wheel or the pair),
+/// the rear left wheel, the rear right wheel.
+pub(super) const GROUPS: usize = 3;
+
+/// The groups lifting at β1 for this first lift (the rear pair is both rear wheels).
+pub(super) fn groups_lifting(first: FirstLift) -> [bool; GROUPS] {
+    match first {
+        FirstLift::FrontPair | FirstLift::FrontLeft | FirstLift::FrontRight => [true, false, false],
+        FirstLift::RearLeft => [false, true, false],
+        FirstLift::RearRight => [false, false, true],
+        FirstLift::RearPair => [false, true, true],
+    }
+}
+
+/// For each query, the slope at which each wheel group would lift, on the four-wheel
+/// loads continued past β1 (models A and B compute them without clamping): β1 for the
+/// group that lifts first, at most β1 + [`GROUP_SCAN_DEG`] for the others. β1 is
+/// the smallest of the three, each smooth in the implement state and in σ, so an
+/// envelope family interpolates them apart where its states disagree on which wheel
+/// lifts first, instead of blending across the kink.
+pub(super) fn wheel_group_limits(
+    cfg: &VehicleConfig,
+    req: &EnvelopeRequest,
+    queries: &[GroupQuery],
+) -> Result<Vec<[f64; GROUPS]>, EnvelopeError> {
+    let (model, _) = AnyModel::build(cfg, req)?;
+    Ok(match &model {
+        AnyModel::Rigid(m) => queries.iter().map(|q| group_limits(m, q)).collect(),
+        AnyModel::Compliant(m) => queries.iter().map(|q| group_limits(m, q)).collect(),
+        AnyModel::Triangle(m) => queries.iter().map(|q| group_limits(m, q)).collect(),
+        AnyModel::Suspended(m) => queries.iter().map(|q| group_limits(m, q)).collect(),
+    })
+}
+
+/// What an envelope family says of a group it did not solve (not the first to lift
+/// anywhere near): no lift below 90°.
+pub(super) const NO_LIFT_DEG: f64 = 90.0;
+/// How far above β1 [`wheel_group_limits`] looks for the other groups' limits.
+const GROUP_SCAN_DEG: f64 = 10.0;
+
+fn group_limits<M: LimitModel>(model: &M, &(sigma_deg, side, n): &GroupQuery) -> [f64; GROUPS] {
+    let o = if side == 0 {
+        Orientation::new(sigma_deg.to_radians())
+    } else {
+        Orientation::with_side(sigma_deg.to_radians(), f64::from(side))
+    };
+    let lifting = groups_lifting(n.first);
+    let mut scratch = M::Scratch::default();
+    let mut out = [NO_LIFT_DEG; GROUPS];
+    for g in 0..GROUPS {
+        if lifting[g] {
+            out[g] = n.beta1_deg;
+            continue;
+        }
+        let mut f = |b: f64| {
+            let m = model.first_margin(b, &o, &mut scratch);
+            if m.value.is_nan() {
+                return f64::NAN;
+            }
+            let l = m.loads_n;
+            match g {
+                0 => l[0].min(l[1]),
+                1 => l[2],
+                _ => l[3],
+            }
+        };
+        // Up at β1 (it did not lift there), so the scan starts there; it ends
+        // GROUP_SCAN_DEG above, and a group still down there is given that bound: lower
+        // than its true limit, so the safe side, and far above any β1 of the states around.
+        let lo = n.beta1_deg.to_radians();
+        let hi = (n.beta1_deg + GROUP_SCAN_DEG).min(NO_LIFT_DEG).to_radians();
+        out[g] = first_crossing(
+            &mut f,
+            lo,
+            hi.min(BETA_HI_RAD),
+            SCAN_STEP_RAD,
+            BETA_XTOL_RAD,
+        )
+        .unwrap_or(hi)
+        .to_degrees();
+    }
+    out
+}
+
 /// Where [`solve_limits`] looks for β1.
 #[derive(Clone, Copy)]
 enum Start<'a> {
     /// A full scan from β = 0.
     Cold,
-    /// Near the neighbouring σ's answer first, then a full scan.
-    Near(&'a NodeLimits),
+    /// Within this many radians of the neighbouring σ's answer first, then a full scan;
+    /// before both, within [`PREDICTED_DELTA_RAD`] of a prediction if there is one.
+    Near(&'a NodeLimits, f64, Option<NodeLimits>),
     /// A scan from β = 0 up to this β (rad), where a wheel is known to be off the ground.
     Below(f64),
 }
@@ -334,23 +480,40 @@ fn solve_limits<M: LimitModel>(
     start: Start<'_>,
     scratch: &mut M::Scratch,
 ) -> Option<NodeLimits> {
-    let hint = match start {
-        Start::Near(h) => Some(h),
-        Start::Cold | Start::Below(_) => None,
+    let delta_rad = match start {
+        Start::Near(_, d, _) => d,
+        Start::Cold | Start::Below(_) => 0.0,
+    };
+    let (hint, predicted) = match start {
+        Start::Near(h, _, p) => (Some(h), p),
+        Start::Cold | Start::Below(_) => (None, None),
     };
     let mut f1 = |b: f64| model.first_margin(b, o, scratch).value;
     let scan_to = |f1: &mut dyn FnMut(f64) -> f64, hi: f64| {
         first_crossing(f1, BETA_LO_RAD, hi, SCAN_STEP_RAD, BETA_XTOL_RAD)
     };
     let beta1 = match start {
-        Start::Near(h) => crossing_near(
-            &mut f1,
-            h.beta1_deg.to_radians(),
-            WARM_DELTA_RAD,
-            BETA_LO_RAD,
-            BETA_HI_RAD,
-            BETA_XTOL_RAD,
-        ),
+        Start::Near(h, delta_rad, _) => predicted
+            .and_then(|p| {
+                crossing_near(
+                    &mut f1,
+                    p.beta1_deg.to_radians(),
+                    PREDICTED_DELTA_RAD,
+                    BETA_LO_RAD,
+                    BETA_HI_RAD,
+                    BETA_XTOL_RAD,
+                )
+            })
+            .or_else(|| {
+                crossing_near(
+                    &mut f1,
+                    h.beta1_deg.to_radians(),
+                    delta_rad,
+                    BETA_LO_RAD,
+                    BETA_HI_RAD,
+                    BETA_XTOL_RAD,
+                )
+            }),
         Start::Below(hi) => scan_to(&mut f1, hi),
         Start::Cold => None,
     }
@@ -372,16 +535,31 @@ fn solve_limits<M: LimitModel>(
             let stands = !model.second_limit_above_first() || is_up(f2(lo + BETA_XTOL_RAD));
             stands
                 .then_some(())
-                .and(hint.filter(|h| h.first == first))
-                .and_then(|h| {
+                .and(predicted.filter(|p| p.first == first))
+                .and_then(|p| {
                     crossing_near(
                         &mut f2,
-                        h.beta2_deg.to_radians().max(lo),
-                        WARM_DELTA_RAD,
+                        p.beta2_deg.to_radians().max(lo),
+                        PREDICTED_DELTA_RAD,
                         lo,
                         BETA_HI_RAD,
                         BETA_XTOL_RAD,
                     )
+                })
+                .or_else(|| {
+                    stands
+                        .then_some(())
+                        .and(hint.filter(|h| h.first == first))
+                        .and_then(|h| {
+                            crossing_near(
+                                &mut f2,
+                                h.beta2_deg.to_radians().max(lo),
+                                delta_rad,
+                                lo,
+                                BETA_HI_RAD,
+                                BETA_XTOL_RAD,
+                            )
+                        })
                 })
                 .or_else(|| {
                     stands
@@ -470,6 +648,7 @@ fn march_back<M: LimitModel>(
     first_node: usize,
     solved: &mut [NodeLimits],
     lower: NodeLimits,
+    warm_delta_deg: f64,
 ) -> Result<(), EnvelopeError> {
     let mut scratch = M::Scratch::default();
     let mut hint = lower;
@@ -478,7 +657,7 @@ fn march_back<M: LimitModel>(
         let back = solve_limits(
             model,
             &Orientation::new(s.to_radians()),
-            Start::Near(&hint),
+            Start::Near(&hint, warm_delta_deg * core::f64::consts::PI / 180.0, None),
             &mut scratch,
         )
         .ok_or(EnvelopeError::NoLimit { sigma_deg: s })?;

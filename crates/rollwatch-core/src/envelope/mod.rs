@@ -22,12 +22,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::model::FirstLift;
 use crate::model::rigid::PivotCase;
-use crate::vehicle::ModelKind;
+use crate::vehicle::{ImplementState, ModelKind};
 
 mod cbor;
+mod family;
 mod generate;
 
 pub use cbor::{CBOR_FORMAT, CBOR_VERSION, CborError};
+pub use family::{EnvelopeFamily, KnownState, StateGrid, family_step_deg};
 pub use generate::{for_configuration, for_implement, solve_limits_cold};
 
 /// Default σ grid step, degrees.
@@ -41,6 +43,9 @@ pub struct EnvelopeRequest {
     pub pivot: PivotCase,
     /// `None`: the bare tractor.
     pub implement: Option<String>,
+    /// The implement's live state; `None` (or a rigid implement): as configured, hitch
+    /// lowered and payload empty.
+    pub state: Option<ImplementState>,
     pub step_deg: f64,
 }
 
@@ -86,6 +91,10 @@ pub struct EnvelopeMeta {
     pub model: ModelKind,
     pub pivot: PivotCase,
     pub implement: Option<String>,
+    /// The implement state it was solved at (a stateful implement only); absent from
+    /// the blob otherwise, so rigid envelopes' blobs are what they always were.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state: Option<ImplementState>,
     /// SHA-256 of the inputs (tractor, tyres, implement, model, pivot, step).
     #[serde(with = "serde_bytes")]
     pub input_hash: Vec<u8>,
@@ -293,6 +302,7 @@ impl Default for EnvelopeRequest {
             model: ModelKind::B,
             pivot: PivotCase::Stop,
             implement: None,
+            state: None,
             step_deg: DEFAULT_STEP_DEG,
         }
     }

@@ -77,6 +77,14 @@ impl FirstLift {
         }
     }
 
+    /// A front wheel (or the front pair) lifts first; else a rear one.
+    pub fn is_front(self) -> bool {
+        matches!(
+            self,
+            FirstLift::FrontPair | FirstLift::FrontLeft | FirstLift::FrontRight
+        )
+    }
+
     /// The rear wheel that is off the ground in the three-wheel state, if any.
     pub fn lifted_rear(self) -> Option<Wheel> {
         match self {

@@ -391,6 +391,8 @@ impl RawImplement {
                 10.0,
                 "metres above ground",
             ),
+            lift: None,
+            payload: None,
         };
         c.done()?;
         Ok(imp)

@@ -1,0 +1,733 @@
+//! The envelope family of a stateful implement: one [`Envelope`] per state of a grid
+//! over hitch position × payload fill, solved at start-up, and looked up at the live
+//! (σ, h, f) in O(1) by bilinear interpolation between the four envelopes around the
+//! state. While the hitch or the fill is unknown, the lookup takes the minimum over
+//! that dimension instead (precomputed per σ node, so still O(1)): an unknown state is
+//! the worst state.
+//!
+//! Interpolating between grid states errs by the curvature of β1 in the state, which is
+//! small on this grid (the CG moves by a few centimetres a hitch step): the family test
+//! bounds it against direct solves (|Δ| ≤ 0.1°, never more than 0.05° above).
+
+use alloc::vec::Vec;
+
+use super::generate::{GROUPS, GroupQuery, NO_LIFT_DEG, groups_lifting, wheel_group_limits};
+use super::{
+    Envelope, EnvelopeError, EnvelopeRequest, Limits, Minimum, NodeLimits, OneSided, node_sigma_deg,
+};
+use crate::model::FirstLift;
+use crate::model::rigid::PivotCase;
+use crate::vehicle::{Implement, ImplementState, ModelKind, VehicleConfig};
+
+/// The state grid: `hitch_nodes` positions from 0 to 100 % (1: the implement has no
+/// hitch) × `fill_nodes` fills from 0 to 100 % (1: no payload).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StateGrid {
+    pub hitch_nodes: usize,
+    pub fill_nodes: usize,
+}
+
+/// The σ step of a family's members, degrees: coarser than a single envelope's (55
+/// envelopes instead of one; the accuracy test bounds the cost of it), except for model
+/// C, whose limit folds in σ where a wider warm bracket can follow the higher branch.
+pub fn family_step_deg(model: ModelKind) -> f64 {
+    match model {
+        ModelKind::C => super::DEFAULT_STEP_DEG,
+        _ => 0.25,
+    }
+}
+
+impl StateGrid {
+    /// The daemon's grid for an implement: hitch every 10 %, fill every 25 % (12.5 % for
+    /// model C, whose limit has kinks in the fill that a coarser grid steps over), on
+    /// the dimensions it has.
+    pub fn for_implement(implement: &Implement, model: ModelKind) -> StateGrid {
+        StateGrid {
+            hitch_nodes: if implement.lift.is_some() { 11 } else { 1 },
+            fill_nodes: match (implement.payload.is_some(), model) {
+                (false, _) => 1,
+                (true, ModelKind::C) => 9,
+                (true, _) => 5,
+            },
+        }
+    }
+
+    /// The state of grid node (i, j).
+    pub fn state(&self, i: usize, j: usize) -> ImplementState {
+        let pct = |k: usize, n: usize| {
+            if n > 1 {
+                100.0 * k as f64 / (n - 1) as f64
+            } else {
+                0.0
+            }
+        };
+        ImplementState {
+            hitch_pct: pct(i, self.hitch_nodes),
+            fill_pct: pct(j, self.fill_nodes),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.hitch_nodes * self.fill_nodes
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// What the monitor knows of an implement's state: each part `None` while unknown.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct KnownState {
+    pub hitch_pct: Option<f64>,
+    pub fill_pct: Option<f64>,
+}
+
+/// One end of a σ interval of one member: the limit of each wheel group and β2.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct End {
+    /// β at which the front axle, the rear left and the rear right wheel lift, deg:
+    /// [`NO_LIFT_DEG`] for a group that is not the first to lift anywhere near this
+    /// state and σ (only the first is solved there).
+    group_deg: [f32; GROUPS],
+    beta2_deg: f32,
+    first: FirstLift,
+}
+
+/// The nearest `f32` at or below `x`: stored limits may only err on the safe side.
+fn f32_down(x: f64) -> f32 {
+    let y = x as f32;
+    if f64::from(y) > x && y > 0.0 {
+        f32::from_bits(y.to_bits() - 1)
+    } else {
+        y
+    }
+}
+
+/// Envelopes over a grid of implement states, with the minima for unknown states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvelopeFamily {
+    grid: StateGrid,
+    /// Between grid states take the lowest of the states around, not their blend: for
+    /// model C, whose suspension makes the limit fold in the state, so that a blend can
+    /// lie above the direct solve (docs/models.md).
+    lowest_of_corners: bool,
+    step_deg: f64,
+    /// σ intervals of every member's grid.
+    segments: usize,
+    /// Member `m`'s node `k` at `m * (segments + 1) + k`; member `i * fill_nodes + j`.
+    nodes: Vec<End>,
+    /// Member `m`'s interval `k` (its two ends, each taken from inside it, as in
+    /// [`Envelope`]) at `m * segments + k`.
+    intervals: Vec<[End; 2]>,
+    /// Each member's smallest β1 and β2 over σ.
+    member_minima: Vec<(Minimum, Minimum)>,
+    /// Per hitch node, the minimum over the fills (the fill unknown).
+    min_over_fill: Vec<Envelope>,
+    /// Per fill node, the minimum over the hitch positions (the hitch unknown).
+    min_over_hitch: Vec<Envelope>,
+    /// The minimum over every state (both unknown).
+    min_all: Envelope,
+}
+
+/// Where a percentage falls on a uniform grid of `n` nodes over 0–100 %: the lower
+/// node and the weight of the upper one. Out-of-range values are clamped, NaN is 0 %
+/// (the caller passes known states only).
+#[inline]
+fn cell(pct: f64, n: usize) -> (usize, f64) {
+    if n < 2 {
+        return (0, 0.0);
+    }
+    let x = (pct.clamp(0.0, 100.0) / 100.0) * (n - 1) as f64;
+    let x = if x.is_nan() { 0.0 } else { x };
+    let i = (x as usize).min(n - 2);
+    (i, x - i as f64)
+}
+
+#[inline]
+fn lerp(a: f64, b: f64, t: f64) -> f64 {
+    if t == 0.0 { a } else { a + t * (b - a) }
+}
+
+#[inline]
+fn lerp_limits(a: Limits, b: Limits, t: f64) -> Limits {
+    Limits {
+        beta1_deg: lerp(a.beta1_deg, b.beta1_deg, t),
+        beta2_deg: lerp(a.beta2_deg, b.beta2_deg, t),
+    }
+}
+
+/// The four members around a known state and their bilinear weights.
+#[derive(Clone, Copy)]
+struct Corners {
+    members: [usize; 4],
+    weights: [f64; 4],
+}
+
+impl EnvelopeFamily {
+    /// The family the daemon uses for a stateful implement: [`StateGrid::for_implement`]
+    /// at [`family_step_deg`].
+    pub fn for_implement(
+        cfg: &VehicleConfig,
+        model: ModelKind,
+        implement: &str,
+    ) -> Result<EnvelopeFamily, EnvelopeError> {
+        let imp = cfg
+            .implement(implement)
+            .ok_or_else(|| EnvelopeError::UnknownImplement(implement.into()))?;
+        let grid = StateGrid::for_implement(imp, model);
+        EnvelopeFamily::generate(cfg, model, implement, grid, family_step_deg(model))
+    }
+
+    /// Solves every state of `grid` for the implement named `implement`, each state's σ
+    /// march started from its neighbour's solution (the state before it on the grid),
+    /// then each axle's own limit where neighbouring states disagree on which axle
+    /// lifts first.
+    pub fn generate(
+        cfg: &VehicleConfig,
+        model: ModelKind,
+        implement: &str,
+        grid: StateGrid,
+        step_deg: f64,
+    ) -> Result<EnvelopeFamily, EnvelopeError> {
+        let imp = cfg
+            .implement(implement)
+            .ok_or_else(|| EnvelopeError::UnknownImplement(implement.into()))?;
+        if !imp.is_stateful() || grid.is_empty() {
+            return Err(EnvelopeError::Unsupported(alloc::format!(
+                "implement \"{implement}\" has no hitch and no payload: it has one envelope, not a family"
+            )));
+        }
+        let request = |i: usize, j: usize| EnvelopeRequest {
+            model,
+            pivot: PivotCase::Stop,
+            implement: Some(implement.into()),
+            state: Some(grid.state(i, j)),
+            step_deg,
+        };
+        let mut members: Vec<Envelope> = Vec::with_capacity(grid.len());
+        for i in 0..grid.hitch_nodes {
+            for j in 0..grid.fill_nodes {
+                // The neighbour: the previous fill at this hitch node, else the previous
+                // hitch node's first fill.
+                let seed = match (i, j) {
+                    (_, j) if j > 0 => Some(&members[i * grid.fill_nodes + j - 1]),
+                    (i, _) if i > 0 => Some(&members[(i - 1) * grid.fill_nodes]),
+                    _ => None,
+                };
+                let e = Envelope::generate_seeded(cfg, &request(i, j), seed)?;
+                members.push(e);
+            }
+        }
+        let lowest_of_corners = model == ModelKind::C;
+        let others = if lowest_of_corners {
+            alloc::vec![Vec::new(); members.len()]
+        } else {
+            group_limits_where_mixed(&members, grid, |m, queries| {
+                wheel_group_limits(
+                    cfg,
+                    &request(m / grid.fill_nodes, m % grid.fill_nodes),
+                    queries,
+                )
+            })?
+        };
+        let mut family = EnvelopeFamily::assemble(grid, &members, &others);
+        family.lowest_of_corners = lowest_of_corners;
+        Ok(family)
+    }
+
+    /// The family of solved members (`i * fill_nodes + j`) and, per member, every wheel
+    /// group's limit at the (node, side) keys where they were computed.
+    fn assemble(
+        grid: StateGrid,
+        members: &[Envelope],
+        others: &[Vec<GroupLimitsAt>],
+    ) -> EnvelopeFamily {
+        let first = &members[0];
+        let segments = first.segments.len();
+        let end_of = |n: NodeLimits, groups: Option<[f64; GROUPS]>| {
+            let lifting = groups_lifting(n.first);
+            let groups = groups.unwrap_or_else(|| {
+                core::array::from_fn(|g| if lifting[g] { n.beta1_deg } else { NO_LIFT_DEG })
+            });
+            End {
+                group_deg: groups.map(f32_down),
+                beta2_deg: f32_down(n.beta2_deg),
+                first: n.first,
+            }
+        };
+        let mut nodes = Vec::with_capacity(members.len() * (segments + 1));
+        let mut intervals = Vec::with_capacity(members.len() * segments);
+        for (m, e) in members.iter().enumerate() {
+            let other = |k: usize, side: i8| {
+                others[m]
+                    .iter()
+                    .find(|&&(kk, ss, _)| kk == k && ss == side)
+                    .map(|&(_, _, v)| v)
+            };
+            let at = |k: usize, side: i8| -> End {
+                match e
+                    .one_sided
+                    .iter()
+                    .find(|o| o.node as usize == k && o.side == side)
+                {
+                    Some(o) => end_of(o.limits, other(k, side)),
+                    None => end_of(e.nodes[k], other(k, 0)),
+                }
+            };
+            nodes.extend((0..=segments).map(|k| end_of(e.nodes[k], other(k, 0))));
+            intervals.extend((0..segments).map(|k| [at(k, 1), at(k + 1, -1)]));
+        }
+        let at = |i: usize, j: usize| &members[i * grid.fill_nodes + j];
+        let min_over_fill = (0..grid.hitch_nodes)
+            .map(|i| Envelope::pointwise_min((0..grid.fill_nodes).map(|j| at(i, j))))
+            .collect();
+        let min_over_hitch = (0..grid.fill_nodes)
+            .map(|j| Envelope::pointwise_min((0..grid.hitch_nodes).map(|i| at(i, j))))
+            .collect();
+        EnvelopeFamily {
+            grid,
+            lowest_of_corners: false,
+            step_deg: first.step_deg,
+            segments,
+            nodes,
+            intervals,
+            member_minima: members.iter().map(|e| (e.min_beta1, e.min_beta2)).collect(),
+            min_over_fill,
+            min_over_hitch,
+            min_all: Envelope::pointwise_min(members.iter()),
+        }
+    }
+
+    pub fn grid(&self) -> StateGrid {
+        self.grid
+    }
+
+    /// The σ step of its members, degrees.
+    pub fn step_deg(&self) -> f64 {
+        self.step_deg
+    }
+
+    /// The smallest β1 and β2 over σ at grid node (i, j).
+    pub fn member_minima(&self, i: usize, j: usize) -> (Minimum, Minimum) {
+        self.member_minima[i * self.grid.fill_nodes + j]
+    }
+
+    /// The minimum over every state: the envelope of a wholly unknown state.
+    pub fn min_envelope(&self) -> &Envelope {
+        &self.min_all
+    }
+
+    /// A dimension the implement does not have is known (at 0 %); otherwise as given.
+    fn known(&self, s: KnownState) -> KnownState {
+        KnownState {
+            hitch_pct: if self.grid.hitch_nodes > 1 {
+                s.hitch_pct.filter(|h| !h.is_nan())
+            } else {
+                Some(0.0)
+            },
+            fill_pct: if self.grid.fill_nodes > 1 {
+                s.fill_pct.filter(|f| !f.is_nan())
+            } else {
+                Some(0.0)
+            },
+        }
+    }
+
+    #[inline]
+    fn corners(&self, h: f64, f: f64) -> Corners {
+        let g = self.grid;
+        let (i, th) = cell(h, g.hitch_nodes);
+        let (j, tf) = cell(f, g.fill_nodes);
+        let (i1, j1) = (
+            (i + 1).min(g.hitch_nodes - 1),
+            (j + 1).min(g.fill_nodes - 1),
+        );
+        let m = |i: usize, j: usize| i * g.fill_nodes + j;
+        Corners {
+            members: [m(i, j), m(i, j1), m(i1, j), m(i1, j1)],
+            weights: [
+                (1.0 - th) * (1.0 - tf),
+                (1.0 - th) * tf,
+                th * (1.0 - tf),
+                th * tf,
+            ],
+        }
+    }
+
+    /// The σ interval and the position in it, as [`Envelope::limits_at`] finds them;
+    /// `None` for a σ that is not a number.
+    #[inline]
+    fn sigma_place(&self, sigma_deg: f64) -> Option<(usize, f64)> {
+        let x = crate::math::rem_euclid(sigma_deg + 180.0, 360.0) / self.step_deg;
+        if !x.is_finite() {
+            return None;
+        }
+        let k = (x as usize).min(self.segments - 1);
+        Some((k, x - k as f64))
+    }
+
+    /// β1 (the lower of the two axles' blended limits) and β2 at the corners' blend:
+    /// `ends(m)` gives member m's two ends of the σ interval and `t` the place in it.
+    #[inline]
+    fn blend(&self, c: &Corners, t: f64, ends: impl Fn(usize) -> [End; 2]) -> Limits {
+        let (mut groups, mut beta2) = ([0.0; GROUPS], 0.0);
+        let first = ends(c.members[0])[0].first;
+        let (mut same_first, mut lowest_beta2) = (true, f64::INFINITY);
+        let at = |e: [End; 2], g: usize| {
+            lerp(
+                f64::from(e[0].group_deg[g]),
+                f64::from(e[1].group_deg[g]),
+                t,
+            )
+        };
+        let mut lowest_corner = f64::INFINITY;
+        for (&m, &w) in c.members.iter().zip(&c.weights) {
+            let e = ends(m);
+            let mut corner = f64::INFINITY;
+            for (g, sum) in groups.iter_mut().enumerate() {
+                let v = at(e, g);
+                *sum += w * v;
+                corner = corner.min(v);
+            }
+            if w > 0.0 {
+                lowest_corner = lowest_corner.min(corner);
+            }
+            beta2 += w * lerp(f64::from(e[0].beta2_deg), f64::from(e[1].beta2_deg), t);
+            if w > 0.0 {
+                same_first &= e[0].first == first && e[1].first == first;
+                lowest_beta2 = lowest_beta2.min(f64::from(e[0].beta2_deg.min(e[1].beta2_deg)));
+            }
+        }
+        let beta1 = if self.lowest_of_corners {
+            lowest_corner
+        } else {
+            groups[0].min(groups[1]).min(groups[2])
+        };
+        Limits {
+            beta1_deg: beta1,
+            // β2 jumps where the first lift changes (to β1 when the front pair goes
+            // first): blended only between states that agree on it, else the lowest.
+            beta2_deg: if same_first {
+                beta2
+            } else {
+                lowest_beta2.min(beta1)
+            },
+        }
+    }
+
+    /// β1 and β2 at σ for what is known of the state. O(1), no allocation: the four
+    /// states around it blended (each axle apart) when both are known; two minima over
+    /// the unknown dimension blended when one is; the overall minimum when neither.
+    #[inline]
+    pub fn limits_at(&self, sigma_deg: f64, state: KnownState) -> Limits {
+        let g = self.grid;
+        let k = self.known(state);
+        match (k.hitch_pct, k.fill_pct) {
+            (Some(h), Some(f)) => {
+                let Some((seg, t)) = self.sigma_place(sigma_deg) else {
+                    return Limits {
+                        beta1_deg: f64::NAN,
+                        beta2_deg: f64::NAN,
+                    };
+                };
+                let c = self.corners(h, f);
+                let n = self.segments;
+                if t == 0.0 {
+                    self.blend(&c, 0.0, |m| {
+                        let e = self.nodes[m * (n + 1) + seg];
+                        [e, e]
+                    })
+                } else {
+                    self.blend(&c, t, |m| self.intervals[m * n + seg])
+                }
+            }
+            (Some(h), None) => {
+                let (i, t) = cell(h, g.hitch_nodes);
+                let i1 = (i + 1).min(g.hitch_nodes - 1);
+                lerp_limits(
+                    self.min_over_fill[i].limits_at(sigma_deg),
+                    self.min_over_fill[i1].limits_at(sigma_deg),
+                    t,
+                )
+            }
+            (None, Some(f)) => {
+                let (j, t) = cell(f, g.fill_nodes);
+                let j1 = (j + 1).min(g.fill_nodes - 1);
+                lerp_limits(
+                    self.min_over_hitch[j].limits_at(sigma_deg),
+                    self.min_over_hitch[j1].limits_at(sigma_deg),
+                    t,
+                )
+            }
+            (None, None) => self.min_all.limits_at(sigma_deg),
+        }
+    }
+
+    /// The smallest β1 and β2 over σ for what is known of the state (the lookup for σ
+    /// undefined): the blend of the corners' minima, a lower bound of the blended
+    /// envelope (each corner's minimum is at most its value at any σ).
+    pub fn minima(&self, state: KnownState) -> (f64, f64) {
+        let g = self.grid;
+        let mins = |e: &Envelope| Limits {
+            beta1_deg: e.min_beta1.beta_deg,
+            beta2_deg: e.min_beta2.beta_deg,
+        };
+        let k = self.known(state);
+        let l = match (k.hitch_pct, k.fill_pct) {
+            (Some(h), Some(f)) => {
+                let c = self.corners(h, f);
+                let (mut b1, mut b2) = (0.0, 0.0);
+                for (&m, &w) in c.members.iter().zip(&c.weights) {
+                    let (m1, m2) = self.member_minima[m];
+                    b1 += w * m1.beta_deg;
+                    b2 += w * m2.beta_deg;
+                }
+                Limits {
+                    beta1_deg: b1,
+                    beta2_deg: b2,
+                }
+            }
+            (Some(h), None) => {
+                let (i, t) = cell(h, g.hitch_nodes);
+                let i1 = (i + 1).min(g.hitch_nodes - 1);
+                lerp_limits(
+                    mins(&self.min_over_fill[i]),
+                    mins(&self.min_over_fill[i1]),
+                    t,
+                )
+            }
+            (None, Some(f)) => {
+                let (j, t) = cell(f, g.fill_nodes);
+                let j1 = (j + 1).min(g.fill_nodes - 1);
+                lerp_limits(
+                    mins(&self.min_over_hitch[j]),
+                    mins(&self.min_over_hitch[j1]),
+                    t,
+                )
+            }
+            (None, None) => mins(&self.min_all),
+        };
+        (l.beta1_deg, l.beta2_deg)
+    }
+
+    /// The envelope the lookup uses at this state, as a table of its own (for clients
+    /// that draw it, and tests): the lookup at every node, and at the jumps from each
+    /// side. Allocates: not for the frame path.
+    pub fn envelope_at(&self, state: KnownState) -> Envelope {
+        let k = self.known(state);
+        let (Some(h), Some(f)) = (k.hitch_pct, k.fill_pct) else {
+            let e = match (k.hitch_pct, k.fill_pct) {
+                (Some(h), None) => {
+                    let (i, t) = cell(h, self.grid.hitch_nodes);
+                    let i1 = (i + 1).min(self.grid.hitch_nodes - 1);
+                    Envelope::blend_nodes(&[
+                        (&self.min_over_fill[i], 1.0 - t),
+                        (&self.min_over_fill[i1], t),
+                    ])
+                }
+                (None, Some(f)) => {
+                    let (j, t) = cell(f, self.grid.fill_nodes);
+                    let j1 = (j + 1).min(self.grid.fill_nodes - 1);
+                    Envelope::blend_nodes(&[
+                        (&self.min_over_hitch[j], 1.0 - t),
+                        (&self.min_over_hitch[j1], t),
+                    ])
+                }
+                _ => self.min_all.clone(),
+            };
+            return e;
+        };
+        let c = self.corners(h, f);
+        let n = self.segments;
+        let to_node = |l: Limits, first: FirstLift| NodeLimits {
+            beta1_deg: l.beta1_deg,
+            beta2_deg: l.beta2_deg,
+            first,
+        };
+        let heaviest = c.members[(0..4)
+            .max_by(|&a, &b| c.weights[a].total_cmp(&c.weights[b]))
+            .unwrap_or(0)];
+        let nodes = (0..=n)
+            .map(|seg| {
+                let l = self.blend(&c, 0.0, |m| {
+                    let e = self.nodes[m * (n + 1) + seg];
+                    [e, e]
+                });
+                to_node(l, self.nodes[heaviest * (n + 1) + seg].first)
+            })
+            .collect();
+        let template = &self.min_all;
+        let one_sided = template
+            .one_sided
+            .iter()
+            .map(|o| {
+                let seg = o.node as usize;
+                // From above: the start of the interval after the node; from below: the
+                // end of the one before it.
+                let end = |m: usize| -> End {
+                    if o.side > 0 {
+                        self.intervals[m * n + seg][0]
+                    } else {
+                        self.intervals[m * n + seg - 1][1]
+                    }
+                };
+                let l = self.blend(&c, 0.0, |m| [end(m), end(m)]);
+                OneSided {
+                    limits: to_node(l, end(heaviest).first),
+                    ..*o
+                }
+            })
+            .collect();
+        let mut meta = template.meta.clone();
+        meta.state = Some(ImplementState {
+            hitch_pct: h.clamp(0.0, 100.0),
+            fill_pct: f.clamp(0.0, 100.0),
+        });
+        Envelope::assemble(meta, self.step_deg, nodes, one_sided)
+    }
+}
+
+/// A member's wheel group limits at one (node, side) key.
+type GroupLimitsAt = (usize, i8, [f64; GROUPS]);
+
+/// Per member, every wheel group's limit at each (node, side) of a σ interval where the
+/// states around it (the grid cell's four corners, at both ends of the interval)
+/// disagree on which wheel lifts first; `solve(member, queries)` computes them.
+fn group_limits_where_mixed(
+    members: &[Envelope],
+    grid: StateGrid,
+    solve: impl Fn(usize, &[GroupQuery]) -> Result<Vec<[f64; GROUPS]>, EnvelopeError>,
+) -> Result<Vec<Vec<GroupLimitsAt>>, EnvelopeError> {
+    let segments = members[0].segments.len();
+    // The (node, side) whose value starts (side +1) or ends (−1) interval k, as
+    // `Envelope::assemble` takes them.
+    let key = |e: &Envelope, node: usize, side: i8| -> (usize, i8, NodeLimits) {
+        match e
+            .one_sided
+            .iter()
+            .find(|o| o.node as usize == node && o.side == side)
+        {
+            Some(o) => (node, side, o.limits),
+            None => (node, 0, e.nodes[node]),
+        }
+    };
+    let mut marked: Vec<Vec<(usize, i8, NodeLimits)>> = alloc::vec![Vec::new(); members.len()];
+    let hi = |i: usize, n: usize| (i + 1).min(n - 1);
+    for i in 0..grid.hitch_nodes.max(2) - 1 {
+        for j in 0..grid.fill_nodes.max(2) - 1 {
+            let cell = [
+                i * grid.fill_nodes + j,
+                i * grid.fill_nodes + hi(j, grid.fill_nodes),
+                hi(i, grid.hitch_nodes) * grid.fill_nodes + j,
+                hi(i, grid.hitch_nodes) * grid.fill_nodes + hi(j, grid.fill_nodes),
+            ];
+            for k in 0..segments {
+                let ends = |m: usize| [key(&members[m], k, 1), key(&members[m], k + 1, -1)];
+                let first = groups_lifting(ends(cell[0])[0].2.first);
+                let mixed = cell
+                    .iter()
+                    .any(|&m| ends(m).iter().any(|q| groups_lifting(q.2.first) != first));
+                if !mixed {
+                    continue;
+                }
+                for &m in &cell {
+                    let e = &members[m];
+                    for q in ends(m).into_iter().chain([key(e, k, 0), key(e, k + 1, 0)]) {
+                        if !marked[m].iter().any(|p| p.0 == q.0 && p.1 == q.1) {
+                            marked[m].push(q);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let sigma = |e: &Envelope, node: usize| node_sigma_deg(node, e.step_deg);
+    marked
+        .iter()
+        .enumerate()
+        .map(|(m, keys)| {
+            let queries: Vec<GroupQuery> = keys
+                .iter()
+                .map(|&(node, side, limits)| (sigma(&members[m], node), side, limits))
+                .collect();
+            let values = solve(m, &queries)?;
+            Ok(keys
+                .iter()
+                .zip(values)
+                .map(|(&(node, side, _), v)| (node, side, v))
+                .collect())
+        })
+        .collect()
+}
+
+impl Envelope {
+    /// The per-node minimum of envelopes on the same σ grid (β1 and β2 each; the first
+    /// lift of the member with the lowest β1). Its linear interpolation is at most each
+    /// member's at every σ, so it is conservative for all of them. Meta of the first.
+    fn pointwise_min<'a>(envelopes: impl Iterator<Item = &'a Envelope> + Clone) -> Envelope {
+        let first = envelopes.clone().next().expect("a family has members");
+        let min_of = |vals: &mut dyn Iterator<Item = NodeLimits>| -> NodeLimits {
+            let mut best: Option<NodeLimits> = None;
+            for n in vals {
+                best = Some(match best {
+                    None => n,
+                    Some(b) => NodeLimits {
+                        beta1_deg: b.beta1_deg.min(n.beta1_deg),
+                        beta2_deg: b.beta2_deg.min(n.beta2_deg),
+                        first: if n.beta1_deg < b.beta1_deg {
+                            n.first
+                        } else {
+                            b.first
+                        },
+                    },
+                });
+            }
+            best.expect("a family has members")
+        };
+        let nodes = (0..first.nodes.len())
+            .map(|k| min_of(&mut envelopes.clone().map(|e| e.nodes[k])))
+            .collect();
+        let one_sided = (0..first.one_sided.len())
+            .map(|k| OneSided {
+                limits: min_of(&mut envelopes.clone().map(|e| e.one_sided[k].limits)),
+                ..first.one_sided[k]
+            })
+            .collect();
+        let mut meta = first.meta.clone();
+        meta.state = None;
+        Envelope::assemble(meta, first.step_deg, nodes, one_sided)
+    }
+
+    /// The weighted sum (weights summing to 1) of envelopes on the same σ grid, node by
+    /// node: the lookup's linear blend of two minima. First lift of the heaviest.
+    fn blend_nodes(weighted: &[(&Envelope, f64)]) -> Envelope {
+        let (heaviest, _) = weighted
+            .iter()
+            .copied()
+            .fold(weighted[0], |a, b| if b.1 > a.1 { b } else { a });
+        let mix = |get: &dyn Fn(&Envelope) -> NodeLimits| -> NodeLimits {
+            let (mut b1, mut b2) = (0.0, 0.0);
+            for (e, w) in weighted {
+                let n = get(e);
+                b1 += w * n.beta1_deg;
+                b2 += w * n.beta2_deg;
+            }
+            NodeLimits {
+                beta1_deg: b1,
+                beta2_deg: b2,
+                first: get(heaviest).first,
+            }
+        };
+        let nodes = (0..heaviest.nodes.len())
+            .map(|k| mix(&|e: &Envelope| e.nodes[k]))
+            .collect();
+        let one_sided = (0..heaviest.one_sided.len())
+            .map(|k| OneSided {
+                limits: mix(&|e: &Envelope| e.one_sided[k].limits),
+                ..heaviest.one_sided[k]
+            })
+            .collect();
+        Envelope::assemble(heaviest.meta.clone(), heaviest.step_deg, nodes, one_sided)
+    }
+}
