@@ -48,7 +48,7 @@ fn main() {
     let env = Envelope::generate(&cfg, &EnvelopeRequest::default()).unwrap();
     let mut input = SensorInput::new(&cfg.sensors);
     let mut est = Estimator::new(EstimatorConfig::default(), &cfg.sensors);
-    let mut mon = Monitor::new(MonitorConfig::default(), vec![env], 0);
+    let mut mon = Monitor::new(MonitorConfig::default(), vec![env.into()], 0);
     // Gyro, accelerometer, inclinometer, as the daemon's SSI2/ARI/ACCS traffic.
     let lines = [
         "0CF02AE2#007D007D407D0005",

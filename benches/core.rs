@@ -15,7 +15,7 @@ fn core(c: &mut Criterion) {
     let env = Envelope::generate(&cfg, &EnvelopeRequest::default()).unwrap();
     let mut input = SensorInput::new(&cfg.sensors);
     let mut est = Estimator::new(EstimatorConfig::default(), &cfg.sensors);
-    let mut mon = Monitor::new(MonitorConfig::default(), vec![env], 0);
+    let mut mon = Monitor::new(MonitorConfig::default(), vec![env.into()], 0);
     let frames: Vec<_> = [
         "0CF02AE2#007D007D407D0005",
         "0CF02DE2#107D007DD5800005",

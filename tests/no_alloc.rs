@@ -51,7 +51,7 @@ fn per_frame_path_allocates_nothing() {
     .unwrap();
     let mut input = SensorInput::new(&cfg.sensors);
     let mut est = Estimator::new(EstimatorConfig::default(), &cfg.sensors);
-    let mut mon = Monitor::new(MonitorConfig::default(), vec![env], 0);
+    let mut mon = Monitor::new(MonitorConfig::default(), vec![env.into()], 0);
     let frames: Vec<_> = [
         "0CF029E2#00807D00807D0005", // SSI2
         "0CF02AE2#007D007D407D0005", // ARI
@@ -91,4 +91,71 @@ fn per_frame_path_allocates_nothing() {
         1,
         "the counting allocator missed an allocation"
     );
+}
+
+/// The same with the whole core (frame → status) and a stateful implement whose hitch
+/// and tank fill arrive among the frames: the family's lookup, the state flags and the
+/// safe-heading ring at the live state allocate nothing either.
+#[test]
+fn per_frame_path_with_a_stateful_implement_allocates_nothing() {
+    let sprayer = include_str!("../config/implements/mounted-sprayer.toml")
+        .replace("[payload]", "[implement.payload]");
+    let text = format!(
+        "{}\n{}\n[[implement]]\n{sprayer}",
+        include_str!("../config/rollwatch.toml"),
+        r#"
+[[sensor]]
+name = "tank-level"
+role = "fill_level"
+source_address = 0x80
+message = "tank-level"
+
+[[can_layout]]
+name = "tank-level"
+pgn = 65281
+
+[[can_layout.signal]]
+quantity = "fill_pct"
+byte_offset = 0
+bit_length = 8
+scale = 0.4
+"#
+    );
+    let cfg = rollwatch_io::config::parse(&text, std::path::Path::new("t.toml")).unwrap();
+    let mut p = rollwatch_io::replay::pipeline_for(&cfg, Some("mounted-sprayer")).unwrap();
+    let frames: Vec<_> = [
+        "0CF029E2#00807D00807D0005", // SSI2
+        "0CF02AE2#007D007D407D0005", // ARI
+        "0CF02DE2#107D007DD5800005", // ACCS
+        "18FE49F0#D007000000000001", // GBSD 2 m/s
+        "0CFE45F0#7D3FFFFFFFFFFFFF", // RHS 50 %
+        "18FF0180#C8FFFFFFFFFFFFFF", // tank 80 %
+        "0CF029E2#00807D00807D0005", // SSI2
+        "0CFE45F0#FF3FFFFFFFFFFFFF", // RHS not available
+        "09F1121C#FF725AFF7FFF7FFD", // heading
+    ]
+    .iter()
+    .map(|s| parse_frame(s.as_bytes(), 0).unwrap())
+    .collect();
+    let mut run = |n: usize, t0: i64| {
+        let mut states = 0u32;
+        for i in 0..n {
+            let mut f = frames[i % frames.len()];
+            f.t_ns = t0 + i as i64 * 2_000_000;
+            if let Some(o) = p.handle_frame(&f) {
+                states |= o.status.flags;
+                std::hint::black_box(o);
+            }
+            p.after_publish();
+        }
+        states
+    };
+    run(1000, 0);
+    ARMED.with(|a| a.set(true));
+    let seen = run(20_000, 2_000_000_000);
+    ARMED.with(|a| a.set(false));
+    let n = COUNT.with(|c| c.get());
+    assert_eq!(n, 0, "{n} allocations on the per-frame path");
+    // Both the known and the unknown hitch were judged.
+    assert_ne!(seen & rollwatch_core::estimator::flags::HITCH_UNKNOWN, 0);
 }

@@ -476,7 +476,7 @@ mod daemon_on_vcan {
             .collect();
         // Offline: the same core over the daemon's own recording (kernel timestamps).
         let c = rollwatch_io::config::load(&cfg).unwrap();
-        let envs = rollwatch_core::envelope::for_configuration(&c, c.model).unwrap();
+        let envs = rollwatch_core::envelope::implement_envelopes(&c, c.model).unwrap();
         let mut p = rollwatch_core::pipeline::Pipeline::new(&c, c.model, envs, 0);
         let text = std::fs::read_to_string(&rec).unwrap();
         let mut want = vec![];

@@ -52,7 +52,7 @@ fn daemon(cfg: &Path, source: &str, extra: &[&str]) -> Child {
 
 fn offline(cfg: &Path, log: &Path) -> Vec<StabilityStatus> {
     let cfg = rollwatch_io::config::load(cfg).unwrap();
-    let envs = rollwatch_core::envelope::for_configuration(&cfg, cfg.model).unwrap();
+    let envs = rollwatch_core::envelope::implement_envelopes(&cfg, cfg.model).unwrap();
     let mut p = Pipeline::new(&cfg, cfg.model, envs, 0);
     let mut r = LogReader::new(std::io::BufReader::new(std::fs::File::open(log).unwrap()));
     let mut out = vec![];
@@ -423,7 +423,7 @@ fn python_subscriber_with_the_official_bindings_receives_the_status() {
     assert!(
         lines
             .iter()
-            .all(|l| l.contains(" OK beta=12.000") && l.ends_with("version=2")),
+            .all(|l| l.contains(" OK beta=12.000") && l.ends_with("hitch=nan% fill=nan% version=3")),
         "{out}"
     );
     unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };

@@ -26,6 +26,7 @@ mod estimator;
 mod first_hour;
 mod fuzz_inputs;
 mod heartbeats;
+mod implement_state;
 mod integrity;
 mod model_c;
 mod monitor;

@@ -30,7 +30,11 @@ fn envelopes() -> Vec<Envelope> {
 }
 
 fn monitor() -> Monitor {
-    Monitor::new(MonitorConfig::default(), envelopes(), 0)
+    Monitor::new(
+        MonitorConfig::default(),
+        envelopes().into_iter().map(Into::into).collect(),
+        0,
+    )
 }
 
 /// An estimate with the same terrain and effective slope.
@@ -54,6 +58,9 @@ fn est2(t_ns: i64, ter: (f64, f64), eff: (f64, f64)) -> Estimate {
         aspect_deg: None,
         speed_mps: None,
         yaw_rate_dps: None,
+        rear_hitch_pct: None,
+        front_hitch_pct: None,
+        fill_pct: None,
         flags: 0,
     }
 }
@@ -62,7 +69,7 @@ fn est2(t_ns: i64, ter: (f64, f64), eff: (f64, f64)) -> Estimate {
 fn levels_follow_the_ratio_to_first_wheel_lift() {
     // Model B, σ = 90°: β1 = 27.26°.
     let mut m = monitor();
-    let b1 = m.active().limits_at(90.0).beta1_deg;
+    let b1 = m.active().limits_at(90.0, Default::default()).beta1_deg;
     for (beta, want) in [
         (5.0, Level::Ok),
         (0.65 * b1, Level::Caution),
@@ -83,7 +90,7 @@ fn levels_follow_the_ratio_to_first_wheel_lift() {
 #[test]
 fn raising_is_immediate_lowering_needs_hysteresis_and_hold_time() {
     let mut m = monitor();
-    let b1 = m.active().limits_at(90.0).beta1_deg;
+    let b1 = m.active().limits_at(90.0, Default::default()).beta1_deg;
     assert_eq!(
         m.handle_estimate(&est(0, 0.85 * b1, 90.0), 0).level,
         Level::Warning
@@ -186,7 +193,7 @@ fn centripetal_relief_is_not_trusted() {
 fn time_to_limit_from_the_closing_rate() {
     let mut m = monitor();
     // β rising 2°/s at σ = 90° from 5°.
-    let b1 = m.active().limits_at(90.0).beta1_deg;
+    let b1 = m.active().limits_at(90.0, Default::default()).beta1_deg;
     let mut a = *m.assessment();
     for k in 0..300 {
         let t = k * 10 * MS;
@@ -283,6 +290,9 @@ fn no_estimate_is_fault_never_ok() {
         aspect_deg: None,
         speed_mps: None,
         yaw_rate_dps: None,
+        rear_hitch_pct: None,
+        front_hitch_pct: None,
+        fill_pct: None,
         flags: flags::NO_TERRAIN,
     };
     assert_eq!(m.handle_estimate(&blind, 0).level, Level::Fault);

@@ -35,6 +35,24 @@ pub(crate) fn check_config(flag: Option<&Path>) -> Result<(), Failure> {
             m.cg_y_m,
             m.cg_height_m
         );
+        // A stateful implement: the other end of its states too.
+        if let Some(i) = imp.filter(|i| i.is_stateful()) {
+            let full = rollwatch_core::vehicle::ImplementState {
+                hitch_pct: 100.0,
+                fill_pct: 100.0,
+            };
+            let m = MassProperties::combine_at(&cfg.tractor, Some(i), full);
+            let what = match (i.lift, i.payload) {
+                (Some(l), Some(_)) => format!("{} hitch raised, payload full", l.hitch.name()),
+                (Some(l), None) => format!("{} hitch raised", l.hitch.name()),
+                _ => "payload full".to_string(),
+            };
+            let _ = writeln!(
+                out,
+                "  {:<12} mass {:.0} kg, CG {:.3} m ahead of the rear axle, {:+.3} m left, {:.3} m high ({what})",
+                "", m.mass_kg, m.cg_x_m, m.cg_y_m, m.cg_height_m
+            );
+        }
     }
     let _ = writeln!(out, "sensors:");
     for s in &cfg.sensors {
@@ -47,6 +65,9 @@ pub(crate) fn check_config(flag: Option<&Path>) -> Result<(), Failure> {
             s.source_address,
             s.layout.pgn()
         );
+    }
+    for w in rollwatch_io::config::warnings(&cfg) {
+        let _ = writeln!(out, "warning: {w}");
     }
     Ok(())
 }

@@ -33,6 +33,9 @@ pub struct EstimatorConfig {
     pub imu_timeout_ns: i64,
     pub speed_timeout_ns: i64,
     pub heading_timeout_ns: i64,
+    /// Hitch positions (ISOBUS sends them at 10 Hz) and tank fills.
+    pub hitch_timeout_ns: i64,
+    pub fill_timeout_ns: i64,
     /// Mahony proportional and integral gains (rad/s per rad of error, 1/s²).
     pub mahony_kp: f64,
     pub mahony_ki: f64,
@@ -58,6 +61,8 @@ impl Default for EstimatorConfig {
             imu_timeout_ns: 200_000_000,
             speed_timeout_ns: 1_000_000_000,
             heading_timeout_ns: 2_000_000_000,
+            hitch_timeout_ns: 1_000_000_000,
+            fill_timeout_ns: 3_000_000_000,
             mahony_kp: 0.5,
             mahony_ki: 0.05,
             startup_ns: 2_000_000_000,
@@ -88,6 +93,12 @@ pub mod flags {
     pub const SIGMA_UNDEFINED: u32 = 1 << 7;
     /// The IMU accelerometer correction is suspended (|f| far from g).
     pub const ACCEL_REJECTED: u32 = 1 << 8;
+    /// Set by the monitor: the active implement rides on a hitch whose position is not
+    /// known (no sensor, stale, not available): its worst position is assumed.
+    pub const HITCH_UNKNOWN: u32 = 1 << 9;
+    /// Set by the monitor: the active implement's payload fill is not known: its worst
+    /// fill is assumed.
+    pub const FILL_UNKNOWN: u32 = 1 << 10;
 }
 
 /// A slope and orientation, degrees.
@@ -133,7 +144,19 @@ pub struct Estimate {
     pub speed_mps: Option<f64>,
     /// About body +z (positive: turning left).
     pub yaw_rate_dps: Option<f64>,
+    /// Fresh hitch positions, 0–100 % (`None`: no sensor, stale, not available).
+    pub rear_hitch_pct: Option<f64>,
+    pub front_hitch_pct: Option<f64>,
+    /// Fresh payload fill, 0–100 %.
+    pub fill_pct: Option<f64>,
     pub flags: u32,
+}
+
+/// A position or fill in 0–100 % (half a percent of slack for a sender's rounding, then
+/// clamped); anything else is not a value.
+fn percentage(v: Option<f64>) -> Option<f64> {
+    v.filter(|p| (-0.5..=100.5).contains(p))
+        .map(|p| p.clamp(0.0, 100.0))
 }
 
 /// Two cascaded first-order low-pass poles; handles irregular sample times.
@@ -268,6 +291,11 @@ pub struct Estimator {
     kinematic: Vector3<f64>,
     heading_deg: f64,
     heading_t_ns: Option<i64>,
+    /// Implement state: the last valid value and when; a reading without one (not
+    /// available, error, out of range) forgets it at once.
+    rear_hitch: Option<(i64, f64)>,
+    front_hitch: Option<(i64, f64)>,
+    fill: Option<(i64, f64)>,
     last_t_ns: i64,
 }
 
@@ -319,6 +347,9 @@ impl Estimator {
             kinematic: Vector3::zeros(),
             heading_deg: 0.0,
             heading_t_ns: None,
+            rear_hitch: None,
+            front_hitch: None,
+            fill: None,
             last_t_ns: 0,
         }
     }
@@ -454,6 +485,19 @@ impl Estimator {
                 self.heading_deg = crate::math::rem_euclid(h, 360.0);
                 self.heading_t_ns = Some(t);
             }
+            Reading::Hitch {
+                position_pct,
+                front,
+                ..
+            } => {
+                let slot = if front {
+                    &mut self.front_hitch
+                } else {
+                    &mut self.rear_hitch
+                };
+                *slot = percentage(position_pct).map(|p| (t, p));
+            }
+            Reading::FillLevel { pct } => self.fill = percentage(pct).map(|p| (t, p)),
             // Readings with a missing component carry nothing usable; the input stage
             // counted why.
             _ => {}
@@ -560,7 +604,14 @@ impl Estimator {
             }
             _ => None,
         };
+        let state = |v: Option<(i64, f64)>, timeout: i64| {
+            v.filter(|&(t, _)| Self::fresh(Some(t), now_ns, timeout))
+                .map(|(_, p)| p)
+        };
         Estimate {
+            rear_hitch_pct: state(self.rear_hitch, c.hitch_timeout_ns),
+            front_hitch_pct: state(self.front_hitch, c.hitch_timeout_ns),
+            fill_pct: state(self.fill, c.fill_timeout_ns),
             t_ns: self.last_t_ns,
             terrain,
             terrain_age_ns: age,

@@ -13,8 +13,9 @@ use crate::math::Float as _;
 use alloc::vec;
 use alloc::vec::Vec;
 
-use crate::envelope::Envelope;
+use crate::envelope::{ImplementEnvelope, KnownState};
 use crate::estimator::{Estimate, flags};
+use crate::vehicle::HitchSide;
 
 /// Warning levels, in increasing order of danger; `Fault` stands apart: the monitor is
 /// blind and says so.
@@ -118,7 +119,11 @@ pub struct Assessment {
     pub aspect_deg: f64,
     pub speed_mps: f64,
     pub yaw_rate_dps: f64,
-    /// Estimator flags.
+    /// The hitch position (the active implement's hitch, else the rear one) and the
+    /// payload fill the envelope was looked up at, %; NaN when unknown.
+    pub hitch_pct: f64,
+    pub fill_pct: f64,
+    /// Estimator flags, and the monitor's own (HITCH_UNKNOWN, FILL_UNKNOWN).
     pub flags: u32,
     /// Index of the active envelope.
     pub envelope: u8,
@@ -148,6 +153,8 @@ impl Assessment {
             aspect_deg: nan,
             speed_mps: nan,
             yaw_rate_dps: nan,
+            hitch_pct: nan,
+            fill_pct: nan,
             flags,
             envelope,
         }
@@ -158,7 +165,7 @@ impl Assessment {
 #[derive(Debug, Clone)]
 pub struct Monitor {
     cfg: MonitorConfig,
-    envelopes: Vec<Envelope>,
+    envelopes: Vec<ImplementEnvelope>,
     /// The implement index of `envelopes[0]`: 0 when it holds every implement's, the
     /// active one's when it holds only that ([`Monitor::with_one`]).
     first: usize,
@@ -176,6 +183,8 @@ pub struct Monitor {
     ring_valid: bool,
     /// A refresh that [`Monitor::assess`] left for [`Monitor::refresh_ring`].
     pending_ring: Option<PendingRing>,
+    /// What the last assessment knew of the active implement's state.
+    state: KnownState,
 }
 
 /// What a deferred safe-heading ring is computed from: the terrain and envelope of the
@@ -185,6 +194,7 @@ struct PendingRing {
     beta_deg: f64,
     sigma_deg: f64,
     envelope: usize,
+    state: KnownState,
 }
 
 /// The safe-heading ring is recomputed at most this often (display rate).
@@ -222,7 +232,7 @@ fn level_of(cfg: &MonitorConfig, ratio: f64, margin: f64, ttl: f64, relax: bool)
 impl Monitor {
     /// `envelopes`: one per implement configuration, precomputed at start-up; `active`
     /// indexes it. Panics on an empty list (a monitor without an envelope is a bug).
-    pub fn new(cfg: MonitorConfig, envelopes: Vec<Envelope>, active: usize) -> Monitor {
+    pub fn new(cfg: MonitorConfig, envelopes: Vec<ImplementEnvelope>, active: usize) -> Monitor {
         assert!(
             !envelopes.is_empty(),
             "the monitor needs at least one envelope"
@@ -241,12 +251,13 @@ impl Monitor {
             ring: 0,
             ring_valid: false,
             pending_ring: None,
+            state: KnownState::default(),
         }
     }
 
     /// A monitor that holds only the envelope of implement `index` (an offline replay,
     /// which cannot switch: the others are not generated). Its statuses name `index`.
-    pub fn with_one(cfg: MonitorConfig, envelope: Envelope, index: usize) -> Monitor {
+    pub fn with_one(cfg: MonitorConfig, envelope: ImplementEnvelope, index: usize) -> Monitor {
         let mut m = Monitor::new(cfg, vec![envelope], 0);
         m.first = index;
         m.current = Assessment::blind(0, flags::NO_TERRAIN, index as u8);
@@ -284,17 +295,23 @@ impl Monitor {
         self.first + self.active
     }
 
-    pub fn active(&self) -> &Envelope {
+    pub fn active(&self) -> &ImplementEnvelope {
         &self.envelopes[self.active]
     }
 
-    pub fn envelopes(&self) -> &[Envelope] {
+    pub fn envelopes(&self) -> &[ImplementEnvelope] {
         &self.envelopes
     }
 
     /// The assessment of a blind monitor (FAULT, no values).
     pub fn blind_assessment() -> Assessment {
         Assessment::blind(0, flags::NO_TERRAIN, 0)
+    }
+
+    /// What the last assessment knew of the active implement's state (its envelope
+    /// was looked up there).
+    pub fn state(&self) -> KnownState {
+        self.state
     }
 
     pub fn assessment(&self) -> &Assessment {
@@ -321,9 +338,14 @@ impl Monitor {
     /// ring it has not computed.
     pub fn assess(&mut self, e: &Estimate, now_ns: i64) -> &Assessment {
         let env = &self.envelopes[self.active];
+        let (state, hitch_pct, state_flags) = implement_state(env, e);
+        self.state = state;
         let (Some(ter), Some(eff)) = (e.terrain, e.effective) else {
             // Blind: FAULT at once, never a stale OK.
-            self.current = Assessment::blind(now_ns, e.flags, self.active_index() as u8);
+            self.current =
+                Assessment::blind(now_ns, e.flags | state_flags, self.active_index() as u8);
+            self.current.hitch_pct = hitch_pct;
+            self.current.fill_pct = state.fill_pct.unwrap_or(f64::NAN);
             self.lower_since_ns = None;
             self.prev_margin = None;
             self.rate_dps = 0.0;
@@ -336,10 +358,10 @@ impl Monitor {
         // σ undefined (nearly level): the most conservative orientation.
         let lookup = |sigma: f64| {
             if sigma.is_finite() {
-                let l = env.limits_at(sigma);
+                let l = env.limits_at(sigma, state);
                 (l.beta1_deg, l.beta2_deg)
             } else {
-                (env.min_beta1().beta_deg, env.min_beta2().beta_deg)
+                env.minima(state)
             }
         };
         let (b1_eff, b2_eff) = lookup(eff.sigma_deg);
@@ -399,6 +421,7 @@ impl Monitor {
                     beta_deg: ter.beta_deg,
                     sigma_deg: ter.sigma_deg,
                     envelope: self.active,
+                    state,
                 };
                 if self.ring_valid {
                     self.pending_ring = Some(pending);
@@ -441,7 +464,9 @@ impl Monitor {
             aspect_deg: e.aspect_deg.unwrap_or(f64::NAN),
             speed_mps: e.speed_mps.unwrap_or(f64::NAN),
             yaw_rate_dps: e.yaw_rate_dps.unwrap_or(f64::NAN),
-            flags: e.flags,
+            hitch_pct,
+            fill_pct: state.fill_pct.unwrap_or(f64::NAN),
+            flags: e.flags | state_flags,
             envelope: self.active_index() as u8,
         };
         &self.current
@@ -466,7 +491,9 @@ impl Monitor {
         let env = &self.envelopes[p.envelope];
         let mut ring = 0u128;
         for k in 0..SECTORS {
-            let b1 = env.limits_at(p.sigma_deg + 5.0 * k as f64).beta1_deg;
+            let b1 = env
+                .limits_at(p.sigma_deg + 5.0 * k as f64, p.state)
+                .beta1_deg;
             if level_of(
                 &self.cfg,
                 p.beta_deg / b1,
@@ -480,4 +507,31 @@ impl Monitor {
         }
         ring
     }
+}
+
+/// What is known of the active implement's state, the hitch position to report (its
+/// own hitch's, else the rear one), and the flags for what its envelope needs but is
+/// not known.
+fn implement_state(env: &ImplementEnvelope, e: &Estimate) -> (KnownState, f64, u32) {
+    let (hitch, payload) = match env {
+        ImplementEnvelope::Rigid(_) => (None, false),
+        ImplementEnvelope::Stateful { hitch, payload, .. } => (*hitch, *payload),
+    };
+    let hitch_pct = match hitch {
+        Some(HitchSide::Front) => e.front_hitch_pct,
+        Some(HitchSide::Rear) => e.rear_hitch_pct,
+        None => e.rear_hitch_pct.or(e.front_hitch_pct),
+    };
+    let mut fl = 0;
+    if hitch.is_some() && hitch_pct.is_none() {
+        fl |= flags::HITCH_UNKNOWN;
+    }
+    if payload && e.fill_pct.is_none() {
+        fl |= flags::FILL_UNKNOWN;
+    }
+    let state = KnownState {
+        hitch_pct: if hitch.is_some() { hitch_pct } else { None },
+        fill_pct: e.fill_pct,
+    };
+    (state, hitch_pct.unwrap_or(f64::NAN), fl)
 }

@@ -3,6 +3,8 @@
 //! `handle_timeout(now)` passes "now" in and `poll_timeout()` says when it wants it; nothing allocates per frame. Same input, same statuses — which is
 //! why an offline replay of the daemon's own recording reproduces its output exactly.
 
+#[cfg(not(any(test, feature = "std")))]
+use crate::math::Float as _;
 use alloc::vec::Vec;
 
 use core::time::Duration;
@@ -10,12 +12,15 @@ use core::time::Duration;
 use crate::can::frame::Frame;
 use crate::can::input::{InputCounters, MAX_SENSORS, SensorCounters, SensorInput};
 use crate::can::profile::SensorProfile;
-use crate::envelope::Envelope;
+use crate::envelope::{Envelope, ImplementEnvelope, KnownState};
 use crate::estimator::{Estimator, EstimatorConfig};
 use crate::monitor::{Level, Monitor, MonitorConfig};
 use crate::status::{StabilityStatus, daemon_flags};
 use crate::time::Timestamp;
 use crate::vehicle::{ModelKind, VehicleConfig};
+
+/// The resolution of the implement state a drawn envelope is sent for, %.
+pub const DRAWN_STATE_STEP_PCT: f64 = 2.0;
 
 /// What one step produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,11 +50,12 @@ pub struct Pipeline {
 }
 
 impl Pipeline {
-    /// `envelopes`: index 0 the bare tractor, then one per `[[implement]]`, in order.
+    /// `envelopes`: index 0 the bare tractor, then one per `[[implement]]`, in order
+    /// (`envelope::implement_envelopes`).
     pub fn new(
         cfg: &VehicleConfig,
         model: ModelKind,
-        envelopes: Vec<Envelope>,
+        envelopes: Vec<ImplementEnvelope>,
         active: usize,
     ) -> Pipeline {
         let monitor = Monitor::new(MonitorConfig::default(), envelopes, active);
@@ -76,7 +82,7 @@ impl Pipeline {
     pub fn with_one_envelope(
         cfg: &VehicleConfig,
         model: ModelKind,
-        envelope: Envelope,
+        envelope: ImplementEnvelope,
         index: usize,
     ) -> Pipeline {
         let monitor = Monitor::with_one(MonitorConfig::default(), envelope, index);
@@ -103,9 +109,32 @@ impl Pipeline {
         self.monitor.set_active(index)
     }
 
-    /// The envelope in use.
-    pub fn active_envelope(&self) -> &Envelope {
+    /// The envelope (or family) in use.
+    pub fn active_envelope(&self) -> &ImplementEnvelope {
         self.monitor.active()
+    }
+
+    /// The active implement's state as a client draws it: the last assessment's, each
+    /// part rounded to [`DRAWN_STATE_STEP_PCT`] (`Default` for a rigid implement). The
+    /// daemon re-sends [`Pipeline::drawn_envelope`] when it changes.
+    pub fn drawn_state(&self) -> KnownState {
+        match self.monitor.active() {
+            ImplementEnvelope::Rigid(_) => KnownState::default(),
+            ImplementEnvelope::Stateful { .. } => {
+                let s = self.monitor.state();
+                let round = |p: f64| (p / DRAWN_STATE_STEP_PCT).round() * DRAWN_STATE_STEP_PCT;
+                KnownState {
+                    hitch_pct: s.hitch_pct.map(round),
+                    fill_pct: s.fill_pct.map(round),
+                }
+            }
+        }
+    }
+
+    /// The active implement's envelope at [`Pipeline::drawn_state`], for clients that
+    /// draw it. Allocates for a stateful implement: after publishing, not per frame.
+    pub fn drawn_envelope(&self) -> alloc::borrow::Cow<'_, Envelope> {
+        self.monitor.active().envelope_at(self.drawn_state())
     }
 
     /// How many envelopes it holds (one per implement it can switch to).

@@ -11,9 +11,9 @@ use crate::monitor::{Assessment, Level};
 use crate::vehicle::ModelKind;
 
 /// Layout version carried in every sample.
-pub const STATUS_VERSION: u32 = 2;
+pub const STATUS_VERSION: u32 = 3;
 /// The iceoryx2 type name (openers are matched on it, its size and alignment).
-pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v2";
+pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v3";
 
 /// Daemon-level flags, above the estimator's (`estimator::flags`, bits 0..15).
 pub mod daemon_flags {
@@ -74,6 +74,12 @@ pub struct StabilityStatus {
     /// Bit k: turning k·5° clockwise would be WARNING or worse (72 bits in 3 words).
     pub unsafe_sectors: [u32; 3],
     pub _pad1: u32,
+    /// The hitch position the envelope was looked up at (the active implement's hitch,
+    /// else the rear one), 0 % lowered to 100 % raised; NaN when unknown (v3).
+    pub hitch_pct: f64,
+    /// The active implement's payload fill, 0 % empty to 100 % full; NaN when unknown
+    /// or when it has no payload (v3).
+    pub fill_pct: f64,
 }
 
 impl StabilityStatus {
@@ -125,6 +131,8 @@ impl StabilityStatus {
             },
             unsafe_sectors: [s as u32, (s >> 32) as u32, (s >> 64) as u32],
             _pad1: 0,
+            hitch_pct: a.hitch_pct,
+            fill_pct: a.fill_pct,
         }
     }
 
@@ -159,6 +167,8 @@ impl StabilityStatus {
         within("margin1_deg", self.margin1_deg, -180.0, 90.0)?;
         within("margin2_deg", self.margin2_deg, -180.0, 90.0)?;
         within("heading_deg", self.heading_deg, 0.0, 360.0)?;
+        within("hitch_pct", self.hitch_pct, 0.0, 100.0)?;
+        within("fill_pct", self.fill_pct, 0.0, 100.0)?;
         if self.time_to_limit_s.is_finite() && self.time_to_limit_s < 0.0 {
             return Err(format!(
                 "time_to_limit_s = {}: negative",
@@ -189,7 +199,7 @@ pub fn time_to_limit_words(t_s: f64) -> String {
 }
 
 /// Names of [`StabilityStatus::values`], in order (units in the names).
-pub const VALUE_NAMES: [&str; 14] = [
+pub const VALUE_NAMES: [&str; 16] = [
     "beta_deg",
     "sigma_deg",
     "beta_eff_deg",
@@ -204,6 +214,8 @@ pub const VALUE_NAMES: [&str; 14] = [
     "aspect_deg",
     "speed_mps",
     "yaw_rate_dps",
+    "hitch_pct",
+    "fill_pct",
 ];
 
 /// Flag bits in words, as tools and the display show them.
@@ -214,7 +226,7 @@ pub fn flag_words(flags: u32) -> Vec<&'static str> {
 /// [`flag_words`] without a `Vec` (per status in a timeline).
 pub fn flag_word_iter(flags: u32) -> impl Iterator<Item = &'static str> {
     use crate::estimator::flags as ef;
-    const NAMES: [(u32, &str); 11] = [
+    const NAMES: [(u32, &str); 13] = [
         (ef::STALE_INCLINATION, "NO INCLINOMETER DATA"),
         (ef::STALE_IMU, "NO IMU DATA"),
         (ef::NO_TERRAIN, "NO SLOPE DATA"),
@@ -225,6 +237,8 @@ pub fn flag_word_iter(flags: u32) -> impl Iterator<Item = &'static str> {
         (ef::NO_YAW_RATE, "NO YAW RATE"),
         (ef::SIGMA_UNDEFINED, "LEVEL GROUND"),
         (ef::ACCEL_REJECTED, "ACCELEROMETER REJECTED"),
+        (ef::HITCH_UNKNOWN, "HITCH UNKNOWN"),
+        (ef::FILL_UNKNOWN, "FILL UNKNOWN"),
         (daemon_flags::HEARTBEAT, "HEARTBEAT"),
     ];
     NAMES
@@ -235,7 +249,7 @@ pub fn flag_word_iter(flags: u32) -> impl Iterator<Item = &'static str> {
 
 impl StabilityStatus {
     /// The numeric fields, in [`VALUE_NAMES`] order.
-    pub fn values(&self) -> [f64; 14] {
+    pub fn values(&self) -> [f64; 16] {
         [
             self.beta_deg,
             self.sigma_deg,
@@ -251,6 +265,8 @@ impl StabilityStatus {
             self.aspect_deg,
             self.speed_mps,
             self.yaw_rate_dps,
+            self.hitch_pct,
+            self.fill_pct,
         ]
     }
 }
@@ -304,5 +320,7 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
         f!(data_age_ms),
         f!(unsafe_sectors),
         f!(_pad1),
+        f!(hitch_pct),
+        f!(fill_pct),
     ]
 }

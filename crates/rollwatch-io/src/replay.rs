@@ -148,7 +148,7 @@ pub fn pipeline_for(
     let name = active
         .checked_sub(1)
         .map(|i| cfg.implements[i].name.as_str());
-    let env = rollwatch_core::envelope::for_implement(cfg, cfg.model, name)?;
+    let env = rollwatch_core::envelope::ImplementEnvelope::for_implement(cfg, cfg.model, name)?;
     Ok(Pipeline::with_one_envelope(cfg, cfg.model, env, active))
 }
 

@@ -84,7 +84,10 @@ pub fn run(
                 None
             }
         });
-    let envelopes = rollwatch_core::envelope::for_configuration(cfg, cfg.model)
+    for w in rollwatch_io::config::warnings(cfg) {
+        tracing::warn!("{w}");
+    }
+    let envelopes = rollwatch_core::envelope::implement_envelopes(cfg, cfg.model)
         .map_err(|e| DaemonError::Failed(e.to_string()))?;
     let active = starting_implement(cfg, state.as_ref());
     let policy = SwitchPolicy::new(
@@ -100,7 +103,8 @@ pub fn run(
         tracing::info!("stop requested during start-up");
         return Ok(());
     }
-    let envelope_blob = pipeline.active_envelope().to_cbor();
+    let envelope_blob = pipeline.drawn_envelope().to_cbor();
+    let mut drawn_state = pipeline.drawn_state();
 
     let ice = rollwatch_ipc::services::iceoryx2_config(settings)?;
     rollwatch_ipc::services::warn_if_shared(&ice);
@@ -301,6 +305,14 @@ pub fn run(
         }
         if let Some(r) = recorder.as_mut() {
             r.flush(false);
+        }
+        // A stateful implement's hitch or fill moved (or became known or unknown): the
+        // clients' drawing follows, from here, off the frame path (it allocates).
+        if pipeline.drawn_state() != drawn_state {
+            drawn_state = pipeline.drawn_state();
+            if let Err(e) = services.send_envelope(&pipeline.drawn_envelope().to_cbor()) {
+                tracing::warn!(error = %e, "envelope of the implement state not sent");
+            }
         }
         // The control socket and the read-only requests: a person waits for them, not
         // the frames; every CONTROL_EVERY is soon enough and costs the loop little —

@@ -194,7 +194,7 @@ impl Switcher<'_> {
             persisted = self.state.is_some(),
             "active implement switched"
         );
-        if let Err(e) = services.send_envelope(&pipeline.active_envelope().to_cbor()) {
+        if let Err(e) = services.send_envelope(&pipeline.drawn_envelope().to_cbor()) {
             tracing::warn!(error = %e, "envelope not republished");
         }
         let _ = services

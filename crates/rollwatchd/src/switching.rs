@@ -14,7 +14,7 @@
 //!   or below the active one at every orientation (β1 and β2), which is always allowed (it
 //!   can only warn earlier). With no speed known the switch is allowed (and logged as such).
 
-use rollwatch_core::envelope::Envelope;
+use rollwatch_core::envelope::ImplementEnvelope;
 
 /// Who asks, as the kernel reports it for the connection (SO_PEERCRED, SO_PEERGROUPS).
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -60,7 +60,7 @@ impl SwitchPolicy {
         admin_group: &str,
         admin_gid: Option<u32>,
         min_interval_ns: i64,
-        envelopes: &[Envelope],
+        envelopes: &[ImplementEnvelope],
     ) -> SwitchPolicy {
         let tighter = envelopes
             .iter()
@@ -147,9 +147,15 @@ impl SwitchPolicy {
     }
 }
 
-/// `a` at or below `b` at every grid node and one-sided limit (same grid).
-fn at_or_below(a: &Envelope, b: &Envelope) -> bool {
+/// `a` at or below `b` at every grid node and one-sided limit (same grid). A stateful
+/// implement's limits move with its state, so neither side of a comparison can be one:
+/// switching to or from it on the move is refused (implements are hitched at a
+/// standstill).
+fn at_or_below(a: &ImplementEnvelope, b: &ImplementEnvelope) -> bool {
     const EPS: f64 = 1e-9;
+    let (ImplementEnvelope::Rigid(a), ImplementEnvelope::Rigid(b)) = (a, b) else {
+        return false;
+    };
     a.step_deg() == b.step_deg()
         && a.nodes().zip(b.nodes()).all(|((_, x), (_, y))| {
             x.beta1_deg <= y.beta1_deg + EPS && x.beta2_deg <= y.beta2_deg + EPS
@@ -160,13 +166,13 @@ fn at_or_below(a: &Envelope, b: &Envelope) -> bool {
 mod tests {
     use super::*;
 
-    fn envelopes() -> Vec<Envelope> {
+    fn envelopes() -> Vec<ImplementEnvelope> {
         let cfg = rollwatch_io::config::load(std::path::Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../config/rollwatch.toml"
         )))
         .unwrap();
-        rollwatch_core::envelope::for_configuration(&cfg, cfg.model).unwrap()
+        rollwatch_core::envelope::implement_envelopes(&cfg, cfg.model).unwrap()
     }
 
     fn peer(uid: u32, gid: u32, groups: &[u32]) -> Peer {
@@ -257,7 +263,7 @@ mod tests {
     /// tighter everywhere. (With deformable tyres, model B, the heavier tractor sinks
     /// more and some β2 fall by up to 2.6°: which is why the rule compares the envelopes
     /// node by node rather than trusting intuition.)
-    fn with_ballast() -> Vec<Envelope> {
+    fn with_ballast() -> Vec<ImplementEnvelope> {
         let text = include_str!("../../../config/rollwatch.toml")
             .replacen("model = \"B\"", "model = \"A\"", 1)
             .replacen(
@@ -267,7 +273,7 @@ mod tests {
             1,
         );
         let cfg = rollwatch_io::config::parse(&text, std::path::Path::new("ballast.toml")).unwrap();
-        rollwatch_core::envelope::for_configuration(&cfg, cfg.model).unwrap()
+        rollwatch_core::envelope::implement_envelopes(&cfg, cfg.model).unwrap()
     }
 
     #[test]

@@ -69,6 +69,31 @@ pub fn vessel_heading(sa: u8, heading_deg: f64, t_ns: i64) -> Frame {
     Frame::data(id(2, 127250, sa), true, &d, t_ns).expect("valid frame")
 }
 
+/// ISOBUS rear (65093) or front (65094) hitch status: position 0–100 % (0.4 %/bit), in
+/// work below 50 %; `None`: position "not available".
+pub fn hitch(sa: u8, front: bool, position_pct: Option<f64>, t_ns: i64) -> Frame {
+    let pgn = if front { 65094 } else { 65093 };
+    let (raw, in_work) = match position_pct {
+        Some(p) => (
+            j1939_raw(p.clamp(0.0, 100.0), 0.4, 0.0, 250) as u8,
+            p < 50.0,
+        ),
+        None => (0xFF, false),
+    };
+    // Byte 2: bits 7–8 in work (01) or out of work (00), the rest not available.
+    let d = [
+        raw,
+        0x3F | (u8::from(in_work) << 6),
+        0xFF,
+        0xFF,
+        0xFF,
+        0xFF,
+        0xFF,
+        0xFF,
+    ];
+    Frame::data(id(3, pgn, sa), true, &d, t_ns).expect("valid frame")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

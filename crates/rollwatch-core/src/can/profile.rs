@@ -22,16 +22,20 @@ pub enum Role {
     Heading,
     Speed,
     Hitch,
+    /// The fill of an implement's tank or hopper, 0–100 % (a `[[can_layout]]`: tank
+    /// level sensors are proprietary).
+    FillLevel,
 }
 
 impl Role {
-    pub const ALL: [Role; 6] = [
+    pub const ALL: [Role; 7] = [
         Role::Inclination,
         Role::Acceleration,
         Role::AngularRate,
         Role::Heading,
         Role::Speed,
         Role::Hitch,
+        Role::FillLevel,
     ];
 
     pub fn name(self) -> &'static str {
@@ -42,6 +46,7 @@ impl Role {
             Role::Heading => "heading",
             Role::Speed => "speed",
             Role::Hitch => "hitch",
+            Role::FillLevel => "fill_level",
         }
     }
 
@@ -59,6 +64,7 @@ impl Role {
             Role::Heading => &[M::VesselHeading, M::Vds, M::CogSog],
             Role::Speed => &[M::WheelSpeed, M::GroundSpeed, M::Ccvs1, M::Vds, M::CogSog],
             Role::Hitch => &[M::RearHitch, M::FrontHitch],
+            Role::FillLevel => &[],
         }
     }
 
@@ -72,6 +78,7 @@ impl Role {
             Role::Heading => &[Q::HeadingDeg],
             Role::Speed => &[Q::SpeedMps],
             Role::Hitch => &[Q::PositionPct],
+            Role::FillLevel => &[Q::FillPct],
         }
     }
 }
@@ -91,10 +98,11 @@ pub enum Quantity {
     HeadingDeg,
     SpeedMps,
     PositionPct,
+    FillPct,
 }
 
 impl Quantity {
-    pub const ALL: [Quantity; 11] = [
+    pub const ALL: [Quantity; 12] = [
         Quantity::PitchDeg,
         Quantity::RollDeg,
         Quantity::XMps2,
@@ -106,6 +114,7 @@ impl Quantity {
         Quantity::HeadingDeg,
         Quantity::SpeedMps,
         Quantity::PositionPct,
+        Quantity::FillPct,
     ];
 
     pub fn name(self) -> &'static str {
@@ -121,6 +130,7 @@ impl Quantity {
             Quantity::HeadingDeg => "heading_deg",
             Quantity::SpeedMps => "speed_mps",
             Quantity::PositionPct => "position_pct",
+            Quantity::FillPct => "fill_pct",
         }
     }
 
@@ -362,6 +372,13 @@ pub struct SensorProfile {
     pub inclination_reference: InclinationReference,
 }
 
+impl SensorProfile {
+    /// A hitch sensor of the front hitch (FHS); every other hitch sensor reads the rear.
+    pub fn is_front_hitch(&self) -> bool {
+        matches!(self.layout, Layout::Builtin(MessageKind::FrontHitch))
+    }
+}
+
 /// A sensor's reading in the body frame, with validity. `None` fields were not
 /// available, in error, missing from the frame, or flagged unusable by their FOM.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -396,8 +413,15 @@ pub enum Reading {
         forward: Option<bool>,
     },
     Hitch {
+        /// 0 % fully lowered, 100 % fully raised.
         position_pct: Option<f64>,
         in_work: Option<bool>,
+        /// The front hitch (FHS); else the rear one (RHS, and every `[[can_layout]]`).
+        front: bool,
+    },
+    FillLevel {
+        /// 0 % empty, 100 % full.
+        pct: Option<f64>,
     },
 }
 
@@ -546,6 +570,7 @@ impl SensorProfile {
                     super::signal::State2::Off => Some(false),
                     _ => None,
                 }),
+                front: matches!(m, Message::FrontHitch(_)),
             },
             // Configuration validation pairs roles with compatible messages.
             _ => return None,
@@ -609,6 +634,10 @@ impl SensorProfile {
             Role::Hitch => Reading::Hitch {
                 position_pct: get(Quantity::PositionPct),
                 in_work: None,
+                front: false,
+            },
+            Role::FillLevel => Reading::FillLevel {
+                pct: get(Quantity::FillPct),
             },
         })
     }

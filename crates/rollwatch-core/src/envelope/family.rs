@@ -17,7 +17,7 @@ use super::{
 };
 use crate::model::FirstLift;
 use crate::model::rigid::PivotCase;
-use crate::vehicle::{Implement, ImplementState, ModelKind, VehicleConfig};
+use crate::vehicle::{HitchSide, Implement, ImplementState, ModelKind, VehicleConfig};
 
 /// The state grid: `hitch_nodes` positions from 0 to 100 % (1: the implement has no
 /// hitch) × `fill_nodes` fills from 0 to 100 % (1: no payload).
@@ -729,5 +729,88 @@ impl Envelope {
             })
             .collect();
         Envelope::assemble(heaviest.meta.clone(), heaviest.step_deg, nodes, one_sided)
+    }
+}
+
+/// The limits of one implement configuration as the monitor looks them up: one envelope
+/// for a rigid implement (or the bare tractor), a family for a stateful one.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ImplementEnvelope {
+    Rigid(Envelope),
+    Stateful {
+        family: EnvelopeFamily,
+        /// The hitch its CG rides on (`None`: no lift, only a payload).
+        hitch: Option<HitchSide>,
+        /// It carries a measured payload.
+        payload: bool,
+    },
+}
+
+impl From<Envelope> for ImplementEnvelope {
+    fn from(e: Envelope) -> ImplementEnvelope {
+        ImplementEnvelope::Rigid(e)
+    }
+}
+
+impl ImplementEnvelope {
+    /// The envelope (or family) of one implement (`None`: the bare tractor), as the
+    /// daemon uses it.
+    pub fn for_implement(
+        cfg: &VehicleConfig,
+        model: ModelKind,
+        implement: Option<&str>,
+    ) -> Result<ImplementEnvelope, EnvelopeError> {
+        let imp = match implement {
+            Some(name) => Some(
+                cfg.implement(name)
+                    .ok_or_else(|| EnvelopeError::UnknownImplement(name.into()))?,
+            ),
+            None => None,
+        };
+        match imp.filter(|i| i.is_stateful()) {
+            Some(i) => Ok(ImplementEnvelope::Stateful {
+                family: EnvelopeFamily::for_implement(cfg, model, &i.name)?,
+                hitch: i.lift.map(|l| l.hitch),
+                payload: i.payload.is_some(),
+            }),
+            None => Ok(super::for_implement(cfg, model, implement)?.into()),
+        }
+    }
+
+    /// β1/β2 at σ for what is known of the implement's state (ignored when rigid).
+    #[inline]
+    pub fn limits_at(&self, sigma_deg: f64, state: KnownState) -> Limits {
+        match self {
+            ImplementEnvelope::Rigid(e) => e.limits_at(sigma_deg),
+            ImplementEnvelope::Stateful { family, .. } => family.limits_at(sigma_deg, state),
+        }
+    }
+
+    /// The smallest β1 and β2 over σ for what is known of the state.
+    #[inline]
+    pub fn minima(&self, state: KnownState) -> (f64, f64) {
+        match self {
+            ImplementEnvelope::Rigid(e) => (e.min_beta1().beta_deg, e.min_beta2().beta_deg),
+            ImplementEnvelope::Stateful { family, .. } => family.minima(state),
+        }
+    }
+
+    /// The table a client draws for this state: the rigid envelope itself, or the
+    /// family's at the state (allocates).
+    pub fn envelope_at(&self, state: KnownState) -> alloc::borrow::Cow<'_, Envelope> {
+        match self {
+            ImplementEnvelope::Rigid(e) => alloc::borrow::Cow::Borrowed(e),
+            ImplementEnvelope::Stateful { family, .. } => {
+                alloc::borrow::Cow::Owned(family.envelope_at(state))
+            }
+        }
+    }
+
+    /// Where it came from (for a family: its unknown-state minimum's).
+    pub fn meta(&self) -> &super::EnvelopeMeta {
+        match self {
+            ImplementEnvelope::Rigid(e) => &e.meta,
+            ImplementEnvelope::Stateful { family, .. } => &family.min_envelope().meta,
+        }
     }
 }

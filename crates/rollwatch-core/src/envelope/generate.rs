@@ -66,9 +66,10 @@ impl AnyModel {
             ),
         };
         // A state only means something to a stateful implement.
-        let state = req
-            .state
-            .filter(|_| implement.is_some_and(crate::vehicle::Implement::is_stateful));
+        // (as configured: lowered and empty, said in the meta)
+        let state = implement
+            .is_some_and(crate::vehicle::Implement::is_stateful)
+            .then(|| req.state.unwrap_or(ImplementState::LOWERED_EMPTY));
         let mass = MassProperties::combine_at(
             &cfg.tractor,
             implement,
@@ -127,6 +128,18 @@ pub fn for_configuration(
     core::iter::once(None)
         .chain(cfg.implements.iter().map(|i| Some(i.name.as_str())))
         .map(|implement| for_implement(cfg, model, implement))
+        .collect()
+}
+
+/// Every implement configuration's limits as the monitor holds them: as
+/// [`for_configuration`], a family for each stateful implement.
+pub fn implement_envelopes(
+    cfg: &VehicleConfig,
+    model: ModelKind,
+) -> Result<Vec<ImplementEnvelope>, EnvelopeError> {
+    core::iter::once(None)
+        .chain(cfg.implements.iter().map(|i| Some(i.name.as_str())))
+        .map(|implement| ImplementEnvelope::for_implement(cfg, model, implement))
         .collect()
 }
 

@@ -29,8 +29,8 @@ mod family;
 mod generate;
 
 pub use cbor::{CBOR_FORMAT, CBOR_VERSION, CborError};
-pub use family::{EnvelopeFamily, KnownState, StateGrid, family_step_deg};
-pub use generate::{for_configuration, for_implement, solve_limits_cold};
+pub use family::{EnvelopeFamily, ImplementEnvelope, KnownState, StateGrid, family_step_deg};
+pub use generate::{for_configuration, for_implement, implement_envelopes, solve_limits_cold};
 
 /// Default σ grid step, degrees.
 pub const DEFAULT_STEP_DEG: f64 = 0.1;

@@ -8,7 +8,7 @@ use super::check::{check_name, kept};
 use super::error::{ConfigError, Locator};
 use super::raw::*;
 use super::sensors::{validate_layouts, validate_sensors};
-use super::vehicle::{check_support, suspension_holds, tyres_hold};
+use super::vehicle::{check_support, extreme_states, state_words, suspension_holds, tyres_hold};
 
 impl RawConfig {
     pub(super) fn validate(self, locate: &Locator<'_>) -> Result<VehicleConfig, ConfigError> {
@@ -78,14 +78,55 @@ impl RawConfig {
                 ));
             }
             // An implement may hang outside the wheelbase, but the tractor carrying it
-            // must still stand on four wheels on level ground.
+            // must still stand on four wheels on level ground, in every state.
             if let Some(t) = &tractor {
-                if let Err(why) = check_support(t, Some(&imp)) {
-                    errs.push(locate.at(
-                        raw.span(),
-                        "implement",
-                        format!("\"{}\": with this implement {why}", imp.name),
-                    ));
+                for state in extreme_states(Some(&imp)) {
+                    if let Err(why) = check_support(t, Some(&imp), state) {
+                        errs.push(locate.at(
+                            raw.span(),
+                            "implement",
+                            format!(
+                                "\"{}\": with this implement{} {why}",
+                                imp.name,
+                                state_words(Some(&imp), state)
+                            ),
+                        ));
+                        break;
+                    }
+                }
+            }
+            implements.push(imp);
+        }
+        for file in &self.implement_files {
+            let Some(imp) = kept(&mut errs, implement_file(locate, file)) else {
+                continue;
+            };
+            if implements.iter().any(|i| i.name == imp.name) {
+                errs.push(locate.at(
+                    file.span(),
+                    "implement_files",
+                    format!(
+                        "\"{}\" ({}): two implements have this name",
+                        imp.name,
+                        file.get_ref()
+                    ),
+                ));
+            }
+            if let Some(t) = &tractor {
+                for state in extreme_states(Some(&imp)) {
+                    if let Err(why) = check_support(t, Some(&imp), state) {
+                        errs.push(locate.at(
+                            file.span(),
+                            "implement_files",
+                            format!(
+                                "\"{}\" ({}): with this implement{} {why}",
+                                imp.name,
+                                file.get_ref(),
+                                state_words(Some(&imp), state)
+                            ),
+                        ));
+                        break;
+                    }
                 }
             }
             implements.push(imp);
@@ -124,11 +165,15 @@ impl RawConfig {
         if let (true, Some(tractor), Some(t), Some(span)) = (parts_ok, &tractor, &tyres, tyres_span)
         {
             for imp in std::iter::once(None).chain(implements.iter().map(Some)) {
-                if let Err(why) = tyres_hold(tractor, t, imp) {
-                    let with = imp
-                        .map(|i| format!(" with implement \"{}\"", i.name))
-                        .unwrap_or_default();
-                    errs.push(locate.at(span.clone(), "tyres", format!("{why}{with}")));
+                for state in extreme_states(imp) {
+                    if let Err(why) = tyres_hold(tractor, t, imp, state) {
+                        let with = imp
+                            .map(|i| format!(" with implement \"{}\"", i.name))
+                            .unwrap_or_default();
+                        let at = state_words(imp, state);
+                        errs.push(locate.at(span.clone(), "tyres", format!("{why}{with}{at}")));
+                        break;
+                    }
                 }
             }
         }
@@ -136,11 +181,19 @@ impl RawConfig {
             (parts_ok, &tractor, &suspension, suspension_span)
         {
             for imp in std::iter::once(None).chain(implements.iter().map(Some)) {
-                if let Err(why) = suspension_holds(tractor, tyres.as_ref(), s, imp) {
-                    let with = imp
-                        .map(|i| format!(" with implement \"{}\"", i.name))
-                        .unwrap_or_default();
-                    errs.push(locate.at(span.clone(), "suspension", format!("{why}{with}")));
+                for state in extreme_states(imp) {
+                    if let Err(why) = suspension_holds(tractor, tyres.as_ref(), s, imp, state) {
+                        let with = imp
+                            .map(|i| format!(" with implement \"{}\"", i.name))
+                            .unwrap_or_default();
+                        let at = state_words(imp, state);
+                        errs.push(locate.at(
+                            span.clone(),
+                            "suspension",
+                            format!("{why}{with}{at}"),
+                        ));
+                        break;
+                    }
                 }
             }
         }
@@ -176,4 +229,32 @@ impl RawConfig {
             active_implement,
         })
     }
+}
+
+/// One implement file of `implement_files` (a path relative to the vehicle file): read
+/// as every configuration file is (a regular file, size-limited), its errors located in
+/// it; a file that cannot be read is an error at the list entry.
+fn implement_file(
+    locate: &Locator<'_>,
+    entry: &toml::Spanned<String>,
+) -> Result<Implement, ConfigError> {
+    let base = locate.file.parent().unwrap_or(std::path::Path::new(""));
+    let path = base.join(entry.get_ref());
+    let text = super::read_text(&path).map_err(|why| {
+        locate.at(
+            entry.span(),
+            "implement_files",
+            format!(
+                "\"{}\": cannot read the implement file {}: {why}",
+                entry.get_ref(),
+                path.display()
+            ),
+        )
+    })?;
+    let inner = Locator {
+        text: &text,
+        file: &path,
+    };
+    let raw: RawImplement = toml::from_str(&text).map_err(|e| inner.toml_error(&e))?;
+    raw.validate(&inner)
 }

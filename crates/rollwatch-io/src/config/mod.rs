@@ -35,6 +35,47 @@ pub const MAX_NAME_CHARS: usize = 128;
 /// (`rollwatch_ipc::control::NAME_LEN`, checked where both are known: rollwatchd).
 pub const MAX_IMPLEMENT_NAME_BYTES: usize = 47;
 
+/// What a valid configuration may still get wrong in the field, in words (the daemon
+/// logs them at start-up, `rollwatch check-config` prints them): an implement that rides
+/// on a hitch no sensor reports, or carries a payload no sensor measures, is judged at
+/// its worst state all the time.
+pub fn warnings(cfg: &VehicleConfig) -> Vec<String> {
+    use rollwatch_core::can::profile::Role;
+    use rollwatch_core::vehicle::HitchSide;
+    let hitch_sensor = |side: HitchSide| {
+        cfg.sensors
+            .iter()
+            .any(|s| s.role == Role::Hitch && s.is_front_hitch() == (side == HitchSide::Front))
+    };
+    let fill_sensor = cfg.sensors.iter().any(|s| s.role == Role::FillLevel);
+    let mut out = Vec::new();
+    for imp in &cfg.implements {
+        if let Some(l) = imp.lift {
+            if !hitch_sensor(l.hitch) {
+                out.push(format!(
+                    "implement \"{}\" rides on the {} hitch, but no sensor reports its position \
+                     ({}): its envelope is always the one of the worst hitch position",
+                    imp.name,
+                    l.hitch.name(),
+                    if l.hitch == HitchSide::Front {
+                        "role = \"hitch\", message = \"FHS\""
+                    } else {
+                        "role = \"hitch\", message = \"RHS\""
+                    }
+                ));
+            }
+        }
+        if imp.payload.is_some() && !fill_sensor {
+            out.push(format!(
+                "implement \"{}\" carries a payload, but no sensor measures its fill (role = \
+                 \"fill_level\"): its envelope is always the one of the worst fill",
+                imp.name
+            ));
+        }
+    }
+    out
+}
+
 /// Reads and validates a configuration file.
 pub fn load(path: &Path) -> Result<VehicleConfig, ConfigError> {
     let text = read_text(path).map_err(|why| ConfigError {

@@ -18,6 +18,9 @@ pub(super) struct RawConfig {
     pub(super) suspension: Option<RawSuspension>,
     #[serde(default)]
     pub(super) implement: Vec<Spanned<RawImplement>>,
+    /// Implement files, relative to this file.
+    #[serde(default)]
+    pub(super) implement_files: Vec<Spanned<String>>,
     #[serde(default)]
     pub(super) sensor: Vec<Spanned<RawSensor>>,
     #[serde(default)]
@@ -132,11 +135,25 @@ pub(super) struct RawSuspension {
     pub(super) roll_stop_deg: Option<Spanned<f64>>,
 }
 
+/// An `[[implement]]` table, or the whole of an implement file (`implement_files`).
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct RawImplement {
     pub(super) name: Spanned<String>,
     pub(super) mass_kg: Spanned<f64>,
+    pub(super) cg_x_from_rear_axle_m: Spanned<f64>,
+    pub(super) cg_y_m: Spanned<f64>,
+    pub(super) cg_height_m: Spanned<f64>,
+    pub(super) hitch: Option<Spanned<String>>,
+    pub(super) lift_m: Option<Spanned<f64>>,
+    pub(super) lift_x_m: Option<Spanned<f64>>,
+    pub(super) payload: Option<Spanned<RawPayload>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawPayload {
+    pub(super) capacity_kg: Spanned<f64>,
     pub(super) cg_x_from_rear_axle_m: Spanned<f64>,
     pub(super) cg_y_m: Spanned<f64>,
     pub(super) cg_height_m: Spanned<f64>,

@@ -186,7 +186,11 @@ pub(super) fn validate_sensors(
                     return Err(locate.at(
                         s.message.span(),
                         "sensor.message",
-                        format!("\"{wanted}\" cannot serve the {} role (built-in messages that can: {}; or a [[can_layout]])", role.name(), ok.join(", ")),
+                        if ok.is_empty() {
+                            format!("\"{wanted}\" cannot serve the {} role: no built-in message can (the senders are proprietary); describe it with a [[can_layout]]", role.name())
+                        } else {
+                            format!("\"{wanted}\" cannot serve the {} role (built-in messages that can: {}; or a [[can_layout]])", role.name(), ok.join(", "))
+                        },
                     ));
                 }
                 Layout::Builtin(kind)
@@ -316,11 +320,17 @@ pub(super) fn validate_sensors(
                     ),
                 ));
             }
-            if role != Role::Speed && out.iter().any(|o| o.role == role) {
+            // Speed may have several sources; the hitch one per hitch (RHS, FHS).
+            let second = |o: &SensorProfile| match role {
+                Role::Speed => false,
+                Role::Hitch => o.role == role && o.is_front_hitch() == profile.is_front_hitch(),
+                _ => o.role == role,
+            };
+            if out.iter().any(second) {
                 return Err(locate.at(
                     s.role.span(),
                     "sensor.role",
-                    format!("a second {} sensor: only speed may have several sources (the first listed is preferred)", role.name()),
+                    format!("a second {} sensor: only speed may have several sources (the first listed is preferred), and the hitch one per hitch (RHS, FHS)", role.name()),
                 ));
             }
             Ok(profile)

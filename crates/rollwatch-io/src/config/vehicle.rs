@@ -3,7 +3,8 @@
 //! the load.
 
 use rollwatch_core::vehicle::{
-    Heave, Implement, MassProperties, Suspension, Tractor, Tyres, VehicleConfig,
+    Heave, HitchSide, Implement, ImplementState, Lift, MassProperties, Payload, Suspension,
+    Tractor, Tyres, VehicleConfig,
 };
 
 use super::MAX_IMPLEMENT_NAME_BYTES;
@@ -16,8 +17,9 @@ pub(super) fn tyres_hold(
     tractor: &Tractor,
     tyres: &Tyres,
     implement: Option<&Implement>,
+    state: ImplementState,
 ) -> Result<(), String> {
-    let mass = MassProperties::combine(tractor, implement);
+    let mass = MassProperties::combine_at(tractor, implement, state);
     let chassis = rollwatch_core::model::Chassis::new(tractor, &mass);
     rollwatch_core::model::compliant::CompliantModel::new(
         chassis,
@@ -34,8 +36,9 @@ pub(super) fn suspension_holds(
     tyres: Option<&Tyres>,
     suspension: &Suspension,
     implement: Option<&Implement>,
+    state: ImplementState,
 ) -> Result<(), String> {
-    let mass = MassProperties::combine(tractor, implement);
+    let mass = MassProperties::combine_at(tractor, implement, state);
     let front_n =
         mass.mass_kg * rollwatch_core::vehicle::GRAVITY_MPS2 * mass.cg_x_m / tractor.wheelbase_m;
     rollwatch_core::model::suspension::holds(suspension, front_n)?;
@@ -54,23 +57,79 @@ pub(super) fn suspension_holds(
 /// code (tests, generators) call this.
 pub fn check_vehicle(cfg: &VehicleConfig) -> Result<(), String> {
     for imp in std::iter::once(None).chain(cfg.implements.iter().map(Some)) {
-        check_support(&cfg.tractor, imp)?;
-        if let Some(t) = &cfg.tyres {
-            tyres_hold(&cfg.tractor, t, imp)?;
-        }
-        if let Some(s) = &cfg.suspension {
-            suspension_holds(&cfg.tractor, cfg.tyres.as_ref(), s, imp)?;
+        for state in extreme_states(imp) {
+            let at = |why: String| format!("{why}{}", state_words(imp, state));
+            check_support(&cfg.tractor, imp, state).map_err(at)?;
+            if let Some(t) = &cfg.tyres {
+                tyres_hold(&cfg.tractor, t, imp, state).map_err(at)?;
+            }
+            if let Some(s) = &cfg.suspension {
+                suspension_holds(&cfg.tractor, cfg.tyres.as_ref(), s, imp, state).map_err(at)?;
+            }
         }
     }
     Ok(())
+}
+
+/// The states a physical check must hold in: the corners of the state box (hitch
+/// lowered / raised × payload empty / full; the CG of any state lies in their convex
+/// hull), or the configured state of a rigid implement.
+pub(super) fn extreme_states(implement: Option<&Implement>) -> Vec<ImplementState> {
+    let Some(imp) = implement.filter(|i| i.is_stateful()) else {
+        return vec![ImplementState::LOWERED_EMPTY];
+    };
+    let hitch: &[f64] = if imp.lift.is_some() {
+        &[0.0, 100.0]
+    } else {
+        &[0.0]
+    };
+    let fill: &[f64] = if imp.payload.is_some() {
+        &[0.0, 100.0]
+    } else {
+        &[0.0]
+    };
+    hitch
+        .iter()
+        .flat_map(|&h| {
+            fill.iter().map(move |&f| ImplementState {
+                hitch_pct: h,
+                fill_pct: f,
+            })
+        })
+        .collect()
+}
+
+/// " (hitch raised, payload full)": which state a check failed in; empty for a rigid
+/// implement.
+pub(super) fn state_words(implement: Option<&Implement>, s: ImplementState) -> String {
+    let Some(imp) = implement.filter(|i| i.is_stateful()) else {
+        return String::new();
+    };
+    let mut parts = Vec::new();
+    if imp.lift.is_some() {
+        parts.push(if s.hitch_pct > 0.0 {
+            "hitch raised"
+        } else {
+            "hitch lowered"
+        });
+    }
+    if imp.payload.is_some() {
+        parts.push(if s.fill_pct > 0.0 {
+            "payload full"
+        } else {
+            "payload empty"
+        });
+    }
+    format!(" ({})", parts.join(", "))
 }
 
 /// Why a CG is not supported on level ground, if it is not.
 pub(super) fn check_support(
     tractor: &Tractor,
     implement: Option<&Implement>,
+    state: ImplementState,
 ) -> Result<(), String> {
-    let mass = MassProperties::combine(tractor, implement);
+    let mass = MassProperties::combine_at(tractor, implement, state);
     if mass.cg_x_m <= 0.0 || mass.cg_x_m >= tractor.wheelbase_m {
         return Err(format!(
             "the centre of gravity is {:.3} m ahead of the rear axle, outside the wheelbase (0, {}) m: the tractor would tip over on level ground",
@@ -393,6 +452,116 @@ impl RawImplement {
             ),
             lift: None,
             payload: None,
+        };
+        let side = self.hitch.as_ref().map(|h| match h.get_ref().as_str() {
+            "rear" => Some(HitchSide::Rear),
+            "front" => Some(HitchSide::Front),
+            other => {
+                c.note(locate.at(
+                    h.span(),
+                    "implement.hitch",
+                    format!("\"{other}\": must be \"rear\" or \"front\" (the hitch the implement rides on)"),
+                ));
+                None
+            }
+        });
+        let lift = match (side, &self.lift_m) {
+            (None, None) => {
+                if let Some(x) = &self.lift_x_m {
+                    c.note(c.fail(
+                        "lift_x_m",
+                        x,
+                        "needs `hitch` and `lift_m`: the implement rides on no hitch".into(),
+                    ));
+                }
+                None
+            }
+            (None, Some(l)) => {
+                c.note(c.fail("lift_m", l, "needs `hitch = \"rear\"` or `\"front\"`: the hitch that lifts the implement".into()));
+                None
+            }
+            (Some(_), None) => {
+                let h = self.hitch.as_ref().expect("a side comes from a hitch key");
+                c.note(locate.at(
+                    h.span(),
+                    "implement.hitch",
+                    "needs `lift_m`: how far the implement's CG rises from hitch 0 % to 100 % (metres)".into(),
+                ));
+                None
+            }
+            (Some(side), Some(l)) => {
+                let lift_m = c.num_range(
+                    "lift_m",
+                    l,
+                    0.0,
+                    true,
+                    3.0,
+                    "metres of CG rise from hitch 0 % to 100 %",
+                );
+                let lift_x_m = self.lift_x_m.as_ref().map_or(0.0, |x| {
+                    c.num_range(
+                        "lift_x_m",
+                        x,
+                        -3.0,
+                        true,
+                        3.0,
+                        "metres the CG moves forward over the lift; negative rearward",
+                    )
+                });
+                side.map(|hitch| Lift {
+                    hitch,
+                    lift_m,
+                    lift_x_m,
+                })
+            }
+        };
+        let payload = self.payload.as_ref().map(|p| {
+            let p = p.get_ref();
+            let c = Check::new(locate, "implement.payload");
+            let payload = Payload {
+                capacity_kg: c.num_positive(
+                    "capacity_kg",
+                    &p.capacity_kg,
+                    50_000.0,
+                    "kilograms when full",
+                ),
+                cg_x_from_rear_axle_m: c.num_range(
+                    "cg_x_from_rear_axle_m",
+                    &p.cg_x_from_rear_axle_m,
+                    -20.0,
+                    true,
+                    20.0,
+                    "metres ahead of the rear axle; negative behind it",
+                ),
+                cg_y_m: c.num_range(
+                    "cg_y_m",
+                    &p.cg_y_m,
+                    -10.0,
+                    true,
+                    10.0,
+                    "metres, left positive",
+                ),
+                cg_height_m: c.num_positive(
+                    "cg_height_m",
+                    &p.cg_height_m,
+                    10.0,
+                    "metres above ground, with the hitch at 0 %",
+                ),
+            };
+            (payload, c.done())
+        });
+        let payload = match payload {
+            None => None,
+            Some((p, Ok(()))) => Some(p),
+            Some((_, Err(e))) => {
+                c.note(e);
+                None
+            }
+        };
+        let imp = Implement {
+            lift,
+            payload,
+            ..imp
         };
         c.done()?;
         Ok(imp)
