@@ -221,3 +221,123 @@ fn suspension_command_tabulates_and_draws_the_roll_characteristic() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains(".svg or .png"));
 }
+
+/// A vehicle file that lists the mounted sprayer from its implement file, active.
+fn sprayer_vehicle() -> PathBuf {
+    let dir = tmp("sprayer");
+    std::fs::create_dir_all(dir.join("implements")).unwrap();
+    std::fs::write(
+        dir.join("implements/mounted-sprayer.toml"),
+        include_str!("../../config/implements/mounted-sprayer.toml"),
+    )
+    .unwrap();
+    let text = include_str!("../../config/rollwatch.toml").replacen(
+        "active_implement = \"none\"",
+        "active_implement = \"mounted-sprayer\"\nimplement_files = [\"implements/mounted-sprayer.toml\"]",
+        1,
+    );
+    let path = dir.join("vehicle.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn envelope_of_a_state_is_a_direct_solve_of_that_state() {
+    let cfg = sprayer_vehicle();
+    let c = cfg.to_str().unwrap();
+    let json = |state: &str| -> serde_json::Value {
+        let o = rollwatch(&[
+            "envelope", "--config", c, "--state", state, "--format", "json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_str(&stdout(&o)).unwrap()
+    };
+    let full = json("hitch=100,fill=100");
+    assert_eq!(full["state"]["hitch_pct"], 100.0);
+    assert_eq!(full["state"]["fill_pct"], 100.0);
+    let lowered = json("hitch=0");
+    assert_eq!(lowered["state"]["fill_pct"], 0.0);
+    let (a, b) = (
+        full["min_beta1_deg"].as_f64().unwrap(),
+        lowered["min_beta1_deg"].as_f64().unwrap(),
+    );
+    assert!(
+        (a - 22.90).abs() < 0.01 && (b - 29.47).abs() < 0.01,
+        "{a} {b}"
+    );
+    // The table says the state and the mass at it.
+    let o = rollwatch(&["envelope", "--config", c, "--state", "hitch=100,fill=100"]);
+    let out = stdout(&o);
+    assert!(
+        out.contains("state: hitch 100 %, fill 100 %") && out.contains("4000 kg"),
+        "{out}"
+    );
+    // Bad states: exit 2, saying what is wrong.
+    for (state, why) in [
+        ("hitch=120", "percentage 0–100"),
+        ("tilt=3", "`hitch` and `fill`"),
+        ("hitch", "expected hitch=PERCENT"),
+    ] {
+        let o = rollwatch(&["envelope", "--config", c, "--state", state]);
+        assert_eq!(o.status.code(), Some(2), "{state}");
+        assert!(stderr(&o).contains(why), "{state}: {}", stderr(&o));
+    }
+    let o = rollwatch(&[
+        "envelope",
+        "--config",
+        c,
+        "--implement",
+        "sprayer",
+        "--state",
+        "hitch=10",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("has no hitch and no payload"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn family_table_csv_and_chart_show_what_the_state_costs() {
+    let cfg = sprayer_vehicle();
+    let c = cfg.to_str().unwrap();
+    let o = rollwatch(&["envelope", "--config", c, "--family"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("hitch \\ fill"), "{out}");
+    assert!(
+        out.contains("lowered and empty: 29.47°")
+            && out.contains("22.90°")
+            && out.contains("6.6° of slope lost"),
+        "{out}"
+    );
+    let o = rollwatch(&["envelope", "--config", c, "--family", "--format", "csv"]);
+    let csv = stdout(&o);
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(
+        rows[0],
+        "hitch_pct,fill_pct,min_beta1_deg,min_beta1_sigma_deg,min_beta2_deg"
+    );
+    assert_eq!(rows.len(), 1 + 11 * 5);
+    assert!(
+        rows[1].starts_with("0.0,0.0,29.47") && rows[55].starts_with("100.0,100.0,22.89"),
+        "{csv}"
+    );
+    let chart = tmp("family.svg");
+    let o = rollwatch(&[
+        "envelope",
+        "--config",
+        c,
+        "--family",
+        "--plot",
+        chart.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let svg = std::fs::read_to_string(&chart).unwrap();
+    assert!(
+        svg.contains("payload 100 % full") && svg.contains("hitch position"),
+        "chart"
+    );
+}

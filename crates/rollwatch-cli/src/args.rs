@@ -223,6 +223,14 @@ pub(crate) struct EnvelopeArgs {
     /// instead of the table).
     #[arg(long)]
     pub(crate) cbor: Option<PathBuf>,
+    /// A stateful implement's state, e.g. `hitch=80,fill=50` (percent; a part not given
+    /// is 0): the envelope of that state by a direct solve. Default: lowered and empty.
+    #[arg(long, value_name = "hitch=H,fill=F", conflicts_with = "family")]
+    pub(crate) state: Option<String>,
+    /// For a stateful implement: min β1 over its grid of hitch positions and fills, as
+    /// the daemon generates it (`--plot` draws it: what raising it full costs).
+    #[arg(long, conflicts_with = "cbor")]
+    pub(crate) family: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum)]

@@ -2,9 +2,10 @@
 
 use std::time::Instant;
 
+use rollwatch_core::envelope::EnvelopeFamily;
 use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
 use rollwatch_core::model::rigid::PivotCase;
-use rollwatch_core::vehicle::{MassProperties, ModelKind, VehicleConfig};
+use rollwatch_core::vehicle::{ImplementState, MassProperties, ModelKind, VehicleConfig};
 use rollwatch_io::exit::ExitStatus;
 
 use crate::args::*;
@@ -28,6 +29,28 @@ pub(crate) fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
             Some(name.to_string())
         }
     };
+    let stateful = implement
+        .as_deref()
+        .and_then(|n| cfg.implement(n))
+        .filter(|i| i.is_stateful());
+    if (args.state.is_some() || args.family) && stateful.is_none() {
+        let what = if args.family { "--family" } else { "--state" };
+        return Err(Failure::new(
+            2,
+            format!(
+                "{what}: implement {} has no hitch and no payload: its envelope has no state",
+                implement
+                    .as_deref()
+                    .map_or("none".into(), |n| format!("\"{n}\""))
+            ),
+        ));
+    }
+    let state = match &args.state {
+        None => None,
+        Some(text) => Some(
+            parse_state(text).map_err(|why| Failure::new(2, format!("--state {text}: {why}")))?,
+        ),
+    };
     let req = EnvelopeRequest {
         model,
         pivot: match args.pivot {
@@ -35,12 +58,15 @@ pub(crate) fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
             PivotArg::Zero => PivotCase::Zero,
         },
         implement,
-        state: None,
+        state,
         step_deg: args.step,
     };
 
     if let Some(path) = &args.plot {
         crate::plot::chart_format(path).map_err(|e| Failure::new(2, e.to_string()))?;
+    }
+    if args.family {
+        return family(&cfg, &req, &args);
     }
 
     let started = Instant::now();
@@ -90,11 +116,19 @@ pub(crate) fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
 pub(crate) fn table(cfg: &VehicleConfig, env: &Envelope) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
-    let mass = MassProperties::combine(
+    let mass = MassProperties::combine_at(
         &cfg.tractor,
         env.meta.implement.as_deref().and_then(|n| cfg.implement(n)),
+        env.meta.state.unwrap_or(ImplementState::LOWERED_EMPTY),
     );
     let _ = writeln!(s, "{}", crate::plot::chart_title(env));
+    if let Some(st) = env.meta.state {
+        let _ = writeln!(
+            s,
+            "state: hitch {:.0} %, fill {:.0} %",
+            st.hitch_pct, st.fill_pct
+        );
+    }
     let _ = writeln!(
         s,
         "vehicle: {:.0} kg, CG {:.3} m ahead of the rear axle, {:+.3} m left, {:.3} m high; wheelbase {} m, half tracks {}/{} m",
@@ -167,6 +201,10 @@ pub(crate) fn json(env: &Envelope) -> String {
         "model": env.meta.model.label(),
         "pivot": match env.meta.pivot { PivotCase::Stop => "stop", PivotCase::Zero => "zero" },
         "implement": env.meta.implement,
+        "state": env.meta.state.map(|st| serde_json::json!({
+            "hitch_pct": st.hitch_pct,
+            "fill_pct": st.fill_pct,
+        })),
         "min_beta1_deg": m1.beta_deg,
         "min_beta1_sigma_deg": m1.sigma_deg,
         "min_beta2_deg": m2.beta_deg,
@@ -175,4 +213,137 @@ pub(crate) fn json(env: &Envelope) -> String {
         "input_hash": env.input_hash_hex(),
     });
     format!("{v}\n")
+}
+
+/// `hitch=H,fill=F` (percent, each 0–100, either may be left out: 0).
+fn parse_state(text: &str) -> Result<ImplementState, String> {
+    let mut state = ImplementState::LOWERED_EMPTY;
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let (key, value) = part
+            .split_once('=')
+            .ok_or_else(|| format!("\"{part}\": expected hitch=PERCENT or fill=PERCENT"))?;
+        let v: f64 = value
+            .trim()
+            .parse()
+            .ok()
+            .filter(|v: &f64| (0.0..=100.0).contains(v))
+            .ok_or_else(|| format!("\"{part}\": the value must be a percentage 0–100"))?;
+        match key.trim() {
+            "hitch" => state.hitch_pct = v,
+            "fill" => state.fill_pct = v,
+            other => return Err(format!("\"{other}\": the state has `hitch` and `fill`")),
+        }
+    }
+    Ok(state)
+}
+
+/// `--family`: min β1 (and where) at every state of the daemon's grid, as a table, CSV or
+/// JSON; `--plot` draws min β1 against the hitch position, one line per fill.
+fn family(cfg: &VehicleConfig, req: &EnvelopeRequest, args: &EnvelopeArgs) -> Result<(), Failure> {
+    let name = req.implement.as_deref().unwrap_or_default();
+    let started = Instant::now();
+    eprintln!(
+        "rollwatch: generating the model {} envelope family of \"{name}\" on \"{}\"…",
+        req.model.label(),
+        cfg.name
+    );
+    let fam = EnvelopeFamily::for_implement(cfg, req.model, name)
+        .map_err(|e| Failure::new(1, e.to_string()))?;
+    let g = fam.grid();
+    eprintln!(
+        "rollwatch: {} states × {} σ points in {:.1} ms",
+        g.len(),
+        (360.0 / fam.step_deg()).round() as usize + 1,
+        started.elapsed().as_secs_f64() * 1e3
+    );
+    if let Some(path) = &args.plot {
+        crate::plot::write_family_chart(&fam, &family_title(cfg, req), path)
+            .map_err(|e| Failure::new(1, e.to_string()))?;
+        eprintln!("rollwatch: chart written to {}", path.display());
+    }
+    let states = (0..g.hitch_nodes).flat_map(|i| (0..g.fill_nodes).map(move |j| (i, j)));
+    let text = match args.format {
+        Format::Csv => {
+            let mut s = String::from(
+                "hitch_pct,fill_pct,min_beta1_deg,min_beta1_sigma_deg,min_beta2_deg\n",
+            );
+            for (i, j) in states {
+                let st = g.state(i, j);
+                let (m1, m2) = fam.member_minima(i, j);
+                s += &format!(
+                    "{:.1},{:.1},{:.4},{:.2},{:.4}\n",
+                    st.hitch_pct, st.fill_pct, m1.beta_deg, m1.sigma_deg, m2.beta_deg
+                );
+            }
+            s
+        }
+        Format::Json => {
+            let rows: Vec<_> = states
+                .map(|(i, j)| {
+                    let st = g.state(i, j);
+                    let (m1, m2) = fam.member_minima(i, j);
+                    serde_json::json!({
+                        "hitch_pct": st.hitch_pct,
+                        "fill_pct": st.fill_pct,
+                        "min_beta1_deg": m1.beta_deg,
+                        "min_beta1_sigma_deg": m1.sigma_deg,
+                        "min_beta2_deg": m2.beta_deg,
+                    })
+                })
+                .collect();
+            let worst = fam.min_envelope().min_beta1();
+            let v = serde_json::json!({
+                "vehicle": cfg.name,
+                "model": req.model.label(),
+                "implement": name,
+                "hitch_nodes": g.hitch_nodes,
+                "fill_nodes": g.fill_nodes,
+                "step_deg": fam.step_deg(),
+                "states": rows,
+                "unknown_state_min_beta1_deg": worst.beta_deg,
+                "unknown_state_min_beta1_sigma_deg": worst.sigma_deg,
+            });
+            format!("{v}\n")
+        }
+        Format::Table => {
+            use std::fmt::Write as _;
+            let mut s = String::new();
+            let _ = writeln!(s, "{}", family_title(cfg, req));
+            let _ = writeln!(
+                s,
+                "min β1 (deg) over σ, by hitch position (rows) and fill (columns)"
+            );
+            let _ = write!(s, "  hitch \\ fill");
+            for j in 0..g.fill_nodes {
+                let _ = write!(s, " {:>7.0} %", g.state(0, j).fill_pct);
+            }
+            let _ = writeln!(s);
+            for i in 0..g.hitch_nodes {
+                let _ = write!(s, "  {:>10.0} %", g.state(i, 0).hitch_pct);
+                for j in 0..g.fill_nodes {
+                    let _ = write!(s, " {:>9.2}", fam.member_minima(i, j).0.beta_deg);
+                }
+                let _ = writeln!(s);
+            }
+            let (best, worst) = (fam.member_minima(0, 0).0, fam.min_envelope().min_beta1());
+            let _ = writeln!(
+                s,
+                "lowered and empty: {:.2}°; the worst state (also the envelope while the state is unknown): {:.2}° — {:.1}° of slope lost",
+                best.beta_deg,
+                worst.beta_deg,
+                best.beta_deg - worst.beta_deg
+            );
+            s
+        }
+    };
+    write_stdout(text.as_bytes())
+}
+
+fn family_title(cfg: &VehicleConfig, req: &EnvelopeRequest) -> String {
+    format!(
+        "{}, model {}, implement \"{}\"",
+        cfg.name,
+        req.model.label(),
+        req.implement.as_deref().unwrap_or_default()
+    )
 }

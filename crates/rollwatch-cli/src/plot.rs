@@ -386,6 +386,124 @@ where
     Ok(())
 }
 
+/// Min β1 of an envelope family against the hitch position, one line per fill (or one
+/// line against the fill when the implement has no hitch): what the state costs.
+pub fn write_family_chart(
+    fam: &rollwatch_core::envelope::EnvelopeFamily,
+    title: &str,
+    path: &Path,
+) -> Result<(), PlotError> {
+    let format = chart_format(path)?;
+    ensure_font()?;
+    match format {
+        ChartFormat::Svg => {
+            let root = SVGBackend::new(path, (1000, 650)).into_drawing_area();
+            draw_family(fam, title, &root)?;
+            root.present().map_err(|e| written(path, e))
+        }
+        ChartFormat::Png => {
+            let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
+            draw_family(fam, title, &root)?;
+            root.present().map_err(|e| written(path, e))
+        }
+    }
+}
+
+fn draw_family<DB: DrawingBackend>(
+    fam: &rollwatch_core::envelope::EnvelopeFamily,
+    title: &str,
+    root: &DrawingArea<DB, Shift>,
+) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(err)?;
+    let g = fam.grid();
+    // x: the hitch when it has one, else the fill; one line per value of the other.
+    let by_hitch = g.hitch_nodes > 1;
+    let (lines, points) = if by_hitch {
+        (g.fill_nodes, g.hitch_nodes)
+    } else {
+        (1, g.fill_nodes)
+    };
+    let at = |line: usize, k: usize| if by_hitch { (k, line) } else { (0, k) };
+    let values: Vec<Vec<(f64, f64)>> = (0..lines)
+        .map(|l| {
+            (0..points)
+                .map(|k| {
+                    let (i, j) = at(l, k);
+                    let st = g.state(i, j);
+                    let x = if by_hitch { st.hitch_pct } else { st.fill_pct };
+                    (x, fam.member_minima(i, j).0.beta_deg)
+                })
+                .collect()
+        })
+        .collect();
+    let all = values.iter().flatten().map(|p| p.1);
+    let lo = all.clone().fold(f64::INFINITY, f64::min);
+    let hi = all.fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = ((lo - 1.0).floor(), (hi + 1.0).ceil());
+    let mut chart = ChartBuilder::on(root)
+        .margin(25)
+        .caption(title, (FONT, 20))
+        .x_label_area_size(50)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..100.0, lo..hi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(if by_hitch {
+            "hitch position (%; 0 = fully lowered, 100 = fully raised)"
+        } else {
+            "payload fill (%)"
+        })
+        .y_desc("smallest slope at which a wheel lifts, min β1 over σ (deg)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(GRID_COLOUR)
+        .draw()
+        .map_err(err)?;
+    for (l, pts) in values.iter().enumerate() {
+        let shade = if lines > 1 {
+            l as f64 / (lines - 1) as f64
+        } else {
+            1.0
+        };
+        let colour = RGBColor(
+            (40.0 + 160.0 * shade) as u8,
+            (110.0 - 80.0 * shade) as u8,
+            (190.0 - 160.0 * shade) as u8,
+        );
+        let label = if by_hitch && g.fill_nodes > 1 {
+            format!("payload {:.0} % full", g.state(0, l).fill_pct)
+        } else {
+            "min β1".to_string()
+        };
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
+            .map_err(err)?
+            .label(label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+            .map_err(err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 14))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
 /// Renders a terminal screen (a ratatui buffer) to a PNG, cell by cell: for screenshots
 /// of the display in the documentation and its tests.
 pub fn write_terminal_png(buf: &ratatui::buffer::Buffer, path: &Path) -> Result<(), PlotError> {
