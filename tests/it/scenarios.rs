@@ -18,6 +18,14 @@ struct Expect {
     fault_window: Option<[f64; 2]>,
     recovered_by_s: Option<f64>,
     max_terrain_beta_deg: Option<f64>,
+    /// At most this level between the two times given (s).
+    max_level_between: Option<(String, f64, f64)>,
+    /// From this time on the level never rises.
+    levels_never_rise_after_s: Option<f64>,
+    /// The levels seen from `levels_never_rise_after_s` on, in order, each once.
+    level_steps: Option<Vec<String>>,
+    /// Mean first-wheel margin over the last 3 s minus the mean over 1–4 s, at least.
+    margin_grows_deg: Option<f64>,
 }
 
 const LEVELS: [&str; 5] = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"];
@@ -33,11 +41,17 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// (t_s since the log start, level, terrain β) of every status.
-fn run(name: &str) -> (Scenario, Vec<(f64, u8, f64)>) {
+/// (t_s since the log start, level, terrain β, margin1) of every status.
+fn run(name: &str) -> (Scenario, Vec<(f64, u8, f64, f64)>) {
     let dir = root().join("replay");
     let sc = Scenario::load(&dir.join(format!("{name}.toml"))).unwrap();
-    let cfg = rollwatch_io::config::load(&root().join("config/rollwatch.toml")).unwrap();
+    // The scenario's own vehicle (relative to it), else the default one.
+    let config = sc
+        .scenario
+        .config
+        .as_ref()
+        .map_or_else(|| root().join("config/rollwatch.toml"), |c| dir.join(c));
+    let cfg = rollwatch_io::config::load(&config).unwrap();
     // The committed log is exactly what the generator makes.
     let (frames, _) = simulate(&sc, &cfg).unwrap();
     let mut text = Vec::new();
@@ -56,7 +70,12 @@ fn run(name: &str) -> (Scenario, Vec<(f64, u8, f64)>) {
         &mut p,
         &committed[..],
         |o, t| {
-            out.push(((t - t0) as f64 * 1e-9, o.status.level, o.status.beta_deg));
+            out.push((
+                (t - t0) as f64 * 1e-9,
+                o.status.level,
+                o.status.beta_deg,
+                o.status.margin1_deg,
+            ));
             Ok(())
         },
         |l, r| panic!("line {l}: {r}"),
@@ -141,6 +160,60 @@ fn check(name: &str) {
             );
         }
     }
+    if let Some((max, from, until)) = &e.max_level_between {
+        let worst = after(*from)
+            .filter(|s| s.0 < *until)
+            .map(|s| s.1)
+            .max()
+            .unwrap_or(0);
+        assert!(
+            worst <= level(max),
+            "{name}: {} between {from} and {until} s (at most {max})",
+            LEVELS[worst as usize]
+        );
+    }
+    if let Some(t) = e.levels_never_rise_after_s {
+        let levels: Vec<u8> = after(t).map(|s| s.1).collect();
+        assert!(
+            levels.windows(2).all(|w| w[1] <= w[0]),
+            "{name}: the level rose after {t} s"
+        );
+        if let Some(steps) = &e.level_steps {
+            let mut seen: Vec<u8> = levels.clone();
+            seen.dedup();
+            let want: Vec<u8> = steps.iter().map(|l| level(l)).collect();
+            assert_eq!(seen, want, "{name}: levels after {t} s");
+        }
+        // Each step down after the hold time (2 s) at least since the one before.
+        let downs: Vec<f64> = after(t)
+            .collect::<Vec<_>>()
+            .windows(2)
+            .filter(|w| w[1].1 < w[0].1)
+            .map(|w| w[1].0)
+            .collect();
+        assert!(
+            downs.windows(2).all(|w| w[1] - w[0] >= 2.0),
+            "{name}: levels stepped down at {downs:?}"
+        );
+        println!("{name}: levels stepped down at {downs:?} s");
+    }
+    if let Some(g) = e.margin_grows_deg {
+        let end = st.last().map_or(0.0, |s| s.0);
+        let mean = |a: f64, b: f64| {
+            let v: Vec<f64> = st
+                .iter()
+                .filter(|s| s.0 >= a && s.0 < b && s.3.is_finite())
+                .map(|s| s.3)
+                .collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        let (first, last) = (mean(1.0, 4.0), mean(end - 3.0, end));
+        assert!(
+            last - first >= g,
+            "{name}: margin {first:.2}° → {last:.2}°, grew less than {g}°"
+        );
+        println!("{name}: margin {first:.2}° → {last:.2}°");
+    }
     if let Some(m) = e.max_terrain_beta_deg {
         assert!(
             after(1.0).all(|s| s.2.is_nan() || s.2 <= m),
@@ -180,6 +253,38 @@ fn scenario_fast_turn_flat() {
 }
 
 #[test]
+fn scenario_raise_full_sprayer() {
+    check("raise-full-sprayer");
+}
+
+#[test]
+fn scenario_draining_tank_contour() {
+    check("draining-tank-contour");
+}
+
+/// The scenarios' example vehicle is the default one with the mounted sprayer and its
+/// tank sensor, nothing else: it cannot drift from the tractor the others use.
+#[test]
+fn the_mounted_sprayer_example_is_the_default_plus_the_sprayer() {
+    let example =
+        std::fs::read_to_string(root().join("config/examples/mounted-sprayer-tractor.toml"))
+            .unwrap();
+    let default = std::fs::read_to_string(root().join("config/rollwatch.toml")).unwrap();
+    let body = example
+        .split_once("\n\n")
+        .map(|(_, rest)| rest)
+        .unwrap()
+        .replacen(
+            "active_implement = \"mounted-sprayer\"\nimplement_files = [\"../implements/mounted-sprayer.toml\"]",
+            "active_implement = \"none\"         # the name of an [[implement]] below, or \"none\"",
+            1,
+        );
+    let (head, tail) = body.split_at(default.len());
+    assert_eq!(head, default);
+    assert!(tail.contains("role = \"fill_level\"") && !tail.contains("[tractor]"));
+}
+
+#[test]
 fn every_scenario_file_has_a_test() {
     let mut names: Vec<String> = std::fs::read_dir(root().join("replay"))
         .unwrap()
@@ -197,9 +302,11 @@ fn every_scenario_file_has_a_test() {
         [
             "contour-15",
             "downhill-25",
+            "draining-tank-contour",
             "dropout-slope",
             "fast-turn-flat",
             "level-field-work",
+            "raise-full-sprayer",
             "turn-uphill-22-sprayer"
         ]
     );
@@ -246,4 +353,41 @@ fn real_tractor_recording_is_blind_fault_never_a_margin() {
         "john-deere-in-gear: {} frames, {} FAULT heartbeats, no margin",
         sum.frames, sum.heartbeats
     );
+}
+
+/// Today's monitor before #18 read the mounted sprayer as rigid at its configured state
+/// (hitch lowered, tank empty): on the same drive it says DANGER only after the truth has
+/// crossed β1 — the failure the live state fixes.
+#[test]
+fn a_rigid_reading_of_the_raised_full_sprayer_warns_too_late() {
+    let dir = root().join("replay");
+    let mut cfg =
+        rollwatch_io::config::load(&root().join("config/examples/mounted-sprayer-tractor.toml"))
+            .unwrap();
+    for imp in &mut cfg.implements {
+        imp.lift = None;
+        imp.payload = None;
+    }
+    let mut p = pipeline_for(&cfg, Some("mounted-sprayer")).unwrap();
+    let log = std::fs::read(dir.join("raise-full-sprayer.log")).unwrap();
+    let t0 = 1_700_000_000_000_000_000i64;
+    let mut danger = None;
+    replay(
+        &mut p,
+        &log[..],
+        |o, t| {
+            if o.status.level == 3 && danger.is_none() {
+                danger = Some((t - t0) as f64 * 1e-9);
+            }
+            Ok(())
+        },
+        |l, r| panic!("line {l}: {r}"),
+    )
+    .unwrap();
+    let cross = truth_crossing("raise-full-sprayer").unwrap();
+    assert!(
+        danger.is_none_or(|d| d > cross),
+        "rigid: DANGER at {danger:?} s, the truth crosses β1 at {cross:.2} s"
+    );
+    println!("rigid reading: DANGER at {danger:?} s, truth crosses β1 at {cross:.2} s");
 }

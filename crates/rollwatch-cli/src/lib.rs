@@ -91,8 +91,7 @@ pub fn main() -> ExitCode {
             out,
             truth,
             config: config_path,
-        } => load_config(config_path.as_deref())
-            .and_then(|cfg| simulate_cmd(&cfg, &scenario, &out, truth.as_deref())),
+        } => simulate_cmd(config_path.as_deref(), &scenario, &out, truth.as_deref()),
         Command::Watch {
             config,
             json,

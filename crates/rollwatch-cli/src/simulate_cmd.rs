@@ -5,14 +5,23 @@ use std::path::Path;
 
 use crate::failure::*;
 
+/// `config`: `--config`; without it the scenario's own `config` (relative to its file),
+/// else the usual search.
 pub(crate) fn simulate_cmd(
-    cfg: &rollwatch_core::vehicle::VehicleConfig,
+    config: Option<&Path>,
     scenario: &str,
     out: &Path,
     truth: Option<&Path>,
 ) -> Result<(), Failure> {
     let (sc, origin) = rollwatch_io::builtin_scenarios::resolve(scenario)?;
-    let (frames, t) = rollwatch_io::simulate::simulate(&sc, cfg)?;
+    let own = sc.scenario.config.as_ref().map(|c| {
+        Path::new(scenario)
+            .parent()
+            .unwrap_or(Path::new(""))
+            .join(c)
+    });
+    let cfg = load_config(config.or(own.as_deref()))?;
+    let (frames, t) = rollwatch_io::simulate::simulate(&sc, &cfg)?;
     let to_stdout = out.as_os_str() == "-";
     let sink: Box<dyn Write> = if to_stdout {
         Box::new(std::io::stdout().lock())

@@ -16,10 +16,10 @@ use crate::can::candump::LogFrame;
 use rollwatch_core::can::encode;
 use rollwatch_core::can::frame::Frame;
 use rollwatch_core::can::message::MessageKind;
-use rollwatch_core::can::profile::{Layout, Role};
-use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
+use rollwatch_core::can::profile::{Layout, Quantity, Role};
+use rollwatch_core::envelope::{Envelope, EnvelopeRequest, ImplementEnvelope, KnownState};
 use rollwatch_core::monitor::{Level, MonitorConfig, level_for};
-use rollwatch_core::vehicle::{GRAVITY_MPS2, VehicleConfig};
+use rollwatch_core::vehicle::{GRAVITY_MPS2, HitchSide, VehicleConfig};
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -31,6 +31,69 @@ pub struct Scenario {
     pub sensors: Sensors,
     #[serde(default)]
     pub fault: Vec<Fault>,
+    /// The implement's live state (hitch, payload fill) and how it changes; absent: no
+    /// hitch or fill frames.
+    pub state: Option<StateSchedule>,
+}
+
+/// The implement state over the drive: where the hitch and the fill start, how they
+/// move, and how often their sensors send (RHS or FHS for the implement's hitch, the
+/// configured `fill_level` sensor's layout for the fill).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateSchedule {
+    #[serde(default)]
+    pub hitch_pct: f64,
+    #[serde(default)]
+    pub fill_pct: f64,
+    #[serde(default = "ten")]
+    pub hitch_hz: f64,
+    #[serde(default = "one_hz")]
+    pub fill_hz: f64,
+    /// In time order per part.
+    #[serde(default, rename = "move")]
+    pub moves: Vec<StateMove>,
+}
+
+/// One change of the hitch or the fill: from `at_s`, toward `to_pct`, over `over_s`
+/// seconds or at `rate_pct_per_s` (one of the two).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateMove {
+    /// "hitch" or "fill".
+    pub what: String,
+    pub at_s: f64,
+    pub to_pct: f64,
+    pub over_s: Option<f64>,
+    pub rate_pct_per_s: Option<f64>,
+}
+
+fn one_hz() -> f64 {
+    1.0
+}
+
+impl StateSchedule {
+    /// Hitch and fill at `t` (s): each move ramps linearly from where the part was.
+    pub fn at(&self, t: f64) -> (f64, f64) {
+        let part = |what: &str, start: f64| {
+            let mut v = start;
+            for m in self.moves.iter().filter(|m| m.what == what && m.at_s <= t) {
+                let rate = match (m.over_s, m.rate_pct_per_s) {
+                    (Some(d), _) if d > 0.0 => (m.to_pct - v).abs() / d,
+                    (_, Some(r)) => r.abs(),
+                    _ => f64::INFINITY,
+                };
+                let step = rate * (t - m.at_s);
+                v = if m.to_pct >= v {
+                    (v + step).min(m.to_pct)
+                } else {
+                    (v - step).max(m.to_pct)
+                };
+            }
+            v.clamp(0.0, 100.0)
+        };
+        (part("hitch", self.hitch_pct), part("fill", self.fill_pct))
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -46,6 +109,9 @@ pub struct Meta {
     /// Start of the log, s since the epoch.
     #[serde(default = "epoch")]
     pub start_s: f64,
+    /// The vehicle configuration it is made for, relative to the scenario file (absent:
+    /// the default one); `rollwatch simulate --config` overrides it.
+    pub config: Option<String>,
 }
 
 fn one() -> u64 {
@@ -184,6 +250,9 @@ pub struct Fault {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Truth {
     pub t_s: f64,
+    /// The implement state (NaN without a `[state]` schedule).
+    pub hitch_pct: f64,
+    pub fill_pct: f64,
     pub beta_deg: f64,
     pub sigma_deg: f64,
     pub beta_eff_deg: f64,
@@ -277,6 +346,35 @@ impl Scenario {
         if !(0.0..=60.0).contains(&s.terrain.slope_deg) {
             return Err(invalid("[terrain] slope_deg must be 0..60".into()));
         }
+        if let Some(st) = &s.state {
+            let pct = |v: f64| (0.0..=100.0).contains(&v);
+            if !pct(st.hitch_pct)
+                || !pct(st.fill_pct)
+                || !(st.hitch_hz >= 0.0)
+                || !(st.fill_hz >= 0.0)
+            {
+                return Err(invalid(
+                    "[state] hitch_pct and fill_pct must be 0..100, the rates >= 0".into(),
+                ));
+            }
+            for m in &st.moves {
+                let timed = match (m.over_s, m.rate_pct_per_s) {
+                    (Some(d), None) => d >= 0.0,
+                    (None, Some(r)) => r > 0.0,
+                    _ => false,
+                };
+                if !matches!(m.what.as_str(), "hitch" | "fill")
+                    || !pct(m.to_pct)
+                    || !timed
+                    || !(m.at_s >= 0.0)
+                {
+                    return Err(invalid(format!(
+                        "[[state.move]] {:?} at {} s: what must be hitch|fill, to_pct 0..100, at_s >= 0, and one of over_s >= 0 or rate_pct_per_s > 0",
+                        m.what, m.at_s
+                    )));
+                }
+            }
+        }
         Ok(s)
     }
 
@@ -315,14 +413,49 @@ fn wrap180(a: f64) -> f64 {
 
 /// Runs a scenario: the log (time-ordered) and the truth at 100 Hz.
 pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Vec<Truth>), String> {
-    let env = Envelope::generate(
-        cfg,
-        &EnvelopeRequest {
-            implement: sc.scenario.implement.clone().filter(|n| n != "none"),
-            ..EnvelopeRequest::default()
-        },
-    )
-    .map_err(|e| e.to_string())?;
+    let implement = sc.scenario.implement.clone().filter(|n| n != "none");
+    // The truth's limits at the true state: the family the daemon uses (within 0.03° of
+    // a direct solve, tests/it/envelope_family.rs) for a stateful implement.
+    let env: ImplementEnvelope = match implement.as_deref().and_then(|n| cfg.implement(n)) {
+        Some(i) if i.is_stateful() => {
+            ImplementEnvelope::for_implement(cfg, cfg.model, Some(&i.name))
+                .map_err(|e| e.to_string())?
+        }
+        _ => Envelope::generate(
+            cfg,
+            &EnvelopeRequest {
+                implement: implement.clone(),
+                ..EnvelopeRequest::default()
+            },
+        )
+        .map_err(|e| e.to_string())?
+        .into(),
+    };
+    let lift = implement
+        .as_deref()
+        .and_then(|n| cfg.implement(n))
+        .and_then(|i| i.lift);
+    let front_hitch = lift.is_some_and(|l| l.hitch == HitchSide::Front);
+    let hitch_sa = cfg
+        .sensors
+        .iter()
+        .find(|p| p.role == Role::Hitch && p.is_front_hitch() == front_hitch)
+        .map(|p| p.source_address);
+    let fill_sensor = cfg.sensors.iter().find_map(|p| match (&p.role, &p.layout) {
+        (Role::FillLevel, Layout::Custom(l)) => Some((p.source_address, l.clone())),
+        _ => None,
+    });
+    if let Some(st) = &sc.state {
+        if st.hitch_hz > 0.0 && hitch_sa.is_none() {
+            return Err(format!(
+                "[state] hitch_hz > 0 but the configuration has no hitch sensor on {} (the simulator sends those)",
+                if front_hitch { "FHS" } else { "RHS" }
+            ));
+        }
+        if st.fill_hz > 0.0 && fill_sensor.is_none() {
+            return Err("[state] fill_hz > 0 but the configuration has no fill_level sensor (the simulator sends its [[can_layout]])".into());
+        }
+    }
     let need = |role: Role, kind: MessageKind| {
         sa_of(cfg, role, kind).ok_or_else(|| {
             format!(
@@ -354,8 +487,8 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
     let mut v = 0.0f64;
     let mut seg_i = 0usize;
     let mut seg_t = 0.0;
-    let mut next = [0.0f64; 4]; // inclinometer, imu, heading, speed
-    let mut stuck: [Option<Frame>; 5] = [None; 5];
+    let mut next = [0.0f64; 6]; // inclinometer, imu, heading, speed, hitch, fill
+    let mut stuck: [Option<Frame>; 7] = [None; 7];
     let mut unrelated_next = 0.0;
     let mut k = 0u64;
     let fault_on = |kind: &str, sensor: &str, t: f64| {
@@ -392,6 +525,14 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         let up = Vector3::new(b.sin() * sg.cos(), b.sin() * sg.sin(), b.cos());
         let a_kin = Vector3::new(v_dot, v * r_dps.to_radians(), 0.0);
         let f = up * GRAVITY_MPS2 + a_kin;
+        let (hitch, fill) = sc
+            .state
+            .as_ref()
+            .map_or((f64::NAN, f64::NAN), |st| st.at(t));
+        let known = KnownState {
+            hitch_pct: Some(hitch).filter(|h| h.is_finite()),
+            fill_pct: Some(fill).filter(|f| f.is_finite()),
+        };
         if t >= truth_next - 1e-12 {
             truth_next += 0.01;
             let beta_eff = (f.z / f.norm()).acos().to_degrees();
@@ -401,19 +542,21 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
                 f.y.atan2(f.x).to_degrees()
             };
             let b1_eff = if sigma_eff.is_finite() {
-                env.limits_at(sigma_eff).beta1_deg
+                env.limits_at(sigma_eff, known).beta1_deg
             } else {
-                env.min_beta1().beta_deg
+                env.minima(known).0
             };
             let b1_ter = if beta_t < 0.5 {
-                env.min_beta1().beta_deg
+                env.minima(known).0
             } else {
-                env.limits_at(sigma).beta1_deg
+                env.limits_at(sigma, known).beta1_deg
             };
             let ratio = (beta_eff / b1_eff).max(beta_t / b1_ter);
             let margin = (b1_eff - beta_eff).min(b1_ter - beta_t);
             truth.push(Truth {
                 t_s: t,
+                hitch_pct: hitch,
+                fill_pct: fill,
                 beta_deg: beta_t,
                 sigma_deg: if beta_t < 0.5 { f64::NAN } else { sigma },
                 beta_eff_deg: beta_eff,
@@ -490,6 +633,28 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
             next[3] += 1.0 / s.speed_hz;
             emit(4, "speed", encode::ground_speed(sa_speed, v, 0), &mut rng);
         }
+        if let Some(st) = &sc.state {
+            if let (Some(sa), true) = (hitch_sa, st.hitch_hz > 0.0 && t >= next[4] - 1e-12) {
+                next[4] += 1.0 / st.hitch_hz;
+                emit(
+                    5,
+                    "hitch",
+                    encode::hitch(sa, front_hitch, Some(hitch), 0),
+                    &mut rng,
+                );
+            }
+            if let (Some((sa, layout)), true) =
+                (&fill_sensor, st.fill_hz > 0.0 && t >= next[5] - 1e-12)
+            {
+                next[5] += 1.0 / st.fill_hz;
+                emit(
+                    6,
+                    "fill_level",
+                    encode::custom(layout, *sa, &[(Quantity::FillPct, fill)], 0),
+                    &mut rng,
+                );
+            }
+        }
         for f in sc
             .fault
             .iter()
@@ -536,10 +701,17 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
     ))
 }
 
-/// The truth as CSV.
+/// The truth as CSV (with the implement state's columns after the level when the
+/// scenario has a `[state]`).
 pub fn truth_csv(truth: &[Truth]) -> String {
     use std::fmt::Write as _;
-    let mut s = String::from("t_s,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,level\n");
+    let stateful = truth.iter().any(|t| t.hitch_pct.is_finite());
+    let mut s = String::from("t_s,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,level");
+    s += if stateful {
+        ",hitch_pct,fill_pct\n"
+    } else {
+        "\n"
+    };
     let f = |v: f64| {
         if v.is_finite() {
             format!("{v:.4}")
@@ -548,7 +720,7 @@ pub fn truth_csv(truth: &[Truth]) -> String {
         }
     };
     for t in truth {
-        let _ = writeln!(
+        let _ = write!(
             s,
             "{:.3},{},{},{},{},{},{}",
             t.t_s,
@@ -559,6 +731,10 @@ pub fn truth_csv(truth: &[Truth]) -> String {
             f(t.beta1_deg),
             t.level.name()
         );
+        if stateful {
+            let _ = write!(s, ",{:.1},{:.1}", t.hitch_pct, t.fill_pct);
+        }
+        s.push('\n');
     }
     s
 }

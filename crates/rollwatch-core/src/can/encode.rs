@@ -94,6 +94,39 @@ pub fn hitch(sa: u8, front: bool, position_pct: Option<f64>, t_ns: i64) -> Frame
     Frame::data(id(3, pgn, sa), true, &d, t_ns).expect("valid frame")
 }
 
+/// A frame of a user-defined layout (`[[can_layout]]`) from `sa`: each value given is
+/// scaled into its signal (rounded, clamped to the field, little-endian bits); every other
+/// bit is 1, as a J1939 sender fills what it does not send. Priority 6.
+pub fn custom(
+    layout: &super::profile::CustomLayout,
+    sa: u8,
+    values: &[(super::profile::Quantity, f64)],
+    t_ns: i64,
+) -> Frame {
+    let mut d = [0xFFu8; 8];
+    for sig in &layout.signals {
+        let Some(&(_, v)) = values.iter().find(|(q, _)| *q == sig.quantity) else {
+            continue;
+        };
+        let bits = sig.bit_length.min(64);
+        let raw = ((v - sig.offset) / sig.scale).round();
+        let field = if sig.signed {
+            let half = 2f64.powi(bits as i32 - 1);
+            (raw.clamp(-half, half - 1.0) as i64 as u64) & (u64::MAX >> (64 - bits))
+        } else {
+            raw.clamp(0.0, 2f64.powi(bits as i32) - 1.0) as u64
+        };
+        for b in 0..bits {
+            let at = sig.start_bit + b;
+            let (byte, bit) = ((at / 8) as usize, at % 8);
+            if byte < d.len() {
+                d[byte] = (d[byte] & !(1 << bit)) | ((((field >> b) & 1) as u8) << bit);
+            }
+        }
+    }
+    Frame::data(id(6, layout.pgn, sa), true, &d, t_ns).expect("valid frame")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
