@@ -348,26 +348,20 @@ impl Scenario {
         }
         if let Some(st) = &s.state {
             let pct = |v: f64| (0.0..=100.0).contains(&v);
-            if !pct(st.hitch_pct)
-                || !pct(st.fill_pct)
-                || !(st.hitch_hz >= 0.0)
-                || !(st.fill_hz >= 0.0)
-            {
+            let rate = |v: f64| (0.0..=1000.0).contains(&v);
+            if !pct(st.hitch_pct) || !pct(st.fill_pct) || !rate(st.hitch_hz) || !rate(st.fill_hz) {
                 return Err(invalid(
-                    "[state] hitch_pct and fill_pct must be 0..100, the rates >= 0".into(),
+                    "[state] hitch_pct and fill_pct must be 0..100, the rates 0..1000 Hz".into(),
                 ));
             }
             for m in &st.moves {
                 let timed = match (m.over_s, m.rate_pct_per_s) {
-                    (Some(d), None) => d >= 0.0,
-                    (None, Some(r)) => r > 0.0,
+                    (Some(d), None) => d.is_finite() && d >= 0.0,
+                    (None, Some(r)) => r.is_finite() && r > 0.0,
                     _ => false,
                 };
-                if !matches!(m.what.as_str(), "hitch" | "fill")
-                    || !pct(m.to_pct)
-                    || !timed
-                    || !(m.at_s >= 0.0)
-                {
+                let at = m.at_s.is_finite() && m.at_s >= 0.0;
+                if !matches!(m.what.as_str(), "hitch" | "fill") || !pct(m.to_pct) || !timed || !at {
                     return Err(invalid(format!(
                         "[[state.move]] {:?} at {} s: what must be hitch|fill, to_pct 0..100, at_s >= 0, and one of over_s >= 0 or rate_pct_per_s > 0",
                         m.what, m.at_s
