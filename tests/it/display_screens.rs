@@ -355,3 +355,45 @@ fn the_implement_is_named_from_the_configuration_without_the_envelope() {
     assert!(txt.contains("sprayer / B") && !txt.contains("#1"), "{txt}");
     assert!(txt.contains("not closing"), "{txt}");
 }
+
+/// A stateful implement: the status panel says its state, "?" for what the daemon does
+/// not know (and assumes the worst of), and the chart says which state it draws.
+#[test]
+fn the_display_shows_the_implement_state_and_draws_its_envelope() {
+    use rollwatch_core::envelope::{EnvelopeFamily, KnownState};
+    use rollwatch_core::estimator::flags;
+    let cfg = rollwatch_io::config::load(std::path::Path::new(
+        "config/examples/mounted-sprayer-tractor.toml",
+    ))
+    .unwrap();
+    let fam = EnvelopeFamily::for_implement(&cfg, cfg.model, "mounted-sprayer").unwrap();
+    let mut s = DisplayState::new(DisplayConfig::default());
+    s.set_implement_names(vec![
+        "none".into(),
+        "sprayer".into(),
+        "mounted-sprayer".into(),
+    ]);
+    let known = KnownState {
+        hitch_pct: Some(40.0),
+        fill_pct: Some(80.0),
+    };
+    s.set_envelope(fam.envelope_at(known));
+    let mut d = Daemon::default();
+    let t0 = 1_700_000_000_000_000_000i64;
+    let mut st = status(1, 18.0, -90.0, 7.0, f64::NAN, 0);
+    st.implement = 2;
+    st.hitch_pct = 40.0;
+    st.fill_pct = 80.0;
+    d.feed(&mut s, st, t0);
+    let out = text(&screen(&s, t0));
+    assert!(out.contains("mounted-sprayer / B"), "{out}");
+    assert!(out.contains("hitch 40 % · fill 80 %"), "{out}");
+    assert!(out.contains("at hitch 40 %, fill 80 %"), "{out}");
+    // The hitch sensor gone: the worst position assumed, said.
+    st.hitch_pct = f64::NAN;
+    st.flags = flags::HITCH_UNKNOWN;
+    d.feed(&mut s, st, t0 + 100_000_000);
+    let out = text(&screen(&s, t0 + 100_000_000));
+    assert!(out.contains("hitch ? · fill 80 %"), "{out}");
+    assert!(out.contains("HITCH UNKNOWN"), "{out}");
+}

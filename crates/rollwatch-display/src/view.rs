@@ -100,6 +100,29 @@ pub struct DisplayState {
 }
 
 /// The flags worth a line on the screen (everything but the heartbeat marker).
+/// "hitch 40 % · fill 80 %", with "?" for a part the envelope needs but the daemon does
+/// not know (it assumes the worst); `None` when the status says nothing of a state.
+fn implement_state_words(s: &StabilityStatus) -> Option<String> {
+    use rollwatch_core::estimator::flags as ef;
+    let part = |name: &str, v: f64, unknown: bool| {
+        if v.is_finite() {
+            Some(format!("{name} {v:.0} %"))
+        } else if unknown {
+            Some(format!("{name} ?"))
+        } else {
+            None
+        }
+    };
+    let parts: Vec<String> = [
+        part("hitch", s.hitch_pct, s.flags & ef::HITCH_UNKNOWN != 0),
+        part("fill", s.fill_pct, s.flags & ef::FILL_UNKNOWN != 0),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    (!parts.is_empty()).then(|| parts.join(" · "))
+}
+
 fn flag_words(flags: u32) -> Vec<&'static str> {
     rollwatch_core::status::flag_words(flags & !daemon_flags::HEARTBEAT)
 }
@@ -368,6 +391,9 @@ impl DisplayState {
                     "implement/model",
                     format!("{imp} / {}", s.model as char),
                 ));
+                if let Some(state) = implement_state_words(s) {
+                    lines.push(row("implement state", state));
+                }
                 // The status's own age (monotonic) plus its slope's age at the daemon;
                 // a negative age is another clock's, shown as such, never as fresh.
                 let age_ms = self.guard.age_ms(now_ns).unwrap_or(0);
@@ -403,14 +429,18 @@ impl DisplayState {
         let r = 60.0;
         let stale = self.stale(now_ns);
         let env = self.envelope.as_ref();
+        // A stateful implement's envelope is the daemon's at the state it last sent.
+        let title = match env.and_then(|e| e.meta.state) {
+            Some(st) => format!(
+                " rollover chart at hitch {:.0} %, fill {:.0} % (uphill from the seat) ",
+                st.hitch_pct, st.fill_pct
+            ),
+            None => " rollover chart: uphill as seen from the seat ".to_string(),
+        };
         let last = self.guard.newest().copied();
         let trail: Vec<(f64, f64)> = self.trail.iter().map(|(s, b, _)| polar(*s, *b)).collect();
         let canvas = Canvas::default()
-            .block(
-                Block::default()
-                    .borders(Borders::ALL)
-                    .title(" rollover chart: uphill as seen from the seat "),
-            )
+            .block(Block::default().borders(Borders::ALL).title(title))
             .marker(Marker::Braille)
             .x_bounds([-r * 1.1, r * 1.1])
             .y_bounds([-r * 1.1, r * 1.1])
