@@ -320,9 +320,9 @@ fn family_table_csv_and_chart_show_what_the_state_costs() {
         rows[0],
         "hitch_pct,fill_pct,min_beta1_deg,min_beta1_sigma_deg,min_beta2_deg"
     );
-    assert_eq!(rows.len(), 1 + 11 * 5);
+    assert_eq!(rows.len(), 1 + 6 * 5);
     assert!(
-        rows[1].starts_with("0.0,0.0,29.47") && rows[55].starts_with("100.0,100.0,22.89"),
+        rows[1].starts_with("0.0,0.0,29.47") && rows[30].starts_with("100.0,100.0,22.89"),
         "{csv}"
     );
     let chart = tmp("family.svg");

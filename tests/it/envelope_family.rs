@@ -110,8 +110,8 @@ fn the_family_at_a_grid_state_is_that_states_envelope() {
     let cfg = sprayer_config(ModelKind::B);
     let fam = family(&cfg);
     let g = fam.grid();
-    assert_eq!((g.hitch_nodes, g.fill_nodes), (11, 5));
-    for (i, j) in [(0, 0), (10, 4), (3, 2)] {
+    assert_eq!((g.hitch_nodes, g.fill_nodes), (6, 5));
+    for (i, j) in [(0, 0), (5, 4), (3, 2)] {
         let state = g.state(i, j);
         let req = EnvelopeRequest {
             model: ModelKind::B,
@@ -182,7 +182,7 @@ fn an_unknown_state_is_the_worst_state() {
         assert_eq!(known(Some(f64::NAN), Some(f)), no_hitch);
     }
     // Raised and full is the worst state here: the minimum is that state's minimum.
-    let worst = fam.member_minima(10, 4).0.beta_deg;
+    let worst = fam.member_minima(5, 4).0.beta_deg;
     assert!((fam.min_envelope().min_beta1().beta_deg - worst).abs() < 0.2);
     let lowered_empty = fam.member_minima(0, 0).0.beta_deg;
     assert!(

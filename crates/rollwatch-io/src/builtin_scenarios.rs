@@ -1,5 +1,6 @@
-//! The recorded scenarios of `replay/`, built into the binaries so that `rollwatch demo`
-//! and `rollwatch simulate NAME` work from any folder. Only their definitions are built
+//! The recorded scenarios of `replay/` for the default vehicle, built into the binaries so
+//! that `rollwatch demo` and `rollwatch simulate NAME` work from any folder (those made for
+//! a vehicle of their own, `[scenario] config`, are run from their file). Only their definitions are built
 //! in: a log is generated from its scenario when needed (the generator is deterministic;
 //! tests/it/scenarios.rs checks that the committed logs are exactly what it makes).
 
@@ -94,6 +95,16 @@ mod tests {
                 let n = e.file_name().to_string_lossy().to_string();
                 (n.ends_with(".toml") && !n.ends_with(".expect.toml"))
                     .then(|| n.trim_end_matches(".toml").to_string())
+            })
+            // A scenario made for a vehicle of its own (`[scenario] config`) is not built
+            // in: its vehicle is a file beside it.
+            .filter(|n| {
+                let text = std::fs::read_to_string(format!("{dir}/{n}.toml")).unwrap();
+                crate::simulate::Scenario::parse(&text, std::path::Path::new(n))
+                    .unwrap()
+                    .scenario
+                    .config
+                    .is_none()
             })
             .collect();
         on_disk.sort();

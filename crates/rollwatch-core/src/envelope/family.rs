@@ -38,12 +38,14 @@ pub fn family_step_deg(model: ModelKind) -> f64 {
 }
 
 impl StateGrid {
-    /// The daemon's grid for an implement: hitch every 10 %, fill every 25 % (12.5 % for
-    /// model C, whose limit has kinks in the fill that a coarser grid steps over), on
-    /// the dimensions it has.
+    /// The daemon's grid for an implement: hitch every 20 % (the CG rises in proportion,
+    /// β1 bends little with it: the lookup is as close to a direct solve as on a 10 %
+    /// grid, tests/it/envelope_family.rs), fill every 25 % (12.5 % for model C, whose
+    /// limit has kinks in the fill that a coarser grid steps over), on the dimensions it
+    /// has.
     pub fn for_implement(implement: &Implement, model: ModelKind) -> StateGrid {
         StateGrid {
-            hitch_nodes: if implement.lift.is_some() { 11 } else { 1 },
+            hitch_nodes: if implement.lift.is_some() { 6 } else { 1 },
             fill_nodes: match (implement.payload.is_some(), model) {
                 (false, _) => 1,
                 (true, ModelKind::C) => 9,
@@ -86,11 +88,10 @@ pub struct KnownState {
 /// One end of a σ interval of one member: the limit of each wheel group and β2.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct End {
-    /// β at which the front axle, the rear left and the rear right wheel lift, deg:
-    /// [`NO_LIFT_DEG`] for a group that is not the first to lift anywhere near this
+    /// β at which the front axle, the rear left and the rear right wheel lift, then β2,
+    /// deg: [`NO_LIFT_DEG`] for a group that is not the first to lift anywhere near this
     /// state and σ (only the first is solved there).
-    group_deg: [f32; GROUPS],
-    beta2_deg: f32,
+    v: [f32; 4],
     first: FirstLift,
 }
 
@@ -115,10 +116,11 @@ pub struct EnvelopeFamily {
     step_deg: f64,
     /// σ intervals of every member's grid.
     segments: usize,
-    /// Member `m`'s node `k` at `m * (segments + 1) + k`; member `i * fill_nodes + j`.
+    /// Member `m`'s node `k` at `k * members + m` (σ-major: a lookup's four members are
+    /// neighbours in memory); member `i * fill_nodes + j`.
     nodes: Vec<End>,
     /// Member `m`'s interval `k` (its two ends, each taken from inside it, as in
-    /// [`Envelope`]) at `m * segments + k`.
+    /// [`Envelope`]) at `k * members + m`.
     intervals: Vec<[End; 2]>,
     /// Each member's smallest β1 and β2 over σ.
     member_minima: Vec<(Minimum, Minimum)>,
@@ -138,7 +140,7 @@ fn cell(pct: f64, n: usize) -> (usize, f64) {
     if n < 2 {
         return (0, 0.0);
     }
-    let x = (pct.clamp(0.0, 100.0) / 100.0) * (n - 1) as f64;
+    let x = pct.clamp(0.0, 100.0) * ((n - 1) as f64 * 0.01);
     let x = if x.is_nan() { 0.0 } else { x };
     let i = (x as usize).min(n - 2);
     (i, x - i as f64)
@@ -251,13 +253,19 @@ impl EnvelopeFamily {
                 core::array::from_fn(|g| if lifting[g] { n.beta1_deg } else { NO_LIFT_DEG })
             });
             End {
-                group_deg: groups.map(f32_down),
-                beta2_deg: f32_down(n.beta2_deg),
+                v: [
+                    f32_down(groups[0]),
+                    f32_down(groups[1]),
+                    f32_down(groups[2]),
+                    f32_down(n.beta2_deg),
+                ],
                 first: n.first,
             }
         };
-        let mut nodes = Vec::with_capacity(members.len() * (segments + 1));
-        let mut intervals = Vec::with_capacity(members.len() * segments);
+        let count = members.len();
+        let mut nodes = Vec::with_capacity(count * (segments + 1));
+        let mut intervals = Vec::with_capacity(count * segments);
+        let mut by_member: Vec<(Vec<End>, Vec<[End; 2]>)> = Vec::with_capacity(count);
         for (m, e) in members.iter().enumerate() {
             let other = |k: usize, side: i8| {
                 others[m]
@@ -275,8 +283,19 @@ impl EnvelopeFamily {
                     None => end_of(e.nodes[k], other(k, 0)),
                 }
             };
-            nodes.extend((0..=segments).map(|k| end_of(e.nodes[k], other(k, 0))));
-            intervals.extend((0..segments).map(|k| [at(k, 1), at(k + 1, -1)]));
+            by_member.push((
+                (0..=segments)
+                    .map(|k| end_of(e.nodes[k], other(k, 0)))
+                    .collect(),
+                (0..segments).map(|k| [at(k, 1), at(k + 1, -1)]).collect(),
+            ));
+        }
+        // σ-major: the members around a state sit next to each other for one σ.
+        for k in 0..=segments {
+            nodes.extend(by_member.iter().map(|(n, _)| n[k]));
+        }
+        for k in 0..segments {
+            intervals.extend(by_member.iter().map(|(_, i)| i[k]));
         }
         let at = |i: usize, j: usize| &members[i * grid.fill_nodes + j];
         let min_over_fill = (0..grid.hitch_nodes)
@@ -334,7 +353,7 @@ impl EnvelopeFamily {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn corners(&self, h: f64, f: f64) -> Corners {
         let g = self.grid;
         let (i, th) = cell(h, g.hitch_nodes);
@@ -359,7 +378,14 @@ impl EnvelopeFamily {
     /// `None` for a σ that is not a number.
     #[inline]
     fn sigma_place(&self, sigma_deg: f64) -> Option<(usize, f64)> {
-        let x = crate::math::rem_euclid(sigma_deg + 180.0, 360.0) / self.step_deg;
+        // σ is nearly always in [−180°, 180°) already: no remainder to take then.
+        let y = sigma_deg + 180.0;
+        let y = if (0.0..360.0).contains(&y) {
+            y
+        } else {
+            crate::math::rem_euclid(y, 360.0)
+        };
+        let x = y / self.step_deg;
         if !x.is_finite() {
             return None;
         }
@@ -369,51 +395,78 @@ impl EnvelopeFamily {
 
     /// β1 (the lower of the two axles' blended limits) and β2 at the corners' blend:
     /// `ends(m)` gives member m's two ends of the σ interval and `t` the place in it.
-    #[inline]
+    #[inline(always)]
     fn blend(&self, c: &Corners, t: f64, ends: impl Fn(usize) -> [End; 2]) -> Limits {
-        let (mut groups, mut beta2) = ([0.0; GROUPS], 0.0);
-        let first = ends(c.members[0])[0].first;
-        let (mut same_first, mut lowest_beta2) = (true, f64::INFINITY);
-        let at = |e: [End; 2], g: usize| {
-            lerp(
-                f64::from(e[0].group_deg[g]),
-                f64::from(e[1].group_deg[g]),
-                t,
-            )
-        };
-        let mut lowest_corner = f64::INFINITY;
-        for (&m, &w) in c.members.iter().zip(&c.weights) {
-            let e = ends(m);
-            let mut corner = f64::INFINITY;
-            for (g, sum) in groups.iter_mut().enumerate() {
-                let v = at(e, g);
-                *sum += w * v;
-                corner = corner.min(v);
-            }
-            if w > 0.0 {
-                lowest_corner = lowest_corner.min(corner);
-            }
-            beta2 += w * lerp(f64::from(e[0].beta2_deg), f64::from(e[1].beta2_deg), t);
-            if w > 0.0 {
-                same_first &= e[0].first == first && e[1].first == first;
-                lowest_beta2 = lowest_beta2.min(f64::from(e[0].beta2_deg.min(e[1].beta2_deg)));
+        let e = [
+            ends(c.members[0]),
+            ends(c.members[1]),
+            ends(c.members[2]),
+            ends(c.members[3]),
+        ];
+        self.blend_ends(&e, &c.weights, t)
+    }
+
+    /// [`EnvelopeFamily::blend`] of the four corners' interval ends, by reference.
+    #[inline(always)]
+    fn blend_ends(&self, e: &[[End; 2]; 4], w: &[f64; 4], t: f64) -> Limits {
+        // Each wheel group and β2 at σ for each corner, then the corners' weighted sum.
+        let mut acc = [0.0f64; 4];
+        for k in 0..4 {
+            let (a, b) = (&e[k][0].v, &e[k][1].v);
+            for q in 0..4 {
+                acc[q] += w[k] * lerp(f64::from(a[q]), f64::from(b[q]), t);
             }
         }
         let beta1 = if self.lowest_of_corners {
-            lowest_corner
+            self.lowest_corner(e, w, t)
         } else {
-            groups[0].min(groups[1]).min(groups[2])
+            acc[0].min(acc[1]).min(acc[2])
+        };
+        // β2 jumps where the first lift changes (to β1 when the front pair goes first):
+        // blended only between states that agree on it (weight > 0), else the lowest.
+        let lead = (0..4).find(|&k| w[k] > 0.0).unwrap_or(0);
+        let first = e[lead][0].first;
+        let mut same_first = true;
+        for k in 0..4 {
+            same_first &= w[k] == 0.0 || (e[k][0].first == first && e[k][1].first == first);
+        }
+        let beta2 = if same_first {
+            acc[3]
+        } else {
+            self.lowest_beta2(e, w, beta1)
         };
         Limits {
             beta1_deg: beta1,
-            // β2 jumps where the first lift changes (to β1 when the front pair goes
-            // first): blended only between states that agree on it, else the lowest.
-            beta2_deg: if same_first {
-                beta2
-            } else {
-                lowest_beta2.min(beta1)
-            },
+            beta2_deg: beta2,
         }
+    }
+
+    /// β2 where the states around disagree on the first lift: the lowest of theirs.
+    #[cold]
+    fn lowest_beta2(&self, e: &[[End; 2]; 4], weights: &[f64; 4], beta1: f64) -> f64 {
+        let mut lowest = beta1;
+        for (corner, &w) in e.iter().zip(weights) {
+            if w > 0.0 {
+                lowest = lowest.min(f64::from(corner[0].v[3].min(corner[1].v[3])));
+            }
+        }
+        lowest
+    }
+
+    /// Model C's rule: the lowest wheel-group limit of the states around (weight > 0),
+    /// each at σ.
+    #[cold]
+    fn lowest_corner(&self, e: &[[End; 2]; 4], weights: &[f64; 4], t: f64) -> f64 {
+        let mut lowest = f64::INFINITY;
+        for (corner, &w) in e.iter().zip(weights) {
+            if w > 0.0 {
+                for q in 0..GROUPS {
+                    let v = lerp(f64::from(corner[0].v[q]), f64::from(corner[1].v[q]), t);
+                    lowest = lowest.min(v);
+                }
+            }
+        }
+        lowest
     }
 
     /// β1 and β2 at σ for what is known of the state. O(1), no allocation: the four
@@ -432,14 +485,14 @@ impl EnvelopeFamily {
                     };
                 };
                 let c = self.corners(h, f);
-                let n = self.segments;
+                let members = self.grid.len();
                 if t == 0.0 {
                     self.blend(&c, 0.0, |m| {
-                        let e = self.nodes[m * (n + 1) + seg];
+                        let e = self.nodes[seg * members + m];
                         [e, e]
                     })
                 } else {
-                    self.blend(&c, t, |m| self.intervals[m * n + seg])
+                    self.blend(&c, t, |m| self.intervals[seg * members + m])
                 }
             }
             (Some(h), None) => {
@@ -539,7 +592,7 @@ impl EnvelopeFamily {
             return e;
         };
         let c = self.corners(h, f);
-        let n = self.segments;
+        let (n, members) = (self.segments, self.grid.len());
         let to_node = |l: Limits, first: FirstLift| NodeLimits {
             beta1_deg: l.beta1_deg,
             beta2_deg: l.beta2_deg,
@@ -551,10 +604,10 @@ impl EnvelopeFamily {
         let nodes = (0..=n)
             .map(|seg| {
                 let l = self.blend(&c, 0.0, |m| {
-                    let e = self.nodes[m * (n + 1) + seg];
+                    let e = self.nodes[seg * members + m];
                     [e, e]
                 });
-                to_node(l, self.nodes[heaviest * (n + 1) + seg].first)
+                to_node(l, self.nodes[seg * members + heaviest].first)
             })
             .collect();
         let template = &self.min_all;
@@ -564,12 +617,13 @@ impl EnvelopeFamily {
             .map(|o| {
                 let seg = o.node as usize;
                 // From above: the start of the interval after the node; from below: the
-                // end of the one before it.
+                // end of the one before it. The grid's ends (−180° from below, +180°
+                // from above) begin or end no interval: the node itself.
                 let end = |m: usize| -> End {
-                    if o.side > 0 {
-                        self.intervals[m * n + seg][0]
-                    } else {
-                        self.intervals[m * n + seg - 1][1]
+                    match (o.side > 0, seg) {
+                        (true, s) if s < n => self.intervals[s * members + m][0],
+                        (false, s) if s > 0 => self.intervals[(s - 1) * members + m][1],
+                        _ => self.nodes[seg * members + m],
                     }
                 };
                 let l = self.blend(&c, 0.0, |m| [end(m), end(m)]);
