@@ -95,12 +95,19 @@ fn family(c: &mut Criterion) {
             })
         });
     }
-    cfg.model = ModelKind::C;
-    g.bench_function("generate_daemon_grid_model_C", |b| {
-        b.iter(|| {
-            EnvelopeFamily::for_implement(black_box(&cfg), ModelKind::C, "mounted-sprayer").unwrap()
-        })
-    });
+    // The daemon's grids: 6 × 5 (A, B), 6 × 9 (C).
+    for model in [ModelKind::B, ModelKind::C] {
+        cfg.model = model;
+        g.bench_function(
+            format!("generate_daemon_grid_model_{}", model.label()),
+            |b| {
+                b.iter(|| {
+                    EnvelopeFamily::for_implement(black_box(&cfg), model, "mounted-sprayer")
+                        .unwrap()
+                })
+            },
+        );
+    }
     g.finish();
 }
 
