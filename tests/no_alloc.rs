@@ -98,30 +98,10 @@ fn per_frame_path_allocates_nothing() {
 /// safe-heading ring at the live state allocate nothing either.
 #[test]
 fn per_frame_path_with_a_stateful_implement_allocates_nothing() {
-    let sprayer = include_str!("../config/implements/mounted-sprayer.toml")
-        .replace("[payload]", "[implement.payload]");
-    let text = format!(
-        "{}\n{}\n[[implement]]\n{sprayer}",
-        include_str!("../config/rollwatch.toml"),
-        r#"
-[[sensor]]
-name = "tank-level"
-role = "fill_level"
-source_address = 0x80
-message = "tank-level"
-
-[[can_layout]]
-name = "tank-level"
-pgn = 65281
-
-[[can_layout.signal]]
-quantity = "fill_pct"
-byte_offset = 0
-bit_length = 8
-scale = 0.4
-"#
-    );
-    let cfg = rollwatch_io::config::parse(&text, std::path::Path::new("t.toml")).unwrap();
+    let cfg = rollwatch_io::config::load(std::path::Path::new(
+        "config/examples/mounted-sprayer-tractor.toml",
+    ))
+    .unwrap();
     let mut p = rollwatch_io::replay::pipeline_for(&cfg, Some("mounted-sprayer")).unwrap();
     let frames: Vec<_> = [
         "0CF029E2#00807D00807D0005", // SSI2

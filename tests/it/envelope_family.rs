@@ -2,29 +2,17 @@
 //! against a direct solve at that state.
 
 use rollwatch_core::envelope::{Envelope, EnvelopeFamily, EnvelopeRequest, KnownState};
-use rollwatch_core::vehicle::{
-    HitchSide, Implement, ImplementState, Lift, ModelKind, Payload, VehicleConfig,
-};
+use rollwatch_core::vehicle::{ImplementState, ModelKind, VehicleConfig};
 
-/// The mounted sprayer on the paper's tractor: 400 kg at 1.0 m behind the rear
-/// axle, 0.5 m high lowered, rising 0.7 m with the rear hitch; a 600 kg tank on it.
+/// The mounted sprayer on the paper's tractor (config/examples/): 400 kg at 1.0 m
+/// behind the rear axle, 0.5 m high lowered, rising 0.7 m with the rear hitch; a 600 kg
+/// tank on it.
 pub fn sprayer_config(model: ModelKind) -> VehicleConfig {
-    let mut cfg = crate::common::paper_config();
+    let mut cfg = rollwatch_io::config::load(std::path::Path::new(
+        "config/examples/mounted-sprayer-tractor.toml",
+    ))
+    .unwrap();
     cfg.model = model;
-    cfg.implements.push(Implement {
-        lift: Some(Lift {
-            hitch: HitchSide::Rear,
-            lift_m: 0.7,
-            lift_x_m: 0.0,
-        }),
-        payload: Some(Payload {
-            capacity_kg: 600.0,
-            cg_x_from_rear_axle_m: -1.1,
-            cg_y_m: 0.1,
-            cg_height_m: 0.8,
-        }),
-        ..Implement::rigid("mounted-sprayer", 400.0, [-1.0, 0.0, 0.5])
-    });
     cfg
 }
 

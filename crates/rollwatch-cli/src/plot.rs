@@ -40,6 +40,28 @@ fn written<E: std::fmt::Display>(path: &Path, e: E) -> PlotError {
     PlotError(format!("{}: cannot write the chart: {e}", path.display()))
 }
 
+/// Draws with `$draw(&root)` on an SVG or a PNG backend of `$size`, by the path's
+/// extension, and writes the file: the one dispatch every chart shares.
+macro_rules! render {
+    ($path:expr, $size:expr, $draw:expr) => {{
+        let path: &Path = $path;
+        let format = chart_format(path)?;
+        ensure_font()?;
+        match format {
+            ChartFormat::Svg => {
+                let root = SVGBackend::new(path, $size).into_drawing_area();
+                $draw(&root)?;
+                root.present().map_err(|e| written(path, e))
+            }
+            ChartFormat::Png => {
+                let root = BitMapBackend::new(path, $size).into_drawing_area();
+                $draw(&root)?;
+                root.present().map_err(|e| written(path, e))
+            }
+        }
+    }};
+}
+
 /// Fonts looked for, in order, when `ROLLWATCH_FONT` does not name one.
 const FONT_PATHS: &[&str] = &[
     "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
@@ -112,20 +134,7 @@ pub fn chart_format(path: &Path) -> Result<ChartFormat, PlotError> {
 
 /// Draws the envelope to `path` (.svg or .png).
 pub fn write_chart(env: &Envelope, path: &Path) -> Result<(), PlotError> {
-    let format = chart_format(path)?;
-    ensure_font()?;
-    match format {
-        ChartFormat::Svg => {
-            let root = SVGBackend::new(path, (WIDTH, HEIGHT)).into_drawing_area();
-            draw(env, &root)?;
-            root.present().map_err(|e| written(path, e))
-        }
-        ChartFormat::Png => {
-            let root = BitMapBackend::new(path, (WIDTH, HEIGHT)).into_drawing_area();
-            draw(env, &root)?;
-            root.present().map_err(|e| written(path, e))
-        }
-    }
+    render!(path, (WIDTH, HEIGHT), |root| draw(env, root))
 }
 
 /// A title naming what is drawn.
@@ -393,20 +402,7 @@ pub fn write_family_chart(
     title: &str,
     path: &Path,
 ) -> Result<(), PlotError> {
-    let format = chart_format(path)?;
-    ensure_font()?;
-    match format {
-        ChartFormat::Svg => {
-            let root = SVGBackend::new(path, (1000, 650)).into_drawing_area();
-            draw_family(fam, title, &root)?;
-            root.present().map_err(|e| written(path, e))
-        }
-        ChartFormat::Png => {
-            let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
-            draw_family(fam, title, &root)?;
-            root.present().map_err(|e| written(path, e))
-        }
-    }
+    render!(path, (1000, 650), |root| draw_family(fam, title, root))
 }
 
 fn draw_family<DB: DrawingBackend>(
@@ -577,20 +573,7 @@ pub fn write_suspension_chart(
     curves: &[MomentCurve],
     path: &Path,
 ) -> Result<(), PlotError> {
-    let format = chart_format(path)?;
-    ensure_font()?;
-    match format {
-        ChartFormat::Svg => {
-            let root = SVGBackend::new(path, (1000, 700)).into_drawing_area();
-            draw_moments(title, curves, &root)?;
-            root.present().map_err(|e| written(path, e))
-        }
-        ChartFormat::Png => {
-            let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
-            draw_moments(title, curves, &root)?;
-            root.present().map_err(|e| written(path, e))
-        }
-    }
+    render!(path, (1000, 700), |root| draw_moments(title, curves, root))
 }
 
 fn draw_moments<DB: DrawingBackend>(
