@@ -65,68 +65,61 @@ impl RawConfig {
             ));
         }
 
-        let mut implements: Vec<Implement> = Vec::with_capacity(self.implement.len());
-        for raw in &self.implement {
-            let Some(imp) = kept(&mut errs, raw.get_ref().validate(locate)) else {
+        // Inline `[[implement]]`s, then the implement files, each checked the same way:
+        // errors at the table, or at the file's entry in `implement_files`.
+        let inline = self.implement.iter().map(|raw| {
+            let at = Placed {
+                name_span: raw.get_ref().name.span(),
+                name_key: "implement.name",
+                span: raw.span(),
+                key: "implement",
+                label: String::new(),
+            };
+            (raw.get_ref().validate(locate), at)
+        });
+        let files = self.implement_files.iter().map(|file| {
+            let at = Placed {
+                name_span: file.span(),
+                name_key: "implement_files",
+                span: file.span(),
+                key: "implement_files",
+                label: format!(" ({})", file.get_ref()),
+            };
+            (implement_file(locate, file), at)
+        });
+        let mut implements: Vec<Implement> =
+            Vec::with_capacity(self.implement.len() + self.implement_files.len());
+        for (validated, at) in inline.chain(files) {
+            let Some(imp) = kept(&mut errs, validated) else {
                 continue;
             };
             if implements.iter().any(|i| i.name == imp.name) {
                 errs.push(locate.at(
-                    raw.get_ref().name.span(),
-                    "implement.name",
-                    format!("\"{}\": two implements have this name", imp.name),
+                    at.name_span.clone(),
+                    at.name_key,
+                    format!(
+                        "\"{}\"{}: two implements have this name",
+                        imp.name, at.label
+                    ),
                 ));
             }
             // An implement may hang outside the wheelbase, but the tractor carrying it
             // must still stand on four wheels on level ground, in every state.
             if let Some(t) = &tractor {
-                for state in extreme_states(Some(&imp)) {
-                    if let Err(why) = check_support(t, Some(&imp), state) {
-                        errs.push(locate.at(
-                            raw.span(),
-                            "implement",
-                            format!(
-                                "\"{}\": with this implement{} {why}",
-                                imp.name,
-                                state_words(Some(&imp), state)
-                            ),
-                        ));
-                        break;
-                    }
-                }
-            }
-            implements.push(imp);
-        }
-        for file in &self.implement_files {
-            let Some(imp) = kept(&mut errs, implement_file(locate, file)) else {
-                continue;
-            };
-            if implements.iter().any(|i| i.name == imp.name) {
-                errs.push(locate.at(
-                    file.span(),
-                    "implement_files",
-                    format!(
-                        "\"{}\" ({}): two implements have this name",
-                        imp.name,
-                        file.get_ref()
-                    ),
-                ));
-            }
-            if let Some(t) = &tractor {
-                for state in extreme_states(Some(&imp)) {
-                    if let Err(why) = check_support(t, Some(&imp), state) {
-                        errs.push(locate.at(
-                            file.span(),
-                            "implement_files",
-                            format!(
-                                "\"{}\" ({}): with this implement{} {why}",
-                                imp.name,
-                                file.get_ref(),
-                                state_words(Some(&imp), state)
-                            ),
-                        ));
-                        break;
-                    }
+                let fails = extreme_states(Some(&imp))
+                    .into_iter()
+                    .find_map(|st| check_support(t, Some(&imp), st).err().map(|why| (st, why)));
+                if let Some((state, why)) = fails {
+                    errs.push(locate.at(
+                        at.span.clone(),
+                        at.key,
+                        format!(
+                            "\"{}\"{}: with this implement{} {why}",
+                            imp.name,
+                            at.label,
+                            state_words(Some(&imp), state)
+                        ),
+                    ));
                 }
             }
             implements.push(imp);
@@ -257,4 +250,14 @@ fn implement_file(
     };
     let raw: RawImplement = toml::from_str(&text).map_err(|e| inner.toml_error(&e))?;
     raw.validate(&inner)
+}
+
+/// Where an implement's errors are reported: its table, or its implement file's entry.
+struct Placed {
+    name_span: std::ops::Range<usize>,
+    name_key: &'static str,
+    span: std::ops::Range<usize>,
+    key: &'static str,
+    /// " (implements/x.toml)" for a file, empty inline.
+    label: String,
 }
