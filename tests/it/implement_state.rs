@@ -399,3 +399,105 @@ mod live {
         assert!(rollwatch_core::status::flag_words(s.flags).contains(&"HITCH UNKNOWN"));
     }
 }
+
+/// The daemon end to end: with the mounted sprayer active, the envelope it publishes for
+/// drawing follows the hitch (each blob says its state), and its statuses carry the state.
+#[test]
+fn the_daemon_publishes_the_envelope_of_the_current_state() {
+    use crate::common::{iox, rig};
+    use iceoryx2::prelude::*;
+    use rollwatch_core::envelope::Envelope;
+    let d = rig::test_dir("drawn-state");
+    let prefix = rig::prefix("drawnst");
+    let root = env!("CARGO_MANIFEST_DIR");
+    let vehicle = std::fs::read_to_string(format!(
+        "{root}/config/examples/mounted-sprayer-tractor.toml"
+    ))
+    .unwrap()
+    .replace("\"../implements/", &format!("\"{root}/config/implements/"));
+    let cfg = d.join("vehicle.toml");
+    std::fs::write(
+        &cfg,
+        format!("{vehicle}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\nheartbeat_ms = 50\n"),
+    )
+    .unwrap();
+    // 8 s on a 12° slope, right side uphill: the hitch rises 0 → 100 % from 2 s to 4 s,
+    // the tank stays full; frames timed from now so the daemon replays them live.
+    let (pitch, roll) = crate::common::euler_pitch_roll(crate::common::up(12.0, -90.0));
+    let mut log = String::new();
+    let t0 = rig::now_s();
+    for k in 0..800 {
+        let t = k as f64 * 0.01;
+        let ns = ((t0 + t) * 1e9) as i64;
+        let mut frames = vec![rollwatch_core::can::encode::ssi2(0xE2, pitch, roll, 0, ns)];
+        if k % 10 == 0 {
+            let h = ((t - 2.0) / 2.0).clamp(0.0, 1.0) * 100.0;
+            frames.push(rollwatch_core::can::encode::hitch(0xF0, false, Some(h), ns));
+            frames.push(live::fill(100.0, ns));
+        }
+        for f in frames {
+            let data: String = f.payload().iter().map(|b| format!("{b:02X}")).collect();
+            log += &format!("({:.6}) can0 {:08X}#{data}\n", ns as f64 * 1e-9, f.id);
+        }
+    }
+    let log_path = d.join("drive.log");
+    std::fs::write(&log_path, log).unwrap();
+    let dmn = iox::Daemon::new(
+        rig::rollwatchd(
+            &cfg,
+            &[
+                "--source",
+                &format!("log:{}", log_path.display()),
+                "--speed",
+                "1",
+            ],
+        )
+        .spawn()
+        .unwrap(),
+    );
+    let node = iox::node(&prefix);
+    let statuses = iox::status_subscriber(&node);
+    let name: ServiceName = "rollwatch/envelope".try_into().unwrap();
+    let envelopes = node
+        .service_builder(&name)
+        .publish_subscribe::<[u8]>()
+        .open()
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let mut states = Vec::new();
+    let mut last_status = None;
+    let end = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    while std::time::Instant::now() < end {
+        while let Ok(Some(b)) = envelopes.receive() {
+            let e = Envelope::from_cbor(b.payload()).unwrap();
+            states.push(e.meta.state.map(|s| (s.hitch_pct, s.fill_pct)));
+        }
+        while let Ok(Some(s)) = statuses.receive() {
+            last_status = Some(*s.payload());
+        }
+        if states.contains(&Some((100.0, 100.0))) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    drop((statuses, envelopes, node));
+    let out = dmn.stop();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Lowered first (or unknown before the first frames), raised at the end, through
+    // states between; each blob names its state.
+    let known: Vec<(f64, f64)> = states.iter().flatten().copied().collect();
+    assert!(
+        known.iter().any(|s| s.0 == 0.0 && s.1 == 100.0),
+        "{states:?}"
+    );
+    assert!(known.iter().any(|s| s.0 > 10.0 && s.0 < 90.0), "{states:?}");
+    assert_eq!(known.last(), Some(&(100.0, 100.0)), "{states:?}");
+    let s = last_status.expect("statuses").0;
+    assert_eq!((s.hitch_pct, s.fill_pct), (100.0, 100.0));
+}
