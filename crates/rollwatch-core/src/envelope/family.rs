@@ -135,7 +135,7 @@ pub struct EnvelopeFamily {
 /// Where a percentage falls on a uniform grid of `n` nodes over 0–100 %: the lower
 /// node and the weight of the upper one. Out-of-range values are clamped, NaN is 0 %
 /// (the caller passes known states only).
-#[inline]
+#[inline(always)]
 fn cell(pct: f64, n: usize) -> (usize, f64) {
     if n < 2 {
         return (0, 0.0);
@@ -338,6 +338,7 @@ impl EnvelopeFamily {
     }
 
     /// A dimension the implement does not have is known (at 0 %); otherwise as given.
+    #[inline(always)]
     fn known(&self, s: KnownState) -> KnownState {
         KnownState {
             hitch_pct: if self.grid.hitch_nodes > 1 {
@@ -406,15 +407,30 @@ impl EnvelopeFamily {
         self.blend_ends(&e, &c.weights, t)
     }
 
+    /// [`EnvelopeFamily::blend`] inside σ interval `seg`, reading the table in place.
+    #[inline(always)]
+    fn blend_interval(&self, c: &Corners, seg: usize, t: f64) -> Limits {
+        let row = &self.intervals[seg * self.grid.len()..(seg + 1) * self.grid.len()];
+        let e = [
+            row[c.members[0]],
+            row[c.members[1]],
+            row[c.members[2]],
+            row[c.members[3]],
+        ];
+        self.blend_ends(&e, &c.weights, t)
+    }
+
     /// [`EnvelopeFamily::blend`] of the four corners' interval ends, by reference.
     #[inline(always)]
     fn blend_ends(&self, e: &[[End; 2]; 4], w: &[f64; 4], t: f64) -> Limits {
         // Each wheel group and β2 at σ for each corner, then the corners' weighted sum.
+        // (Finite values: a + 0·(b − a) is a, so no branch for t = 0.)
         let mut acc = [0.0f64; 4];
         for k in 0..4 {
             let (a, b) = (&e[k][0].v, &e[k][1].v);
             for q in 0..4 {
-                acc[q] += w[k] * lerp(f64::from(a[q]), f64::from(b[q]), t);
+                let (a, b) = (f64::from(a[q]), f64::from(b[q]));
+                acc[q] += w[k] * (a + t * (b - a));
             }
         }
         let beta1 = if self.lowest_of_corners {
@@ -424,12 +440,24 @@ impl EnvelopeFamily {
         };
         // β2 jumps where the first lift changes (to β1 when the front pair goes first):
         // blended only between states that agree on it (weight > 0), else the lowest.
-        let lead = (0..4).find(|&k| w[k] > 0.0).unwrap_or(0);
-        let first = e[lead][0].first;
-        let mut same_first = true;
+        // Branch-free: the corner of most weight names the first lift; any other with
+        // weight that disagrees at either end makes them differ.
+        let lead = if w[0] >= 0.25 {
+            0
+        } else if w[1] >= w[2] && w[1] >= w[3] {
+            1
+        } else if w[2] >= w[3] {
+            2
+        } else {
+            3
+        };
+        let first = e[lead][0].first as u8;
+        let mut differ = false;
         for k in 0..4 {
-            same_first &= w[k] == 0.0 || (e[k][0].first == first && e[k][1].first == first);
+            let ends_differ = (e[k][0].first as u8 != first) | (e[k][1].first as u8 != first);
+            differ |= (w[k] > 0.0) & ends_differ;
         }
+        let same_first = !differ;
         let beta2 = if same_first {
             acc[3]
         } else {
@@ -492,7 +520,7 @@ impl EnvelopeFamily {
                         [e, e]
                     })
                 } else {
-                    self.blend(&c, t, |m| self.intervals[seg * members + m])
+                    self.blend_interval(&c, seg, t)
                 }
             }
             (Some(h), None) => {
