@@ -40,6 +40,9 @@ pub use rollwatch_io::source::{Event, FrameSource, SourceSpec};
 /// How often the frame loop looks after the watchdog, late joiners and control requests
 /// while frames flow (an idle loop does it on every wake-up, at least every heartbeat).
 pub(crate) const CHORES_EVERY: Duration = Duration::from_millis(10);
+/// A stateful implement's drawn envelope is re-sent at most this often (a display's
+/// drawing needs no more; each costs the loop ~140 µs).
+const DRAWN_EVERY: Duration = Duration::from_millis(250);
 /// How often the control socket and the read-only control requests are looked at.
 pub(crate) const CONTROL_EVERY: Duration = Duration::from_millis(50);
 /// Read-only control requests (iceoryx2) answered per pass; more wait for the next.
@@ -105,6 +108,7 @@ pub fn run(
     }
     let envelope_blob = pipeline.drawn_envelope().to_cbor();
     let mut drawn_state = pipeline.drawn_state();
+    let mut last_drawn = Instant::now();
 
     let ice = rollwatch_ipc::services::iceoryx2_config(settings)?;
     rollwatch_ipc::services::warn_if_shared(&ice);
@@ -307,9 +311,11 @@ pub fn run(
             r.flush(false);
         }
         // A stateful implement's hitch or fill moved (or became known or unknown): the
-        // clients' drawing follows, from here, off the frame path (it allocates).
-        if pipeline.drawn_state() != drawn_state {
+        // clients' drawing follows, from here, off the frame path (it allocates, and the
+        // table and its blob take ~140 µs: at most every DRAWN_EVERY while it moves).
+        if pipeline.drawn_state() != drawn_state && last_drawn.elapsed() >= DRAWN_EVERY {
             drawn_state = pipeline.drawn_state();
+            last_drawn = Instant::now();
             if let Err(e) = services.send_envelope(&pipeline.drawn_envelope().to_cbor()) {
                 tracing::warn!(error = %e, "envelope of the implement state not sent");
             }
