@@ -1,6 +1,6 @@
 /* rollwatch_status.h: the C layout of rollwatch's StabilityStatus, as published by
  * rollwatchd on the iceoryx2 service "rollwatch/status" (type name
- * "rollwatch.StabilityStatus.v3"). Kept in sync with crates/rollwatch-core/src/status.rs by
+ * "rollwatch.StabilityStatus.v4"). Kept in sync with crates/rollwatch-core/src/status.rs by
  * tests/it/c_header.rs, which compiles a C program against this header and compares
  * every offset and size with Rust's.
  *
@@ -25,8 +25,8 @@
 
 #include <stdint.h>
 
-#define ROLLWATCH_STATUS_VERSION 3u
-#define ROLLWATCH_STATUS_TYPE_NAME "rollwatch.StabilityStatus.v3"
+#define ROLLWATCH_STATUS_VERSION 4u
+#define ROLLWATCH_STATUS_TYPE_NAME "rollwatch.StabilityStatus.v4"
 #define ROLLWATCH_STALE_NS 1000000000LL
 #define ROLLWATCH_FUTURE_TOLERANCE_NS 1000000LL
 
@@ -81,6 +81,7 @@ typedef struct rollwatch_stability_status {
     uint32_t _pad1;
     double hitch_pct;       /* 0 lowered .. 100 raised; NaN unknown (v3) */
     double fill_pct;        /* 0 empty .. 100 full; NaN unknown or no payload (v3) */
+    double tyre_roll_deg;   /* body roll on the tyres taken out of the slope, right side down +; NaN not corrected (v4) */
 } rollwatch_stability_status;
 
 #endif /* ROLLWATCH_STATUS_H */

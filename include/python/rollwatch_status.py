@@ -21,14 +21,14 @@ import time
 import iceoryx2 as iox2
 
 LEVELS = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"]
-STATUS_VERSION = 3
+STATUS_VERSION = 4
 # The daemon stamps before it sends, the client reads after it receives: on one host the
 # age is never negative beyond the clocks' granularity.
 FUTURE_TOLERANCE_NS = 1_000_000
 
 
 class StabilityStatus(ctypes.Structure):
-    """The C layout of rollwatch.StabilityStatus.v3 (192 bytes)."""
+    """The C layout of rollwatch.StabilityStatus.v4 (200 bytes)."""
 
     _fields_ = [
         ("version", ctypes.c_uint32),
@@ -60,11 +60,12 @@ class StabilityStatus(ctypes.Structure):
         ("_pad1", ctypes.c_uint32),
         ("hitch_pct", ctypes.c_double),
         ("fill_pct", ctypes.c_double),
+        ("tyre_roll_deg", ctypes.c_double),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "rollwatch.StabilityStatus.v3"
+        return "rollwatch.StabilityStatus.v4"
 
 
 class Guard:
@@ -118,7 +119,7 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait in all")
     ap.add_argument("--stale-ms", type=int, default=1000, help="older than this is not believed")
     args = ap.parse_args()
-    assert ctypes.sizeof(StabilityStatus) == 192
+    assert ctypes.sizeof(StabilityStatus) == 200
 
     config = iox2.config.default()
     if args.prefix:
@@ -149,7 +150,7 @@ def main() -> int:
         guard.receive(sample.header.publisher_id.value, s)
         why = guard.judge(now)
         if why is None:
-            print(f"{s.sequence} {LEVELS[min(s.level, 4)]} beta={s.beta_deg:.3f} margin={s.margin1_deg:.3f} hitch={s.hitch_pct:.0f}% fill={s.fill_pct:.0f}% version={s.version}")
+            print(f"{s.sequence} {LEVELS[min(s.level, 4)]} beta={s.beta_deg:.3f} margin={s.margin1_deg:.3f} hitch={s.hitch_pct:.0f}% fill={s.fill_pct:.0f}% tyre_roll={s.tyre_roll_deg:.2f} version={s.version}")
             seen += 1
             last_silence = None
         else:

@@ -185,6 +185,7 @@ fn tractor_strategy() -> impl Strategy<Value = VehicleConfig> {
                 ((rc, vol, pre, ap), (rod, gamma, lever, blocked)),
             )| {
                 VehicleConfig {
+                    estimator: Default::default(),
                     name: "random".into(),
                     model: ModelKind::B,
                     tractor: Tractor {

@@ -61,6 +61,7 @@ fn est2(t_ns: i64, ter: (f64, f64), eff: (f64, f64)) -> Estimate {
         rear_hitch_pct: None,
         front_hitch_pct: None,
         fill_pct: None,
+        tyre_roll_deg: None,
         flags: 0,
     }
 }
@@ -293,6 +294,7 @@ fn no_estimate_is_fault_never_ok() {
         rear_hitch_pct: None,
         front_hitch_pct: None,
         fill_pct: None,
+        tyre_roll_deg: None,
         flags: flags::NO_TERRAIN,
     };
     assert_eq!(m.handle_estimate(&blind, 0).level, Level::Fault);

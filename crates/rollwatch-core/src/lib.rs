@@ -21,4 +21,5 @@ pub mod monitor;
 pub mod pipeline;
 pub mod status;
 pub mod time;
+pub mod tyre_roll;
 pub mod vehicle;

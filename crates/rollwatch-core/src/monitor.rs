@@ -123,6 +123,8 @@ pub struct Assessment {
     /// payload fill the envelope was looked up at, %; NaN when unknown.
     pub hitch_pct: f64,
     pub fill_pct: f64,
+    /// The tyre roll taken out of the body's attitude (deg); NaN when not corrected.
+    pub tyre_roll_deg: f64,
     /// Estimator flags, and the monitor's own (HITCH_UNKNOWN, FILL_UNKNOWN).
     pub flags: u32,
     /// Index of the active envelope.
@@ -155,6 +157,7 @@ impl Assessment {
             yaw_rate_dps: nan,
             hitch_pct: nan,
             fill_pct: nan,
+            tyre_roll_deg: nan,
             flags,
             envelope,
         }
@@ -466,6 +469,7 @@ impl Monitor {
             yaw_rate_dps: e.yaw_rate_dps.unwrap_or(f64::NAN),
             hitch_pct,
             fill_pct: state.fill_pct.unwrap_or(f64::NAN),
+            tyre_roll_deg: e.tyre_roll_deg.unwrap_or(f64::NAN),
             flags: e.flags | state_flags,
             envelope: self.active_index() as u8,
         };

@@ -17,6 +17,7 @@ use crate::estimator::{Estimator, EstimatorConfig};
 use crate::monitor::{Level, Monitor, MonitorConfig};
 use crate::status::{StabilityStatus, daemon_flags};
 use crate::time::Timestamp;
+use crate::tyre_roll::TyreRoll;
 use crate::vehicle::{ModelKind, VehicleConfig};
 
 /// The resolution of the implement state a drawn envelope is sent for, %.
@@ -47,6 +48,10 @@ pub struct Pipeline {
     /// When the next heartbeat is due: a heartbeat after the last status; `None` until
     /// the first frame or timeout starts the schedule.
     due: Option<Timestamp>,
+    /// The tyre roll of each envelope the monitor holds (same order), generated at start.
+    tyre_roll: Vec<Option<TyreRoll>>,
+    /// The envelope index of `tyre_roll[0]`.
+    tyre_roll_first: usize,
 }
 
 impl Pipeline {
@@ -58,14 +63,34 @@ impl Pipeline {
         envelopes: Vec<ImplementEnvelope>,
         active: usize,
     ) -> Pipeline {
+        let count = envelopes.len();
         let monitor = Monitor::new(MonitorConfig::default(), envelopes, active);
-        Pipeline::with_monitor(cfg, model, monitor)
+        Pipeline::with_monitor(cfg, model, monitor, 0, count)
     }
 
-    fn with_monitor(cfg: &VehicleConfig, model: ModelKind, monitor: Monitor) -> Pipeline {
+    /// `first`, `count`: the envelope indices the monitor holds.
+    fn with_monitor(
+        cfg: &VehicleConfig,
+        model: ModelKind,
+        monitor: Monitor,
+        first: usize,
+        count: usize,
+    ) -> Pipeline {
+        let tyre_roll: Vec<_> = (first..first + count)
+            .map(|i| TyreRoll::for_envelope(cfg, i))
+            .collect();
+        let mut estimator = Estimator::new(EstimatorConfig::default(), &cfg.sensors);
+        estimator.set_tyre_roll(
+            tyre_roll
+                .get(monitor.active_index() - first)
+                .copied()
+                .flatten(),
+        );
         Pipeline {
+            tyre_roll,
+            tyre_roll_first: first,
             input: SensorInput::new(&cfg.sensors),
-            estimator: Estimator::new(EstimatorConfig::default(), &cfg.sensors),
+            estimator,
             monitor,
             model,
             sequence: 0,
@@ -86,7 +111,7 @@ impl Pipeline {
         index: usize,
     ) -> Pipeline {
         let monitor = Monitor::with_one(MonitorConfig::default(), envelope, index);
-        Pipeline::with_monitor(cfg, model, monitor)
+        Pipeline::with_monitor(cfg, model, monitor, index, 1)
     }
 
     /// The bus went away (or came back): statuses say so, and while it is down the
@@ -106,7 +131,12 @@ impl Pipeline {
 
     /// Switches to the envelope of implement `index`; false if the pipeline holds none.
     pub fn set_implement(&mut self, index: usize) -> bool {
-        self.monitor.set_active(index)
+        let ok = self.monitor.set_active(index);
+        if ok {
+            let table = self.tyre_roll[index - self.tyre_roll_first];
+            self.estimator.set_tyre_roll(table);
+        }
+        ok
     }
 
     /// The envelope (or family) in use.

@@ -11,9 +11,9 @@ use crate::monitor::{Assessment, Level};
 use crate::vehicle::ModelKind;
 
 /// Layout version carried in every sample.
-pub const STATUS_VERSION: u32 = 3;
+pub const STATUS_VERSION: u32 = 4;
 /// The iceoryx2 type name (openers are matched on it, its size and alignment).
-pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v3";
+pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v4";
 
 /// Daemon-level flags, above the estimator's (`estimator::flags`, bits 0..15).
 pub mod daemon_flags {
@@ -80,6 +80,10 @@ pub struct StabilityStatus {
     /// The active implement's payload fill, 0 % empty to 100 % full; NaN when unknown
     /// or when it has no payload (v3).
     pub fill_pct: f64,
+    /// The body's roll on its tyres that was taken out of the measured attitude to give
+    /// the ground's slope (model B, right side down positive); NaN when the correction
+    /// is off, not possible (no `[tyres]`) or there is no slope (v4).
+    pub tyre_roll_deg: f64,
 }
 
 impl StabilityStatus {
@@ -133,6 +137,7 @@ impl StabilityStatus {
             _pad1: 0,
             hitch_pct: a.hitch_pct,
             fill_pct: a.fill_pct,
+            tyre_roll_deg: a.tyre_roll_deg,
         }
     }
 
@@ -169,6 +174,7 @@ impl StabilityStatus {
         within("heading_deg", self.heading_deg, 0.0, 360.0)?;
         within("hitch_pct", self.hitch_pct, 0.0, 100.0)?;
         within("fill_pct", self.fill_pct, 0.0, 100.0)?;
+        within("tyre_roll_deg", self.tyre_roll_deg, -15.0, 15.0)?;
         if self.time_to_limit_s.is_finite() && self.time_to_limit_s < 0.0 {
             return Err(format!(
                 "time_to_limit_s = {}: negative",
@@ -199,7 +205,7 @@ pub fn time_to_limit_words(t_s: f64) -> String {
 }
 
 /// Names of [`StabilityStatus::values`], in order (units in the names).
-pub const VALUE_NAMES: [&str; 16] = [
+pub const VALUE_NAMES: [&str; 17] = [
     "beta_deg",
     "sigma_deg",
     "beta_eff_deg",
@@ -216,6 +222,7 @@ pub const VALUE_NAMES: [&str; 16] = [
     "yaw_rate_dps",
     "hitch_pct",
     "fill_pct",
+    "tyre_roll_deg",
 ];
 
 /// Flag bits in words, as tools and the display show them.
@@ -249,7 +256,7 @@ pub fn flag_word_iter(flags: u32) -> impl Iterator<Item = &'static str> {
 
 impl StabilityStatus {
     /// The numeric fields, in [`VALUE_NAMES`] order.
-    pub fn values(&self) -> [f64; 16] {
+    pub fn values(&self) -> [f64; 17] {
         [
             self.beta_deg,
             self.sigma_deg,
@@ -267,6 +274,7 @@ impl StabilityStatus {
             self.yaw_rate_dps,
             self.hitch_pct,
             self.fill_pct,
+            self.tyre_roll_deg,
         ]
     }
 }
@@ -322,5 +330,6 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
         f!(_pad1),
         f!(hitch_pct),
         f!(fill_pct),
+        f!(tyre_roll_deg),
     ]
 }

@@ -249,6 +249,24 @@ pub struct VehicleConfig {
     /// `[daemon]` settings (defaults when absent).
     #[serde(skip)]
     pub daemon: crate::daemon_settings::DaemonSettings,
+    /// `[estimator]` settings (defaults when absent).
+    #[serde(skip)]
+    pub estimator: EstimatorSettings,
+}
+/// `[estimator]` in the configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorSettings {
+    /// Turn the body's attitude into the ground's with model B's tyre roll (needs
+    /// `[tyres]`; default on).
+    pub tyre_roll_correction: bool,
+}
+
+impl Default for EstimatorSettings {
+    fn default() -> Self {
+        EstimatorSettings {
+            tyre_roll_correction: true,
+        }
+    }
 }
 
 impl VehicleConfig {

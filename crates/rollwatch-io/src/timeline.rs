@@ -28,7 +28,7 @@ impl TimelineFormat {
     }
 }
 
-pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,hitch_pct,fill_pct,flags,data_age_ms,implement";
+pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,hitch_pct,fill_pct,tyre_roll_deg,flags,data_age_ms,implement";
 
 /// The longest row: 28 JSON keys and their punctuation (< 430 bytes), 17 floats of at
 /// most 24 characters, 8 integers of at most 20, every flag word (< 250).
@@ -391,6 +391,8 @@ fn write_json(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
     r.int(t_ns);
     r.bytes(b",\"time_to_limit_s\":");
     r.json_f64(s.time_to_limit_s);
+    r.bytes(b",\"tyre_roll_deg\":");
+    r.json_f64(s.tyre_roll_deg);
     r.bytes(b",\"yaw_rate_dps\":");
     r.json_f64(s.yaw_rate_dps);
     r.bytes(b"}\n");
@@ -402,7 +404,7 @@ struct CborRow {
     sequence: u64,
     frame_t_ns: i64,
     level: u8,
-    values: [f64; 16],
+    values: [f64; 17],
     flags: u32,
     data_age_ms: u32,
     implement: u8,
@@ -655,7 +657,7 @@ mod tests {
         }
     }
 
-    fn status(seed: usize, values: [f64; 16]) -> StabilityStatus {
+    fn status(seed: usize, values: [f64; 17]) -> StabilityStatus {
         let mut s = StabilityStatus::from_assessment(
             &rollwatch_core::monitor::Monitor::blind_assessment(),
             rollwatch_core::vehicle::ModelKind::B,
@@ -684,6 +686,7 @@ mod tests {
             s.yaw_rate_dps,
             s.hitch_pct,
             s.fill_pct,
+            s.tyre_roll_deg,
         ] = values;
         s.level = (seed % 6) as u8;
         s.flags = (seed as u32).wrapping_mul(0x9E37_79B9) | if seed % 5 == 0 { !0 } else { 0 };
@@ -696,10 +699,10 @@ mod tests {
     fn json_rows_are_what_serde_json_prints() {
         let d = doubles();
         let specials = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0, 0.0, 1e300];
-        for (k, chunk) in d.chunks(16).take(20_000).enumerate() {
-            let mut values = [0.0; 16];
-            values.copy_from_slice(&chunk[..16.min(chunk.len())]);
-            values[k % 16] = specials[k % specials.len()];
+        for (k, chunk) in d.chunks(17).take(20_000).enumerate() {
+            let mut values = [0.0; 17];
+            values.copy_from_slice(&chunk[..17.min(chunk.len())]);
+            values[k % 17] = specials[k % specials.len()];
             let s = status(k, values);
             let t_ns = 1_700_000_000_000_000_000 - k as i64 * 1_000_003;
             let mut ours = vec![];
@@ -715,7 +718,7 @@ mod tests {
 
     #[test]
     fn csv_rows_have_every_column_of_the_header() {
-        let s = status(3, [f64::NAN; 16]);
+        let s = status(3, [f64::NAN; 17]);
         let mut row = vec![];
         csv_row(&mut row, &s, 5);
         let row = String::from_utf8(row).unwrap();
@@ -743,7 +746,7 @@ mod tests {
                 expected.push(b'\n');
             }
             for k in 0..2000 {
-                let s = status(k, [k as f64 / 7.0; 16]);
+                let s = status(k, [k as f64 / 7.0; 17]);
                 w.write(&s, k as i64).unwrap();
                 match format {
                     TimelineFormat::Csv => csv_row(&mut expected, &s, k as i64),
@@ -781,7 +784,7 @@ mod tests {
                 .unwrap();
             // Several batches and a part of one.
             for k in 0..(3 * BATCH + 17) {
-                let s = status(k, [k as f64 / 3.0; 16]);
+                let s = status(k, [k as f64 / 3.0; 17]);
                 direct.write(&s, k as i64).unwrap();
                 beside.write(&s, k as i64).unwrap();
             }
@@ -819,7 +822,7 @@ mod tests {
             .unwrap();
         let mut failed = None;
         for k in 0..(20 * BATCH) {
-            if let Err(e) = w.write(&status(k, [1.0; 16]), 0) {
+            if let Err(e) = w.write(&status(k, [1.0; 17]), 0) {
                 failed = Some((k, e.kind()));
                 break;
             }
@@ -832,7 +835,7 @@ mod tests {
         let mut w = TimelineWriter::new(Failing { ok: 10 }, TimelineFormat::Csv)
             .in_background()
             .unwrap();
-        w.write(&status(1, [1.0; 16]), 0).unwrap();
+        w.write(&status(1, [1.0; 17]), 0).unwrap();
         assert_eq!(w.finish().unwrap_err().kind(), io::ErrorKind::BrokenPipe);
     }
 }

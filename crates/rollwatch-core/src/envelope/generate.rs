@@ -694,6 +694,7 @@ mod tests {
 
     fn paper() -> VehicleConfig {
         VehicleConfig {
+            estimator: Default::default(),
             name: "paper tractor".into(),
             model: ModelKind::A,
             tractor: paper_tractor(),

@@ -208,6 +208,13 @@ impl RawConfig {
 
         Ok(VehicleConfig {
             daemon,
+            estimator: rollwatch_core::vehicle::EstimatorSettings {
+                tyre_roll_correction: self
+                    .estimator
+                    .as_ref()
+                    .and_then(|e| e.tyre_roll_correction)
+                    .unwrap_or(true),
+            },
             sensors,
             layouts,
             name: self

@@ -88,7 +88,7 @@ impl std::error::Error for ConfigError {}
 
 /// `tractor.mass_kg` → `[tractor] mass_kg`; top-level keys stay as they are.
 pub(super) fn display_key(key: &str) -> String {
-    const TABLES: [&str; 8] = [
+    const TABLES: [&str; 9] = [
         "tractor",
         "tyres",
         "suspension",
@@ -97,6 +97,7 @@ pub(super) fn display_key(key: &str) -> String {
         "sensor",
         "can_layout",
         "daemon",
+        "estimator",
     ];
     match key.split_once('.') {
         Some((table, rest)) => format!("[{table}] {rest}"),

@@ -27,6 +27,13 @@ pub(super) struct RawConfig {
     pub(super) can_layout: Vec<Spanned<RawLayout>>,
     pub(super) daemon: Option<Spanned<RawDaemon>>,
     pub(super) realtime: Option<Spanned<RawRealtime>>,
+    pub(super) estimator: Option<RawEstimator>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawEstimator {
+    pub(super) tyre_roll_correction: Option<bool>,
 }
 
 #[derive(Deserialize)]
