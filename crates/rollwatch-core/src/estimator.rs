@@ -23,7 +23,13 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::can::input::{MAX_SENSORS, Measurement};
 use crate::can::profile::{AngleConvention, InclinationReference, Reading, SensorProfile};
+use crate::tyre_roll::TyreRoll;
 use crate::vehicle::GRAVITY_MPS2;
+use crate::vehicle::HitchSide;
+
+/// The largest yaw acceleration the lateral term is carried over a sample's age with,
+/// rad/s² (about 290 °/s²: a full steering lock at speed in a fraction of a second).
+const MAX_YAW_ACCEL_RPS2: f64 = 5.0;
 
 /// Tunables, with defaults fit for a tractor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,13 +51,27 @@ pub struct EstimatorConfig {
     pub startup_kp: f64,
     /// Accelerometer correction only while | |f − a_kin| − g | < this fraction of g.
     pub accel_gate: f64,
-    /// Time constant of each of the two cascaded low-pass poles on the kinematic
-    /// acceleration, s (group delay 2τ).
+    /// Time constant of each of the two cascaded low-pass poles on the accelerometer
+    /// (engine vibration) and on the kinematic acceleration subtracted from it, s.
     pub kinematic_tau_s: f64,
+    /// Time constant of the one pole on the lateral term (speed × yaw rate) of the
+    /// effective slope, s: the gyro is not vibration-limited, so a short τ keeps its noise
+    /// out without delaying the turn.
+    pub lateral_tau_s: f64,
     /// Time constant of the speed-derivative low-pass, s.
     pub speed_derivative_tau_s: f64,
     /// Below this β the orientation σ is undefined (flagged, reported NaN).
     pub sigma_min_beta_deg: f64,
+    /// Standing still (speed below `still_speed_mps` for `still_after_ns`, gyro below
+    /// `still_rate_dps` once corrected) the gyro's bias is its reading: learned with this
+    /// time constant, s.
+    pub still_speed_mps: f64,
+    pub still_after_ns: i64,
+    pub still_rate_dps: f64,
+    pub still_bias_tau_s: f64,
+    /// Time constant of the low-pass on the yaw acceleration that carries the lateral term
+    /// over the gyro sample's age, s.
+    pub yaw_accel_tau_s: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -63,14 +83,20 @@ impl Default for EstimatorConfig {
             heading_timeout_ns: 2_000_000_000,
             hitch_timeout_ns: 1_000_000_000,
             fill_timeout_ns: 3_000_000_000,
-            mahony_kp: 0.5,
-            mahony_ki: 0.05,
-            startup_ns: 2_000_000_000,
-            startup_kp: 5.0,
+            mahony_kp: 0.3,
+            mahony_ki: 0.02,
+            startup_ns: 3_000_000_000,
+            startup_kp: 2.0,
             accel_gate: 0.15,
             kinematic_tau_s: 0.04,
+            lateral_tau_s: 0.0,
             speed_derivative_tau_s: 0.15,
             sigma_min_beta_deg: 0.5,
+            still_speed_mps: 0.05,
+            still_after_ns: 1_000_000_000,
+            still_rate_dps: 2.0,
+            still_bias_tau_s: 1.0,
+            yaw_accel_tau_s: 0.01,
         }
     }
 }
@@ -149,6 +175,9 @@ pub struct Estimate {
     pub front_hitch_pct: Option<f64>,
     /// Fresh payload fill, 0–100 %.
     pub fill_pct: Option<f64>,
+    /// The tyre roll taken out of the body's attitude to give the ground's (deg, right
+    /// side down positive); `None` when no correction is applied.
+    pub tyre_roll_deg: Option<f64>,
     pub flags: u32,
 }
 
@@ -284,10 +313,26 @@ pub struct Estimator {
     speed_rate: LowPass2,
     speed_prev: Option<(i64, f64)>,
     speed_dot_mps2: f64,
+    /// The last speed difference over its interval, unsmoothed: the attitude correction
+    /// compares it with the accelerometer, whose low-pass is about as slow (a smoothed
+    /// one would lag the accelerometer and tilt the attitude whenever the speed changes).
+    speed_dot_raw_mps2: f64,
+    kin_x_eff: LowPass2,
     yaw_rate_rps: f64,
+    /// The yaw acceleration (low-passed) and the yaw rate sample before.
+    yaw_accel: LowPass2,
+    yaw_prev: Option<(i64, f64)>,
+    /// Since when the speed has been below `still_speed_mps`.
+    still_since_ns: Option<i64>,
     kin_x: LowPass2,
     kin_y: LowPass2,
     kin_t_ns: Option<i64>,
+    /// The kinematic acceleration through the accelerometer's own low-pass: what is
+    /// subtracted from the low-passed accelerometer (same delay) to correct the attitude.
+    kinematic_matched: Vector3<f64>,
+    /// The lateral term's fast filter, and the kinematic acceleration the effective slope
+    /// is built from.
+    lateral: LowPass2,
     kinematic: Vector3<f64>,
     heading_deg: f64,
     heading_t_ns: Option<i64>,
@@ -297,6 +342,8 @@ pub struct Estimator {
     front_hitch: Option<(i64, f64)>,
     fill: Option<(i64, f64)>,
     last_t_ns: i64,
+    /// The body's roll on its tyres, to turn its attitude into the ground's.
+    tyre_roll: Option<TyreRoll>,
 }
 
 impl Estimator {
@@ -316,7 +363,15 @@ impl Estimator {
     /// Forgets everything measured (a replayed drive starting again): as new, with the
     /// same configuration and sensor mountings.
     pub fn restart(&mut self) {
+        let tyre_roll = self.tyre_roll;
         *self = Estimator::with_mounts(self.cfg, self.mounts.clone());
+        self.tyre_roll = tyre_roll;
+    }
+
+    /// The tyre roll table of the vehicle as it is now (`None`: the body's attitude is
+    /// taken for the ground's). A copy, no allocation: an implement switch may call it.
+    pub fn set_tyre_roll(&mut self, table: Option<TyreRoll>) {
+        self.tyre_roll = table;
     }
 
     fn with_mounts(cfg: EstimatorConfig, mounts: Mounts) -> Estimator {
@@ -340,10 +395,17 @@ impl Estimator {
             speed_rate: LowPass2::default(),
             speed_prev: None,
             speed_dot_mps2: 0.0,
+            speed_dot_raw_mps2: 0.0,
+            kin_x_eff: LowPass2::default(),
             yaw_rate_rps: 0.0,
+            yaw_accel: LowPass2::default(),
+            yaw_prev: None,
+            still_since_ns: None,
             kin_x: LowPass2::default(),
             kin_y: LowPass2::default(),
             kin_t_ns: None,
+            kinematic_matched: Vector3::zeros(),
+            lateral: LowPass2::default(),
             kinematic: Vector3::zeros(),
             heading_deg: 0.0,
             heading_t_ns: None,
@@ -351,6 +413,7 @@ impl Estimator {
             front_hitch: None,
             fill: None,
             last_t_ns: 0,
+            tyre_roll: None,
         }
     }
 
@@ -376,11 +439,12 @@ impl Estimator {
         }
     }
 
-    /// The kinematic acceleration (body frame) in use.
+    /// The delay-matched kinematic acceleration (body frame) the attitude correction
+    /// subtracts from the low-passed accelerometer.
     fn kinematic_now(&self, now: i64) -> Vector3<f64> {
         let speed_ok = Self::fresh(self.speed_t_ns, now, self.cfg.speed_timeout_ns);
         if speed_ok {
-            self.kinematic
+            self.kinematic_matched
         } else {
             Vector3::zeros()
         }
@@ -430,11 +494,32 @@ impl Estimator {
                         dps[2].unwrap_or(0.0),
                     );
                 let w = w.map(f64::to_radians);
+                let full = dps.iter().all(Option::is_some);
+                if full && self.standing_still(t) {
+                    // No rotation: the reading is the bias (the integral is its negative).
+                    let b = &mut self.mahony.integral;
+                    let still = (w + *b).norm() < self.cfg.still_rate_dps.to_radians();
+                    if let (Some(prev), true) = (self.gyro_t_ns, still) {
+                        let dt = ((t - prev) as f64 * 1e-9).clamp(0.0, 0.1);
+                        *b += (-w - *b) * (dt / self.cfg.still_bias_tau_s).min(1.0);
+                    }
+                }
                 if let Some(z) = dps[2] {
-                    self.yaw_rate_rps = (mount * Vector3::new(0.0, 0.0, z)).z.to_radians();
+                    self.yaw_rate_rps =
+                        (mount * Vector3::new(0.0, 0.0, z)).z.to_radians() + self.mahony.integral.z;
+                    if let Some((t0, r0)) = self.yaw_prev {
+                        let dt = (t - t0) as f64 * 1e-9;
+                        if dt > 1e-4 && dt < 0.1 {
+                            self.yaw_accel.update(
+                                (self.yaw_rate_rps - r0) / dt,
+                                dt,
+                                self.cfg.yaw_accel_tau_s,
+                            );
+                        }
+                    }
+                    self.yaw_prev = Some((t, self.yaw_rate_rps));
                 }
                 self.imu_degraded |= degraded;
-                let full = dps.iter().all(Option::is_some);
                 if let (Some(prev), true) = (self.gyro_t_ns, full) {
                     let dt = (t - prev) as f64 * 1e-9;
                     if dt > 0.0 && dt < 0.5 && self.mahony.initialised {
@@ -469,6 +554,7 @@ impl Estimator {
                 if let Some((t0, v0)) = self.speed_prev {
                     let dt = (t - t0) as f64 * 1e-9;
                     if dt > 1e-4 && dt < 2.0 {
+                        self.speed_dot_raw_mps2 = (v - v0) / dt;
                         self.speed_dot_mps2 = self.speed_rate.update(
                             (v - v0) / dt,
                             dt,
@@ -477,6 +563,11 @@ impl Estimator {
                     }
                 }
                 self.speed_prev = Some((t, v));
+                if v.abs() < self.cfg.still_speed_mps {
+                    self.still_since_ns.get_or_insert(t);
+                } else {
+                    self.still_since_ns = None;
+                }
                 self.speed_mps = v;
                 self.speed_t_ns = Some(t);
                 self.update_kinematics(t);
@@ -504,23 +595,42 @@ impl Estimator {
         }
     }
 
+    /// The speed has said "standing" for a while and is still fresh.
+    fn standing_still(&self, t: i64) -> bool {
+        Self::fresh(self.speed_t_ns, t, self.cfg.speed_timeout_ns)
+            && self
+                .still_since_ns
+                .is_some_and(|t0| t - t0 >= self.cfg.still_after_ns)
+    }
+
     fn update_kinematics(&mut self, t: i64) {
         let yaw_ok = Self::fresh(self.gyro_t_ns, t, self.cfg.imu_timeout_ns);
         let speed_ok = Self::fresh(self.speed_t_ns, t, self.cfg.speed_timeout_ns);
         let dt = self.kin_t_ns.map_or(0.0, |t0| (t - t0) as f64 * 1e-9);
         self.kin_t_ns = Some(t);
-        let ax = if speed_ok { self.speed_dot_mps2 } else { 0.0 };
+        let (ax, ax_raw) = if speed_ok {
+            (self.speed_dot_mps2, self.speed_dot_raw_mps2)
+        } else {
+            (0.0, 0.0)
+        };
         let ay = if speed_ok && yaw_ok {
             self.speed_mps * self.yaw_rate_rps
         } else {
             0.0
         };
         let tau = self.cfg.kinematic_tau_s;
-        self.kinematic = Vector3::new(
-            self.kin_x.update(ax, dt, tau),
+        self.kinematic_matched = Vector3::new(
+            self.kin_x.update(ax_raw, dt, tau),
             self.kin_y.update(ay, dt, tau),
             0.0,
         );
+        let longitudinal = self.kin_x_eff.update(ax, dt, tau);
+        let lateral = if self.cfg.lateral_tau_s > 0.0 {
+            self.lateral.update(ay, dt, self.cfg.lateral_tau_s)
+        } else {
+            ay
+        };
+        self.kinematic = Vector3::new(longitudinal, lateral, 0.0);
     }
 
     /// The estimate at `now_ns` (freshness judged against it).
@@ -553,35 +663,75 @@ impl Estimator {
             fl |= flags::ACCEL_REJECTED;
         }
         let kin = if speed_ok {
-            self.kinematic
+            // The lateral term carried over the yaw rate sample's age (its rate × age):
+            // the turn's onset is not late by the gyro's sample period.
+            let age_s = self
+                .gyro_t_ns
+                .map_or(0.0, |tg| ((now_ns - tg) as f64 * 1e-9).clamp(0.0, 0.05));
+            let mut k = self.kinematic;
+            if yaw_ok {
+                // At most what a tractor's steering does: a glitch is not carried on.
+                let yaw_accel = self
+                    .yaw_accel
+                    .b
+                    .clamp(-MAX_YAW_ACCEL_RPS2, MAX_YAW_ACCEL_RPS2);
+                k.y += self.speed_mps * yaw_accel * age_s;
+            }
+            k
         } else {
             Vector3::zeros()
         };
         let g = GRAVITY_MPS2;
-        // (terrain up unit vector, effective specific force, source time)
+        // (the body's gravity-only up unit vector, source time)
         let source = if incl_ok {
             if self.incl_degraded {
                 fl |= flags::DEGRADED;
             }
             Some(match self.incl_reference {
-                InclinationReference::Gravity => {
-                    (self.incl_up, self.incl_up * g + kin, self.incl_t_ns)
-                }
+                InclinationReference::Gravity => (self.incl_up, self.incl_t_ns),
                 InclinationReference::SpecificForce => {
-                    let f = self.incl_up * g;
-                    ((f - kin).normalize(), f, self.incl_t_ns)
+                    ((self.incl_up * g - kin).normalize(), self.incl_t_ns)
                 }
             })
         } else if imu_ok {
             if self.imu_degraded {
                 fl |= flags::DEGRADED;
             }
-            let up = self.mahony.up_body();
-            Some((up, up * g + kin, self.gyro_t_ns))
+            Some((self.mahony.up_body(), self.gyro_t_ns))
         } else {
             fl |= flags::NO_TERRAIN;
             None
         };
+        // The ground's up: the body's with its tyre roll under the load taken out.
+        let state = |v: Option<(i64, f64)>, timeout: i64| {
+            v.filter(|&(t, _)| Self::fresh(Some(t), now_ns, timeout))
+                .map(|(_, p)| p)
+        };
+        let rear_hitch_pct = state(self.rear_hitch, c.hitch_timeout_ns);
+        let front_hitch_pct = state(self.front_hitch, c.hitch_timeout_ns);
+        let fill_pct = state(self.fill, c.fill_timeout_ns);
+        let mut tyre_roll_deg = None;
+        let source = source.map(|(up_body, t)| {
+            let up = match &self.tyre_roll {
+                Some(roll) => {
+                    let hitch = match roll.hitch {
+                        Some(HitchSide::Front) => front_hitch_pct,
+                        Some(HitchSide::Rear) => rear_hitch_pct,
+                        None => None,
+                    };
+                    let c = roll.terrain_up(
+                        &up_body,
+                        &kin,
+                        hitch.unwrap_or(0.0) / 100.0,
+                        fill_pct.filter(|_| roll.payload).unwrap_or(0.0) / 100.0,
+                    );
+                    tyre_roll_deg = Some(c.roll_deg);
+                    c.up
+                }
+                None => up_body,
+            };
+            (up, up * g + kin, t)
+        });
         let (terrain, effective, age) = match source {
             Some((up, f_eff, t)) => {
                 let ter = SlopeAngles::from_up(&up, c.sigma_min_beta_deg);
@@ -604,14 +754,11 @@ impl Estimator {
             }
             _ => None,
         };
-        let state = |v: Option<(i64, f64)>, timeout: i64| {
-            v.filter(|&(t, _)| Self::fresh(Some(t), now_ns, timeout))
-                .map(|(_, p)| p)
-        };
         Estimate {
-            rear_hitch_pct: state(self.rear_hitch, c.hitch_timeout_ns),
-            front_hitch_pct: state(self.front_hitch, c.hitch_timeout_ns),
-            fill_pct: state(self.fill, c.fill_timeout_ns),
+            rear_hitch_pct,
+            front_hitch_pct,
+            fill_pct,
+            tyre_roll_deg,
             t_ns: self.last_t_ns,
             terrain,
             terrain_age_ns: age,
