@@ -4,8 +4,12 @@
 //! level the envelope implies). Deterministic for a given scenario (seeded noise).
 //!
 //! Terrain: a plane of a given slope and fall-line aspect, or a height grid (bilinear,
-//! the local gradient gives slope and aspect under the tractor). The body follows the
-//! ground plane (the tyres' own roll is not simulated).
+//! the local gradient gives slope and aspect under the tractor). The tractor drives in the
+//! ground plane under it (its attitude is the plane's tilt and its yaw in the plane); the
+//! gyro reads the body's true angular rate, the heading sensor its true compass heading.
+//! The body rolls on its tyres under the load (model B, `rollwatch_core::tyre_roll`,
+//! solved at every step) unless `[body] tyre_roll = false`: the slope sensors see the
+//! body, the truth is the ground.
 
 use std::path::{Path, PathBuf};
 
@@ -18,8 +22,12 @@ use rollwatch_core::can::frame::Frame;
 use rollwatch_core::can::message::MessageKind;
 use rollwatch_core::can::profile::{Layout, Quantity, Role};
 use rollwatch_core::envelope::{Envelope, EnvelopeRequest, ImplementEnvelope, KnownState};
+use rollwatch_core::model::compliant::RollWarmStart;
 use rollwatch_core::monitor::{Level, MonitorConfig, level_for};
-use rollwatch_core::vehicle::{GRAVITY_MPS2, HitchSide, VehicleConfig};
+use rollwatch_core::tyre_roll::TyreRollModel;
+use rollwatch_core::vehicle::{
+    GRAVITY_MPS2, HitchSide, ImplementState, MassProperties, VehicleConfig,
+};
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -34,6 +42,40 @@ pub struct Scenario {
     /// The implement's live state (hitch, payload fill) and how it changes; absent: no
     /// hitch or fill frames.
     pub state: Option<StateSchedule>,
+    #[serde(default)]
+    pub body: Body,
+}
+
+/// How the body sits on the ground.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Body {
+    /// The body rolls on its tyres under the load, as model B computes (needs `[tyres]`
+    /// in the configuration; without them the body follows the ground).
+    pub tyre_roll: bool,
+}
+
+impl Default for Body {
+    fn default() -> Self {
+        Body { tyre_roll: true }
+    }
+}
+
+/// A figure for all three axes or one per axis (x, y, z).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum PerAxis {
+    All(f64),
+    Axes([f64; 3]),
+}
+
+impl PerAxis {
+    pub fn axis(self, k: usize) -> f64 {
+        match self {
+            PerAxis::All(v) => v,
+            PerAxis::Axes(a) => a[k],
+        }
+    }
 }
 
 /// The implement state over the drive: where the hitch and the fill start, how they
@@ -144,24 +186,35 @@ fn ten() -> f64 {
     10.0
 }
 
+/// The tractor's wheels span about this much ground each way from its centre (half the
+/// paper's wheelbase): the slope it stands on is the ground's over that span, so a kink in
+/// the height grid tilts it over a couple of metres, not in an instant.
+const FOOTPRINT_HALF_M: f64 = 1.1;
+
 impl Terrain {
-    /// Slope (deg) and fall-line azimuth (deg) under the point (east, north) in metres.
+    /// The grid's height (m) at (east, north) in metres: bilinear inside, the edge cells
+    /// extended linearly beyond it.
+    fn height_at(g: &[Vec<f64>], c: f64, x: f64, y: f64) -> f64 {
+        let (rows, cols) = (g.len(), g[0].len());
+        let (fx, fy) = (x / c, y / c);
+        let j = (fx.floor().max(0.0) as usize).min(cols - 2);
+        let i = (fy.floor().max(0.0) as usize).min(rows - 2);
+        let (u, v) = (fx - j as f64, fy - i as f64);
+        let (h00, h01, h10, h11) = (g[i][j], g[i][j + 1], g[i + 1][j], g[i + 1][j + 1]);
+        (h00 * (1.0 - u) + h01 * u) * (1.0 - v) + (h10 * (1.0 - u) + h11 * u) * v
+    }
+
+    /// Slope (deg) and fall-line azimuth (deg) under the point (east, north) in metres:
+    /// of a plane, or of the grid over the tractor's footprint (central differences
+    /// [`FOOTPRINT_HALF_M`] each way).
     pub fn slope_at(&self, x: f64, y: f64) -> (f64, f64) {
         let Some(g) = &self.grid_heights_m else {
             return (self.slope_deg, self.aspect_deg);
         };
-        let (rows, cols) = (g.len(), g[0].len());
-        let c = self.grid_cell_m;
-        // Cell and position inside it, clamped to the grid.
-        let fx = (x / c).clamp(0.0, (cols - 1) as f64 - 1e-9);
-        let fy = (y / c).clamp(0.0, (rows - 1) as f64 - 1e-9);
-        let (i, j) = (fy.floor() as usize, fx.floor() as usize);
-        let (u, v) = (fx - j as f64, fy - i as f64);
-        let h = |r: usize, k: usize| g[r.min(rows - 1)][k.min(cols - 1)];
-        let (h00, h01, h10, h11) = (h(i, j), h(i, j + 1), h(i + 1, j), h(i + 1, j + 1));
-        // Bilinear gradient.
-        let dhdx = ((h01 - h00) * (1.0 - v) + (h11 - h10) * v) / c;
-        let dhdy = ((h10 - h00) * (1.0 - u) + (h11 - h01) * u) / c;
+        let (c, d) = (self.grid_cell_m, FOOTPRINT_HALF_M);
+        let h = |x: f64, y: f64| Self::height_at(g, c, x, y);
+        let dhdx = (h(x + d, y) - h(x - d, y)) / (2.0 * d);
+        let dhdy = (h(x, y + d) - h(x, y - d)) / (2.0 * d);
         let slope = dhdx.hypot(dhdy).atan().to_degrees();
         let aspect = (-dhdx).atan2(-dhdy).to_degrees().rem_euclid(360.0);
         (slope, aspect)
@@ -184,6 +237,8 @@ pub struct Segment {
     /// Speed changes at most this fast.
     #[serde(default = "accel")]
     pub accel_mps2: f64,
+    /// The yaw rate changes at most this fast (absent: it steps at the segment's start).
+    pub yaw_accel_dps2: Option<f64>,
 }
 
 fn accel() -> f64 {
@@ -203,10 +258,15 @@ pub struct Sensors {
     pub angle_noise_deg: f64,
     pub accel_noise_mps2: f64,
     pub gyro_noise_dps: f64,
-    pub gyro_bias_dps: f64,
-    /// Engine vibration on the accelerometer: amplitude and frequency.
-    pub vibration_mps2: f64,
+    /// Constant, all axes or per axis.
+    pub gyro_bias_dps: PerAxis,
+    /// Engine vibration on the accelerometer: amplitude (all axes or per axis) and
+    /// frequency.
+    pub vibration_mps2: PerAxis,
     pub vibration_hz: f64,
+    /// White noise on the heading and the speed sensors.
+    pub heading_noise_deg: f64,
+    pub speed_noise_mps: f64,
     /// Bus jitter: each frame is late by up to this.
     pub jitter_ms: f64,
 }
@@ -222,9 +282,11 @@ impl Default for Sensors {
             angle_noise_deg: 0.02,
             accel_noise_mps2: 0.2,
             gyro_noise_dps: 0.05,
-            gyro_bias_dps: 0.1,
-            vibration_mps2: 0.5,
+            gyro_bias_dps: PerAxis::All(0.1),
+            vibration_mps2: PerAxis::All(0.5),
             vibration_hz: 12.0,
+            heading_noise_deg: 0.0,
+            speed_noise_mps: 0.0,
             jitter_ms: 0.3,
         }
     }
@@ -346,6 +408,17 @@ impl Scenario {
         if !(0.0..=60.0).contains(&s.terrain.slope_deg) {
             return Err(invalid("[terrain] slope_deg must be 0..60".into()));
         }
+        if let Some(g) = &s.terrain.grid_heights_m {
+            let cols = g.first().map_or(0, Vec::len);
+            if g.len() < 2 || cols < 2 || g.iter().any(|r| r.len() != cols) {
+                return Err(invalid(
+                    "[terrain] grid_heights_m must have at least 2 rows of the same length, at least 2 each".into(),
+                ));
+            }
+            if !(s.terrain.grid_cell_m.is_finite() && s.terrain.grid_cell_m > 0.0) {
+                return Err(invalid("[terrain] grid_cell_m must be > 0".into()));
+            }
+        }
         if let Some(st) = &s.state {
             let pct = |v: f64| (0.0..=100.0).contains(&v);
             let rate = |v: f64| (0.0..=1000.0).contains(&v);
@@ -400,9 +473,31 @@ fn sa_of(cfg: &VehicleConfig, role: Role, kind: MessageKind) -> Option<u8> {
         .map(|s| s.source_address)
 }
 
-fn wrap180(a: f64) -> f64 {
-    let x = (a + 180.0).rem_euclid(360.0) - 180.0;
-    if x == -180.0 { 180.0 } else { x }
+/// The ground plane's tilt (slope `beta_deg`, fall line toward the compass azimuth
+/// `aspect_deg`) as the least rotation taking the world's up (x east, y north, z up) to
+/// the plane's normal.
+fn plane_tilt(beta_deg: f64, aspect_deg: f64) -> UnitQuaternion<f64> {
+    let (b, a) = (beta_deg.to_radians(), aspect_deg.to_radians());
+    let normal = Vector3::new(b.sin() * a.sin(), b.sin() * a.cos(), b.cos());
+    UnitQuaternion::rotation_between(&Vector3::z(), &normal)
+        .unwrap_or_else(UnitQuaternion::identity)
+}
+
+/// The compass heading (clockwise from north) of an attitude's forward axis.
+fn compass_deg(attitude: &UnitQuaternion<f64>) -> f64 {
+    let x = attitude * Vector3::x();
+    x.x.atan2(x.y).to_degrees().rem_euclid(360.0)
+}
+
+/// The yaw in the plane whose forward axis has the compass heading `heading_deg`.
+fn yaw_for_heading(tilt: &UnitQuaternion<f64>, heading_deg: f64) -> f64 {
+    let mut gamma = (90.0 - heading_deg).to_radians();
+    for _ in 0..6 {
+        let q = tilt * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), gamma);
+        let d = (compass_deg(&q) - heading_deg + 180.0).rem_euclid(360.0) - 180.0;
+        gamma += d.to_radians();
+    }
+    gamma
 }
 
 /// Runs a scenario: the log (time-ordered) and the truth at 100 Hz.
@@ -477,7 +572,24 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
     let mut truth = Vec::new();
     let mcfg = MonitorConfig::default();
     let [mut px, mut py] = sc.terrain.start_xy_m;
-    let mut heading = sc.path.first().and_then(|p| p.heading_deg).unwrap_or(0.0);
+    // The tractor's yaw in the ground plane (rad, counter-clockwise), its compass
+    // heading, and the body's attitude at the previous step (for the gyro).
+    let mut gamma = 0.0f64;
+    let mut r_dps = 0.0f64;
+    let mut q_prev: Option<UnitQuaternion<f64>> = None;
+    let implement_ref = implement.as_deref().and_then(|n| cfg.implement(n));
+    let roll_model = |hitch: f64, fill: f64| {
+        let tyres = cfg.tyres.as_ref().filter(|_| sc.body.tyre_roll)?;
+        let state = ImplementState {
+            hitch_pct: if hitch.is_finite() { hitch } else { 0.0 },
+            fill_pct: if fill.is_finite() { fill } else { 0.0 },
+        };
+        let mass = MassProperties::combine_at(&cfg.tractor, implement_ref, state);
+        Some(TyreRollModel::new(&cfg.tractor, tyres, &mass))
+    };
+    let mut roll_warm = RollWarmStart::default();
+    // The last load the roll was solved for and its roll: re-solved when the load moves.
+    let mut roll_at: Option<(Vector3<f64>, f64, f64, f64)> = None;
     let mut v = 0.0f64;
     let mut seg_i = 0usize;
     let mut seg_t = 0.0;
@@ -497,32 +609,63 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
     let mut t = 0.0;
     while t < t_end {
         let seg = &sc.path[seg_i];
+        let (beta_t, aspect) = sc.terrain.slope_at(px, py);
+        let tilt = plane_tilt(beta_t, aspect);
         if seg_t == 0.0 {
-            if let Some(h) = seg.heading_deg {
-                heading = h;
+            // A heading set by the scenario is a jump, not a turn: the gyro does not see it.
+            if let Some(h) = seg.heading_deg.or((t == 0.0).then_some(0.0)) {
+                gamma = yaw_for_heading(&tilt, h);
+                q_prev = None;
             }
         }
-        let (target_v, r_dps) = match seg.kind.as_str() {
+        let (target_v, target_r) = match seg.kind.as_str() {
             "stop" => (0.0, 0.0),
             "turn" => (seg.speed_mps, seg.yaw_rate_dps),
             _ => (seg.speed_mps, 0.0),
         };
+        r_dps = match seg.yaw_accel_dps2 {
+            Some(a) => r_dps + (target_r - r_dps).clamp(-a * dt, a * dt),
+            None => target_r,
+        };
         let dv = (target_v - v).clamp(-seg.accel_mps2 * dt, seg.accel_mps2 * dt);
         let v_dot = dv / dt;
         v += dv;
-        heading = (heading - r_dps * dt).rem_euclid(360.0);
-        px += v * heading.to_radians().sin() * dt;
-        py += v * heading.to_radians().cos() * dt;
-        let (beta_t, aspect) = sc.terrain.slope_at(px, py);
-        let sigma = wrap180(heading - aspect + 180.0);
-        let (b, sg) = (beta_t.to_radians(), sigma.to_radians());
-        let up = Vector3::new(b.sin() * sg.cos(), b.sin() * sg.sin(), b.cos());
+        gamma += r_dps.to_radians() * dt;
+        let plane = tilt * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), gamma);
+        let forward = plane * Vector3::x();
+        px += v * forward.x * dt;
+        py += v * forward.y * dt;
+        let heading = compass_deg(&plane);
+        // The ground's up in the tractor's frame: the truth's β and σ.
+        let up = plane.inverse_transform_vector(&Vector3::z());
+        let sigma = up.y.atan2(up.x).to_degrees();
         let a_kin = Vector3::new(v_dot, v * r_dps.to_radians(), 0.0);
         let f = up * GRAVITY_MPS2 + a_kin;
         let (hitch, fill) = sc
             .state
             .as_ref()
             .map_or((f64::NAN, f64::NAN), |st| st.at(t));
+        // The body rolls on its tyres under the load f (right side down positive).
+        let roll_deg = match roll_at {
+            Some((f0, h0, l0, r)) if (f - f0).norm() < 1e-4 && h0 == hitch && l0 == fill => r,
+            _ => {
+                let r = roll_model(hitch, fill)
+                    .map_or(0.0, |m| m.roll_for_load_deg(&f, &mut roll_warm));
+                roll_at = Some((f, hitch, fill, r));
+                r
+            }
+        };
+        let body =
+            plane * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), roll_deg.to_radians());
+        let up_body = body.inverse_transform_vector(&Vector3::z());
+        let f_body = body.inverse_transform_vector(&(plane * f));
+        let omega_dps = match q_prev {
+            Some(q0) => (q0.inverse() * body)
+                .scaled_axis()
+                .map(|w| w.to_degrees() / dt),
+            None => Vector3::new(0.0, 0.0, r_dps),
+        };
+        q_prev = Some(body);
         let known = KnownState {
             hitch_pct: Some(hitch).filter(|h| h.is_finite()),
             fill_pct: Some(fill).filter(|f| f.is_finite()),
@@ -576,7 +719,7 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         };
         if s.inclinometer_hz > 0.0 && t >= next[0] - 1e-12 {
             next[0] += 1.0 / s.inclinometer_hz;
-            let u = mount.inverse_transform_vector(&up);
+            let u = mount.inverse_transform_vector(&up_body);
             let pitch = (-u.x).asin().to_degrees() + s.angle_noise_deg * rng.gauss();
             let roll = u.y.atan2(u.z).to_degrees() + s.angle_noise_deg * rng.gauss();
             let fom = if fault_on("degraded", "inclination", t) {
@@ -593,20 +736,32 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         }
         if s.imu_hz > 0.0 && t >= next[1] - 1e-12 {
             next[1] += 1.0 / s.imu_hz;
-            let vib = s.vibration_mps2 * (2.0 * std::f64::consts::PI * s.vibration_hz * t).sin();
-            let fs = mount.inverse_transform_vector(&f);
-            let n = |rng: &mut Rng| s.accel_noise_mps2 * rng.gauss() + vib;
-            let (ax, ay, az) = (fs.x + n(&mut rng), fs.y + n(&mut rng), fs.z + n(&mut rng));
+            let vib = (2.0 * std::f64::consts::PI * s.vibration_hz * t).sin();
+            let fs = mount.inverse_transform_vector(&f_body);
+            let n = |k: usize, rng: &mut Rng| {
+                s.accel_noise_mps2 * rng.gauss() + s.vibration_mps2.axis(k) * vib
+            };
+            let (ax, ay, az) = (
+                fs.x + n(0, &mut rng),
+                fs.y + n(1, &mut rng),
+                fs.z + n(2, &mut rng),
+            );
             emit(
                 1,
                 "acceleration",
                 encode::accs(sa_acc, ax, ay, az, 0),
                 &mut rng,
             );
-            let w = mount.inverse_transform_vector(&Vector3::new(0.0, 0.0, r_dps));
-            let g = |c: f64, rng: &mut Rng| c + s.gyro_bias_dps + s.gyro_noise_dps * rng.gauss();
+            let w = mount.inverse_transform_vector(&omega_dps);
+            let g = |c: f64, k: usize, rng: &mut Rng| {
+                c + s.gyro_bias_dps.axis(k) + s.gyro_noise_dps * rng.gauss()
+            };
             // ARI order: pitch rate (y), roll rate (x), yaw rate (z).
-            let (gx, gy, gz) = (g(w.x, &mut rng), g(w.y, &mut rng), g(w.z, &mut rng));
+            let (gx, gy, gz) = (
+                g(w.x, 0, &mut rng),
+                g(w.y, 1, &mut rng),
+                g(w.z, 2, &mut rng),
+            );
             emit(
                 2,
                 "angular_rate",
@@ -616,16 +771,31 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         }
         if s.heading_hz > 0.0 && t >= next[2] - 1e-12 {
             next[2] += 1.0 / s.heading_hz;
+            let noise = if s.heading_noise_deg > 0.0 {
+                s.heading_noise_deg * rng.gauss()
+            } else {
+                0.0
+            };
             emit(
                 3,
                 "heading",
-                encode::vessel_heading(sa_head, heading, 0),
+                encode::vessel_heading(sa_head, heading + noise, 0),
                 &mut rng,
             );
         }
         if s.speed_hz > 0.0 && t >= next[3] - 1e-12 {
             next[3] += 1.0 / s.speed_hz;
-            emit(4, "speed", encode::ground_speed(sa_speed, v, 0), &mut rng);
+            let noise = if s.speed_noise_mps > 0.0 {
+                s.speed_noise_mps * rng.gauss()
+            } else {
+                0.0
+            };
+            emit(
+                4,
+                "speed",
+                encode::ground_speed(sa_speed, v + noise, 0),
+                &mut rng,
+            );
         }
         if let Some(st) = &sc.state {
             if let (Some(sa), true) = (hitch_sa, st.hitch_hz > 0.0 && t >= next[4] - 1e-12) {
