@@ -111,6 +111,21 @@ pub fn paper_config() -> rollwatch_core::vehicle::VehicleConfig {
         .expect("the default configuration loads")
 }
 
+/// What the daemon publishes for a body standing still at `body_beta_deg`, σ (a sensor
+/// on the body of the default tractor, bare): the ground's β once model B's tyre roll is
+/// taken out, and that roll (deg).
+pub fn ground_beta_deg(body_beta_deg: f64, sigma_deg: f64) -> (f64, f64) {
+    let roll = rollwatch_core::tyre_roll::TyreRoll::for_envelope(&paper_config(), 0)
+        .expect("the default tractor has tyres");
+    let c = roll.terrain_up(
+        &nalgebra::Vector3::from(up(body_beta_deg, sigma_deg)),
+        &nalgebra::Vector3::zeros(),
+        0.0,
+        0.0,
+    );
+    (c.up.z.clamp(-1.0, 1.0).acos().to_degrees(), c.roll_deg)
+}
+
 /// The envelope of `cfg` for `model` (`pivot`: model A's three-wheel case), bare or with
 /// `implement`, on the default σ grid.
 pub fn envelope(

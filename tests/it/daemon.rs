@@ -278,7 +278,9 @@ fn subscriber_process_killed_and_restarted_leaves_the_daemon_unaffected() {
     let v: serde_json::Value =
         serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
     assert_eq!(v["level"], "OK");
-    assert!((v["beta_deg"].as_f64().unwrap() - 12.0).abs() < 0.01);
+    // The body stands at 12°; the ground's slope is that less the tyre roll.
+    let (ground, _) = common::ground_beta_deg(12.0, 90.0);
+    assert!((v["beta_deg"].as_f64().unwrap() - ground).abs() < 0.01);
     unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };
     assert!(dmn.wait().unwrap().success());
     remove_shm(&prefix);
@@ -420,10 +422,15 @@ fn python_subscriber_with_the_official_bindings_receives_the_status() {
     );
     let lines: Vec<&str> = out.lines().collect();
     assert_eq!(lines.len(), 5, "{out}");
+    // The body stands at 12°: the ground's β, and the tyre roll taken out of it.
+    let (ground, roll) = common::ground_beta_deg(12.0, 90.0);
     assert!(
         lines
             .iter()
-            .all(|l| l.contains(" OK beta=12.000") && l.ends_with("hitch=nan% fill=nan% version=3")),
+            .all(|l| l.contains(&format!(" OK beta={ground:.3}"))
+                && l.ends_with(&format!(
+                    "hitch=nan% fill=nan% tyre_roll={roll:.2} version=4"
+                ))),
         "{out}"
     );
     unsafe { libc::kill(dmn.id() as i32, libc::SIGTERM) };

@@ -215,9 +215,11 @@ fn mounting_misalignment_is_removed() {
 }
 
 #[test]
-fn effective_slope_group_delay_is_under_100_ms() {
+fn effective_slope_group_delay_is_under_30_ms() {
     // Flat ground, 5 m/s, yaw rate ramping 0.1 rad/s per second: the effective lateral
-    // acceleration lags the true one by the filter's group delay.
+    // acceleration lags the true one by the filter's group delay. Judged half-way between
+    // two gyro samples, where the last sample is 5 ms old (the lateral term is carried
+    // over that age by the yaw acceleration).
     let mut e = estimator();
     let v = 5.0;
     let mut t = 0i64;
@@ -230,10 +232,11 @@ fn effective_slope_group_delay_is_under_100_ms() {
             e.handle_measurement(&speed(t, v));
         }
     }
-    let eff = e.estimate(t).effective.unwrap();
+    let now = t + 5 * MS;
+    let eff = e.estimate(now).effective.unwrap();
     let a_est = eff.beta_deg.to_radians().tan() * g();
-    let a_true = v * 0.1 * t as f64 * 1e-9;
+    let a_true = v * 0.1 * now as f64 * 1e-9;
     let delay_s = (a_true - a_est) / (v * 0.1);
     println!("effective-slope group delay: {:.1} ms", delay_s * 1e3);
-    assert!(delay_s > 0.0 && delay_s <= 0.100, "delay {delay_s} s");
+    assert!(delay_s.abs() <= 0.030, "delay {delay_s} s");
 }

@@ -268,12 +268,14 @@ mod live {
     const S: i64 = 1_000_000_000;
     const SIGMA: f64 = 90.0;
 
+    /// The frames these tests stand the tractor on are the ground's slope itself (no
+    /// body roll), so the tyre roll correction is off.
     pub fn config() -> rollwatch_core::vehicle::VehicleConfig {
         let text = with_inline_sprayer(FILL_SENSOR).replacen(
             "active_implement = \"none\"",
             "active_implement = \"mounted-sprayer\"",
             1,
-        );
+        ) + "\n[estimator]\ntyre_roll_correction = false\n";
         parse(&text, Path::new("test.toml")).unwrap()
     }
 

@@ -23,6 +23,7 @@ mod envelope_cbor;
 mod envelope_family;
 mod envelope_properties;
 mod estimator;
+mod estimator_drives;
 mod first_hour;
 mod fuzz_inputs;
 mod heartbeats;

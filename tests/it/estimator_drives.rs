@@ -1,0 +1,422 @@
+//! The estimator on simulated drives with a field sensor model (issue #19): per drive and
+//! sensor set, the RMS errors of the published β, σ (β ≥ 5°) and β_eff against the
+//! simulator's truth, the β bias, and the effective slope's group delay. The drives and the
+//! noise are those of the issue: accelerometer white noise 0.5 m/s² per axis plus a 14 Hz
+//! engine vibration of 0.8 / 0.8 / 1.5 m/s² (x, y, z), gyro white noise 0.2 °/s plus a
+//! constant bias of ±0.3 °/s per axis, heading noise 0.1°, speed noise 0.01 m/s, 0–0.5 ms
+//! bus jitter; the body rolls on its tyres (model B) unless said otherwise. Seeds fixed.
+//!
+//! `cargo test --test it estimator_drives:: -- --nocapture` prints the table of
+//! docs/estimator.md.
+
+use std::path::{Path, PathBuf};
+
+use rollwatch_core::vehicle::VehicleConfig;
+use rollwatch_io::replay::pipeline_for;
+use rollwatch_io::simulate::{Scenario, Truth, simulate};
+
+/// The sensor model of the issue, as a scenario's `[sensors]` table (`inclinometer_hz`
+/// 0: IMU only).
+fn sensors(inclinometer: bool) -> String {
+    if let Ok(v) = std::env::var("PROBE_SENSORS") {
+        return v;
+    }
+    format!(
+        "[sensors]\ninclinometer_hz = {}\nimu_hz = 100.0\nheading_hz = 10.0\nspeed_hz = 10.0\n\
+         accel_noise_mps2 = 0.5\nvibration_mps2 = [0.8, 0.8, 1.5]\nvibration_hz = 14.0\n\
+         gyro_noise_dps = 0.2\ngyro_bias_dps = [0.3, -0.3, 0.3]\nheading_noise_deg = 0.1\n\
+         speed_noise_mps = 0.01\njitter_ms = 0.5\nangle_noise_deg = 0.02\n",
+        if inclinometer { 100.0 } else { 0.0 }
+    )
+}
+
+/// A contour pass where the side slope steepens from 10° to 30°: a height grid whose
+/// slope toward the south grows eastward, driven east along its level line.
+fn steepening_contour() -> String {
+    // h(x, y) = y·tan β(x), β from 10° at x = 0 to 30° at x = 190 m; the tractor on y = 0.
+    let cols = 21;
+    let rows: Vec<String> = (-2..=2)
+        .map(|r| {
+            let y = r as f64 * 10.0;
+            let row: Vec<String> = (0..cols)
+                .map(|c| {
+                    let beta = 10.0 + 20.0 * (c as f64 / (cols - 1) as f64);
+                    format!("{:.4}", y * beta.to_radians().tan())
+                })
+                .collect();
+            format!("[{}]", row.join(", "))
+        })
+        .collect();
+    format!(
+        "[scenario]\nname = \"steepening-contour\"\nseed = 11\n\
+         [terrain]\ngrid_cell_m = 10.0\nstart_xy_m = [2.0, 20.0]\ngrid_heights_m = [{}]\n\
+         [[path]]\nkind = \"stop\"\nduration_s = 5\nheading_deg = 90.0\n\
+         [[path]]\nkind = \"straight\"\nduration_s = 60\nspeed_mps = 3.0\n",
+        rows.join(", ")
+    )
+}
+
+/// A slalom on flat ground at 6 m/s: R = 8 m arcs left and right (0.75 rad/s), the yaw
+/// rate reversing at 200 °/s² between them (β_eff swings ±24.6° at up to ~100 °/s).
+fn slalom() -> String {
+    let mut s = String::from(
+        "[scenario]\nname = \"slalom\"\nseed = 12\n[terrain]\nslope_deg = 0.0\n\
+         [[path]]\nkind = \"stop\"\nduration_s = 5\nheading_deg = 0.0\n\
+         [[path]]\nkind = \"straight\"\nduration_s = 5\nspeed_mps = 6.0\naccel_mps2 = 2.0\n",
+    );
+    let r_dps = (6.0f64 / 8.0).to_degrees();
+    for k in 0..12 {
+        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+        s += &format!(
+            "[[path]]\nkind = \"turn\"\nduration_s = 2.0\nspeed_mps = 6.0\nyaw_rate_dps = {:.4}\nyaw_accel_dps2 = 200.0\n",
+            sign * r_dps
+        );
+    }
+    s += "[[path]]\nkind = \"straight\"\nduration_s = 3\nspeed_mps = 6.0\nyaw_accel_dps2 = 200.0\n";
+    s
+}
+
+/// Field work on undulating ground: passes across rolling hills (a height grid of
+/// sines), headland U-turns, a reverse.
+fn field_work() -> String {
+    let (rows, cols, cell) = (13, 13, 10.0);
+    let grid: Vec<String> = (0..rows)
+        .map(|r| {
+            let row: Vec<String> = (0..cols)
+                .map(|c| {
+                    let (x, y) = (c as f64 * cell, r as f64 * cell);
+                    // 5–12° slopes: a long swell plus a cross roll.
+                    let h = 6.0 * (x / 40.0).sin() + 4.0 * (y / 30.0).cos() + 0.05 * x;
+                    format!("{h:.3}")
+                })
+                .collect();
+            format!("[{}]", row.join(", "))
+        })
+        .collect();
+    let mut s = format!(
+        "[scenario]\nname = \"undulating-field-work\"\nseed = 13\n\
+         [terrain]\ngrid_cell_m = {cell}\nstart_xy_m = [20.0, 15.0]\ngrid_heights_m = [{}]\n\
+         [[path]]\nkind = \"stop\"\nduration_s = 5\nheading_deg = 0.0\n",
+        grid.join(", ")
+    );
+    for k in 0..3 {
+        let turn = if k % 2 == 0 { -1.0 } else { 1.0 };
+        s += &format!(
+            "[[path]]\nkind = \"straight\"\nduration_s = 25\nspeed_mps = 3.0\n\
+             [[path]]\nkind = \"turn\"\nduration_s = 6.0\nspeed_mps = 2.5\nyaw_rate_dps = {:.3}\nyaw_accel_dps2 = 20.0\n\
+             [[path]]\nkind = \"straight\"\nduration_s = 2\nspeed_mps = 2.5\nyaw_accel_dps2 = 20.0\n",
+            turn * 30.0
+        );
+    }
+    s += "[[path]]\nkind = \"stop\"\nduration_s = 2\n\
+          [[path]]\nkind = \"straight\"\nduration_s = 8\nspeed_mps = -1.5\n\
+          [[path]]\nkind = \"stop\"\nduration_s = 3\n";
+    s
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn config(correct_tyre_roll: bool) -> VehicleConfig {
+    let mut cfg = rollwatch_io::config::load(&root().join("config/rollwatch.toml")).unwrap();
+    cfg.estimator.tyre_roll_correction = correct_tyre_roll;
+    cfg
+}
+
+/// One drive's figures.
+#[derive(Debug, Clone, Copy)]
+pub struct Figures {
+    pub beta_rms_deg: f64,
+    pub beta_bias_deg: f64,
+    pub sigma_rms_deg: f64,
+    pub beta_eff_rms_deg: f64,
+    /// The lag that best aligns the published β_eff with the truth, ms.
+    pub beta_eff_delay_ms: f64,
+    /// The first DANGER, and the truth's first crossing of β1 (s).
+    pub danger_s: Option<f64>,
+    pub cross_s: Option<f64>,
+}
+
+fn angle_diff(a: f64, b: f64) -> f64 {
+    (a - b + 540.0).rem_euclid(360.0) - 180.0
+}
+
+/// The truth at `t_s` (linear between its 10 ms samples; angles by their shorter way).
+fn truth_at(truth: &[Truth], t_s: f64) -> Truth {
+    let i = ((t_s / 0.01) as usize).min(truth.len() - 2);
+    let (a, b) = (truth[i], truth[i + 1]);
+    let w = ((t_s - a.t_s) / (b.t_s - a.t_s)).clamp(0.0, 1.0);
+    let lin = |x: f64, y: f64| x + (y - x) * w;
+    let ang = |x: f64, y: f64| {
+        if x.is_finite() && y.is_finite() {
+            x + angle_diff(y, x) * w
+        } else {
+            x
+        }
+    };
+    Truth {
+        t_s,
+        beta_deg: lin(a.beta_deg, b.beta_deg),
+        sigma_deg: ang(a.sigma_deg, b.sigma_deg),
+        beta_eff_deg: lin(a.beta_eff_deg, b.beta_eff_deg),
+        sigma_eff_deg: ang(a.sigma_eff_deg, b.sigma_eff_deg),
+        ..a
+    }
+}
+
+/// Simulates `scenario` (with the sensor set and tyre roll given) and replays it through
+/// the daemon's core; the figures from 2 s on (the start-up convergence excluded).
+pub fn measure(scenario: &str, inclinometer: bool, tyre_roll: bool, correct: bool) -> Figures {
+    measure_from(scenario, inclinometer, tyre_roll, correct, 2.0)
+}
+
+/// [`measure`] with β_eff judged from `eff_from_s` on (the slalom's arcs).
+pub fn measure_from(
+    scenario: &str,
+    inclinometer: bool,
+    tyre_roll: bool,
+    correct: bool,
+    eff_from_s: f64,
+) -> Figures {
+    let tyre_roll = std::env::var("PROBE_ROLL").map_or(tyre_roll, |v| v == "1");
+    let correct = std::env::var("PROBE_CORRECT").map_or(correct, |v| v == "1");
+    let text = format!(
+        "{scenario}\n{}\n[body]\ntyre_roll = {tyre_roll}\n",
+        sensors(inclinometer)
+    );
+    let sc = Scenario::parse(&text, Path::new("drive.toml")).unwrap();
+    let cfg = config(correct);
+    let (frames, truth) = simulate(&sc, &cfg).unwrap();
+    let mut p = pipeline_for(&cfg, None).unwrap();
+    let t0 = (sc.scenario.start_s * 1e9) as i64;
+    let mut rows = vec![];
+    for lf in &frames {
+        if let Some(o) = p.handle_frame(&lf.frame) {
+            let s = o.status;
+            let t = (lf.frame.t_ns - t0) as f64 * 1e-9;
+            rows.push((t, s.beta_deg, s.sigma_deg, s.beta_eff_deg, s.level));
+        }
+    }
+    let after: Vec<_> = rows.iter().filter(|r| r.0 >= 2.0).collect();
+    let (mut sb, mut bias, mut nb, mut ss, mut ns, mut se, mut ne) = (0.0, 0.0, 0, 0.0, 0, 0.0, 0);
+    for r in &after {
+        let tr = truth_at(&truth, r.0);
+        if r.1.is_finite() {
+            sb += (r.1 - tr.beta_deg).powi(2);
+            bias += r.1 - tr.beta_deg;
+            nb += 1;
+        }
+        if tr.beta_deg >= 5.0 && r.2.is_finite() {
+            ss += angle_diff(r.2, tr.sigma_deg).powi(2);
+            ns += 1;
+        }
+        if r.3.is_finite() && r.0 >= eff_from_s {
+            se += (r.3 - tr.beta_eff_deg).powi(2);
+            ne += 1;
+        }
+    }
+    // The delay: the lag (0–150 ms, 2 ms steps) minimising the β_eff error.
+    let err_at = |lag_s: f64| {
+        let (mut e, mut n) = (0.0, 0);
+        for r in after
+            .iter()
+            .filter(|r| r.3.is_finite() && r.0 > eff_from_s.max(2.2))
+        {
+            e += (r.3 - truth_at(&truth, r.0 - lag_s).beta_eff_deg).powi(2);
+            n += 1;
+        }
+        e / n.max(1) as f64
+    };
+    let delay_ms = (0..=75)
+        .map(|k| k as f64 * 2.0)
+        .min_by(|a, b| err_at(a * 1e-3).total_cmp(&err_at(b * 1e-3)))
+        .unwrap();
+    Figures {
+        beta_rms_deg: (sb / nb.max(1) as f64).sqrt(),
+        beta_bias_deg: bias / nb.max(1) as f64,
+        sigma_rms_deg: if ns > 0 {
+            (ss / ns as f64).sqrt()
+        } else {
+            f64::NAN
+        },
+        beta_eff_rms_deg: (se / ne.max(1) as f64).sqrt(),
+        beta_eff_delay_ms: delay_ms,
+        danger_s: after.iter().find(|r| r.4 == 3).map(|r| r.0),
+        cross_s: truth
+            .iter()
+            .find(|t| t.beta_deg.max(t.beta_eff_deg) >= t.beta1_deg)
+            .map(|t| t.t_s),
+    }
+}
+
+/// A named drive: its scenario text without the sensor table.
+type Drive = (&'static str, fn() -> String);
+
+const DRIVES: [Drive; 3] = [
+    ("steepening contour 10→30°", steepening_contour),
+    ("slalom 6 m/s, R 8 m", slalom),
+    ("undulating field work", field_work),
+];
+
+fn print(name: &str, set: &str, roll: &str, f: &Figures) {
+    println!(
+        "| {name} | {set} | {roll} | {:.2}° | {:+.2}° | {:.2}° | {:.2}° | {:.0} ms |",
+        f.beta_rms_deg, f.beta_bias_deg, f.sigma_rms_deg, f.beta_eff_rms_deg, f.beta_eff_delay_ms
+    );
+}
+
+#[test]
+fn imu_alone_is_as_good_as_an_inclinometer_on_every_drive() {
+    let mut all = vec![];
+    for (name, drive) in DRIVES {
+        for inclinometer in [true, false] {
+            let f = measure(&drive(), inclinometer, true, true);
+            let set = if inclinometer {
+                "SSI2 + IMU"
+            } else {
+                "IMU only"
+            };
+            print(name, set, "rolls, corrected", &f);
+            all.push((name, set, f));
+        }
+    }
+    for (name, set, f) in all {
+        {
+            assert!(f.beta_rms_deg <= 0.3, "{name}, {set}: β RMS {f:?}");
+            assert!(
+                f.sigma_rms_deg.is_nan() || f.sigma_rms_deg <= 1.5,
+                "{name}, {set}: σ RMS {f:?}"
+            );
+            // The contour steepens past β1 (27.3° at σ = 90°): DANGER must come 1 s
+            // ahead. The slalom runs at 90 % of β1 with the margin closing fast at every
+            // arc: DANGER by time to the limit is right there. Field work is safe.
+            match (f.cross_s, name.starts_with("slalom")) {
+                (Some(c), _) => {
+                    let d = f.danger_s.expect("DANGER before the crossing");
+                    println!(
+                        "{name}, {set}: DANGER {:.2} s before the truth crosses β1",
+                        c - d
+                    );
+                    assert!(c - d >= 1.0, "{name}, {set}: lead {:.2} s", c - d);
+                }
+                (None, false) => {
+                    assert!(
+                        f.danger_s.is_none(),
+                        "{name}, {set}: DANGER on a safe drive {f:?}"
+                    )
+                }
+                (None, true) => {}
+            }
+        }
+    }
+}
+
+/// The recorded scenarios (replay/) with the issue's sensor model, with and without the
+/// inclinometer: (first DANGER, s; the truth's first crossing of β1, s).
+fn danger_and_crossing(name: &str, inclinometer: bool) -> (Option<f64>, Option<f64>) {
+    let dir = root().join("replay");
+    let mut sc = Scenario::load(&dir.join(format!("{name}.toml"))).unwrap();
+    let model: Scenario = Scenario::parse(
+        &format!("{}\n{}", slalom(), sensors(inclinometer)),
+        Path::new("sensors.toml"),
+    )
+    .unwrap();
+    sc.sensors = model.sensors;
+    let config = sc
+        .scenario
+        .config
+        .as_ref()
+        .map_or_else(|| root().join("config/rollwatch.toml"), |c| dir.join(c));
+    let cfg = rollwatch_io::config::load(&config).unwrap();
+    let (frames, truth) = simulate(&sc, &cfg).unwrap();
+    let mut p = pipeline_for(&cfg, sc.scenario.implement.as_deref()).unwrap();
+    let t0 = (sc.scenario.start_s * 1e9) as i64;
+    let danger = frames.iter().find_map(|lf| {
+        let o = p.handle_frame(&lf.frame)?;
+        let t = (lf.frame.t_ns - t0) as f64 * 1e-9;
+        (t >= 1.0 && o.status.level == 3).then_some(t)
+    });
+    let cross = truth
+        .iter()
+        .find(|t| t.beta_deg.max(t.beta_eff_deg) >= t.beta1_deg)
+        .map(|t| t.t_s);
+    (danger, cross)
+}
+
+#[test]
+fn imu_alone_warns_as_early_and_not_more_often() {
+    // Warned drives: DANGER at least 1 s before the truth crosses β1 with either set;
+    // safe drives: never DANGER with either set.
+    for name in ["turn-uphill-22-sprayer", "raise-full-sprayer"] {
+        for inclinometer in [true, false] {
+            let (danger, cross) = danger_and_crossing(name, inclinometer);
+            let (d, c) = (danger.expect("DANGER"), cross.expect("a crossing"));
+            println!(
+                "{name}, {}: DANGER {:.2} s before the truth crosses β1",
+                if inclinometer {
+                    "SSI2 + IMU"
+                } else {
+                    "IMU only"
+                },
+                c - d
+            );
+            assert!(c - d >= 1.0, "{name}: lead {:.2} s", c - d);
+        }
+    }
+    for name in [
+        "contour-15",
+        "level-field-work",
+        "downhill-25",
+        "draining-tank-contour",
+    ] {
+        for inclinometer in [true, false] {
+            let (danger, _) = danger_and_crossing(name, inclinometer);
+            assert!(danger.is_none(), "{name}: DANGER at {danger:?}");
+        }
+    }
+}
+
+#[test]
+fn the_effective_slope_follows_the_slalom() {
+    // From the first arc on (10 s): the start accelerates at 2 m/s², which the speed
+    // derivative follows more slowly (docs/estimator.md).
+    for inclinometer in [true, false] {
+        let f = measure_from(&slalom(), inclinometer, true, true, 10.0);
+        let set = if inclinometer {
+            "SSI2 + IMU"
+        } else {
+            "IMU only"
+        };
+        print("slalom", set, "rolls, corrected", &f);
+        assert!(f.beta_eff_rms_deg <= 1.0, "{set}: β_eff RMS {f:?}");
+        assert!(f.beta_eff_delay_ms <= 30.0, "{set}: β_eff delay {f:?}");
+    }
+}
+
+#[test]
+fn the_ground_slope_is_not_the_body_slope() {
+    // Corrected, the β bias against the ground's truth is at most 0.2°; uncorrected, it is
+    // the body roll (shown, and asserted to be there, so the test can fail).
+    for inclinometer in [true, false] {
+        let set = if inclinometer {
+            "SSI2 + IMU"
+        } else {
+            "IMU only"
+        };
+        let on = measure(&steepening_contour(), inclinometer, true, true);
+        let off = measure(&steepening_contour(), inclinometer, true, false);
+        let none = measure(&steepening_contour(), inclinometer, false, true);
+        print("steepening contour", set, "rolls, corrected", &on);
+        print("steepening contour", set, "rolls, not corrected", &off);
+        print("steepening contour", set, "no roll, corrected", &none);
+        assert!(
+            on.beta_bias_deg.abs() <= 0.2,
+            "{set}: corrected bias {on:?}"
+        );
+        assert!(
+            off.beta_bias_deg >= 1.0,
+            "{set}: the uncorrected body roll {off:?}"
+        );
+    }
+}
