@@ -15,6 +15,8 @@ fn core(c: &mut Criterion) {
     let env = Envelope::generate(&cfg, &EnvelopeRequest::default()).unwrap();
     let mut input = SensorInput::new(&cfg.sensors);
     let mut est = Estimator::new(EstimatorConfig::default(), &cfg.sensors);
+    // As the daemon runs it: the ground's slope with the tyre roll taken out.
+    est.set_tyre_roll(rollwatch_core::tyre_roll::TyreRoll::for_envelope(&cfg, 0));
     let mut mon = Monitor::new(MonitorConfig::default(), vec![env.into()], 0);
     let frames: Vec<_> = [
         "0CF02AE2#007D007D407D0005",
@@ -34,11 +36,15 @@ fn core(c: &mut Criterion) {
             est.handle_measurement(&m);
         }
     }
-    let gyro = input.handle_frame(&frames[0])[0];
+    // The three sensors' measurements in turn, each source kept fresh (a gyro alone every
+    // 10 ms would leave the accelerometer stale and time the blind path instead).
+    let ms: Vec<_> = frames.iter().map(|f| input.handle_frame(f)[0]).collect();
     c.bench_function("measurement_through_estimator_and_monitor", |b| {
+        let mut i = 0usize;
         b.iter(|| {
-            t += 10_000_000;
-            let mut m = gyro;
+            t += 3_333_333;
+            let mut m = ms[i % 3];
+            i += 1;
             m.t_ns = t;
             est.handle_measurement(black_box(&m));
             let e = est.estimate(t);

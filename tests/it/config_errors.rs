@@ -300,3 +300,40 @@ fn every_problem_of_a_file_is_reported_at_once() {
     let e = error(&with("wheelbase_m = 2.2", "wheelbase_m = -2.2"));
     assert_eq!(e.all().count(), 1, "{e}");
 }
+
+#[test]
+fn the_tyre_roll_correction_is_on_by_default_and_can_be_turned_off() {
+    let on = parse(DEFAULT, Path::new("t.toml")).unwrap();
+    assert!(on.estimator.tyre_roll_correction);
+    let off = parse(
+        &with(
+            "tyre_roll_correction = true",
+            "tyre_roll_correction = false",
+        ),
+        Path::new("t.toml"),
+    )
+    .unwrap();
+    assert!(!off.estimator.tyre_roll_correction);
+    // Absent: on.
+    let absent = with("[estimator]\ntyre_roll_correction = true\n", "");
+    assert!(
+        parse(&absent, Path::new("t.toml"))
+            .unwrap()
+            .estimator
+            .tyre_roll_correction
+    );
+    // A misspelt key is refused where it is, as everywhere.
+    let text = with("tyre_roll_correction = true", "tyre_roll_corection = true");
+    let e = error(&text);
+    assert!(
+        e.to_string()
+            .contains("unknown field `tyre_roll_corection`"),
+        "{e}"
+    );
+    assert_eq!(e.line, line_of(&text, "tyre_roll_corection = true"));
+    // The status says what was taken out, and NaN when nothing was.
+    let roll = |cfg: &rollwatch_core::vehicle::VehicleConfig| {
+        rollwatch_core::tyre_roll::TyreRoll::for_envelope(cfg, 0).is_some()
+    };
+    assert!(roll(&on) && !roll(&off));
+}

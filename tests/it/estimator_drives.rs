@@ -420,3 +420,58 @@ fn the_ground_slope_is_not_the_body_slope() {
         );
     }
 }
+
+#[test]
+fn the_figures_of_docs_estimator_md() {
+    // Every drive, both sensor sets, the body rolling (corrected, not corrected) and not
+    // rolling (uncorrected: the world before tyre roll). Printed, for docs/estimator.md;
+    // the targets are asserted by the tests above.
+    println!(
+        "| drive | sensors | tyre roll | β RMS | β bias | σ RMS (β ≥ 5°) | β_eff RMS | β_eff delay | DANGER lead |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for (name, drive) in DRIVES {
+        let eff_from = if name.starts_with("slalom") {
+            10.0
+        } else {
+            2.0
+        };
+        for inclinometer in [true, false] {
+            let set = if inclinometer {
+                "SSI2 + IMU"
+            } else {
+                "IMU only"
+            };
+            for (roll, correct, label) in [
+                (true, true, "rolls, corrected"),
+                (true, false, "rolls, not corrected"),
+                (false, false, "none, not corrected"),
+            ] {
+                let f = measure_from(&drive(), inclinometer, roll, correct, eff_from);
+                let lead = match (f.danger_s, f.cross_s) {
+                    (Some(d), Some(c)) => format!("{:.2} s", c - d),
+                    (None, Some(_)) => "none".into(),
+                    (Some(d), None) => format!("DANGER at {d:.1} s"),
+                    (None, None) => "–".into(),
+                };
+                // The delay means something only where β_eff moves fast: the slalom.
+                let delay = if eff_from > 2.0 {
+                    format!("{:.0} ms", f.beta_eff_delay_ms)
+                } else {
+                    "–".into()
+                };
+                println!(
+                    "| {name} | {set} | {label} | {:.2}° | {:+.2}° | {} | {:.2}° | {delay} | {lead} |",
+                    f.beta_rms_deg,
+                    f.beta_bias_deg,
+                    if f.sigma_rms_deg.is_finite() {
+                        format!("{:.2}°", f.sigma_rms_deg)
+                    } else {
+                        "–".into()
+                    },
+                    f.beta_eff_rms_deg,
+                );
+            }
+        }
+    }
+}

@@ -32,8 +32,9 @@ const N_SIGMA: usize = 37;
 const N_BETA: usize = 31;
 
 /// Fixed-point passes of [`TyreRollTable::terrain_up`]: the roll grows by at most a fifth
-/// of a degree per degree of load tilt, so five passes leave < 0.1 % of it.
-const PASSES: usize = 5;
+/// of a degree per degree of load tilt, so three passes leave < 1 % of it (< 0.05° of a
+/// 5° roll; more of a tiny roll near σ = ±180°, where it changes fastest with the load).
+const PASSES: usize = 3;
 
 /// Model B's body roll for one vehicle (tractor + implement at one state).
 #[derive(Debug, Clone, Copy)]
@@ -369,8 +370,9 @@ mod tests {
             let up_t = Vector3::new(b.sin() * s.cos(), b.sin() * s.sin(), b.cos());
             let kin = Vector3::new(0.3, 1.5, 0.0);
             let back = t.terrain_up(&t.body_up(&up_t, &kin), &kin);
+            // 5e-4 rad: 0.03°.
             assert!(
-                (back.up - up_t).norm() < 2e-5,
+                (back.up - up_t).norm() < 5e-4,
                 "β {beta} σ {sigma}: {back:?}"
             );
         }

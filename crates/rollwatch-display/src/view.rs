@@ -372,6 +372,13 @@ impl DisplayState {
                     format!("{} °  ({} %)", num(s.beta_deg, 1), num(pct, 0)),
                 ));
                 lines.push(row("orientation σ", format!("{} °", num(s.sigma_deg, 0))));
+                // The body's roll on its tyres the slope above has had taken out.
+                if s.tyre_roll_deg.is_finite() {
+                    lines.push(row(
+                        "tyre roll",
+                        format!("{} ° taken out", num(s.tyre_roll_deg, 1)),
+                    ));
+                }
                 lines.push(row(
                     "effective slope",
                     format!(
