@@ -271,11 +271,17 @@ mod live {
     /// The frames these tests stand the tractor on are the ground's slope itself (no
     /// body roll), so the tyre roll correction is off.
     pub fn config() -> rollwatch_core::vehicle::VehicleConfig {
-        let text = with_inline_sprayer(FILL_SENSOR).replacen(
-            "active_implement = \"none\"",
-            "active_implement = \"mounted-sprayer\"",
-            1,
-        ) + "\n[estimator]\ntyre_roll_correction = false\n";
+        let text = with_inline_sprayer(FILL_SENSOR)
+            .replacen(
+                "active_implement = \"none\"",
+                "active_implement = \"mounted-sprayer\"",
+                1,
+            )
+            .replacen(
+                "tyre_roll_correction = true",
+                "tyre_roll_correction = false",
+                1,
+            );
         parse(&text, Path::new("test.toml")).unwrap()
     }
 
