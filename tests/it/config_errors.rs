@@ -315,7 +315,10 @@ fn the_tyre_roll_correction_is_on_by_default_and_can_be_turned_off() {
     .unwrap();
     assert!(!off.estimator.tyre_roll_correction);
     // Absent: on.
-    let absent = with("[estimator]\ntyre_roll_correction = true\n", "");
+    let absent = with(
+        "[estimator]\ntyre_roll_correction = true\nattitude_filter = \"mahony\"",
+        "",
+    );
     assert!(
         parse(&absent, Path::new("t.toml"))
             .unwrap()
@@ -336,4 +339,25 @@ fn the_tyre_roll_correction_is_on_by_default_and_can_be_turned_off() {
         rollwatch_core::tyre_roll::TyreRoll::for_envelope(cfg, 0).is_some()
     };
     assert!(roll(&on) && !roll(&off));
+}
+
+#[test]
+fn the_attitude_filter_is_one_of_two_and_a_wrong_one_is_located() {
+    use rollwatch_core::vehicle::AttitudeFilter;
+    let cfg = parse(DEFAULT, Path::new("t.toml")).unwrap();
+    assert_eq!(cfg.estimator.attitude_filter, AttitudeFilter::Mahony);
+    let eskf = with("attitude_filter = \"mahony\"", "attitude_filter = \"eskf\"");
+    let cfg = parse(&eskf, Path::new("t.toml")).unwrap();
+    assert_eq!(cfg.estimator.attitude_filter, AttitudeFilter::Eskf);
+    let text = with(
+        "attitude_filter = \"mahony\"",
+        "attitude_filter = \"kalman\"",
+    );
+    let e = error(&text);
+    assert_eq!(e.key, "estimator.attitude_filter");
+    assert_eq!(e.line, line_of(&text, "attitude_filter = \"kalman\""));
+    assert!(
+        e.to_string().contains("must be \"mahony\" or \"eskf\""),
+        "{e}"
+    );
 }

@@ -11,7 +11,7 @@
 
 use std::path::{Path, PathBuf};
 
-use rollwatch_core::vehicle::VehicleConfig;
+use rollwatch_core::vehicle::{AttitudeFilter, VehicleConfig};
 use rollwatch_io::replay::pipeline_for;
 use rollwatch_io::simulate::{Scenario, Truth, simulate};
 
@@ -179,6 +179,25 @@ pub fn measure_from(
     correct: bool,
     eff_from_s: f64,
 ) -> Figures {
+    measure_with(
+        scenario,
+        inclinometer,
+        tyre_roll,
+        correct,
+        eff_from_s,
+        AttitudeFilter::Mahony,
+    )
+}
+
+/// [`measure_from`] with the IMU attitude from `filter`.
+pub fn measure_with(
+    scenario: &str,
+    inclinometer: bool,
+    tyre_roll: bool,
+    correct: bool,
+    eff_from_s: f64,
+    filter: AttitudeFilter,
+) -> Figures {
     let tyre_roll = std::env::var("PROBE_ROLL").map_or(tyre_roll, |v| v == "1");
     let correct = std::env::var("PROBE_CORRECT").map_or(correct, |v| v == "1");
     let text = format!(
@@ -186,7 +205,8 @@ pub fn measure_from(
         sensors(inclinometer)
     );
     let sc = Scenario::parse(&text, Path::new("drive.toml")).unwrap();
-    let cfg = config(correct);
+    let mut cfg = config(correct);
+    cfg.estimator.attitude_filter = filter;
     let (frames, truth) = simulate(&sc, &cfg).unwrap();
     let mut p = pipeline_for(&cfg, None).unwrap();
     let t0 = (sc.scenario.start_s * 1e9) as i64;
@@ -474,4 +494,49 @@ fn the_figures_of_docs_estimator_md() {
             }
         }
     }
+}
+
+#[test]
+fn the_default_attitude_filter_is_the_better_one() {
+    // IMU only, every drive: the complementary filter (default) against the error-state
+    // Kalman filter (`[estimator] attitude_filter = "eskf"`, tuned on these drives). The
+    // choice rests on the worst drive's β RMS (β is what meets the limit): the default's
+    // must be the lower; σ is printed (the Kalman filter's is better on field work).
+    let (mut worst_m, mut worst_k) = (0f64, 0f64);
+    for (name, drive) in DRIVES {
+        let eff_from = if name.starts_with("slalom") {
+            10.0
+        } else {
+            2.0
+        };
+        let m = measure_with(
+            &drive(),
+            false,
+            true,
+            true,
+            eff_from,
+            AttitudeFilter::Mahony,
+        );
+        let k = measure_with(&drive(), false, true, true, eff_from, AttitudeFilter::Eskf);
+        for (label, f) in [("Mahony", &m), ("ESKF", &k)] {
+            println!(
+                "| {name} | {label} | {:.2}° | {:+.2}° | {} | {:.2}° |",
+                f.beta_rms_deg,
+                f.beta_bias_deg,
+                if f.sigma_rms_deg.is_finite() {
+                    format!("{:.2}°", f.sigma_rms_deg)
+                } else {
+                    "–".into()
+                },
+                f.beta_eff_rms_deg,
+            );
+        }
+        worst_m = worst_m.max(m.beta_rms_deg);
+        worst_k = worst_k.max(k.beta_rms_deg);
+    }
+    println!("worst β RMS: Mahony {worst_m:.2}°, ESKF {worst_k:.2}°");
+    assert!(
+        worst_m < worst_k,
+        "Mahony {worst_m}° against ESKF {worst_k}°: reconsider the default"
+    );
 }

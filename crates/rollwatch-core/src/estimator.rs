@@ -19,11 +19,12 @@
 #[cfg(not(any(test, feature = "std")))]
 use crate::math::Float as _;
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3};
 
 use crate::can::input::{MAX_SENSORS, Measurement};
 use crate::can::profile::{AngleConvention, InclinationReference, Reading, SensorProfile};
 use crate::tyre_roll::TyreRoll;
+pub use crate::vehicle::AttitudeFilter;
 use crate::vehicle::GRAVITY_MPS2;
 use crate::vehicle::HitchSide;
 
@@ -72,6 +73,16 @@ pub struct EstimatorConfig {
     /// Time constant of the low-pass on the yaw acceleration that carries the lateral term
     /// over the gyro sample's age, s.
     pub yaw_accel_tau_s: f64,
+    /// Which filter turns the IMU into an attitude.
+    pub attitude_filter: AttitudeFilter,
+    /// Error-state Kalman filter only: gyro white noise (rad/s per sample), gyro bias
+    /// random walk (rad/s per √s), the accelerometer direction's noise (rad), and the
+    /// initial attitude and bias uncertainties (rad, rad/s).
+    pub eskf_gyro_noise_rps: f64,
+    pub eskf_bias_walk_rps: f64,
+    pub eskf_accel_dir_rad: f64,
+    pub eskf_initial_rad: f64,
+    pub eskf_initial_bias_rps: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -97,6 +108,12 @@ impl Default for EstimatorConfig {
             still_rate_dps: 2.0,
             still_bias_tau_s: 1.0,
             yaw_accel_tau_s: 0.01,
+            attitude_filter: AttitudeFilter::Mahony,
+            eskf_gyro_noise_rps: 0.2f64.to_radians(),
+            eskf_bias_walk_rps: 0.0005f64.to_radians(),
+            eskf_accel_dir_rad: 0.4,
+            eskf_initial_rad: 5f64.to_radians(),
+            eskf_initial_bias_rps: 0.5f64.to_radians(),
         }
     }
 }
@@ -220,6 +237,13 @@ struct Mahony {
     integral: Vector3<f64>,
     initialised: bool,
     accel_rejected: bool,
+    /// Error-state Kalman filter only: covariance of (attitude error, body frame; bias).
+    p: Matrix6<f64>,
+}
+
+/// [v]×: the cross-product matrix.
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
 impl Mahony {
@@ -229,7 +253,63 @@ impl Mahony {
             integral: Vector3::zeros(),
             initialised: false,
             accel_rejected: false,
+            p: Matrix6::zeros(),
         }
+    }
+
+    /// The error-state Kalman filter's step: the nominal attitude propagated with the
+    /// bias-corrected rate, the error covariance with it; then, when the accelerometer
+    /// is usable, an update on the direction of gravity (the integral holds the negated
+    /// bias, as the complementary filter's does).
+    fn step_eskf(
+        &mut self,
+        omega: &Vector3<f64>,
+        f_grav: Option<&Vector3<f64>>,
+        dt_s: f64,
+        startup: bool,
+        cfg: &EstimatorConfig,
+    ) {
+        if self.p == Matrix6::zeros() {
+            let (a, b) = (
+                cfg.eskf_initial_rad.powi(2),
+                cfg.eskf_initial_bias_rps.powi(2),
+            );
+            self.p = Matrix6::from_diagonal(&nalgebra::Vector6::new(a, a, a, b, b, b));
+        }
+        let w = omega + self.integral;
+        self.q *= UnitQuaternion::from_scaled_axis(w * dt_s);
+        // F = [[I − [w]× dt, −I dt], [0, I]].
+        let mut f = Matrix6::identity();
+        f.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(Matrix3::identity() - skew(&w) * dt_s));
+        f.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(-Matrix3::identity() * dt_s));
+        let qg = (cfg.eskf_gyro_noise_rps * dt_s).powi(2);
+        let qb = cfg.eskf_bias_walk_rps.powi(2) * dt_s;
+        self.p = f * self.p * f.transpose()
+            + Matrix6::from_diagonal(&nalgebra::Vector6::new(qg, qg, qg, qb, qb, qb));
+        self.accel_rejected = false;
+        let Some(fm) = f_grav else { return };
+        let n = fm.norm();
+        if n <= 0.0 || (!startup && (n - GRAVITY_MPS2).abs() >= cfg.accel_gate * GRAVITY_MPS2) {
+            self.accel_rejected = n > 0.0;
+            return;
+        }
+        let up = self.up_body();
+        // z = f/|f| ≈ up + [up]× δθ.
+        let mut h = nalgebra::Matrix3x6::zeros();
+        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(&up));
+        let r = Matrix3::identity() * cfg.eskf_accel_dir_rad.powi(2);
+        let s = h * self.p * h.transpose() + r;
+        let Some(s_inv) = s.try_inverse() else { return };
+        let k = self.p * h.transpose() * s_inv;
+        let dx = k * (fm / n - up);
+        let dtheta = Vector3::new(dx[0], dx[1], dx[2]);
+        self.q *= UnitQuaternion::from_scaled_axis(dtheta);
+        // The bias grows by δb: the negated bias falls by it.
+        self.integral -= Vector3::new(dx[3], dx[4], dx[5]);
+        self.p = (Matrix6::identity() - k * h) * self.p;
+        self.p = (self.p + self.p.transpose()) * 0.5;
     }
 
     /// The estimated "up" in the body frame.
@@ -253,6 +333,9 @@ impl Mahony {
         startup: bool,
         cfg: &EstimatorConfig,
     ) {
+        if cfg.attitude_filter == AttitudeFilter::Eskf {
+            return self.step_eskf(omega, f_grav, dt_s, startup, cfg);
+        }
         let mut w = *omega;
         self.accel_rejected = false;
         if let Some(f) = f_grav {

@@ -79,7 +79,11 @@ impl Pipeline {
         let tyre_roll: Vec<_> = (first..first + count)
             .map(|i| TyreRoll::for_envelope(cfg, i))
             .collect();
-        let mut estimator = Estimator::new(EstimatorConfig::default(), &cfg.sensors);
+        let estimator_cfg = EstimatorConfig {
+            attitude_filter: cfg.estimator.attitude_filter,
+            ..EstimatorConfig::default()
+        };
+        let mut estimator = Estimator::new(estimator_cfg, &cfg.sensors);
         estimator.set_tyre_roll(
             tyre_roll
                 .get(monitor.active_index() - first)

@@ -259,12 +259,25 @@ pub struct EstimatorSettings {
     /// Turn the body's attitude into the ground's with model B's tyre roll (needs
     /// `[tyres]`; default on).
     pub tyre_roll_correction: bool,
+    /// The IMU attitude filter.
+    pub attitude_filter: AttitudeFilter,
+}
+
+/// The IMU attitude filter (`[estimator] attitude_filter`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AttitudeFilter {
+    /// Complementary filter on SO(3), fixed gains (the default: docs/estimator.md says why).
+    #[default]
+    Mahony,
+    /// Error-state Kalman filter: attitude error and gyro bias, six states.
+    Eskf,
 }
 
 impl Default for EstimatorSettings {
     fn default() -> Self {
         EstimatorSettings {
             tyre_roll_correction: true,
+            attitude_filter: AttitudeFilter::Mahony,
         }
     }
 }

@@ -190,6 +190,26 @@ impl RawConfig {
                 }
             }
         }
+        use rollwatch_core::vehicle::AttitudeFilter;
+        let attitude_filter = match self
+            .estimator
+            .as_ref()
+            .and_then(|e| e.attitude_filter.as_ref())
+        {
+            None => AttitudeFilter::Mahony,
+            Some(v) => match v.get_ref().as_str() {
+                "mahony" => AttitudeFilter::Mahony,
+                "eskf" => AttitudeFilter::Eskf,
+                other => {
+                    errs.push(locate.at(
+                        v.span(),
+                        "estimator.attitude_filter",
+                        format!("{other:?}: must be \"mahony\" or \"eskf\""),
+                    ));
+                    AttitudeFilter::Mahony
+                }
+            },
+        };
         let daemon = super::daemon::settings(
             self.daemon.as_ref(),
             self.realtime.as_ref(),
@@ -214,6 +234,7 @@ impl RawConfig {
                     .as_ref()
                     .and_then(|e| e.tyre_roll_correction)
                     .unwrap_or(true),
+                attitude_filter,
             },
             sensors,
             layouts,
