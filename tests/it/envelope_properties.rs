@@ -353,3 +353,59 @@ fn model_b_wider_rear_track_lowers_offset_cg_pitch_limit_by_only_1e_4_deg() {
     let drop = a.beta_deg - b.beta_deg;
     assert!(drop > 0.0 && drop < 1e-3, "drop {drop}°");
 }
+
+/// Found by `model_c_of_a_symmetric_tractor_is_symmetric` on 2026-12-16 (a random case,
+/// CI run of d810d1c…9b21f4e, model C untouched by that work): a heavy tractor (8.8 t on a
+/// 1.5 m wheelbase) on soft front tyres (100 kN/m, 0.13 m static deflection, within the
+/// configuration's 0.15 m) with the heave blocked has β1 33.69° at σ = −30° and 40.89° at
+/// +30°: the blocked-heave solve is not symmetric either where the front tyres are this
+/// soft (docs/models.md, limits). Ignored until model C's solver picks one equilibrium
+/// whatever side it comes from; `cargo test --test it -- --ignored model_c_soft` shows it.
+#[test]
+#[ignore = "known model C asymmetry with very soft front tyres (docs/models.md)"]
+fn model_c_soft_front_tyres_blocked_heave_is_symmetric() {
+    let mut cfg =
+        rollwatch_io::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    cfg.implements.clear();
+    cfg.tractor = Tractor {
+        mass_kg: 8812.597519061523,
+        wheelbase_m: 1.5,
+        front_half_track_m: 0.8649078984690316,
+        rear_half_track_m: 0.5,
+        cg_x_from_rear_axle_m: 0.45,
+        cg_y_m: 0.0,
+        cg_height_m: 0.5,
+        pivot_height_m: 0.15,
+        pivot_stop_deg: 0.0,
+        rear_roll_centre_height_m: 0.0,
+        front_tyre_width_m: 0.15,
+        rear_tyre_width_m: 0.15,
+    };
+    cfg.tyres = Some(Tyres {
+        front_vertical_n_per_m: 100000.0,
+        front_lateral_n_per_m: 100000.0,
+        rear_vertical_n_per_m: 650048.7335977155,
+        rear_lateral_n_per_m: 100000.0,
+    });
+    cfg.suspension = Some(Suspension {
+        roll_centre_height_m: 0.05,
+        tank_volume_m3: 0.0011511585918822012,
+        tank_precharge_pa: 200000.0,
+        piston_area_m2: 0.002,
+        rod_area_m2: 0.0016483894898155944,
+        gas_exponent: 1.2718128872819976,
+        actuator_lever_arm_m: 0.5189447390814189,
+        heave: Heave::Blocked,
+        roll_stop_deg: 8.0,
+    });
+    assert!(rollwatch_io::config::check_vehicle(&cfg).is_ok());
+    let e = Envelope::generate(&cfg, &req(ModelKind::C, 2.0)).unwrap();
+    let at = |sigma: f64| e.nodes().find(|(s, _)| (s - sigma).abs() < 1e-9).unwrap().1;
+    let (minus, plus) = (at(-30.0), at(30.0));
+    assert!(
+        (minus.beta1_deg - plus.beta1_deg).abs() < 1e-4,
+        "β1 σ −30° {} vs +30° {}",
+        minus.beta1_deg,
+        plus.beta1_deg
+    );
+}
