@@ -51,6 +51,36 @@ fn core(c: &mut Criterion) {
             *mon.handle_estimate(black_box(&e), t)
         })
     });
+    // The same with the error-state Kalman filter (`[estimator] attitude_filter = "eskf"`).
+    let mut est_k = Estimator::new(
+        EstimatorConfig {
+            attitude_filter: rollwatch_core::estimator::AttitudeFilter::Eskf,
+            ..EstimatorConfig::default()
+        },
+        &cfg.sensors,
+    );
+    est_k.set_tyre_roll(rollwatch_core::tyre_roll::TyreRoll::for_envelope(&cfg, 0));
+    let mut mon_k = Monitor::new(
+        MonitorConfig::default(),
+        vec![
+            Envelope::generate(&cfg, &EnvelopeRequest::default())
+                .unwrap()
+                .into(),
+        ],
+        0,
+    );
+    c.bench_function("measurement_through_eskf_estimator_and_monitor", |b| {
+        let mut i = 0usize;
+        b.iter(|| {
+            t += 3_333_333;
+            let mut m = ms[i % 3];
+            i += 1;
+            m.t_ns = t;
+            est_k.handle_measurement(black_box(&m));
+            let e = est_k.estimate(t);
+            *mon_k.handle_estimate(black_box(&e), t)
+        })
+    });
     c.bench_function("frame_through_input_estimator_and_monitor", |b| {
         let mut i = 0usize;
         b.iter(|| {

@@ -444,8 +444,7 @@ fn the_ground_slope_is_not_the_body_slope() {
 #[test]
 fn the_figures_of_docs_estimator_md() {
     // Every drive, both sensor sets, the body rolling (corrected, not corrected) and not
-    // rolling (uncorrected: the world before tyre roll). Printed, for docs/estimator.md;
-    // the targets are asserted by the tests above.
+    // rolling (uncorrected: the world before tyre roll). Printed, for docs/estimator.md.
     println!(
         "| drive | sensors | tyre roll | β RMS | β bias | σ RMS (β ≥ 5°) | β_eff RMS | β_eff delay | DANGER lead |"
     );
@@ -468,6 +467,18 @@ fn the_figures_of_docs_estimator_md() {
                 (false, false, "none, not corrected"),
             ] {
                 let f = measure_from(&drive(), inclinometer, roll, correct, eff_from);
+                // What the table shows: corrected, the targets; uncorrected, the roll's
+                // bias on the sloped drives.
+                // (On level ground β ≥ 0 makes any error a positive "bias": not the
+                // roll's.)
+                let sloped = !name.starts_with("slalom");
+                if roll && correct {
+                    assert!(f.beta_rms_deg <= 0.3, "{f:?}");
+                    assert!(!sloped || f.beta_bias_deg.abs() <= 0.2, "{f:?}");
+                    assert!(f.sigma_rms_deg.is_nan() || f.sigma_rms_deg <= 1.5, "{f:?}");
+                } else if roll && sloped {
+                    assert!(f.beta_bias_deg >= 0.5, "{name}, {set}, {label}: {f:?}");
+                }
                 let lead = match (f.danger_s, f.cross_s) {
                     (Some(d), Some(c)) => format!("{:.2} s", c - d),
                     (None, Some(_)) => "none".into(),
@@ -496,12 +507,22 @@ fn the_figures_of_docs_estimator_md() {
     }
 }
 
+/// A drive entered at 2 m/s instead of standing (a daemon restarted on the move).
+fn on_the_move(drive: &str) -> String {
+    drive.replacen(
+        "kind = \"stop\"\nduration_s = 5\n",
+        "kind = \"straight\"\nduration_s = 5\nspeed_mps = 2.0\n",
+        1,
+    )
+}
+
 #[test]
 fn the_default_attitude_filter_is_the_better_one() {
-    // IMU only, every drive: the complementary filter (default) against the error-state
-    // Kalman filter (`[estimator] attitude_filter = "eskf"`, tuned on these drives). The
-    // choice rests on the worst drive's β RMS (β is what meets the limit): the default's
-    // must be the lower; σ is printed (the Kalman filter's is better on field work).
+    // IMU only, every drive, standing and moving starts: the complementary filter
+    // (default) against the error-state Kalman filter (`[estimator] attitude_filter =
+    // "eskf"`, tuned on these drives). The choice rests on the worst drive's β RMS (β is
+    // what meets the limit): the default's must be the lower; σ is printed (the Kalman
+    // filter's is better on field work).
     let (mut worst_m, mut worst_k) = (0f64, 0f64);
     for (name, drive) in DRIVES {
         let eff_from = if name.starts_with("slalom") {
@@ -509,18 +530,51 @@ fn the_default_attitude_filter_is_the_better_one() {
         } else {
             2.0
         };
-        let m = measure_with(
-            &drive(),
-            false,
-            true,
-            true,
-            eff_from,
-            AttitudeFilter::Mahony,
-        );
-        let k = measure_with(&drive(), false, true, true, eff_from, AttitudeFilter::Eskf);
-        for (label, f) in [("Mahony", &m), ("ESKF", &k)] {
+        for (start, text) in [("standing", drive()), ("moving", on_the_move(&drive()))] {
+            let m = measure_with(&text, false, true, true, eff_from, AttitudeFilter::Mahony);
+            let k = measure_with(&text, false, true, true, eff_from, AttitudeFilter::Eskf);
+            for (label, f) in [("Mahony", &m), ("ESKF", &k)] {
+                println!(
+                    "| {name} | {start} | {label} | {:.2}° | {:+.2}° | {} | {:.2}° |",
+                    f.beta_rms_deg,
+                    f.beta_bias_deg,
+                    if f.sigma_rms_deg.is_finite() {
+                        format!("{:.2}°", f.sigma_rms_deg)
+                    } else {
+                        "–".into()
+                    },
+                    f.beta_eff_rms_deg,
+                );
+            }
+            worst_m = worst_m.max(m.beta_rms_deg);
+            worst_k = worst_k.max(k.beta_rms_deg);
+        }
+    }
+    println!("worst β RMS: Mahony {worst_m:.2}°, ESKF {worst_k:.2}°");
+    assert!(
+        worst_m < worst_k,
+        "Mahony {worst_m}° against ESKF {worst_k}°: reconsider the default"
+    );
+}
+
+#[test]
+fn starting_on_the_move_the_bias_is_learned_in_motion() {
+    // The same drives entered at 2 m/s instead of standing (a daemon restarted on the
+    // move): the gyro bias is then learned only from gravity and the heading, and the
+    // figures are worse than the targets for the first tens of seconds (docs/estimator.md
+    // gives them). Asserted: the warnings stay right (DANGER ≥ 1 s ahead of the contour's
+    // crossing, none on field work), and the figures stay within today's bounds.
+    for (name, drive) in DRIVES {
+        let text = on_the_move(&drive());
+        let eff_from = if name.starts_with("slalom") {
+            10.0
+        } else {
+            2.0
+        };
+        for filter in [AttitudeFilter::Mahony, AttitudeFilter::Eskf] {
+            let f = measure_with(&text, false, true, true, eff_from, filter);
             println!(
-                "| {name} | {label} | {:.2}° | {:+.2}° | {} | {:.2}° |",
+                "| {name} | {filter:?} | {:.2}° | {:+.2}° | {} | {:.2}° |",
                 f.beta_rms_deg,
                 f.beta_bias_deg,
                 if f.sigma_rms_deg.is_finite() {
@@ -528,15 +582,18 @@ fn the_default_attitude_filter_is_the_better_one() {
                 } else {
                     "–".into()
                 },
-                f.beta_eff_rms_deg,
+                f.beta_eff_rms_deg
             );
+            assert!(f.beta_rms_deg <= 0.6, "{name} {filter:?}: {f:?}");
+            assert!(
+                f.sigma_rms_deg.is_nan() || f.sigma_rms_deg <= 2.0,
+                "{name} {filter:?}: {f:?}"
+            );
+            match (f.cross_s, name.starts_with("slalom")) {
+                (Some(c), _) => assert!(c - f.danger_s.expect("DANGER") >= 1.0, "{name}: {f:?}"),
+                (None, false) => assert!(f.danger_s.is_none(), "{name}: {f:?}"),
+                (None, true) => {}
+            }
         }
-        worst_m = worst_m.max(m.beta_rms_deg);
-        worst_k = worst_k.max(k.beta_rms_deg);
     }
-    println!("worst β RMS: Mahony {worst_m:.2}°, ESKF {worst_k:.2}°");
-    assert!(
-        worst_m < worst_k,
-        "Mahony {worst_m}° against ESKF {worst_k}°: reconsider the default"
-    );
 }

@@ -32,6 +32,11 @@ use crate::vehicle::HitchSide;
 /// rad/s² (about 290 °/s²: a full steering lock at speed in a fraction of a second).
 const MAX_YAW_ACCEL_RPS2: f64 = 5.0;
 
+/// A heading this far from the attitude's yaw re-sets the yaw instead of correcting it.
+const HEADING_REALIGN_RAD: f64 = 0.17;
+/// The complementary filter corrects the yaw with a heading's error for this long.
+const HEADING_HOLD_NS: i64 = 300_000_000;
+
 /// Tunables, with defaults fit for a tractor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorConfig {
@@ -75,6 +80,19 @@ pub struct EstimatorConfig {
     pub yaw_accel_tau_s: f64,
     /// Which filter turns the IMU into an attitude.
     pub attitude_filter: AttitudeFilter,
+    /// The complementary filter's integral gain for this long after the start while the
+    /// bias has not been seen standing still (a drive entered on the move), 1/s².
+    pub early_bias_ns: i64,
+    pub early_bias_ki: f64,
+    /// The heading sensor aids the IMU's yaw (and so its yaw-axis gyro bias) while the
+    /// tractor moves forward at least `heading_min_speed_mps`: gains of the
+    /// complementary filter's yaw correction, and the heading's noise for the Kalman
+    /// filter.
+    pub heading_aiding: bool,
+    pub heading_min_speed_mps: f64,
+    pub heading_kp: f64,
+    pub heading_ki: f64,
+    pub heading_noise_rad: f64,
     /// Error-state Kalman filter only: gyro white noise (rad/s per sample), gyro bias
     /// random walk (rad/s per √s), the accelerometer direction's noise (rad), and the
     /// initial attitude and bias uncertainties (rad, rad/s).
@@ -109,6 +127,13 @@ impl Default for EstimatorConfig {
             still_bias_tau_s: 1.0,
             yaw_accel_tau_s: 0.01,
             attitude_filter: AttitudeFilter::Mahony,
+            early_bias_ns: 60_000_000_000,
+            early_bias_ki: 0.1,
+            heading_aiding: true,
+            heading_min_speed_mps: 0.5,
+            heading_kp: 0.3,
+            heading_ki: 0.02,
+            heading_noise_rad: 1f64.to_radians(),
             eskf_gyro_noise_rps: 0.2f64.to_radians(),
             eskf_bias_walk_rps: 0.0005f64.to_radians(),
             eskf_accel_dir_rad: 0.4,
@@ -239,6 +264,13 @@ struct Mahony {
     accel_rejected: bool,
     /// Error-state Kalman filter only: covariance of (attitude error, body frame; bias).
     p: Matrix6<f64>,
+    /// The attitude's yaw has been set from a heading (before: only gravity's, any yaw).
+    yaw_aligned: bool,
+    /// The bias has been learned standing still at least once.
+    bias_captured: bool,
+    /// The last heading's error (measured minus estimated, rad) and when: the
+    /// complementary filter corrects the yaw with it until the next.
+    heading_error: Option<(i64, f64)>,
 }
 
 /// [v]×: the cross-product matrix.
@@ -254,6 +286,48 @@ impl Mahony {
             initialised: false,
             accel_rejected: false,
             p: Matrix6::zeros(),
+            yaw_aligned: false,
+            bias_captured: false,
+            heading_error: None,
+        }
+    }
+
+    /// The compass heading (clockwise from north, rad) of the body's forward axis, the
+    /// world frame being x east, y north, z up once the yaw is aligned.
+    fn heading_rad(&self) -> f64 {
+        let x = self.q * Vector3::x();
+        x.x.atan2(x.y)
+    }
+
+    /// A heading measurement (rad, clockwise from north) at `t_ns`: the first, or one
+    /// more than `HEADING_REALIGN_RAD` away (a course in reverse, a jump), sets the yaw
+    /// (a rotation about the vertical: the tilt, hence β and σ, is untouched); the others
+    /// correct the yaw and teach the bias (the yaw axis, which gravity does not show on
+    /// level ground).
+    fn heading(&mut self, heading_rad: f64, t_ns: i64, cfg: &EstimatorConfig) {
+        let e = crate::model::wrap_pi(heading_rad - self.heading_rad());
+        if !self.yaw_aligned || e.abs() > HEADING_REALIGN_RAD {
+            self.q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -e) * self.q;
+            self.yaw_aligned = true;
+            self.heading_error = None;
+            return;
+        }
+        match cfg.attitude_filter {
+            AttitudeFilter::Mahony => self.heading_error = Some((t_ns, e)),
+            AttitudeFilter::Eskf => {
+                // ψ falls by a rotation about the world's up: H = −e_zᵀ·R (body error).
+                let r = self.q.to_rotation_matrix();
+                let row = -(r.matrix().transpose() * Vector3::z());
+                let mut h = nalgebra::RowVector6::zeros();
+                h.fixed_view_mut::<1, 3>(0, 0).copy_from(&row.transpose());
+                let s = (h * self.p * h.transpose())[0] + cfg.heading_noise_rad.powi(2);
+                let k = self.p * h.transpose() / s;
+                let dx = k * e;
+                self.q *= UnitQuaternion::from_scaled_axis(Vector3::new(dx[0], dx[1], dx[2]));
+                self.integral -= Vector3::new(dx[3], dx[4], dx[5]);
+                self.p = (Matrix6::identity() - k * h) * self.p;
+                self.p = (self.p + self.p.transpose()) * 0.5;
+            }
         }
     }
 
@@ -325,12 +399,15 @@ impl Mahony {
         self.initialised = true;
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn step(
         &mut self,
         omega: &Vector3<f64>,
         f_grav: Option<&Vector3<f64>>,
         dt_s: f64,
         startup: bool,
+        startup_elapsed_ns: i64,
+        now_ns: i64,
         cfg: &EstimatorConfig,
     ) {
         if cfg.attitude_filter == AttitudeFilter::Eskf {
@@ -338,6 +415,16 @@ impl Mahony {
         }
         let mut w = *omega;
         self.accel_rejected = false;
+        // The heading's correction: about the world's up, toward the measured yaw.
+        if let Some((t_h, e)) = self.heading_error {
+            if now_ns - t_h <= HEADING_HOLD_NS {
+                let e_body = self.q.inverse_transform_vector(&Vector3::new(0.0, 0.0, -e));
+                self.integral += e_body * (cfg.heading_ki * dt_s);
+                w += e_body * cfg.heading_kp;
+            } else {
+                self.heading_error = None;
+            }
+        }
         if let Some(f) = f_grav {
             let n = f.norm();
             if startup && n > 0.0 {
@@ -346,7 +433,14 @@ impl Mahony {
             } else if (n - GRAVITY_MPS2).abs() < cfg.accel_gate * GRAVITY_MPS2 && n > 0.0 {
                 // Error between the measured and the estimated up, body frame.
                 let e = (f / n).cross(&self.up_body());
-                self.integral += e * (cfg.mahony_ki * dt_s);
+                // Until the bias has been seen standing (or for `early_bias_ns` after
+                // the start), it is learned faster: a drive entered on the move.
+                let ki = if startup_elapsed_ns < cfg.early_bias_ns && !self.bias_captured {
+                    cfg.early_bias_ki
+                } else {
+                    cfg.mahony_ki
+                };
+                self.integral += e * (ki * dt_s);
                 w += e * cfg.mahony_kp + self.integral;
             } else {
                 self.accel_rejected = true;
@@ -585,6 +679,7 @@ impl Estimator {
                     if let (Some(prev), true) = (self.gyro_t_ns, still) {
                         let dt = ((t - prev) as f64 * 1e-9).clamp(0.0, 0.1);
                         *b += (-w - *b) * (dt / self.cfg.still_bias_tau_s).min(1.0);
+                        self.mahony.bias_captured = true;
                     }
                 }
                 if let Some(z) = dps[2] {
@@ -621,6 +716,8 @@ impl Estimator {
                             accel_fresh.then_some(&f_grav),
                             dt,
                             startup,
+                            self.first_accel_t_ns.map_or(0, |t0| t - t0),
+                            t,
                             &self.cfg,
                         );
                     }
@@ -658,6 +755,13 @@ impl Estimator {
             Reading::Heading { deg: Some(h), .. } => {
                 self.heading_deg = crate::math::rem_euclid(h, 360.0);
                 self.heading_t_ns = Some(t);
+                // Aiding the yaw only while moving forward: a course over ground is
+                // noise standing still and the wrong way round in reverse.
+                let moving = Self::fresh(self.speed_t_ns, t, self.cfg.speed_timeout_ns)
+                    && self.speed_mps >= self.cfg.heading_min_speed_mps;
+                if self.mahony.initialised && moving && self.cfg.heading_aiding {
+                    self.mahony.heading(h.to_radians(), t, &self.cfg);
+                }
             }
             Reading::Hitch {
                 position_pct,
