@@ -39,18 +39,14 @@ fn core(c: &mut Criterion) {
     // The three sensors' measurements in turn, each source kept fresh (a gyro alone every
     // 10 ms would leave the accelerometer stale and time the blind path instead).
     let ms: Vec<_> = frames.iter().map(|f| input.handle_frame(f)[0]).collect();
-    c.bench_function("measurement_through_estimator_and_monitor", |b| {
-        let mut i = 0usize;
-        b.iter(|| {
-            t += 3_333_333;
-            let mut m = ms[i % 3];
-            i += 1;
-            m.t_ns = t;
-            est.handle_measurement(black_box(&m));
-            let e = est.estimate(t);
-            *mon.handle_estimate(black_box(&e), t)
-        })
-    });
+    measurements(
+        c,
+        "measurement_through_estimator_and_monitor",
+        &mut est,
+        &mut mon,
+        &ms,
+        &mut t,
+    );
     // The same with the error-state Kalman filter (`[estimator] attitude_filter = "eskf"`).
     let mut est_k = Estimator::new(
         EstimatorConfig {
@@ -69,18 +65,14 @@ fn core(c: &mut Criterion) {
         ],
         0,
     );
-    c.bench_function("measurement_through_eskf_estimator_and_monitor", |b| {
-        let mut i = 0usize;
-        b.iter(|| {
-            t += 3_333_333;
-            let mut m = ms[i % 3];
-            i += 1;
-            m.t_ns = t;
-            est_k.handle_measurement(black_box(&m));
-            let e = est_k.estimate(t);
-            *mon_k.handle_estimate(black_box(&e), t)
-        })
-    });
+    measurements(
+        c,
+        "measurement_through_eskf_estimator_and_monitor",
+        &mut est_k,
+        &mut mon_k,
+        &ms,
+        &mut t,
+    );
     c.bench_function("frame_through_input_estimator_and_monitor", |b| {
         let mut i = 0usize;
         b.iter(|| {
@@ -93,6 +85,29 @@ fn core(c: &mut Criterion) {
             }
             let e = est.estimate(t);
             *mon.handle_estimate(&e, t)
+        })
+    });
+}
+
+/// Benchmarks `ms` fed in turn, 3.3 ms apart, through `est` and `mon`.
+fn measurements(
+    c: &mut Criterion,
+    name: &str,
+    est: &mut Estimator,
+    mon: &mut Monitor,
+    ms: &[rollwatch_core::can::input::Measurement],
+    t: &mut i64,
+) {
+    c.bench_function(name, |b| {
+        let mut i = 0usize;
+        b.iter(|| {
+            *t += 3_333_333;
+            let mut m = ms[i % ms.len()];
+            i += 1;
+            m.t_ns = *t;
+            est.handle_measurement(black_box(&m));
+            let e = est.estimate(*t);
+            *mon.handle_estimate(black_box(&e), *t)
         })
     });
 }

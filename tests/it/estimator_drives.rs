@@ -492,19 +492,32 @@ fn the_figures_of_docs_estimator_md() {
                     "–".into()
                 };
                 println!(
-                    "| {name} | {set} | {label} | {:.2}° | {:+.2}° | {} | {:.2}° | {delay} | {lead} |",
-                    f.beta_rms_deg,
-                    f.beta_bias_deg,
-                    if f.sigma_rms_deg.is_finite() {
-                        format!("{:.2}°", f.sigma_rms_deg)
-                    } else {
-                        "–".into()
-                    },
-                    f.beta_eff_rms_deg,
+                    "{} {delay} | {lead} |",
+                    figures_row(&format!("{name} | {set} | {label}"), &f)
                 );
             }
         }
     }
+}
+
+/// A table row: `cells`, then β RMS, β bias, σ RMS, β_eff RMS (ending in "|").
+fn figures_row(cells: &str, f: &Figures) -> String {
+    format!(
+        "| {cells} | {:.2}° | {:+.2}° | {} | {:.2}° |",
+        f.beta_rms_deg,
+        f.beta_bias_deg,
+        if f.sigma_rms_deg.is_finite() {
+            format!("{:.2}°", f.sigma_rms_deg)
+        } else {
+            "–".into()
+        },
+        f.beta_eff_rms_deg,
+    )
+}
+
+/// A filter comparison's row.
+fn filter_row(cells: &str, f: &Figures) {
+    println!("{}", figures_row(cells, f));
 }
 
 /// A drive entered at 2 m/s instead of standing (a daemon restarted on the move).
@@ -534,17 +547,7 @@ fn the_default_attitude_filter_is_the_better_one() {
             let m = measure_with(&text, false, true, true, eff_from, AttitudeFilter::Mahony);
             let k = measure_with(&text, false, true, true, eff_from, AttitudeFilter::Eskf);
             for (label, f) in [("Mahony", &m), ("ESKF", &k)] {
-                println!(
-                    "| {name} | {start} | {label} | {:.2}° | {:+.2}° | {} | {:.2}° |",
-                    f.beta_rms_deg,
-                    f.beta_bias_deg,
-                    if f.sigma_rms_deg.is_finite() {
-                        format!("{:.2}°", f.sigma_rms_deg)
-                    } else {
-                        "–".into()
-                    },
-                    f.beta_eff_rms_deg,
-                );
+                filter_row(&format!("{name} | {start} | {label}"), f);
             }
             worst_m = worst_m.max(m.beta_rms_deg);
             worst_k = worst_k.max(k.beta_rms_deg);
@@ -573,17 +576,7 @@ fn starting_on_the_move_the_bias_is_learned_in_motion() {
         };
         for filter in [AttitudeFilter::Mahony, AttitudeFilter::Eskf] {
             let f = measure_with(&text, false, true, true, eff_from, filter);
-            println!(
-                "| {name} | {filter:?} | {:.2}° | {:+.2}° | {} | {:.2}° |",
-                f.beta_rms_deg,
-                f.beta_bias_deg,
-                if f.sigma_rms_deg.is_finite() {
-                    format!("{:.2}°", f.sigma_rms_deg)
-                } else {
-                    "–".into()
-                },
-                f.beta_eff_rms_deg
-            );
+            filter_row(&format!("{name} | {filter:?}"), &f);
             assert!(f.beta_rms_deg <= 0.6, "{name} {filter:?}: {f:?}");
             assert!(
                 f.sigma_rms_deg.is_nan() || f.sigma_rms_deg <= 2.0,

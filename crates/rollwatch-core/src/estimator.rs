@@ -322,11 +322,7 @@ impl Mahony {
                 h.fixed_view_mut::<1, 3>(0, 0).copy_from(&row.transpose());
                 let s = (h * self.p * h.transpose())[0] + cfg.heading_noise_rad.powi(2);
                 let k = self.p * h.transpose() / s;
-                let dx = k * e;
-                self.q *= UnitQuaternion::from_scaled_axis(Vector3::new(dx[0], dx[1], dx[2]));
-                self.integral -= Vector3::new(dx[3], dx[4], dx[5]);
-                self.p = (Matrix6::identity() - k * h) * self.p;
-                self.p = (self.p + self.p.transpose()) * 0.5;
+                self.correct(&(k * e), &(k * h));
             }
         }
     }
@@ -377,12 +373,16 @@ impl Mahony {
         let s = h * self.p * h.transpose() + r;
         let Some(s_inv) = s.try_inverse() else { return };
         let k = self.p * h.transpose() * s_inv;
-        let dx = k * (fm / n - up);
-        let dtheta = Vector3::new(dx[0], dx[1], dx[2]);
-        self.q *= UnitQuaternion::from_scaled_axis(dtheta);
+        self.correct(&(k * (fm / n - up)), &(k * h));
+    }
+
+    /// A Kalman update's state correction `dx` injected into the nominal state, and the
+    /// covariance shrunk by `kh` (gain × observation).
+    fn correct(&mut self, dx: &nalgebra::Vector6<f64>, kh: &Matrix6<f64>) {
+        self.q *= UnitQuaternion::from_scaled_axis(Vector3::new(dx[0], dx[1], dx[2]));
         // The bias grows by δb: the negated bias falls by it.
         self.integral -= Vector3::new(dx[3], dx[4], dx[5]);
-        self.p = (Matrix6::identity() - k * h) * self.p;
+        self.p = (Matrix6::identity() - kh) * self.p;
         self.p = (self.p + self.p.transpose()) * 0.5;
     }
 

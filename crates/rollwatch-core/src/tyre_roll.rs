@@ -302,22 +302,10 @@ mod tests {
     use super::*;
     use crate::vehicle::{Tractor, Tyres};
 
+    /// The paper's tractor (Table 1) on its tyres (Table 2).
     pub(super) fn paper() -> (Tractor, Tyres) {
         (
-            Tractor {
-                mass_kg: 3000.0,
-                wheelbase_m: 2.2,
-                front_half_track_m: 0.7,
-                rear_half_track_m: 0.6,
-                cg_x_from_rear_axle_m: 1.0,
-                cg_y_m: 0.0,
-                cg_height_m: 0.8,
-                pivot_height_m: 0.45,
-                pivot_stop_deg: 8.0,
-                rear_roll_centre_height_m: 0.02,
-                front_tyre_width_m: 0.30,
-                rear_tyre_width_m: 0.42,
-            },
+            crate::vehicle::tests::paper_tractor(),
             Tyres {
                 front_vertical_n_per_m: 240000.0,
                 front_lateral_n_per_m: 160000.0,

@@ -460,6 +460,12 @@ impl Rng {
         self.0 ^= self.0 >> 27;
         ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
     }
+    /// Gaussian noise of this deviation; none drawn for 0, so a scenario without it
+    /// keeps the noise stream (and the log) it always had.
+    fn noise(&mut self, sd: f64) -> f64 {
+        if sd > 0.0 { sd * self.gauss() } else { 0.0 }
+    }
+
     fn gauss(&mut self) -> f64 {
         let (a, b) = (self.uniform(), self.uniform());
         (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
@@ -771,11 +777,7 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         }
         if s.heading_hz > 0.0 && t >= next[2] - 1e-12 {
             next[2] += 1.0 / s.heading_hz;
-            let noise = if s.heading_noise_deg > 0.0 {
-                s.heading_noise_deg * rng.gauss()
-            } else {
-                0.0
-            };
+            let noise = rng.noise(s.heading_noise_deg);
             emit(
                 3,
                 "heading",
@@ -785,11 +787,7 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         }
         if s.speed_hz > 0.0 && t >= next[3] - 1e-12 {
             next[3] += 1.0 / s.speed_hz;
-            let noise = if s.speed_noise_mps > 0.0 {
-                s.speed_noise_mps * rng.gauss()
-            } else {
-                0.0
-            };
+            let noise = rng.noise(s.speed_noise_mps);
             emit(
                 4,
                 "speed",
