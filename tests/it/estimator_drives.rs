@@ -590,3 +590,30 @@ fn starting_on_the_move_the_bias_is_learned_in_motion() {
         }
     }
 }
+
+#[test]
+fn engine_vibration_does_not_trip_the_accelerometer_gate() {
+    // The gate judges the low-passed accelerometer, where the 14 Hz vibration (up to
+    // 1.5 m/s²) is ~0.1 m/s² against the gate's 1.47 m/s²: on every drive, IMU only, no
+    // status says ACCEL_REJECTED, so the correction is never lost to vibration.
+    for (name, drive) in DRIVES {
+        let text = format!("{}\n{}\n", drive(), sensors(false));
+        let sc = Scenario::parse(&text, Path::new("drive.toml")).unwrap();
+        let cfg = config(true);
+        let (frames, _) = simulate(&sc, &cfg).unwrap();
+        let mut p = pipeline_for(&cfg, None).unwrap();
+        let (mut n, mut rejected) = (0, 0);
+        for lf in &frames {
+            if let Some(o) = p.handle_frame(&lf.frame) {
+                n += 1;
+                let flag = rollwatch_core::estimator::flags::ACCEL_REJECTED;
+                rejected += usize::from(o.status.flags & flag != 0);
+            }
+        }
+        assert!(n > 5000, "{name}: {n} statuses");
+        assert_eq!(
+            rejected, 0,
+            "{name}: {rejected} of {n} statuses rejected the accelerometer"
+        );
+    }
+}
