@@ -111,6 +111,19 @@ pub fn paper_config() -> rollwatch_core::vehicle::VehicleConfig {
         .expect("the default configuration loads")
 }
 
+/// The vehicle a recorded scenario in `replay/` is made for: its own `[scenario] config`
+/// (relative to `replay/`), else the default one.
+pub fn replay_scenario_vehicle(
+    sc: &rollwatch_io::simulate::Scenario,
+) -> rollwatch_core::vehicle::VehicleConfig {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let config = sc.scenario.config.as_ref().map_or_else(
+        || root.join("config/rollwatch.toml"),
+        |c| root.join("replay").join(c),
+    );
+    rollwatch_io::config::load(&config).unwrap()
+}
+
 /// What the daemon publishes for a body standing still at `body_beta_deg`, σ (a sensor
 /// on the body of the default tractor, bare): the ground's β once model B's tyre roll is
 /// taken out, and that roll (deg).

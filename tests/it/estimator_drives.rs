@@ -343,12 +343,8 @@ fn danger_and_crossing(name: &str, inclinometer: bool) -> (Option<f64>, Option<f
     )
     .unwrap();
     sc.sensors = model.sensors;
-    let config = sc
-        .scenario
-        .config
-        .as_ref()
-        .map_or_else(|| root().join("config/rollwatch.toml"), |c| dir.join(c));
-    let cfg = rollwatch_io::config::load(&config).unwrap();
+    // The scenario's own vehicle (relative to it), else the default one.
+    let cfg = crate::common::replay_scenario_vehicle(&sc);
     let (frames, truth) = simulate(&sc, &cfg).unwrap();
     let mut p = pipeline_for(&cfg, sc.scenario.implement.as_deref()).unwrap();
     let t0 = (sc.scenario.start_s * 1e9) as i64;

@@ -46,12 +46,7 @@ fn run(name: &str) -> (Scenario, Vec<(f64, u8, f64, f64)>) {
     let dir = root().join("replay");
     let sc = Scenario::load(&dir.join(format!("{name}.toml"))).unwrap();
     // The scenario's own vehicle (relative to it), else the default one.
-    let config = sc
-        .scenario
-        .config
-        .as_ref()
-        .map_or_else(|| root().join("config/rollwatch.toml"), |c| dir.join(c));
-    let cfg = rollwatch_io::config::load(&config).unwrap();
+    let cfg = crate::common::replay_scenario_vehicle(&sc);
     // The committed log is exactly what the generator makes.
     let (frames, _) = simulate(&sc, &cfg).unwrap();
     let mut text = Vec::new();

@@ -12,6 +12,23 @@ use super::check::Check;
 use super::error::{ConfigError, Locator};
 use super::raw::*;
 
+/// A CG's x, y and height, each checked against its range (`height_words`: what the
+/// height is measured from): an implement's and its payload's alike.
+fn checked_cg(c: &Check, [x, y, h]: [&toml::Spanned<f64>; 3], height_words: &str) -> [f64; 3] {
+    [
+        c.num_range(
+            "cg_x_from_rear_axle_m",
+            x,
+            -20.0,
+            true,
+            20.0,
+            "metres ahead of the rear axle; negative behind it",
+        ),
+        c.num_range("cg_y_m", y, -10.0, true, 10.0, "metres, left positive"),
+        c.num_positive("cg_height_m", h, 10.0, height_words),
+    ]
+}
+
 /// Why the tyres cannot hold the tractor (model B/C), if they cannot.
 pub(super) fn tyres_hold(
     tractor: &Tractor,
@@ -425,31 +442,18 @@ impl RawImplement {
                 ),
             ));
         }
+        let mass_kg = c.num_positive("mass_kg", &self.mass_kg, 50_000.0, "kilograms");
+        let cg = checked_cg(
+            &c,
+            [&self.cg_x_from_rear_axle_m, &self.cg_y_m, &self.cg_height_m],
+            "metres above ground",
+        );
         let imp = Implement {
             name,
-            mass_kg: c.num_positive("mass_kg", &self.mass_kg, 50_000.0, "kilograms"),
-            cg_x_from_rear_axle_m: c.num_range(
-                "cg_x_from_rear_axle_m",
-                &self.cg_x_from_rear_axle_m,
-                -20.0,
-                true,
-                20.0,
-                "metres ahead of the rear axle; negative behind it",
-            ),
-            cg_y_m: c.num_range(
-                "cg_y_m",
-                &self.cg_y_m,
-                -10.0,
-                true,
-                10.0,
-                "metres, left positive",
-            ),
-            cg_height_m: c.num_positive(
-                "cg_height_m",
-                &self.cg_height_m,
-                10.0,
-                "metres above ground",
-            ),
+            mass_kg,
+            cg_x_from_rear_axle_m: cg[0],
+            cg_y_m: cg[1],
+            cg_height_m: cg[2],
             lift: None,
             payload: None,
         };
@@ -518,35 +522,22 @@ impl RawImplement {
         let payload = self.payload.as_ref().map(|p| {
             let p = p.get_ref();
             let c = Check::new(locate, "implement.payload");
+            let capacity_kg = c.num_positive(
+                "capacity_kg",
+                &p.capacity_kg,
+                50_000.0,
+                "kilograms when full",
+            );
+            let cg = checked_cg(
+                &c,
+                [&p.cg_x_from_rear_axle_m, &p.cg_y_m, &p.cg_height_m],
+                "metres above ground, with the hitch at 0 %",
+            );
             let payload = Payload {
-                capacity_kg: c.num_positive(
-                    "capacity_kg",
-                    &p.capacity_kg,
-                    50_000.0,
-                    "kilograms when full",
-                ),
-                cg_x_from_rear_axle_m: c.num_range(
-                    "cg_x_from_rear_axle_m",
-                    &p.cg_x_from_rear_axle_m,
-                    -20.0,
-                    true,
-                    20.0,
-                    "metres ahead of the rear axle; negative behind it",
-                ),
-                cg_y_m: c.num_range(
-                    "cg_y_m",
-                    &p.cg_y_m,
-                    -10.0,
-                    true,
-                    10.0,
-                    "metres, left positive",
-                ),
-                cg_height_m: c.num_positive(
-                    "cg_height_m",
-                    &p.cg_height_m,
-                    10.0,
-                    "metres above ground, with the hitch at 0 %",
-                ),
+                capacity_kg,
+                cg_x_from_rear_axle_m: cg[0],
+                cg_y_m: cg[1],
+                cg_height_m: cg[2],
             };
             (payload, c.done())
         });
