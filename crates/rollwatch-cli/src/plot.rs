@@ -35,6 +35,27 @@ fn err<E: std::fmt::Display>(e: E) -> PlotError {
     PlotError(e.to_string())
 }
 
+/// A value-against-value chart's grid and axis labels, drawn in the charts' one style
+/// (whole-number labels, no minor lines).
+fn draw_grid<DB: DrawingBackend>(
+    mut mesh: plotters::chart::MeshStyle<
+        '_,
+        '_,
+        plotters::coord::types::RangedCoordf64,
+        plotters::coord::types::RangedCoordf64,
+        DB,
+    >,
+) -> Result<(), PlotError> {
+    mesh.x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(GRID_COLOUR)
+        .draw()
+        .map_err(err)
+}
+
 /// The charts' legend box, where `at` says.
 fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
@@ -342,20 +363,12 @@ where
         .y_label_area_size(55)
         .build_cartesian_2d(-180.0..180.0, 0.0..top)
         .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("orientation on the slope σ (deg; 0 = front uphill, +90 = left side uphill)")
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc("orientation on the slope σ (deg; 0 = front uphill, +90 = left side uphill)")
         .y_desc("slope angle β (deg)")
         .x_labels(13)
-        .y_labels(10)
-        .x_label_formatter(&|v| format!("{v:.0}"))
-        .y_label_formatter(&|v| format!("{v:.0}"))
-        .label_style((FONT, 13))
-        .axis_desc_style((FONT, 15))
-        .light_line_style(WHITE.mix(0.0))
-        .bold_line_style(GRID_COLOUR)
-        .draw()
-        .map_err(err)?;
+        .y_labels(10);
+    draw_grid(mesh)?;
     chart
         .draw_series(LineSeries::new(
             env.nodes().map(|(s, n)| (s, n.beta1_deg)),
@@ -445,22 +458,14 @@ where
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..100.0, lo..hi)
         .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc(if by_hitch {
-            "hitch position (%; 0 = fully lowered, 100 = fully raised)"
-        } else {
-            "payload fill (%)"
-        })
-        .y_desc("smallest slope at which a wheel lifts, min β1 over σ (deg)")
-        .x_label_formatter(&|v| format!("{v:.0}"))
-        .y_label_formatter(&|v| format!("{v:.0}"))
-        .label_style((FONT, 13))
-        .axis_desc_style((FONT, 15))
-        .light_line_style(WHITE.mix(0.0))
-        .bold_line_style(GRID_COLOUR)
-        .draw()
-        .map_err(err)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(if by_hitch {
+        "hitch position (%; 0 = fully lowered, 100 = fully raised)"
+    } else {
+        "payload fill (%)"
+    })
+    .y_desc("smallest slope at which a wheel lifts, min β1 over σ (deg)");
+    draw_grid(mesh)?;
     for (l, pts) in values.iter().enumerate() {
         let shade = if lines > 1 {
             l as f64 / (lines - 1) as f64
