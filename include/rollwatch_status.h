@@ -1,6 +1,6 @@
 /* rollwatch_status.h: the C layout of rollwatch's StabilityStatus, as published by
  * rollwatchd on the iceoryx2 service "rollwatch/status" (type name
- * "rollwatch.StabilityStatus.v4"). Kept in sync with crates/rollwatch-core/src/status.rs by
+ * "rollwatch.StabilityStatus.v5"). Kept in sync with crates/rollwatch-core/src/status.rs by
  * tests/it/c_header.rs, which compiles a C program against this header and compares
  * every offset and size with Rust's.
  *
@@ -19,26 +19,33 @@
  *  3. Contiguous: sequence == previous sequence + 1 from the same publisher (the first
  *     sample after connecting, or from a new publisher, may be any); otherwise the
  *     sample is not believed (a gap), the next contiguous one is.
- *  4. version == ROLLWATCH_STATUS_VERSION. */
+ *  4. version == ROLLWATCH_STATUS_VERSION.
+ * Then: OK only for level ROLLWATCH_OK; FAULT and SETTLING are shown as such. */
 #ifndef ROLLWATCH_STATUS_H
 #define ROLLWATCH_STATUS_H
 
 #include <stdint.h>
 
-#define ROLLWATCH_STATUS_VERSION 4u
-#define ROLLWATCH_STATUS_TYPE_NAME "rollwatch.StabilityStatus.v4"
+#define ROLLWATCH_STATUS_VERSION 5u
+#define ROLLWATCH_STATUS_TYPE_NAME "rollwatch.StabilityStatus.v5"
 #define ROLLWATCH_STALE_NS 1000000000LL
 #define ROLLWATCH_FUTURE_TOLERANCE_NS 1000000LL
 
+/* A client shows OK only for ROLLWATCH_OK. FAULT and SETTLING carry no slope (NaN):
+ * FAULT, a source was lost or the bus is down; SETTLING (v5), the attitude is not known
+ * yet (start-up, a restart, the IMU back after a gap): show "settling", never OK. Any
+ * other number: treat it as FAULT. */
 enum rollwatch_level {
     ROLLWATCH_OK = 0,
     ROLLWATCH_CAUTION = 1,
     ROLLWATCH_WARNING = 2,
     ROLLWATCH_DANGER = 3,
-    ROLLWATCH_FAULT = 4
+    ROLLWATCH_FAULT = 4,
+    ROLLWATCH_SETTLING = 5
 };
 
-/* flags: estimator bits 0..15, daemon bits 16.. */
+/* flags: estimator bits 0..15, daemon bits 16.. A sensor's "no data" flag is set only
+ * when the configuration has that sensor. */
 #define ROLLWATCH_STALE_INCLINATION (1u << 0)
 #define ROLLWATCH_STALE_IMU         (1u << 1)
 #define ROLLWATCH_NO_TERRAIN        (1u << 2)
@@ -48,6 +55,10 @@ enum rollwatch_level {
 #define ROLLWATCH_DEGRADED          (1u << 6)
 #define ROLLWATCH_SIGMA_UNDEFINED   (1u << 7)
 #define ROLLWATCH_ACCEL_REJECTED    (1u << 8)
+#define ROLLWATCH_HITCH_UNKNOWN     (1u << 9)
+#define ROLLWATCH_FILL_UNKNOWN      (1u << 10)
+#define ROLLWATCH_ATTITUDE_SETTLING (1u << 11)  /* v5: the attitude is not known yet */
+#define ROLLWATCH_IMU_SLOPE         (1u << 12)  /* v5: the slope comes from the IMU */
 #define ROLLWATCH_BUS_DOWN          (1u << 16)
 #define ROLLWATCH_HEARTBEAT         (1u << 17)
 

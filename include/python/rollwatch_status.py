@@ -20,15 +20,39 @@ import time
 
 import iceoryx2 as iox2
 
-LEVELS = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"]
-STATUS_VERSION = 4
+# 4 FAULT: a source lost or the bus down; 5 SETTLING (v5): the attitude not known yet
+# (start-up, a restart). Neither carries a slope; neither is OK. Any other number: FAULT.
+LEVELS = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT", "SETTLING"]
+STATUS_VERSION = 5
+
+
+def level_name(level):
+    """The level's name; a number this client does not know is FAULT."""
+    return LEVELS[level] if level < len(LEVELS) else "FAULT"
+
+# Flag bits (a sensor's "no data" flag only where the configuration has that sensor).
+STALE_INCLINATION = 1 << 0
+STALE_IMU = 1 << 1
+NO_TERRAIN = 1 << 2
+NO_HEADING = 1 << 3
+NO_SPEED = 1 << 4
+NO_YAW_RATE = 1 << 5
+DEGRADED = 1 << 6
+SIGMA_UNDEFINED = 1 << 7
+ACCEL_REJECTED = 1 << 8
+HITCH_UNKNOWN = 1 << 9
+FILL_UNKNOWN = 1 << 10
+ATTITUDE_SETTLING = 1 << 11
+IMU_SLOPE = 1 << 12
+BUS_DOWN = 1 << 16
+HEARTBEAT = 1 << 17
 # The daemon stamps before it sends, the client reads after it receives: on one host the
 # age is never negative beyond the clocks' granularity.
 FUTURE_TOLERANCE_NS = 1_000_000
 
 
 class StabilityStatus(ctypes.Structure):
-    """The C layout of rollwatch.StabilityStatus.v4 (200 bytes)."""
+    """The C layout of rollwatch.StabilityStatus.v5 (200 bytes)."""
 
     _fields_ = [
         ("version", ctypes.c_uint32),
@@ -65,7 +89,7 @@ class StabilityStatus(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "rollwatch.StabilityStatus.v4"
+        return "rollwatch.StabilityStatus.v5"
 
 
 class Guard:
@@ -150,7 +174,7 @@ def main() -> int:
         guard.receive(sample.header.publisher_id.value, s)
         why = guard.judge(now)
         if why is None:
-            print(f"{s.sequence} {LEVELS[min(s.level, 4)]} beta={s.beta_deg:.3f} margin={s.margin1_deg:.3f} hitch={s.hitch_pct:.0f}% fill={s.fill_pct:.0f}% tyre_roll={s.tyre_roll_deg:.2f} version={s.version}")
+            print(f"{s.sequence} {level_name(s.level)} beta={s.beta_deg:.3f} margin={s.margin1_deg:.3f} hitch={s.hitch_pct:.0f}% fill={s.fill_pct:.0f}% tyre_roll={s.tyre_roll_deg:.2f} version={s.version}")
             seen += 1
             last_silence = None
         else:

@@ -78,3 +78,61 @@ fn the_iceoryx2_sample_is_the_status_under_its_versioned_name() {
         "the Python mirror names the type"
     );
 }
+
+/// Every flag and every level the core publishes is in the C header and the Python mirror
+/// with the core's value (a flag added in Rust and forgotten there fails here).
+#[test]
+fn the_header_and_the_mirror_name_every_flag_and_level_with_its_value() {
+    use rollwatch_core::monitor::Level;
+    use rollwatch_core::status::FLAGS;
+    let mut c =
+        String::from("#include <stdio.h>\n#include \"rollwatch_status.h\"\nint main(void) {\n");
+    for (_, name, _) in FLAGS {
+        c.push_str(&format!("  printf(\"{name} %u\\n\", ROLLWATCH_{name});\n"));
+    }
+    for l in Level::ALL {
+        let name = l.name();
+        c.push_str(&format!(
+            "  printf(\"{name} %d\\n\", (int)ROLLWATCH_{name});\n"
+        ));
+    }
+    c.push_str("  return 0;\n}\n");
+    let dir = std::env::temp_dir().join(format!("rollwatch-chdr-flags-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("f.c"), c).unwrap();
+    let include = concat!(env!("CARGO_MANIFEST_DIR"), "/include");
+    let ok = Command::new("gcc")
+        .args(["-std=c11", "-Wall", "-Werror", "-I", include, "-o"])
+        .arg(dir.join("f"))
+        .arg(dir.join("f.c"))
+        .status()
+        .expect("gcc runs");
+    assert!(ok.success(), "the header lacks a flag or a level");
+    let out = String::from_utf8(Command::new(dir.join("f")).output().unwrap().stdout).unwrap();
+    let want: Vec<String> = FLAGS
+        .iter()
+        .map(|(v, n, _)| format!("{n} {v}"))
+        .chain(
+            Level::ALL
+                .iter()
+                .map(|l| format!("{} {}", l.name(), *l as u8)),
+        )
+        .collect();
+    assert_eq!(out.lines().collect::<Vec<_>>(), want);
+    let py = std::fs::read_to_string("include/python/rollwatch_status.py").unwrap();
+    for (v, name, _) in FLAGS {
+        let bit = v.trailing_zeros();
+        assert!(
+            py.contains(&format!("\n{name} = 1 << {bit}\n")),
+            "the Python mirror lacks {name} = 1 << {bit}"
+        );
+    }
+    let names: Vec<String> = Level::ALL
+        .iter()
+        .map(|l| format!("\"{}\"", l.name()))
+        .collect();
+    assert!(
+        py.contains(&format!("LEVELS = [{}]", names.join(", "))),
+        "the Python mirror's LEVELS"
+    );
+}

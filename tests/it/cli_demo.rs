@@ -25,7 +25,10 @@ fn demo_runs_the_daemon_on_a_scenario_and_shows_the_status() {
     // On the 22° slope with the sprayer, contouring: CAUTION, with a real margin.
     let last = statuses.last().unwrap();
     assert_eq!(last["level"], "CAUTION");
-    assert!((last["beta_deg"].as_f64().unwrap() - 22.0).abs() < 0.2);
+    // The ground's 22°, read up to a fifth of the body's tyre roll (2.6° here) high: the
+    // correction takes out the roll of tyres 25 % stiffer than configured, never more.
+    let beta = last["beta_deg"].as_f64().unwrap();
+    assert!((21.9..=22.8).contains(&beta), "β {beta}");
     assert!(last["margin1_deg"].as_f64().unwrap() > 5.0);
     assert_eq!(last["implement"], 1);
 }

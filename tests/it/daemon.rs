@@ -429,7 +429,8 @@ fn python_subscriber_with_the_official_bindings_receives_the_status() {
             .iter()
             .all(|l| l.contains(&format!(" OK beta={ground:.3}"))
                 && l.ends_with(&format!(
-                    "hitch=nan% fill=nan% tyre_roll={roll:.2} version=4"
+                    "hitch=nan% fill=nan% tyre_roll={roll:.2} version={}",
+                    rollwatch_core::status::STATUS_VERSION
                 ))),
         "{out}"
     );

@@ -19,7 +19,9 @@ fn static_tilt_over_the_sphere_is_recovered_to_0_05_deg() {
         let sigma = ((k as f64 * 137.507_764) % 360.0) - 180.0;
         for imu in [false, true] {
             let mut e = estimator();
-            for i in 0..50 {
+            // The inclinometer gives the slope at once; the IMU after settling (three
+            // blocks of 150 ms within the bound, its low-pass warmed up: 0.57 s).
+            for i in 0..100 {
                 let t = i * 10 * MS;
                 if imu {
                     let u = up(beta, sigma);
@@ -28,8 +30,15 @@ fn static_tilt_over_the_sphere_is_recovered_to_0_05_deg() {
                 } else {
                     e.handle_measurement(&inclination(t, beta, sigma));
                 }
+                if imu && i == 20 {
+                    let early = e.estimate(t);
+                    assert!(
+                        early.terrain.is_none() && early.flags & flags::ATTITUDE_SETTLING != 0,
+                        "β {beta} σ {sigma}: a slope from the IMU after 0.2 s: {early:?}"
+                    );
+                }
             }
-            let est = e.estimate(490 * MS);
+            let est = e.estimate(990 * MS);
             let ter = est.terrain.expect("fresh");
             assert!(
                 (ter.beta_deg - beta).abs() < 0.05,
@@ -56,7 +65,9 @@ fn steady_turn_on_flat_ground_is_effective_tilt_not_slope() {
         let mut e = estimator();
         let v = 5.0;
         let lateral = v * r_rps; // +1.5 m/s² toward the inside of a left turn
-        for i in 0..1000 {
+        // Entered turning (no standstill): settled once the filter agrees with gravity
+        // and its bias transient is over (22 s, docs/estimator.md "Settling").
+        for i in 0..2500 {
             let t = i * 10 * MS;
             e.handle_measurement(&accel(t, [0.0, lateral, g()]));
             e.handle_measurement(&gyro(t, [0.0, 0.0, r_rps.to_degrees()]));
@@ -64,7 +75,7 @@ fn steady_turn_on_flat_ground_is_effective_tilt_not_slope() {
                 e.handle_measurement(&speed(t, v));
             }
         }
-        let est = e.estimate(9_990 * MS);
+        let est = e.estimate(24_990 * MS);
         let ter = est.terrain.unwrap();
         let eff = est.effective.unwrap();
         let naive = e.naive_accelerometer_slope();

@@ -17,7 +17,7 @@ use rollwatch_io::simulate::{Scenario, Truth, simulate};
 
 /// The sensor model of the issue, as a scenario's `[sensors]` table (`inclinometer_hz`
 /// 0: IMU only).
-fn sensors(inclinometer: bool) -> String {
+pub(crate) fn sensors(inclinometer: bool) -> String {
     if let Ok(v) = std::env::var("PROBE_SENSORS") {
         return v;
     }
@@ -118,9 +118,15 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The default tractor with the tyre-roll correction on or off. The drives measure the
+/// estimator's own accuracy: the correction with the tyres exactly as configured (the
+/// simulator's body rolls on those), `tyre_stiffness_tolerance_pct = 0`. The default's
+/// 25 % tolerance adds a deliberate, conservative β bias on top, measured by
+/// `the_tyre_roll_correction_never_reads_the_slope_low_within_the_tolerance`.
 fn config(correct_tyre_roll: bool) -> VehicleConfig {
     let mut cfg = rollwatch_io::config::load(&root().join("config/rollwatch.toml")).unwrap();
     cfg.estimator.tyre_roll_correction = correct_tyre_roll;
+    cfg.estimator.tyre_stiffness_tolerance_pct = 0.0;
     cfg
 }
 
@@ -136,14 +142,19 @@ pub struct Figures {
     /// The first DANGER, and the truth's first crossing of β1 (s).
     pub danger_s: Option<f64>,
     pub cross_s: Option<f64>,
+    /// β RMS over the turning seconds (the path's yaw rate at least 5 °/s); NaN on a
+    /// drive without turns.
+    pub turning_beta_rms_deg: f64,
+    /// The β bias where the truth is past the first wheel's lift (NaN: never).
+    pub beyond_lift_bias_deg: f64,
 }
 
-fn angle_diff(a: f64, b: f64) -> f64 {
+pub(crate) fn angle_diff(a: f64, b: f64) -> f64 {
     (a - b + 540.0).rem_euclid(360.0) - 180.0
 }
 
 /// The truth at `t_s` (linear between its 10 ms samples; angles by their shorter way).
-fn truth_at(truth: &[Truth], t_s: f64) -> Truth {
+pub(crate) fn truth_at(truth: &[Truth], t_s: f64) -> Truth {
     let i = ((t_s / 0.01) as usize).min(truth.len() - 2);
     let (a, b) = (truth[i], truth[i + 1]);
     let w = ((t_s - a.t_s) / (b.t_s - a.t_s)).clamp(0.0, 1.0);
@@ -200,15 +211,28 @@ pub fn measure_with(
 ) -> Figures {
     let tyre_roll = std::env::var("PROBE_ROLL").map_or(tyre_roll, |v| v == "1");
     let correct = std::env::var("PROBE_CORRECT").map_or(correct, |v| v == "1");
+    let mut cfg = config(correct);
+    cfg.estimator.attitude_filter = filter;
+    measure_on(scenario, inclinometer, tyre_roll, eff_from_s, &cfg, &cfg)
+}
+
+/// [`measure_with`] with the body of `body` (its tyres roll it) judged by the estimator of
+/// `judge`: the tyres as they are against the tyres as configured.
+pub fn measure_on(
+    scenario: &str,
+    inclinometer: bool,
+    tyre_roll: bool,
+    eff_from_s: f64,
+    body: &VehicleConfig,
+    judge: &VehicleConfig,
+) -> Figures {
     let text = format!(
         "{scenario}\n{}\n[body]\ntyre_roll = {tyre_roll}\n",
         sensors(inclinometer)
     );
     let sc = Scenario::parse(&text, Path::new("drive.toml")).unwrap();
-    let mut cfg = config(correct);
-    cfg.estimator.attitude_filter = filter;
-    let (frames, truth) = simulate(&sc, &cfg).unwrap();
-    let mut p = pipeline_for(&cfg, None).unwrap();
+    let (frames, truth) = simulate(&sc, body).unwrap();
+    let mut p = pipeline_for(judge, None).unwrap();
     let t0 = (sc.scenario.start_s * 1e9) as i64;
     let mut rows = vec![];
     for lf in &frames {
@@ -220,12 +244,21 @@ pub fn measure_with(
     }
     let after: Vec<_> = rows.iter().filter(|r| r.0 >= 2.0).collect();
     let (mut sb, mut bias, mut nb, mut ss, mut ns, mut se, mut ne) = (0.0, 0.0, 0, 0.0, 0, 0.0, 0);
+    let (mut st, mut nt, mut sl, mut nl) = (0.0, 0, 0.0, 0);
     for r in &after {
         let tr = truth_at(&truth, r.0);
         if r.1.is_finite() {
             sb += (r.1 - tr.beta_deg).powi(2);
             bias += r.1 - tr.beta_deg;
             nb += 1;
+            if tr.beta_deg >= tr.beta1_deg {
+                sl += r.1 - tr.beta_deg;
+                nl += 1;
+            }
+            if tr.yaw_rate_dps.abs() >= 5.0 {
+                st += (r.1 - tr.beta_deg).powi(2);
+                nt += 1;
+            }
         }
         if tr.beta_deg >= 5.0 && r.2.is_finite() {
             ss += angle_diff(r.2, tr.sigma_deg).powi(2);
@@ -262,12 +295,37 @@ pub fn measure_with(
         },
         beta_eff_rms_deg: (se / ne.max(1) as f64).sqrt(),
         beta_eff_delay_ms: delay_ms,
+        beyond_lift_bias_deg: if nl > 0 { sl / nl as f64 } else { f64::NAN },
+        turning_beta_rms_deg: if nt > 0 {
+            (st / nt as f64).sqrt()
+        } else {
+            f64::NAN
+        },
         danger_s: after.iter().find(|r| r.4 == 3).map(|r| r.0),
         cross_s: truth
             .iter()
             .find(|t| t.beta_deg.max(t.beta_eff_deg) >= t.beta1_deg)
             .map(|t| t.t_s),
     }
+}
+
+/// A traverse of a 15° hillside with headland turns: passes along the contour (right
+/// side uphill, then left), 180° turns at 2.5 m/s and 30 °/s between them, a stop.
+fn hill_traverse() -> String {
+    let mut s = String::from(
+        "[scenario]\nname = \"hill-traverse\"\nseed = 14\n[terrain]\nslope_deg = 15.0\naspect_deg = 0.0\n\
+         [[path]]\nkind = \"stop\"\nduration_s = 5\nheading_deg = 90.0\n",
+    );
+    for k in 0..4 {
+        let turn = if k % 2 == 0 { 30.0 } else { -30.0 };
+        s += &format!(
+            "[[path]]\nkind = \"straight\"\nduration_s = 12\nspeed_mps = 3.0\n\
+             [[path]]\nkind = \"turn\"\nduration_s = 6.0\nspeed_mps = 2.5\nyaw_rate_dps = {turn:.1}\nyaw_accel_dps2 = 20.0\n\
+             [[path]]\nkind = \"straight\"\nduration_s = 2\nspeed_mps = 2.5\nyaw_accel_dps2 = 20.0\n"
+        );
+    }
+    s += "[[path]]\nkind = \"stop\"\nduration_s = 3\n";
+    s
 }
 
 /// A named drive: its scenario text without the sensor table.
@@ -335,6 +393,17 @@ fn imu_alone_is_as_good_as_an_inclinometer_on_every_drive() {
 /// The recorded scenarios (replay/) with the issue's sensor model, with and without the
 /// inclinometer: (first DANGER, s; the truth's first crossing of β1, s).
 fn danger_and_crossing(name: &str, inclinometer: bool) -> (Option<f64>, Option<f64>) {
+    let (danger, cross, _) = danger_crossing_and_first_slope(name, inclinometer);
+    (danger, cross)
+}
+
+/// [`danger_and_crossing`] and when the first slope came (s), every status before it
+/// having been SETTLING: the recorded scenarios start on the move, so with the IMU alone
+/// the attitude settles only once the filter agrees with gravity (issue #25).
+fn danger_crossing_and_first_slope(
+    name: &str,
+    inclinometer: bool,
+) -> (Option<f64>, Option<f64>, f64) {
     let dir = root().join("replay");
     let mut sc = Scenario::load(&dir.join(format!("{name}.toml"))).unwrap();
     let model: Scenario = Scenario::parse(
@@ -348,36 +417,58 @@ fn danger_and_crossing(name: &str, inclinometer: bool) -> (Option<f64>, Option<f
     let (frames, truth) = simulate(&sc, &cfg).unwrap();
     let mut p = pipeline_for(&cfg, sc.scenario.implement.as_deref()).unwrap();
     let t0 = (sc.scenario.start_s * 1e9) as i64;
+    let mut first_slope = None;
     let danger = frames.iter().find_map(|lf| {
         let o = p.handle_frame(&lf.frame)?;
         let t = (lf.frame.t_ns - t0) as f64 * 1e-9;
+        if o.status.beta_deg.is_finite() {
+            first_slope.get_or_insert(t);
+        } else if first_slope.is_none() {
+            assert_eq!(
+                o.status.level, 5,
+                "{name} at {t:.2} s: not SETTLING before the slope"
+            );
+        }
         (t >= 1.0 && o.status.level == 3).then_some(t)
     });
     let cross = truth
         .iter()
         .find(|t| t.beta_deg.max(t.beta_eff_deg) >= t.beta1_deg)
         .map(|t| t.t_s);
-    (danger, cross)
+    (danger, cross, first_slope.unwrap_or(f64::INFINITY))
 }
 
 #[test]
 fn imu_alone_warns_as_early_and_not_more_often() {
     // Warned drives: DANGER at least 1 s before the truth crosses β1 with either set;
     // safe drives: never DANGER with either set.
+    // These logs start on the move: with the IMU alone the attitude settles only once the
+    // filter agrees with gravity (22–30 s, docs/estimator.md "Settling"), SETTLING until
+    // then (asserted in `danger_crossing_and_first_slope`). Where the truth crosses β1
+    // before that, the monitor has said SETTLING, never a level, and the lead is lost:
+    // reported, not hidden.
     for name in ["turn-uphill-22-sprayer", "raise-full-sprayer"] {
         for inclinometer in [true, false] {
-            let (danger, cross) = danger_and_crossing(name, inclinometer);
-            let (d, c) = (danger.expect("DANGER"), cross.expect("a crossing"));
-            println!(
-                "{name}, {}: DANGER {:.2} s before the truth crosses β1",
-                if inclinometer {
-                    "SSI2 + IMU"
-                } else {
-                    "IMU only"
-                },
-                c - d
-            );
-            assert!(c - d >= 1.0, "{name}: lead {:.2} s", c - d);
+            let (danger, cross, first) = danger_crossing_and_first_slope(name, inclinometer);
+            let c = cross.expect("a crossing");
+            let set = if inclinometer {
+                "SSI2 + IMU"
+            } else {
+                "IMU only"
+            };
+            if inclinometer || first + 1.0 <= c {
+                let d = danger.expect("DANGER");
+                println!(
+                    "{name}, {set}: first slope at {first:.2} s, DANGER {:.2} s before the truth crosses β1",
+                    c - d
+                );
+                assert!(c - d >= 1.0, "{name}: lead {:.2} s", c - d);
+            } else {
+                println!(
+                    "{name}, {set}: SETTLING (entered on the move) until {first:.2} s, the truth crosses β1 at {c:.2} s: no lead"
+                );
+                assert!(danger.is_none_or(|d| d >= first));
+            }
         }
     }
     for name in [
@@ -389,6 +480,64 @@ fn imu_alone_warns_as_early_and_not_more_often() {
         for inclinometer in [true, false] {
             let (danger, _) = danger_and_crossing(name, inclinometer);
             assert!(danger.is_none(), "{name}: DANGER at {danger:?}");
+        }
+    }
+}
+
+/// Turns with the IMU alone (issue #25): β RMS over the turning seconds (the path's yaw
+/// rate at least 5 °/s) of the slalom and of a hill traverse with headland turns, ≤ 0.3°,
+/// started standing and entered on the move (a log that starts mid-drive: counted from
+/// the first settled slope; a drive that turns throughout may stay SETTLING, printed).
+#[test]
+fn the_imu_alone_holds_the_slope_through_turns() {
+    println!("| drive | sensors | start | body | β RMS, turning | β RMS, all |");
+    println!("|---|---|---|---|---|---|");
+    for (name, drive) in [
+        ("slalom 6 m/s, R 8 m", slalom as fn() -> String),
+        ("hill traverse 15° with turns", hill_traverse),
+    ] {
+        for (inclinometer, roll, moving) in [
+            (true, true, false),
+            (false, true, false),
+            (false, false, false),
+            (false, true, true),
+            (false, false, true),
+        ] {
+            let text = if moving {
+                on_the_move(&drive())
+            } else {
+                drive()
+            };
+            // Without tyre roll the correction is off too (a body that does not roll).
+            let f = measure(&text, inclinometer, roll, roll);
+            let set = if inclinometer {
+                "SSI2 + IMU"
+            } else {
+                "IMU only"
+            };
+            let start = if moving { "moving" } else { "standing" };
+            let body = if roll {
+                "rolls, corrected"
+            } else {
+                "does not roll"
+            };
+            if f.turning_beta_rms_deg.is_nan() && moving {
+                println!("| {name} | {set} | {start} | {body} | SETTLING throughout | – |");
+                continue;
+            }
+            println!(
+                "| {name} | {set} | {start} | {body} | {:.2}° | {:.2}° |",
+                f.turning_beta_rms_deg, f.beta_rms_deg
+            );
+            assert!(
+                f.turning_beta_rms_deg.is_finite(),
+                "{name}: no turning seconds"
+            );
+            assert!(
+                f.turning_beta_rms_deg <= 0.3,
+                "{name}, {set}, {start}, {body}: β RMS {:.2}° over the turns",
+                f.turning_beta_rms_deg
+            );
         }
     }
 }
@@ -611,5 +760,116 @@ fn engine_vibration_does_not_trip_the_accelerometer_gate() {
             rejected, 0,
             "{name}: {rejected} of {n} statuses rejected the accelerometer"
         );
+    }
+}
+
+/// The steepening contour with the body on tyres `stiffness_factor` times as stiff as the
+/// configuration says, judged with `tolerance_pct` (`[estimator]
+/// tyre_stiffness_tolerance_pct`): the figures.
+fn contour_with_tyres(inclinometer: bool, stiffness_factor: f64, tolerance_pct: f64) -> Figures {
+    let judge = {
+        let mut c = config(true);
+        // This one is about the tolerance itself.
+        c.estimator.tyre_stiffness_tolerance_pct = tolerance_pct;
+        c
+    };
+    let mut body = judge.clone();
+    body.tyres = body.tyres.map(|t| t.scaled(stiffness_factor));
+    measure_on(
+        &steepening_contour(),
+        inclinometer,
+        true,
+        2.0,
+        &body,
+        &judge,
+    )
+}
+
+/// Issue #25, item 4: the tyre-roll correction never makes β read low by more than 0.1°
+/// while the tyres are within the stated tolerance of the configuration (up to 25 %
+/// stiffer by default: a tyre pumped harder rolls less, and taking out the configured
+/// tyres' roll then under-reads the slope). Against the exact tyres the bias is positive
+/// (conservative), and said.
+#[test]
+fn the_tyre_roll_correction_never_reads_the_slope_low_within_the_tolerance() {
+    for inclinometer in [true, false] {
+        let set = if inclinometer {
+            "SSI2 + IMU"
+        } else {
+            "IMU only"
+        };
+        for factor in [1.0, 1.1, 1.25] {
+            let f = contour_with_tyres(inclinometer, factor, 25.0);
+            println!(
+                "{set}: tyres {:+.0} % stiffer than configured, tolerance 25 %: β bias {:+.2}°",
+                (factor - 1.0) * 100.0,
+                f.beta_bias_deg
+            );
+            assert!(f.beta_bias_deg >= -0.1, "{set}, ×{factor}: {f:?}");
+        }
+        // Past the first lift the table holds the roll at its lift value while the body
+        // rolls on: β reads high there (conservative), by this much.
+        let f = contour_with_tyres(inclinometer, 1.0, 25.0);
+        println!(
+            "{set}: past the first wheel's lift β reads {:+.2}° (exact tyres, tolerance 25 %)",
+            f.beyond_lift_bias_deg
+        );
+        assert!(f.beyond_lift_bias_deg >= -0.1, "{set}: {f:?}");
+        // The exact correction (no tolerance) on exact tyres still has no bias …
+        let exact = contour_with_tyres(inclinometer, 1.0, 0.0);
+        assert!(exact.beta_bias_deg.abs() <= 0.2, "{set}: {exact:?}");
+        // … and reads low on harder tyres: what the tolerance is for.
+        let hard = contour_with_tyres(inclinometer, 1.25, 0.0);
+        assert!(hard.beta_bias_deg < -0.1, "{set}: {hard:?}");
+    }
+}
+
+/// β error on the steepening contour against the true tyres' stiffness error, −50 % to
+/// +100 %, with the default tolerance (25 %) and without: printed, and drawn into
+/// docs/tyre-stiffness.svg with `ROLLWATCH_WRITE_DOCS=1`.
+#[test]
+fn the_beta_error_against_a_tyre_stiffness_error() {
+    let errors = [-50.0, -25.0, 0.0, 25.0, 50.0, 75.0, 100.0];
+    let mut rows = vec![];
+    for e in errors {
+        let factor = 1.0 + e / 100.0;
+        let with = contour_with_tyres(true, factor, 25.0).beta_bias_deg;
+        let without = contour_with_tyres(true, factor, 0.0).beta_bias_deg;
+        println!("| {e:+.0} % | {with:+.2}° | {without:+.2}° |");
+        rows.push((e, with, without));
+    }
+    // Softer tyres roll more: β reads high (conservative) either way; within the
+    // tolerance never low by more than 0.1°; beyond it, low.
+    for &(e, with, without) in &rows {
+        assert!(with >= without - 1e-9, "{e}: the tolerance never lowers β");
+        if e <= 25.0 {
+            assert!(with >= -0.1, "{e} %: {with}");
+        }
+    }
+    assert!(
+        rows.last().unwrap().1 < -0.1,
+        "beyond the tolerance β reads low"
+    );
+    if std::env::var("ROLLWATCH_WRITE_DOCS").is_ok() {
+        let svg = crate::common::line_chart_svg(
+            "β bias on the steepening contour (SSI2 + IMU) against the tyres' true stiffness",
+            "true tyre stiffness against [tyres], %",
+            "β bias, °",
+            &[
+                (
+                    "tolerance 25 % (default)",
+                    rows.iter().map(|r| (r.0, r.1)).collect(),
+                ),
+                (
+                    "tolerance 0 (the configured tyres)",
+                    rows.iter().map(|r| (r.0, r.2)).collect(),
+                ),
+            ],
+        );
+        std::fs::write(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/docs/tyre-stiffness.svg"),
+            svg,
+        )
+        .unwrap();
     }
 }

@@ -24,6 +24,7 @@ mod envelope_family;
 mod envelope_properties;
 mod estimator;
 mod estimator_drives;
+mod estimator_settling;
 mod first_hour;
 mod fuzz_inputs;
 mod heartbeats;

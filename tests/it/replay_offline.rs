@@ -29,7 +29,7 @@ fn offline_replay_is_byte_identical_run_to_run() {
     assert!(x.len() > 100_000 && x == y);
     let text = String::from_utf8(x).unwrap();
     assert!(text.starts_with(rollwatch_io::timeline::CSV_HEADER));
-    assert!(text.lines().any(|l| l.contains(",WARNING,")));
+    assert!(text.lines().any(|l| l.contains(",DANGER,")));
 }
 
 #[test]

@@ -23,6 +23,7 @@ use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3};
 
 use crate::can::input::{MAX_SENSORS, Measurement};
 use crate::can::profile::{AngleConvention, InclinationReference, Reading, SensorProfile};
+use crate::settling::{AgreementWindow, StandingWindow};
 use crate::tyre_roll::TyreRoll;
 pub use crate::vehicle::AttitudeFilter;
 use crate::vehicle::GRAVITY_MPS2;
@@ -101,6 +102,13 @@ pub struct EstimatorConfig {
     pub eskf_accel_dir_rad: f64,
     pub eskf_initial_rad: f64,
     pub eskf_initial_bias_rps: f64,
+    /// The IMU's attitude is published once the 99 % bound on its tilt is this small
+    /// (deg); until then, and while the first data are awaited, the estimate says
+    /// SETTLING (`crate::settling`).
+    pub settle_beta_deg: f64,
+    /// For this long after the first measurement a terrain source that has not sent yet
+    /// is awaited (SETTLING), not missing (FAULT), ns.
+    pub first_data_grace_ns: i64,
 }
 
 impl Default for EstimatorConfig {
@@ -139,6 +147,8 @@ impl Default for EstimatorConfig {
             eskf_accel_dir_rad: 0.4,
             eskf_initial_rad: 5f64.to_radians(),
             eskf_initial_bias_rps: 0.5f64.to_radians(),
+            settle_beta_deg: 0.5,
+            first_data_grace_ns: 500_000_000,
         }
     }
 }
@@ -167,6 +177,39 @@ pub mod flags {
     /// Set by the monitor: the active implement's payload fill is not known: its worst
     /// fill is assumed.
     pub const FILL_UNKNOWN: u32 = 1 << 10;
+    /// The attitude is not known yet (start-up, a restart, the IMU back after a gap): the
+    /// IMU's estimate is settling, or the first data are awaited. No slope is given; the
+    /// level is SETTLING.
+    pub const ATTITUDE_SETTLING: u32 = 1 << 11;
+    /// The slope comes from the IMU's attitude (no inclinometer configured, or it is
+    /// silent).
+    pub const IMU_SLOPE: u32 = 1 << 12;
+}
+
+/// Which sensor roles the configuration has: a role it does not have is not flagged as
+/// silent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Configured {
+    pub inclination: bool,
+    /// An accelerometer and a gyro: an attitude of its own.
+    pub imu: bool,
+    pub angular_rate: bool,
+    pub heading: bool,
+    pub speed: bool,
+}
+
+impl Configured {
+    pub fn of(sensors: &[SensorProfile]) -> Configured {
+        use crate::can::profile::Role;
+        let has = |r: Role| sensors.iter().any(|s| s.role == r);
+        Configured {
+            inclination: has(Role::Inclination),
+            imu: has(Role::Acceleration) && has(Role::AngularRate),
+            angular_rate: has(Role::AngularRate),
+            heading: has(Role::Heading),
+            speed: has(Role::Speed),
+        }
+    }
 }
 
 /// A slope and orientation, degrees.
@@ -268,6 +311,8 @@ struct Mahony {
     yaw_aligned: bool,
     /// The bias has been learned standing still at least once.
     bias_captured: bool,
+    /// Settled on the move: the bias learned as far as gravity shows.
+    bias_settled: bool,
     /// The last heading's error (measured minus estimated, rad) and when: the
     /// complementary filter corrects the yaw with it until the next.
     heading_error: Option<(i64, f64)>,
@@ -288,6 +333,7 @@ impl Mahony {
             p: Matrix6::zeros(),
             yaw_aligned: false,
             bias_captured: false,
+            bias_settled: false,
             heading_error: None,
         }
     }
@@ -399,6 +445,18 @@ impl Mahony {
         self.initialised = true;
     }
 
+    /// Sets the tilt to that of `up_body` (the body's up, any length), keeping the yaw
+    /// a heading has set: a settled window or the inclinometer says where up is, not
+    /// where north is.
+    fn align_tilt(&mut self, up_body: &Vector3<f64>) {
+        let keep = (self.initialised && self.yaw_aligned).then(|| self.heading_rad());
+        self.align(up_body);
+        if let Some(h) = keep {
+            let e = crate::model::wrap_pi(h - self.heading_rad());
+            self.q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -e) * self.q;
+        }
+    }
+
     #[allow(clippy::too_many_arguments)]
     fn step(
         &mut self,
@@ -435,7 +493,8 @@ impl Mahony {
                 let e = (f / n).cross(&self.up_body());
                 // Until the bias has been seen standing (or for `early_bias_ns` after
                 // the start), it is learned faster: a drive entered on the move.
-                let ki = if startup_elapsed_ns < cfg.early_bias_ns && !self.bias_captured {
+                let early = !(self.bias_captured || self.bias_settled);
+                let ki = if startup_elapsed_ns < cfg.early_bias_ns && early {
                     cfg.early_bias_ki
                 } else {
                     cfg.mahony_ki
@@ -462,6 +521,7 @@ impl Mahony {
 struct Mounts {
     r: [UnitQuaternion<f64>; MAX_SENSORS],
     reference: [InclinationReference; MAX_SENSORS],
+    configured: Configured,
 }
 
 /// The estimator.
@@ -521,6 +581,21 @@ pub struct Estimator {
     last_t_ns: i64,
     /// The body's roll on its tyres, to turn its attitude into the ground's.
     tyre_roll: Option<TyreRoll>,
+    /// The roles the configuration has.
+    configured: Configured,
+    /// The IMU's attitude may be published: set from a standing window, the
+    /// inclinometer, or agreement on the move; lost with the IMU.
+    imu_settled: bool,
+    /// Aligned from one sample on the move: converge fast until then (ns).
+    fast_until_ns: Option<i64>,
+    standing: StandingWindow,
+    agreement: AgreementWindow,
+    /// The last gyro sample said "not rotating" (bias-corrected, below `still_rate_dps`).
+    gyro_quiet: bool,
+    /// The first measurement since the start or restart.
+    started_ns: Option<i64>,
+    /// The accelerometer low-pass's first sample (since the start or the IMU's return).
+    lp_since_ns: Option<i64>,
 }
 
 impl Estimator {
@@ -528,6 +603,7 @@ impl Estimator {
         let mut mounts = Mounts {
             r: [UnitQuaternion::identity(); MAX_SENSORS],
             reference: [InclinationReference::Gravity; MAX_SENSORS],
+            configured: Configured::of(sensors),
         };
         for (i, s) in sensors.iter().take(MAX_SENSORS).enumerate() {
             let [r, p, y] = s.mounting_rpy_deg.map(f64::to_radians);
@@ -552,6 +628,7 @@ impl Estimator {
     }
 
     fn with_mounts(cfg: EstimatorConfig, mounts: Mounts) -> Estimator {
+        let configured = mounts.configured;
         Estimator {
             cfg,
             mounts,
@@ -591,6 +668,14 @@ impl Estimator {
             fill: None,
             last_t_ns: 0,
             tyre_roll: None,
+            configured,
+            imu_settled: false,
+            fast_until_ns: None,
+            standing: StandingWindow::new(),
+            agreement: AgreementWindow::new(),
+            gyro_quiet: false,
+            started_ns: None,
+            lp_since_ns: None,
         }
     }
 
@@ -631,6 +716,7 @@ impl Estimator {
     pub fn handle_measurement(&mut self, m: &Measurement) {
         let t = m.t_ns;
         self.last_t_ns = self.last_t_ns.max(t);
+        self.started_ns.get_or_insert(t);
         let i = usize::from(m.sensor).min(MAX_SENSORS - 1);
         let mount = self.mounts.r[i];
         match m.reading {
@@ -644,12 +730,30 @@ impl Estimator {
                 self.incl_reference = self.mounts.reference[i];
                 self.incl_t_ns = Some(t);
                 self.incl_degraded = degraded;
+                if !self.imu_settled {
+                    // The inclinometer knows the body's up at once: the IMU starts from
+                    // it, settled (both are on the body).
+                    let up = match self.incl_reference {
+                        InclinationReference::Gravity => self.incl_up,
+                        InclinationReference::SpecificForce => {
+                            self.incl_up * GRAVITY_MPS2 - self.kinematic_now(t)
+                        }
+                    };
+                    self.settle_at(&up);
+                }
             }
             Reading::SpecificForce {
                 mps2: [Some(x), Some(y), Some(z)],
                 degraded,
             } => {
+                if self
+                    .accel_t_ns
+                    .is_some_and(|t0| t - t0 > self.cfg.imu_timeout_ns)
+                {
+                    self.imu_lost();
+                }
                 self.accel = mount * Vector3::new(x, y, z);
+                self.lp_since_ns.get_or_insert(t);
                 let dt = self.accel_t_ns.map_or(0.0, |t0| (t - t0) as f64 * 1e-9);
                 let tau = self.cfg.kinematic_tau_s;
                 for k in 0..3 {
@@ -659,8 +763,31 @@ impl Estimator {
                 self.first_accel_t_ns.get_or_insert(t);
                 self.imu_degraded = degraded;
                 if !self.mahony.initialised {
+                    // A first attitude from one sample, to converge from (fast, for
+                    // `startup_ns`); published only once settled.
                     let f = self.accel - self.kinematic_now(t);
                     self.mahony.align(&f);
+                    self.fast_until_ns = Some(t + self.cfg.startup_ns);
+                }
+                if !self.imu_settled {
+                    // The low-passed accelerometer (vibration down 13× at 14 Hz), once
+                    // its filter has forgotten its first sample.
+                    let warm = t - self.lp_since_ns.unwrap_or(t) >= 3 * self.tau_ns();
+                    if !warm {
+                    } else if self.standing_now(t) {
+                        let lp = Vector3::new(
+                            self.accel_lp[0].b,
+                            self.accel_lp[1].b,
+                            self.accel_lp[2].b,
+                        );
+                        self.standing.push_accel(t, &lp);
+                        let bound = self.standing.tilt_bound_rad();
+                        if bound <= self.cfg.settle_beta_deg.to_radians() {
+                            self.settle_from_window(bound);
+                        }
+                    } else {
+                        self.standing.reset();
+                    }
                 }
             }
             Reading::AngularRate { dps, degraded } => {
@@ -672,6 +799,20 @@ impl Estimator {
                     );
                 let w = w.map(f64::to_radians);
                 let full = dps.iter().all(Option::is_some);
+                if full
+                    && self
+                        .gyro_t_ns
+                        .is_some_and(|t0| t - t0 > self.cfg.imu_timeout_ns)
+                {
+                    self.imu_lost();
+                }
+                if full {
+                    self.gyro_quiet =
+                        (w + self.mahony.integral).norm() < self.cfg.still_rate_dps.to_radians();
+                    if !self.imu_settled && self.standing_now(t) {
+                        self.standing.push_gyro(&w);
+                    }
+                }
                 if full && self.standing_still(t) {
                     // No rotation: the reading is the bias (the integral is its negative).
                     let b = &mut self.mahony.integral;
@@ -708,9 +849,10 @@ impl Estimator {
                             self.accel_lp[2].b,
                         );
                         let f_grav = lp - self.kinematic_now(t);
-                        let startup = self
-                            .first_accel_t_ns
-                            .is_some_and(|t0| t - t0 < self.cfg.startup_ns);
+                        let startup = self.fast_until_ns.is_some_and(|u| t < u);
+                        if accel_fresh && !startup && !self.imu_settled {
+                            self.judge_agreement(t, &f_grav);
+                        }
                         self.mahony.step(
                             &w,
                             accel_fresh.then_some(&f_grav),
@@ -782,6 +924,101 @@ impl Estimator {
         }
     }
 
+    /// The IMU's samples stopped for longer than its timeout: the attitude is no longer
+    /// known (the tractor may have moved meanwhile). It settles again when they return;
+    /// the gyro bias learned is kept.
+    fn imu_lost(&mut self) {
+        self.imu_settled = false;
+        self.mahony.initialised = false;
+        self.mahony.heading_error = None;
+        self.fast_until_ns = None;
+        self.standing.reset();
+        self.agreement.reset();
+        for lp in &mut self.accel_lp {
+            *lp = LowPass2::default();
+        }
+        self.lp_since_ns = None;
+    }
+
+    /// The accelerometer low-pass's time constant, ns.
+    fn tau_ns(&self) -> i64 {
+        (self.cfg.kinematic_tau_s * 1e9) as i64
+    }
+
+    /// Standing still as far as can be told at `t`: the gyro quiet and, where the speed
+    /// is known, the speed below `still_speed_mps` (without a fresh speed the gyro
+    /// alone decides: a straight, steady drive without one cannot be told from standing).
+    fn standing_now(&self, t: i64) -> bool {
+        let speed_says = !Self::fresh(self.speed_t_ns, t, self.cfg.speed_timeout_ns)
+            || self.speed_mps.abs() < self.cfg.still_speed_mps;
+        self.gyro_quiet && speed_says
+    }
+
+    /// The attitude's tilt from `up` (the body's up), settled.
+    fn settle_at(&mut self, up: &Vector3<f64>) {
+        if up.norm() <= 0.0 {
+            return;
+        }
+        self.mahony.align_tilt(up);
+        self.imu_settled = true;
+        self.fast_until_ns = None;
+        self.standing.reset();
+        self.agreement.reset();
+    }
+
+    /// A standing window within the bound: its mean is the tilt, its gyro mean the bias.
+    fn settle_from_window(&mut self, bound_rad: f64) {
+        let up = self.standing.mean_accel();
+        let bias = self.standing.gyro_mean();
+        self.settle_at(&up);
+        if let Some(b) = bias {
+            self.mahony.integral = -b;
+            self.mahony.bias_captured = true;
+        }
+        // The Kalman filter starts from what the window knows.
+        let a = (bound_rad / 3.0).max(0.1f64.to_radians()).powi(2);
+        let b = 0.05f64.to_radians().powi(2);
+        self.mahony.p = Matrix6::from_diagonal(&nalgebra::Vector6::new(a, a, a, b, b, b));
+    }
+
+    /// On the move: the disagreement of the accelerometer (kinematics removed) with the
+    /// attitude; settled once its bound is within `settle_beta_deg`.
+    fn judge_agreement(&mut self, t: i64, f_grav: &Vector3<f64>) {
+        let n = f_grav.norm();
+        if n <= 0.0 || (n - GRAVITY_MPS2).abs() >= self.cfg.accel_gate * GRAVITY_MPS2 {
+            return;
+        }
+        let e = (f_grav / n).cross(&self.mahony.up_body());
+        self.agreement.push(t, &e);
+        let transient_over = self.mahony.bias_captured
+            || self
+                .fast_until_ns
+                .is_some_and(|u| t - u >= self.bias_transient_ns());
+        if transient_over
+            && self.agreement.error_bound_rad(&self.mahony.up_body())
+                <= self.cfg.settle_beta_deg.to_radians()
+        {
+            self.imu_settled = true;
+            self.standing.reset();
+            // The bias has been learned as far as the agreement shows: the integral
+            // goes back to its slow gain (a fast one would keep integrating noise).
+            self.mahony.bias_settled = true;
+        }
+    }
+
+    /// How long after its fast start the complementary filter needs on the move for the
+    /// error of a gyro bias it has not yet learned to decay below 0.1°, ns: the error
+    /// starts at most at b/Kp (b the largest bias expected, `eskf_initial_bias_rps`) and
+    /// its PI loop's envelope decays as e^(−Kp t / 2) whatever the integral gain. The
+    /// agreement window cannot see this transient (it swings with a period of tens of
+    /// seconds), so it is waited out. 19 s with the default gains.
+    fn bias_transient_ns(&self) -> i64 {
+        let kp = self.cfg.mahony_kp;
+        let start_rad = self.cfg.eskf_initial_bias_rps / kp;
+        let decays = (start_rad / 0.1f64.to_radians()).ln().max(0.0);
+        (decays * 2.0 / kp * 1e9) as i64
+    }
+
     /// The speed has said "standing" for a while and is still fresh.
     fn standing_still(&self, t: i64) -> bool {
         Self::fresh(self.speed_t_ns, t, self.cfg.speed_timeout_ns)
@@ -825,27 +1062,36 @@ impl Estimator {
         let c = &self.cfg;
         let mut fl = 0u32;
         let incl_ok = Self::fresh(self.incl_t_ns, now_ns, c.inclination_timeout_ns);
-        let imu_ok = self.mahony.initialised
+        let imu_fresh = self.mahony.initialised
             && Self::fresh(self.gyro_t_ns, now_ns, c.imu_timeout_ns)
             && Self::fresh(self.accel_t_ns, now_ns, c.imu_timeout_ns);
+        let imu_ok = imu_fresh && self.imu_settled;
         let speed_ok = Self::fresh(self.speed_t_ns, now_ns, c.speed_timeout_ns);
         let yaw_ok = Self::fresh(self.gyro_t_ns, now_ns, c.imu_timeout_ns);
         let heading_ok = Self::fresh(self.heading_t_ns, now_ns, c.heading_timeout_ns);
-        if !incl_ok {
-            fl |= flags::STALE_INCLINATION;
+        // A sensor is flagged silent only where the configuration has one.
+        let has = self.configured;
+        for (configured, fresh, flag) in [
+            (has.inclination, incl_ok, flags::STALE_INCLINATION),
+            (has.imu, imu_fresh, flags::STALE_IMU),
+            (has.speed, speed_ok, flags::NO_SPEED),
+            (has.angular_rate, yaw_ok, flags::NO_YAW_RATE),
+            (has.heading, heading_ok, flags::NO_HEADING),
+        ] {
+            if configured && !fresh {
+                fl |= flag;
+            }
         }
-        if !imu_ok {
-            fl |= flags::STALE_IMU;
-        }
-        if !speed_ok {
-            fl |= flags::NO_SPEED;
-        }
-        if !yaw_ok {
-            fl |= flags::NO_YAW_RATE;
-        }
-        if !heading_ok {
-            fl |= flags::NO_HEADING;
-        }
+        // Not known yet (rather than lost): the IMU settling, or no slope source complete
+        // since the start (no inclinometer, not both halves of the IMU) and the first
+        // data still awaited.
+        let nothing_yet =
+            self.incl_t_ns.is_none() && (self.accel_t_ns.is_none() || self.gyro_t_ns.is_none());
+        let awaited = nothing_yet
+            && self
+                .started_ns
+                .is_some_and(|t0| now_ns - t0 <= c.first_data_grace_ns);
+        let settling = (imu_fresh && !self.imu_settled) || awaited;
         if imu_ok && self.mahony.accel_rejected {
             fl |= flags::ACCEL_REJECTED;
         }
@@ -884,7 +1130,11 @@ impl Estimator {
             if self.imu_degraded {
                 fl |= flags::DEGRADED;
             }
+            fl |= flags::IMU_SLOPE;
             Some((self.mahony.up_body(), self.gyro_t_ns))
+        } else if settling {
+            fl |= flags::ATTITUDE_SETTLING;
+            None
         } else {
             fl |= flags::NO_TERRAIN;
             None

@@ -17,8 +17,10 @@ use crate::envelope::{ImplementEnvelope, KnownState};
 use crate::estimator::{Estimate, flags};
 use crate::vehicle::HitchSide;
 
-/// Warning levels, in increasing order of danger; `Fault` stands apart: the monitor is
-/// blind and says so.
+/// Warning levels, in increasing order of danger; `Fault` and `Settling` stand apart:
+/// the monitor is blind and says so — because a source was lost (FAULT) or because the
+/// attitude is not known yet (SETTLING: start-up, a restart, the IMU back after a gap).
+/// Neither is ever OK.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
 #[serde(rename_all = "SCREAMING_SNAKE_CASE")]
 #[repr(u8)]
@@ -28,9 +30,20 @@ pub enum Level {
     Warning = 2,
     Danger = 3,
     Fault = 4,
+    Settling = 5,
 }
 
 impl Level {
+    /// Every level, in the order of their numbers.
+    pub const ALL: [Level; 6] = [
+        Level::Ok,
+        Level::Caution,
+        Level::Warning,
+        Level::Danger,
+        Level::Fault,
+        Level::Settling,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Level::Ok => "OK",
@@ -38,7 +51,21 @@ impl Level {
             Level::Warning => "WARNING",
             Level::Danger => "DANGER",
             Level::Fault => "FAULT",
+            Level::Settling => "SETTLING",
         }
+    }
+
+    /// The level of a published number (anything unknown is FAULT).
+    pub fn from_u8(v: u8) -> Level {
+        Level::ALL
+            .get(usize::from(v))
+            .copied()
+            .unwrap_or(Level::Fault)
+    }
+
+    /// No slope is known: FAULT or SETTLING (no margins, never OK).
+    pub fn is_blind(self) -> bool {
+        matches!(self, Level::Fault | Level::Settling)
     }
 }
 
@@ -132,12 +159,18 @@ pub struct Assessment {
 }
 
 impl Assessment {
+    /// No slope: SETTLING when the estimator says it is settling, else FAULT.
     fn blind(t_ns: i64, flags: u32, envelope: u8) -> Assessment {
         let nan = f64::NAN;
+        let level = if flags & flags::ATTITUDE_SETTLING != 0 {
+            Level::Settling
+        } else {
+            Level::Fault
+        };
         Assessment {
             t_ns,
-            level: Level::Fault,
-            raw_level: Level::Fault,
+            level,
+            raw_level: level,
             beta_deg: nan,
             sigma_deg: nan,
             beta_eff_deg: nan,
@@ -394,8 +427,9 @@ impl Monitor {
         let raw = level_of(&self.cfg, ratio, margin1, ttl_cmp, false);
         let relaxed = level_of(&self.cfg, ratio, margin1, ttl_cmp, true);
         let prev = self.current.level;
-        let level = if prev == Level::Fault || raw >= prev {
-            // Raising is immediate (and leaving FAULT goes straight to the true level).
+        let level = if prev.is_blind() || raw >= prev {
+            // Raising is immediate (and leaving FAULT or SETTLING goes straight to the
+            // true level).
             self.lower_since_ns = None;
             raw
         } else if relaxed < prev {

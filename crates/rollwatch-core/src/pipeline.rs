@@ -288,11 +288,12 @@ impl Pipeline {
 use crate::monitor::Assessment;
 
 impl Assessment {
-    /// This assessment as FAULT with no values (bus down), keeping flags and envelope.
+    /// This assessment as FAULT with no values (bus down), keeping flags and envelope
+    /// (not SETTLING: a bus that is down is a fault, whatever was settling).
     pub fn blind_like(a: &Assessment) -> Assessment {
         let mut b = Monitor::blind_assessment();
         b.t_ns = a.t_ns;
-        b.flags = a.flags;
+        b.flags = a.flags & !crate::estimator::flags::ATTITUDE_SETTLING;
         b.envelope = a.envelope;
         b
     }

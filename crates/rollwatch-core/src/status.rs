@@ -11,9 +11,9 @@ use crate::monitor::{Assessment, Level};
 use crate::vehicle::ModelKind;
 
 /// Layout version carried in every sample.
-pub const STATUS_VERSION: u32 = 4;
+pub const STATUS_VERSION: u32 = 5;
 /// The iceoryx2 type name (openers are matched on it, its size and alignment).
-pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v4";
+pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v5";
 
 /// Daemon-level flags, above the estimator's (`estimator::flags`, bits 0..15).
 pub mod daemon_flags {
@@ -29,7 +29,8 @@ pub mod daemon_flags {
 pub struct StabilityStatus {
     /// [`STATUS_VERSION`].
     pub version: u32,
-    /// 0 OK, 1 CAUTION, 2 WARNING, 3 DANGER, 4 FAULT.
+    /// 0 OK, 1 CAUTION, 2 WARNING, 3 DANGER, 4 FAULT, 5 SETTLING (v5: the attitude
+    /// not known yet; like FAULT no slope and never OK).
     pub level: u8,
     /// b'A', b'B', b'C', b'T' (stability triangle).
     pub model: u8,
@@ -142,13 +143,7 @@ impl StabilityStatus {
     }
 
     pub fn level(&self) -> Level {
-        match self.level {
-            0 => Level::Ok,
-            1 => Level::Caution,
-            2 => Level::Warning,
-            3 => Level::Danger,
-            _ => Level::Fault,
-        }
+        Level::from_u8(self.level)
     }
 
     /// Every value in its physical range, or NaN where the daemon does not know; FAULT
@@ -181,13 +176,15 @@ impl StabilityStatus {
                 self.time_to_limit_s
             ));
         }
-        if self.level > 4 {
+        if usize::from(self.level) >= Level::ALL.len() {
             return Err(format!("level = {}: not a level", self.level));
         }
-        if self.level == 4 && !self.margin1_deg.is_nan() {
+        if self.level().is_blind() && !(self.margin1_deg.is_nan() && self.beta_deg.is_nan()) {
             return Err(format!(
-                "FAULT with margin1_deg = {}: a blind status carries no margin",
-                self.margin1_deg
+                "{} with margin1_deg = {}, beta_deg = {}: a blind status carries no slope",
+                self.level().name(),
+                self.margin1_deg,
+                self.beta_deg
             ));
         }
         Ok(())
@@ -230,28 +227,44 @@ pub fn flag_words(flags: u32) -> Vec<&'static str> {
     flag_word_iter(flags).collect()
 }
 
+/// Every flag bit: its value, its name in the C header (`ROLLWATCH_…`) and the Python
+/// mirror, and its words on screens and in timelines, in the order shown. The tests hold
+/// the header and the mirror to this table.
+pub const FLAGS: [(u32, &str, &str); 15] = {
+    use crate::estimator::flags as ef;
+    [
+        (ef::ATTITUDE_SETTLING, "ATTITUDE_SETTLING", "SETTLING"),
+        (
+            ef::STALE_INCLINATION,
+            "STALE_INCLINATION",
+            "NO INCLINOMETER DATA",
+        ),
+        (ef::STALE_IMU, "STALE_IMU", "NO IMU DATA"),
+        (ef::NO_TERRAIN, "NO_TERRAIN", "NO SLOPE DATA"),
+        (daemon_flags::BUS_DOWN, "BUS_DOWN", "CAN BUS DOWN"),
+        (ef::DEGRADED, "DEGRADED", "SENSOR DEGRADED"),
+        (ef::NO_HEADING, "NO_HEADING", "NO HEADING"),
+        (ef::NO_SPEED, "NO_SPEED", "NO SPEED"),
+        (ef::NO_YAW_RATE, "NO_YAW_RATE", "NO YAW RATE"),
+        (ef::SIGMA_UNDEFINED, "SIGMA_UNDEFINED", "LEVEL GROUND"),
+        (
+            ef::ACCEL_REJECTED,
+            "ACCEL_REJECTED",
+            "ACCELEROMETER REJECTED",
+        ),
+        (ef::HITCH_UNKNOWN, "HITCH_UNKNOWN", "HITCH UNKNOWN"),
+        (ef::FILL_UNKNOWN, "FILL_UNKNOWN", "FILL UNKNOWN"),
+        (ef::IMU_SLOPE, "IMU_SLOPE", "SLOPE FROM IMU"),
+        (daemon_flags::HEARTBEAT, "HEARTBEAT", "HEARTBEAT"),
+    ]
+};
+
 /// [`flag_words`] without a `Vec` (per status in a timeline).
 pub fn flag_word_iter(flags: u32) -> impl Iterator<Item = &'static str> {
-    use crate::estimator::flags as ef;
-    const NAMES: [(u32, &str); 13] = [
-        (ef::STALE_INCLINATION, "NO INCLINOMETER DATA"),
-        (ef::STALE_IMU, "NO IMU DATA"),
-        (ef::NO_TERRAIN, "NO SLOPE DATA"),
-        (daemon_flags::BUS_DOWN, "CAN BUS DOWN"),
-        (ef::DEGRADED, "SENSOR DEGRADED"),
-        (ef::NO_HEADING, "NO HEADING"),
-        (ef::NO_SPEED, "NO SPEED"),
-        (ef::NO_YAW_RATE, "NO YAW RATE"),
-        (ef::SIGMA_UNDEFINED, "LEVEL GROUND"),
-        (ef::ACCEL_REJECTED, "ACCELEROMETER REJECTED"),
-        (ef::HITCH_UNKNOWN, "HITCH UNKNOWN"),
-        (ef::FILL_UNKNOWN, "FILL UNKNOWN"),
-        (daemon_flags::HEARTBEAT, "HEARTBEAT"),
-    ];
-    NAMES
+    FLAGS
         .iter()
-        .filter(move |(b, _)| flags & b != 0)
-        .map(|(_, n)| *n)
+        .filter(move |(b, _, _)| flags & b != 0)
+        .map(|(_, _, words)| *words)
 }
 
 impl StabilityStatus {

@@ -239,11 +239,16 @@ pub struct TyreRoll {
 impl TyreRoll {
     /// The tyre roll of envelope `index` of a configuration (0 the bare tractor, then its
     /// `[[implement]]`s), or `None` when the correction is off or there are no `[tyres]`.
+    /// The tyres taken are `[estimator] tyre_stiffness_tolerance_pct` stiffer than
+    /// configured: the least roll the tyre data allow, so the ground's β is never made
+    /// smaller than it is by tyres pumped harder than the configuration says.
     pub fn for_envelope(cfg: &VehicleConfig, index: usize) -> Option<TyreRoll> {
         let tyres = cfg
             .tyres
             .as_ref()
-            .filter(|_| cfg.estimator.tyre_roll_correction)?;
+            .filter(|_| cfg.estimator.tyre_roll_correction)?
+            .scaled(1.0 + cfg.estimator.tyre_stiffness_tolerance_pct / 100.0);
+        let tyres = &tyres;
         let implement = index.checked_sub(1).and_then(|i| cfg.implements.get(i));
         let table = |hitch_pct: f64, fill_pct: f64| {
             let state = ImplementState {

@@ -74,6 +74,18 @@ pub struct Tyres {
     pub rear_lateral_n_per_m: f64,
 }
 
+impl Tyres {
+    /// Every stiffness times `factor` (tyres pumped harder: > 1).
+    pub fn scaled(&self, factor: f64) -> Tyres {
+        Tyres {
+            front_vertical_n_per_m: self.front_vertical_n_per_m * factor,
+            front_lateral_n_per_m: self.front_lateral_n_per_m * factor,
+            rear_vertical_n_per_m: self.rear_vertical_n_per_m * factor,
+            rear_lateral_n_per_m: self.rear_lateral_n_per_m * factor,
+        }
+    }
+}
+
 /// The hydro-pneumatic front suspension of model C (paper Appendix, Table A1): two
 /// double-acting actuators, cross-connected so that each gas tank is fed by one
 /// actuator's bore chamber and the other's annulus.
@@ -259,6 +271,10 @@ pub struct EstimatorSettings {
     /// Turn the body's attitude into the ground's with model B's tyre roll (needs
     /// `[tyres]`; default on).
     pub tyre_roll_correction: bool,
+    /// The correction takes out the roll of tyres this much stiffer than `[tyres]`
+    /// says (%): the least roll the tyre data allow, so a tyre pumped harder than
+    /// configured never makes the slope read low (default 25).
+    pub tyre_stiffness_tolerance_pct: f64,
     /// The IMU attitude filter.
     pub attitude_filter: AttitudeFilter,
 }
@@ -277,6 +293,7 @@ impl Default for EstimatorSettings {
     fn default() -> Self {
         EstimatorSettings {
             tyre_roll_correction: true,
+            tyre_stiffness_tolerance_pct: 25.0,
             attitude_filter: AttitudeFilter::Mahony,
         }
     }

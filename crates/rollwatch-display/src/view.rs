@@ -14,6 +14,7 @@ use ratatui::widgets::canvas::{Canvas, Circle, Points};
 use ratatui::widgets::{Block, Borders, Paragraph};
 
 use rollwatch_core::envelope::Envelope;
+use rollwatch_core::monitor::Level;
 use rollwatch_core::status::{StabilityStatus, daemon_flags};
 use rollwatch_ipc::guard::{Distrust, Guard};
 
@@ -26,6 +27,8 @@ pub enum Band {
     Warning,
     Danger,
     Fault,
+    /// The daemon does not know the attitude yet (start-up): never OK, no values.
+    Settling,
 }
 
 impl Band {
@@ -37,16 +40,18 @@ impl Band {
             Band::Warning => "WARNING",
             Band::Danger => "DANGER",
             Band::Fault => "FAULT",
+            Band::Settling => "SETTLING",
         }
     }
 
     fn of_level(l: u8) -> Band {
-        match l {
-            0 => Band::Ok,
-            1 => Band::Caution,
-            2 => Band::Warning,
-            3 => Band::Danger,
-            _ => Band::Fault,
+        match Level::from_u8(l) {
+            Level::Ok => Band::Ok,
+            Level::Caution => Band::Caution,
+            Level::Warning => Band::Warning,
+            Level::Danger => Band::Danger,
+            Level::Fault => Band::Fault,
+            Level::Settling => Band::Settling,
         }
     }
 }
@@ -236,7 +241,9 @@ impl DisplayState {
     fn style_of(&self, band: Band) -> Style {
         if self.cfg.monochrome {
             return match band {
-                Band::Ok | Band::Waiting => Style::default().add_modifier(Modifier::BOLD),
+                Band::Ok | Band::Waiting | Band::Settling => {
+                    Style::default().add_modifier(Modifier::BOLD)
+                }
                 Band::Fault => {
                     Style::default().add_modifier(Modifier::REVERSED | Modifier::SLOW_BLINK)
                 }
@@ -250,6 +257,7 @@ impl DisplayState {
             Band::Warning => (Color::Rgb(255, 140, 0), Color::Black),
             Band::Danger => (Color::Red, Color::White),
             Band::Fault => (Color::Magenta, Color::White),
+            Band::Settling => (Color::Blue, Color::White),
         };
         Style::default().bg(bg).fg(fg).add_modifier(Modifier::BOLD)
     }
@@ -326,6 +334,11 @@ impl DisplayState {
                     *l = Line::from("/ ".repeat(area.width as usize / 2));
                 }
             }
+        }
+        if band == Band::Settling {
+            lines.push(Line::from(
+                "measuring the slope: not known yet — keep the tractor still",
+            ));
         }
         if self.acknowledged(now_ns) && matches!(band, Band::Caution | Band::Warning) {
             lines.push(Line::from("(alarm acknowledged)"));
@@ -581,6 +594,7 @@ impl DisplayState {
             Band::Warning => '▆',
             Band::Danger => '█',
             Band::Fault => '╳',
+            Band::Settling => '░',
         };
         let mut lines = Vec::new();
         for _ in 0..bars {
@@ -626,9 +640,9 @@ impl DisplayState {
         );
         f.render_widget(
             Paragraph::new(lines).block(
-                Block::default()
-                    .borders(Borders::ALL)
-                    .title(" last 60 s: ▁ OK  ▄ CAUTION  ▆ WARNING  █ DANGER  ╳ FAULT "),
+                Block::default().borders(Borders::ALL).title(
+                    " last 60 s: ▁ OK  ▄ CAUTION  ▆ WARNING  █ DANGER  ╳ FAULT  ░ SETTLING ",
+                ),
             ),
             area,
         );
@@ -641,7 +655,7 @@ fn rank(b: Band) -> u8 {
         Band::Caution => 1,
         Band::Warning => 2,
         Band::Danger => 3,
-        Band::Fault => 4,
+        Band::Fault | Band::Settling => 4,
     }
 }
 

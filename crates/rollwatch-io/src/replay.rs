@@ -9,6 +9,7 @@ use std::io::{self, BufRead};
 use crate::can::candump::{BadRun, LogReader, NotALog, Record};
 use crate::exit::{self, ExitStatus};
 use rollwatch_core::envelope::EnvelopeError;
+use rollwatch_core::monitor::Level;
 use rollwatch_core::pipeline::{Output, Pipeline};
 use rollwatch_core::vehicle::VehicleConfig;
 
@@ -20,47 +21,56 @@ pub struct ReplaySummary {
     pub bad_lines: u64,
     pub statuses: u64,
     pub heartbeats: u64,
-    /// Highest level reached other than FAULT (0..3).
+    /// Highest level reached other than FAULT and SETTLING (0..3).
     pub max_level: u8,
     /// Statuses that were FAULT.
     pub faults: u64,
-    /// Statuses per level, OK … FAULT.
-    pub levels: [u64; 5],
+    /// Statuses per level, OK … SETTLING.
+    pub levels: [u64; 6],
 }
 
 impl ReplaySummary {
     /// "levels: OK 7359, FAULT 1; highest level OK", or, when the monitor was blind
     /// throughout, "every status FAULT (…): no level reached".
     pub fn levels_text(&self) -> String {
-        const NAMES: [&str; 5] = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"];
         let total: u64 = self.levels.iter().sum();
         if total == 0 {
             return "no status".into();
         }
-        if self.levels[4] == total {
+        let (faults, settling) = (
+            self.levels[Level::Fault as usize],
+            self.levels[Level::Settling as usize],
+        );
+        if faults + settling == total {
+            let which = match (faults, settling) {
+                (_, 0) => "FAULT".to_string(),
+                (0, _) => "SETTLING".to_string(),
+                (f, s) => format!("FAULT ({f}) or SETTLING ({s})"),
+            };
             return format!(
-                "every status FAULT ({total}): the monitor was blind throughout, no level reached"
+                "every status {which} ({total}): the monitor was blind throughout, no level reached"
             );
         }
-        let counts: Vec<String> = NAMES
+        let counts: Vec<String> = Level::ALL
             .iter()
             .zip(self.levels)
             .filter(|(_, n)| *n > 0)
-            .map(|(l, n)| format!("{l} {n}"))
+            .map(|(l, n)| format!("{} {n}", l.name()))
             .collect();
         format!(
             "levels: {}; highest level {}",
             counts.join(", "),
-            NAMES[usize::from(self.max_level.min(3))]
+            Level::from_u8(self.max_level.min(3)).name()
         )
     }
 
     fn tally(&mut self, level: u8) {
-        self.levels[usize::from(level.min(4))] += 1;
-        if level >= 4 {
-            self.faults += 1;
-        } else {
-            self.max_level = self.max_level.max(level);
+        let level = Level::from_u8(level);
+        self.levels[level as usize] += 1;
+        match level {
+            Level::Fault => self.faults += 1,
+            Level::Settling => {}
+            l => self.max_level = self.max_level.max(l as u8),
         }
     }
 }

@@ -321,6 +321,8 @@ pub struct Truth {
     pub sigma_eff_deg: f64,
     pub beta1_deg: f64,
     pub level: Level,
+    /// The path's yaw rate (positive left), °/s: when the tractor turns.
+    pub yaw_rate_dps: f64,
 }
 
 /// Why a scenario could not be had.
@@ -706,6 +708,7 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
                 sigma_eff_deg: sigma_eff,
                 beta1_deg: b1_eff.min(b1_ter),
                 level: level_for(&mcfg, ratio, margin, f64::INFINITY),
+                yaw_rate_dps: r_dps,
             });
         }
         let t_ns = t0_ns + (t * 1e9) as i64;

@@ -210,6 +210,26 @@ impl RawConfig {
                 }
             },
         };
+        let tyre_stiffness_tolerance_pct = match self
+            .estimator
+            .as_ref()
+            .and_then(|e| e.tyre_stiffness_tolerance_pct.as_ref())
+        {
+            None => 25.0,
+            Some(v) => {
+                let pct = *v.get_ref();
+                if !(0.0..=200.0).contains(&pct) {
+                    errs.push(locate.at(
+                        v.span(),
+                        "estimator.tyre_stiffness_tolerance_pct",
+                        format!(
+                            "{pct}: must be 0..=200 (%: how much stiffer than [tyres] the tyres may be)"
+                        ),
+                    ));
+                }
+                pct
+            }
+        };
         let daemon = super::daemon::settings(
             self.daemon.as_ref(),
             self.realtime.as_ref(),
@@ -234,6 +254,7 @@ impl RawConfig {
                     .as_ref()
                     .and_then(|e| e.tyre_roll_correction)
                     .unwrap_or(true),
+                tyre_stiffness_tolerance_pct,
                 attitude_filter,
             },
             sensors,

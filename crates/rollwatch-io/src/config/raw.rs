@@ -34,6 +34,7 @@ pub(super) struct RawConfig {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawEstimator {
     pub(super) tyre_roll_correction: Option<bool>,
+    pub(super) tyre_stiffness_tolerance_pct: Option<Spanned<f64>>,
     pub(super) attitude_filter: Option<Spanned<String>>,
 }
 
