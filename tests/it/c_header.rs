@@ -77,6 +77,26 @@ fn the_iceoryx2_sample_is_the_status_under_its_versioned_name() {
         py.contains(STATUS_TYPE_NAME),
         "the Python mirror names the type"
     );
+    assert!(py.contains(&format!("\nSTATUS_VERSION = {STATUS_VERSION}\n")));
+    assert!(header.contains(&format!(
+        "#define ROLLWATCH_STATUS_VERSION {STATUS_VERSION}u"
+    )));
+    // The client rules name the version a client must check, and the type name.
+    let rules = std::fs::read_to_string("docs/daemon.md").unwrap();
+    assert!(
+        rules.contains(&format!("`STATUS_VERSION` ({STATUS_VERSION})")),
+        "docs/daemon.md's trust model names another STATUS_VERSION"
+    );
+    assert!(
+        rules.contains(STATUS_TYPE_NAME),
+        "docs/daemon.md names another type"
+    );
+    for older in 1..STATUS_VERSION {
+        assert!(
+            !rules.contains(&format!("`STATUS_VERSION` ({older})")),
+            "docs/daemon.md still says version {older}"
+        );
+    }
 }
 
 /// Every flag and every level the core publishes is in the C header and the Python mirror
@@ -135,4 +155,28 @@ fn the_header_and_the_mirror_name_every_flag_and_level_with_its_value() {
         py.contains(&format!("LEVELS = [{}]", names.join(", "))),
         "the Python mirror's LEVELS"
     );
+}
+
+/// README's flag table lists every flag with its bit, name and words, in the core's order.
+#[test]
+fn the_readme_lists_every_flag() {
+    let readme = std::fs::read_to_string("README.md").unwrap();
+    let rows: Vec<&str> = readme
+        .lines()
+        .skip_while(|l| !l.starts_with("### Status levels and flags"))
+        .skip(1)
+        .take_while(|l| !l.starts_with('#'))
+        .filter(|l| l.starts_with("| ") && l.contains('`'))
+        .collect();
+    let want: Vec<String> = rollwatch_core::status::FLAGS
+        .iter()
+        .map(|(v, name, words)| format!("| {} | `{name}` | {words} |", v.trailing_zeros()))
+        .collect();
+    assert_eq!(rows.len(), want.len(), "{rows:#?}");
+    for (row, w) in rows.iter().zip(&want) {
+        assert!(
+            row.starts_with(w.as_str()),
+            "README: {row:?}, the core: {w:?}"
+        );
+    }
 }

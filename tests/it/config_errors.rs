@@ -316,7 +316,7 @@ fn the_tyre_roll_correction_is_on_by_default_and_can_be_turned_off() {
     assert!(!off.estimator.tyre_roll_correction);
     // Absent: on.
     let absent = with(
-        "[estimator]\ntyre_roll_correction = true\nattitude_filter = \"mahony\"",
+        "[estimator]\ntyre_roll_correction = true\nattitude_filter = \"mahony\"        # the IMU's filter; \"eskf\": the Kalman filter it was measured against\ntyre_stiffness_tolerance_pct = 25",
         "",
     );
     assert!(
@@ -360,4 +360,40 @@ fn the_attitude_filter_is_one_of_two_and_a_wrong_one_is_located() {
         e.to_string().contains("must be \"mahony\" or \"eskf\""),
         "{e}"
     );
+}
+
+#[test]
+fn the_tyre_stiffness_tolerance_is_25_percent_by_default_and_a_bad_one_is_located() {
+    let cfg = parse(DEFAULT, Path::new("t.toml")).unwrap();
+    assert_eq!(cfg.estimator.tyre_stiffness_tolerance_pct, 25.0);
+    let absent = with("tyre_stiffness_tolerance_pct = 25", "");
+    assert_eq!(
+        parse(&absent, Path::new("t.toml"))
+            .unwrap()
+            .estimator
+            .tyre_stiffness_tolerance_pct,
+        25.0
+    );
+    let ten = with(
+        "tyre_stiffness_tolerance_pct = 25",
+        "tyre_stiffness_tolerance_pct = 10",
+    );
+    let cfg10 = parse(&ten, Path::new("t.toml")).unwrap();
+    assert_eq!(cfg10.estimator.tyre_stiffness_tolerance_pct, 10.0);
+    // Less tolerance, more roll taken out: the roll of stiffer tyres is smaller.
+    let roll = |c: &rollwatch_core::vehicle::VehicleConfig| {
+        rollwatch_core::tyre_roll::TyreRoll::for_envelope(c, 0)
+            .unwrap()
+            .roll_for_load_deg(&nalgebra::Vector3::new(0.0, 3.0, 9.3), 0.0, 0.0)
+            .abs()
+    };
+    assert!(roll(&cfg10) > roll(&cfg), "{} {}", roll(&cfg10), roll(&cfg));
+    let text = with(
+        "tyre_stiffness_tolerance_pct = 25",
+        "tyre_stiffness_tolerance_pct = 300",
+    );
+    let e = error(&text);
+    assert_eq!(e.key, "estimator.tyre_stiffness_tolerance_pct");
+    assert_eq!(e.line, line_of(&text, "tyre_stiffness_tolerance_pct = 300"));
+    assert!(e.to_string().contains("must be 0..=200"), "{e}");
 }

@@ -13,13 +13,7 @@ use rollwatch_display::view::{Alarm, DisplayConfig, DisplayState};
 
 fn status(level: u8, beta: f64, sigma: f64, margin: f64, ttl: f64, flags: u32) -> StabilityStatus {
     let mut a = rollwatch_core::monitor::Monitor::blind_assessment();
-    a.level = match level {
-        0 => rollwatch_core::monitor::Level::Ok,
-        1 => rollwatch_core::monitor::Level::Caution,
-        2 => rollwatch_core::monitor::Level::Warning,
-        3 => rollwatch_core::monitor::Level::Danger,
-        _ => rollwatch_core::monitor::Level::Fault,
-    };
+    a.level = rollwatch_core::monitor::Level::from_u8(level);
     if level < 4 {
         a.beta_deg = beta;
         a.sigma_deg = sigma;
@@ -121,6 +115,19 @@ fn screens_for_each_level_render_and_save_as_png() {
             true,
             "FAULT",
         ),
+        (
+            "settling",
+            status(
+                5,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                rollwatch_core::estimator::flags::ATTITUDE_SETTLING,
+            ),
+            false,
+            "SETTLING",
+        ),
     ] {
         let mut s = DisplayState::new(DisplayConfig::default());
         s.set_envelope(env.clone());
@@ -131,15 +138,20 @@ fn screens_for_each_level_render_and_save_as_png() {
         let now = t0 + 3_000_000_000 + if stale { 2_000_000_000 } else { 0 };
         let buf = screen(&s, now);
         let t = text(&buf);
-        assert!(
-            t.contains(rollwatch_display::view::big_text(want, 200)[0].trim_end()),
-            "{name}:\n{t}"
-        );
+        // Every row of the word in block letters (a letter without a glyph is blank).
+        for row in rollwatch_display::view::big_text(want, 200) {
+            assert!(t.contains(row.trim_end()), "{name}:\n{t}");
+        }
         if name == "fault" {
             assert!(
                 t.contains("NO DATA FROM ROLLWATCHD") && t.contains("CAN BUS DOWN"),
                 "{t}"
             );
+        } else if name == "settling" {
+            // Not known yet, in words; no value, never OK.
+            assert!(t.contains("measuring the slope: not known yet"), "{t}");
+            assert!(!t.contains(rollwatch_display::view::big_text("OK", 200)[0].trim_end()));
+            assert!(t.contains("slope            — °"), "{t}");
         } else {
             assert!(t.contains("margin to lift"), "{t}");
         }

@@ -683,12 +683,17 @@ pub fn big_text(word: &str, width: usize) -> Vec<String> {
             'N' => ["#   #", "##  #", "# # #", "#  ##", "#   #"],
             'O' => [" ### ", "#   #", "#   #", "#   #", " ### "],
             'R' => ["#### ", "#   #", "#### ", "#  # ", "#   #"],
+            'S' => [" ####", "#    ", " ### ", "    #", "#### "],
             'T' => ["#####", "  #  ", "  #  ", "  #  ", "  #  "],
             'U' => ["#   #", "#   #", "#   #", "#   #", " ### "],
             'W' => ["#   #", "#   #", "# # #", "## ##", "#   #"],
             _ => ["     ", "     ", "     ", "     ", "     "],
         }
     }
+    debug_assert!(
+        word.chars().all(|c| c == ' ' || glyph(c) != glyph('?')),
+        "no glyph for a letter of {word:?}"
+    );
     let needed = word.chars().count() * 6;
     if needed > width || word.contains(' ') {
         return vec![word.to_string()];
