@@ -30,6 +30,7 @@ mod fuzz_inputs;
 mod heartbeats;
 mod implement_state;
 mod integrity;
+mod integrity_second_pass;
 mod model_c;
 mod monitor;
 mod paper_numbers;

@@ -109,9 +109,10 @@ pub(crate) enum Command {
         /// How long to wait for the daemon, seconds.
         #[arg(long, default_value_t = 5.0)]
         wait: f64,
-        /// A status older than this (ms, on the monotonic clock) is not believed: a FAULT
-        /// line "no data from rollwatchd" instead, repeated every second while it lasts.
-        #[arg(long, default_value_t = 1000)]
+        /// A status older than this (ms, on the monotonic clock, 100–10000) is not
+        /// believed: a FAULT line "no data from rollwatchd" instead, repeated every second
+        /// while it lasts.
+        #[arg(long, default_value_t = 1000, value_parser = rollwatch_ipc::guard::parse_stale_ms)]
         stale_ms: u64,
     },
     /// List or switch rollwatchd's active implement.

@@ -28,9 +28,9 @@ struct Args {
     /// Print the current status and exit.
     #[arg(long)]
     once: bool,
-    /// A status older than this (ms, on the monotonic clock): the daemon is quiet, show
-    /// FAULT.
-    #[arg(long, default_value_t = 1000)]
+    /// A status older than this (ms, on the monotonic clock, 100–10000): the daemon is
+    /// quiet, show FAULT.
+    #[arg(long, default_value_t = 1000, value_parser = rollwatch_ipc::guard::parse_stale_ms)]
     stale_ms: u64,
     /// Run this (sh -c) on entering WARNING or DANGER, besides the terminal bell.
     #[arg(long)]

@@ -64,7 +64,7 @@ pub fn run(
         .create::<ipc::Service>()
         .map_err(|e| ServiceError::Ipc(format!("iceoryx2 node: {e:?}")))?;
     let mut state = DisplayState::new(DisplayConfig {
-        stale_ns: args.stale_ms as i64 * 1_000_000,
+        stale_ns: i64::try_from(args.stale_ms.saturating_mul(1_000_000)).unwrap_or(i64::MAX),
         monochrome: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
         ..DisplayConfig::default()
     });

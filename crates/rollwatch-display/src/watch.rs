@@ -152,7 +152,7 @@ pub fn run_until(
             return Ok(());
         }
     };
-    let mut guard = Guard::new(stale_ms as i64 * 1_000_000);
+    let mut guard = Guard::with_stale_ms(stale_ms);
     guard.connected(status.static_config().max_publishers());
     let sub = status
         .subscriber_builder()

@@ -23,6 +23,22 @@ use crate::status::{STATUS_VERSION, StabilityStatus};
 /// is never negative; this allows for nothing but the two reads' granularity.
 pub const FUTURE_TOLERANCE_NS: i64 = 1_000_000;
 
+/// The stale limits a client may be given, ms: below 100 ms a healthy daemon's heartbeat
+/// (50–100 ms) would read as a fault; above 10 s a stopped daemon would be shown as
+/// fresh for longer than anyone would drive on it.
+pub const STALE_MS_RANGE: core::ops::RangeInclusive<u64> = 100..=10_000;
+
+/// `--stale-ms`: a whole number of ms within [`STALE_MS_RANGE`], or why not.
+pub fn parse_stale_ms(s: &str) -> Result<u64, String> {
+    let (lo, hi) = (STALE_MS_RANGE.start(), STALE_MS_RANGE.end());
+    match s.trim().parse::<u64>() {
+        Ok(v) if STALE_MS_RANGE.contains(&v) => Ok(v),
+        _ => Err(format!(
+            "{s:?}: the stale limit must be {lo} to {hi} ms (a whole number)"
+        )),
+    }
+}
+
 /// Why a client does not believe what it last received (or has nothing to believe).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Distrust {
@@ -91,6 +107,15 @@ pub struct Guard {
 }
 
 impl Guard {
+    /// A guard with a stale limit in ms (saturating: any u64 is safe).
+    pub fn with_stale_ms(stale_ms: u64) -> Guard {
+        let ns = i64::try_from(stale_ms)
+            .ok()
+            .and_then(|ms| ms.checked_mul(1_000_000))
+            .unwrap_or(i64::MAX);
+        Guard::new(ns)
+    }
+
     pub fn new(stale_ns: i64) -> Guard {
         Guard {
             stale_ns,
