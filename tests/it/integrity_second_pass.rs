@@ -23,8 +23,18 @@ fn text(o: &std::process::Output) -> String {
 fn survives_an_absurd_stale_limit_refused_with_the_range() {
     let d = rig::test_dir("stale-ms");
     let cfg = rig::config(&d, &rig::prefix("stalems"), "", "");
-    for bad in ["9000000000000", "18446744073709551615", "0", "99", "10001", "1.5"] {
-        for bin in [env!("CARGO_BIN_EXE_rollwatch"), env!("CARGO_BIN_EXE_rollwatch-display")] {
+    for bad in [
+        "9000000000000",
+        "18446744073709551615",
+        "0",
+        "99",
+        "10001",
+        "1.5",
+    ] {
+        for bin in [
+            env!("CARGO_BIN_EXE_rollwatch"),
+            env!("CARGO_BIN_EXE_rollwatch-display"),
+        ] {
             let mut c = Command::new(bin);
             if bin.ends_with("/rollwatch") {
                 c.args(["watch", "--wait", "0"]);
@@ -45,8 +55,170 @@ fn survives_an_absurd_stale_limit_refused_with_the_range() {
     // The bounds themselves are taken, and the guard's arithmetic holds at the top.
     let g = rollwatch_ipc::guard::Guard::with_stale_ms(10_000);
     assert!(g.judge(i64::MAX).is_err());
-    let o = rig::rollwatch(&cfg, &["watch", "--once", "--wait", "0", "--stale-ms", "100"])
-        .output()
-        .unwrap();
+    let o = rig::rollwatch(
+        &cfg,
+        &["watch", "--once", "--wait", "0", "--stale-ms", "100"],
+    )
+    .output()
+    .unwrap();
     assert_ne!(o.status.code(), Some(2), "{}", text(&o));
+}
+
+/// The child's output once it exits, or after `limit` (then SIGTERM, and SIGKILL a
+/// second later): a test of a hang fails instead of hanging.
+fn wait_at_most(
+    mut child: std::process::Child,
+    limit: std::time::Duration,
+) -> std::process::Output {
+    let end = std::time::Instant::now() + limit;
+    while std::time::Instant::now() < end {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    let _ = child.kill();
+    child.wait_with_output().unwrap()
+}
+
+/// `count` SSI2 lines at 100 Hz from `t0_s` (β 12°, σ 90°).
+fn ssi2_lines(t0_s: f64, count: usize) -> String {
+    (0..count)
+        .map(|i| common::ssi2_line(t0_s + i as f64 * 0.01, 12.0, 90.0))
+        .collect()
+}
+
+/// Finding 5: `candump -L can0 | rollwatchd --source log:-` (the docs' example, speed 1 by
+/// default) waited an hour when the stamps jumped +1 h: OK, then FAULT to the end. Now
+/// standard input is paced by arrival (speed 0 unless told otherwise): the frames that
+/// come are used as they come, whatever their stamps say.
+#[test]
+fn survives_stamps_on_stdin_that_jump_an_hour_ahead_paced_by_arrival() {
+    use std::io::Write;
+    let d = rig::test_dir("stdin-jump");
+    let prefix = rig::prefix("stdinjump");
+    let cfg = rig::config(&d, &prefix, "", "");
+    let node = common::iox::node(&prefix);
+    let mut child = rig::rollwatchd(&cfg, &["--source", "log:-"])
+        .stdin(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let dmn = common::iox::Daemon::new(child);
+    let sub = common::iox::status_subscriber(&node);
+    // 3 s in real time, a line every 10 ms; after 1 s the stamps jump +1 h.
+    let start = std::time::Instant::now();
+    let t0 = rig::now_s();
+    let mut late = vec![];
+    for i in 0..300 {
+        let t = t0 + i as f64 * 0.01 + if i >= 100 { 3600.0 } else { 0.0 };
+        stdin
+            .write_all(common::ssi2_line(t, 12.0, 90.0).as_bytes())
+            .unwrap();
+        stdin.flush().unwrap();
+        let due = start + std::time::Duration::from_millis(10 * (i + 1));
+        std::thread::sleep(due.saturating_duration_since(std::time::Instant::now()));
+        while let Some(s) = sub.receive().unwrap() {
+            if i >= 150 {
+                late.push(s.0.level);
+            }
+        }
+    }
+    drop(stdin);
+    let out = dmn.stop();
+    drop((sub, node));
+    common::iox::remove_shm(&prefix);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        late.len() > 50,
+        "{} statuses after the jump: {err}",
+        late.len()
+    );
+    let faults = late.iter().filter(|l| **l == 4).count();
+    assert_eq!(faults, 0, "{faults} of {} FAULT after the jump", late.len());
+}
+
+/// Finding 5, a file: a paced log (`--speed 1`) whose stamps jump an hour ahead, or with
+/// one line stamped in 2100, is re-anchored at the jump (said, with its line) instead of
+/// waiting for it; a jump back is re-anchored too (not a flood).
+#[test]
+fn survives_a_paced_log_with_a_jump_in_its_stamps_re_anchored_not_waited_for() {
+    let d = rig::test_dir("file-jump");
+    let prefix = rig::prefix("filejump");
+    let cfg = rig::config(&d, &prefix, "", "");
+    let t0 = 1_700_000_000.0;
+    let log = format!(
+        "{}{}{}{}",
+        ssi2_lines(t0, 100),
+        ssi2_lines(t0 + 3601.0, 100),
+        common::ssi2_line(4_102_444_800.0, 12.0, 90.0),
+        ssi2_lines(t0 + 3602.0, 100),
+    ) + &ssi2_lines(t0 + 10.0, 100);
+    let path = d.join("jump.log");
+    std::fs::write(&path, log).unwrap();
+    let started = std::time::Instant::now();
+    let child = rig::rollwatchd(
+        &cfg,
+        &[
+            "--source",
+            &format!("log:{}", path.display()),
+            "--speed",
+            "1",
+            "--exit-at-end",
+        ],
+    )
+    .spawn()
+    .unwrap();
+    let out = wait_at_most(child, std::time::Duration::from_secs(20));
+    let took = started.elapsed();
+    common::iox::remove_shm(&prefix);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    // 4 s of frames (and a start-up): not an hour.
+    assert!(
+        took < std::time::Duration::from_secs(15),
+        "took {took:?}: {err}"
+    );
+    assert!(err.contains("pacing from there"), "{err}");
+    assert!(
+        err.contains("line 101") && err.contains("line 201"),
+        "{err}"
+    );
+}
+
+/// Finding 8: every bad line of a log was warned about on its own (551 warnings for 551
+/// lines). Now the first few are, then a count at most every few seconds and at the end;
+/// the counter has them all.
+#[test]
+fn survives_a_log_full_of_bad_lines_warned_with_a_count() {
+    let d = rig::test_dir("bad-lines");
+    let prefix = rig::prefix("badlines");
+    let cfg = rig::config(&d, &prefix, "", "");
+    let mut log = String::new();
+    for k in 0..551 {
+        log += &common::ssi2_line(1_700_000_000.0 + k as f64 * 0.01, 12.0, 90.0);
+        log += "(1700000000.0) can0 not-a-frame\n";
+    }
+    let path = d.join("bad.log");
+    std::fs::write(&path, log).unwrap();
+    let out = rig::rollwatchd(
+        &cfg,
+        &[
+            "--source",
+            &format!("log:{}", path.display()),
+            "--speed",
+            "0",
+            "--exit-at-end",
+        ],
+    )
+    .output()
+    .unwrap();
+    common::iox::remove_shm(&prefix);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let warnings = err.lines().filter(|l| l.contains("skipped")).count();
+    assert!(warnings <= 8, "{warnings} warnings:\n{err}");
+    assert!(err.contains("551 bad lines"), "{err}");
 }

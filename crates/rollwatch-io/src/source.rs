@@ -68,10 +68,13 @@ pub const MAX_SPEED: f64 = 1e6;
 
 impl SourceSpec {
     /// `--source`'s text: `can:IFACE` or `log:FILE` (`-`: standard input), a log with
-    /// the replay options given beside it.
+    /// the replay options given beside it. Without a speed a file plays at its recorded
+    /// timing (1) and standard input by arrival (0): its frames come when they come, and
+    /// pacing them by their stamps would wait for whatever a stamp says (an hour, when
+    /// the sender's clock is stepped).
     pub fn parse(
         text: &str,
-        speed: f64,
+        speed: Option<f64>,
         looping: bool,
         stamp_now: bool,
     ) -> Result<SourceSpec, SourceError> {
@@ -79,7 +82,7 @@ impl SourceSpec {
             Some(("can", iface)) if !iface.is_empty() => Ok(SourceSpec::Can(iface.to_string())),
             Some(("log", path)) if !path.is_empty() => Ok(SourceSpec::Log {
                 path: PathBuf::from(path),
-                speed,
+                speed: speed.unwrap_or(if path == "-" { 0.0 } else { 1.0 }),
                 looping,
                 stamp_now,
             }),
@@ -245,6 +248,86 @@ impl BufRead for PollingStdin {
     }
 }
 
+/// A paced log whose next frame is due further than this from now, ahead or behind, is
+/// re-anchored at that frame: its stamps jumped (a stepped clock, a line stamped in
+/// another year), and waiting for the stamp — or racing through every frame stamped
+/// before it — would be what no tractor did.
+pub const REANCHOR_NS: i64 = 5_000_000_000;
+
+/// Warnings that could come once a line: the first few each, then a count at most every
+/// `every` and at the end (`finish`), so a log of bad lines is a handful of lines in the
+/// journal and not one per line. What is dropped is still counted where it is counted.
+#[derive(Debug)]
+pub struct WarnLimiter {
+    what: &'static str,
+    each: u64,
+    every: Duration,
+    total: u64,
+    /// Held back since the last summary: (count, first line, last line).
+    held: Option<(u64, usize, usize)>,
+    last_summary: Option<Instant>,
+}
+
+impl WarnLimiter {
+    /// `what`: a plural noun ("bad lines").
+    pub fn new(what: &'static str, each: u64, every: Duration) -> WarnLimiter {
+        WarnLimiter {
+            what,
+            each,
+            every,
+            total: 0,
+            held: None,
+            last_summary: None,
+        }
+    }
+
+    /// One more at `line`; `warn` says it when it is among the first few.
+    pub fn note(&mut self, line: usize, warn: impl FnOnce()) {
+        self.total += 1;
+        if self.total <= self.each {
+            warn();
+            if self.total == self.each {
+                tracing::warn!(
+                    "more {} will be counted, and said at most every {} s",
+                    self.what,
+                    self.every.as_secs()
+                );
+            }
+            return;
+        }
+        let h = self.held.get_or_insert((0, line, line));
+        h.0 += 1;
+        h.2 = line;
+        if self.last_summary.is_none_or(|t| t.elapsed() >= self.every) {
+            self.summarise();
+        }
+    }
+
+    fn summarise(&mut self) {
+        if let Some((n, first, last)) = self.held.take() {
+            tracing::warn!(
+                "{n} more {} skipped (lines {first}–{last}); {} in all",
+                self.what,
+                self.total
+            );
+            self.last_summary = Some(Instant::now());
+        }
+    }
+
+    /// At the end: what is still held, and the total.
+    pub fn finish(&mut self) {
+        self.summarise();
+        if self.total > 0 {
+            tracing::warn!(
+                "{} {} in the log, skipped and counted",
+                self.total,
+                self.what
+            );
+            self.total = 0;
+        }
+    }
+}
+
 /// A candump log played with its recorded timing.
 pub struct LogSource {
     reader: LogReader<Box<dyn BufRead>>,
@@ -271,6 +354,8 @@ pub struct LogSource {
     filters: Vec<(u32, u32)>,
     done: bool,
     bad_lines: u64,
+    bad_line_warnings: WarnLimiter,
+    jump_warnings: WarnLimiter,
 }
 
 impl LogSource {
@@ -326,6 +411,8 @@ impl LogSource {
                     }
                     None => {
                         self.done = true;
+                        self.bad_line_warnings.finish();
+                        self.jump_warnings.finish();
                         break;
                     }
                     Some(Err(e)) if e.kind() == std::io::ErrorKind::TimedOut => {
@@ -339,7 +426,9 @@ impl LogSource {
                     }
                     Some(Ok(Err(e))) => {
                         self.bad_lines += 1;
-                        tracing::warn!(line = e.line, reason = e.reason, "log line skipped");
+                        self.bad_line_warnings.note(e.line, || {
+                            tracing::warn!(line = e.line, reason = e.reason, "log line skipped");
+                        });
                     }
                     Some(Ok(Ok(Record::Frame(LogFrame { mut frame, .. })))) => {
                         if self.offset_ns == 0 {
@@ -357,8 +446,24 @@ impl LogSource {
         let Some(f) = self.pending else {
             return Event::End;
         };
-        let (t0, w0) = *self.start.get_or_insert((f.t_ns, Instant::now()));
+        let (mut t0, mut w0) = *self.start.get_or_insert((f.t_ns, Instant::now()));
         if self.speed > 0.0 && !self.filtered_out(&f) {
+            // Where the pacing has this frame against now, ns (positive: ahead).
+            let ahead_ns = ((f.t_ns - t0) as f64 / self.speed) as i64
+                - w0.elapsed().as_nanos().min(i64::MAX as u128) as i64;
+            if ahead_ns.abs() > REANCHOR_NS {
+                let line = self.reader.line_no();
+                self.jump_warnings.note(line, || {
+                    tracing::warn!(
+                        line,
+                        jump_s = ahead_ns as f64 * 1e-9,
+                        "the log's stamps jump at line {line}: {:+.1} s from where the pacing                          had them; pacing from there",
+                        ahead_ns as f64 * 1e-9
+                    );
+                });
+                (t0, w0) = (f.t_ns, Instant::now());
+                self.start = Some((t0, w0));
+            }
             let due =
                 w0 + Duration::from_secs_f64(((f.t_ns - t0).max(0) as f64 * 1e-9) / self.speed);
             let now = Instant::now();
@@ -501,6 +606,8 @@ pub fn open(
                 filters,
                 done: false,
                 bad_lines: 0,
+                bad_line_warnings: WarnLimiter::new("bad lines", 5, Duration::from_secs(10)),
+                jump_warnings: WarnLimiter::new("jumps in the stamps", 5, Duration::from_secs(10)),
             })
         }
     })

@@ -24,8 +24,10 @@ struct Args {
     #[arg(long)]
     source: Option<String>,
     /// Replay speed for a log source (1 = recorded timing, 0 = as fast as possible).
-    #[arg(long, default_value_t = 1.0)]
-    speed: f64,
+    /// Default: 1 for a file, 0 for `log:-` (standard input is paced by its arrival:
+    /// `candump -L can0 | rollwatchd --source log:-` uses each frame as it comes).
+    #[arg(long)]
+    speed: Option<f64>,
     /// Record every frame received, with its receive time, to this candump log.
     #[arg(long)]
     record: Option<PathBuf>,
