@@ -222,3 +222,125 @@ fn survives_a_log_full_of_bad_lines_warned_with_a_count() {
     assert!(warnings <= 8, "{warnings} warnings:\n{err}");
     assert!(err.contains("551 bad lines"), "{err}");
 }
+
+/// rollwatchd over `log` (speed 0, to the end) recording to `record`; its output.
+fn record_run(
+    cfg: &std::path::Path,
+    log: &std::path::Path,
+    record: &std::path::Path,
+) -> std::process::Output {
+    let child = rig::rollwatchd(
+        cfg,
+        &[
+            "--source",
+            &format!("log:{}", log.display()),
+            "--speed",
+            "0",
+            "--exit-at-end",
+            "--record",
+            &record.display().to_string(),
+        ],
+    )
+    .spawn()
+    .unwrap();
+    wait_at_most(child, std::time::Duration::from_secs(30))
+}
+
+/// Finding 4: `--record` followed a symlink planted at its path (a root daemon overwrote
+/// the link's target) and truncated an existing recording at a restart (1141 lines cut to
+/// 268). Now a symlink is refused, naming it, its target untouched; a second run appends.
+#[test]
+fn survives_a_symlink_at_the_record_path_and_a_restart_that_keeps_the_recording() {
+    let d = rig::test_dir("record-link");
+    let prefix = rig::prefix("reclink");
+    let cfg = rig::config(&d, &prefix, "", "");
+    let log = d.join("drive.log");
+    std::fs::write(&log, ssi2_lines(1_700_000_000.0, 300)).unwrap();
+    // The planted link: its target is something the daemon's user may write.
+    let target = d.join("precious");
+    std::fs::write(&target, "do not touch\n").unwrap();
+    let link = d.join("rec-link.log");
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    let out = record_run(&cfg, &log, &link);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "a symlink was followed: {err}");
+    assert!(
+        err.contains("symbolic link") && err.contains("rec-link.log"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read_to_string(&target).unwrap(), "do not touch\n");
+    // Two runs on one path: the second appends, nothing of the first is cut.
+    let rec = d.join("rec.log");
+    for run in 1..=2 {
+        let out = record_run(&cfg, &log, &rec);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let lines = std::fs::read_to_string(&rec).unwrap().lines().count();
+        assert_eq!(lines, 300 * run, "after run {run}");
+    }
+    common::iox::remove_shm(&prefix);
+}
+
+/// Finding 4, a full disk: the recording ended in half a line while the count said
+/// "8000 of 8000 frames could not be written" although 1310 were. Now the file holds
+/// whole lines only, and the frames said lost are exactly those not in it.
+#[test]
+fn survives_a_full_disk_under_the_recording_whole_lines_and_a_true_count() {
+    let d = rig::test_dir("record-full");
+    let prefix = rig::prefix("recfull");
+    let cfg = rig::config(&d, &prefix, "", "");
+    let log = d.join("drive.log");
+    let total = 8000;
+    std::fs::write(&log, ssi2_lines(1_700_000_000.0, total)).unwrap();
+    let mnt = d.join("small");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let rec = mnt.join("rec.log");
+    // The recording is copied out of the namespace before its tmpfs goes away.
+    let script = format!(
+        "mount -t tmpfs -o size=64k tmpfs '{m}' || exit 99; '{bin}' --config '{cfg}' \
+         --source 'log:{log}' --speed 0 --exit-at-end --record '{rec}'; rc=$?; \
+         cp '{rec}' '{d}/copied.log'; exit $rc",
+        m = mnt.display(),
+        bin = env!("CARGO_BIN_EXE_rollwatchd"),
+        cfg = cfg.display(),
+        log = log.display(),
+        rec = rec.display(),
+        d = d.display()
+    );
+    let child = Command::new("unshare")
+        .args(["--mount", "sh", "-c", &script])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = wait_at_most(child, std::time::Duration::from_secs(60));
+    common::iox::remove_shm(&prefix);
+    let err = String::from_utf8_lossy(&out.stderr);
+    if out.status.code() == Some(99) {
+        assert!(
+            std::env::var("CI").is_err(),
+            "a mount namespace is needed in CI: {err}"
+        );
+        eprintln!("SKIPPED: no mount namespace here");
+        return;
+    }
+    assert_eq!(out.status.code(), Some(74), "{err}");
+    let copied = std::fs::read_to_string(d.join("copied.log")).unwrap();
+    assert!(copied.ends_with('\n'), "a half line at the end");
+    let written = copied.lines().count();
+    assert!(written > 100 && written < total, "{written} lines");
+    for l in copied.lines() {
+        assert!(
+            matches!(
+                rollwatch_io::can::candump::parse_line(l),
+                Ok(rollwatch_io::can::candump::Record::Frame(_))
+            ),
+            "not a whole line: {l:?}"
+        );
+    }
+    let want = format!("{} of {total} frames could not be written", total - written);
+    assert!(err.contains(&want), "want {want:?}: {err}");
+}

@@ -13,7 +13,11 @@ pub use rollwatch_io::source::FrameSource;
 /// The black box (`--record`): every frame received, with its receive time, as a candump
 /// log. Buffered and written off the frame path (at most every 200 ms or 4 kB); a write
 /// that fails is warned about (at most once a minute) and its frames counted as lost,
-/// never dropped in silence.
+/// never dropped in silence. The file is opened to append, never truncated (a restart
+/// on the same path adds to it), and never through a symbolic link (one planted at the
+/// path would make the daemon write wherever it points). A write cut short by a full
+/// disk is taken back to its last whole line: the file holds whole frames only, and the
+/// frames counted lost are exactly those not in it.
 pub(crate) struct Recorder {
     file: std::fs::File,
     path: PathBuf,
@@ -32,9 +36,22 @@ impl Recorder {
     const FLUSH_EVERY: Duration = Duration::from_millis(200);
 
     pub(crate) fn create(path: &Path, iface: IfaceName) -> Result<Recorder, DaemonError> {
-        let file = std::fs::File::create(path).map_err(|e| {
-            DaemonError::Failed(format!("--record {}: cannot create: {e}", path.display()))
-        })?;
+        use std::os::unix::fs::OpenOptionsExt;
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .mode(0o640)
+            .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+            .open(path)
+            .map_err(|e| {
+                let why = if e.raw_os_error() == Some(libc::ELOOP) {
+                    "it is a symbolic link: refused (the recording is written only to a file                      of that name, never where a link points)"
+                        .to_string()
+                } else {
+                    format!("cannot open: {e}")
+                };
+                DaemonError::Failed(format!("--record {}: {why}", path.display()))
+            })?;
         Ok(Recorder {
             file,
             path: path.to_path_buf(),
@@ -69,28 +86,55 @@ impl Recorder {
         {
             return;
         }
-        match self.file.write_all(&self.buf) {
-            Ok(()) => self.recorded += self.frames_in_buf,
-            Err(e) => {
-                self.lost += self.frames_in_buf;
-                self.last_error = Some(e.to_string());
-                if self
-                    .warned
-                    .is_none_or(|w| w.elapsed() >= Duration::from_secs(60))
-                {
-                    tracing::warn!(
-                        file = %self.path.display(),
-                        error = %e,
-                        lost_frames = self.lost,
-                        "the recording cannot be written: frames are lost"
-                    );
-                    self.warned = Some(Instant::now());
+        let (written, error) = self.write_buffer();
+        // Frames are lines: those whose newline got out are recorded.
+        let whole = self.buf[..written]
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |i| i + 1);
+        let done = self.buf[..whole].iter().filter(|&&b| b == b'\n').count() as u64;
+        self.recorded += done;
+        if let Some(e) = error {
+            if whole < written {
+                // Take the half line back (a device without a length has none to cut).
+                if let Ok(len) = self.file.metadata().map(|m| m.len()) {
+                    let _ = self
+                        .file
+                        .set_len(len.saturating_sub((written - whole) as u64));
                 }
+            }
+            self.lost += self.frames_in_buf - done;
+            self.last_error = Some(e.to_string());
+            if self
+                .warned
+                .is_none_or(|w| w.elapsed() >= Duration::from_secs(60))
+            {
+                tracing::warn!(
+                    file = %self.path.display(),
+                    error = %e,
+                    lost_frames = self.lost,
+                    "the recording cannot be written: frames are lost"
+                );
+                self.warned = Some(Instant::now());
             }
         }
         self.buf.clear();
         self.frames_in_buf = 0;
         self.since = Instant::now();
+    }
+
+    /// Writes the buffer: how much got out, and the error that stopped it.
+    fn write_buffer(&mut self) -> (usize, Option<std::io::Error>) {
+        let mut written = 0;
+        while written < self.buf.len() {
+            match self.file.write(&self.buf[written..]) {
+                Ok(0) => return (written, Some(std::io::ErrorKind::WriteZero.into())),
+                Ok(n) => written += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return (written, Some(e)),
+            }
+        }
+        (written, None)
     }
 
     /// Flushes, syncs, and says what was lost.
