@@ -89,7 +89,7 @@ typedef struct rollwatch_stability_status {
     uint32_t flags;
     uint32_t data_age_ms;   /* UINT32_MAX: no data */
     uint32_t unsafe_sectors[3]; /* bit k: turning k*5 deg clockwise is WARNING or worse */
-    uint32_t _pad1;
+    uint32_t implement_id;  /* v5: first 4 bytes (LE) of SHA-256 of the implement's name ("none": bare) */
     double hitch_pct;       /* 0 lowered .. 100 raised; NaN unknown (v3) */
     double fill_pct;        /* 0 empty .. 100 full; NaN unknown or no payload (v3) */
     double tyre_roll_deg;   /* body roll on the tyres taken out of the slope, right side down +; NaN not corrected (v4) */

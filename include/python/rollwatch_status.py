@@ -81,7 +81,7 @@ class StabilityStatus(ctypes.Structure):
         ("flags", ctypes.c_uint32),
         ("data_age_ms", ctypes.c_uint32),
         ("unsafe_sectors", ctypes.c_uint32 * 3),
-        ("_pad1", ctypes.c_uint32),
+        ("implement_id", ctypes.c_uint32),
         ("hitch_pct", ctypes.c_double),
         ("fill_pct", ctypes.c_double),
         ("tyre_roll_deg", ctypes.c_double),

@@ -362,9 +362,12 @@ fn the_chart_puts_left_uphill_on_the_left_and_names_the_sides() {
 fn the_implement_is_named_from_the_configuration_without_the_envelope() {
     let mut s = DisplayState::new(DisplayConfig::default());
     s.set_implement_names(vec!["none".into(), "sprayer".into()]);
-    Daemon::default().feed(&mut s, status(0, 6.0, 90.0, 27.0, f64::NAN, 0), 0);
+    let mut st = status(0, 6.0, 90.0, 27.0, f64::NAN, 0);
+    st.implement_id = rollwatch_core::status::implement_id(Some("sprayer"));
+    Daemon::default().feed(&mut s, st, 0);
     let txt = screen_of(&s, 100, 32, 0);
     assert!(txt.contains("sprayer / B") && !txt.contains("#1"), "{txt}");
+    assert!(!txt.contains("NOT IN THIS CONFIGURATION"), "{txt}");
     assert!(txt.contains("not closing"), "{txt}");
 }
 
@@ -394,6 +397,7 @@ fn the_display_shows_the_implement_state_and_draws_its_envelope() {
     let t0 = 1_700_000_000_000_000_000i64;
     let mut st = status(1, 18.0, -90.0, 7.0, f64::NAN, 0);
     st.implement = 2;
+    st.implement_id = rollwatch_core::status::implement_id(Some("mounted-sprayer"));
     st.hitch_pct = 40.0;
     st.fill_pct = 80.0;
     d.feed(&mut s, st, t0);
@@ -408,4 +412,48 @@ fn the_display_shows_the_implement_state_and_draws_its_envelope() {
     let out = text(&screen(&s, t0 + 100_000_000));
     assert!(out.contains("hitch ? · fill 80 %"), "{out}");
     assert!(out.contains("HITCH UNKNOWN"), "{out}");
+}
+
+/// Issue #26, finding 7: the display named the implement by its index in its own
+/// configuration — started with an old configuration and then the daemon with one that
+/// adds an implement first, it said "sprayer / B" while the daemon had
+/// "front-loader-1t". It shows the name the daemon publishes (the envelope blob names
+/// it; the status's `implement_id` says which it is), and a configuration that disagrees
+/// with the daemon's is said, never silently believed.
+#[test]
+fn the_display_names_the_daemons_implement_and_says_when_its_configuration_differs() {
+    use rollwatch_core::status::implement_id;
+    let mut s = DisplayState::new(DisplayConfig::default());
+    // The display's (old) configuration.
+    s.set_implement_names(vec!["none".into(), "sprayer".into()]);
+    // The daemon's: front-loader-1t first, the sprayer second; it is on the loader.
+    let mut st = status(0, 6.0, 90.0, 27.0, f64::NAN, 0);
+    st.implement = 1;
+    st.implement_id = implement_id(Some("front-loader-1t"));
+    Daemon::default().feed(&mut s, st, 0);
+    let txt = screen_of(&s, 100, 32, 0);
+    assert!(!txt.contains("sprayer / B"), "{txt}");
+    assert!(txt.contains("IMPLEMENT NOT IN THIS CONFIGURATION"), "{txt}");
+    // Its envelope blob names it: the name is shown, and the difference still said.
+    let cfg = common::paper_config();
+    let mut env = Envelope::generate(
+        &cfg,
+        &EnvelopeRequest {
+            step_deg: 5.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    env.meta.implement = Some("front-loader-1t".into());
+    s.set_envelope(env);
+    let txt = screen_of(&s, 100, 32, 0);
+    assert!(txt.contains("front-loader-1t / B"), "{txt}");
+    assert!(txt.contains("IMPLEMENT NOT IN THIS CONFIGURATION"), "{txt}");
+    // The same implement known to both: no note.
+    let mut s = DisplayState::new(DisplayConfig::default());
+    s.set_implement_names(vec!["none".into(), "front-loader-1t".into()]);
+    Daemon::default().feed(&mut s, st, 0);
+    let txt = screen_of(&s, 100, 32, 0);
+    assert!(txt.contains("front-loader-1t / B"), "{txt}");
+    assert!(!txt.contains("NOT IN THIS CONFIGURATION"), "{txt}");
 }

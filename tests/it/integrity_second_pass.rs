@@ -344,3 +344,80 @@ fn survives_a_full_disk_under_the_recording_whole_lines_and_a_true_count() {
     let want = format!("{} of {total} frames could not be written", total - written);
     assert!(err.contains(&want), "want {want:?}: {err}");
 }
+
+/// The default configuration (with its sprayer) and `n` more rigid implements `imp1` …
+/// `impN` (light, behind the rear axle), the last one active.
+fn many_implements(d: &std::path::Path, prefix: &str, n: usize) -> std::path::PathBuf {
+    let mut extra = String::new();
+    for k in 1..=n {
+        extra += &format!(
+            "[[implement]]\nname = \"imp{k}\"\nmass_kg = 50.0\ncg_x_from_rear_axle_m = -0.5\ncg_y_m = 0.0\ncg_height_m = 0.5\n"
+        );
+    }
+    let cfg = rig::Config::new(d, prefix)
+        .active_implement(&format!("imp{n}"))
+        .write();
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&cfg, format!("{text}\n{extra}")).unwrap();
+    cfg
+}
+
+/// Finding 7: 301 implements started (302 envelopes, 5 s), implement 259 was published as
+/// 3 (a u8) and `rollwatch status` said "?". Now at most 32, refused with the limit;
+/// within it every implement is listed and the active one named.
+#[test]
+fn survives_too_many_implements_refused_and_every_one_within_the_limit_named() {
+    let d = rig::test_dir("many-imps");
+    let prefix = rig::prefix("manyimps");
+    let cfg = many_implements(&d, &prefix, 300);
+    for bin in [
+        Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+            .arg("--config")
+            .arg(&cfg)
+            .output(),
+        rig::rollwatch(&cfg, &["check-config"]).output(),
+    ] {
+        let o = bin.unwrap();
+        let t = text(&o);
+        assert_eq!(o.status.code(), Some(78), "{t}");
+        assert!(t.contains("301 implements: at most 32"), "{t}");
+    }
+    // 20: the daemon runs on the last; `rollwatch status` and `implement list` name it.
+    let d = rig::test_dir("twenty-imps");
+    let cfg = many_implements(&d, &prefix, 20);
+    let log = rig::steady_log(&d, "steady.log", 10.0, 90.0, 30.0);
+    let dmn = common::iox::Daemon::new(
+        rig::rollwatchd(&cfg, &["--source", &format!("log:{}", log.display())])
+            .spawn()
+            .unwrap(),
+    );
+    let node = common::iox::node(&prefix);
+    let sub = common::iox::status_subscriber(&node);
+    let s = loop {
+        if let Some(s) = sub.receive().unwrap() {
+            break s.0;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    assert_eq!(s.implement, 21);
+    assert_eq!(
+        s.implement_id,
+        rollwatch_core::status::implement_id(Some("imp20"))
+    );
+    let st = text(&rig::rollwatch(&cfg, &["status"]).output().unwrap());
+    assert!(st.contains("active implement: imp20"), "{st}");
+    let list = text(
+        &rig::rollwatch(&cfg, &["implement", "list"])
+            .output()
+            .unwrap(),
+    );
+    for k in 1..=20 {
+        assert!(
+            list.contains(&format!("imp{k}\n")) || list.contains(&format!("imp{k} ")),
+            "{list}"
+        );
+    }
+    drop((sub, node));
+    assert!(dmn.stop().status.success());
+    common::iox::remove_shm(&prefix);
+}

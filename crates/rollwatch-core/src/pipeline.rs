@@ -52,6 +52,8 @@ pub struct Pipeline {
     tyre_roll: Vec<Option<TyreRoll>>,
     /// The envelope index of `tyre_roll[0]`.
     tyre_roll_first: usize,
+    /// The `implement_id` of each envelope it holds (same order as `tyre_roll`).
+    implement_ids: Vec<u32>,
 }
 
 impl Pipeline {
@@ -79,6 +81,12 @@ impl Pipeline {
         let tyre_roll: Vec<_> = (first..first + count)
             .map(|i| TyreRoll::for_envelope(cfg, i))
             .collect();
+        let implement_ids = (first..first + count)
+            .map(|i| {
+                let name = i.checked_sub(1).and_then(|k| cfg.implements.get(k));
+                crate::status::implement_id(name.map(|imp| imp.name.as_str()))
+            })
+            .collect();
         let estimator_cfg = EstimatorConfig {
             attitude_filter: cfg.estimator.attitude_filter,
             ..EstimatorConfig::default()
@@ -93,6 +101,7 @@ impl Pipeline {
         Pipeline {
             tyre_roll,
             tyre_roll_first: first,
+            implement_ids,
             input: SensorInput::new(&cfg.sensors),
             estimator,
             monitor,
@@ -206,7 +215,7 @@ impl Pipeline {
             a = Assessment::blind_like(&a);
         }
         self.sequence += 1;
-        let status = StabilityStatus::from_assessment(
+        let mut status = StabilityStatus::from_assessment(
             &a,
             self.model,
             e.terrain_age_ns,
@@ -215,6 +224,8 @@ impl Pipeline {
             self.last_frame_t_ns,
             0,
         );
+        status.implement_id =
+            self.implement_ids[self.monitor.active_index() - self.tyre_roll_first];
         let level_changed = self.last_level != Some(a.level);
         self.last_level = Some(a.level);
         self.due = Some(Timestamp::from_ns(now_ns) + self.heartbeat);

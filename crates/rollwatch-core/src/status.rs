@@ -74,7 +74,11 @@ pub struct StabilityStatus {
     pub data_age_ms: u32,
     /// Bit k: turning k·5° clockwise would be WARNING or worse (72 bits in 3 words).
     pub unsafe_sectors: [u32; 3],
-    pub _pad1: u32,
+    /// Which implement `implement` is, whatever configuration a client has: the first
+    /// four bytes of SHA-256 of its name ([`implement_id`]; "none" for the bare tractor).
+    /// A client names the implement from the envelope blob whose name has this id, and
+    /// says so when its own configuration has another at that index (v5).
+    pub implement_id: u32,
     /// The hitch position the envelope was looked up at (the active implement's hitch,
     /// else the rear one), 0 % lowered to 100 % raised; NaN when unknown (v3).
     pub hitch_pct: f64,
@@ -135,7 +139,7 @@ impl StabilityStatus {
                 (data_age_ns / 1_000_000) as u32
             },
             unsafe_sectors: [s as u32, (s >> 32) as u32, (s >> 64) as u32],
-            _pad1: 0,
+            implement_id: 0,
             hitch_pct: a.hitch_pct,
             fill_pct: a.fill_pct,
             tyre_roll_deg: a.tyre_roll_deg,
@@ -189,6 +193,15 @@ impl StabilityStatus {
         }
         Ok(())
     }
+}
+
+/// The identifier of an implement (`None`: the bare tractor) as the status carries it:
+/// the first four bytes of SHA-256 of its name, little-endian. Names are unique in a
+/// configuration; two configurations that name an implement alike mean the same one.
+pub fn implement_id(name: Option<&str>) -> u32 {
+    use sha2::{Digest, Sha256};
+    let d = Sha256::digest(name.unwrap_or("none").as_bytes());
+    u32::from_le_bytes([d[0], d[1], d[2], d[3]])
 }
 
 /// The time to the limit in words, the same everywhere (display, `rollwatch watch`):
@@ -340,7 +353,7 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
         f!(flags),
         f!(data_age_ms),
         f!(unsafe_sectors),
-        f!(_pad1),
+        f!(implement_id),
         f!(hitch_pct),
         f!(fill_pct),
         f!(tyre_roll_deg),

@@ -265,6 +265,11 @@ pub struct VehicleConfig {
     #[serde(skip)]
     pub estimator: EstimatorSettings,
 }
+/// At most this many `[[implement]]`s in a configuration: each one's envelope (or family)
+/// is generated at every start (17 ms each for model B, a family 0.2 s), and clients list
+/// them all (`rollwatch implement list`, the control service).
+pub const MAX_IMPLEMENTS: usize = 32;
+
 /// `[estimator]` in the configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorSettings {

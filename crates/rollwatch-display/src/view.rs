@@ -406,7 +406,7 @@ impl DisplayState {
                 ));
                 lines.push(row("heading", format!("{} °", num(s.heading_deg, 0))));
                 lines.push(row("speed", format!("{} km/h", num(s.speed_mps * 3.6, 1))));
-                let imp = self.implement_name(s.implement);
+                let (imp, mismatch) = self.implement_of(s);
                 lines.push(row(
                     "implement/model",
                     format!("{imp} / {}", s.model as char),
@@ -427,6 +427,9 @@ impl DisplayState {
                     flag_words(s.flags).into_iter().map(String::from).collect();
                 if let Some(d) = self.distrust(now_ns) {
                     words.insert(0, d.words());
+                }
+                if mismatch {
+                    words.push("IMPLEMENT NOT IN THIS CONFIGURATION (the daemon's differs)".into());
                 }
                 if !words.is_empty() {
                     lines.push(Line::from(""));
@@ -544,16 +547,24 @@ impl DisplayState {
 
     /// The name of the implement at envelope `index`: the configuration's (the daemon
     /// finds the same configuration), else the envelope blob's, else its number.
-    fn implement_name(&self, index: u8) -> String {
-        self.implement_names
-            .get(usize::from(index))
-            .cloned()
-            .or_else(|| {
-                self.envelope
-                    .as_ref()
-                    .and_then(|e| e.meta.implement.clone())
-            })
-            .unwrap_or_else(|| format!("#{index}"))
+    /// The implement a status is on, named as the daemon names it, and whether this
+    /// display's configuration disagrees (it has another implement, or none, at that
+    /// index). The status's `implement_id` decides: the envelope blob's name if it has that
+    /// id, else this configuration's name with that id, else the bare index.
+    fn implement_of(&self, s: &StabilityStatus) -> (String, bool) {
+        use rollwatch_core::status::implement_id;
+        let is_it = |name: &str| implement_id(Some(name)) == s.implement_id;
+        let own = self.implement_names.get(usize::from(s.implement));
+        let mismatch = !own.is_some_and(|n| is_it(n));
+        let blob = self
+            .envelope
+            .as_ref()
+            .map(|e| e.meta.implement.clone().unwrap_or_else(|| "none".into()))
+            .filter(|n| is_it(n));
+        let name = blob
+            .or_else(|| self.implement_names.iter().find(|n| is_it(n)).cloned())
+            .unwrap_or_else(|| format!("#{}", s.implement));
+        (name, mismatch)
     }
 
     /// "margin to lift 12.3 °" (or why there is none), for the small-terminal note.

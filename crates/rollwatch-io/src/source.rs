@@ -457,7 +457,7 @@ impl LogSource {
                     tracing::warn!(
                         line,
                         jump_s = ahead_ns as f64 * 1e-9,
-                        "the log's stamps jump at line {line}: {:+.1} s from where the pacing                          had them; pacing from there",
+                        "the log's stamps jump at line {line}: {:+.1} s from where the pacing had them; pacing from there",
                         ahead_ns as f64 * 1e-9
                     );
                 });

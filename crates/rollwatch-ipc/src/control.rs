@@ -11,12 +11,14 @@ pub const COMMAND_COUNTERS: u32 = 3;
 pub const RESULT_OK: u32 = 0;
 pub const RESULT_BAD_REQUEST: u32 = 2;
 
-pub const MAX_IMPLEMENTS: usize = 8;
+/// The configuration's limit (`rollwatch_core::vehicle::MAX_IMPLEMENTS`): every implement
+/// fits the list.
+pub const MAX_IMPLEMENTS: usize = rollwatch_core::vehicle::MAX_IMPLEMENTS;
 pub const NAME_LEN: usize = 48;
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("rollwatch.ControlRequest.v2")]
+#[type_name("rollwatch.ControlRequest.v3")]
 pub struct ControlRequest {
     pub command: u32,
     pub _pad: u32,
@@ -85,7 +87,7 @@ pub struct DaemonCounters {
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("rollwatch.ControlResponse.v2")]
+#[type_name("rollwatch.ControlResponse.v3")]
 pub struct ControlResponse {
     pub result: u32,
     /// 0 = bare tractor, then [[implement]] order.

@@ -45,7 +45,7 @@ impl Recorder {
             .open(path)
             .map_err(|e| {
                 let why = if e.raw_os_error() == Some(libc::ELOOP) {
-                    "it is a symbolic link: refused (the recording is written only to a file                      of that name, never where a link points)"
+                    "it is a symbolic link: refused (the recording is written only to a file of that name, never where a link points)"
                         .to_string()
                 } else {
                     format!("cannot open: {e}")

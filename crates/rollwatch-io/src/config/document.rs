@@ -9,6 +9,7 @@ use super::error::{ConfigError, Locator};
 use super::raw::*;
 use super::sensors::{validate_layouts, validate_sensors};
 use super::vehicle::{check_support, extreme_states, state_words, suspension_holds, tyres_hold};
+use rollwatch_core::vehicle::MAX_IMPLEMENTS;
 
 impl RawConfig {
     pub(super) fn validate(self, locate: &Locator<'_>) -> Result<VehicleConfig, ConfigError> {
@@ -89,6 +90,28 @@ impl RawConfig {
         });
         let mut implements: Vec<Implement> =
             Vec::with_capacity(self.implement.len() + self.implement_files.len());
+        let count = self.implement.len() + self.implement_files.len();
+        if count > MAX_IMPLEMENTS {
+            // Every envelope is generated at start-up, and the status names the
+            // implement by an index a client must be able to list.
+            let span = self
+                .implement
+                .get(MAX_IMPLEMENTS)
+                .map(|r| r.span())
+                .or_else(|| {
+                    self.implement_files
+                        .get(MAX_IMPLEMENTS.saturating_sub(self.implement.len()))
+                        .map(|f| f.span())
+                })
+                .unwrap_or(0..0);
+            errs.push(locate.at(
+                span,
+                "implement",
+                format!(
+                    "{count} implements: at most {MAX_IMPLEMENTS} (each one's envelope is generated at every start; split them across configurations)"
+                ),
+            ));
+        }
         for (validated, at) in inline.chain(files) {
             let Some(imp) = kept(&mut errs, validated) else {
                 continue;
