@@ -30,6 +30,12 @@ done
 grep -qx 'CapabilityBoundingSet=' "$here/rollwatchd.service" || { echo "rollwatchd.service keeps capabilities" >&2; fail=1; }
 if grep -q '^AmbientCapabilities=.' "$here/rollwatchd.service"; then echo "rollwatchd.service has ambient capabilities" >&2; fail=1; fi
 grep -q '^d /run/rollwatch-ipc 0700 rollwatch rollwatch' "$here/tmpfiles.d/rollwatch.conf" || { echo "tmpfiles.d: no /run/rollwatch-ipc" >&2; fail=1; }
+# iceoryx2's root path: rollwatch's own directory in /run, never the shared /tmp.
+grep -q '^d /run/rollwatch-iox 0700 rollwatch rollwatch' "$here/tmpfiles.d/rollwatch.conf" || { echo "tmpfiles.d: no /run/rollwatch-iox" >&2; fail=1; }
+for u in rollwatchd.service rollwatch-display.service; do
+  grep -qx 'ReadWritePaths=/run/rollwatch-iox' "$here/$u" || { echo "$u: iceoryx2's root path not writable" >&2; fail=1; }
+  if grep -q '/tmp/iceoryx2' "$here/$u"; then echo "$u: names the shared /tmp/iceoryx2" >&2; fail=1; fi
+done
 echo "private /dev/shm and no capabilities: $([ $fail = 0 ] && echo ok || echo FAILED)"
 for u in rollwatchd.service rollwatch-display.service rollwatch-vcan@vcan0.service; do
   score=$(cd "$tmp" && systemd-analyze security --offline=yes "./$u" 2>/dev/null | sed -n 's/.*Overall exposure level for [^:]*: \([0-9.]*\).*/\1/p')

@@ -694,6 +694,9 @@ mod daemon_on_vcan {
         let d = cfg.parent().unwrap();
         let iox = d.join("iox");
         std::fs::create_dir_all(&iox).unwrap();
+        // The daemon's user's own, closed to others (rollwatch refuses any other).
+        std::fs::set_permissions(&iox, std::os::unix::fs::PermissionsExt::from_mode(0o700))
+            .unwrap();
         text = text.replace(
             "[daemon]\n",
             &format!("[daemon]\niceoryx2_root_path = \"{}/\"\n", iox.display()),

@@ -1,7 +1,7 @@
 """rollwatch's StabilityStatus for Python subscribers (official iceoryx2 bindings).
 
     pip install iceoryx2==0.10.0
-    python3 rollwatch_status.py [--prefix PREFIX] [--count N] [--stale-ms MS]
+    python3 rollwatch_status.py [--prefix PREFIX] [--root-path DIR] [--count N] [--stale-ms MS]
 
 Prints one line per status published by rollwatchd on "rollwatch/status". The
 structure mirrors crates/rollwatch-core/src/status.rs and include/rollwatch_status.h field by field.
@@ -15,6 +15,8 @@ nothing fresh arrives a FAULT line says for how long.
 
 import argparse
 import ctypes
+import os
+import stat
 import sys
 import time
 
@@ -24,6 +26,38 @@ import iceoryx2 as iox2
 # (start-up, a restart). Neither carries a slope; neither is OK. Any other number: FAULT.
 LEVELS = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT", "SETTLING"]
 STATUS_VERSION = 5
+
+
+def default_root_path():
+    """Where rollwatch keeps iceoryx2's node and service files (rollwatchd computes the
+    same, crates/rollwatch-ipc/src/root_path.rs): /run/rollwatch-iox if it is this user's
+    (the systemd units'), else $XDG_RUNTIME_DIR/rollwatch-iox, else /tmp/rollwatch-iox-UID.
+    Never iceoryx2's default /tmp/iceoryx2, which every local user can write."""
+    uid = os.geteuid()
+    try:
+        st = os.lstat("/run/rollwatch-iox")
+        if stat.S_ISDIR(st.st_mode) and st.st_uid == uid:
+            return "/run/rollwatch-iox/"
+    except OSError:
+        pass
+    xdg = os.environ.get("XDG_RUNTIME_DIR")
+    if xdg and os.path.isabs(xdg):
+        try:
+            if os.lstat(xdg).st_uid == uid:
+                return xdg.rstrip("/") + "/rollwatch-iox/"
+        except OSError:
+            pass
+    return f"/tmp/rollwatch-iox-{uid}/"
+
+
+def rollwatch_config(prefix=None, root_path=None):
+    """The iceoryx2 configuration rollwatch's programs share: iceoryx2's defaults, the
+    [daemon] iceoryx2_prefix and the root path."""
+    config = iox2.config.default()
+    if prefix:
+        config.global_cfg.prefix = iox2.FileName.new(prefix)
+    config.global_cfg.root_path = iox2.Path.new(root_path or default_root_path())
+    return config
 
 
 def level_name(level):
@@ -139,15 +173,14 @@ class Guard:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--prefix", default=None, help="iceoryx2 prefix ([daemon] iceoryx2_prefix)")
+    ap.add_argument("--root-path", default=None, help="iceoryx2 root path ([daemon] iceoryx2_root_path; default: rollwatch's)")
     ap.add_argument("--count", type=int, default=10, help="statuses to print, then exit")
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait in all")
     ap.add_argument("--stale-ms", type=int, default=1000, help="older than this is not believed")
     args = ap.parse_args()
     assert ctypes.sizeof(StabilityStatus) == 200
 
-    config = iox2.config.default()
-    if args.prefix:
-        config.global_cfg.prefix = iox2.FileName.new(args.prefix)
+    config = rollwatch_config(args.prefix, args.root_path)
     node = iox2.NodeBuilder.new().config(config).create(iox2.ServiceType.Ipc)
     service = (
         node.service_builder(iox2.ServiceName.new("rollwatch/status"))

@@ -19,13 +19,13 @@ pub fn node(prefix: &str) -> Node<ipc::Service> {
 /// As [`node`], with iceoryx2's root path at `root` (a daemon that runs as another user
 /// gets a root path of its own).
 pub fn node_at(prefix: &str, root: Option<&std::path::Path>) -> Node<ipc::Service> {
-    let mut c = Config::default();
-    c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
-    if let Some(r) = root {
-        let r = format!("{}/", r.display());
-        c.global
-            .set_root_path(&iceoryx2::prelude::Path::new(r.as_bytes()).unwrap());
-    }
+    // The configuration rollwatch's own programs make: the same root path as the daemon's.
+    let settings = rollwatch_core::daemon_settings::DaemonSettings {
+        iceoryx2_prefix: Some(prefix.to_string()),
+        iceoryx2_root_path: root.map(|r| format!("{}/", r.display())),
+        ..Default::default()
+    };
+    let c = rollwatch_ipc::services::iceoryx2_config(&settings).unwrap();
     NodeBuilder::new()
         .config(&c)
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -54,11 +54,12 @@ pub fn status_subscriber(node: &Node<ipc::Service>) -> StatusSubscriber {
     }
 }
 
-/// Paths of every iceoryx2 file of `prefix` in /dev/shm and /tmp/iceoryx2 (one level of
-/// service/node folders included).
+/// Paths of every iceoryx2 file of `prefix` in /dev/shm and the default root path (one
+/// level of service/node folders included).
 pub fn shm_files(prefix: &str) -> Vec<String> {
     let mut out = vec![];
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+    let root = rollwatch_ipc::root_path::default_root_path();
+    for dir in ["/dev/shm", root.trim_end_matches('/')] {
         for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
             let n = e.file_name().to_string_lossy().to_string();
             if n.contains(prefix) {

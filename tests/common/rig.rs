@@ -225,3 +225,61 @@ pub fn is_root() -> bool {
     }
     root
 }
+
+/// A local user made for one test (`useradd`) and removed after it (`userdel`), for the
+/// rules that are about who may do what.
+pub struct TestUser {
+    pub name: String,
+    pub uid: u32,
+    pub gid: u32,
+}
+
+impl TestUser {
+    /// A new system user `rwt<pid><tag>` without a home; `None` (the test says SKIPPED)
+    /// when this is not root, which CI always is.
+    pub fn new(tag: &str) -> Option<TestUser> {
+        if !is_root() {
+            return None;
+        }
+        let name = format!("rwt{}{tag}", std::process::id());
+        let _ = Command::new("userdel").arg(&name).output();
+        let o = Command::new("useradd")
+            .args([
+                "--system",
+                "--no-create-home",
+                "--shell",
+                "/usr/sbin/nologin",
+                &name,
+            ])
+            .output()
+            .expect("useradd runs");
+        assert!(
+            o.status.success(),
+            "useradd {name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let id = |flag: &str| -> u32 {
+            let o = Command::new("id").args([flag, &name]).output().unwrap();
+            String::from_utf8_lossy(&o.stdout).trim().parse().unwrap()
+        };
+        Some(TestUser {
+            uid: id("-u"),
+            gid: id("-g"),
+            name,
+        })
+    }
+
+    /// `sh -c SCRIPT` as this user; its output.
+    pub fn sh(&self, script: &str) -> std::process::Output {
+        let mut c = Command::new("sh");
+        c.args(["-c", script]);
+        as_user(&mut c, self.uid, self.gid, &[]);
+        c.output().unwrap()
+    }
+}
+
+impl Drop for TestUser {
+    fn drop(&mut self) {
+        let _ = Command::new("userdel").arg(&self.name).output();
+    }
+}

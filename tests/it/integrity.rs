@@ -218,9 +218,8 @@ fn survives_a_foreign_python_publisher_cannot_publish_on_the_status_service() {
 import sys, ctypes
 sys.path.insert(0, "{root}/include/python")
 import iceoryx2 as iox2
-from rollwatch_status import StabilityStatus
-config = iox2.config.default()
-config.global_cfg.prefix = iox2.FileName.new("{prefix}")
+from rollwatch_status import StabilityStatus, rollwatch_config
+config = rollwatch_config("{prefix}")
 node = iox2.NodeBuilder.new().config(config).create(iox2.ServiceType.Ipc)
 service = node.service_builder(iox2.ServiceName.new("rollwatch/status")).publish_subscribe(StabilityStatus).open()
 try:
@@ -461,6 +460,8 @@ fn survives_the_daemons_own_user_cannot_loosen_the_limits_only_the_admin_group_s
     let prefix = rig::prefix("a");
     let iox = d.join("iox");
     std::fs::create_dir_all(&iox).unwrap();
+    // The daemon's user's own, closed to others (rollwatch refuses any other).
+    std::fs::set_permissions(&iox, std::os::unix::fs::PermissionsExt::from_mode(0o700)).unwrap();
     let cfg = rig::config(
         &d,
         &prefix,

@@ -421,3 +421,143 @@ fn survives_too_many_implements_refused_and_every_one_within_the_limit_named() {
     assert!(dmn.stop().status.success());
     common::iox::remove_shm(&prefix);
 }
+
+/// A configuration whose iceoryx2 root path is `root`.
+fn config_with_root(
+    d: &std::path::Path,
+    prefix: &str,
+    root: &std::path::Path,
+) -> std::path::PathBuf {
+    rig::config(
+        d,
+        prefix,
+        "",
+        &format!("iceoryx2_root_path = \"{}/\"", root.display()),
+    )
+}
+
+/// A directory any user may write in, as /tmp is (sticky, 1777).
+fn shared_tmp(d: &std::path::Path) -> std::path::PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let t = d.join("shared-tmp");
+    std::fs::create_dir_all(&t).unwrap();
+    std::fs::set_permissions(&t, std::fs::Permissions::from_mode(0o1777)).unwrap();
+    t
+}
+
+/// Finding 1: another user made iceoryx2's root path (its `services` and `nodes`, mode
+/// 0777) in the shared /tmp before rollwatch: the daemon started there without a word,
+/// and that user could delete its files (clients then waited forever, a second daemon
+/// started "ready" beside the first). Now the daemon refuses to start unless every
+/// directory of the root path is its own and closed to other users, naming the one that
+/// is not; a symbolic link there is refused too.
+#[test]
+fn survives_an_iceoryx2_root_path_made_by_another_user_refused_and_named() {
+    let Some(attacker) = rig::TestUser::new("iox") else {
+        return;
+    };
+    let d = rig::test_dir("iox-squat");
+    let tmp = shared_tmp(&d);
+    let prefix = rig::prefix("ioxsq");
+    let root = tmp.join("iceoryx2");
+    let o = attacker.sh(&format!(
+        "mkdir -p '{r}/services' '{r}/nodes' && chmod 0777 '{r}' '{r}/services' '{r}/nodes'",
+        r = root.display()
+    ));
+    assert!(o.status.success(), "{}", text(&o));
+    let cfg = config_with_root(&d, &prefix, &root);
+    let log = rig::steady_log(&d, "steady.log", 10.0, 90.0, 2.0);
+    let run = |cfg: &std::path::Path| {
+        let child = rig::rollwatchd(
+            cfg,
+            &[
+                "--source",
+                &format!("log:{}", log.display()),
+                "--speed",
+                "0",
+                "--exit-at-end",
+            ],
+        )
+        .spawn()
+        .unwrap();
+        wait_at_most(child, std::time::Duration::from_secs(20))
+    };
+    let o = run(&cfg);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(71), "{t}");
+    assert!(t.contains(&root.display().to_string()), "{t}");
+    assert!(t.contains(&format!("uid {}", attacker.uid)), "{t}");
+    // A symbolic link planted at the root path, to a directory of the attacker's.
+    let link = tmp.join("iox-link");
+    let o = attacker.sh(&format!(
+        "mkdir -p '{t}/theirs' && ln -s '{t}/theirs' '{l}'",
+        t = tmp.display(),
+        l = link.display()
+    ));
+    assert!(o.status.success(), "{}", text(&o));
+    let o = run(&config_with_root(&d, &prefix, &link));
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(71), "{t}");
+    assert!(t.contains("symbolic link"), "{t}");
+    // The daemon's own root path, made by itself: it starts, and the other user can
+    // neither look into it nor delete what is in it.
+    let own = tmp.join("ours");
+    let o = run(&config_with_root(&d, &prefix, &own));
+    assert!(o.status.success(), "{}", text(&o));
+    let o = attacker.sh(&format!(
+        "ls '{}/services' || rm -rf '{}'/*",
+        own.display(),
+        own.display()
+    ));
+    assert!(
+        std::fs::metadata(own.join("services")).is_ok(),
+        "{}",
+        text(&o)
+    );
+    common::iox::remove_shm(&prefix);
+}
+
+/// Finding 1, a full file system: filling the shared /tmp (any user can) made the daemon
+/// exit 71 saying iceoryx2's management file "may be damaged or planted". It says the
+/// file system is full, and which.
+#[test]
+fn survives_a_full_root_path_file_system_named_as_full() {
+    if !rig::is_root() {
+        return;
+    }
+    let d = rig::test_dir("iox-full");
+    let prefix = rig::prefix("ioxfull");
+    let small = d.join("small");
+    std::fs::create_dir_all(&small).unwrap();
+    let root = small.join("iox");
+    let cfg = config_with_root(&d, &prefix, &root);
+    let log = rig::steady_log(&d, "steady.log", 10.0, 90.0, 2.0);
+    let script = format!(
+        "mount -t tmpfs -o size=64k tmpfs '{s}' || exit 99; head -c 1000000 /dev/zero > \
+         '{s}/filler' 2>/dev/null; exec '{bin}' --config '{cfg}' --source 'log:{log}' \
+         --speed 0 --exit-at-end",
+        s = small.display(),
+        bin = env!("CARGO_BIN_EXE_rollwatchd"),
+        cfg = cfg.display(),
+        log = log.display()
+    );
+    let child = Command::new("unshare")
+        .args(["--mount", "sh", "-c", &script])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let o = wait_at_most(child, std::time::Duration::from_secs(20));
+    common::iox::remove_shm(&prefix);
+    let t = text(&o);
+    if o.status.code() == Some(99) {
+        assert!(
+            std::env::var("CI").is_err(),
+            "a mount namespace is needed in CI: {t}"
+        );
+        return;
+    }
+    assert_eq!(o.status.code(), Some(71), "{t}");
+    assert!(t.contains("no space left"), "{t}");
+    assert!(!t.contains("damaged or planted"), "{t}");
+}

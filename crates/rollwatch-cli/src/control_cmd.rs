@@ -17,10 +17,7 @@ pub fn request(
     wait_s: f64,
 ) -> Result<ControlResponse, ClientError> {
     let ice = rollwatch_ipc::services::iceoryx2_config(&cfg.daemon)?;
-    let node = NodeBuilder::new()
-        .config(&ice)
-        .create::<ipc::Service>()
-        .map_err(|e| ServiceError::Ipc(format!("iceoryx2 node: {e:?}")))?;
+    let node = rollwatch_ipc::services::client_node(&ice, SignalHandlingMode::default())?;
     let service = cfg.daemon.control_service.as_str();
     let name: ServiceName = service
         .try_into()

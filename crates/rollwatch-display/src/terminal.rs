@@ -12,7 +12,6 @@ use crate::error::DisplayError;
 use crate::view::{DisplayConfig, DisplayState};
 use rollwatch_core::envelope::Envelope;
 use rollwatch_io::clock::monotonic_ns as now_ns;
-use rollwatch_ipc::services::ServiceError;
 
 /// Terminal options.
 pub struct TerminalOptions {
@@ -58,11 +57,7 @@ pub fn run(
     stop: Option<&dyn Fn() -> bool>,
 ) -> Result<(), DisplayError> {
     let ice = rollwatch_ipc::services::iceoryx2_config(&cfg.daemon)?;
-    let node = NodeBuilder::new()
-        .config(&ice)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| ServiceError::Ipc(format!("iceoryx2 node: {e:?}")))?;
+    let node = rollwatch_ipc::services::client_node(&ice, SignalHandlingMode::Disabled)?;
     let mut state = DisplayState::new(DisplayConfig {
         stale_ns: i64::try_from(args.stale_ms.saturating_mul(1_000_000)).unwrap_or(i64::MAX),
         monochrome: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),

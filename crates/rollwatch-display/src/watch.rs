@@ -117,11 +117,7 @@ pub fn run_until(
         SignalHandlingMode::HandleTerminationRequests
     };
     let stopped = || stop.is_some_and(|f| f());
-    let node = NodeBuilder::new()
-        .config(&ice)
-        .signal_handling_mode(mode)
-        .create::<ipc::Service>()
-        .map_err(|e| ServiceError::Ipc(format!("iceoryx2 node: {e:?}")))?;
+    let node = rollwatch_ipc::services::client_node(&ice, mode)?;
     let service = cfg.daemon.status_service.as_str();
     let name: ServiceName = service
         .try_into()

@@ -2,10 +2,12 @@
 //! every participant must share and the services made for one writer each (`services`),
 //! the status as iceoryx2 carries it (`services::StatusSample`), the read-only control
 //! service's payloads (`control`), and what a client checks before it believes a sample
-//! (`guard`). Built on the pure core; no daemon, terminal or command line here.
+//! (`guard`), and where iceoryx2 keeps its files (`root_path`: rollwatch's own, checked).
+//! Built on the pure core; no daemon, terminal or command line here.
 
 pub mod control;
 pub mod guard;
+pub mod root_path;
 pub mod services;
 
 // The core's modules these files name as `crate::…`.

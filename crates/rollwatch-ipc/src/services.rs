@@ -79,6 +79,8 @@ impl std::error::Error for ClientError {}
 
 /// The iceoryx2 configuration for these settings: iceoryx2's defaults (not a file found
 /// by search: every participant must agree), with the configured prefix and root path.
+/// The root path is the configured one, else [`root_path::default_root_path`]
+/// (rollwatch's own, never the shared /tmp/iceoryx2).
 pub fn iceoryx2_config(s: &DaemonSettings) -> Result<Config, ServiceError> {
     let mut c = Config::default();
     if let Some(p) = &s.iceoryx2_prefix {
@@ -86,13 +88,41 @@ pub fn iceoryx2_config(s: &DaemonSettings) -> Result<Config, ServiceError> {
             ServiceError::Settings(format!("[daemon] iceoryx2_prefix {p:?}: {e:?}"))
         })?;
     }
-    if let Some(r) = &s.iceoryx2_root_path {
-        c.global
-            .set_root_path(&iceoryx2::prelude::Path::new(r.as_bytes()).map_err(|e| {
-                ServiceError::Settings(format!("[daemon] iceoryx2_root_path {r:?}: {e:?}"))
-            })?);
-    }
+    let r = s
+        .iceoryx2_root_path
+        .clone()
+        .unwrap_or_else(crate::root_path::default_root_path);
+    let r = if r.ends_with('/') { r } else { format!("{r}/") };
+    c.global
+        .set_root_path(&iceoryx2::prelude::Path::new(r.as_bytes()).map_err(|e| {
+            ServiceError::Settings(format!("[daemon] iceoryx2_root_path {r:?}: {e:?}"))
+        })?);
     Ok(c)
+}
+
+/// The root path is fit for rollwatch's files ([`root_path::check`], made if missing),
+/// and its file systems are not full.
+fn root_path_fit(cfg: &Config) -> Result<(), ServiceError> {
+    let root = cfg.global.root_path().to_string();
+    if let Some(full) = crate::root_path::full_file_system(&root) {
+        return Err(ServiceError::Ipc(full));
+    }
+    crate::root_path::check(&root, true).map_err(ServiceError::Ipc)
+}
+
+/// A client's node on `cfg` (a display, `watch`, `rollwatch status`): the root path
+/// checked as the daemon checks it, so a client never reads services another user could
+/// have made.
+pub fn client_node(
+    cfg: &Config,
+    signals: SignalHandlingMode,
+) -> Result<Node<ipc::Service>, ServiceError> {
+    root_path_fit(cfg)?;
+    NodeBuilder::new()
+        .config(cfg)
+        .signal_handling_mode(signals)
+        .create::<ipc::Service>()
+        .map_err(|e| ServiceError::Ipc(format!("iceoryx2 node: {e:?}")))
 }
 
 /// Removes what dead earlier instances left behind.
@@ -114,6 +144,7 @@ pub fn clean_stale_nodes(cfg: &Config) {
 /// A node on `cfg`, without iceoryx2's signal handling. When iceoryx2 cannot make one,
 /// the error says which of its files or directories blocks it and who owns them.
 pub fn node(cfg: &Config) -> Result<Node<ipc::Service>, ServiceError> {
+    root_path_fit(cfg)?;
     NodeBuilder::new()
         .config(cfg)
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -129,6 +160,9 @@ fn diagnose_node_failure(cfg: &Config, error: &str) -> String {
     let root = cfg.global.root_path().to_string();
     let uid = unsafe { libc::geteuid() };
     let mut m = format!("iceoryx2 cannot create a node ({error})");
+    if let Some(full) = crate::root_path::full_file_system(&root) {
+        return format!("{m}: {full}");
+    }
     let mut explained = false;
     for dir in [
         root.clone(),
@@ -188,7 +222,7 @@ fn describe_file(path: &FsPath) -> String {
             "{} (owner uid {}{}, mode {:04o}, {} bytes)",
             path.display(),
             m.uid(),
-            user_name(m.uid()).map_or(String::new(), |n| format!(" ({n})")),
+            crate::root_path::user_name(m.uid()).map_or(String::new(), |n| format!(" ({n})")),
             m.mode() & 0o7777,
             m.len()
         ),
@@ -210,42 +244,16 @@ pub fn management_files(dir: &FsPath, prefix: &str) -> Vec<String> {
         .collect()
 }
 
-/// The login name of `uid`, from the password database.
-pub fn user_name(uid: u32) -> Option<String> {
-    let mut buf = vec![0 as libc::c_char; 1024];
-    let mut pwd: libc::passwd = unsafe { std::mem::zeroed() };
-    let mut result: *mut libc::passwd = std::ptr::null_mut();
-    // SAFETY: getpwuid_r writes into our buffers of the lengths given.
-    let rc = unsafe { libc::getpwuid_r(uid, &mut pwd, buf.as_mut_ptr(), buf.len(), &mut result) };
-    if rc != 0 || result.is_null() {
-        return None;
-    }
-    // SAFETY: on success pw_name points to a NUL-terminated string inside `buf`.
-    let name = unsafe { std::ffi::CStr::from_ptr(pwd.pw_name) };
-    Some(name.to_string_lossy().into_owned())
-}
-
 /// Warns when others can reach rollwatch's iceoryx2 files: a /dev/shm every local user
-/// may write (the systemd units give rollwatch its own), or a root path another user
-/// owns or may write (someone made /tmp/iceoryx2 first).
-pub fn warn_if_shared(cfg: &Config) {
+/// may write (the systemd units give rollwatch its own). A root path another user could
+/// change is not warned about but refused ([`node`]).
+pub fn warn_if_shared() {
     if let Ok(m) = std::fs::metadata("/dev/shm") {
         if m.mode() & 0o002 != 0 {
             tracing::warn!(
                 "iceoryx2's shared memory is in a /dev/shm that every local user can write: any \
                  of them can disturb or stop rollwatch (docs/daemon.md, \"Trust model\"); the \
                  systemd units give rollwatchd and the display a /dev/shm of their own"
-            );
-        }
-    }
-    let root = cfg.global.root_path().to_string();
-    if let Ok(m) = std::fs::metadata(&root) {
-        let me = unsafe { libc::geteuid() };
-        if (m.uid() != me && m.uid() != 0) || m.mode() & 0o022 != 0 {
-            tracing::warn!(
-                "iceoryx2's root path {}: another user can change rollwatch's service files \
-                 there; it should be this user's (uid {me}) and writable by no one else",
-                describe_file(FsPath::new(&root))
             );
         }
     }

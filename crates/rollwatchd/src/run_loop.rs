@@ -111,7 +111,7 @@ pub fn run(
     let mut last_drawn = Instant::now();
 
     let ice = rollwatch_ipc::services::iceoryx2_config(settings)?;
-    rollwatch_ipc::services::warn_if_shared(&ice);
+    rollwatch_ipc::services::warn_if_shared();
     clean_stale(&ice);
     let node = rollwatch_ipc::services::node(&ice)?;
     let services = Services::open(&node, settings, envelope_blob.len())?;
