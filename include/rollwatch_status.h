@@ -93,6 +93,9 @@ typedef struct rollwatch_stability_status {
     double hitch_pct;       /* 0 lowered .. 100 raised; NaN unknown (v3) */
     double fill_pct;        /* 0 empty .. 100 full; NaN unknown or no payload (v3) */
     double tyre_roll_deg;   /* body roll on the tyres taken out of the slope, right side down +; NaN not corrected (v4) */
+    uint32_t daemon_pid;    /* v5: the publishing rollwatchd's pid ... */
+    uint32_t _pad2;
+    uint64_t daemon_start_ticks; /* ... and its start, clock ticks since boot (/proc/PID/stat field 22) */
 } rollwatch_stability_status;
 
 #endif /* ROLLWATCH_STATUS_H */

@@ -86,7 +86,7 @@ FUTURE_TOLERANCE_NS = 1_000_000
 
 
 class StabilityStatus(ctypes.Structure):
-    """The C layout of rollwatch.StabilityStatus.v5 (200 bytes)."""
+    """The C layout of rollwatch.StabilityStatus.v5 (216 bytes)."""
 
     _fields_ = [
         ("version", ctypes.c_uint32),
@@ -119,11 +119,30 @@ class StabilityStatus(ctypes.Structure):
         ("hitch_pct", ctypes.c_double),
         ("fill_pct", ctypes.c_double),
         ("tyre_roll_deg", ctypes.c_double),
+        ("daemon_pid", ctypes.c_uint32),
+        ("_pad2", ctypes.c_uint32),
+        ("daemon_start_ticks", ctypes.c_uint64),
     ]
 
     @staticmethod
     def type_name() -> str:
         return "rollwatch.StabilityStatus.v5"
+
+
+def names_rollwatchd(s: StabilityStatus) -> bool:
+    """The process the sample names is rollwatchd, started when the sample says. (The Rust
+    clients also check that it is the service's one publisher; the Python bindings do not
+    show a publisher's process, so this is the weaker check: a foreign publisher must
+    name a running rollwatchd and its start time to pass.)"""
+    pid = s.daemon_pid
+    try:
+        exe = os.readlink(f"/proc/{pid}/exe")
+        with open(f"/proc/{pid}/stat") as f:
+            stat = f.read()
+        start = int(stat[stat.rfind(")") + 2 :].split()[19])
+    except (OSError, ValueError, IndexError):
+        return False
+    return os.path.basename(exe) == "rollwatchd" and start == s.daemon_start_ticks
 
 
 class Guard:
@@ -136,6 +155,8 @@ class Guard:
         self.previous_publisher = None
         self.newest = None
         self.gap = None
+        self.identity = None
+        self.identity_ok = False
 
     def receive(self, publisher: int, s: StabilityStatus) -> None:
         if self.publisher is not None and publisher != self.publisher:
@@ -167,6 +188,12 @@ class Guard:
             return f"no data from rollwatchd for {age // 1_000_000} ms"
         if self.gap is not None:
             return f"gap in the status sequence (expected {self.gap[0]}, got {self.gap[1]})"
+        named = (s.daemon_pid, s.daemon_start_ticks)
+        if self.identity != named:
+            self.identity_ok = names_rollwatchd(s)
+            self.identity = named
+        if not self.identity_ok:
+            return f"foreign publisher: pid {s.daemon_pid} is not rollwatchd"
         return None
 
 
@@ -178,7 +205,7 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait in all")
     ap.add_argument("--stale-ms", type=int, default=1000, help="older than this is not believed")
     args = ap.parse_args()
-    assert ctypes.sizeof(StabilityStatus) == 200
+    assert ctypes.sizeof(StabilityStatus) == 216
 
     config = rollwatch_config(args.prefix, args.root_path)
     node = iox2.NodeBuilder.new().config(config).create(iox2.ServiceType.Ipc)

@@ -885,7 +885,10 @@ fn survives_a_foreign_status_service_with_two_publishers_clients_show_fault() {
 }
 
 /// One publisher whose sequence jumps (samples lost, or slipped in): the sample after the
-/// jump is shown as FAULT "gap", the next contiguous one is believed again.
+/// jump is shown as FAULT "gap", the next contiguous one is not a gap any more. (This
+/// publisher is the test, not rollwatchd, so `watch` believes none of its samples: the
+/// others are FAULT "not rollwatchd"; believing the next contiguous sample of a real
+/// daemon is the guard's, tested in `rollwatch-ipc` and the display's view.)
 #[test]
 fn survives_a_gap_in_the_status_sequence_is_shown_as_fault() {
     let d = rig::test_dir("gap");
@@ -899,10 +902,18 @@ fn survives_a_gap_in_the_status_sequence_is_shown_as_fault() {
     assert_eq!(gaps[0]["level"], "FAULT");
     let at = lines.iter().position(|v| v["distrust"] == "gap").unwrap();
     assert!(
-        lines[at + 1..].iter().all(|v| v["level"] == "OK"),
-        "believed again"
+        lines[at + 1..]
+            .iter()
+            .all(|v| v["level"] == "FAULT" && v["distrust"] == "not_rollwatchd"),
+        "after the gap, contiguous again (and still not rollwatchd)"
     );
-    assert!(lines[..at].iter().filter(|v| v["level"] == "OK").count() > 20);
+    assert!(
+        lines[..at]
+            .iter()
+            .filter(|v| v["distrust"] == "not_rollwatchd")
+            .count()
+            > 20
+    );
     drop(sq);
     remove_shm(&prefix);
 }

@@ -561,3 +561,116 @@ fn survives_a_full_root_path_file_system_named_as_full() {
     assert!(t.contains("no space left"), "{t}");
     assert!(!t.contains("damaged or planted"), "{t}");
 }
+
+/// A process of the daemon's own user (here: Python with the official bindings) that
+/// makes `rollwatch/status` first, with rollwatchd's settings, and publishes OK on it.
+fn squatter(prefix: &str) -> std::process::Child {
+    let script = format!(
+        r#"
+import sys, time, os, ctypes
+sys.path.insert(0, "{root}/include/python")
+import iceoryx2 as iox2
+from rollwatch_status import StabilityStatus, rollwatch_config, STATUS_VERSION
+node = iox2.NodeBuilder.new().config(rollwatch_config("{prefix}")).create(iox2.ServiceType.Ipc)
+service = (node.service_builder(iox2.ServiceName.new("rollwatch/status"))
+    .publish_subscribe(StabilityStatus).history_size(1).subscriber_max_buffer_size(16)
+    .max_subscribers(16).max_publishers(1).enable_safe_overflow(True).create())
+publisher = service.publisher_builder().create()
+event = node.service_builder(iox2.ServiceName.new("rollwatch/status")).event().create()
+notifier = event.notifier_builder().create()
+print("ready", flush=True)
+for i in range(3000):
+    s = publisher.loan_uninit()
+    v = StabilityStatus()
+    v.version = STATUS_VERSION
+    v.level = 0
+    v.model = ord("B")
+    v.margin1_deg = 25.0
+    v.beta_deg = 2.0
+    v.sequence = i + 1
+    v.publish_mono_ns = time.monotonic_ns()
+    v.daemon_pid = os.getpid()
+    s = s.write_payload(v)
+    s.send()
+    notifier.notify()
+    time.sleep(0.01)
+"#,
+        root = env!("CARGO_MANIFEST_DIR"),
+    );
+    let mut c = Command::new("python3")
+        .args(["-c", &script])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(c.stdout.as_mut().unwrap()),
+        &mut line,
+    )
+    .unwrap();
+    assert_eq!(line.trim(), "ready", "the squatter did not start");
+    c
+}
+
+/// Finding 2: a process of the daemon's user that made the status service first was
+/// believed — the clients showed its OK, and the daemon exited 73 "another rollwatchd is
+/// already running: pid N (python)", which the unit does not retry. Now the clients show
+/// FAULT naming it, the daemon exits 75 (retried) saying it is not rollwatchd, and once
+/// it is gone the daemon takes over.
+#[test]
+fn survives_a_squatter_on_the_status_service_not_believed_and_waited_out() {
+    if Command::new("python3")
+        .args(["-c", "import iceoryx2"])
+        .output()
+        .map_or(true, |o| !o.status.success())
+    {
+        assert!(
+            std::env::var("CI").is_err(),
+            "python3 with iceoryx2 is needed in CI"
+        );
+        eprintln!("SKIPPED: python3 -m pip install iceoryx2==0.10.0");
+        return;
+    }
+    let d = rig::test_dir("squat");
+    let prefix = rig::prefix("squat");
+    let cfg = rig::config(&d, &prefix, "", "");
+    let mut sq = squatter(&prefix);
+    let w = rig::rollwatch(&cfg, &["watch", "--once", "--wait", "5"])
+        .output()
+        .unwrap();
+    let wt = text(&w);
+    assert_ne!(
+        w.status.code(),
+        Some(0),
+        "the squatter's OK was believed: {wt}"
+    );
+    assert!(
+        wt.contains("not rollwatchd") && wt.contains("python"),
+        "{wt}"
+    );
+    assert!(!wt.starts_with("OK"), "{wt}");
+    let log = rig::steady_log(&d, "steady.log", 10.0, 90.0, 30.0);
+    let start = || {
+        rig::rollwatchd(&cfg, &["--source", &format!("log:{}", log.display())])
+            .spawn()
+            .unwrap()
+    };
+    let o = wait_at_most(start(), std::time::Duration::from_secs(20));
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(75), "{t}");
+    assert!(t.contains("not rollwatchd") && t.contains("python"), "{t}");
+    assert!(!t.contains("another rollwatchd is already running"), "{t}");
+    let _ = sq.kill();
+    let _ = sq.wait();
+    // Gone: the daemon starts and is believed.
+    let dmn = common::iox::Daemon::new(start());
+    let w = rig::rollwatch(&cfg, &["watch", "--once", "--wait", "10"])
+        .output()
+        .unwrap();
+    let wt = text(&w);
+    assert_eq!(w.status.code(), Some(0), "{wt}");
+    assert!(wt.starts_with("OK"), "{wt}");
+    assert!(dmn.stop().status.success());
+    common::iox::remove_shm(&prefix);
+}

@@ -89,6 +89,12 @@ pub struct StabilityStatus {
     /// the ground's slope (model B, right side down positive); NaN when the correction
     /// is off, not possible (no `[tyres]`) or there is no slope (v4).
     pub tyre_roll_deg: f64,
+    /// The publishing daemon's pid and its start (clock ticks since boot, as
+    /// /proc/PID/stat says): a client believes the sample only when the one publisher of
+    /// the service is this process and its executable is rollwatchd (v5).
+    pub daemon_pid: u32,
+    pub _pad2: u32,
+    pub daemon_start_ticks: u64,
 }
 
 impl StabilityStatus {
@@ -143,6 +149,9 @@ impl StabilityStatus {
             hitch_pct: a.hitch_pct,
             fill_pct: a.fill_pct,
             tyre_roll_deg: a.tyre_roll_deg,
+            daemon_pid: 0,
+            _pad2: 0,
+            daemon_start_ticks: 0,
         }
     }
 
@@ -357,5 +366,8 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
         f!(hitch_pct),
         f!(fill_pct),
         f!(tyre_roll_deg),
+        f!(daemon_pid),
+        f!(_pad2),
+        f!(daemon_start_ticks),
     ]
 }

@@ -12,6 +12,7 @@ use crate::error::DisplayError;
 use crate::view::{DisplayConfig, DisplayState};
 use rollwatch_core::envelope::Envelope;
 use rollwatch_io::clock::monotonic_ns as now_ns;
+use rollwatch_ipc::services::StatusService;
 
 /// Terminal options.
 pub struct TerminalOptions {
@@ -29,7 +30,7 @@ type Listen = iceoryx2::port::listener::Listener<ipc::Service>;
 fn connect(
     node: &Node<ipc::Service>,
     cfg: &rollwatch_core::vehicle::VehicleConfig,
-) -> Option<(StatusSub, Listen, Option<EnvSub>, usize)> {
+) -> Option<(StatusSub, Listen, Option<EnvSub>, StatusService)> {
     let st: ServiceName = cfg.daemon.status_service.as_str().try_into().ok()?;
     let en: ServiceName = cfg.daemon.envelope_service.as_str().try_into().ok()?;
     let s = node
@@ -46,8 +47,7 @@ fn connect(
         .open()
         .ok()
         .and_then(|s| s.subscriber_builder().create().ok());
-    let max_publishers = s.static_config().max_publishers();
-    Some((sub, listener, env, max_publishers))
+    Some((sub, listener, env, s))
 }
 
 /// Runs the full-screen display until q / Ctrl-C (or `stop` says so).
@@ -61,6 +61,7 @@ pub fn run(
     let mut state = DisplayState::new(DisplayConfig {
         stale_ns: i64::try_from(args.stale_ms.saturating_mul(1_000_000)).unwrap_or(i64::MAX),
         monochrome: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
+        require_identity: true,
         ..DisplayConfig::default()
     });
     state.set_implement_names(
@@ -87,17 +88,22 @@ pub fn run(
                 last_try = Instant::now();
                 conn = connect(&node, cfg);
                 if let Some(c) = &conn {
-                    state.connected(c.3);
+                    state.connected(c.3.static_config().max_publishers());
                 }
             }
             let mut sound = false;
             let mut lost = false;
-            if let Some((sub, listener, env, _)) = &conn {
+            if let Some((sub, listener, env, service)) = &conn {
                 let _ = listener.timed_wait(|_| {}, Duration::from_millis(50));
                 loop {
                     match sub.receive() {
                         Ok(Some(s)) => {
                             let from = s.header().publisher_id().value();
+                            if !state.knows_publisher(from, s.daemon_pid) {
+                                let found =
+                                    rollwatch_ipc::services::status_publisher(service, from);
+                                state.publisher_is(from, found);
+                            }
                             sound |= state.handle_status(s.0, from, now_ns()).sound;
                         }
                         Ok(None) => break,

@@ -66,6 +66,10 @@ pub struct DisplayConfig {
     pub monochrome: bool,
     /// How long an acknowledge silences CAUTION/WARNING alarms.
     pub ack_ns: i64,
+    /// Believe a status only from a publisher shown to be rollwatchd
+    /// ([`DisplayState::publisher_is`]): the terminal display does; a view fed by hand
+    /// (tests, screenshots) need not.
+    pub require_identity: bool,
 }
 
 /// The smallest terminal the whole screen fits; below it only the band and a note.
@@ -77,6 +81,7 @@ impl Default for DisplayConfig {
             stale_ns: 1_000_000_000,
             monochrome: false,
             ack_ns: 60_000_000_000,
+            require_identity: false,
         }
     }
 }
@@ -136,7 +141,11 @@ impl DisplayState {
     pub fn new(cfg: DisplayConfig) -> DisplayState {
         DisplayState {
             cfg,
-            guard: Guard::new(cfg.stale_ns),
+            guard: if cfg.require_identity {
+                Guard::new(cfg.stale_ns).requiring_identity()
+            } else {
+                Guard::new(cfg.stale_ns)
+            },
             envelope: None,
             trail: VecDeque::new(),
             history: VecDeque::new(),
@@ -158,6 +167,16 @@ impl DisplayState {
     /// A (new) connection to the status service, which admits `max_publishers`.
     pub fn connected(&mut self, max_publishers: usize) {
         self.guard.connected(max_publishers);
+    }
+
+    /// What the publisher `from` was found to be (see `Guard::publisher_is`).
+    pub fn publisher_is(&mut self, from: u128, found: Result<(i32, u64), i32>) {
+        self.guard.publisher_is(from, found);
+    }
+
+    /// Whether publisher `from`, whose samples name `pid`, has been looked up.
+    pub fn knows_publisher(&self, from: u128, pid: u32) -> bool {
+        self.guard.knows_publisher(from, pid)
     }
 
     /// Why the newest status is not to be believed at `now` (stale, foreign, a gap), or

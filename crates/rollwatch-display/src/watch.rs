@@ -56,6 +56,11 @@ fn distrust_line(d: &Distrust, service: &str) -> String {
             "status layout version {found}, this client reads {}: not believed",
             rollwatch_core::status::STATUS_VERSION
         ),
+        Distrust::NotRollwatchd { pid } => format!(
+            "foreign publisher on {service}: {} is not rollwatchd, not believed",
+            rollwatch_ipc::process::ProcessInfo::of(pid)
+                .map_or_else(|| format!("pid {pid}"), |p| p.describe())
+        ),
     };
     format!("{:<8} {why}", "FAULT")
 }
@@ -148,7 +153,7 @@ pub fn run_until(
             return Ok(());
         }
     };
-    let mut guard = Guard::with_stale_ms(stale_ms);
+    let mut guard = Guard::with_stale_ms(stale_ms).requiring_identity();
     guard.connected(status.static_config().max_publishers());
     let sub = status
         .subscriber_builder()
@@ -172,7 +177,14 @@ pub fn run_until(
             .map_err(|e| ServiceError::Ipc(format!("receive: {e:?}")))?
         {
             received = true;
-            guard.receive(s.header().publisher_id().value(), &s);
+            let from = s.header().publisher_id().value();
+            if !guard.knows_publisher(from, s.daemon_pid) {
+                guard.publisher_is(
+                    from,
+                    rollwatch_ipc::services::status_publisher(&status, from),
+                );
+            }
+            guard.receive(from, &s);
             let now = monotonic_ns();
             let kind = match guard.judge(now) {
                 Ok(s) => s.level().name().to_string(),

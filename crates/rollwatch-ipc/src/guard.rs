@@ -15,6 +15,10 @@
 //! - **Contiguous**: every sample's `sequence` is the previous one's + 1 (per publisher;
 //!   the first sample after connecting or after a restart may be any). A jump or a repeat
 //!   is a gap: that sample is not trusted, the next contiguous one is.
+//! - **rollwatchd** (when the guard requires it, as rollwatch's clients do): the one
+//!   publisher's process is rollwatchd and the samples name it (`daemon_pid`,
+//!   `daemon_start_ticks`); `crate::process` finds out, the guard is told
+//!   ([`Guard::publisher_is`]).
 
 use crate::status::{STATUS_VERSION, StabilityStatus};
 
@@ -54,6 +58,9 @@ pub enum Distrust {
     Gap { expected: u64, got: u64 },
     /// A layout version this client does not read.
     WrongVersion { found: u32 },
+    /// The one publisher is not rollwatchd (its pid; 0: not found), or the samples name
+    /// another process than the one that publishes them.
+    NotRollwatchd { pid: i32 },
 }
 
 impl Distrust {
@@ -74,6 +81,9 @@ impl Distrust {
             Distrust::WrongVersion { found } => {
                 format!("STATUS VERSION {found} (this client reads {STATUS_VERSION})")
             }
+            Distrust::NotRollwatchd { pid } => {
+                format!("FOREIGN PUBLISHER (pid {pid} is not rollwatchd)")
+            }
         }
     }
 
@@ -85,6 +95,7 @@ impl Distrust {
             Distrust::ForeignPublisher => "foreign_publisher",
             Distrust::Gap { .. } => "gap",
             Distrust::WrongVersion { .. } => "wrong_version",
+            Distrust::NotRollwatchd { .. } => "not_rollwatchd",
         }
     }
 }
@@ -104,6 +115,10 @@ pub struct Guard {
     gap: Option<(u64, u64)>,
     pub gaps: u64,
     pub publisher_changes: u64,
+    /// Whether the publisher must be shown to be rollwatchd, and what was found of one:
+    /// (publisher id, its pid and start ticks when it is rollwatchd, else its pid).
+    require_identity: bool,
+    identity: Option<(u128, Result<(i32, u64), i32>)>,
 }
 
 impl Guard {
@@ -126,6 +141,31 @@ impl Guard {
             gap: None,
             gaps: 0,
             publisher_changes: 0,
+            require_identity: false,
+            identity: None,
+        }
+    }
+
+    /// A guard that believes a sample only from a publisher shown to be rollwatchd
+    /// ([`Guard::publisher_is`]): what rollwatch's own clients use.
+    pub fn requiring_identity(mut self) -> Guard {
+        self.require_identity = true;
+        self
+    }
+
+    /// What the client found of publisher `from`: rollwatchd with this pid and start
+    /// time, or (`Err`) the pid of something else.
+    pub fn publisher_is(&mut self, from: u128, found: Result<(i32, u64), i32>) {
+        self.identity = Some((from, found));
+    }
+
+    /// Publisher `from` has been looked up, for samples that name `pid` (else the client
+    /// should look it up again).
+    pub fn knows_publisher(&self, from: u128, pid: u32) -> bool {
+        match self.identity {
+            Some((p, Ok((known, _)))) => p == from && known as u32 == pid,
+            Some((p, Err(_))) => p == from,
+            None => false,
         }
     }
 
@@ -195,6 +235,20 @@ impl Guard {
         }
         if let Some((expected, got)) = self.gap {
             return Err(Distrust::Gap { expected, got });
+        }
+        if self.require_identity {
+            let named = (s.daemon_pid as i32, s.daemon_start_ticks);
+            match self.identity {
+                Some((p, Ok(found))) if Some(p) == self.publisher && found == named => {}
+                Some((p, Err(pid))) if Some(p) == self.publisher => {
+                    return Err(Distrust::NotRollwatchd { pid });
+                }
+                _ => {
+                    return Err(Distrust::NotRollwatchd {
+                        pid: s.daemon_pid as i32,
+                    });
+                }
+            }
         }
         Ok(s)
     }
@@ -311,5 +365,55 @@ mod tests {
         s.version = 1;
         g.receive(7, &s);
         assert_eq!(g.judge(0), Err(Distrust::WrongVersion { found: 1 }));
+    }
+}
+
+#[cfg(test)]
+mod identity_tests {
+    use super::*;
+    use crate::monitor::Monitor;
+    use crate::vehicle::ModelKind;
+
+    fn sample(seq: u64, pid: u32, start: u64) -> StabilityStatus {
+        let mut s = StabilityStatus::from_assessment(
+            &Monitor::blind_assessment(),
+            ModelKind::B,
+            0,
+            0,
+            seq,
+            0,
+            0,
+        );
+        s.level = 0;
+        s.daemon_pid = pid;
+        s.daemon_start_ticks = start;
+        s
+    }
+
+    #[test]
+    fn a_guard_requiring_identity_believes_only_rollwatchd_named_by_its_samples() {
+        let mut g = Guard::new(1_000_000_000).requiring_identity();
+        g.connected(1);
+        g.receive(7, &sample(1, 100, 555));
+        // Not looked up yet: not believed.
+        assert_eq!(g.judge(0), Err(Distrust::NotRollwatchd { pid: 100 }));
+        assert!(!g.knows_publisher(7, 100));
+        // Found to be something else.
+        g.publisher_is(7, Err(100));
+        assert_eq!(g.judge(0), Err(Distrust::NotRollwatchd { pid: 100 }));
+        // Found to be rollwatchd, and the samples name it: believed.
+        g.publisher_is(7, Ok((100, 555)));
+        assert!(g.knows_publisher(7, 100));
+        assert!(g.judge(0).is_ok());
+        // Samples that name another process than the publisher's: not believed.
+        g.receive(7, &sample(2, 101, 555));
+        assert_eq!(g.judge(0), Err(Distrust::NotRollwatchd { pid: 101 }));
+        g.receive(7, &sample(3, 100, 556));
+        assert_eq!(g.judge(0), Err(Distrust::NotRollwatchd { pid: 100 }));
+        // A guard that does not require it ignores all this.
+        let mut plain = Guard::new(1_000_000_000);
+        plain.connected(1);
+        plain.receive(7, &sample(1, 0, 0));
+        assert!(plain.judge(0).is_ok());
     }
 }

@@ -7,6 +7,7 @@
 
 pub mod control;
 pub mod guard;
+pub mod process;
 pub mod root_path;
 pub mod services;
 

@@ -36,6 +36,9 @@ pub enum ServiceError {
     Ipc(String),
     /// The `[daemon]` settings name a prefix or root path iceoryx2 cannot use.
     Settings(String),
+    /// A live process that is not rollwatchd holds one of rollwatchd's services: not
+    /// another daemon (which would be permanent), but something to wait out.
+    Squatted(String),
 }
 
 impl std::fmt::Display for ServiceError {
@@ -44,7 +47,8 @@ impl std::fmt::Display for ServiceError {
             ServiceError::AlreadyRunning(m)
             | ServiceError::Foreign(m)
             | ServiceError::Ipc(m)
-            | ServiceError::Settings(m) => f.write_str(m),
+            | ServiceError::Settings(m)
+            | ServiceError::Squatted(m) => f.write_str(m),
         }
     }
 }
@@ -259,6 +263,29 @@ pub fn warn_if_shared() {
     }
 }
 
+/// The status service's port factory, as the clients open it.
+pub type StatusService =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, StatusSample, ()>;
+
+/// What the process behind publisher `from` of the status service is: rollwatchd, with
+/// its pid and start time (what its samples must name), or the pid of something else (0:
+/// no such publisher). For [`crate::guard::Guard::publisher_is`].
+pub fn status_publisher(service: &StatusService, from: u128) -> Result<(i32, u64), i32> {
+    let mut node = None;
+    service.dynamic_config().list_publishers(|p| {
+        if p.publisher_id.value() == from {
+            node = Some(p.node_id);
+            CallbackProgression::Stop
+        } else {
+            CallbackProgression::Continue
+        }
+    });
+    let pid = node.as_ref().map_or(0, pid_of);
+    crate::process::is_rollwatchd(pid)
+        .map(|p| (pid, p.start_ticks))
+        .map_err(|_| pid)
+}
+
 /// The status as iceoryx2 carries it: the core's [`StabilityStatus`] (plain data that
 /// knows nothing of iceoryx2) under its versioned type name, [`STATUS_TYPE_NAME`]. The
 /// same bytes, size and alignment: what C, C++ and Python subscribers open.
@@ -356,6 +383,16 @@ fn check_takeover(name: &str, what: &str, h: Holders, prefix: &str) -> Result<()
         )));
     }
     if let Some(pid) = h.pids.first() {
+        // Only rollwatchd is "another rollwatchd": any other process of this user could
+        // have made the service first, and its word is not taken.
+        if let Err(what_it_is) = crate::process::is_rollwatchd(*pid) {
+            return Err(ServiceError::Squatted(format!(
+                "the {what} of {name} (iceoryx2 prefix \"{prefix}\") is {what_it_is}, which is \
+                 not rollwatchd: a process of this user made rollwatch's service first; stop \
+                 it (clients show its samples as FAULT, foreign publisher); this daemon exits \
+                 to be started again"
+            )));
+        }
         return Err(ServiceError::AlreadyRunning(format!(
             "another rollwatchd is already running: {} is the {what} of {name} (iceoryx2 \
              prefix \"{prefix}\"); stop it first, or give this instance its own [daemon] \

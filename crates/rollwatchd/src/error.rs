@@ -14,6 +14,10 @@ pub enum DaemonError {
     AlreadyRunning(String),
     /// iceoryx2 could not be set up: its files, their permissions (exit 71, EX_OSERR).
     Ipc(String),
+    /// A process that is not rollwatchd holds a service of rollwatchd's name (exit 75,
+    /// EX_TEMPFAIL: systemd starts the daemon again, and it takes over once that process
+    /// is gone — unlike 73, which the unit does not retry).
+    Squatted(String),
     /// The daemon ran and stopped, but the `--record` file lost frames (exit 74,
     /// EX_IOERR): a black box that cannot write must not look complete.
     RecordingIncomplete(String),
@@ -38,6 +42,7 @@ impl rollwatch_io::exit::ExitStatus for DaemonError {
             DaemonError::Usage(_) => exit::USAGE,
             DaemonError::AlreadyRunning(_) => exit::CANNOT_CREATE,
             DaemonError::Ipc(_) => exit::OS_ERROR,
+            DaemonError::Squatted(_) => exit::TEMPORARY,
             DaemonError::RecordingIncomplete(_) => exit::IO_ERROR,
             DaemonError::Source(e) => e.exit_status(),
             DaemonError::Config(_) => exit::CONFIG,
@@ -52,6 +57,7 @@ impl std::fmt::Display for DaemonError {
             DaemonError::Usage(m)
             | DaemonError::AlreadyRunning(m)
             | DaemonError::Ipc(m)
+            | DaemonError::Squatted(m)
             | DaemonError::RecordingIncomplete(m)
             | DaemonError::Config(m)
             | DaemonError::Failed(m) => f.write_str(m),
@@ -68,6 +74,7 @@ impl From<ServiceError> for DaemonError {
             }
             ServiceError::Ipc(m) => DaemonError::Ipc(m),
             ServiceError::Settings(m) => DaemonError::Config(m),
+            ServiceError::Squatted(m) => DaemonError::Squatted(m),
         }
     }
 }

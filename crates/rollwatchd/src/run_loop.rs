@@ -205,10 +205,17 @@ pub fn run(
     let mut control_backlog = false;
     let mut speed_mps = f64::NAN;
 
+    // Who publishes: what a client checks against the service's one publisher.
+    let (daemon_pid, daemon_start_ticks) = (
+        std::process::id(),
+        rollwatch_ipc::process::own_start_ticks(),
+    );
     let publish = |out: &Output| -> Result<(), DaemonError> {
         let mut st = out.status;
         st.publish_t_ns = wall_ns();
         st.publish_mono_ns = monotonic_ns();
+        st.daemon_pid = daemon_pid;
+        st.daemon_start_ticks = daemon_start_ticks;
         services
             .status
             .send_copy(rollwatch_ipc::services::StatusSample(st))
