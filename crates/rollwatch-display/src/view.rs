@@ -170,7 +170,7 @@ impl DisplayState {
     }
 
     /// What the publisher `from` was found to be (see `Guard::publisher_is`).
-    pub fn publisher_is(&mut self, from: u128, found: Result<(i32, u64), i32>) {
+    pub fn publisher_is(&mut self, from: u128, found: rollwatch_ipc::guard::PublisherIdentity) {
         self.guard.publisher_is(from, found);
     }
 

@@ -100,6 +100,10 @@ impl Distrust {
     }
 }
 
+/// What a client found of a publisher's process: rollwatchd with its pid and start
+/// ticks, or (`Err`) the pid of something else (0: not found).
+pub type PublisherIdentity = Result<(i32, u64), i32>;
+
 /// The client's view of one status stream.
 #[derive(Debug, Clone)]
 pub struct Guard {
@@ -118,7 +122,7 @@ pub struct Guard {
     /// Whether the publisher must be shown to be rollwatchd, and what was found of one:
     /// (publisher id, its pid and start ticks when it is rollwatchd, else its pid).
     require_identity: bool,
-    identity: Option<(u128, Result<(i32, u64), i32>)>,
+    identity: Option<(u128, PublisherIdentity)>,
 }
 
 impl Guard {
@@ -155,7 +159,7 @@ impl Guard {
 
     /// What the client found of publisher `from`: rollwatchd with this pid and start
     /// time, or (`Err`) the pid of something else.
-    pub fn publisher_is(&mut self, from: u128, found: Result<(i32, u64), i32>) {
+    pub fn publisher_is(&mut self, from: u128, found: PublisherIdentity) {
         self.identity = Some((from, found));
     }
 

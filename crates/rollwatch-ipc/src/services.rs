@@ -270,7 +270,7 @@ pub type StatusService =
 /// What the process behind publisher `from` of the status service is: rollwatchd, with
 /// its pid and start time (what its samples must name), or the pid of something else (0:
 /// no such publisher). For [`crate::guard::Guard::publisher_is`].
-pub fn status_publisher(service: &StatusService, from: u128) -> Result<(i32, u64), i32> {
+pub fn status_publisher(service: &StatusService, from: u128) -> crate::guard::PublisherIdentity {
     let mut node = None;
     service.dynamic_config().list_publishers(|p| {
         if p.publisher_id.value() == from {
