@@ -61,6 +61,7 @@ enum rollwatch_level {
 #define ROLLWATCH_IMU_SLOPE         (1u << 12)  /* v5: the slope comes from the IMU */
 #define ROLLWATCH_BUS_DOWN          (1u << 16)
 #define ROLLWATCH_HEARTBEAT         (1u << 17)
+#define ROLLWATCH_SENSOR_CONFLICT   (1u << 18)  /* v5: a second sender at a sensor's address */
 
 typedef struct rollwatch_stability_status {
     uint32_t version;

@@ -7,6 +7,10 @@
 
 mod common;
 
+/// What every configuration of these tests adds to `[daemon]`: the frames are sent from
+/// this host (a vcan has no other), which rollwatchd drops unless told to take them.
+const LOCAL: &str = "accept_local_frames = true";
+
 use std::process::Command;
 use std::time::{Duration, Instant, SystemTime};
 
@@ -66,6 +70,8 @@ fn kernel_filters_deliver_only_the_configured_frames() {
         return;
     }
     let mut cfg = SocketConfig::new("vcan0");
+    // The test sends on this host: take its frames.
+    cfg.accept_local_frames = true;
     cfg.filters = default_filters();
     let mut src = CanSource::new(cfg);
     assert!(src.is_up());
@@ -94,6 +100,8 @@ fn receive_timestamps_are_monotone_and_close_to_send_time() {
         return;
     }
     let mut cfg = SocketConfig::new("vcan0");
+    // The test sends on this host: take its frames.
+    cfg.accept_local_frames = true;
     cfg.filters = vec![(0x18FF_0042, 0x03FF_FFFF)];
     let mut src = CanSource::new(cfg);
     let tx = CanSender::open("vcan0").unwrap();
@@ -134,6 +142,8 @@ fn silence_is_reported_as_timeouts() {
         return;
     }
     let mut cfg = SocketConfig::new("vcan0");
+    // The test sends on this host: take its frames.
+    cfg.accept_local_frames = true;
     cfg.filters = vec![(0x18FF_0099, 0x03FF_FFFF)];
     cfg.read_timeout = Duration::from_millis(50);
     let mut src = CanSource::new(cfg);
@@ -153,6 +163,8 @@ fn missing_interface_is_not_fatal_and_recovers_when_it_appears() {
         .stderr(std::process::Stdio::null())
         .status();
     let mut cfg = SocketConfig::new(name);
+    // The test sends on this host: take its frames.
+    cfg.accept_local_frames = true;
     cfg.read_timeout = Duration::from_millis(50);
     cfg.backoff_min = Duration::from_millis(20);
     cfg.backoff_max = Duration::from_millis(100);
@@ -214,6 +226,8 @@ fn interface_set_down_is_reported_and_recovers() {
     ip(&format!("link add {name} type vcan"));
     ip(&format!("link set {name} up"));
     let mut cfg = SocketConfig::new(name);
+    // The test sends on this host: take its frames.
+    cfg.accept_local_frames = true;
     cfg.read_timeout = Duration::from_millis(50);
     cfg.backoff_min = Duration::from_millis(20);
     cfg.backoff_max = Duration::from_millis(100);
@@ -296,6 +310,8 @@ fn canplayer_replays_a_log_we_wrote() {
     let path = std::env::temp_dir().join(format!("rollwatch-canplayer-{}.log", std::process::id()));
     std::fs::write(&path, &text).unwrap();
     let mut cfg = SocketConfig::new("vcan1");
+    // The test sends on this host: take its frames.
+    cfg.accept_local_frames = true;
     cfg.filters = vec![(0x18FF_0042, 0x03FF_FFFF)];
     let mut src = CanSource::new(cfg);
     let Ok(status) = Command::new("canplayer").arg("-I").arg(&path).status() else {
@@ -352,9 +368,24 @@ fn live_level_calibration_on_vcan() {
             std::thread::sleep(Duration::from_millis(10));
         }
     });
+    // The default configuration, taking the frames this test sends from this host.
+    let d = std::env::temp_dir().join(format!("rollwatch-vcal-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let cal_cfg = crate::common::rig::Config::new(&d, "rwvcal_")
+        .daemon_extra(LOCAL)
+        .write();
     let mut child = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(["calibrate", "level", "--can", "vcan0", "--seconds", "1"])
+        .args([
+            "calibrate",
+            "level",
+            "--can",
+            "vcan0",
+            "--seconds",
+            "1",
+            "--config",
+        ])
+        .arg(&cal_cfg)
         .stdin(std::process::Stdio::piped())
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -392,6 +423,7 @@ mod daemon_on_vcan {
         let p = crate::common::rig::Config::new(&d, &prefix)
             .heartbeat_ms(50)
             .no_state_dir()
+            .daemon_extra(LOCAL)
             .write();
         (p, prefix)
     }
@@ -424,6 +456,124 @@ mod daemon_on_vcan {
         unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
         let out = child.wait_with_output().unwrap();
         assert!(out.status.success(), "rollwatchd exit {:?}", out.status);
+    }
+
+    /// Issue #26, finding 3: any local user's raw CAN socket could put frames on the bus
+    /// the daemon reads (15 363 level-ground frames at SA 0xE2 during a 27° drive, used).
+    /// Through a vxcan pair the sensors' frames arrive as from the wire; an unprivileged
+    /// user's frames sent on the daemon's own end are flagged by the kernel as sent on
+    /// this host (MSG_DONTROUTE): dropped, counted, never believed. A second sender
+    /// through the tunnel (on the wire, as another node would be) puts the sensor in
+    /// conflict: flagged, FAULT, never its level ground.
+    #[test]
+    fn frames_sent_on_this_host_are_dropped_and_a_second_sender_on_the_wire_is_flagged() {
+        if !have_vcan("vcan0") {
+            return;
+        }
+        let Some(attacker) = crate::common::rig::TestUser::new("can") else {
+            return;
+        };
+        let (far, near) = ("rwvxa", "rwvxb");
+        let _ = Command::new("ip")
+            .args(["link", "del", far])
+            .stderr(std::process::Stdio::null())
+            .status();
+        ip(&format!("link add {far} type vxcan peer name {near}"));
+        ip(&format!("link set {far} up"));
+        ip(&format!("link set {near} up"));
+        // The default: local frames not taken.
+        let d = std::env::temp_dir().join(format!("rollwatch-vd-local-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let prefix = format!("rwv{}local_", std::process::id());
+        let cfg = crate::common::rig::Config::new(&d, &prefix)
+            .heartbeat_ms(50)
+            .no_state_dir()
+            .write();
+        let daemon = start(&cfg, near, None);
+        let node = node(&prefix);
+        let sub = status_subscriber(&node);
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let second = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (s1, s2) = (stop.clone(), second.clone());
+        let sensors = std::thread::spawn(move || {
+            let tx = CanSender::open(far).unwrap();
+            while !s1.load(std::sync::atomic::Ordering::Relaxed) {
+                tx.send(&frame(&ssi2(27.0))).unwrap();
+                if s2.load(std::sync::atomic::Ordering::Relaxed) {
+                    tx.send(&frame(&ssi2(0.0))).unwrap();
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        });
+        wait_for_status(
+            &sub,
+            None,
+            &|s| (2..4).contains(&s.level),
+            "WARNING or DANGER on the 27° slope from the far end",
+        );
+        // The attacker, unprivileged, sends level ground on the daemon's own end; every
+        // status meanwhile is read.
+        let level = ssi2(0.0);
+        let mut sh = Command::new("sh");
+        sh.args([
+            "-c",
+            &format!("for i in $(seq 100); do cansend {near} {level} || exit 1; sleep 0.01; done"),
+        ]);
+        crate::common::rig::as_user(&mut sh, attacker.uid, attacker.gid, &[]);
+        let mut sh = sh.stderr(std::process::Stdio::piped()).spawn().unwrap();
+        let mut during = vec![];
+        let status = loop {
+            while let Some(s) = sub.receive().unwrap() {
+                during.push(*s);
+            }
+            if let Some(st) = sh.try_wait().unwrap() {
+                break st;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        assert!(status.success(), "cansend as {}", attacker.name);
+        assert!(!during.is_empty());
+        assert!(
+            during
+                .iter()
+                .all(|s| s.level != 0 && (s.beta_deg.is_nan() || s.beta_deg >= 20.0)),
+            "the local sender was believed"
+        );
+        let v = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+            .args(["status", "--json", "--config"])
+            .arg(&cfg)
+            .output()
+            .unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&v.stdout).unwrap();
+        let dropped = v["local_frames_dropped"].as_u64().unwrap();
+        println!("local frames dropped: {dropped}");
+        assert_eq!(dropped, 100, "every frame of the local sender dropped: {v}");
+        // A second sender through the tunnel: in conflict, flagged.
+        second.store(true, std::sync::atomic::Ordering::Relaxed);
+        let s = wait_for_status(
+            &sub,
+            None,
+            &|s| s.flags & daemon_flags::SENSOR_CONFLICT != 0,
+            "SENSOR_CONFLICT",
+        );
+        assert_ne!(s.level, 0);
+        std::thread::sleep(Duration::from_millis(500));
+        let mut after = vec![];
+        while let Some(s) = sub.receive().unwrap() {
+            after.push(*s);
+        }
+        assert!(
+            after
+                .iter()
+                .all(|s| s.level != 0 && (s.beta_deg.is_nan() || s.beta_deg >= 20.0)),
+            "the second sender was believed"
+        );
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        sensors.join().unwrap();
+        term(daemon);
+        let _ = Command::new("ip").args(["link", "del", far]).status();
+        drop((sub, node));
+        crate::common::iox::remove_shm(&prefix);
     }
 
     #[test]
@@ -652,7 +802,10 @@ mod daemon_on_vcan {
         let daemon = start(&cfg, iface, None);
         let node = node(&prefix);
         let sub = status_subscriber(&node);
-        let mut monitor = CanSource::new(SocketConfig::new(iface));
+        let mut monitor = CanSource::new(SocketConfig {
+            accept_local_frames: true,
+            ..SocketConfig::new(iface)
+        });
         let tx = CanSender::open(iface).unwrap();
         let texts = [
             ssi2(12.0),
@@ -901,6 +1054,8 @@ mod replay_on_vcan {
         let log = concat!(env!("CARGO_MANIFEST_DIR"), "/replay/dropout-slope.log");
         let n_frames = std::fs::read_to_string(log).unwrap().lines().count();
         let mut cfg = SocketConfig::new("vcan1");
+        // The test sends on this host: take its frames.
+        cfg.accept_local_frames = true;
         cfg.read_timeout = Duration::from_millis(50);
         let mut src = CanSource::new(cfg);
         let child = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
@@ -1068,6 +1223,7 @@ fn daemon_on_vcan_config(tag: &str) -> (std::path::PathBuf, String) {
         .active_implement(implement)
         .heartbeat_ms(100)
         .no_state_dir()
+        .daemon_extra(LOCAL)
         .write();
     (p, prefix)
 }

@@ -80,6 +80,7 @@ ATTITUDE_SETTLING = 1 << 11
 IMU_SLOPE = 1 << 12
 BUS_DOWN = 1 << 16
 HEARTBEAT = 1 << 17
+SENSOR_CONFLICT = 1 << 18
 # The daemon stamps before it sends, the client reads after it receives: on one host the
 # age is never negative beyond the clocks' granularity.
 FUTURE_TOLERANCE_NS = 1_000_000

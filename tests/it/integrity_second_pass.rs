@@ -674,3 +674,118 @@ fn survives_a_squatter_on_the_status_service_not_believed_and_waited_out() {
     assert!(dmn.stop().status.success());
     common::iox::remove_shm(&prefix);
 }
+
+/// The statuses of `log` (candump text) through the default configuration's core.
+fn replay_text(log: &str) -> (Vec<rollwatch_core::status::StabilityStatus>, u64) {
+    let cfg = common::paper_config();
+    let mut p = rollwatch_io::replay::pipeline_for(&cfg, None).unwrap();
+    let mut out = vec![];
+    for l in log.lines() {
+        if let Ok(rollwatch_io::can::candump::Record::Frame(f)) =
+            rollwatch_io::can::candump::parse_line(l)
+        {
+            if let Some(o) = p.handle_frame(&f.frame) {
+                out.push(o.status);
+            }
+        }
+    }
+    (out, p.sensor_conflicts())
+}
+
+/// Finding 3, a second sender on the bus (a node that is not on this host, so not
+/// dropped as local): during a 27° drive another sender at the inclinometer's and the
+/// IMU's address sends level ground, frame for frame. Its frames were used (the daemon
+/// saw level ground half the time); now the sensors are in conflict within a fraction of
+/// a second: their frames unused, the statuses FAULT and flagged, never OK.
+#[test]
+fn survives_a_second_sender_at_the_sensors_address_flagged_and_not_believed() {
+    use rollwatch_core::can::encode;
+    let line = |f: rollwatch_core::can::frame::Frame| {
+        let data: String = f.payload().iter().map(|b| format!("{b:02X}")).collect();
+        format!("({:.6}) can0 {:08X}#{data}\n", f.t_ns as f64 * 1e-9, f.id)
+    };
+    // One sensor set on a 27° side slope (left uphill), and its level-ground twin.
+    let frames_at = |beta: f64, t_ns: i64| {
+        let u = common::up(beta, 90.0);
+        let (pitch, roll) = common::euler_pitch_roll(u);
+        let g = common::g();
+        [
+            encode::ssi2(0xE2, pitch, roll, 0, t_ns),
+            encode::accs(0xE2, u[0] * g, u[1] * g, u[2] * g, t_ns),
+            encode::ari(0xE2, 0.0, 0.0, 0.0, t_ns),
+        ]
+    };
+    let mut log = String::new();
+    for k in 0..600i64 {
+        let t = 1_700_000_000_000_000_000 + k * 10_000_000;
+        for f in frames_at(27.0, t) {
+            log += &line(f);
+        }
+        if k >= 300 {
+            // The second sender, 3 ms after each genuine frame.
+            for f in frames_at(0.0, t + 3_000_000) {
+                log += &line(f);
+            }
+        }
+    }
+    let (statuses, conflicts) = replay_text(&log);
+    assert!(conflicts >= 1, "no conflict seen");
+    let flag = rollwatch_core::status::daemon_flags::SENSOR_CONFLICT;
+    // The first 3 s: one sender, the slope believed (WARNING or worse at 27°).
+    assert!(statuses[..250].iter().all(|s| s.flags & flag == 0));
+    // From the second sender's start: within 0.2 s flagged, and from then never OK, and
+    // never a slope below the truth's 27° taken from its level ground.
+    let since: Vec<_> = statuses
+        .iter()
+        .skip_while(|s| s.frame_t_ns < 1_700_000_003_000_000_000)
+        .collect();
+    let first = since
+        .iter()
+        .position(|s| s.flags & flag != 0)
+        .expect("flagged");
+    let t_flag = since[first].frame_t_ns - 1_700_000_003_000_000_000;
+    assert!(
+        t_flag < 200_000_000,
+        "flagged after {} ms",
+        t_flag / 1_000_000
+    );
+    for s in &since[first..] {
+        assert_ne!(s.level, 0, "OK while two senders speak: {s:?}");
+        assert!(
+            (s.beta_deg.is_nan() || s.beta_deg >= 20.0),
+            "the second sender's level ground believed: {s:?}"
+        );
+    }
+    println!(
+        "second sender: flagged {} ms after it began, {} statuses after, {} conflicts",
+        t_flag / 1_000_000,
+        since.len() - first,
+        conflicts
+    );
+}
+
+/// No genuine drive puts a sensor in conflict: every recorded scenario, and the real
+/// recordings of shared/real-logs, with none.
+#[test]
+fn no_recorded_or_real_drive_puts_a_sensor_in_conflict() {
+    let mut logs: Vec<std::path::PathBuf> = std::fs::read_dir("replay")
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "log"))
+        .collect();
+    logs.extend(
+        std::fs::read_dir("../shared/real-logs")
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.to_string_lossy().ends_with(".log")),
+    );
+    assert!(logs.len() >= 8, "{logs:?}");
+    for log in logs {
+        let text = std::fs::read_to_string(&log).unwrap();
+        let (_, conflicts) = replay_text(&text);
+        assert_eq!(conflicts, 0, "{}", log.display());
+    }
+}

@@ -225,7 +225,8 @@ fn survives_bad_frames_spoofing_and_clock_jumps_counted_outputs_physical() {
             + c("unused_known")
             + c("unrelated")
             + c("remote")
-            + c("error_frames"),
+            + c("error_frames")
+            + c("conflict"),
         frames as u64,
         "each frame in exactly one counter"
     );

@@ -48,6 +48,7 @@ fn tilt_sensors(cfg: &VehicleConfig) -> Vec<usize> {
 fn open_can(cfg: &VehicleConfig, iface: &str) -> Result<CanSource, String> {
     let mut sc = SocketConfig::new(iface);
     sc.filters = SensorInput::new(&cfg.sensors).can_filters().to_vec();
+    sc.accept_local_frames = cfg.daemon.accept_local_frames;
     let src = CanSource::new(sc);
     if !src.is_up() {
         return Err(match rollwatch_io::can::socket::interface_up(iface) {

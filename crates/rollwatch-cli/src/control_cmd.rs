@@ -126,7 +126,9 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
             "frames": c.frames, "used": c.used, "wrong_source": c.wrong_source,
             "unused_known": c.unused_known, "unrelated": c.unrelated, "remote": c.remote,
             "error_frames": c.error_frames, "degraded_fields": c.degraded_fields,
-            "bad_log_lines": c.bad_log_lines, "bus_downs": c.bus_downs, "published": c.published,
+            "bad_log_lines": c.bad_log_lines, "local_frames_dropped": c.local_frames,
+            "conflict": c.conflict_frames, "sensor_conflicts": c.sensor_conflicts,
+            "bus_downs": c.bus_downs, "published": c.published,
             "switches": c.switches, "switches_denied": c.switches_denied,
             "switches_refused": c.switches_refused, "control_dropped": c.control_dropped,
             "last_switch": (c.last_switch_unix_s > 0).then(|| serde_json::json!({
@@ -141,12 +143,19 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
     }
     println!("active implement: {active}");
     println!(
-        "frames {}: used {}, wrong source (ignored) {}, known but unconfigured {}, unrelated {}, remote {}, error frames {}",
-        c.frames, c.used, c.wrong_source, c.unused_known, c.unrelated, c.remote, c.error_frames
+        "frames {}: used {}, wrong source (ignored) {}, known but unconfigured {}, unrelated {}, remote {}, error frames {}, a sensor in conflict (two senders) {}",
+        c.frames,
+        c.used,
+        c.wrong_source,
+        c.unused_known,
+        c.unrelated,
+        c.remote,
+        c.error_frames,
+        c.conflict_frames
     );
     println!(
-        "degraded fields {}, bad log lines {}, bus losses {}, statuses published {}",
-        c.degraded_fields, c.bad_log_lines, c.bus_downs, c.published
+        "degraded fields {}, bad log lines {}, frames from this host dropped {}, bus losses {}, statuses published {}",
+        c.degraded_fields, c.bad_log_lines, c.local_frames, c.bus_downs, c.published
     );
     println!(
         "implement switches {}, denied {}, refused {}, control connections dropped {}",

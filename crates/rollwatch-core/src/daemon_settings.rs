@@ -41,6 +41,10 @@ pub struct DaemonSettings {
     pub realtime: RealtimeSettings,
     /// tracing filter (e.g. "info", "rollwatch=debug"); RUST_LOG and --log-level win.
     pub log_level: Option<String>,
+    /// Take CAN frames that another socket of this host sent (a test rig injecting on a
+    /// vcan). Default false: on a tractor every sensor is a node on the wire, and any
+    /// local user's raw socket could otherwise write the bus the daemon reads.
+    pub accept_local_frames: bool,
 }
 
 /// `[realtime]`: scheduling for the frame loop, applied at start.
@@ -65,6 +69,7 @@ impl Default for DaemonSettings {
             envelope_service: "rollwatch/envelope".into(),
             control_service: "rollwatch/control".into(),
             iceoryx2_prefix: None,
+            accept_local_frames: false,
             iceoryx2_root_path: None,
             cache_dir: None,
             control_socket: Some(PathBuf::from(DEFAULT_CONTROL_SOCKET)),

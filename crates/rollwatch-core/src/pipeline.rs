@@ -195,6 +195,11 @@ impl Pipeline {
         self.input.counters
     }
 
+    /// Conflicts begun (a second sender at a sensor's address), over every sensor.
+    pub fn sensor_conflicts(&self) -> u64 {
+        self.input.senders.iter().map(|w| w.conflicts).sum()
+    }
+
     /// The configured sensors and each one's tallies, in configuration order.
     pub fn sensors(&self) -> impl Iterator<Item = (&SensorProfile, &SensorCounters)> {
         self.input.profiles().iter().zip(&self.input.per_sensor)
@@ -213,6 +218,9 @@ impl Pipeline {
         if self.bus_down {
             extra |= daemon_flags::BUS_DOWN;
             a = Assessment::blind_like(&a);
+        }
+        if self.input.in_conflict(now_ns) {
+            extra |= daemon_flags::SENSOR_CONFLICT;
         }
         self.sequence += 1;
         let mut status = StabilityStatus::from_assessment(

@@ -21,6 +21,9 @@ pub mod daemon_flags {
     pub const BUS_DOWN: u32 = 1 << 16;
     /// A heartbeat: no new measurement since the previous status.
     pub const HEARTBEAT: u32 = 1 << 17;
+    /// A configured sensor is in conflict: a second sender at its address (rate or
+    /// interleaved readings); its frames are not used.
+    pub const SENSOR_CONFLICT: u32 = 1 << 18;
 }
 
 /// One status sample. All angles in degrees, NaN where unknown.
@@ -252,7 +255,7 @@ pub fn flag_words(flags: u32) -> Vec<&'static str> {
 /// Every flag bit: its value, its name in the C header (`ROLLWATCH_…`) and the Python
 /// mirror, and its words on screens and in timelines, in the order shown. The tests hold
 /// the header and the mirror to this table.
-pub const FLAGS: [(u32, &str, &str); 15] = {
+pub const FLAGS: [(u32, &str, &str); 16] = {
     use crate::estimator::flags as ef;
     [
         (ef::ATTITUDE_SETTLING, "ATTITUDE_SETTLING", "SETTLING"),
@@ -264,6 +267,11 @@ pub const FLAGS: [(u32, &str, &str); 15] = {
         (ef::STALE_IMU, "STALE_IMU", "NO IMU DATA"),
         (ef::NO_TERRAIN, "NO_TERRAIN", "NO SLOPE DATA"),
         (daemon_flags::BUS_DOWN, "BUS_DOWN", "CAN BUS DOWN"),
+        (
+            daemon_flags::SENSOR_CONFLICT,
+            "SENSOR_CONFLICT",
+            "TWO SENDERS AT A SENSOR'S ADDRESS",
+        ),
         (ef::DEGRADED, "DEGRADED", "SENSOR DEGRADED"),
         (ef::NO_HEADING, "NO_HEADING", "NO HEADING"),
         (ef::NO_SPEED, "NO_SPEED", "NO SPEED"),

@@ -503,6 +503,10 @@ pub trait FrameSource {
     fn bad_lines(&self) -> u64 {
         0
     }
+    /// Frames sent on this host and dropped (a socket's; 0 for a log).
+    fn local_frames(&self) -> u64 {
+        0
+    }
 }
 
 /// A SocketCAN socket as a frame source: error frames handed on like any frame; a
@@ -542,6 +546,10 @@ impl FrameSource for CanFrames {
     fn is_up(&self) -> bool {
         self.socket.is_up()
     }
+
+    fn local_frames(&self) -> u64 {
+        self.socket.counters.local_frames
+    }
 }
 
 impl FrameSource for LogSource {
@@ -559,17 +567,20 @@ impl FrameSource for LogSource {
 }
 
 /// Opens the source `spec` names; `filters` are the sensors' acceptance filters,
-/// `timeout` the longest a `next` may block.
+/// `timeout` the longest a `next` may block, `accept_local_frames` whether a socket takes
+/// frames sent on this host (see [`SocketConfig::accept_local_frames`]).
 pub fn open(
     spec: &SourceSpec,
     filters: Vec<(u32, u32)>,
     timeout: Duration,
+    accept_local_frames: bool,
 ) -> Result<Box<dyn FrameSource>, SourceError> {
     Ok(match spec {
         SourceSpec::Can(iface) => {
             let mut sc = SocketConfig::new(iface);
             sc.filters = filters;
             sc.read_timeout = timeout;
+            sc.accept_local_frames = accept_local_frames;
             Box::new(CanFrames {
                 socket: CanSource::new(sc),
                 held: None,

@@ -57,6 +57,13 @@ pub struct DaemonCounters {
     pub error_frames: u64,
     pub degraded_fields: u64,
     pub bad_log_lines: u64,
+    /// CAN frames sent on this host, not on the wire, dropped (`[daemon]
+    /// accept_local_frames`).
+    pub local_frames: u64,
+    /// Frames of a sensor in conflict (a second sender at its address), not used; and
+    /// the conflicts begun.
+    pub conflict_frames: u64,
+    pub sensor_conflicts: u64,
     pub bus_downs: u64,
     pub published: u64,
     /// Implement switches made, denied (not authorised) and refused (no-op, too soon,

@@ -168,7 +168,12 @@ pub fn run(
 
     let heartbeat = Duration::from_millis(settings.heartbeat_ms);
     let filters = pipeline.can_filters().to_vec();
-    let mut source = rollwatch_io::source::open(&opts.source, filters, heartbeat)?;
+    let mut source = rollwatch_io::source::open(
+        &opts.source,
+        filters,
+        heartbeat,
+        settings.accept_local_frames,
+    )?;
     if !source.is_up() {
         tracing::warn!("CAN interface not available: publishing FAULT (bus down) and retrying");
         pipeline.set_bus_down(true);
@@ -370,7 +375,10 @@ pub fn run(
             c.remote = ic.remote;
             c.error_frames = ic.error_frames;
             c.degraded_fields = ic.degraded_fields;
+            c.conflict_frames = ic.conflict;
+            c.sensor_conflicts = pipeline.sensor_conflicts();
             c.bad_log_lines = source.bad_lines();
+            c.local_frames = source.local_frames();
             c.bus_downs = bus_downs;
             c.published = published;
             let sc = switcher.counters;

@@ -5,6 +5,7 @@ use super::frame::{Frame, FrameKind};
 use super::j1939::J1939Id;
 use super::message::MessageKind;
 use super::profile::{Reading, SensorProfile};
+use super::sender_watch::SenderWatch;
 
 /// The most sensors a configuration may have (fixed-size bookkeeping).
 pub const MAX_SENSORS: usize = 16;
@@ -37,6 +38,8 @@ pub struct InputCounters {
     /// Measurements with at least one field not available / error / too short / FOM
     /// rejected.
     pub degraded_fields: u64,
+    /// Frames of a sensor in conflict (a second sender at its address): not used.
+    pub conflict: u64,
 }
 
 /// Per-sensor tallies.
@@ -56,6 +59,8 @@ pub struct SensorInput {
     profiles: heapless::Vec<SensorProfile, MAX_SENSORS>,
     pub counters: InputCounters,
     pub per_sensor: [SensorCounters; MAX_SENSORS],
+    /// Each sensor's watch for a second sender at its address.
+    pub senders: [SenderWatch; MAX_SENSORS],
 }
 
 impl SensorInput {
@@ -69,7 +74,15 @@ impl SensorInput {
             profiles: v,
             counters: InputCounters::default(),
             per_sensor: [SensorCounters::default(); MAX_SENSORS],
+            senders: [SenderWatch::default(); MAX_SENSORS],
         }
+    }
+
+    /// A configured sensor is in conflict at `now_ns`: a second sender at its address.
+    pub fn in_conflict(&self, now_ns: i64) -> bool {
+        self.senders[..self.profiles.len()]
+            .iter()
+            .any(|w| w.in_conflict(now_ns))
     }
 
     pub fn profiles(&self) -> &[SensorProfile] {
@@ -120,6 +133,7 @@ impl SensorInput {
         }
         let id = J1939Id::from_raw(f.id);
         let mut pgn_configured = false;
+        let mut conflicted = false;
         for (i, p) in self.profiles.iter().enumerate() {
             if p.layout.pgn() != id.pgn {
                 continue;
@@ -139,15 +153,21 @@ impl SensorInput {
                 c.degraded_fields += 1;
             }
             if let Some(reading) = reading {
-                let _ = out.push(Measurement {
-                    t_ns: f.t_ns,
-                    sensor: i as u8,
-                    reading,
-                });
+                if self.senders[i].handle(f.t_ns, &reading) {
+                    let _ = out.push(Measurement {
+                        t_ns: f.t_ns,
+                        sensor: i as u8,
+                        reading,
+                    });
+                } else {
+                    conflicted = true;
+                }
             }
         }
         if !out.is_empty() {
             c.used += 1;
+        } else if conflicted {
+            c.conflict += 1;
         } else if pgn_configured {
             // Either the wrong source, or (rarely) a configured sensor whose frame held
             // nothing usable: tell them apart by the source.

@@ -10,4 +10,5 @@ pub mod j1939;
 pub mod message;
 pub mod nmea2000;
 pub mod profile;
+pub mod sender_watch;
 pub mod signal;

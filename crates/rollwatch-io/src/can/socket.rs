@@ -3,6 +3,9 @@
 //! receive timestamps, turns silence into [`SocketEvent::Timeout`] so the caller can
 //! detect it, counts and classifies error frames, and survives the interface going down
 //! or disappearing: it reports the loss, reopens with back-off and reports the return.
+//! Frames that were sent on this host (any local user's raw CAN socket can write the bus
+//! the daemon reads) are told apart by the kernel's `MSG_DONTROUTE` and dropped, counted,
+//! unless the configuration takes them (`[daemon] accept_local_frames`: test rigs).
 //! Nothing here is fatal.
 
 use std::io;
@@ -30,6 +33,9 @@ pub struct SocketConfig {
     pub read_timeout: Duration,
     pub backoff_min: Duration,
     pub backoff_max: Duration,
+    /// Take frames another socket of this host sent (a test rig injecting on a vcan);
+    /// otherwise they are dropped and counted: on a tractor every sensor is on the wire.
+    pub accept_local_frames: bool,
 }
 
 impl SocketConfig {
@@ -40,6 +46,7 @@ impl SocketConfig {
             read_timeout: Duration::from_millis(100),
             backoff_min: Duration::from_millis(100),
             backoff_max: Duration::from_secs(5),
+            accept_local_frames: false,
         }
     }
 }
@@ -73,6 +80,8 @@ pub struct SocketCounters {
     pub reopens: u64,
     /// Frames without a kernel timestamp (stamped with the wall clock instead).
     pub missing_timestamps: u64,
+    /// Frames sent on this host, not on the wire: dropped (unless accepted), counted.
+    pub local_frames: u64,
 }
 
 /// A CAN interface kept open through outages.
@@ -83,6 +92,63 @@ pub struct CanSource {
     retry_at: Instant,
     bus_off: bool,
     pub counters: SocketCounters,
+}
+
+/// One frame with its kernel receive time and whether it was sent on this host (the
+/// kernel sets `MSG_DONTROUTE` on a frame another local socket sent; a frame from the
+/// wire, or through a vxcan tunnel from another namespace, has none). `recvmsg` with
+/// the socket's read timeout (`EAGAIN` on silence).
+fn receive(sock: &CanSocket) -> io::Result<(CanFrame, Option<SystemTime>, bool)> {
+    use std::os::fd::AsRawFd;
+    #[repr(C, align(8))]
+    struct Ctrl([u8; 128]);
+    // SAFETY: plain C structs, filled by the kernel within the lengths given.
+    let mut raw: libc::can_frame = unsafe { std::mem::zeroed() };
+    let mut iov = libc::iovec {
+        iov_base: (&mut raw as *mut libc::can_frame).cast(),
+        iov_len: std::mem::size_of::<libc::can_frame>(),
+    };
+    let mut ctrl = Ctrl([0; 128]);
+    let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+    msg.msg_iov = &mut iov;
+    msg.msg_iovlen = 1;
+    msg.msg_control = ctrl.0.as_mut_ptr().cast();
+    msg.msg_controllen = ctrl.0.len() as _;
+    // SAFETY: a valid fd and msghdr pointing at the buffers above.
+    let n = unsafe { libc::recvmsg(sock.as_raw_fd(), &mut msg, 0) };
+    if n < 0 {
+        return Err(io::Error::last_os_error());
+    }
+    if (n as usize) < std::mem::size_of::<libc::can_frame>() {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidData,
+            "short CAN frame",
+        ));
+    }
+    let local = msg.msg_flags & libc::MSG_DONTROUTE != 0;
+    let mut ts = None;
+    // SAFETY: walking the control messages the kernel wrote, within msg_controllen.
+    unsafe {
+        let mut c = libc::CMSG_FIRSTHDR(&msg);
+        while !c.is_null() {
+            let min = libc::CMSG_LEN(std::mem::size_of::<libc::timespec>() as u32) as usize;
+            if (*c).cmsg_level == libc::SOL_SOCKET
+                && (*c).cmsg_type == libc::SO_TIMESTAMPNS
+                && (*c).cmsg_len as usize >= min
+            {
+                let t: libc::timespec = std::ptr::read_unaligned(libc::CMSG_DATA(c).cast());
+                ts = Some(
+                    SystemTime::UNIX_EPOCH
+                        + Duration::new(
+                            t.tv_sec.max(0) as u64,
+                            t.tv_nsec.clamp(0, 999_999_999) as u32,
+                        ),
+                );
+            }
+            c = libc::CMSG_NXTHDR(&msg, c);
+        }
+    }
+    Ok((CanFrame::from(raw), ts, local))
 }
 
 /// Is the interface administratively up? `None`: it does not exist.
@@ -146,9 +212,21 @@ impl CanSource {
         let Some(sock) = &self.socket else {
             return self.try_reopen();
         };
-        match sock.read_frame_with_timestamps() {
-            Ok((frame, ts)) => {
-                let t_ns = match ts.socket {
+        match receive(sock) {
+            Ok((_, _, true)) if !self.cfg.accept_local_frames => {
+                self.counters.local_frames += 1;
+                if self.counters.local_frames.is_power_of_two() {
+                    tracing::warn!(
+                        iface = %self.cfg.iface,
+                        dropped = self.counters.local_frames,
+                        "frames sent on this host, not by a node on the bus, are dropped \
+                         ([daemon] accept_local_frames = true takes them: test rigs only)"
+                    );
+                }
+                SocketEvent::Timeout
+            }
+            Ok((frame, ts, _)) => {
+                let t_ns = match ts {
                     Some(t) => system_time_ns(t),
                     None => {
                         self.counters.missing_timestamps += 1;

@@ -45,6 +45,7 @@ pub(super) fn settings(
         }
         daemon.iceoryx2_prefix = d.iceoryx2_prefix.clone();
         daemon.iceoryx2_root_path = d.iceoryx2_root_path.clone();
+        daemon.accept_local_frames = d.accept_local_frames.unwrap_or(false);
         daemon.cache_dir = d.cache_dir.as_ref().map(PathBuf::from);
         if let Some(c) = &d.control_socket {
             daemon.control_socket = (!c.is_empty()).then(|| PathBuf::from(c));

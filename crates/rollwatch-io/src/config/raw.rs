@@ -64,6 +64,7 @@ pub(super) struct RawDaemon {
     pub(super) admin_group: Option<Spanned<String>>,
     pub(super) state_dir: Option<String>,
     pub(super) log_level: Option<String>,
+    pub(super) accept_local_frames: Option<bool>,
 }
 
 #[derive(Deserialize)]
