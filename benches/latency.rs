@@ -56,10 +56,13 @@ struct Ping {
     t_ns: i64,
 }
 
+/// The configuration rollwatch's programs make for `prefix` (its root path included).
 fn iox_config(prefix: &str) -> Config {
-    let mut c = Config::default();
-    c.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
-    c
+    let settings = rollwatch_core::daemon_settings::DaemonSettings {
+        iceoryx2_prefix: Some(prefix.to_string()),
+        ..Default::default()
+    };
+    rollwatch_ipc::services::iceoryx2_config(&settings).unwrap()
 }
 
 /// The second process of the raw ping: publishes a timestamp at 100 Hz and notifies.
