@@ -46,7 +46,13 @@ fuzz_target!(|data: &[u8]| {
     let c = input.counters;
     assert_eq!(c.frames, frames);
     assert_eq!(
-        c.used + c.wrong_source + c.unused_known + c.unrelated + c.remote + c.error_frames,
+        c.used
+            + c.wrong_source
+            + c.unused_known
+            + c.unrelated
+            + c.remote
+            + c.error_frames
+            + c.conflict,
         frames
     );
 });

@@ -748,7 +748,7 @@ impl Estimator {
             } => {
                 if self
                     .accel_t_ns
-                    .is_some_and(|t0| t - t0 > self.cfg.imu_timeout_ns)
+                    .is_some_and(|t0| t.saturating_sub(t0) > self.cfg.imu_timeout_ns)
                 {
                     self.imu_lost();
                 }
@@ -767,12 +767,12 @@ impl Estimator {
                     // `startup_ns`); published only once settled.
                     let f = self.accel - self.kinematic_now(t);
                     self.mahony.align(&f);
-                    self.fast_until_ns = Some(t + self.cfg.startup_ns);
+                    self.fast_until_ns = Some(t.saturating_add(self.cfg.startup_ns));
                 }
                 if !self.imu_settled {
                     // The low-passed accelerometer (vibration down 13× at 14 Hz), once
                     // its filter has forgotten its first sample.
-                    let warm = t - self.lp_since_ns.unwrap_or(t) >= 3 * self.tau_ns();
+                    let warm = t.saturating_sub(self.lp_since_ns.unwrap_or(t)) >= 3 * self.tau_ns();
                     if !warm {
                     } else if self.standing_now(t) {
                         let lp = Vector3::new(
@@ -802,7 +802,7 @@ impl Estimator {
                 if full
                     && self
                         .gyro_t_ns
-                        .is_some_and(|t0| t - t0 > self.cfg.imu_timeout_ns)
+                        .is_some_and(|t0| t.saturating_sub(t0) > self.cfg.imu_timeout_ns)
                 {
                     self.imu_lost();
                 }
@@ -993,7 +993,7 @@ impl Estimator {
         let transient_over = self.mahony.bias_captured
             || self
                 .fast_until_ns
-                .is_some_and(|u| t - u >= self.bias_transient_ns());
+                .is_some_and(|u| t.saturating_sub(u) >= self.bias_transient_ns());
         if transient_over
             && self.agreement.error_bound_rad(&self.mahony.up_body())
                 <= self.cfg.settle_beta_deg.to_radians()
@@ -1090,7 +1090,7 @@ impl Estimator {
         let awaited = nothing_yet
             && self
                 .started_ns
-                .is_some_and(|t0| now_ns - t0 <= c.first_data_grace_ns);
+                .is_some_and(|t0| now_ns.saturating_sub(t0) <= c.first_data_grace_ns);
         let settling = (imu_fresh && !self.imu_settled) || awaited;
         if imu_ok && self.mahony.accel_rejected {
             fl |= flags::ACCEL_REJECTED;

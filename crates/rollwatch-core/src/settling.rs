@@ -134,7 +134,7 @@ impl Block {
 
     /// Adds `x` at `t_ns`; the mean of the block it closes, if this sample starts a new one.
     fn push(&mut self, t_ns: i64, x: &Vector3<f64>) -> Option<Vector3<f64>> {
-        let closed = (t_ns - self.start_ns >= BLOCK_NS && self.n > 0).then(|| {
+        let closed = (t_ns.saturating_sub(self.start_ns) >= BLOCK_NS && self.n > 0).then(|| {
             let m = self.sum / f64::from(self.n);
             *self = Block::new(t_ns);
             m

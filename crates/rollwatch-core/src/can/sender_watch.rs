@@ -78,16 +78,19 @@ impl SenderWatch {
         let last = self.last_t_ns.replace(t_ns);
         // The rate: whole windows of a second, each judged against the interval learned
         // from the windows before it.
-        if t_ns - self.window_start_ns >= WINDOW_NS || t_ns < self.window_start_ns {
+        if t_ns.saturating_sub(self.window_start_ns) >= WINDOW_NS || t_ns < self.window_start_ns {
             let n = self.window_frames;
             let mean = (n > 1).then(|| {
-                (last.unwrap_or(self.window_first_ns) - self.window_first_ns) as f64
+                last.unwrap_or(self.window_first_ns)
+                    .saturating_sub(self.window_first_ns) as f64
                     / f64::from(n - 1)
             });
             let mut passed = true;
             if self.frames > LEARN_FRAMES && self.interval_ns > 0.0 {
                 let expected = WINDOW_NS as f64 / self.interval_ns;
-                let elapsed = (t_ns - self.window_start_ns).clamp(0, 2 * WINDOW_NS) as f64;
+                let elapsed = t_ns
+                    .saturating_sub(self.window_start_ns)
+                    .clamp(0, 2 * WINDOW_NS) as f64;
                 let allowed = RATE_FACTOR * expected * elapsed / WINDOW_NS as f64 + 2.0;
                 if f64::from(n) > allowed {
                     passed = false;
@@ -111,7 +114,7 @@ impl SenderWatch {
         // The jumps.
         if let Some((v, limit)) = value_and_limit(reading) {
             if let Some((t0, v0)) = self.last_value {
-                let dt_s = ((t_ns - t0) as f64 * 1e-9).max(1e-4);
+                let dt_s = (t_ns.saturating_sub(t0) as f64 * 1e-9).max(1e-4);
                 let change = (v[0] - v0[0]).abs().max((v[1] - v0[1]).abs());
                 if change > limit * dt_s && change > limit * 0.01 {
                     self.anomaly(t_ns, 1);
@@ -119,7 +122,7 @@ impl SenderWatch {
             }
             self.last_value = Some((t_ns, v));
         }
-        if self.in_conflict && t_ns - self.last_anomaly_ns > CONFLICT_HOLD_NS {
+        if self.in_conflict && t_ns.saturating_sub(self.last_anomaly_ns) > CONFLICT_HOLD_NS {
             self.in_conflict = false;
             self.anomalies = 0;
         }
@@ -130,7 +133,7 @@ impl SenderWatch {
     }
 
     fn anomaly(&mut self, t_ns: i64, points: u8) {
-        if self.anomalies == 0 || t_ns - self.first_anomaly_ns > ANOMALY_SPAN_NS {
+        if self.anomalies == 0 || t_ns.saturating_sub(self.first_anomaly_ns) > ANOMALY_SPAN_NS {
             self.anomalies = 0;
             self.first_anomaly_ns = t_ns;
         }
@@ -144,7 +147,7 @@ impl SenderWatch {
 
     /// In conflict at `now_ns` (the hold counts from the last anomaly).
     pub fn in_conflict(&self, now_ns: i64) -> bool {
-        self.in_conflict && now_ns - self.last_anomaly_ns <= CONFLICT_HOLD_NS
+        self.in_conflict && now_ns.saturating_sub(self.last_anomaly_ns) <= CONFLICT_HOLD_NS
     }
 }
 
