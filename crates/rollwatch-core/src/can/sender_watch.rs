@@ -7,9 +7,6 @@
 //! slope's source), and the statuses say so, until it has been quiet of anomalies for a
 //! while. Plain state fed with readings and their times; no allocation, no clock.
 
-#[cfg(not(any(test, feature = "std")))]
-use crate::math::Float as _;
-
 use super::profile::{AngleConvention, Reading};
 
 /// Frames a sensor's rate is learned from before anomalies are judged.
