@@ -145,10 +145,46 @@ impl Block {
     }
 }
 
+/// Samples cut into blocks of [`BLOCK_NS`]; a gap longer than [`MAX_GAP_NS`] (or time
+/// going back) starts afresh.
+#[derive(Debug, Clone, Copy)]
+struct Blocker {
+    block: Option<Block>,
+    last_t_ns: Option<i64>,
+}
+
+impl Blocker {
+    const fn new() -> Blocker {
+        Blocker {
+            block: None,
+            last_t_ns: None,
+        }
+    }
+
+    /// One sample: whether what came before is to be forgotten (a gap), and the mean of
+    /// the block this sample closed.
+    fn push(&mut self, t_ns: i64, x: &Vector3<f64>) -> (bool, Option<Vector3<f64>>) {
+        let gap = self
+            .last_t_ns
+            .is_some_and(|t0| t_ns.saturating_sub(t0) > MAX_GAP_NS || t_ns < t0);
+        if gap {
+            self.block = None;
+        }
+        self.last_t_ns = Some(t_ns);
+        let block = self.block.get_or_insert_with(|| Block::new(t_ns));
+        (gap, block.push(t_ns, x))
+    }
+
+    /// Whether a block is being filled.
+    fn started(&self) -> bool {
+        self.block.is_some()
+    }
+}
+
 /// The accelerometer and gyro of a tractor standing still.
 #[derive(Debug, Clone, Copy)]
 pub struct StandingWindow {
-    block: Option<Block>,
+    blocks: Blocker,
     accel: BlockStats,
     /// The bound as the last block and the one before it closed: the window settles on
     /// the larger (a bound that dips for one block, the scatter low by chance, is not
@@ -156,7 +192,6 @@ pub struct StandingWindow {
     bounds_rad: [f64; 2],
     gyro_sum: Vector3<f64>,
     gyro_n: u32,
-    last_t_ns: Option<i64>,
 }
 
 impl Default for StandingWindow {
@@ -168,12 +203,11 @@ impl Default for StandingWindow {
 impl StandingWindow {
     pub const fn new() -> StandingWindow {
         StandingWindow {
-            block: None,
+            blocks: Blocker::new(),
             accel: BlockStats::EMPTY,
             bounds_rad: [f64::INFINITY; 2],
             gyro_sum: Vector3::new(0.0, 0.0, 0.0),
             gyro_n: 0,
-            last_t_ns: None,
         }
     }
 
@@ -184,15 +218,13 @@ impl StandingWindow {
 
     /// An accelerometer sample (body frame, m/s²). A gap in the samples starts afresh.
     pub fn push_accel(&mut self, t_ns: i64, f: &Vector3<f64>) {
-        if self
-            .last_t_ns
-            .is_some_and(|t0| t_ns - t0 > MAX_GAP_NS || t_ns < t0)
-        {
+        let (gap, closed) = self.blocks.push(t_ns, f);
+        if gap {
+            let blocks = self.blocks;
             self.reset();
+            self.blocks = blocks;
         }
-        self.last_t_ns = Some(t_ns);
-        let block = self.block.get_or_insert_with(|| Block::new(t_ns));
-        if let Some(m) = block.push(t_ns, f) {
+        if let Some(m) = closed {
             self.accel.push(&m);
             self.bounds_rad = [self.bounds_rad[1], self.block_bound_rad()];
         }
@@ -200,7 +232,7 @@ impl StandingWindow {
 
     /// A gyro sample (body frame, rad/s, uncorrected): its mean is the bias.
     pub fn push_gyro(&mut self, w: &Vector3<f64>) {
-        if self.block.is_some() {
+        if self.blocks.started() {
             self.gyro_sum += w;
             self.gyro_n += 1;
         }
@@ -242,11 +274,10 @@ impl StandingWindow {
 /// The disagreement between the filter's attitude and the accelerometer, in blocks.
 #[derive(Debug, Clone, Copy)]
 pub struct AgreementWindow {
-    block: Option<Block>,
+    blocks: Blocker,
     ring: [Vector3<f64>; AGREEMENT_BLOCKS],
     /// Blocks written (the ring holds the last `AGREEMENT_BLOCKS`).
     written: usize,
-    last_t_ns: Option<i64>,
 }
 
 impl Default for AgreementWindow {
@@ -258,10 +289,9 @@ impl Default for AgreementWindow {
 impl AgreementWindow {
     pub const fn new() -> AgreementWindow {
         AgreementWindow {
-            block: None,
+            blocks: Blocker::new(),
             ring: [Vector3::new(0.0, 0.0, 0.0); AGREEMENT_BLOCKS],
             written: 0,
-            last_t_ns: None,
         }
     }
 
@@ -272,15 +302,11 @@ impl AgreementWindow {
     /// One disagreement: the rotation (body frame, rad) from the measured up to the
     /// estimated up, at `t_ns`.
     pub fn push(&mut self, t_ns: i64, e: &Vector3<f64>) {
-        if self
-            .last_t_ns
-            .is_some_and(|t0| t_ns - t0 > MAX_GAP_NS || t_ns < t0)
-        {
-            self.reset();
+        let (gap, closed) = self.blocks.push(t_ns, e);
+        if gap {
+            self.written = 0;
         }
-        self.last_t_ns = Some(t_ns);
-        let block = self.block.get_or_insert_with(|| Block::new(t_ns));
-        if let Some(m) = block.push(t_ns, e) {
+        if let Some(m) = closed {
             self.ring[self.written % AGREEMENT_BLOCKS] = m;
             self.written += 1;
         }
@@ -357,5 +383,35 @@ mod tests {
         w.push_accel(t + 500_000_000, &f);
         assert_eq!(w.blocks(), 0);
         assert!(w.tilt_bound_rad().is_infinite());
+    }
+
+    #[test]
+    fn the_agreement_window_fills_its_ring_and_a_gap_or_time_going_back_empties_it() {
+        let mut w = AgreementWindow::new();
+        let up = Vector3::new(0.0, 0.0, 1.0);
+        let e = Vector3::new(0.001, 0.0, 0.0);
+        let mut t = 0;
+        let fill = |w: &mut AgreementWindow, t: &mut i64| {
+            while w.error_bound_rad(&up).is_infinite() {
+                w.push(*t, &e);
+                *t += 10_000_000;
+                assert!(*t < 20_000_000_000, "the ring never filled");
+            }
+        };
+        fill(&mut w, &mut t);
+        assert!((w.error_bound_rad(&up) - 0.001).abs() < 1e-9);
+        w.push(t + MAX_GAP_NS + 1, &e);
+        assert!(w.error_bound_rad(&up).is_infinite(), "a gap starts afresh");
+        t += MAX_GAP_NS + 1;
+        fill(&mut w, &mut t);
+        w.push(t - 1_000_000_000, &e);
+        assert!(
+            w.error_bound_rad(&up).is_infinite(),
+            "time going back starts afresh"
+        );
+        // The extremes of a timestamp neither overflow nor settle.
+        w.push(i64::MIN, &e);
+        w.push(i64::MAX, &e);
+        assert!(w.error_bound_rad(&up).is_infinite());
     }
 }
