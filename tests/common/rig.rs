@@ -283,3 +283,48 @@ impl Drop for TestUser {
         let _ = Command::new("userdel").arg(&self.name).output();
     }
 }
+
+/// The child's output once it exits, or after `limit` (then SIGTERM, and SIGKILL a
+/// second later): a test of a hang fails instead of hanging.
+pub fn wait_at_most(
+    mut child: std::process::Child,
+    limit: std::time::Duration,
+) -> std::process::Output {
+    let end = std::time::Instant::now() + limit;
+    while std::time::Instant::now() < end {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    let _ = child.kill();
+    child.wait_with_output().unwrap()
+}
+
+/// `script` run by `sh` in a mount namespace of its own (so it may mount a small tmpfs):
+/// its output, or None when this machine gives none (the script exits 99 when its mount
+/// fails) — a skip allowed outside CI only.
+pub fn in_mount_namespace(
+    script: &str,
+    limit: std::time::Duration,
+) -> Option<std::process::Output> {
+    let child = std::process::Command::new("unshare")
+        .args(["--mount", "sh", "-c", script])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = wait_at_most(child, limit);
+    if out.status.code() == Some(99) {
+        assert!(
+            std::env::var("CI").is_err(),
+            "a mount namespace is needed in CI: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        eprintln!("SKIPPED: no mount namespace here");
+        return None;
+    }
+    Some(out)
+}

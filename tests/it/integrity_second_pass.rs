@@ -64,25 +64,6 @@ fn survives_an_absurd_stale_limit_refused_with_the_range() {
     assert_ne!(o.status.code(), Some(2), "{}", text(&o));
 }
 
-/// The child's output once it exits, or after `limit` (then SIGTERM, and SIGKILL a
-/// second later): a test of a hang fails instead of hanging.
-fn wait_at_most(
-    mut child: std::process::Child,
-    limit: std::time::Duration,
-) -> std::process::Output {
-    let end = std::time::Instant::now() + limit;
-    while std::time::Instant::now() < end {
-        if child.try_wait().unwrap().is_some() {
-            return child.wait_with_output().unwrap();
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    std::thread::sleep(std::time::Duration::from_secs(1));
-    let _ = child.kill();
-    child.wait_with_output().unwrap()
-}
-
 /// `count` SSI2 lines at 100 Hz from `t0_s` (β 12°, σ 90°).
 fn ssi2_lines(t0_s: f64, count: usize) -> String {
     (0..count)
@@ -171,7 +152,7 @@ fn survives_a_paced_log_with_a_jump_in_its_stamps_re_anchored_not_waited_for() {
     )
     .spawn()
     .unwrap();
-    let out = wait_at_most(child, std::time::Duration::from_secs(20));
+    let out = rig::wait_at_most(child, std::time::Duration::from_secs(20));
     let took = started.elapsed();
     common::iox::remove_shm(&prefix);
     let err = String::from_utf8_lossy(&out.stderr);
@@ -243,7 +224,7 @@ fn record_run(
     )
     .spawn()
     .unwrap();
-    wait_at_most(child, std::time::Duration::from_secs(30))
+    rig::wait_at_most(child, std::time::Duration::from_secs(30))
 }
 
 /// Finding 4: `--record` followed a symlink planted at its path (a root daemon overwrote
@@ -310,23 +291,10 @@ fn survives_a_full_disk_under_the_recording_whole_lines_and_a_true_count() {
         rec = rec.display(),
         d = d.display()
     );
-    let child = Command::new("unshare")
-        .args(["--mount", "sh", "-c", &script])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let out = wait_at_most(child, std::time::Duration::from_secs(60));
+    let out = rig::in_mount_namespace(&script, std::time::Duration::from_secs(60));
     common::iox::remove_shm(&prefix);
+    let Some(out) = out else { return };
     let err = String::from_utf8_lossy(&out.stderr);
-    if out.status.code() == Some(99) {
-        assert!(
-            std::env::var("CI").is_err(),
-            "a mount namespace is needed in CI: {err}"
-        );
-        eprintln!("SKIPPED: no mount namespace here");
-        return;
-    }
     assert_eq!(out.status.code(), Some(74), "{err}");
     let copied = std::fs::read_to_string(d.join("copied.log")).unwrap();
     assert!(copied.ends_with('\n'), "a half line at the end");
@@ -480,7 +448,7 @@ fn survives_an_iceoryx2_root_path_made_by_another_user_refused_and_named() {
         )
         .spawn()
         .unwrap();
-        wait_at_most(child, std::time::Duration::from_secs(20))
+        rig::wait_at_most(child, std::time::Duration::from_secs(20))
     };
     let o = run(&cfg);
     let t = text(&o);
@@ -541,22 +509,10 @@ fn survives_a_full_root_path_file_system_named_as_full() {
         cfg = cfg.display(),
         log = log.display()
     );
-    let child = Command::new("unshare")
-        .args(["--mount", "sh", "-c", &script])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let o = wait_at_most(child, std::time::Duration::from_secs(20));
+    let o = rig::in_mount_namespace(&script, std::time::Duration::from_secs(20));
     common::iox::remove_shm(&prefix);
+    let Some(o) = o else { return };
     let t = text(&o);
-    if o.status.code() == Some(99) {
-        assert!(
-            std::env::var("CI").is_err(),
-            "a mount namespace is needed in CI: {t}"
-        );
-        return;
-    }
     assert_eq!(o.status.code(), Some(71), "{t}");
     assert!(t.contains("no space left"), "{t}");
     assert!(!t.contains("damaged or planted"), "{t}");
@@ -656,7 +612,7 @@ fn survives_a_squatter_on_the_status_service_not_believed_and_waited_out() {
             .spawn()
             .unwrap()
     };
-    let o = wait_at_most(start(), std::time::Duration::from_secs(20));
+    let o = rig::wait_at_most(start(), std::time::Duration::from_secs(20));
     let t = text(&o);
     assert_eq!(o.status.code(), Some(75), "{t}");
     assert!(t.contains("not rollwatchd") && t.contains("python"), "{t}");
