@@ -1,6 +1,6 @@
 /* rollwatch_status.h: the C layout of rollwatch's StabilityStatus, as published by
  * rollwatchd on the iceoryx2 service "rollwatch/status" (type name
- * "rollwatch.StabilityStatus.v5"). Kept in sync with crates/rollwatch-core/src/status.rs by
+ * "rollwatch.StabilityStatus.v6"). Kept in sync with crates/rollwatch-core/src/status.rs by
  * tests/it/c_header.rs, which compiles a C program against this header and compares
  * every offset and size with Rust's.
  *
@@ -26,8 +26,8 @@
 
 #include <stdint.h>
 
-#define ROLLWATCH_STATUS_VERSION 5u
-#define ROLLWATCH_STATUS_TYPE_NAME "rollwatch.StabilityStatus.v5"
+#define ROLLWATCH_STATUS_VERSION 6u
+#define ROLLWATCH_STATUS_TYPE_NAME "rollwatch.StabilityStatus.v6"
 #define ROLLWATCH_STALE_NS 1000000000LL
 #define ROLLWATCH_FUTURE_TOLERANCE_NS 1000000LL
 
@@ -68,7 +68,7 @@ typedef struct rollwatch_stability_status {
     uint8_t level;          /* enum rollwatch_level */
     uint8_t model;          /* 'A', 'B', 'C', 'T' */
     uint8_t implement;      /* 0 = bare tractor, then [[implement]] order */
-    uint8_t _pad0;
+    uint8_t position_method; /* v6: NMEA 2000 129029 fix method of the newest position (0 no fix, 1 GNSS, 2 DGNSS, 4 RTK fixed, 5 RTK float, 6 dead reckoning ...); 15: none said */
     uint64_t sequence;
     int64_t frame_t_ns;
     int64_t publish_t_ns;
@@ -95,8 +95,10 @@ typedef struct rollwatch_stability_status {
     double fill_pct;        /* 0 empty .. 100 full; NaN unknown or no payload (v3) */
     double tyre_roll_deg;   /* body roll on the tyres taken out of the slope, right side down +; NaN not corrected (v4) */
     uint32_t daemon_pid;    /* v5: the publishing rollwatchd's pid ... */
-    uint32_t _pad2;
+    uint32_t position_age_ms; /* v6: since the newest position; UINT32_MAX: none received */
     uint64_t daemon_start_ticks; /* ... and its start, clock ticks since boot (/proc/PID/stat field 22) */
+    double latitude_deg;    /* v6: newest position, WGS 84, north +; NaN none. Kept (older) when the fix is lost */
+    double longitude_deg;   /* v6: east + */
 } rollwatch_stability_status;
 
 #endif /* ROLLWATCH_STATUS_H */

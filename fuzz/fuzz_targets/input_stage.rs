@@ -52,7 +52,8 @@ fuzz_target!(|data: &[u8]| {
             + c.unrelated
             + c.remote
             + c.error_frames
-            + c.conflict,
+            + c.conflict
+            + c.fast_packet_parts,
         frames
     );
 });

@@ -25,7 +25,7 @@ import iceoryx2 as iox2
 # 4 FAULT: a source lost or the bus down; 5 SETTLING (v5): the attitude not known yet
 # (start-up, a restart). Neither carries a slope; neither is OK. Any other number: FAULT.
 LEVELS = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT", "SETTLING"]
-STATUS_VERSION = 5
+STATUS_VERSION = 6
 
 
 def default_root_path():
@@ -87,14 +87,14 @@ FUTURE_TOLERANCE_NS = 1_000_000
 
 
 class StabilityStatus(ctypes.Structure):
-    """The C layout of rollwatch.StabilityStatus.v5 (216 bytes)."""
+    """The C layout of rollwatch.StabilityStatus.v6 (232 bytes)."""
 
     _fields_ = [
         ("version", ctypes.c_uint32),
         ("level", ctypes.c_uint8),
         ("model", ctypes.c_uint8),
         ("implement", ctypes.c_uint8),
-        ("_pad0", ctypes.c_uint8),
+        ("position_method", ctypes.c_uint8),
         ("sequence", ctypes.c_uint64),
         ("frame_t_ns", ctypes.c_int64),
         ("publish_t_ns", ctypes.c_int64),
@@ -121,13 +121,15 @@ class StabilityStatus(ctypes.Structure):
         ("fill_pct", ctypes.c_double),
         ("tyre_roll_deg", ctypes.c_double),
         ("daemon_pid", ctypes.c_uint32),
-        ("_pad2", ctypes.c_uint32),
+        ("position_age_ms", ctypes.c_uint32),
         ("daemon_start_ticks", ctypes.c_uint64),
+        ("latitude_deg", ctypes.c_double),
+        ("longitude_deg", ctypes.c_double),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "rollwatch.StabilityStatus.v5"
+        return "rollwatch.StabilityStatus.v6"
 
 
 def names_rollwatchd(s: StabilityStatus) -> bool:
@@ -206,7 +208,7 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait in all")
     ap.add_argument("--stale-ms", type=int, default=1000, help="older than this is not believed")
     args = ap.parse_args()
-    assert ctypes.sizeof(StabilityStatus) == 216
+    assert ctypes.sizeof(StabilityStatus) == 232
 
     config = rollwatch_config(args.prefix, args.root_path)
     node = iox2.NodeBuilder.new().config(config).create(iox2.ServiceType.Ipc)

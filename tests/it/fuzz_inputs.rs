@@ -40,7 +40,7 @@ proptest! {
     #![proptest_config(config())]
 
     #[test]
-    fn decoders_take_any_payload(kind_i in 0usize..14, payload in proptest::collection::vec(any::<u8>(), 0..=8)) {
+    fn decoders_take_any_payload(kind_i in 0usize..MessageKind::ALL.len(), payload in proptest::collection::vec(any::<u8>(), 0..=64)) {
         let kind = MessageKind::ALL[kind_i];
         let m = kind.decode(&payload);
         for f in m.fields() {
@@ -81,7 +81,7 @@ proptest! {
         }
         let c = input.counters;
         prop_assert_eq!(c.frames, 1);
-        prop_assert_eq!(c.used + c.wrong_source + c.unused_known + c.unrelated + c.remote + c.error_frames, 1);
+        prop_assert_eq!(c.used + c.wrong_source + c.unused_known + c.unrelated + c.remote + c.error_frames + c.conflict + c.fast_packet_parts, 1);
     }
 
     #[test]

@@ -34,6 +34,7 @@ mod integrity_second_pass;
 mod model_c;
 mod monitor;
 mod paper_numbers;
+mod position;
 mod real_logs;
 mod replay_offline;
 mod robustness;

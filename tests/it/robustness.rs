@@ -226,7 +226,8 @@ fn survives_bad_frames_spoofing_and_clock_jumps_counted_outputs_physical() {
             + c("unrelated")
             + c("remote")
             + c("error_frames")
-            + c("conflict"),
+            + c("conflict")
+            + c("fast_packet_parts"),
         frames as u64,
         "each frame in exactly one counter"
     );

@@ -128,6 +128,7 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
             "error_frames": c.error_frames, "degraded_fields": c.degraded_fields,
             "bad_log_lines": c.bad_log_lines, "local_frames_dropped": c.local_frames,
             "conflict": c.conflict_frames, "sensor_conflicts": c.sensor_conflicts,
+            "fast_packet_parts": c.fast_packet_parts, "fast_packet_dropped": c.fast_packet_dropped,
             "bus_downs": c.bus_downs, "published": c.published,
             "switches": c.switches, "switches_denied": c.switches_denied,
             "switches_refused": c.switches_refused, "control_dropped": c.control_dropped,
@@ -143,7 +144,7 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
     }
     println!("active implement: {active}");
     println!(
-        "frames {}: used {}, wrong source (ignored) {}, known but unconfigured {}, unrelated {}, remote {}, error frames {}, a sensor in conflict (two senders) {}",
+        "frames {}: used {}, wrong source (ignored) {}, known but unconfigured {}, unrelated {}, remote {}, error frames {}, a sensor in conflict (two senders) {}, parts of a fast packet {} ({} messages dropped unfinished)",
         c.frames,
         c.used,
         c.wrong_source,
@@ -151,7 +152,9 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
         c.unrelated,
         c.remote,
         c.error_frames,
-        c.conflict_frames
+        c.conflict_frames,
+        c.fast_packet_parts,
+        c.fast_packet_dropped
     );
     println!(
         "degraded fields {}, bad log lines {}, frames from this host dropped {}, bus losses {}, statuses published {}",

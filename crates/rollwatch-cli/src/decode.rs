@@ -14,6 +14,7 @@ use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 
+use rollwatch_core::can::fast_packet::FastPacket;
 use rollwatch_core::can::input::SensorInput;
 use rollwatch_core::can::j1939::J1939Id;
 use rollwatch_core::can::message::{FieldValue, MessageKind};
@@ -217,6 +218,8 @@ pub fn run(
     let mut bad_run = BadRun::default();
     let mut first_t: Option<i64> = None;
     let mut last_t = 0i64;
+    // Fast-packet messages (129029) being gathered, by PGN and sender: shown once whole.
+    let mut gathering: BTreeMap<(u32, u8), FastPacket> = BTreeMap::new();
 
     while let Some(rec) = reader.next_record() {
         let rec = rec?;
@@ -254,7 +257,17 @@ pub fn run(
         if opts.summary {
             continue;
         }
-        let Some(d) = decode_one(cfg, &id, f.payload()) else {
+        let payload = match MessageKind::of_pgn(id.pgn) {
+            Some(k) if k.is_fast_packet() => {
+                let fp = gathering.entry((id.pgn, id.source_address)).or_default();
+                if !fp.push(f.payload()) {
+                    continue;
+                }
+                fp.message()
+            }
+            _ => f.payload(),
+        };
+        let Some(d) = decode_one(cfg, &id, payload) else {
             continue;
         };
         match opts.format {

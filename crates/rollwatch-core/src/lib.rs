@@ -19,6 +19,7 @@ pub mod math;
 pub mod model;
 pub mod monitor;
 pub mod pipeline;
+pub mod position;
 pub mod settling;
 pub mod status;
 pub mod time;

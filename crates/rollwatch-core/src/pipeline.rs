@@ -15,6 +15,7 @@ use crate::can::profile::SensorProfile;
 use crate::envelope::{Envelope, ImplementEnvelope, KnownState};
 use crate::estimator::{Estimator, EstimatorConfig};
 use crate::monitor::{Level, Monitor, MonitorConfig};
+use crate::position::PositionTrack;
 use crate::status::{StabilityStatus, daemon_flags};
 use crate::time::Timestamp;
 use crate::tyre_roll::TyreRoll;
@@ -54,6 +55,8 @@ pub struct Pipeline {
     tyre_roll_first: usize,
     /// The `implement_id` of each envelope it holds (same order as `tyre_roll`).
     implement_ids: Vec<u32>,
+    /// The newest position of the `position` sensors.
+    position: PositionTrack,
 }
 
 impl Pipeline {
@@ -112,6 +115,7 @@ impl Pipeline {
             bus_down: false,
             heartbeat: Duration::from_millis(cfg.daemon.heartbeat_ms),
             due: None,
+            position: PositionTrack::default(),
         }
     }
 
@@ -234,6 +238,11 @@ impl Pipeline {
         );
         status.implement_id =
             self.implement_ids[self.monitor.active_index() - self.tyre_roll_first];
+        let p = self.position.at(now_ns);
+        status.latitude_deg = p.latitude_deg;
+        status.longitude_deg = p.longitude_deg;
+        status.position_age_ms = p.age_ms;
+        status.position_method = p.method;
         let level_changed = self.last_level != Some(a.level);
         self.last_level = Some(a.level);
         self.due = Some(Timestamp::from_ns(now_ns) + self.heartbeat);
@@ -253,6 +262,7 @@ impl Pipeline {
         }
         for m in &ms {
             self.estimator.handle_measurement(m);
+            self.position.handle(m);
         }
         self.last_frame_t_ns = self.last_frame_t_ns.max(f.t_ns);
         Some(self.emit(f.t_ns, false))
@@ -265,6 +275,7 @@ impl Pipeline {
     pub fn restart(&mut self) {
         self.estimator.restart();
         self.monitor.restart();
+        self.position.restart();
     }
 
     /// Work that can wait until the status is out (a due refresh of the safe-heading

@@ -11,9 +11,9 @@ use crate::monitor::{Assessment, Level};
 use crate::vehicle::ModelKind;
 
 /// Layout version carried in every sample.
-pub const STATUS_VERSION: u32 = 5;
+pub const STATUS_VERSION: u32 = 6;
 /// The iceoryx2 type name (openers are matched on it, its size and alignment).
-pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v5";
+pub const STATUS_TYPE_NAME: &str = "rollwatch.StabilityStatus.v6";
 
 /// Daemon-level flags, above the estimator's (`estimator::flags`, bits 0..15).
 pub mod daemon_flags {
@@ -40,7 +40,10 @@ pub struct StabilityStatus {
     /// Index of the active implement configuration (0 = bare tractor, then the
     /// `[[implement]]` list in order).
     pub implement: u8,
-    pub _pad0: u8,
+    /// How the newest position was fixed, the NMEA 2000 129029 method code (0 no fix,
+    /// 1 GNSS, 2 DGNSS, 3 precise, 4 RTK fixed, 5 RTK float, 6 dead reckoning …; 15 when
+    /// no 129029 came) (v6).
+    pub position_method: u8,
     /// Increments with every sample.
     pub sequence: u64,
     /// Receive time of the newest frame used, ns since the Unix epoch.
@@ -96,8 +99,14 @@ pub struct StabilityStatus {
     /// /proc/PID/stat says): a client believes the sample only when the one publisher of
     /// the service is this process and its executable is rollwatchd (v5).
     pub daemon_pid: u32,
-    pub _pad2: u32,
+    /// Since the newest position, ms: the place below is the last known one, this old
+    /// (u32::MAX when none was received) (v6).
+    pub position_age_ms: u32,
     pub daemon_start_ticks: u64,
+    /// The newest position, WGS 84 degrees (north, east positive); NaN when none was
+    /// received. Kept when the fix is lost, with its age (v6).
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
 }
 
 impl StabilityStatus {
@@ -122,7 +131,7 @@ impl StabilityStatus {
                 ModelKind::Triangle => b'T',
             },
             implement: a.envelope,
-            _pad0: 0,
+            position_method: crate::position::METHOD_NOT_AVAILABLE,
             sequence,
             frame_t_ns,
             publish_t_ns,
@@ -153,8 +162,10 @@ impl StabilityStatus {
             fill_pct: a.fill_pct,
             tyre_roll_deg: a.tyre_roll_deg,
             daemon_pid: 0,
-            _pad2: 0,
+            position_age_ms: u32::MAX,
             daemon_start_ticks: 0,
+            latitude_deg: f64::NAN,
+            longitude_deg: f64::NAN,
         }
     }
 
@@ -186,6 +197,14 @@ impl StabilityStatus {
         within("hitch_pct", self.hitch_pct, 0.0, 100.0)?;
         within("fill_pct", self.fill_pct, 0.0, 100.0)?;
         within("tyre_roll_deg", self.tyre_roll_deg, -15.0, 15.0)?;
+        within("latitude_deg", self.latitude_deg, -90.0, 90.0)?;
+        within("longitude_deg", self.longitude_deg, -180.0, 180.0)?;
+        if self.latitude_deg.is_nan() != self.longitude_deg.is_nan() {
+            return Err(format!(
+                "latitude_deg = {}, longitude_deg = {}: a position is both or neither",
+                self.latitude_deg, self.longitude_deg
+            ));
+        }
         if self.time_to_limit_s.is_finite() && self.time_to_limit_s < 0.0 {
             return Err(format!(
                 "time_to_limit_s = {}: negative",
@@ -226,8 +245,11 @@ pub fn time_to_limit_words(t_s: f64) -> String {
     }
 }
 
+/// How many numbers [`StabilityStatus::values`] gives.
+pub const VALUE_COUNT: usize = 19;
+
 /// Names of [`StabilityStatus::values`], in order (units in the names).
-pub const VALUE_NAMES: [&str; 17] = [
+pub const VALUE_NAMES: [&str; VALUE_COUNT] = [
     "beta_deg",
     "sigma_deg",
     "beta_eff_deg",
@@ -245,6 +267,8 @@ pub const VALUE_NAMES: [&str; 17] = [
     "hitch_pct",
     "fill_pct",
     "tyre_roll_deg",
+    "latitude_deg",
+    "longitude_deg",
 ];
 
 /// Flag bits in words, as tools and the display show them.
@@ -299,7 +323,7 @@ pub fn flag_word_iter(flags: u32) -> impl Iterator<Item = &'static str> {
 
 impl StabilityStatus {
     /// The numeric fields, in [`VALUE_NAMES`] order.
-    pub fn values(&self) -> [f64; 17] {
+    pub fn values(&self) -> [f64; VALUE_COUNT] {
         [
             self.beta_deg,
             self.sigma_deg,
@@ -318,6 +342,8 @@ impl StabilityStatus {
             self.hitch_pct,
             self.fill_pct,
             self.tyre_roll_deg,
+            self.latitude_deg,
+            self.longitude_deg,
         ]
     }
 }
@@ -348,7 +374,7 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
         f!(level),
         f!(model),
         f!(implement),
-        f!(_pad0),
+        f!(position_method),
         f!(sequence),
         f!(frame_t_ns),
         f!(publish_t_ns),
@@ -375,7 +401,9 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
         f!(fill_pct),
         f!(tyre_roll_deg),
         f!(daemon_pid),
-        f!(_pad2),
+        f!(position_age_ms),
         f!(daemon_start_ticks),
+        f!(latitude_deg),
+        f!(longitude_deg),
     ]
 }

@@ -154,6 +154,34 @@ pub struct Meta {
     /// The vehicle configuration it is made for, relative to the scenario file (absent:
     /// the default one); `rollwatch simulate --config` overrides it.
     pub config: Option<String>,
+    /// Where the terrain's (0, 0) is on the earth: the log gets the tractor's position
+    /// from the configuration's `position` sensors (absent: no position frames).
+    pub origin: Option<Origin>,
+}
+
+/// A place, WGS 84 degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Origin {
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+}
+
+impl Origin {
+    /// The place `east_m`, `north_m` from this one (local tangent plane on the WGS 84
+    /// ellipsoid: exact to millimetres over a field).
+    pub fn offset(&self, east_m: f64, north_m: f64) -> (f64, f64) {
+        const A_M: f64 = 6_378_137.0;
+        const E2: f64 = 6.694_379_990_14e-3;
+        let phi = self.latitude_deg.to_radians();
+        let w = (1.0 - E2 * phi.sin().powi(2)).sqrt();
+        let meridian_m = A_M * (1.0 - E2) / w.powi(3);
+        let normal_m = A_M / w;
+        (
+            self.latitude_deg + (north_m / meridian_m).to_degrees(),
+            self.longitude_deg + (east_m / (normal_m * phi.cos())).to_degrees(),
+        )
+    }
 }
 
 fn one() -> u64 {
@@ -250,6 +278,8 @@ fn accel() -> f64 {
 pub struct Sensors {
     /// 0 disables a sensor.
     pub inclinometer_hz: f64,
+    /// Rapid position (129025, VP); a 129029 comes once a second whatever this is.
+    pub position_hz: f64,
     pub imu_hz: f64,
     pub heading_hz: f64,
     pub speed_hz: f64,
@@ -275,6 +305,7 @@ impl Default for Sensors {
     fn default() -> Self {
         Sensors {
             inclinometer_hz: 100.0,
+            position_hz: 10.0,
             imu_hz: 100.0,
             heading_hz: 10.0,
             speed_hz: 10.0,
@@ -297,8 +328,8 @@ impl Default for Sensors {
 pub struct Fault {
     /// "dropout", "stuck", "degraded" or "unrelated_traffic".
     pub kind: String,
-    /// inclination | acceleration | angular_rate | heading | speed | all (dropout,
-    /// stuck, degraded).
+    /// inclination | acceleration | angular_rate | heading | speed | position | all
+    /// (dropout; stuck and degraded for the first five).
     #[serde(default)]
     pub sensor: String,
     pub from_s: f64,
@@ -568,6 +599,19 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
     let sa_head = need(Role::Heading, MessageKind::VesselHeading)?;
     let sa_speed = need(Role::Speed, MessageKind::GroundSpeed)?;
     let s = &sc.sensors;
+    let position_sensors: Vec<(u8, MessageKind)> = match sc.scenario.origin {
+        Some(_) => cfg
+            .sensors
+            .iter()
+            .filter_map(|p| match (p.role, &p.layout) {
+                (Role::Position, Layout::Builtin(k)) => Some((p.source_address, *k)),
+                _ => None,
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let mut position_next = [0.0f64; 2]; // rapid (129025, VP), 129029
+    let mut fast_seq = 0u8;
     let mut rng = Rng(sc.scenario.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).max(1));
     let mount = {
         let [r, p, y] = s.mount_rpy_deg.map(f64::to_radians);
@@ -818,6 +862,41 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
                     encode::custom(layout, *sa, &[(Quantity::FillPct, fill)], 0),
                     &mut rng,
                 );
+            }
+        }
+        if let Some(origin) = sc.scenario.origin.filter(|_| !position_sensors.is_empty()) {
+            let rapid = s.position_hz > 0.0 && t >= position_next[0] - 1e-12;
+            let full = t >= position_next[1] - 1e-12;
+            if rapid {
+                position_next[0] += 1.0 / s.position_hz;
+            }
+            if full {
+                position_next[1] += 1.0;
+            }
+            let (lat, lon) = origin.offset(px, py);
+            let late = t_ns + (rng.uniform() * s.jitter_ms * 1e6) as i64;
+            for &(sa, kind) in &position_sensors {
+                if fault_on("dropout", "position", t) {
+                    continue;
+                }
+                match kind {
+                    MessageKind::PositionRapid if rapid => {
+                        frames.push(encode::position_rapid(sa, lat, lon, late));
+                    }
+                    MessageKind::VehiclePosition if rapid => {
+                        frames.push(encode::vehicle_position(sa, lat, lon, late));
+                    }
+                    MessageKind::GnssPosition if full => {
+                        // Method 8: simulated. Its frames keep their order (a stable sort
+                        // of one time).
+                        let unix_s = late as f64 / 1e9;
+                        frames.extend(encode::gnss_position(
+                            sa, lat, lon, 8, unix_s, fast_seq, late,
+                        ));
+                        fast_seq = (fast_seq + 1) % 8;
+                    }
+                    _ => {}
+                }
             }
         }
         for f in sc

@@ -6,7 +6,7 @@
 
 use std::io::{self, Write};
 
-use rollwatch_core::status::{StabilityStatus, flag_word_iter};
+use rollwatch_core::status::{StabilityStatus, VALUE_COUNT, flag_word_iter};
 
 /// Output formats of the status timeline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,10 +28,10 @@ impl TimelineFormat {
     }
 }
 
-pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,hitch_pct,fill_pct,tyre_roll_deg,flags,data_age_ms,implement";
+pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,hitch_pct,fill_pct,tyre_roll_deg,latitude_deg,longitude_deg,flags,data_age_ms,implement,position_age_ms";
 
-/// The longest row: 28 JSON keys and their punctuation (< 430 bytes), 17 floats of at
-/// most 24 characters, 8 integers of at most 20, every flag word (< 250).
+/// The longest row: 32 JSON keys and their punctuation (< 500 bytes), 20 floats of at
+/// most 24 characters, 10 integers of at most 20, every flag word (< 250).
 const ROW_MAX: usize = 2048;
 
 /// Two decimal digits of 0..100, for writing numbers in place.
@@ -251,6 +251,10 @@ fn write_csv(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
     r.uint(u64::from(s.data_age_ms));
     r.byte(b',');
     r.uint(u64::from(s.implement));
+    r.byte(b',');
+    if s.position_age_ms != u32::MAX {
+        r.uint(u64::from(s.position_age_ms));
+    }
     r.byte(b'\n');
 }
 
@@ -291,6 +295,15 @@ pub fn status_json(s: &StabilityStatus) -> serde_json::Value {
         },
     );
     m.insert("implement".into(), s.implement.into());
+    m.insert(
+        "position_age_ms".into(),
+        if s.position_age_ms == u32::MAX {
+            serde_json::Value::Null
+        } else {
+            s.position_age_ms.into()
+        },
+    );
+    m.insert("position_method".into(), s.position_method.into());
     m.insert("model".into(), (s.model as char).to_string().into());
     m.insert("flag_bits".into(), s.flags.into());
     m.insert(
@@ -355,9 +368,13 @@ fn write_json(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
     r.json_f64(s.hitch_pct);
     r.bytes(b",\"implement\":");
     r.uint(u64::from(s.implement));
+    r.bytes(b",\"latitude_deg\":");
+    r.json_f64(s.latitude_deg);
     r.bytes(b",\"level\":\"");
     r.bytes(s.level().name().as_bytes());
-    r.bytes(b"\",\"margin1_deg\":");
+    r.bytes(b"\",\"longitude_deg\":");
+    r.json_f64(s.longitude_deg);
+    r.bytes(b",\"margin1_deg\":");
     r.json_f64(s.margin1_deg);
     r.bytes(b",\"margin2_deg\":");
     r.json_f64(s.margin2_deg);
@@ -371,6 +388,14 @@ fn write_json(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
         let text = serde_json::to_string(&(s.model as char).to_string()).unwrap_or_default();
         r.bytes(text.as_bytes());
     }
+    r.bytes(b",\"position_age_ms\":");
+    if s.position_age_ms == u32::MAX {
+        r.bytes(b"null");
+    } else {
+        r.uint(u64::from(s.position_age_ms));
+    }
+    r.bytes(b",\"position_method\":");
+    r.uint(u64::from(s.position_method));
     r.bytes(b",\"publish_mono_ns\":");
     r.int(s.publish_mono_ns);
     r.bytes(b",\"publish_t_ns\":");
@@ -404,10 +429,11 @@ struct CborRow {
     sequence: u64,
     frame_t_ns: i64,
     level: u8,
-    values: [f64; 17],
+    values: [f64; VALUE_COUNT],
     flags: u32,
     data_age_ms: u32,
     implement: u8,
+    position_age_ms: u32,
 }
 
 /// Bytes gathered before they are written out.
@@ -448,6 +474,7 @@ impl<W: Write> TimelineWriter<W> {
                     flags: s.flags,
                     data_age_ms: s.data_age_ms,
                     implement: s.implement,
+                    position_age_ms: s.position_age_ms,
                 };
                 let mut rest = &mut r.b[r.n..];
                 let room = rest.len();
@@ -657,7 +684,7 @@ mod tests {
         }
     }
 
-    fn status(seed: usize, values: [f64; 17]) -> StabilityStatus {
+    fn status(seed: usize, values: [f64; VALUE_COUNT]) -> StabilityStatus {
         let mut s = StabilityStatus::from_assessment(
             &rollwatch_core::monitor::Monitor::blind_assessment(),
             rollwatch_core::vehicle::ModelKind::B,
@@ -687,7 +714,15 @@ mod tests {
             s.hitch_pct,
             s.fill_pct,
             s.tyre_roll_deg,
+            s.latitude_deg,
+            s.longitude_deg,
         ] = values;
+        s.position_age_ms = if seed % 4 == 0 {
+            u32::MAX
+        } else {
+            seed as u32 * 11
+        };
+        s.position_method = (seed % 16) as u8;
         s.level = (seed % 6) as u8;
         s.flags = (seed as u32).wrapping_mul(0x9E37_79B9) | if seed % 5 == 0 { !0 } else { 0 };
         s.data_age_ms = if seed % 3 == 0 { u32::MAX } else { seed as u32 };
@@ -699,10 +734,10 @@ mod tests {
     fn json_rows_are_what_serde_json_prints() {
         let d = doubles();
         let specials = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0, 0.0, 1e300];
-        for (k, chunk) in d.chunks(17).take(20_000).enumerate() {
-            let mut values = [0.0; 17];
-            values.copy_from_slice(&chunk[..17.min(chunk.len())]);
-            values[k % 17] = specials[k % specials.len()];
+        for (k, chunk) in d.chunks(VALUE_COUNT).take(20_000).enumerate() {
+            let mut values = [0.0; VALUE_COUNT];
+            values.copy_from_slice(&chunk[..VALUE_COUNT.min(chunk.len())]);
+            values[k % VALUE_COUNT] = specials[k % specials.len()];
             let s = status(k, values);
             let t_ns = 1_700_000_000_000_000_000 - k as i64 * 1_000_003;
             let mut ours = vec![];
@@ -718,7 +753,7 @@ mod tests {
 
     #[test]
     fn csv_rows_have_every_column_of_the_header() {
-        let s = status(3, [f64::NAN; 17]);
+        let s = status(3, [f64::NAN; VALUE_COUNT]);
         let mut row = vec![];
         csv_row(&mut row, &s, 5);
         let row = String::from_utf8(row).unwrap();
@@ -746,7 +781,7 @@ mod tests {
                 expected.push(b'\n');
             }
             for k in 0..2000 {
-                let s = status(k, [k as f64 / 7.0; 17]);
+                let s = status(k, [k as f64 / 7.0; VALUE_COUNT]);
                 w.write(&s, k as i64).unwrap();
                 match format {
                     TimelineFormat::Csv => csv_row(&mut expected, &s, k as i64),
@@ -784,7 +819,7 @@ mod tests {
                 .unwrap();
             // Several batches and a part of one.
             for k in 0..(3 * BATCH + 17) {
-                let s = status(k, [k as f64 / 3.0; 17]);
+                let s = status(k, [k as f64 / 3.0; VALUE_COUNT]);
                 direct.write(&s, k as i64).unwrap();
                 beside.write(&s, k as i64).unwrap();
             }
@@ -822,7 +857,7 @@ mod tests {
             .unwrap();
         let mut failed = None;
         for k in 0..(20 * BATCH) {
-            if let Err(e) = w.write(&status(k, [1.0; 17]), 0) {
+            if let Err(e) = w.write(&status(k, [1.0; VALUE_COUNT]), 0) {
                 failed = Some((k, e.kind()));
                 break;
             }
@@ -835,7 +870,7 @@ mod tests {
         let mut w = TimelineWriter::new(Failing { ok: 10 }, TimelineFormat::Csv)
             .in_background()
             .unwrap();
-        w.write(&status(1, [1.0; 17]), 0).unwrap();
+        w.write(&status(1, [1.0; VALUE_COUNT]), 0).unwrap();
         assert_eq!(w.finish().unwrap_err().kind(), io::ErrorKind::BrokenPipe);
     }
 }

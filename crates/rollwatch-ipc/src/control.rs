@@ -64,6 +64,10 @@ pub struct DaemonCounters {
     /// the conflicts begun.
     pub conflict_frames: u64,
     pub sensor_conflicts: u64,
+    /// Frames of a fast-packet message (129029) before its last, and the messages
+    /// dropped unfinished (v4).
+    pub fast_packet_parts: u64,
+    pub fast_packet_dropped: u64,
     pub bus_downs: u64,
     pub published: u64,
     /// Implement switches made, denied (not authorised) and refused (no-op, too soon,
@@ -94,7 +98,7 @@ pub struct DaemonCounters {
 
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("rollwatch.ControlResponse.v3")]
+#[type_name("rollwatch.ControlResponse.v4")]
 pub struct ControlResponse {
     pub result: u32,
     /// 0 = bare tractor, then [[implement]] order.

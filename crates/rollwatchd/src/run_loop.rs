@@ -376,6 +376,8 @@ pub fn run(
             c.error_frames = ic.error_frames;
             c.degraded_fields = ic.degraded_fields;
             c.conflict_frames = ic.conflict;
+            c.fast_packet_parts = ic.fast_packet_parts;
+            c.fast_packet_dropped = ic.fast_packet_dropped;
             c.sensor_conflicts = pipeline.sensor_conflicts();
             c.bad_log_lines = source.bad_lines();
             c.local_frames = source.local_frames();

@@ -127,6 +127,57 @@ pub fn custom(
     Frame::data(id(6, layout.pgn, sa), true, &d, t_ns).expect("valid frame")
 }
 
+/// NMEA 2000 129025 position, rapid update (deg, WGS 84).
+pub fn position_rapid(sa: u8, latitude_deg: f64, longitude_deg: f64, t_ns: i64) -> Frame {
+    let raw = |deg: f64| ((deg / 1e-7).round() as i64).clamp(-0x7FFF_FFFD, 0x7FFF_FFFD) as i32;
+    let mut d = Vec::with_capacity(8);
+    d.extend(raw(latitude_deg).to_le_bytes());
+    d.extend(raw(longitude_deg).to_le_bytes());
+    Frame::data(id(2, 129025, sa), true, &d, t_ns).expect("valid frame")
+}
+
+/// J1939 65267 vehicle position (deg, 1e-7 offset −210).
+pub fn vehicle_position(sa: u8, latitude_deg: f64, longitude_deg: f64, t_ns: i64) -> Frame {
+    let mut d: Vec<u8> = le(j1939_raw(latitude_deg, 1e-7, -210.0, 0xFAFF_FFFF), 4).collect();
+    d.extend(le(j1939_raw(longitude_deg, 1e-7, -210.0, 0xFAFF_FFFF), 4));
+    Frame::data(id(6, 65267, sa), true, &d, t_ns).expect("valid frame")
+}
+
+/// NMEA 2000 129029 GNSS position data as the frames of its fast packet (43 bytes, no
+/// reference stations): `method` the 4-bit fix method (1 GNSS … 8 simulated), `seq` the
+/// fast-packet sequence (0–7), `unix_s` the fix's time.
+pub fn gnss_position(
+    sa: u8,
+    latitude_deg: f64,
+    longitude_deg: f64,
+    method: u8,
+    unix_s: f64,
+    seq: u8,
+    t_ns: i64,
+) -> Vec<Frame> {
+    let mut m = Vec::with_capacity(43);
+    m.push(0xFF); // SID
+    let days = (unix_s / 86_400.0).floor();
+    m.extend(le(days.clamp(0.0, 65_532.0) as u32, 2));
+    m.extend(le(((unix_s - days * 86_400.0) / 1e-4).round() as u32, 4));
+    let raw64 = |deg: f64| ((deg / 1e-16).round() as i64).to_le_bytes();
+    m.extend(raw64(latitude_deg));
+    m.extend(raw64(longitude_deg));
+    m.extend(i64::MAX.to_le_bytes()); // altitude not available
+    m.push(((method & 0x0F) << 4) | 0x02); // GNSS type 2: GPS+GLONASS
+    m.push(0xFC); // integrity: no checking
+    m.push(12); // satellites
+    m.extend(80i16.to_le_bytes()); // HDOP 0.8
+    m.extend(0x7FFFi16.to_le_bytes()); // PDOP not available
+    m.extend(0x7FFF_FFFFi32.to_le_bytes()); // geoidal separation not available
+    m.push(0); // reference stations
+    let mut out = Vec::new();
+    super::fast_packet::split(&m, seq, |d| {
+        out.push(Frame::data(id(3, 129029, sa), true, &d, t_ns).expect("valid frame"));
+    });
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -162,5 +213,23 @@ mod tests {
             panic!()
         };
         assert!((m.heading_rad.value().unwrap().to_degrees() - 270.0).abs() < 0.01);
+        let Message::PositionRapid(m) = dec(&position_rapid(0x1C, 52.0123456, -4.5, 0)) else {
+            panic!()
+        };
+        assert!((m.latitude_deg.value().unwrap() - 52.012_345_6).abs() < 1e-7);
+        assert!((m.longitude_deg.value().unwrap() + 4.5).abs() < 1e-7);
+        let Message::VehiclePosition(m) = dec(&vehicle_position(0x1C, -33.9, 151.2, 0)) else {
+            panic!()
+        };
+        assert!((m.latitude_deg.value().unwrap() + 33.9).abs() < 1e-6);
+        assert!((m.longitude_deg.value().unwrap() - 151.2).abs() < 1e-6);
+        let frames = gnss_position(0x1C, 48.123_456_789, 11.5, 4, 1.7e9, 2, 0);
+        assert_eq!(frames.len(), 7);
+        let mut fp = crate::can::fast_packet::FastPacket::default();
+        let whole = frames.iter().filter(|f| fp.push(f.payload())).count();
+        assert_eq!(whole, 1);
+        let g = crate::can::nmea2000::decode_gnss_position(fp.message());
+        assert!((g.latitude_deg.value().unwrap() - 48.123_456_789).abs() < 1e-9);
+        assert_eq!(g.method, Some(crate::can::nmea2000::GnssMethod::RtkFixed));
     }
 }

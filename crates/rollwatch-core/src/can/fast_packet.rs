@@ -36,15 +36,19 @@ impl Default for FastPacket {
 }
 
 impl FastPacket {
-    /// One frame's payload; the whole message once its last frame is in.
-    pub fn push(&mut self, d: &[u8]) -> Option<&[u8]> {
-        let (&b0, rest) = d.split_first()?;
+    /// One frame's payload; true when it completed a message ([`FastPacket::message`]).
+    pub fn push(&mut self, d: &[u8]) -> bool {
+        let Some((&b0, rest)) = d.split_first() else {
+            return false;
+        };
         let (seq, counter) = (b0 >> 5, b0 & 0x1F);
         if counter == 0 {
             if self.active {
                 self.dropped += 1;
             }
-            let (&len, data) = rest.split_first()?;
+            let Some((&len, data)) = rest.split_first() else {
+                return false;
+            };
             let len = usize::from(len).min(MAX_LEN);
             self.len = len;
             self.seq = seq;
@@ -60,13 +64,18 @@ impl FastPacket {
                 self.dropped += 1;
             }
             self.active = false;
-            return None;
+            return false;
         }
         if self.filled >= self.len {
             self.active = false;
-            return Some(&self.buf[..self.len]);
+            return true;
         }
-        None
+        false
+    }
+
+    /// The last message completed.
+    pub fn message(&self) -> &[u8] {
+        &self.buf[..self.len]
     }
 
     fn take(&mut self, data: &[u8]) {
@@ -113,8 +122,8 @@ mod tests {
         let mut fp = FastPacket::default();
         let mut got = None;
         for f in &frames {
-            if let Some(m) = fp.push(f) {
-                got = Some(heapless::Vec::<u8, 64>::from_slice(m).unwrap());
+            if fp.push(f) {
+                got = Some(heapless::Vec::<u8, 64>::from_slice(fp.message()).unwrap());
             }
         }
         assert_eq!(got.as_deref(), Some(&msg[..]));
@@ -122,7 +131,7 @@ mod tests {
         let mut fp = FastPacket::default();
         for (i, f) in frames.iter().enumerate() {
             if i != 3 {
-                assert!(fp.push(f).is_none());
+                assert!(!fp.push(f));
             }
         }
         assert_eq!(fp.dropped, 1);
@@ -132,14 +141,14 @@ mod tests {
         fp.push(&frames[0]);
         let mut other = frames[1];
         other[0] = (5 << 5) | 1;
-        assert!(fp.push(&other).is_none());
+        assert!(!fp.push(&other));
         let mut got = None;
         for f in &frames {
-            if let Some(m) = fp.push(f) {
-                got = Some(m.len());
+            if fp.push(f) {
+                got = Some(fp.message().len());
             }
         }
         assert_eq!(got, Some(43));
-        assert!(fp.push(&[]).is_none());
+        assert!(!fp.push(&[]));
     }
 }

@@ -1,10 +1,11 @@
 //! The sensor input stage of the core: frames in, body-frame [`Measurement`]s out,
 //! every frame accounted for. No allocation, no clock: time is the frame's.
 
+use super::fast_packet::FastPacket;
 use super::frame::{Frame, FrameKind};
 use super::j1939::J1939Id;
 use super::message::MessageKind;
-use super::profile::{Reading, SensorProfile};
+use super::profile::{Layout, Reading, SensorProfile};
 use super::sender_watch::SenderWatch;
 
 /// The most sensors a configuration may have (fixed-size bookkeeping).
@@ -40,6 +41,12 @@ pub struct InputCounters {
     pub degraded_fields: u64,
     /// Frames of a sensor in conflict (a second sender at its address): not used.
     pub conflict: u64,
+    /// Frames of a configured sensor's fast-packet message (NMEA 2000 129029) before its
+    /// last: gathered, used when the message is whole.
+    pub fast_packet_parts: u64,
+    /// Fast-packet messages dropped unfinished (a frame lost or out of order; a tally,
+    /// not a bucket: their frames were counted as parts).
+    pub fast_packet_dropped: u64,
 }
 
 /// Per-sensor tallies.
@@ -61,6 +68,9 @@ pub struct SensorInput {
     pub per_sensor: [SensorCounters; MAX_SENSORS],
     /// Each sensor's watch for a second sender at its address.
     pub senders: [SenderWatch; MAX_SENSORS],
+    /// Each sensor's fast-packet message being gathered (used by fast-packet layouts
+    /// only; fixed at start, no allocation).
+    fast: [FastPacket; MAX_SENSORS],
 }
 
 impl SensorInput {
@@ -75,6 +85,7 @@ impl SensorInput {
             counters: InputCounters::default(),
             per_sensor: [SensorCounters::default(); MAX_SENSORS],
             senders: [SenderWatch::default(); MAX_SENSORS],
+            fast: [FastPacket::default(); MAX_SENSORS],
         }
     }
 
@@ -134,6 +145,7 @@ impl SensorInput {
         let id = J1939Id::from_raw(f.id);
         let mut pgn_configured = false;
         let mut conflicted = false;
+        let mut gathering = false;
         for (i, p) in self.profiles.iter().enumerate() {
             if p.layout.pgn() != id.pgn {
                 continue;
@@ -142,7 +154,20 @@ impl SensorInput {
             if p.source_address != id.source_address {
                 continue;
             }
-            let (reading, q) = p.read(f.payload());
+            let payload = if matches!(p.layout, Layout::Builtin(k) if k.is_fast_packet()) {
+                let fp = &mut self.fast[i];
+                let before = fp.dropped;
+                let whole = fp.push(f.payload());
+                c.fast_packet_dropped += fp.dropped - before;
+                if !whole {
+                    gathering = true;
+                    continue;
+                }
+                fp.message()
+            } else {
+                f.payload()
+            };
+            let (reading, q) = p.read(payload);
             let s = &mut self.per_sensor[i];
             s.frames += 1;
             s.last_t_ns = f.t_ns;
@@ -168,6 +193,8 @@ impl SensorInput {
             c.used += 1;
         } else if conflicted {
             c.conflict += 1;
+        } else if gathering {
+            c.fast_packet_parts += 1;
         } else if pgn_configured {
             // Either the wrong source, or (rarely) a configured sensor whose frame held
             // nothing usable: tell them apart by the source.

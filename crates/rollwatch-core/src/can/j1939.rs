@@ -49,6 +49,8 @@ pub const PGN_WHEEL_SPEED: u32 = 65096;
 pub const PGN_GROUND_SPEED: u32 = 65097;
 pub const PGN_VDS: u32 = 65256;
 pub const PGN_CCVS1: u32 = 65265;
+/// Vehicle Position (VP), 0xFEF3.
+pub const PGN_VEHICLE_POSITION: u32 = 65267;
 
 /// SSI2, Slope Sensor Information 2 (PGN 61481, ~10 ms): extended-range pitch and roll.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -247,9 +249,44 @@ pub fn decode_hitch(d: &[u8]) -> Hitch {
     }
 }
 
+/// 65267 Vehicle Position (VP): SPN 584 latitude, 585 longitude.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct VehiclePosition {
+    /// 1e-7 deg, offset −210, unsigned 32 bit.
+    pub latitude_deg: Signal,
+    pub longitude_deg: Signal,
+}
+
+pub fn decode_vehicle_position(d: &[u8]) -> VehiclePosition {
+    VehiclePosition {
+        latitude_deg: j1939(d, 0, 4, 1e-7, -210.0),
+        longitude_deg: j1939(d, 4, 4, 1e-7, -210.0),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_vehicle_position_is_offset_by_210_degrees_and_ff_is_not_available() {
+        let raw = |deg: f64| (((deg + 210.0) * 1e7).round() as u32).to_le_bytes();
+        let mut d = [0u8; 8];
+        d[..4].copy_from_slice(&raw(-33.865_143_2));
+        d[4..].copy_from_slice(&raw(151.209_900_0));
+        let p = decode_vehicle_position(&d);
+        assert!((p.latitude_deg.value().unwrap() + 33.865_143_2).abs() < 1e-7);
+        assert!((p.longitude_deg.value().unwrap() - 151.2099).abs() < 1e-7);
+        d[4..].copy_from_slice(&[0xFF; 4]);
+        assert_eq!(
+            decode_vehicle_position(&d).longitude_deg,
+            Signal::NotAvailable
+        );
+        assert_eq!(
+            decode_vehicle_position(&d[..6]).longitude_deg,
+            Signal::Missing
+        );
+    }
 
     #[test]
     fn pdu1_drops_the_destination_pdu2_keeps_the_group_extension() {

@@ -25,6 +25,9 @@ pub enum Message {
     RateOfTurn(nmea2000::RateOfTurn),
     Attitude(nmea2000::Attitude),
     CogSog(nmea2000::CogSog),
+    VehiclePosition(j1939::VehiclePosition),
+    PositionRapid(nmea2000::PositionRapid),
+    GnssPosition(nmea2000::GnssPosition),
 }
 
 /// Which built-in message a PGN carries, without decoding it.
@@ -44,10 +47,15 @@ pub enum MessageKind {
     RateOfTurn,
     Attitude,
     CogSog,
+    VehiclePosition,
+    PositionRapid,
+    /// A fast packet: [`MessageKind::decode`] takes the whole message, gathered by
+    /// [`super::fast_packet::FastPacket`].
+    GnssPosition,
 }
 
 impl MessageKind {
-    pub const ALL: [MessageKind; 14] = [
+    pub const ALL: [MessageKind; 17] = [
         MessageKind::Ssi2,
         MessageKind::Ssi,
         MessageKind::Ari,
@@ -62,6 +70,9 @@ impl MessageKind {
         MessageKind::RateOfTurn,
         MessageKind::Attitude,
         MessageKind::CogSog,
+        MessageKind::VehiclePosition,
+        MessageKind::PositionRapid,
+        MessageKind::GnssPosition,
     ];
 
     /// The built-in message of a PGN.
@@ -82,6 +93,9 @@ impl MessageKind {
             nmea2000::PGN_RATE_OF_TURN => MessageKind::RateOfTurn,
             nmea2000::PGN_ATTITUDE => MessageKind::Attitude,
             nmea2000::PGN_COG_SOG_RAPID => MessageKind::CogSog,
+            j1939::PGN_VEHICLE_POSITION => MessageKind::VehiclePosition,
+            nmea2000::PGN_POSITION_RAPID => MessageKind::PositionRapid,
+            nmea2000::PGN_GNSS_POSITION => MessageKind::GnssPosition,
             _ => return None,
         })
     }
@@ -102,6 +116,9 @@ impl MessageKind {
             MessageKind::RateOfTurn => nmea2000::PGN_RATE_OF_TURN,
             MessageKind::Attitude => nmea2000::PGN_ATTITUDE,
             MessageKind::CogSog => nmea2000::PGN_COG_SOG_RAPID,
+            MessageKind::VehiclePosition => j1939::PGN_VEHICLE_POSITION,
+            MessageKind::PositionRapid => nmea2000::PGN_POSITION_RAPID,
+            MessageKind::GnssPosition => nmea2000::PGN_GNSS_POSITION,
         }
     }
 
@@ -122,6 +139,9 @@ impl MessageKind {
             MessageKind::RateOfTurn => "N2K_127251",
             MessageKind::Attitude => "N2K_127257",
             MessageKind::CogSog => "N2K_129026",
+            MessageKind::VehiclePosition => "VP",
+            MessageKind::PositionRapid => "N2K_129025",
+            MessageKind::GnssPosition => "N2K_129029",
         }
     }
 
@@ -130,6 +150,11 @@ impl MessageKind {
         MessageKind::ALL.into_iter().find(|k| {
             k.name().eq_ignore_ascii_case(name) || name.parse::<u32>().ok() == Some(k.pgn())
         })
+    }
+
+    /// A message of more than one frame (NMEA 2000 fast packet).
+    pub fn is_fast_packet(self) -> bool {
+        matches!(self, MessageKind::GnssPosition)
     }
 
     /// Decodes a payload of this message.
@@ -152,6 +177,13 @@ impl MessageKind {
             MessageKind::RateOfTurn => Message::RateOfTurn(nmea2000::decode_rate_of_turn(d)),
             MessageKind::Attitude => Message::Attitude(nmea2000::decode_attitude(d)),
             MessageKind::CogSog => Message::CogSog(nmea2000::decode_cog_sog(d)),
+            MessageKind::VehiclePosition => {
+                Message::VehiclePosition(j1939::decode_vehicle_position(d))
+            }
+            MessageKind::PositionRapid => {
+                Message::PositionRapid(nmea2000::decode_position_rapid(d))
+            }
+            MessageKind::GnssPosition => Message::GnssPosition(nmea2000::decode_gnss_position(d)),
         }
     }
 }
@@ -256,6 +288,9 @@ impl Message {
             Message::RateOfTurn(_) => MessageKind::RateOfTurn,
             Message::Attitude(_) => MessageKind::Attitude,
             Message::CogSog(_) => MessageKind::CogSog,
+            Message::VehiclePosition(_) => MessageKind::VehiclePosition,
+            Message::PositionRapid(_) => MessageKind::PositionRapid,
+            Message::GnssPosition(_) => MessageKind::GnssPosition,
         }
     }
 
@@ -341,6 +376,25 @@ impl Message {
                 push(word("cog_reference", m.cog_reference, reference));
                 push(num("cog_rad", m.cog_rad));
                 push(num("sog_mps", m.sog_mps));
+            }
+            Message::VehiclePosition(m) => {
+                push(num("latitude_deg", m.latitude_deg));
+                push(num("longitude_deg", m.longitude_deg));
+            }
+            Message::PositionRapid(m) => {
+                push(num("latitude_deg", m.latitude_deg));
+                push(num("longitude_deg", m.longitude_deg));
+            }
+            Message::GnssPosition(m) => {
+                push(raw("sid", m.sid));
+                push(num("date_days", m.date_days));
+                push(num("time_s", m.time_s));
+                push(num("latitude_deg", m.latitude_deg));
+                push(num("longitude_deg", m.longitude_deg));
+                push(num("altitude_m", m.altitude_m));
+                push(word("method", m.method, nmea2000::GnssMethod::name));
+                push(raw("satellites", m.satellites));
+                push(num("hdop", m.hdop));
             }
         }
         v

@@ -4,6 +4,7 @@
 //! adapter are `rollwatch_io::can`'s.
 
 pub mod encode;
+pub mod fast_packet;
 pub mod frame;
 pub mod input;
 pub mod j1939;

@@ -9,7 +9,7 @@ use alloc::vec::Vec;
 use serde::{Deserialize, Serialize};
 
 use super::message::{Message, MessageKind};
-use super::nmea2000::HeadingReference;
+use super::nmea2000::{GnssMethod, HeadingReference};
 use super::signal::{Fom, Signal, le_bits, sign_extend};
 
 /// What a sensor provides.
@@ -25,10 +25,13 @@ pub enum Role {
     /// The fill of an implement's tank or hopper, 0–100 % (a `[[can_layout]]`: tank
     /// level sensors are proprietary).
     FillLevel,
+    /// Where the tractor is (GNSS): kept for the event recorder and the alarm, not used
+    /// by the estimator.
+    Position,
 }
 
 impl Role {
-    pub const ALL: [Role; 7] = [
+    pub const ALL: [Role; 8] = [
         Role::Inclination,
         Role::Acceleration,
         Role::AngularRate,
@@ -36,6 +39,7 @@ impl Role {
         Role::Speed,
         Role::Hitch,
         Role::FillLevel,
+        Role::Position,
     ];
 
     pub fn name(self) -> &'static str {
@@ -47,6 +51,7 @@ impl Role {
             Role::Speed => "speed",
             Role::Hitch => "hitch",
             Role::FillLevel => "fill_level",
+            Role::Position => "position",
         }
     }
 
@@ -65,6 +70,7 @@ impl Role {
             Role::Speed => &[M::WheelSpeed, M::GroundSpeed, M::Ccvs1, M::Vds, M::CogSog],
             Role::Hitch => &[M::RearHitch, M::FrontHitch],
             Role::FillLevel => &[],
+            Role::Position => &[M::PositionRapid, M::GnssPosition, M::VehiclePosition],
         }
     }
 
@@ -79,6 +85,7 @@ impl Role {
             Role::Speed => &[Q::SpeedMps],
             Role::Hitch => &[Q::PositionPct],
             Role::FillLevel => &[Q::FillPct],
+            Role::Position => &[Q::LatitudeDeg, Q::LongitudeDeg],
         }
     }
 }
@@ -99,10 +106,12 @@ pub enum Quantity {
     SpeedMps,
     PositionPct,
     FillPct,
+    LatitudeDeg,
+    LongitudeDeg,
 }
 
 impl Quantity {
-    pub const ALL: [Quantity; 12] = [
+    pub const ALL: [Quantity; 14] = [
         Quantity::PitchDeg,
         Quantity::RollDeg,
         Quantity::XMps2,
@@ -115,6 +124,8 @@ impl Quantity {
         Quantity::SpeedMps,
         Quantity::PositionPct,
         Quantity::FillPct,
+        Quantity::LatitudeDeg,
+        Quantity::LongitudeDeg,
     ];
 
     pub fn name(self) -> &'static str {
@@ -131,6 +142,8 @@ impl Quantity {
             Quantity::SpeedMps => "speed_mps",
             Quantity::PositionPct => "position_pct",
             Quantity::FillPct => "fill_pct",
+            Quantity::LatitudeDeg => "latitude_deg",
+            Quantity::LongitudeDeg => "longitude_deg",
         }
     }
 
@@ -423,6 +436,15 @@ pub enum Reading {
         /// 0 % empty, 100 % full.
         pct: Option<f64>,
     },
+    Position {
+        /// WGS 84, north positive; `None` with no fix or out of range.
+        latitude_deg: Option<f64>,
+        /// East positive.
+        longitude_deg: Option<f64>,
+        /// How the fix was made, when the message says (129029); `None` for the
+        /// messages that do not.
+        method: Option<GnssMethod>,
+    },
 }
 
 /// Tally of what a reading had to drop.
@@ -572,6 +594,18 @@ impl SensorProfile {
                 }),
                 front: matches!(m, Message::FrontHitch(_)),
             },
+            (Role::Position, Message::PositionRapid(p)) => {
+                let (lat, lon) = (g.take(p.latitude_deg, None), g.take(p.longitude_deg, None));
+                position(g, lat, lon, None)
+            }
+            (Role::Position, Message::VehiclePosition(p)) => {
+                let (lat, lon) = (g.take(p.latitude_deg, None), g.take(p.longitude_deg, None));
+                position(g, lat, lon, None)
+            }
+            (Role::Position, Message::GnssPosition(p)) => {
+                let (lat, lon) = (g.take(p.latitude_deg, None), g.take(p.longitude_deg, None));
+                position(g, lat, lon, p.method)
+            }
             // Configuration validation pairs roles with compatible messages.
             _ => return None,
         })
@@ -639,7 +673,39 @@ impl SensorProfile {
             Role::FillLevel => Reading::FillLevel {
                 pct: get(Quantity::FillPct),
             },
+            Role::Position => {
+                let (lat, lon) = (get(Quantity::LatitudeDeg), get(Quantity::LongitudeDeg));
+                position(g, lat, lon, None)
+            }
         })
+    }
+}
+
+/// A position reading: both coordinates or neither, each in its range, and only from a
+/// fix when the message says how it was made (no fix, dead reckoning: not a place).
+fn position(
+    g: &mut Gate,
+    lat: Option<f64>,
+    lon: Option<f64>,
+    method: Option<GnssMethod>,
+) -> Reading {
+    let mut in_range = |v: Option<f64>, limit: f64| match v {
+        Some(x) if x.abs() > limit => {
+            g.q.not_available += 1;
+            None
+        }
+        v => v,
+    };
+    let (lat, lon) = (in_range(lat, 90.0), in_range(lon, 180.0));
+    let fix = method.is_none_or(GnssMethod::is_fix);
+    if !fix {
+        g.q.not_available += 1;
+    }
+    let usable = fix && lat.is_some() && lon.is_some();
+    Reading::Position {
+        latitude_deg: lat.filter(|_| usable),
+        longitude_deg: lon.filter(|_| usable),
+        method,
     }
 }
 

@@ -320,9 +320,10 @@ pub(super) fn validate_sensors(
                     ),
                 ));
             }
-            // Speed may have several sources; the hitch one per hitch (RHS, FHS).
+            // Speed and position may have several sources (a receiver's 129025 and its
+            // 129029); the hitch one per hitch (RHS, FHS).
             let second = |o: &SensorProfile| match role {
-                Role::Speed => false,
+                Role::Speed | Role::Position => false,
                 Role::Hitch => o.role == role && o.is_front_hitch() == profile.is_front_hitch(),
                 _ => o.role == role,
             };
@@ -330,7 +331,7 @@ pub(super) fn validate_sensors(
                 return Err(locate.at(
                     s.role.span(),
                     "sensor.role",
-                    format!("a second {} sensor: only speed may have several sources (the first listed is preferred), and the hitch one per hitch (RHS, FHS)", role.name()),
+                    format!("a second {} sensor: only speed and position may have several sources (for speed the first listed is preferred; for position the newest), and the hitch one per hitch (RHS, FHS)", role.name()),
                 ));
             }
             Ok(profile)
