@@ -62,6 +62,15 @@ enum rollwatch_level {
 #define ROLLWATCH_BUS_DOWN          (1u << 16)
 #define ROLLWATCH_HEARTBEAT         (1u << 17)
 #define ROLLWATCH_SENSOR_CONFLICT   (1u << 18)  /* v5: a second sender at a sensor's address */
+#define ROLLWATCH_OVERTURNED        (1u << 19)  /* v6: the tractor has overturned (see alarm_state) */
+
+/* alarm_state (v6): the overturn alarm's countdown. */
+enum rollwatch_alarm_state {
+    ROLLWATCH_ALARM_IDLE = 0,
+    ROLLWATCH_ALARM_COUNTING = 1,  /* help is called in alarm_remaining_ms unless cancelled */
+    ROLLWATCH_ALARM_RAISED = 2,
+    ROLLWATCH_ALARM_CANCELLED = 3
+};
 
 typedef struct rollwatch_stability_status {
     uint32_t version;
@@ -99,6 +108,9 @@ typedef struct rollwatch_stability_status {
     uint64_t daemon_start_ticks; /* ... and its start, clock ticks since boot (/proc/PID/stat field 22) */
     double latitude_deg;    /* v6: newest position, WGS 84, north +; NaN none. Kept (older) when the fix is lost */
     double longitude_deg;   /* v6: east + */
+    uint32_t alarm_remaining_ms; /* v6: until help is called (0 unless counting) */
+    uint8_t alarm_state;    /* v6: enum rollwatch_alarm_state */
+    uint8_t _pad3[3];
 } rollwatch_stability_status;
 
 #endif /* ROLLWATCH_STATUS_H */

@@ -81,13 +81,16 @@ IMU_SLOPE = 1 << 12
 BUS_DOWN = 1 << 16
 HEARTBEAT = 1 << 17
 SENSOR_CONFLICT = 1 << 18
+OVERTURNED = 1 << 19
+# alarm_state (v6)
+ALARM_IDLE, ALARM_COUNTING, ALARM_RAISED, ALARM_CANCELLED = 0, 1, 2, 3
 # The daemon stamps before it sends, the client reads after it receives: on one host the
 # age is never negative beyond the clocks' granularity.
 FUTURE_TOLERANCE_NS = 1_000_000
 
 
 class StabilityStatus(ctypes.Structure):
-    """The C layout of rollwatch.StabilityStatus.v6 (232 bytes)."""
+    """The C layout of rollwatch.StabilityStatus.v6 (240 bytes)."""
 
     _fields_ = [
         ("version", ctypes.c_uint32),
@@ -125,6 +128,9 @@ class StabilityStatus(ctypes.Structure):
         ("daemon_start_ticks", ctypes.c_uint64),
         ("latitude_deg", ctypes.c_double),
         ("longitude_deg", ctypes.c_double),
+        ("alarm_remaining_ms", ctypes.c_uint32),
+        ("alarm_state", ctypes.c_uint8),
+        ("_pad3", ctypes.c_uint8 * 3),
     ]
 
     @staticmethod
@@ -208,7 +214,7 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds to wait in all")
     ap.add_argument("--stale-ms", type=int, default=1000, help="older than this is not believed")
     args = ap.parse_args()
-    assert ctypes.sizeof(StabilityStatus) == 232
+    assert ctypes.sizeof(StabilityStatus) == 240
 
     config = rollwatch_config(args.prefix, args.root_path)
     node = iox2.NodeBuilder.new().config(config).create(iox2.ServiceType.Ipc)

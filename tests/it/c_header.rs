@@ -42,7 +42,7 @@ fn c_header_layout_matches_rust() {
     }
     assert_eq!(
         std::mem::size_of::<rollwatch_core::status::StabilityStatus>(),
-        232
+        240
     );
 }
 

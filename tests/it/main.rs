@@ -33,6 +33,7 @@ mod integrity;
 mod integrity_second_pass;
 mod model_c;
 mod monitor;
+mod overturn;
 mod paper_numbers;
 mod position;
 mod real_logs;

@@ -26,6 +26,9 @@ struct Expect {
     level_steps: Option<Vec<String>>,
     /// Mean first-wheel margin over the last 3 s minus the mean over 1–4 s, at least.
     margin_grows_deg: Option<f64>,
+    /// The tractor goes over: OVERTURNED within this long after the truth's overturn
+    /// (its tilt past β2 + 5°), never before. Absent: OVERTURNED never.
+    overturn_within_s: Option<f64>,
 }
 
 const LEVELS: [&str; 5] = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"];
@@ -41,8 +44,11 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// (t_s since the log start, level, terrain β, margin1) of every status.
-fn run(name: &str) -> (Scenario, Vec<(f64, u8, f64, f64)>) {
+/// (t_s since the log start, level, terrain β, margin1, flags) of a status.
+type Row = (f64, u8, f64, f64, u32);
+
+/// Every status of a scenario's replay.
+fn run(name: &str) -> (Scenario, Vec<Row>) {
     let dir = root().join("replay");
     let sc = Scenario::load(&dir.join(format!("{name}.toml"))).unwrap();
     // The scenario's own vehicle (relative to it), else the default one.
@@ -70,6 +76,7 @@ fn run(name: &str) -> (Scenario, Vec<(f64, u8, f64, f64)>) {
                 o.status.level,
                 o.status.beta_deg,
                 o.status.margin1_deg,
+                o.status.flags,
             ));
             Ok(())
         },
@@ -92,12 +99,42 @@ fn truth_crossing(name: &str) -> Option<f64> {
     })
 }
 
+/// When the truth's tractor has gone over (its `overturned` column), s.
+fn truth_overturn(name: &str) -> Option<f64> {
+    let text = std::fs::read_to_string(root().join(format!("replay/{name}.truth.csv"))).unwrap();
+    let mut lines = text.lines();
+    let col = lines.next()?.split(',').position(|h| h == "overturned")?;
+    lines.find_map(|l| {
+        let f: Vec<&str> = l.split(',').collect();
+        (f[col] == "1").then(|| f[0].parse().unwrap())
+    })
+}
+
 fn check(name: &str) {
     let (_, st) = run(name);
     let e: Expect = toml::from_str(
         &std::fs::read_to_string(root().join(format!("replay/{name}.expect.toml"))).unwrap(),
     )
     .unwrap();
+    // Overturns: the one the truth has, within its time; none where it has none.
+    let overturned = rollwatch_core::status::daemon_flags::OVERTURNED;
+    let detected = st.iter().find(|s| s.4 & overturned != 0).map(|s| s.0);
+    match (truth_overturn(name), e.overturn_within_s) {
+        (Some(tip), Some(within)) => {
+            let at =
+                detected.unwrap_or_else(|| panic!("{name}: overturn at {tip:.2} s not detected"));
+            assert!(
+                at >= tip && at - tip <= within,
+                "{name}: OVERTURNED at {at:.2} s, the truth's overturn at {tip:.2} s (within {within} s)"
+            );
+            println!(
+                "{name}: OVERTURNED {:.2} s after the truth's overturn",
+                at - tip
+            );
+        }
+        (None, None) => assert_eq!(detected, None, "{name}: a false overturn"),
+        (t, w) => panic!("{name}: the truth's overturn {t:?} and overturn_within_s {w:?} disagree"),
+    }
     let after = |t: f64| st.iter().filter(move |s| s.0 >= t);
     if let Some(max) = &e.max_level {
         let worst = after(1.0)
@@ -253,6 +290,11 @@ fn scenario_raise_full_sprayer() {
 }
 
 #[test]
+fn scenario_overturn_side_slope() {
+    check("overturn-side-slope");
+}
+
+#[test]
 fn scenario_draining_tank_contour() {
     check("draining-tank-contour");
 }
@@ -301,6 +343,7 @@ fn every_scenario_file_has_a_test() {
             "dropout-slope",
             "fast-turn-flat",
             "level-field-work",
+            "overturn-side-slope",
             "raise-full-sprayer",
             "turn-uphill-22-sprayer"
         ]

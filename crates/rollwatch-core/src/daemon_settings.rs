@@ -3,6 +3,7 @@
 //! checks it) so that `vehicle`, which carries it, does not depend on the parser.
 
 use alloc::string::String;
+use alloc::vec::Vec;
 
 /// A file system path: std's where there is one; a string on a `no_std` target, where
 /// the daemon's files do not exist.
@@ -45,6 +46,26 @@ pub struct DaemonSettings {
     /// vcan). Default false: on a tractor every sensor is a node on the wire, and any
     /// local user's raw socket could otherwise write the bus the daemon reads.
     pub accept_local_frames: bool,
+    pub alarm: AlarmSettings,
+}
+
+/// `[alarm]`: what happens when an overturn is detected.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AlarmSettings {
+    /// The operator has this long to cancel before the alarm is raised.
+    pub countdown_s: u32,
+    /// Run when the alarm is raised, the event as JSON on its standard input (program
+    /// and arguments, no shell); empty: none.
+    pub command: Vec<String>,
+}
+
+impl Default for AlarmSettings {
+    fn default() -> Self {
+        AlarmSettings {
+            countdown_s: 30,
+            command: Vec::new(),
+        }
+    }
 }
 
 /// `[realtime]`: scheduling for the frame loop, applied at start.
@@ -77,6 +98,7 @@ impl Default for DaemonSettings {
             state_dir: None,
             realtime: RealtimeSettings::default(),
             log_level: None,
+            alarm: AlarmSettings::default(),
         }
     }
 }

@@ -10,6 +10,7 @@
 
 extern crate alloc;
 
+pub mod alarm;
 pub mod calibrate;
 pub mod can;
 pub mod daemon_settings;
@@ -18,6 +19,7 @@ pub mod estimator;
 pub mod math;
 pub mod model;
 pub mod monitor;
+pub mod overturn;
 pub mod pipeline;
 pub mod position;
 pub mod settling;

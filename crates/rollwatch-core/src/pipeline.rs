@@ -9,12 +9,14 @@ use alloc::vec::Vec;
 
 use core::time::Duration;
 
+use crate::alarm::{Alarm, AlarmState};
 use crate::can::frame::Frame;
 use crate::can::input::{InputCounters, MAX_SENSORS, SensorCounters, SensorInput};
 use crate::can::profile::SensorProfile;
 use crate::envelope::{Envelope, ImplementEnvelope, KnownState};
 use crate::estimator::{Estimator, EstimatorConfig};
 use crate::monitor::{Level, Monitor, MonitorConfig};
+use crate::overturn::OverturnDetector;
 use crate::position::PositionTrack;
 use crate::status::{StabilityStatus, daemon_flags};
 use crate::time::Timestamp;
@@ -30,6 +32,8 @@ pub struct Output {
     pub status: StabilityStatus,
     /// The level differs from the previous sample's.
     pub level_changed: bool,
+    /// The overturn alarm's countdown ran out with this sample: raise it (once).
+    pub alarm_raised: bool,
 }
 
 /// Its stages are private: callers drive it with frames and timeouts and read what it
@@ -57,6 +61,8 @@ pub struct Pipeline {
     implement_ids: Vec<u32>,
     /// The newest position of the `position` sensors.
     position: PositionTrack,
+    overturn: OverturnDetector,
+    alarm: Alarm,
 }
 
 impl Pipeline {
@@ -116,6 +122,8 @@ impl Pipeline {
             heartbeat: Duration::from_millis(cfg.daemon.heartbeat_ms),
             due: None,
             position: PositionTrack::default(),
+            overturn: OverturnDetector::default(),
+            alarm: Alarm::new(i64::from(cfg.daemon.alarm.countdown_s) * 1_000_000_000),
         }
     }
 
@@ -226,6 +234,11 @@ impl Pipeline {
         if self.input.in_conflict(now_ns) {
             extra |= daemon_flags::SENSOR_CONFLICT;
         }
+        let overturned = self.overturn.handle(now_ns, a.beta_deg, a.beta2_deg);
+        if overturned {
+            extra |= daemon_flags::OVERTURNED;
+        }
+        let alarm_raised = self.alarm.handle(now_ns, overturned);
         self.sequence += 1;
         let mut status = StabilityStatus::from_assessment(
             &a,
@@ -243,12 +256,15 @@ impl Pipeline {
         status.longitude_deg = p.longitude_deg;
         status.position_age_ms = p.age_ms;
         status.position_method = p.method;
+        status.alarm_state = self.alarm.state() as u8;
+        status.alarm_remaining_ms = self.alarm.remaining_ms(now_ns);
         let level_changed = self.last_level != Some(a.level);
         self.last_level = Some(a.level);
         self.due = Some(Timestamp::from_ns(now_ns) + self.heartbeat);
         Output {
             status,
             level_changed,
+            alarm_raised,
         }
     }
 
@@ -276,6 +292,20 @@ impl Pipeline {
         self.estimator.restart();
         self.monitor.restart();
         self.position.restart();
+        self.overturn.restart();
+        self.alarm.restart();
+    }
+
+    /// The operator cancels the overturn alarm (the display's key, `rollwatch alarm
+    /// cancel`): true if a countdown or a raised alarm was cancelled. The next status
+    /// says so.
+    pub fn cancel_alarm(&mut self) -> bool {
+        self.alarm.cancel()
+    }
+
+    /// Where the overturn alarm stands.
+    pub fn alarm_state(&self) -> AlarmState {
+        self.alarm.state()
     }
 
     /// Work that can wait until the status is out (a due refresh of the safe-heading

@@ -24,6 +24,9 @@ pub mod daemon_flags {
     /// A configured sensor is in conflict: a second sender at its address (rate or
     /// interleaved readings); its frames are not used.
     pub const SENSOR_CONFLICT: u32 = 1 << 18;
+    /// The tractor has overturned: its tilt stayed past β2 + 5° (at most 60°) for 0.6 s
+    /// (`overturn`); held until it stands upright again for 10 s (v6).
+    pub const OVERTURNED: u32 = 1 << 19;
 }
 
 /// One status sample. All angles in degrees, NaN where unknown.
@@ -107,6 +110,11 @@ pub struct StabilityStatus {
     /// received. Kept when the fix is lost, with its age (v6).
     pub latitude_deg: f64,
     pub longitude_deg: f64,
+    /// The overturn alarm's countdown: ms until help is called (0 unless counting) (v6).
+    pub alarm_remaining_ms: u32,
+    /// 0 idle, 1 counting down, 2 raised, 3 cancelled by the operator (v6).
+    pub alarm_state: u8,
+    pub _pad3: [u8; 3],
 }
 
 impl StabilityStatus {
@@ -166,6 +174,9 @@ impl StabilityStatus {
             daemon_start_ticks: 0,
             latitude_deg: f64::NAN,
             longitude_deg: f64::NAN,
+            alarm_remaining_ms: 0,
+            alarm_state: 0,
+            _pad3: [0; 3],
         }
     }
 
@@ -279,9 +290,10 @@ pub fn flag_words(flags: u32) -> Vec<&'static str> {
 /// Every flag bit: its value, its name in the C header (`ROLLWATCH_…`) and the Python
 /// mirror, and its words on screens and in timelines, in the order shown. The tests hold
 /// the header and the mirror to this table.
-pub const FLAGS: [(u32, &str, &str); 16] = {
+pub const FLAGS: [(u32, &str, &str); 17] = {
     use crate::estimator::flags as ef;
     [
+        (daemon_flags::OVERTURNED, "OVERTURNED", "OVERTURNED"),
         (ef::ATTITUDE_SETTLING, "ATTITUDE_SETTLING", "SETTLING"),
         (
             ef::STALE_INCLINATION,
@@ -405,5 +417,8 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
         f!(daemon_start_ticks),
         f!(latitude_deg),
         f!(longitude_deg),
+        f!(alarm_remaining_ms),
+        f!(alarm_state),
+        f!(_pad3),
     ]
 }

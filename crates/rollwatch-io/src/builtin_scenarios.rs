@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use crate::simulate::{Scenario, ScenarioError};
 
 /// Name and scenario text of each.
-pub const SCENARIOS: [(&str, &str); 6] = [
+pub const SCENARIOS: [(&str, &str); 7] = [
     (
         "contour-15",
         include_str!("../../../replay/contour-15.toml"),
@@ -29,6 +29,10 @@ pub const SCENARIOS: [(&str, &str); 6] = [
     (
         "level-field-work",
         include_str!("../../../replay/level-field-work.toml"),
+    ),
+    (
+        "overturn-side-slope",
+        include_str!("../../../replay/overturn-side-slope.toml"),
     ),
     (
         "turn-uphill-22-sprayer",

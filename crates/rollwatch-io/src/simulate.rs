@@ -44,6 +44,37 @@ pub struct Scenario {
     pub state: Option<StateSchedule>,
     #[serde(default)]
     pub body: Body,
+    /// Ditches and bumps: the body thrown into a roll and back.
+    #[serde(default)]
+    pub bump: Vec<Bump>,
+}
+
+/// A bump or ditch under one side: the body rolls by `roll_deg` (right side down
+/// positive) and back, a half sine over `duration_s`, about its own axis (the ground
+/// pushes it back: no overturn however far it goes).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bump {
+    pub at_s: f64,
+    #[serde(default = "half")]
+    pub duration_s: f64,
+    pub roll_deg: f64,
+}
+
+fn half() -> f64 {
+    0.5
+}
+
+impl Bump {
+    /// The roll it adds at `t_s`, degrees.
+    fn roll_at(&self, t_s: f64) -> f64 {
+        let u = (t_s - self.at_s) / self.duration_s;
+        if (0.0..1.0).contains(&u) {
+            self.roll_deg * (std::f64::consts::PI * u).sin()
+        } else {
+            0.0
+        }
+    }
 }
 
 /// How the body sits on the ground.
@@ -53,11 +84,17 @@ pub struct Body {
     /// The body rolls on its tyres under the load, as model B computes (needs `[tyres]`
     /// in the configuration; without them the body follows the ground).
     pub tyre_roll: bool,
+    /// The body's radius of gyration about its centre of gravity for the roll over its
+    /// contact line (an overturn), m.
+    pub gyration_m: f64,
 }
 
 impl Default for Body {
     fn default() -> Self {
-        Body { tyre_roll: true }
+        Body {
+            tyre_roll: true,
+            gyration_m: 0.7,
+        }
     }
 }
 
@@ -354,6 +391,9 @@ pub struct Truth {
     pub level: Level,
     /// The path's yaw rate (positive left), °/s: when the tractor turns.
     pub yaw_rate_dps: f64,
+    /// The tractor has gone over: its tilt is past β2 + 5° (the overturn detector's
+    /// threshold; the fall from there is fast and certain) and it has not been righted.
+    pub overturned: bool,
 }
 
 /// Why a scenario could not be had.
@@ -539,6 +579,78 @@ fn yaw_for_heading(tilt: &UnitQuaternion<f64>, heading_deg: f64) -> f64 {
     gamma
 }
 
+/// An overturn as a rigid body: past β2 (its centre of gravity over the downhill contact
+/// line) the tractor rotates about that line, `ψ̈ = g·r / (k² + r²) · sin(β + ψ − β2)`,
+/// r the distance from the line to the centre of gravity (h / cos β2, h its height: the
+/// geometry that makes β2 the balance point), k its radius of gyration (`[body]
+/// gyration_m`), β the ground's slope, ψ the roll over the line from the ground. It
+/// starts at rest (the ground steepened under it), lands on its side at ψ = 90° and lies
+/// there (no bounce, no roll onto the roof). The accelerometer, taken at the centre of
+/// gravity, sees the rotation's tangential and centripetal accelerations.
+struct Tip {
+    /// The roll axis in the ground plane's frame (the contact line's direction, turning
+    /// the downhill side down for positive ψ).
+    axis: nalgebra::Unit<Vector3<f64>>,
+    /// Pivot → centre of gravity at ψ = 0, ground frame.
+    r0: Vector3<f64>,
+    beta2_deg: f64,
+    /// g·r / (k² + r²), 1/s².
+    lambda2: f64,
+    psi: f64,
+    psi_dot: f64,
+}
+
+impl Tip {
+    fn start(up: Vector3<f64>, beta2_deg: f64, cg_height_m: f64, gyration_m: f64) -> Tip {
+        let uphill = Vector3::new(up.x, up.y, 0.0).normalize();
+        let axis = nalgebra::Unit::new_normalize(Vector3::new(uphill.y, -uphill.x, 0.0));
+        let b2 = beta2_deg.to_radians();
+        // The pivot lies downhill of the centre of gravity by h·tan β2.
+        let r0 = uphill * (cg_height_m * b2.tan()) + Vector3::z() * cg_height_m;
+        let r = cg_height_m / b2.cos();
+        Tip {
+            axis,
+            r0,
+            beta2_deg,
+            lambda2: GRAVITY_MPS2 * r / (gyration_m * gyration_m + r * r),
+            psi: 0.0,
+            psi_dot: 0.0,
+        }
+    }
+
+    /// One step of `dt` on a slope `beta_deg`; the centre of gravity's acceleration
+    /// (ground frame).
+    fn step(&mut self, beta_deg: f64, dt: f64) -> Vector3<f64> {
+        let land = std::f64::consts::FRAC_PI_2;
+        if self.psi >= land {
+            return Vector3::zeros();
+        }
+        let excess = beta_deg.to_radians() + self.psi - self.beta2_deg.to_radians();
+        let psi_ddot = self.lambda2 * excess.sin();
+        self.psi_dot += psi_ddot * dt;
+        self.psi += self.psi_dot * dt;
+        if self.psi >= land {
+            self.psi = land;
+            self.psi_dot = 0.0;
+            return Vector3::zeros();
+        }
+        let r = self.rotation() * self.r0;
+        let w = self.axis.into_inner() * self.psi_dot;
+        let alpha = self.axis.into_inner() * psi_ddot;
+        alpha.cross(&r) + w.cross(&w.cross(&r))
+    }
+
+    /// The body's rotation over the contact line (ground frame).
+    fn rotation(&self) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_axis_angle(&self.axis, self.psi)
+    }
+
+    /// The tilt is past β2 + 5°.
+    fn past_threshold(&self, beta_deg: f64) -> bool {
+        beta_deg + self.psi.to_degrees() >= self.beta2_deg + 5.0
+    }
+}
+
 /// Runs a scenario: the log (time-ordered) and the truth at 100 Hz.
 pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Vec<Truth>), String> {
     let implement = sc.scenario.implement.clone().filter(|n| n != "none");
@@ -658,6 +770,7 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         })
     };
     let mut truth_next = 0.0;
+    let mut tip: Option<Tip> = None;
     let mut t = 0.0;
     while t < t_end {
         let seg = &sc.path[seg_i];
@@ -679,6 +792,12 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
             Some(a) => r_dps + (target_r - r_dps).clamp(-a * dt, a * dt),
             None => target_r,
         };
+        let target_v = if tip.is_some() { 0.0 } else { target_v };
+        if tip.is_some() {
+            // Over on its side: the wheels are off the ground, nothing drives.
+            r_dps = 0.0;
+            v = 0.0;
+        }
         let dv = (target_v - v).clamp(-seg.accel_mps2 * dt, seg.accel_mps2 * dt);
         let v_dot = dv / dt;
         v += dv;
@@ -691,12 +810,31 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         // The ground's up in the tractor's frame: the truth's β and σ.
         let up = plane.inverse_transform_vector(&Vector3::z());
         let sigma = up.y.atan2(up.x).to_degrees();
-        let a_kin = Vector3::new(v_dot, v * r_dps.to_radians(), 0.0);
-        let f = up * GRAVITY_MPS2 + a_kin;
         let (hitch, fill) = sc
             .state
             .as_ref()
             .map_or((f64::NAN, f64::NAN), |st| st.at(t));
+        let known = KnownState {
+            hitch_pct: Some(hitch).filter(|h| h.is_finite()),
+            fill_pct: Some(fill).filter(|f| f.is_finite()),
+        };
+        // Past β2 the tractor goes over its downhill contact line (see `Tip`).
+        if tip.is_none() && beta_t >= 0.5 {
+            let beta2 = env.limits_at(sigma, known).beta2_deg;
+            if beta_t >= beta2 {
+                tip = Some(Tip::start(
+                    up,
+                    beta2,
+                    cfg.tractor.cg_height_m,
+                    sc.body.gyration_m,
+                ));
+            }
+        }
+        let a_kin = match tip.as_mut() {
+            Some(tp) => tp.step(beta_t, dt),
+            None => Vector3::new(v_dot, v * r_dps.to_radians(), 0.0),
+        };
+        let f = up * GRAVITY_MPS2 + a_kin;
         // The body rolls on its tyres under the load f (right side down positive).
         let roll_deg = match roll_at {
             Some((f0, h0, l0, r)) if (f - f0).norm() < 1e-4 && h0 == hitch && l0 == fill => r,
@@ -707,8 +845,14 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
                 r
             }
         };
-        let body =
-            plane * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), roll_deg.to_radians());
+        let bump_deg: f64 = sc.bump.iter().map(|b| b.roll_at(t)).sum();
+        let body = match &tip {
+            Some(tp) => plane * tp.rotation(),
+            None => {
+                let roll = (roll_deg + bump_deg).to_radians();
+                plane * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), roll)
+            }
+        };
         let up_body = body.inverse_transform_vector(&Vector3::z());
         let f_body = body.inverse_transform_vector(&(plane * f));
         let omega_dps = match q_prev {
@@ -718,10 +862,6 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
             None => Vector3::new(0.0, 0.0, r_dps),
         };
         q_prev = Some(body);
-        let known = KnownState {
-            hitch_pct: Some(hitch).filter(|h| h.is_finite()),
-            fill_pct: Some(fill).filter(|f| f.is_finite()),
-        };
         if t >= truth_next - 1e-12 {
             truth_next += 0.01;
             let beta_eff = (f.z / f.norm()).acos().to_degrees();
@@ -753,6 +893,7 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
                 beta1_deg: b1_eff.min(b1_ter),
                 level: level_for(&mcfg, ratio, margin, f64::INFINITY),
                 yaw_rate_dps: r_dps,
+                overturned: tip.as_ref().is_some_and(|tp| tp.past_threshold(beta_t)),
             });
         }
         let t_ns = t0_ns + (t * 1e9) as i64;
@@ -946,16 +1087,16 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
 }
 
 /// The truth as CSV (with the implement state's columns after the level when the
-/// scenario has a `[state]`).
+/// scenario has a `[state]`, and `overturned` last when the tractor goes over).
 pub fn truth_csv(truth: &[Truth]) -> String {
     use std::fmt::Write as _;
     let stateful = truth.iter().any(|t| t.hitch_pct.is_finite());
+    let overturns = truth.iter().any(|t| t.overturned);
     let mut s = String::from("t_s,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,level");
-    s += if stateful {
-        ",hitch_pct,fill_pct\n"
-    } else {
-        "\n"
-    };
+    if stateful {
+        s += ",hitch_pct,fill_pct";
+    }
+    s += if overturns { ",overturned\n" } else { "\n" };
     let f = |v: f64| {
         if v.is_finite() {
             format!("{v:.4}")
@@ -977,6 +1118,9 @@ pub fn truth_csv(truth: &[Truth]) -> String {
         );
         if stateful {
             let _ = write!(s, ",{:.1},{:.1}", t.hitch_pct, t.fill_pct);
+        }
+        if overturns {
+            s += if t.overturned { ",1" } else { ",0" };
         }
         s.push('\n');
     }

@@ -14,6 +14,7 @@ use super::raw::*;
 pub(super) fn settings(
     raw: Option<&Spanned<RawDaemon>>,
     realtime: Option<&Spanned<RawRealtime>>,
+    alarm: Option<&Spanned<RawAlarm>>,
     locate: &Locator<'_>,
     errs: &mut Vec<ConfigError>,
 ) -> DaemonSettings {
@@ -90,6 +91,31 @@ pub(super) fn settings(
         }
         daemon.realtime.mlockall = r.mlockall;
         daemon.realtime.required = r.required;
+    }
+    if let Some(a) = alarm {
+        let a = a.get_ref();
+        if let Some(c) = &a.countdown_s {
+            let v = *c.get_ref();
+            if !(0..=600).contains(&v) {
+                errs.push(locate.at(
+                    c.span(),
+                    "alarm.countdown_s",
+                    format!("{v}: must be 0..=600 s (the time to cancel before help is called)"),
+                ));
+            }
+            daemon.alarm.countdown_s = v.clamp(0, 600) as u32;
+        }
+        if let Some(c) = &a.command {
+            let argv = c.get_ref();
+            if argv.first().is_none_or(|p| !p.starts_with('/')) {
+                errs.push(locate.at(
+                    c.span(),
+                    "alarm.command",
+                    "must be a program by its absolute path and its arguments, e.g. [\"/usr/local/bin/call-for-help\", \"--farm\", \"north\"] (no shell)".to_string(),
+                ));
+            }
+            daemon.alarm.command = argv.clone();
+        }
     }
     daemon
 }

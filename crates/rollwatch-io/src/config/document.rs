@@ -256,6 +256,7 @@ impl RawConfig {
         let daemon = super::daemon::settings(
             self.daemon.as_ref(),
             self.realtime.as_ref(),
+            self.alarm.as_ref(),
             locate,
             &mut errs,
         );

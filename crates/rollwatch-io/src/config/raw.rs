@@ -28,6 +28,14 @@ pub(super) struct RawConfig {
     pub(super) daemon: Option<Spanned<RawDaemon>>,
     pub(super) realtime: Option<Spanned<RawRealtime>>,
     pub(super) estimator: Option<RawEstimator>,
+    pub(super) alarm: Option<Spanned<RawAlarm>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawAlarm {
+    pub(super) countdown_s: Option<Spanned<i64>>,
+    pub(super) command: Option<Spanned<Vec<String>>>,
 }
 
 #[derive(Deserialize)]
