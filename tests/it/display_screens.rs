@@ -457,3 +457,41 @@ fn the_display_names_the_daemons_implement_and_says_when_its_configuration_diffe
     assert!(txt.contains("front-loader-1t / B"), "{txt}");
     assert!(!txt.contains("NOT IN THIS CONFIGURATION"), "{txt}");
 }
+
+/// An overturned tractor: the band says OVERTURNED, the countdown says when help is
+/// called and which key cancels it; raised and cancelled say so. 80 × 24 fits it.
+#[test]
+fn an_overturn_shows_the_countdown_and_the_key_that_cancels_it() {
+    use rollwatch_core::status::daemon_flags::OVERTURNED;
+    use rollwatch_display::view::OverturnAlarm;
+    let mut s = DisplayState::new(DisplayConfig::default());
+    let mut d = Daemon::default();
+    let mut st = status(3, 88.0, 92.0, -60.0, f64::NAN, OVERTURNED);
+    st.alarm_state = 1;
+    st.alarm_remaining_ms = 27_400;
+    d.feed(&mut s, st, 0);
+    assert_eq!(s.overturn_alarm(0), Some(OverturnAlarm::Counting(28)));
+    for (w, h) in [(100, 32), (80, 24)] {
+        let txt = screen_of(&s, w, h, 0);
+        assert!(
+            txt.contains(rollwatch_display::view::big_text("OVERTURNED", 200)[0].trim_end())
+                || txt.contains("OVERTURNED"),
+            "{txt}"
+        );
+        assert!(
+            txt.contains("calling for help in 28 s — press a to cancel"),
+            "{w}×{h}: {txt}"
+        );
+    }
+    st.alarm_state = 2;
+    st.alarm_remaining_ms = 0;
+    d.feed(&mut s, st, 1_000);
+    assert!(screen_of(&s, 100, 32, 1_000).contains("help has been called"));
+    st.alarm_state = 3;
+    d.feed(&mut s, st, 2_000);
+    assert!(screen_of(&s, 100, 32, 2_000).contains("the call for help was cancelled"));
+    // Not overturned: no such line.
+    d.feed(&mut s, status(3, 25.0, 92.0, 1.0, 2.0, 0), 3_000);
+    assert_eq!(s.overturn_alarm(3_000), None);
+    assert!(!screen_of(&s, 100, 32, 3_000).contains("calling for help"));
+}

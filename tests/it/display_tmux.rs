@@ -33,6 +33,11 @@ impl Rig {
 
     /// The display started with `env` (`VAR=value …`) before its command.
     fn with_env(tag: &str, env: &str) -> Rig {
+        Rig::with_parts(tag, env, "")
+    }
+
+    /// … and `daemon_extra` added to the configuration (`[daemon]` keys or tables).
+    fn with_parts(tag: &str, env: &str, daemon_extra: &str) -> Rig {
         let d = std::env::temp_dir().join(format!("rollwatch-disp-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         let prefix = format!("rwdt{}{tag}_", std::process::id());
@@ -40,6 +45,7 @@ impl Rig {
             .active_implement("sprayer")
             .heartbeat_ms(100)
             .no_state_dir()
+            .daemon_extra(daemon_extra)
             .write();
         let session = format!("rwdisp{}{tag}", std::process::id());
         let _ = Command::new("tmux")
@@ -74,18 +80,19 @@ impl Rig {
     }
 
     fn daemon(&self, looping: bool) -> Child {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_rollwatchd"));
-        c.arg("--config").arg(&self.cfg);
-        c.args([
-            "--source",
+        self.daemon_on(
             concat!(
-                "log:",
                 env!("CARGO_MANIFEST_DIR"),
                 "/replay/turn-uphill-22-sprayer.log"
             ),
-            "--log-level",
-            "error",
-        ]);
+            looping,
+        )
+    }
+
+    fn daemon_on(&self, log: &str, looping: bool) -> Child {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_rollwatchd"));
+        c.arg("--config").arg(&self.cfg);
+        c.args(["--source", &format!("log:{log}"), "--log-level", "error"]);
         if looping {
             c.arg("--loop");
         }
@@ -310,4 +317,31 @@ fn acknowledge_key_is_shown_and_q_quits_restoring_the_terminal() {
     assert!(!alive, "the display did not exit on q");
     d.kill().unwrap();
     d.wait().unwrap();
+}
+
+/// An overturned tractor (a log of it lying at 70°): the display says OVERTURNED and
+/// counts down to the call for help; `a` cancels it (the daemon's answer on the screen),
+/// and the status then says so.
+#[test]
+fn the_a_key_cancels_the_call_for_help_of_an_overturn() {
+    if !have_tmux() {
+        return;
+    }
+    let rig = Rig::with_parts("ot", "", "[alarm]\ncountdown_s = 20\n");
+    let d = rig.cfg.parent().unwrap().to_path_buf();
+    let log = rig::steady_log(&d, "lying.log", 70.0, 90.0, 40.0);
+    let mut daemon = rig.daemon_on(log.to_str().unwrap(), false);
+    let counting = rig.wait_for("the countdown", Duration::from_secs(10), |s| {
+        s.contains("calling for help in") && s.contains("press a to cancel")
+    });
+    assert!(counting.contains(&band("OVERTURNED")), "{counting}");
+    let _ = Command::new("tmux")
+        .args(["send-keys", "-t", &rig.session, "a"])
+        .status();
+    let done = rig.wait_for("cancelled", Duration::from_secs(5), |s| {
+        s.contains("the call for help was cancelled")
+    });
+    assert!(done.contains("cancelled"), "{done}");
+    daemon.kill().unwrap();
+    daemon.wait().unwrap();
 }

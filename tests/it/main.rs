@@ -6,6 +6,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod alarm;
 mod architecture;
 mod c_header;
 mod can_decode;

@@ -124,6 +124,16 @@ pub(crate) enum Command {
         #[arg(long, global = true)]
         config: Option<PathBuf>,
     },
+    /// The overturn alarm: `cancel` the call for help while it counts down (or after it
+    /// was raised), as the display's `a` key does. Only root and the admin group may.
+    /// Exit 0 cancelled, 69 no daemon, 75 nothing to cancel, 77 not authorised.
+    Alarm {
+        #[command(subcommand)]
+        action: AlarmAction,
+        /// Configuration whose [daemon] settings name the control socket.
+        #[arg(long, global = true)]
+        config: Option<PathBuf>,
+    },
     /// rollwatchd's counters: frames per sensor, ignored, bad, bus losses, latency.
     Status {
         /// Configuration whose [daemon] settings name the services.
@@ -263,6 +273,12 @@ pub(crate) enum ImplementAction {
         /// An [[implement]] name of the configuration, or `none`.
         name: String,
     },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum AlarmAction {
+    /// Cancel the call for help.
+    Cancel,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]

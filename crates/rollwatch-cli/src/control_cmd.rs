@@ -106,6 +106,32 @@ pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
     }
 }
 
+/// Asks rollwatchd, on its control socket, to cancel the overturn alarm.
+pub fn cancel_alarm(cfg: &VehicleConfig) -> Result<(), (u8, String)> {
+    let Some(path) = &cfg.daemon.control_socket else {
+        return Err((
+            exit::UNAVAILABLE,
+            "the alarm cannot be cancelled from here: [daemon] control_socket is empty".into(),
+        ));
+    };
+    let answer = control_socket::request(path, "alarm cancel", Duration::from_secs(3)).map_err(
+        |e| match e {
+            SocketError::NotRunning(m) => (exit::UNAVAILABLE, m),
+            SocketError::Io(m) => (1, m),
+        },
+    )?;
+    let (word, rest) = answer.split_once(' ').unwrap_or((answer.as_str(), ""));
+    match word {
+        "ok" => {
+            println!("the call for help is cancelled");
+            Ok(())
+        }
+        "denied" => Err((exit::NO_PERMISSION, format!("rollwatchd denied it: {rest}"))),
+        "refused" => Err((exit::TEMPORARY, format!("rollwatchd: {rest}"))),
+        _ => Err((1, format!("rollwatchd: {answer}"))),
+    }
+}
+
 pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
     let r = request(cfg, ControlRequest::new(COMMAND_COUNTERS, ""), 3.0)?;
     let c = &r.counters;
@@ -129,6 +155,8 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
             "bad_log_lines": c.bad_log_lines, "local_frames_dropped": c.local_frames,
             "conflict": c.conflict_frames, "sensor_conflicts": c.sensor_conflicts,
             "fast_packet_parts": c.fast_packet_parts, "fast_packet_dropped": c.fast_packet_dropped,
+            "alarms_raised": c.alarms_raised, "alarm_cancels": c.alarm_cancels,
+            "alarm_cancels_refused": c.alarm_cancels_refused,
             "bus_downs": c.bus_downs, "published": c.published,
             "switches": c.switches, "switches_denied": c.switches_denied,
             "switches_refused": c.switches_refused, "control_dropped": c.control_dropped,
@@ -159,6 +187,10 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
     println!(
         "degraded fields {}, bad log lines {}, frames from this host dropped {}, bus losses {}, statuses published {}",
         c.degraded_fields, c.bad_log_lines, c.local_frames, c.bus_downs, c.published
+    );
+    println!(
+        "overturn alarms raised {}, cancelled {}, cancels refused {}",
+        c.alarms_raised, c.alarm_cancels, c.alarm_cancels_refused
     );
     println!(
         "implement switches {}, denied {}, refused {}, control connections dropped {}",

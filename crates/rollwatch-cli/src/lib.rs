@@ -57,6 +57,13 @@ pub fn main() -> ExitCode {
                 }
             })
         }
+        Command::Alarm { action, config } => {
+            load_config(config.as_deref()).and_then(|cfg| match action {
+                args::AlarmAction::Cancel => {
+                    control_cmd::cancel_alarm(&cfg).map_err(|(code, e)| Failure::new(code, e))
+                }
+            })
+        }
         Command::Status { config, json } => load_config(config.as_deref())
             .and_then(|cfg| control_cmd::status(&cfg, json).map_err(Failure::from)),
         Command::Replay {

@@ -79,8 +79,14 @@ pub fn run(
     let mut conn = None;
     let mut last_try = Instant::now() - Duration::from_secs(1);
     let mut last_draw = Instant::now() - Duration::from_secs(1);
+    // The daemon's answers to "cancel the call for help", from a thread of their own
+    // (the request waits for the daemon; the screen does not).
+    let (answers_tx, answers) = std::sync::mpsc::channel::<String>();
     let result = (|| -> Result<(), DisplayError> {
         loop {
+            while let Ok(a) = answers.try_recv() {
+                state.cancel_answer = Some(a);
+            }
             if stop.is_some_and(|f| f()) {
                 return Ok(());
             }
@@ -146,7 +152,16 @@ pub fn run(
                         KeyCode::Char('c') if k.modifiers.contains(KeyModifiers::CONTROL) => {
                             return Ok(());
                         }
-                        KeyCode::Char('a') => state.acknowledge(now_ns()),
+                        KeyCode::Char('a') => {
+                            state.acknowledge(now_ns());
+                            use crate::view::OverturnAlarm as O;
+                            if matches!(
+                                state.overturn_alarm(now_ns()),
+                                Some(O::Counting(_) | O::Raised)
+                            ) {
+                                cancel_alarm(cfg, answers_tx.clone());
+                            }
+                        }
                         _ => {}
                     }
                 }
@@ -160,4 +175,28 @@ pub fn run(
     })();
     ratatui::restore();
     result
+}
+
+/// Asks rollwatchd to cancel the call for help (the overturn alarm), on its control
+/// socket, from a thread; its answer in words goes to `answer`.
+fn cancel_alarm(
+    cfg: &rollwatch_core::vehicle::VehicleConfig,
+    answer: std::sync::mpsc::Sender<String>,
+) {
+    let Some(path) = cfg.daemon.control_socket.clone() else {
+        let _ = answer.send("cannot cancel: [daemon] control_socket is empty".into());
+        return;
+    };
+    std::thread::spawn(move || {
+        let words = match rollwatch_ipc::control_client::request(
+            &path,
+            "alarm cancel",
+            Duration::from_secs(3),
+        ) {
+            Ok(a) if a.starts_with("ok") => "cancelled".to_string(),
+            Ok(a) => format!("not cancelled: {a}"),
+            Err(e) => format!("not cancelled: {e:?}"),
+        };
+        let _ = answer.send(words);
+    });
 }

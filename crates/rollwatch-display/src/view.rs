@@ -107,6 +107,19 @@ pub struct DisplayState {
     /// Implement names by envelope index (0 = none), from the configuration: shown
     /// when the envelope blob (which carries the name) has not arrived.
     implement_names: Vec<String>,
+    /// The daemon's answer to the last "cancel the call for help" (the `a` key).
+    pub cancel_answer: Option<String>,
+}
+
+/// The overturn alarm as a believed status says it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OverturnAlarm {
+    /// Help is called in this many seconds unless cancelled.
+    Counting(u32),
+    Raised,
+    Cancelled,
+    /// Overturned, no countdown (it ended, or the daemon's alarm is idle).
+    Overturned,
 }
 
 /// The flags worth a line on the screen (everything but the heartbeat marker).
@@ -150,6 +163,7 @@ impl DisplayState {
             trail: VecDeque::new(),
             history: VecDeque::new(),
             acked_until_ns: 0,
+            cancel_answer: None,
             last_band: Band::Waiting,
             implement_names: vec!["none".into()],
         }
@@ -247,6 +261,21 @@ impl DisplayState {
         Alarm { sound }
     }
 
+    /// The overturn alarm of the newest believed status (`None`: not overturned, or
+    /// nothing believed).
+    pub fn overturn_alarm(&self, now_ns: i64) -> Option<OverturnAlarm> {
+        let s = self.guard.judge(now_ns).ok()?;
+        if s.flags & rollwatch_core::status::daemon_flags::OVERTURNED == 0 {
+            return None;
+        }
+        Some(match s.alarm_state {
+            1 => OverturnAlarm::Counting(s.alarm_remaining_ms.div_ceil(1000)),
+            2 => OverturnAlarm::Raised,
+            3 => OverturnAlarm::Cancelled,
+            _ => OverturnAlarm::Overturned,
+        })
+    }
+
     /// The operator acknowledges: CAUTION/WARNING alarms are silenced for a while; DANGER
     /// never is.
     pub fn acknowledge(&mut self, now_ns: i64) {
@@ -325,20 +354,31 @@ impl DisplayState {
             Span::styled(" q ", Style::default().add_modifier(Modifier::REVERSED)),
             Span::raw(" quit   "),
             Span::styled(" a ", Style::default().add_modifier(Modifier::REVERSED)),
-            Span::raw(" acknowledge (silences CAUTION/WARNING alarms, never DANGER)"),
+            Span::raw(
+                " acknowledge (silences CAUTION/WARNING alarms, never DANGER; cancels a call for help)",
+            ),
         ]);
         f.render_widget(Paragraph::new(footer), rows[3]);
     }
 
     fn render_band(&self, f: &mut Frame, area: Rect, band: Band, now_ns: i64) {
         let style = self.style_of(band);
+        let overturn = self.overturn_alarm(now_ns);
         let word = if band == Band::Waiting {
             "WAITING FOR ROLLWATCHD".to_string()
+        } else if overturn.is_some() {
+            "OVERTURNED".to_string()
         } else {
             band.word().to_string()
         };
         let mut lines: Vec<Line> = Vec::new();
-        let glyph_rows = big_text(&word, area.width.saturating_sub(2) as usize);
+        let mut glyph_rows = big_text(&word, area.width.saturating_sub(2) as usize);
+        // The countdown of a call for help is never cut off by the big letters.
+        if overturn.is_some_and(|o| o != OverturnAlarm::Overturned)
+            && glyph_rows.len() + 2 > area.height as usize
+        {
+            glyph_rows = vec![word.clone()];
+        }
         let pad = area.height.saturating_sub(glyph_rows.len() as u16) / 2;
         for _ in 0..pad {
             lines.push(Line::from(""));
@@ -361,6 +401,23 @@ impl DisplayState {
         }
         if self.acknowledged(now_ns) && matches!(band, Band::Caution | Band::Warning) {
             lines.push(Line::from("(alarm acknowledged)"));
+        }
+        match overturn {
+            Some(OverturnAlarm::Counting(s)) => lines.push(Line::from(format!(
+                "calling for help in {s} s — press a to cancel"
+            ))),
+            Some(OverturnAlarm::Raised) => {
+                lines.push(Line::from("help has been called — press a if you are fine"))
+            }
+            Some(OverturnAlarm::Cancelled) => {
+                lines.push(Line::from("the call for help was cancelled"))
+            }
+            Some(OverturnAlarm::Overturned) | None => {}
+        }
+        if overturn.is_some() {
+            if let Some(a) = &self.cancel_answer {
+                lines.push(Line::from(a.clone()));
+            }
         }
         let p = Paragraph::new(lines)
             .style(style)
@@ -716,6 +773,7 @@ pub fn big_text(word: &str, width: usize) -> Vec<String> {
             'S' => [" ####", "#    ", " ### ", "    #", "#### "],
             'T' => ["#####", "  #  ", "  #  ", "  #  ", "  #  "],
             'U' => ["#   #", "#   #", "#   #", "#   #", " ### "],
+            'V' => ["#   #", "#   #", "#   #", " # # ", "  #  "],
             'W' => ["#   #", "#   #", "# # #", "## ##", "#   #"],
             _ => ["     ", "     ", "     ", "     ", "     "],
         }

@@ -28,7 +28,7 @@ impl TimelineFormat {
     }
 }
 
-pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,hitch_pct,fill_pct,tyre_roll_deg,latitude_deg,longitude_deg,flags,data_age_ms,implement,position_age_ms";
+pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,hitch_pct,fill_pct,tyre_roll_deg,latitude_deg,longitude_deg,flags,data_age_ms,implement,position_age_ms,alarm_state,alarm_remaining_ms";
 
 /// The longest row: 32 JSON keys and their punctuation (< 500 bytes), 20 floats of at
 /// most 24 characters, 10 integers of at most 20, every flag word (< 250).
@@ -255,6 +255,10 @@ fn write_csv(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
     if s.position_age_ms != u32::MAX {
         r.uint(u64::from(s.position_age_ms));
     }
+    r.byte(b',');
+    r.uint(u64::from(s.alarm_state));
+    r.byte(b',');
+    r.uint(u64::from(s.alarm_remaining_ms));
     r.byte(b'\n');
 }
 
@@ -262,6 +266,8 @@ fn write_csv(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
 /// and `rollwatch replay --out F.jsonl`): NaN as null, flags in words.
 pub fn status_json(s: &StabilityStatus) -> serde_json::Value {
     let mut m = serde_json::Map::new();
+    m.insert("alarm_remaining_ms".into(), s.alarm_remaining_ms.into());
+    m.insert("alarm_state".into(), s.alarm_state.into());
     m.insert("sequence".into(), s.sequence.into());
     m.insert("level".into(), s.level().name().into());
     m.insert("frame_t_ns".into(), s.frame_t_ns.into());
@@ -331,7 +337,11 @@ pub fn json_row(buf: &mut Vec<u8>, s: &StabilityStatus, t_ns: i64) {
 
 fn write_json(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
     let slope_pct = s.beta_deg.to_radians().tan() * 100.0;
-    r.bytes(b"{\"aspect_deg\":");
+    r.bytes(b"{\"alarm_remaining_ms\":");
+    r.uint(u64::from(s.alarm_remaining_ms));
+    r.bytes(b",\"alarm_state\":");
+    r.uint(u64::from(s.alarm_state));
+    r.bytes(b",\"aspect_deg\":");
     r.json_f64(s.aspect_deg);
     r.bytes(b",\"beta1_deg\":");
     r.json_f64(s.beta1_deg);
@@ -434,6 +444,8 @@ struct CborRow {
     data_age_ms: u32,
     implement: u8,
     position_age_ms: u32,
+    alarm_state: u8,
+    alarm_remaining_ms: u32,
 }
 
 /// Bytes gathered before they are written out.
@@ -475,6 +487,8 @@ impl<W: Write> TimelineWriter<W> {
                     data_age_ms: s.data_age_ms,
                     implement: s.implement,
                     position_age_ms: s.position_age_ms,
+                    alarm_state: s.alarm_state,
+                    alarm_remaining_ms: s.alarm_remaining_ms,
                 };
                 let mut rest = &mut r.b[r.n..];
                 let room = rest.len();
@@ -723,6 +737,8 @@ mod tests {
             seed as u32 * 11
         };
         s.position_method = (seed % 16) as u8;
+        s.alarm_state = (seed % 4) as u8;
+        s.alarm_remaining_ms = seed as u32 * 13;
         s.level = (seed % 6) as u8;
         s.flags = (seed as u32).wrapping_mul(0x9E37_79B9) | if seed % 5 == 0 { !0 } else { 0 };
         s.data_age_ms = if seed % 3 == 0 { u32::MAX } else { seed as u32 };

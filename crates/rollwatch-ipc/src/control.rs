@@ -68,6 +68,11 @@ pub struct DaemonCounters {
     /// dropped unfinished (v4).
     pub fast_packet_parts: u64,
     pub fast_packet_dropped: u64,
+    /// Overturn alarms raised (countdowns that ran out), cancelled by the operator, and
+    /// cancels refused (not authorised, nothing to cancel) (v4).
+    pub alarms_raised: u64,
+    pub alarm_cancels: u64,
+    pub alarm_cancels_refused: u64,
     pub bus_downs: u64,
     pub published: u64,
     /// Implement switches made, denied (not authorised) and refused (no-op, too soon,

@@ -2,10 +2,12 @@
 //! every participant must share and the services made for one writer each (`services`),
 //! the status as iceoryx2 carries it (`services::StatusSample`), the read-only control
 //! service's payloads (`control`), and what a client checks before it believes a sample
-//! (`guard`), and where iceoryx2 keeps its files (`root_path`: rollwatch's own, checked).
+//! (`guard`), and where iceoryx2 keeps its files (`root_path`: rollwatch's own, checked);
+//! and the client of the daemon's control socket (`control_client`).
 //! Built on the pure core; no daemon, terminal or command line here.
 
 pub mod control;
+pub mod control_client;
 pub mod guard;
 pub mod process;
 pub mod root_path;

@@ -3,6 +3,7 @@
 //! persisted implement choice. `cli::main` is the `rollwatchd` binary's body. See
 //! ARCHITECTURE.md.
 
+mod alarm;
 pub mod cli;
 pub mod control_socket;
 pub mod error;

@@ -209,6 +209,8 @@ pub fn run(
     let mut last_control = Instant::now();
     let mut control_backlog = false;
     let mut speed_mps = f64::NAN;
+    let mut alarm_counters = crate::alarm::AlarmCounters::default();
+    let mut alarm_threads = Vec::new();
 
     // Who publishes: what a client checks against the service's one publisher.
     let (daemon_pid, daemon_start_ticks) = (
@@ -292,6 +294,20 @@ pub fn run(
             if live && o.status.flags & rollwatch_core::status::daemon_flags::HEARTBEAT == 0 {
                 latency.record(wall_ns() - o.status.frame_t_ns);
             }
+            if o.alarm_raised {
+                // The countdown ran out: call for help (off the loop).
+                alarm_counters.raised += 1;
+                tracing::error!(
+                    latitude_deg = o.status.latitude_deg,
+                    longitude_deg = o.status.longitude_deg,
+                    position_age_ms = o.status.position_age_ms,
+                    "OVERTURN ALARM RAISED"
+                );
+                alarm_threads.extend(crate::alarm::run_command(
+                    &settings.alarm.command,
+                    crate::alarm::event_json(cfg, &o.status, wall_ns()),
+                ));
+            }
             if last_level != Some(o.status.level) {
                 last_level = Some(o.status.level);
                 let level = o.status.level().name();
@@ -345,7 +361,16 @@ pub fn run(
         last_control = Instant::now();
         if let Some(sock) = control_socket.as_mut() {
             control_backlog = sock.poll(Instant::now(), |peer, line| {
-                switcher.answer(peer, line, &mut pipeline, &services, speed_mps)
+                if line.trim() == "alarm cancel" {
+                    crate::alarm::answer_cancel(
+                        peer,
+                        &switcher.policy,
+                        &mut pipeline,
+                        &mut alarm_counters,
+                    )
+                } else {
+                    switcher.answer(peer, line, &mut pipeline, &services, speed_mps)
+                }
             });
         }
         // Read-only control requests: cheap to poll, rare to arrive; a bounded number per
@@ -378,6 +403,9 @@ pub fn run(
             c.conflict_frames = ic.conflict;
             c.fast_packet_parts = ic.fast_packet_parts;
             c.fast_packet_dropped = ic.fast_packet_dropped;
+            c.alarms_raised = alarm_counters.raised;
+            c.alarm_cancels = alarm_counters.cancelled;
+            c.alarm_cancels_refused = alarm_counters.cancel_refused;
             c.sensor_conflicts = pipeline.sensor_conflicts();
             c.bad_log_lines = source.bad_lines();
             c.local_frames = source.local_frames();
@@ -417,6 +445,10 @@ pub fn run(
     );
     // Ports, services, the node and the control socket drop here, removing their files.
     drop(control_socket);
+    // A call for help under way is not cut short (each is bounded: killed after 60 s).
+    for t in alarm_threads {
+        let _ = t.join();
+    }
     match recorder {
         Some(r) => r.finish(),
         None => Ok(()),
