@@ -139,3 +139,58 @@ fn per_frame_path_with_a_stateful_implement_allocates_nothing() {
     // Both the known and the unknown hitch were judged.
     assert_ne!(seen & rollwatch_core::estimator::flags::HITCH_UNKNOWN, 0);
 }
+
+/// The event recorder on the per-record path — the ring, the triggers, and the open
+/// event's file (buffered writes) — after start-up: nothing allocated per frame or
+/// status, with no event open and while one is being written. (Opening an event
+/// allocates: its name, header and pre-window, once per event, on the recorder's thread.)
+#[test]
+fn the_event_recorder_allocates_nothing_per_record() {
+    use rollwatch_core::recorder::record::Record;
+    use rollwatch_io::event_file::{EventMeta, EventRecorder, RecorderSettings};
+    let cfg = rollwatch_io::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
+    let mut p = rollwatch_io::replay::pipeline_for(&cfg, None).unwrap();
+    let dir = std::env::temp_dir().join(format!("rw-noalloc-ev-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut rec = EventRecorder::new(
+        RecorderSettings::of(&cfg.daemon.recorder, dir.clone()),
+        EventMeta::of(&cfg, &p),
+    );
+    // SSI2 on 10° (OK) or 30° across the slope (DANGER), made before the count (the
+    // encoder allocates; the daemon's frames come from the socket).
+    let ok = rollwatch_core::can::encode::ssi2(0xE2, 0.0, -10.0, 0, 0);
+    let danger = rollwatch_core::can::encode::ssi2(0xE2, 0.0, -30.0, 0, 0);
+    let mut run = |rec: &mut EventRecorder, n: usize, t0: i64, beta: f64| {
+        for i in 0..n {
+            let t = t0 + i as i64 * 10_000_000;
+            let mut f = if beta > 20.0 { danger } else { ok };
+            f.t_ns = t;
+            rec.handle(&Record::Frame(f));
+            if let Some(o) = p.handle_frame(&f) {
+                rec.handle(&Record::Status {
+                    t_ns: t,
+                    status: o.status,
+                });
+            }
+        }
+    };
+    run(&mut rec, 1000, 0, 10.0); // warm up: the ring fills
+    ARMED.with(|a| a.set(true));
+    run(&mut rec, 10_000, 10_000_000_000, 10.0);
+    ARMED.with(|a| a.set(false));
+    let quiet = COUNT.with(|c| c.replace(0));
+    assert!(!rec.is_open());
+    run(&mut rec, 100, 110_000_000_000, 30.0); // DANGER: an event opens (allocates)
+    assert!(rec.is_open(), "the DANGER opened an event");
+    ARMED.with(|a| a.set(true));
+    run(&mut rec, 2_000, 111_000_000_000, 30.0);
+    ARMED.with(|a| a.set(false));
+    let open = COUNT.with(|c| c.replace(0));
+    rec.finish();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(
+        (quiet, open),
+        (0, 0),
+        "allocations per record: no event, event open"
+    );
+}

@@ -465,15 +465,24 @@ fn the_daemon_publishes_the_envelope_of_the_current_state() {
     );
     let node = iox::node(&prefix);
     let statuses = iox::status_subscriber(&node);
+    // The envelope service is made just after the status one: wait for it too (a race
+    // seen in CI under load).
     let name: ServiceName = "rollwatch/envelope".try_into().unwrap();
-    let envelopes = node
-        .service_builder(&name)
-        .publish_subscribe::<[u8]>()
-        .open()
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
+    let wait_end = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    let envelopes = loop {
+        match node
+            .service_builder(&name)
+            .publish_subscribe::<[u8]>()
+            .open()
+        {
+            Ok(s) => break s.subscriber_builder().create().unwrap(),
+            Err(e) => assert!(
+                std::time::Instant::now() < wait_end,
+                "no envelope service: {e:?}"
+            ),
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
     let mut states = Vec::new();
     let mut last_status = None;
     let end = std::time::Instant::now() + std::time::Duration::from_secs(20);

@@ -38,6 +38,7 @@ mod overturn;
 mod paper_numbers;
 mod position;
 mod real_logs;
+mod recorder;
 mod replay_offline;
 mod robustness;
 mod scenarios;

@@ -178,6 +178,32 @@ pub(crate) enum Command {
         /// Onto: send frames logged on FROM to TO (repeatable), e.g. can0=vcan0.
         #[arg(long)]
         map: Vec<String>,
+        /// Offline: write the event files a daemon would have written (DANGER, FAULT
+        /// while moving, overturn) into this directory.
+        #[arg(long)]
+        events: Option<PathBuf>,
+    },
+    /// The event recorder's files: list, show, export (which unlocks a DANGER or
+    /// overturn event), replay.
+    Events {
+        #[command(subcommand)]
+        action: EventsAction,
+        /// The events' directory (default: `[recorder] dir`, else `events` in the state
+        /// directory of the configuration, else /var/lib/rollwatch/events).
+        #[arg(long, global = true)]
+        dir: Option<PathBuf>,
+        /// Configuration (for its [recorder] and [daemon] state_dir).
+        #[arg(long, global = true)]
+        config: Option<PathBuf>,
+    },
+    /// Mark this moment: the recorder keeps the minute before and `post_s` after (an
+    /// incident worth keeping). Root, the admin group and the display's user may.
+    Mark {
+        /// A note kept with the mark.
+        text: Vec<String>,
+        /// Configuration whose [daemon] settings name the control socket.
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// Generate a realistic candump log (and its truth) from a scenario.
     Simulate {
@@ -273,6 +299,31 @@ pub(crate) enum ImplementAction {
         /// An [[implement]] name of the configuration, or `none`.
         name: String,
     },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum EventsAction {
+    /// Every event: id, when, what triggered it, how long, locked.
+    List,
+    /// One event's header, triggers and summary.
+    Show { id: u64 },
+    /// One event's records: its statuses as a timeline (csv, jsonl) or its frames as a
+    /// candump log; unlocks it.
+    Export {
+        id: u64,
+        #[arg(long, value_enum, default_value_t = ExportFormat::Jsonl)]
+        format: ExportFormat,
+        /// Write here (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum ExportFormat {
+    Jsonl,
+    Csv,
+    Candump,
 }
 
 #[derive(Subcommand)]

@@ -106,6 +106,33 @@ pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
     }
 }
 
+/// Asks rollwatchd, on its control socket, to mark this moment for the event recorder.
+pub fn mark(cfg: &VehicleConfig, text: &str) -> Result<(), (u8, String)> {
+    let Some(path) = &cfg.daemon.control_socket else {
+        return Err((
+            exit::UNAVAILABLE,
+            "cannot mark: [daemon] control_socket is empty".into(),
+        ));
+    };
+    let line = format!("mark {}", text.replace(['\n', '\r'], " "));
+    let answer = control_socket::request(path, line.trim_end(), Duration::from_secs(3)).map_err(
+        |e| match e {
+            SocketError::NotRunning(m) => (exit::UNAVAILABLE, m),
+            SocketError::Io(m) => (1, m),
+        },
+    )?;
+    let (word, rest) = answer.split_once(' ').unwrap_or((answer.as_str(), ""));
+    match word {
+        "ok" => {
+            println!("marked: the event recorder keeps the minute before and what follows");
+            Ok(())
+        }
+        "denied" => Err((exit::NO_PERMISSION, format!("rollwatchd denied it: {rest}"))),
+        "refused" => Err((exit::TEMPORARY, format!("rollwatchd: {rest}"))),
+        _ => Err((1, format!("rollwatchd: {answer}"))),
+    }
+}
+
 /// Asks rollwatchd, on its control socket, to cancel the overturn alarm.
 pub fn cancel_alarm(cfg: &VehicleConfig) -> Result<(), (u8, String)> {
     let Some(path) = &cfg.daemon.control_socket else {
@@ -157,6 +184,13 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
             "fast_packet_parts": c.fast_packet_parts, "fast_packet_dropped": c.fast_packet_dropped,
             "alarms_raised": c.alarms_raised, "alarm_cancels": c.alarm_cancels,
             "alarm_cancels_refused": c.alarm_cancels_refused,
+            "recorder": (c.recorder_on == 1).then(|| serde_json::json!({
+                "events_written": c.events_written, "write_errors": c.event_write_errors,
+                "events_lost": c.events_lost, "events_deleted": c.events_deleted,
+                "records_dropped": c.event_records_dropped, "ring_bytes": c.event_ring_bytes,
+                "pre_window_short": c.events_pre_window_short,
+                "over_budget": c.events_over_budget == 1,
+            })),
             "bus_downs": c.bus_downs, "published": c.published,
             "switches": c.switches, "switches_denied": c.switches_denied,
             "switches_refused": c.switches_refused, "control_dropped": c.control_dropped,
@@ -192,6 +226,30 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
         "overturn alarms raised {}, cancelled {}, cancels refused {}",
         c.alarms_raised, c.alarm_cancels, c.alarm_cancels_refused
     );
+    if c.recorder_on == 1 {
+        println!(
+            "event recorder: {} events written, ring {:.1} MB, {} deleted to make room, {} write errors, {} events lost, {} records dropped, {} with less than pre_s before",
+            c.events_written,
+            c.event_ring_bytes as f64 / 1e6,
+            c.events_deleted,
+            c.event_write_errors,
+            c.events_lost,
+            c.event_records_dropped,
+            c.events_pre_window_short
+        );
+        if c.event_write_errors > 0 || c.events_lost > 0 {
+            println!(
+                "WARNING: the event recorder could not write (a full disk or a read-only directory?): see the journal"
+            );
+        }
+        if c.events_over_budget == 1 {
+            println!(
+                "WARNING: locked events (DANGER, overturn) alone exceed [recorder] max_bytes/max_events: export them (`rollwatch events export`)"
+            );
+        }
+    } else {
+        println!("event recorder: off");
+    }
     println!(
         "implement switches {}, denied {}, refused {}, control connections dropped {}",
         c.switches, c.switches_denied, c.switches_refused, c.control_dropped

@@ -14,6 +14,7 @@ mod control_cmd;
 mod decode;
 mod demo;
 mod envelope_cmd;
+mod events_cmd;
 mod failure;
 mod replay_cmd;
 mod simulate_cmd;
@@ -57,6 +58,14 @@ pub fn main() -> ExitCode {
                 }
             })
         }
+        Command::Events {
+            action,
+            dir,
+            config,
+        } => events_cmd::run(action, dir.as_deref(), config.as_deref()),
+        Command::Mark { text, config } => load_config(config.as_deref()).and_then(|cfg| {
+            control_cmd::mark(&cfg, &text.join(" ")).map_err(|(code, e)| Failure::new(code, e))
+        }),
         Command::Alarm { action, config } => {
             load_config(config.as_deref()).and_then(|cfg| match action {
                 args::AlarmAction::Cancel => {
@@ -77,6 +86,7 @@ pub fn main() -> ExitCode {
             speed,
             looping,
             map,
+            events,
         } => require_input(&log, "log").and_then(|_| match (offline, onto) {
             (true, None) => load_config(config_path.as_deref()).and_then(|cfg| {
                 replay_cmd::offline(
@@ -85,6 +95,7 @@ pub fn main() -> ExitCode {
                     out.as_deref(),
                     format.map(TimelineArg::format),
                     implement.as_deref(),
+                    events.as_deref(),
                 )
             }),
             (false, Some(iface)) if speed >= 0.0 && speed.is_finite() => {

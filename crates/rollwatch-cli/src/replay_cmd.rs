@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use rollwatch_io::can::candump::{BadRun, LogReader, Record};
 use rollwatch_io::can::socket::CanSender;
-use rollwatch_io::replay::{ReplayError, pipeline_for, replay};
+use rollwatch_io::replay::{ReplayError, pipeline_for};
 
 use crate::Failure;
 use rollwatch_core::vehicle::VehicleConfig;
@@ -192,6 +192,7 @@ pub fn offline(
     out: Option<&Path>,
     format: Option<TimelineFormat>,
     implement: Option<&str>,
+    events: Option<&Path>,
 ) -> Result<(), Failure> {
     let (mut input, len) = open(log)?;
     let bar = (std::io::stderr().is_terminal() && len > 8 << 20).then(|| {
@@ -220,6 +221,13 @@ pub fn offline(
         ),
     };
     let mut pipeline = pipeline_for(cfg, implement)?;
+    // `--events DIR`: the daemon's event recorder, fed the same frames and statuses.
+    let recorder_cell = std::cell::RefCell::new(events.map(|dir| {
+        rollwatch_io::event_file::EventRecorder::new(
+            rollwatch_io::event_file::RecorderSettings::of(&cfg.daemon.recorder, dir.to_path_buf()),
+            rollwatch_io::event_file::EventMeta::of(cfg, &pipeline),
+        )
+    }));
     // `_discard` lives to the end: the file replaced is gone when the replay returns.
     let TimelineSink {
         format,
@@ -235,10 +243,22 @@ pub fn offline(
     let name = log.display().to_string();
     // An error of the output is the output's, not the log's.
     let mut sink_error: Option<std::io::Error> = None;
-    let result = replay(
+    use rollwatch_core::recorder::record::Record as EventRecord;
+    let result = rollwatch_io::replay::replay_observed(
         &mut pipeline,
         input,
+        |f| {
+            if let Some(r) = recorder_cell.borrow_mut().as_mut() {
+                r.handle(&EventRecord::Frame(*f));
+            }
+        },
         |o, t| {
+            if let Some(r) = recorder_cell.borrow_mut().as_mut() {
+                r.handle(&EventRecord::Status {
+                    t_ns: t,
+                    status: o.status,
+                });
+            }
             w.write(&o.status, t).map_err(|e| {
                 let kind = e.kind();
                 sink_error = Some(e);
@@ -271,6 +291,17 @@ pub fn offline(
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
         Err(e) => return Err(format!("{sink_name}: {e}").into()),
     };
+    if let (Some(mut r), Some(dir)) = (recorder_cell.into_inner(), events) {
+        r.finish();
+        let c = &r.counters;
+        eprintln!(
+            "rollwatch: {} events → {} ({} write errors, {} deleted to make room)",
+            c.events_written,
+            dir.display(),
+            c.write_errors,
+            c.events_deleted
+        );
+    }
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
         "rollwatch: {} frames ({} bad lines) → {} statuses + {} heartbeats in {:.3} s ({:.2} M frames/s)",

@@ -47,6 +47,32 @@ pub struct DaemonSettings {
     /// local user's raw socket could otherwise write the bus the daemon reads.
     pub accept_local_frames: bool,
     pub alarm: AlarmSettings,
+    pub recorder: EventRecorderSettings,
+}
+
+/// `[recorder]`: the event recorder (docs/recorder.md).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EventRecorderSettings {
+    pub enabled: bool,
+    /// Where event files go (default: `events` in the state directory).
+    pub dir: Option<PathBuf>,
+    pub pre_s: f64,
+    pub post_s: f64,
+    pub max_bytes: u64,
+    pub max_events: usize,
+}
+
+impl Default for EventRecorderSettings {
+    fn default() -> Self {
+        EventRecorderSettings {
+            enabled: true,
+            dir: None,
+            pre_s: 60.0,
+            post_s: 30.0,
+            max_bytes: 200_000_000,
+            max_events: 1000,
+        }
+    }
 }
 
 /// `[alarm]`: what happens when an overturn is detected.
@@ -99,6 +125,7 @@ impl Default for DaemonSettings {
             realtime: RealtimeSettings::default(),
             log_level: None,
             alarm: AlarmSettings::default(),
+            recorder: EventRecorderSettings::default(),
         }
     }
 }

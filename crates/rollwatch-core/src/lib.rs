@@ -22,6 +22,7 @@ pub mod monitor;
 pub mod overturn;
 pub mod pipeline;
 pub mod position;
+pub mod recorder;
 pub mod settling;
 pub mod status;
 pub mod time;

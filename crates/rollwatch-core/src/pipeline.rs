@@ -192,6 +192,22 @@ impl Pipeline {
         self.monitor.active().envelope_at(self.drawn_state())
     }
 
+    /// Each envelope it holds: its index (0 the bare tractor) and the hash of its inputs
+    /// (for a stateful implement, of its drawn state's).
+    pub fn envelope_hashes(&self) -> Vec<(usize, alloc::string::String)> {
+        self.monitor
+            .envelopes()
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                (
+                    self.tyre_roll_first + i,
+                    e.envelope_at(KnownState::default()).input_hash_hex(),
+                )
+            })
+            .collect()
+    }
+
     /// How many envelopes it holds (one per implement it can switch to).
     pub fn envelope_count(&self) -> usize {
         self.monitor.envelopes().len()

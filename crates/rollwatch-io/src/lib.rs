@@ -10,6 +10,7 @@ pub mod can;
 pub mod clock;
 pub mod config;
 pub mod config_source;
+pub mod event_file;
 pub mod exit;
 pub mod replay;
 pub mod simulate;

@@ -104,6 +104,18 @@ impl std::fmt::Display for ReplayError {
 pub fn replay<R: BufRead>(
     pipeline: &mut Pipeline,
     input: R,
+    sink: impl FnMut(&Output, i64) -> io::Result<()>,
+    bad_line: impl FnMut(usize, &'static str),
+) -> Result<ReplaySummary, ReplayError> {
+    replay_observed(pipeline, input, |_| {}, sink, bad_line)
+}
+
+/// [`replay`], with every frame handed to `on_frame` before the pipeline takes it (the
+/// event recorder of `--events` keeps them, as the daemon's does).
+pub fn replay_observed<R: BufRead>(
+    pipeline: &mut Pipeline,
+    input: R,
+    mut on_frame: impl FnMut(&rollwatch_core::can::frame::Frame),
     mut sink: impl FnMut(&Output, i64) -> io::Result<()>,
     mut bad_line: impl FnMut(usize, &'static str),
 ) -> Result<ReplaySummary, ReplayError> {
@@ -135,6 +147,7 @@ pub fn replay<R: BufRead>(
             sum.tally(o.status.level);
             sink(&o, due.as_ns())?;
         }
+        on_frame(&lf.frame);
         if let Some(o) = pipeline.handle_frame(&lf.frame) {
             sum.statuses += 1;
             sum.tally(o.status.level);

@@ -73,6 +73,19 @@ pub struct DaemonCounters {
     pub alarms_raised: u64,
     pub alarm_cancels: u64,
     pub alarm_cancels_refused: u64,
+    /// The event recorder (v4): on (1) or off (0), events written, write errors (a full
+    /// disk, a read-only directory), events lost, deleted to make room, records dropped
+    /// (its queue full), its ring's size, events whose ring held less than `pre_s`, and
+    /// whether locked events alone exceed the budget (1).
+    pub recorder_on: u64,
+    pub events_written: u64,
+    pub event_write_errors: u64,
+    pub events_lost: u64,
+    pub events_deleted: u64,
+    pub event_records_dropped: u64,
+    pub event_ring_bytes: u64,
+    pub events_pre_window_short: u64,
+    pub events_over_budget: u64,
     pub bus_downs: u64,
     pub published: u64,
     /// Implement switches made, denied (not authorised) and refused (no-op, too soon,

@@ -7,6 +7,7 @@ mod alarm;
 pub mod cli;
 pub mod control_socket;
 pub mod error;
+mod event_writer;
 pub mod realtime;
 mod recorder;
 pub mod run_loop;

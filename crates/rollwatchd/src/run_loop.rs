@@ -15,8 +15,12 @@ use iceoryx2::prelude::*;
 
 use crate::control_socket::{BindError, ControlSocket};
 use crate::error::DaemonError;
+use crate::event_writer::EventWriter;
 use crate::realtime::apply_realtime;
 use crate::recorder::Recorder;
+use rollwatch_core::recorder::record::{Record, Trigger, TriggerKind};
+use rollwatch_io::event_file::{EventMeta, RecorderSettings};
+
 use crate::signals::stop_requested;
 use crate::state_file::StateFile;
 use crate::switcher::{
@@ -186,6 +190,7 @@ pub fn run(
         Some(p) => Some(Recorder::create(p, iface_name)?),
         None => None,
     };
+    let mut events = start_event_writer(cfg, settings, &pipeline);
 
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
     tracing::info!(
@@ -250,6 +255,9 @@ pub fn run(
                 if let Some(r) = recorder.as_mut() {
                     r.record(&f);
                 }
+                if let Some(e) = events.as_mut() {
+                    e.push(Record::Frame(f));
+                }
                 if f.kind != FrameKind::Error && pipeline.bus_down() && source.is_up() {
                     // Traffic again after a bus-off (the controller recovered without the
                     // link going down): the bus is back.
@@ -273,6 +281,10 @@ pub fn run(
             Event::Restart => {
                 tracing::info!("the log starts again: the estimator and the monitor restart");
                 pipeline.restart();
+                // No event spans the wrap: the log's end and its start are not one drive.
+                if let Some(e) = events.as_mut() {
+                    e.restart();
+                }
                 None
             }
             Event::End => {
@@ -290,6 +302,12 @@ pub fn run(
             publish(o)?;
             pipeline.after_publish();
             published += 1;
+            if let Some(e) = events.as_mut() {
+                e.push(Record::Status {
+                    t_ns: source.now().as_ns(),
+                    status: o.status,
+                });
+            }
             speed_mps = o.status.speed_mps;
             if live && o.status.flags & rollwatch_core::status::daemon_flags::HEARTBEAT == 0 {
                 latency.record(wall_ns() - o.status.frame_t_ns);
@@ -361,6 +379,18 @@ pub fn run(
         last_control = Instant::now();
         if let Some(sock) = control_socket.as_mut() {
             control_backlog = sock.poll(Instant::now(), |peer, line| {
+                if let Some(text) = line
+                    .strip_prefix("mark")
+                    .filter(|t| t.is_empty() || t.starts_with(' '))
+                {
+                    return mark(
+                        peer,
+                        text.trim(),
+                        &switcher.policy,
+                        events.as_mut(),
+                        source.now(),
+                    );
+                }
                 if line.trim() == "alarm cancel" {
                     crate::alarm::answer_cancel(
                         peer,
@@ -406,6 +436,19 @@ pub fn run(
             c.alarms_raised = alarm_counters.raised;
             c.alarm_cancels = alarm_counters.cancelled;
             c.alarm_cancels_refused = alarm_counters.cancel_refused;
+            if let Some(e) = &events {
+                use std::sync::atomic::Ordering::Relaxed;
+                let s = &e.shared;
+                c.recorder_on = 1;
+                c.events_written = s.events_written.load(Relaxed);
+                c.event_write_errors = s.write_errors.load(Relaxed);
+                c.events_lost = s.events_lost.load(Relaxed);
+                c.events_deleted = s.events_deleted.load(Relaxed);
+                c.event_records_dropped = e.dropped;
+                c.event_ring_bytes = s.ring_bytes.load(Relaxed);
+                c.events_pre_window_short = s.pre_window_short.load(Relaxed);
+                c.events_over_budget = u64::from(s.over_budget.load(Relaxed));
+            }
             c.sensor_conflicts = pipeline.sensor_conflicts();
             c.bad_log_lines = source.bad_lines();
             c.local_frames = source.local_frames();
@@ -445,6 +488,10 @@ pub fn run(
     );
     // Ports, services, the node and the control socket drop here, removing their files.
     drop(control_socket);
+    // The open event ends here, its file synced.
+    if let Some(e) = events {
+        e.stop();
+    }
     // A call for help under way is not cut short (each is bounded: killed after 60 s).
     for t in alarm_threads {
         let _ = t.join();
@@ -453,6 +500,78 @@ pub fn run(
         Some(r) => r.finish(),
         None => Ok(()),
     }
+}
+
+/// The event recorder's thread, when there is somewhere to write: `[recorder] dir`, else
+/// `events` in the state directory. Its ring is allocated here, at start.
+fn start_event_writer(
+    cfg: &VehicleConfig,
+    settings: &DaemonSettings,
+    pipeline: &Pipeline,
+) -> Option<EventWriter> {
+    let r = &settings.recorder;
+    if !r.enabled {
+        return None;
+    }
+    let dir = r.dir.clone().or_else(|| {
+        settings
+            .state_dir
+            .clone()
+            .or_else(|| std::env::var_os("STATE_DIRECTORY").map(PathBuf::from))
+            .map(|d| d.join("events"))
+    });
+    let Some(dir) = dir else {
+        tracing::warn!(
+            "no event recorder: no directory for its files ([recorder] dir, [daemon] state_dir or systemd's StateDirectory=)"
+        );
+        return None;
+    };
+    let meta = EventMeta::of(cfg, pipeline);
+    let rs = RecorderSettings::of(r, dir.clone());
+    match EventWriter::start(rs, meta) {
+        Ok(w) => {
+            tracing::info!(
+                dir = %dir.display(),
+                ring_bytes = w.shared.ring_bytes.load(std::sync::atomic::Ordering::Relaxed),
+                pre_s = r.pre_s,
+                post_s = r.post_s,
+                "event recorder on"
+            );
+            Some(w)
+        }
+        Err(e) => {
+            tracing::warn!(error = %e, "no event recorder: its thread could not start");
+            None
+        }
+    }
+}
+
+/// "mark TEXT" on the control socket: root, the admin group and the display's user may.
+fn mark(
+    peer: &crate::switching::Peer,
+    text: &str,
+    policy: &crate::switching::SwitchPolicy,
+    events: Option<&mut EventWriter>,
+    now: rollwatch_core::time::Timestamp,
+) -> crate::control_socket::Reply {
+    use crate::control_socket::Reply;
+    // SAFETY: geteuid has no failure mode and touches no memory.
+    let own = unsafe { libc::geteuid() };
+    if !crate::alarm::may_cancel(peer, policy, own) {
+        return Reply::Now(
+            "denied only root, the admin group and the display's user may mark".into(),
+        );
+    }
+    let Some(e) = events else {
+        return Reply::Now("refused the event recorder is off".into());
+    };
+    tracing::info!(uid = peer.uid, pid = peer.pid, text, "event marked");
+    e.push(Record::Trigger(Trigger::new(
+        TriggerKind::Mark,
+        now.as_ns(),
+        text,
+    )));
+    Reply::Now("ok marked".into())
 }
 
 /// Removes the iceoryx2 resources dead earlier instances left, so their services can be

@@ -15,6 +15,7 @@ pub(super) fn settings(
     raw: Option<&Spanned<RawDaemon>>,
     realtime: Option<&Spanned<RawRealtime>>,
     alarm: Option<&Spanned<RawAlarm>>,
+    recorder: Option<&Spanned<RawRecorder>>,
     locate: &Locator<'_>,
     errs: &mut Vec<ConfigError>,
 ) -> DaemonSettings {
@@ -115,6 +116,47 @@ pub(super) fn settings(
                 ));
             }
             daemon.alarm.command = argv.clone();
+        }
+    }
+    if let Some(r) = recorder {
+        let r = r.get_ref();
+        let rec = &mut daemon.recorder;
+        if let Some(e) = r.enabled {
+            rec.enabled = e;
+        }
+        rec.dir = r.dir.as_ref().map(PathBuf::from);
+        let mut seconds = |v: &Option<Spanned<f64>>, key: &str, lo: f64, hi: f64, out: &mut f64| {
+            if let Some(v) = v {
+                let x = *v.get_ref();
+                if !(lo..=hi).contains(&x) {
+                    errs.push(locate.at(v.span(), key, format!("{x}: must be {lo}..={hi} s")));
+                }
+                *out = x.clamp(lo, hi);
+            }
+        };
+        seconds(&r.pre_s, "recorder.pre_s", 1.0, 600.0, &mut rec.pre_s);
+        seconds(&r.post_s, "recorder.post_s", 0.0, 600.0, &mut rec.post_s);
+        if let Some(v) = &r.max_bytes {
+            let x = *v.get_ref();
+            if !(1_000_000..=1_000_000_000_000).contains(&x) {
+                errs.push(locate.at(
+                    v.span(),
+                    "recorder.max_bytes",
+                    format!("{x}: must be 1 MB..1 TB (bytes)"),
+                ));
+            }
+            rec.max_bytes = x.clamp(1_000_000, 1_000_000_000_000) as u64;
+        }
+        if let Some(v) = &r.max_events {
+            let x = *v.get_ref();
+            if !(1..=1_000_000).contains(&x) {
+                errs.push(locate.at(
+                    v.span(),
+                    "recorder.max_events",
+                    format!("{x}: must be 1..=1000000"),
+                ));
+            }
+            rec.max_events = x.clamp(1, 1_000_000) as usize;
         }
     }
     daemon

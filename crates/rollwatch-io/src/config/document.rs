@@ -257,6 +257,7 @@ impl RawConfig {
             self.daemon.as_ref(),
             self.realtime.as_ref(),
             self.alarm.as_ref(),
+            self.recorder.as_ref(),
             locate,
             &mut errs,
         );

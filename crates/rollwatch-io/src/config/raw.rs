@@ -29,6 +29,18 @@ pub(super) struct RawConfig {
     pub(super) realtime: Option<Spanned<RawRealtime>>,
     pub(super) estimator: Option<RawEstimator>,
     pub(super) alarm: Option<Spanned<RawAlarm>>,
+    pub(super) recorder: Option<Spanned<RawRecorder>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawRecorder {
+    pub(super) enabled: Option<bool>,
+    pub(super) dir: Option<String>,
+    pub(super) pre_s: Option<Spanned<f64>>,
+    pub(super) post_s: Option<Spanned<f64>>,
+    pub(super) max_bytes: Option<Spanned<i64>>,
+    pub(super) max_events: Option<Spanned<i64>>,
 }
 
 #[derive(Deserialize)]

@@ -1,0 +1,8 @@
+//! The event recorder's pure parts: the record and its framing on disk (`record`), the
+//! ring of the last `pre_s` in memory fixed at start (`ring`), and when an event opens
+//! and closes (`events`). The files, the thread that writes them and the tools are the
+//! adapters' (`rollwatch_io::event_file`, `rollwatchd`, `rollwatch events`).
+
+pub mod events;
+pub mod record;
+pub mod ring;
