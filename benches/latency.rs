@@ -6,6 +6,7 @@
 //!   cargo bench --bench latency -- [--seconds 60] [--can IFACE | --pipe]
 //!       [--rate X] [--unrelated-fps N] [--sample-every S] [--realtime PRIO] [--cpu N]
 //!       [--repeat N]   (N runs, then the median of each figure)
+//!       [--recorder]   (the event recorder on: its queue, ring and thread; default off)
 //!
 //! Three ways to hand frames to the daemon:
 //! - default (this host has no CAN): in-process. The bench writes the run's frames as a
@@ -395,9 +396,14 @@ fn run_once(o: &Opts, run: usize) -> Figures {
     std::fs::write(
         &cfg_path,
         format!(
-            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 100\n{realtime}",
+            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 100\n{realtime}\n{recorder}",
             std::fs::read_to_string(format!("{root}/config/rollwatch.toml")).unwrap(),
-            tmp.join("control.sock").display()
+            tmp.join("control.sock").display(),
+            recorder = if std::env::args().any(|a| a == "--recorder") {
+                format!("[recorder]\ndir = \"{}\"\n", tmp.join("events").display())
+            } else {
+                "[recorder]\nenabled = false\n".to_string()
+            },
         ),
     )
     .unwrap();

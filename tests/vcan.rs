@@ -1041,6 +1041,101 @@ mod daemon_on_vcan {
         term(daemon);
         ip(&format!("link del {iface}"));
     }
+
+    /// Issue #27's acceptance on a real bus: a tractor on a 20° side slope tips — its
+    /// tilt rising at 35°/s through β2 (32.4°) to lie on its side — and the daemon says
+    /// OVERTURNED within 1 s of the tilt passing β2 + 5°; the alarm command runs after the
+    /// countdown (3 s here) with the event; the event file holds the `pre_s` (10 s here;
+    /// 60 s by default, checked offline in tests/it/recorder.rs) before its DANGER.
+    #[test]
+    fn an_overturn_on_vcan_is_detected_within_a_second_alarmed_and_recorded() {
+        if !have_vcan("vcan0") {
+            return;
+        }
+        let d = std::env::temp_dir().join(format!("rollwatch-vd-ot-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        let prefix = format!("rwv{}ot_", std::process::id());
+        let script = d.join("help.sh");
+        std::fs::write(
+            &script,
+            format!(
+                "#!/bin/sh\ncat > '{0}/event.part' && mv '{0}/event.part' '{0}/event.json'\n",
+                d.display()
+            ),
+        )
+        .unwrap();
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let cfg = crate::common::rig::Config::new(&d, &prefix)
+            .heartbeat_ms(50)
+            .daemon_extra(&format!(
+                "{LOCAL}\n[alarm]\ncountdown_s = 3\ncommand = [\"{}\"]\n[recorder]\npre_s = 10\npost_s = 5\n",
+                script.display()
+            ))
+            .write();
+        let daemon = start(&cfg, "vcan0", None);
+        let node = node(&prefix);
+        let sub = status_subscriber(&node);
+        let tx = CanSender::open("vcan0").unwrap();
+        // 12 s standing on 20°, then the tip, then lying there.
+        let t0 = Instant::now();
+        let mut tip_at = None;
+        let mut overturned_at = None;
+        let mut k = 0u64;
+        while t0.elapsed() < Duration::from_secs(25) {
+            let t = t0.elapsed().as_secs_f64();
+            let beta = if t < 12.0 {
+                20.0
+            } else {
+                (20.0 + 35.0 * (t - 12.0)).min(90.0)
+            };
+            if beta >= 32.45 + 5.0 && tip_at.is_none() {
+                tip_at = Some(Instant::now());
+            }
+            tx.send(&frame(&crate::common::ssi2_text(beta, 90.0)))
+                .unwrap();
+            k += 1;
+            while let Some(s) = sub.receive().unwrap() {
+                if overturned_at.is_none() && s.flags & daemon_flags::OVERTURNED != 0 {
+                    overturned_at = Some(Instant::now());
+                }
+            }
+            if d.join("event.json").exists() && t > 20.0 {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let tip_at = tip_at.expect("the tilt passed β2 + 5°");
+        let at = overturned_at.expect("OVERTURNED");
+        let after = at.duration_since(tip_at).as_secs_f64();
+        println!("{k} frames; OVERTURNED {after:.2} s after the tilt passed β2 + 5°");
+        assert!(
+            at >= tip_at && after <= 1.0,
+            "OVERTURNED {after:.2} s after"
+        );
+        let event: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.join("event.json")).expect("the alarm command ran"),
+        )
+        .unwrap();
+        assert_eq!(event["event"], "overturn");
+        term(daemon);
+        let l = rollwatch_io::event_file::list(&d.join("state/events"));
+        assert_eq!(l.len(), 1, "{l:?}");
+        let ev = rollwatch_io::event_file::read(&l[0].path).unwrap();
+        assert_eq!(ev.header["opened_by"], "danger");
+        let held = ev.header["pre_held_s"].as_f64().unwrap();
+        assert!((9.9..=10.0).contains(&held), "pre_held_s {held}");
+        use rollwatch_core::recorder::record::{Record, TriggerKind};
+        assert!(
+            ev.records
+                .iter()
+                .any(|r| matches!(r, Record::Trigger(t) if t.kind == TriggerKind::Overturn))
+        );
+        assert!(l[0].locked);
+        drop((sub, node));
+        crate::common::iox::remove_shm(&prefix);
+    }
 }
 
 mod replay_on_vcan {
