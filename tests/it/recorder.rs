@@ -131,6 +131,25 @@ fn the_offline_replay_writes_the_minute_before_a_danger_and_the_tools_read_it() 
         rows.iter()
             .all(|r| r["t_ns"].as_i64().unwrap() as f64 / 1e9 - t0 >= first - 1e-6)
     );
+    // The investigator's picture: a chart with its trigger.
+    let svg = d.join("event1.svg");
+    let o = rollwatch(&[
+        "events",
+        "--dir",
+        dir,
+        "plot",
+        "1",
+        "--out",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let chart = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        chart.contains("danger") && chart.contains("margin to lift"),
+        "the chart"
+    );
+    let o = rollwatch(&["events", "--dir", dir, "plot", "1", "--out", "x.txt"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     // A corrupt file beside it: named, the others still listed.
     std::fs::write(events.join("000009-0-mark.rwev"), b"not an event").unwrap();
     let o = rollwatch(&["events", "--dir", dir, "list"]);
@@ -174,8 +193,10 @@ fn the_daemon_records_a_mark_and_a_danger_as_two_events() {
         .output()
         .unwrap();
     let st: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(
-        st["recorder"]["ring_bytes"].as_u64().unwrap() > 7_000_000,
+    // 60 s × 100 KiB/s.
+    assert_eq!(
+        st["recorder"]["ring_bytes"].as_u64(),
+        Some(6_144_000),
         "{st}"
     );
     std::thread::sleep(Duration::from_millis(6000));
@@ -273,9 +294,11 @@ fn survives_a_full_disk_and_a_read_only_event_directory_counted_and_goes_on() {
                 small.display()
             ))
             .write();
+        // Paced ×20 (as fast as it reads, the recorder's queue drops most of the minute,
+        // counted, and what is left may fit the small disk).
         let log = ok_then_danger(&d, "drive.log", 1_700_000_000.0, 65.0, 5.0);
         let script = format!(
-            "{m}; '{bin}' --config '{cfg}' --source 'log:{log}' --speed 0 --exit-at-end; rc=$?; \
+            "{m}; '{bin}' --config '{cfg}' --source 'log:{log}' --speed 20 --exit-at-end; rc=$?; \
              cp -r '{s}/events' '{d}/copied-{tag}' 2>/dev/null; exit $rc",
             m = mount.replace("{s}", &small.display().to_string()),
             bin = env!("CARGO_BIN_EXE_rollwatchd"),

@@ -317,6 +317,14 @@ pub(crate) enum EventsAction {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// One event as a chart: β, β_eff and β1 against time, the margin and the level,
+    /// its triggers marked.
+    Plot {
+        id: u64,
+        /// The chart file (.svg or .png).
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -689,3 +689,142 @@ mod tests {
         }
     }
 }
+
+/// One status of an event as drawn: (t_s from the event's first record, β, β_eff, β1,
+/// margin1, level).
+pub type EventRow = (f64, f64, f64, f64, f64, u8);
+
+/// An event's time series, as `rollwatch events plot` draws them.
+#[derive(Debug, Clone, Default)]
+pub struct EventSeries {
+    pub title: String,
+    pub rows: Vec<EventRow>,
+    /// (t_s, what)
+    pub triggers: Vec<(f64, String)>,
+}
+
+/// Draws an event (.svg or .png): β, β_eff and β1 against time above, the margin and the
+/// level below, every trigger a vertical line with its name — the picture an
+/// investigator wants first.
+pub fn write_event_chart(ev: &EventSeries, path: &Path) -> Result<(), PlotError> {
+    render!(path, (WIDTH, HEIGHT), |root| draw_event(ev, root))
+}
+
+fn draw_event<DB: DrawingBackend>(
+    ev: &EventSeries,
+    root: &DrawingArea<DB, Shift>,
+) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(err)?;
+    let root = root
+        .titled(&ev.title, (FONT, 22).into_font().style(FontStyle::Bold))
+        .map_err(err)?;
+    let (top, bottom) = root.split_vertically(HEIGHT * 3 / 5);
+    let t_max = ev.rows.last().map_or(1.0, |r| r.0).max(1.0);
+    let finite = |v: f64| v.is_finite().then_some(v);
+    let angle_max = ev
+        .rows
+        .iter()
+        .flat_map(|r| [r.1, r.2, r.3])
+        .filter(|v| v.is_finite())
+        .fold(10.0f64, f64::max);
+    let angle_max = ((angle_max / 10.0).ceil() * 10.0).min(180.0);
+    let mut chart = ChartBuilder::on(&top)
+        .margin(12)
+        .x_label_area_size(30)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_max, 0.0..angle_max)
+        .map_err(err)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc("t (s)").y_desc("slope (°)");
+    draw_grid(mesh)?;
+    let series = |f: fn(&EventRow) -> f64| -> Vec<Vec<(f64, f64)>> {
+        // Gaps (NaN: blind) split a line.
+        let mut out = vec![Vec::new()];
+        for r in &ev.rows {
+            match finite(f(r)) {
+                Some(v) => out.last_mut().unwrap().push((r.0, v)),
+                None if !out.last().unwrap().is_empty() => out.push(Vec::new()),
+                None => {}
+            }
+        }
+        out
+    };
+    for (name, colour, f) in [
+        (
+            "β (slope)",
+            BLUE,
+            (|r: &(f64, f64, f64, f64, f64, u8)| r.1) as fn(&_) -> f64,
+        ),
+        ("β_eff (turning, braking)", RGBColor(0, 140, 0), |r| r.2),
+        ("β1 (first wheel lifts)", RED, |r| r.3),
+    ] {
+        let mut first = true;
+        for part in series(f) {
+            let s = chart
+                .draw_series(LineSeries::new(part, colour.stroke_width(2)))
+                .map_err(err)?;
+            if first {
+                s.label(name).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+                first = false;
+            }
+        }
+    }
+    for (t, what) in &ev.triggers {
+        chart
+            .draw_series(LineSeries::new(
+                vec![(*t, 0.0), (*t, angle_max)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(err)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                what.clone(),
+                (*t, angle_max * 0.97),
+                (FONT, 14).into_font(),
+            )))
+            .map_err(err)?;
+    }
+    legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    let margin_max = ev
+        .rows
+        .iter()
+        .map(|r| r.4)
+        .filter(|v| v.is_finite())
+        .fold(5.0f64, |a, b| a.max(b.abs()));
+    let mut low = ChartBuilder::on(&bottom)
+        .margin(12)
+        .x_label_area_size(30)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_max, -margin_max..margin_max)
+        .map_err(err)?;
+    let mut mesh = low.configure_mesh();
+    mesh.x_desc("t (s)").y_desc("margin to lift (°)");
+    draw_grid(mesh)?;
+    for part in series(|r| r.4) {
+        low.draw_series(LineSeries::new(part, BLACK.stroke_width(2)))
+            .map_err(err)?;
+    }
+    // The level as a band along the bottom: OK green … DANGER red, FAULT grey, SETTLING blue.
+    let colour = |l: u8| match l {
+        0 => RGBColor(60, 170, 60),
+        1 => RGBColor(230, 200, 0),
+        2 => RGBColor(255, 140, 0),
+        3 => RGBColor(220, 0, 0),
+        5 => RGBColor(60, 110, 220),
+        _ => RGBColor(140, 140, 140),
+    };
+    let h = margin_max * 0.08;
+    low.draw_series(ev.rows.windows(2).map(|w| {
+        Rectangle::new(
+            [(w[0].0, -margin_max), (w[1].0, -margin_max + h)],
+            colour(w[0].5).filled(),
+        )
+    }))
+    .map_err(err)?;
+    Ok(())
+}

@@ -28,8 +28,8 @@ const MAX_HEADER: usize = 1 << 20;
 const SYNC_EVERY: Duration = Duration::from_secs(1);
 
 /// The ring's size per second of `pre_s`: the default sensor set's frames and statuses
-/// make ~95 kB/s (docs/recorder.md), with a margin.
-pub const DEFAULT_RING_BYTES_PER_S: usize = 128 << 10;
+/// make 92 kB/s (docs/recorder.md); 100 KiB/s is 11 % over it (6.1 MB for 60 s).
+pub const DEFAULT_RING_BYTES_PER_S: usize = 100 << 10;
 
 /// `[recorder]` settings.
 #[derive(Debug, Clone, PartialEq)]

@@ -12,13 +12,14 @@ use std::time::Duration;
 use rollwatch_core::recorder::record::Record;
 use rollwatch_io::event_file::{EventMeta, EventRecorder, RecorderSettings};
 
-/// Records the queue holds (256 bytes each, 4 MiB): ~25 s of the default sensor set's
-/// frames and statuses, ~2.5 s at a ×10 replay — room for an event's opening (the ring's
+/// Records the queue holds (256 bytes each, 2 MiB): ~13 s of the default sensor set's
+/// frames and statuses, ~1.3 s at a ×10 replay — room for an event's opening (the ring's
 /// minute written and fsynced) while the loop goes on. (1024 dropped 403 records at ×10
-/// on this machine, tests/it/recorder.rs.)
-const QUEUE_RECORDS: usize = 16 * 1024;
-/// How often the thread looks at the queue.
-const POLL_EVERY: Duration = Duration::from_millis(5);
+/// on this machine, tests/it/recorder.rs; 8192 none.)
+const QUEUE_RECORDS: usize = 8 * 1024;
+/// How often the thread looks at the queue (few wake-ups: it shares the cores with the
+/// loop; the queue holds far more than a poll's worth).
+const POLL_EVERY: Duration = Duration::from_millis(20);
 
 /// What the loop hands over. Unboxed on purpose: the queue's slots are allocated once;
 /// a box per record would allocate on the frame path.
@@ -101,12 +102,24 @@ impl EventWriter {
                     std::thread::sleep(POLL_EVERY);
                 }
             })?;
-        Ok(EventWriter {
+        let mut w = EventWriter {
             queue,
             shared,
             dropped: 0,
             thread: Some(thread),
-        })
+        };
+        // Every slot of the queue written once now, so its pages are the process's
+        // before the first frame (a first touch on the frame path is a page fault).
+        let mut touched = 0;
+        let end = std::time::Instant::now() + Duration::from_secs(5);
+        while touched < QUEUE_RECORDS && std::time::Instant::now() < end {
+            if w.queue.push(Item::Restart).is_ok() {
+                touched += 1;
+            } else {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        Ok(w)
     }
 
     /// Hands a record over; never waits.

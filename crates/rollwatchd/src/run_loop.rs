@@ -216,6 +216,7 @@ pub fn run(
     let mut speed_mps = f64::NAN;
     let mut alarm_counters = crate::alarm::AlarmCounters::default();
     let mut alarm_threads = Vec::new();
+    let mut recorded_frame = None;
 
     // Who publishes: what a client checks against the service's one publisher.
     let (daemon_pid, daemon_start_ticks) = (
@@ -255,9 +256,9 @@ pub fn run(
                 if let Some(r) = recorder.as_mut() {
                     r.record(&f);
                 }
-                if let Some(e) = events.as_mut() {
-                    e.push(Record::Frame(f));
-                }
+                // The event recorder gets it after the status is out (off the frame →
+                // status path).
+                recorded_frame = Some(f);
                 if f.kind != FrameKind::Error && pipeline.bus_down() && source.is_up() {
                     // Traffic again after a bus-off (the controller recovered without the
                     // link going down): the bus is back.
@@ -298,11 +299,20 @@ pub fn run(
         // The heartbeat, when the pipeline's schedule says, after every event: silence or
         // frames that make no status (error frames, other traffic) alike.
         let out = out.or_else(|| pipeline.handle_timeout(source.now()));
+        // A frame that made no status is recorded now (one that did, after its status).
+        if out.is_none() {
+            if let (Some(e), Some(f)) = (events.as_mut(), recorded_frame.take()) {
+                e.push(Record::Frame(f));
+            }
+        }
         if let Some(o) = &out {
             publish(o)?;
             pipeline.after_publish();
             published += 1;
             if let Some(e) = events.as_mut() {
+                if let Some(f) = recorded_frame.take() {
+                    e.push(Record::Frame(f));
+                }
                 e.push(Record::Status {
                     t_ns: source.now().as_ns(),
                     status: o.status,

@@ -21,10 +21,17 @@ pub struct Ring {
 }
 
 impl Ring {
-    /// A ring of `bytes` (allocated here, once).
+    /// A ring of `bytes` (allocated here, once, and every page of it written: no page
+    /// fault later).
     pub fn new(bytes: usize) -> Ring {
+        let mut buf = vec![0u8; bytes.max(FRAMING + MAX_PAYLOAD)];
+        for b in buf.iter_mut().step_by(4096) {
+            // SAFETY: a valid, aligned pointer to an element of the vector; the volatile
+            // write only keeps the touch from being optimised away.
+            unsafe { core::ptr::write_volatile(b, 0) };
+        }
         Ring {
-            buf: vec![0; bytes.max(FRAMING + MAX_PAYLOAD)],
+            buf,
             head: 0,
             used: 0,
             records: 0,
