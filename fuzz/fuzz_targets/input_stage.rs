@@ -45,15 +45,5 @@ fuzz_target!(|data: &[u8]| {
     }
     let c = input.counters;
     assert_eq!(c.frames, frames);
-    assert_eq!(
-        c.used
-            + c.wrong_source
-            + c.unused_known
-            + c.unrelated
-            + c.remote
-            + c.error_frames
-            + c.conflict
-            + c.fast_packet_parts,
-        frames
-    );
+    assert_eq!(c.bucket_total(), frames);
 });

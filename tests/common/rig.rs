@@ -328,3 +328,12 @@ pub fn in_mount_namespace(
     }
     Some(out)
 }
+
+/// A finished command's standard output and error, together (for assertions' messages).
+pub fn output_text(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}

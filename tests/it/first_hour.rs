@@ -36,9 +36,7 @@ fn run_in(cwd: &Path, bin: &Path, name: &str, args: &[&str]) -> std::process::Ou
         .unwrap()
 }
 
-fn text(o: &std::process::Output) -> String {
-    String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr)
-}
+use crate::common::rig::output_text as text;
 
 /// Installed and run from an empty folder: every command that needs only a vehicle uses
 /// the built-in paper tractor (and says so), the demo runs its built-in scenarios, and

@@ -81,7 +81,7 @@ proptest! {
         }
         let c = input.counters;
         prop_assert_eq!(c.frames, 1);
-        prop_assert_eq!(c.used + c.wrong_source + c.unused_known + c.unrelated + c.remote + c.error_frames + c.conflict + c.fast_packet_parts, 1);
+        prop_assert_eq!(c.bucket_total(), 1);
     }
 
     #[test]

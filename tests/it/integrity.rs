@@ -426,9 +426,7 @@ fn set_implement(
     c.output().unwrap()
 }
 
-fn text(o: &std::process::Output) -> String {
-    String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr)
-}
+use crate::common::rig::output_text as text;
 
 /// The newest status that arrives within `d`.
 fn newest(sub: &common::iox::StatusSubscriber, d: Duration) -> StabilityStatus {

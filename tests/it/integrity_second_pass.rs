@@ -8,13 +8,7 @@ use std::process::Command;
 
 use common::rig;
 
-fn text(o: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+use crate::common::rig::output_text as text;
 
 /// Finding 6: `--stale-ms` was unbounded (9 000 000 000 000 never showed FAULT on a stopped
 /// daemon, u64::MAX wrapped to FAULT always). Now 100–10 000 ms, anything else a usage

@@ -68,17 +68,7 @@ fn a_gnss_fix_is_gathered_whole_and_a_lost_frame_drops_it_counted() {
     assert_eq!(c.used, 1);
     // The first message's six frames before its last, and all six of the broken one.
     assert_eq!(c.fast_packet_parts, 6 + 6);
-    assert_eq!(
-        c.used
-            + c.wrong_source
-            + c.unused_known
-            + c.unrelated
-            + c.remote
-            + c.error_frames
-            + c.conflict
-            + c.fast_packet_parts,
-        c.frames
-    );
+    assert_eq!(c.bucket_total(), c.frames);
     // A receiver without a fix says so: no place, the method kept.
     let frames = encode::gnss_position(0x1C, 10.0, 10.0, 0, 1.7e9, 3, 3_000);
     let ms: Vec<_> = frames.iter().flat_map(|f| input.handle_frame(f)).collect();

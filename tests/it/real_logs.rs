@@ -159,17 +159,7 @@ fn tractor_logs_have_no_slope_sensor() {
             c.frames, c.used, c.wrong_source, c.unused_known, c.unrelated
         );
         assert_eq!(c.frames, fr.len() as u64);
-        assert_eq!(
-            c.used
-                + c.wrong_source
-                + c.unused_known
-                + c.unrelated
-                + c.remote
-                + c.error_frames
-                + c.conflict
-                + c.fast_packet_parts,
-            c.frames
-        );
+        assert_eq!(c.bucket_total(), c.frames);
         // The John Deere ECU (SA 0x47) sends ground speed; our profile expects 0xF0.
         assert!(c.wrong_source > 0);
     }

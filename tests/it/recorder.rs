@@ -35,13 +35,7 @@ fn rollwatch(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
-fn text(o: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+use crate::common::rig::output_text as text;
 
 /// 70 s of OK then DANGER, through `replay --offline --events`: one event, locked, from
 /// exactly 60 s before the trigger to the log's end; `events list`, `show`, `export`

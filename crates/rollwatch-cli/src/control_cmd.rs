@@ -106,25 +106,25 @@ pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
     }
 }
 
-/// Asks rollwatchd, on its control socket, to mark this moment for the event recorder.
-pub fn mark(cfg: &VehicleConfig, text: &str) -> Result<(), (u8, String)> {
+/// One request on rollwatchd's control socket whose answer is `ok …`, `denied …` or
+/// `refused …`: `done` printed on ok; denied exit 77, refused 75, no daemon 69. `what`
+/// names the request in the error when the socket is disabled.
+fn ask(cfg: &VehicleConfig, line: &str, what: &str, done: &str) -> Result<(), (u8, String)> {
     let Some(path) = &cfg.daemon.control_socket else {
         return Err((
             exit::UNAVAILABLE,
-            "cannot mark: [daemon] control_socket is empty".into(),
+            format!("cannot {what}: [daemon] control_socket is empty"),
         ));
     };
-    let line = format!("mark {}", text.replace(['\n', '\r'], " "));
-    let answer = control_socket::request(path, line.trim_end(), Duration::from_secs(3)).map_err(
-        |e| match e {
+    let answer =
+        control_socket::request(path, line, Duration::from_secs(3)).map_err(|e| match e {
             SocketError::NotRunning(m) => (exit::UNAVAILABLE, m),
             SocketError::Io(m) => (1, m),
-        },
-    )?;
+        })?;
     let (word, rest) = answer.split_once(' ').unwrap_or((answer.as_str(), ""));
     match word {
         "ok" => {
-            println!("marked: the event recorder keeps the minute before and what follows");
+            println!("{done}");
             Ok(())
         }
         "denied" => Err((exit::NO_PERMISSION, format!("rollwatchd denied it: {rest}"))),
@@ -133,30 +133,25 @@ pub fn mark(cfg: &VehicleConfig, text: &str) -> Result<(), (u8, String)> {
     }
 }
 
-/// Asks rollwatchd, on its control socket, to cancel the overturn alarm.
+/// Asks rollwatchd to mark this moment for the event recorder.
+pub fn mark(cfg: &VehicleConfig, text: &str) -> Result<(), (u8, String)> {
+    let line = format!("mark {}", text.replace(['\n', '\r'], " "));
+    ask(
+        cfg,
+        line.trim_end(),
+        "mark",
+        "marked: the event recorder keeps the minute before and what follows",
+    )
+}
+
+/// Asks rollwatchd to cancel the overturn alarm.
 pub fn cancel_alarm(cfg: &VehicleConfig) -> Result<(), (u8, String)> {
-    let Some(path) = &cfg.daemon.control_socket else {
-        return Err((
-            exit::UNAVAILABLE,
-            "the alarm cannot be cancelled from here: [daemon] control_socket is empty".into(),
-        ));
-    };
-    let answer = control_socket::request(path, "alarm cancel", Duration::from_secs(3)).map_err(
-        |e| match e {
-            SocketError::NotRunning(m) => (exit::UNAVAILABLE, m),
-            SocketError::Io(m) => (1, m),
-        },
-    )?;
-    let (word, rest) = answer.split_once(' ').unwrap_or((answer.as_str(), ""));
-    match word {
-        "ok" => {
-            println!("the call for help is cancelled");
-            Ok(())
-        }
-        "denied" => Err((exit::NO_PERMISSION, format!("rollwatchd denied it: {rest}"))),
-        "refused" => Err((exit::TEMPORARY, format!("rollwatchd: {rest}"))),
-        _ => Err((1, format!("rollwatchd: {answer}"))),
-    }
+    ask(
+        cfg,
+        "alarm cancel",
+        "cancel the alarm from here",
+        "the call for help is cancelled",
+    )
 }
 
 pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {

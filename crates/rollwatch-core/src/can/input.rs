@@ -49,6 +49,21 @@ pub struct InputCounters {
     pub fast_packet_dropped: u64,
 }
 
+impl InputCounters {
+    /// The buckets' sum: every frame lands in exactly one, so this is `frames` (what
+    /// the tests and fuzzers hold the input stage to).
+    pub fn bucket_total(&self) -> u64 {
+        self.used
+            + self.wrong_source
+            + self.unused_known
+            + self.unrelated
+            + self.remote
+            + self.error_frames
+            + self.conflict
+            + self.fast_packet_parts
+    }
+}
+
 /// Per-sensor tallies.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct SensorCounters {
