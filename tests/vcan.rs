@@ -1225,8 +1225,10 @@ mod replay_on_vcan {
         }
         const LEVELS: [&str; 5] = ["OK", "CAUTION", "WARNING", "DANGER", "FAULT"];
         let lv = |n: &str| LEVELS.iter().position(|l| *l == n).unwrap() as u8;
-        // The six at once, each on a bus of its own (real time: ~25 s rather than ~2 min
-        // one after the other); each daemon sees only its scenario's frames.
+        // Three at a time, each on a bus of its own (real time: ~50 s rather than ~2 min
+        // one after the other); each daemon sees only its scenario's frames. (Six at once
+        // made the emulated VM's senders late by up to 80 ms, and once a burst of late
+        // speed frames read as braking: contour-15 DANGER in CI, 2026-12-18.)
         let names: [&'static str; 6] = [
             "level-field-work",
             "contour-15",
@@ -1235,25 +1237,30 @@ mod replay_on_vcan {
             "dropout-slope",
             "fast-turn-flat",
         ];
-        let runs: Vec<_> = names
-            .into_iter()
-            .enumerate()
-            .map(|(i, name)| {
-                let iface = format!("rwsc{i}");
-                let _ = Command::new("ip")
-                    .args(["link", "del", &iface])
-                    .stderr(std::process::Stdio::null())
-                    .status();
-                super::ip(&format!("link add {iface} type vcan"));
-                super::ip(&format!("link set {iface} up"));
-                std::thread::spawn(move || {
-                    let st = scenario_levels(name, &iface);
-                    super::ip(&format!("link del {iface}"));
-                    st
+        let mut results = Vec::new();
+        for (group, chunk) in names.chunks(3).enumerate() {
+            let runs: Vec<_> = chunk
+                .iter()
+                .copied()
+                .enumerate()
+                .map(|(k, name)| {
+                    let i = group * 3 + k;
+                    let iface = format!("rwsc{i}");
+                    let _ = Command::new("ip")
+                        .args(["link", "del", &iface])
+                        .stderr(std::process::Stdio::null())
+                        .status();
+                    super::ip(&format!("link add {iface} type vcan"));
+                    super::ip(&format!("link set {iface} up"));
+                    std::thread::spawn(move || {
+                        let st = scenario_levels(name, &iface);
+                        super::ip(&format!("link del {iface}"));
+                        st
+                    })
                 })
-            })
-            .collect();
-        let results: Vec<_> = runs.into_iter().map(|h| h.join().unwrap()).collect();
+                .collect();
+            results.extend(runs.into_iter().map(|h| h.join().unwrap()));
+        }
         for (name, st) in names.into_iter().zip(results) {
             let path = format!("{}/replay/{name}.expect.toml", env!("CARGO_MANIFEST_DIR"));
             let e: Expect = toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
