@@ -287,6 +287,20 @@ impl EventRecorder {
 
     fn open_event(&mut self, t: Trigger) {
         self.make_room(1);
+        // Locked events alone fill the budget: the disk stays bounded — a new event is
+        // not written (lost, counted), but for an overturn, the one that is always kept.
+        if self.counters.over_budget
+            && t.kind != rollwatch_core::recorder::record::TriggerKind::Overturn
+        {
+            self.counters.events_lost += 1;
+            self.counters.write_errors += 1;
+            self.counters.last_error = Some(format!(
+                "{}: locked events fill max_bytes/max_events: a {} event was not recorded (export them: rollwatch events export)",
+                self.settings.dir.display(),
+                t.kind.name()
+            ));
+            return;
+        }
         let id = next_id(&self.settings.dir);
         let unix_s = t.t_ns.div_euclid(1_000_000_000);
         let path = self
@@ -668,8 +682,34 @@ mod tests {
         assert!(l.iter().any(|e| e.id == 2 && e.locked), "{l:?}");
         assert!(!l.iter().any(|e| e.id == 1), "{l:?}");
         assert!(r.counters.events_deleted >= 2);
+        // Locked events alone over the budget: the next event is not written (the disk
+        // stays bounded), counted; an overturn still is.
+        let mut tight = settings(&d);
+        tight.max_events = 1;
+        let mut r = EventRecorder::new(tight, EventMeta::default());
+        drive(&mut r, 100.0, 2.0, |_| Level::Ok);
+        r.mark(101_000_000_000, "over budget");
+        r.finish();
+        // The unlocked ones made room; the locked one alone fills the budget.
+        let l = list(&d);
+        assert!(l.len() == 1 && l[0].locked, "{l:?}");
+        assert_eq!(r.counters.events_lost, 1);
+        let overturned = rollwatch_core::status::daemon_flags::OVERTURNED;
+        for k in 0..200 {
+            let mut s = status(Level::Danger);
+            s.flags = overturned;
+            r.handle(&Record::Status {
+                t_ns: 200_000_000_000 + k * 10_000_000,
+                status: s,
+            });
+        }
+        r.finish();
+        assert_eq!(list(&d).len(), 2, "the overturn is kept");
         unlock(&l.iter().find(|e| e.id == 2).unwrap().path).unwrap();
-        assert!(!list(&d).iter().any(|e| e.locked));
+        assert!(
+            list(&d).iter().any(|e| e.id == 2 && !e.locked),
+            "exported: unlocked"
+        );
         let _ = std::fs::remove_dir_all(&d);
     }
 }
