@@ -16,7 +16,9 @@ fn core(c: &mut Criterion) {
     let mut input = SensorInput::new(&cfg.sensors);
     let mut est = Estimator::new(EstimatorConfig::default(), &cfg.sensors);
     // As the daemon runs it: the ground's slope with the tyre roll taken out.
-    est.set_tyre_roll(rollwatch_core::tyre_roll::TyreRoll::for_envelope(&cfg, 0));
+    est.set_tyre_roll(
+        rollwatch_core::tyre_roll::TyreRoll::for_envelope(&cfg, 0).map(std::sync::Arc::new),
+    );
     let mut mon = Monitor::new(MonitorConfig::default(), vec![env.into()], 0);
     let frames: Vec<_> = [
         "0CF02AE2#007D007D407D0005",
@@ -55,7 +57,9 @@ fn core(c: &mut Criterion) {
         },
         &cfg.sensors,
     );
-    est_k.set_tyre_roll(rollwatch_core::tyre_roll::TyreRoll::for_envelope(&cfg, 0));
+    est_k.set_tyre_roll(
+        rollwatch_core::tyre_roll::TyreRoll::for_envelope(&cfg, 0).map(std::sync::Arc::new),
+    );
     let mut mon_k = Monitor::new(
         MonitorConfig::default(),
         vec![

@@ -194,3 +194,40 @@ fn the_event_recorder_allocates_nothing_per_record() {
         "allocations per record: no event, event open"
     );
 }
+
+/// The loop's part of keeping the pipeline's state for `rollwatch events replay`: the
+/// state clock and the snapshot (a copy; its CBOR is made on the recorder's thread)
+/// allocate nothing, with a stateful implement and every sensor in use.
+#[test]
+fn taking_the_pipeline_state_allocates_nothing() {
+    use rollwatch_core::recorder::state_clock::StateClock;
+    let cfg = rollwatch_io::config::load(std::path::Path::new(
+        "config/examples/mounted-sprayer-tractor.toml",
+    ))
+    .unwrap();
+    let mut p = rollwatch_io::replay::pipeline_for(&cfg, Some("mounted-sprayer")).unwrap();
+    let ok = rollwatch_core::can::encode::ssi2(0xE2, 0.0, -10.0, 0, 0);
+    let mut clock = StateClock::default();
+    let mut run = |p: &mut rollwatch_core::pipeline::Pipeline, n: usize, t0: i64| {
+        let mut states = 0;
+        for i in 0..n {
+            let t = t0 + i as i64 * 10_000_000;
+            let mut f = ok;
+            f.t_ns = t;
+            if let Some(o) = p.handle_frame(&f) {
+                if clock.due(o.t_ns) {
+                    std::hint::black_box(p.snapshot());
+                    states += 1;
+                }
+            }
+        }
+        states
+    };
+    run(&mut p, 1000, 0);
+    ARMED.with(|a| a.set(true));
+    let states = run(&mut p, 10_000, 10_000_000_000);
+    ARMED.with(|a| a.set(false));
+    let n = COUNT.with(|c| c.replace(0));
+    assert_eq!(states, 100);
+    assert_eq!(n, 0, "{n} allocations taking {states} states");
+}

@@ -1133,6 +1133,21 @@ mod daemon_on_vcan {
                 .any(|r| matches!(r, Record::Trigger(t) if t.kind == TriggerKind::Overturn))
         );
         assert!(l[0].locked);
+        // Frames stamped on reception from the socket, heartbeats judged at the loop's
+        // "now": the event replays through the core to the bit.
+        let o = crate::common::rig::rollwatch(&cfg, &["events", "replay", "1"])
+            .output()
+            .unwrap();
+        let t = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        println!("{t}");
+        assert!(
+            o.status.success() && t.contains("identical to the bit"),
+            "{t}"
+        );
         drop((sub, node));
         crate::common::iox::remove_shm(&prefix);
     }

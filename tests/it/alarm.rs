@@ -173,4 +173,32 @@ fn the_countdown_is_cancelled_by_root_and_not_by_another_user() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("overturn alarm cancelled"), "{err}");
     assert!(!err.contains("OVERTURN ALARM RAISED"), "{err}");
+    // The overturn's event holds the cancel as an input, and replays to the bit with it.
+    let l = rollwatch_io::event_file::list(&d.join("state/events"));
+    assert_eq!(l.len(), 1, "{l:?}");
+    let ev = rollwatch_io::event_file::read(&l[0].path).unwrap();
+    use rollwatch_core::recorder::record::{Input, Record};
+    assert!(
+        ev.records.iter().any(|r| matches!(
+            r,
+            Record::Input {
+                input: Input::CancelAlarm,
+                ..
+            }
+        )),
+        "no cancel recorded"
+    );
+    let o = rig::rollwatch(&cfg, &["events", "replay", "1"])
+        .output()
+        .unwrap();
+    let t = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        o.status.success() && t.contains("identical to the bit"),
+        "{t}"
+    );
+    assert!(t.contains("1 inputs"), "{t}");
 }

@@ -26,6 +26,7 @@ mod envelope_properties;
 mod estimator;
 mod estimator_drives;
 mod estimator_settling;
+mod event_replay;
 mod first_hour;
 mod fuzz_inputs;
 mod heartbeats;

@@ -187,10 +187,10 @@ fn the_daemon_records_a_mark_and_a_danger_as_two_events() {
         .output()
         .unwrap();
     let st: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    // 60 s × 100 KiB/s.
+    // 60 s × 112 KiB/s.
     assert_eq!(
         st["recorder"]["ring_bytes"].as_u64(),
-        Some(6_144_000),
+        Some(6_881_280),
         "{st}"
     );
     std::thread::sleep(Duration::from_millis(6000));
@@ -218,6 +218,15 @@ fn the_daemon_records_a_mark_and_a_danger_as_two_events() {
         event_file::read(&l[1].path).unwrap().header["opened_by"],
         "danger"
     );
+    // Both replay through the core to the bit, heartbeats included (item 6).
+    for id in ["1", "2"] {
+        let o = rig::rollwatch(&cfg, &["events", "replay", id])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "event {id}: {}", text(&o));
+        assert!(text(&o).contains("identical to the bit"), "{}", text(&o));
+        println!("{}", text(&o));
+    }
 }
 
 /// SIGKILL at random points of an event, 100 times: every event file reads, up to its

@@ -317,6 +317,10 @@ pub(crate) enum EventsAction {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Replays one event through the core from its first pipeline state and checks that
+    /// every status comes out as recorded, to the bit (the configuration must be the one
+    /// that recorded it: its hash is in the event). Exit 0 identical, 1 not.
+    Replay { id: u64 },
     /// One event as a chart: β, β_eff and β1 against time, the margin and the level,
     /// its triggers marked.
     Plot {

@@ -52,6 +52,7 @@ pub fn run(action: EventsAction, dir: Option<&Path>, config: Option<&Path>) -> R
             export(&find(&dir, id)?, format, out.as_deref())
         }
         EventsAction::Plot { id, out } => plot(&find(&dir, id)?, &out),
+        EventsAction::Replay { id } => replay(&find(&dir, id)?, config),
     }
 }
 
@@ -184,6 +185,20 @@ fn show(e: &Listed) -> Result<(), Failure> {
         "span {span:.1} s: {frames} frames, {statuses} statuses; {} bytes",
         e.bytes
     );
+    let t0 = ev.records.first().map_or(0, Record::t_ns);
+    let mut states = ev
+        .records
+        .iter()
+        .filter(|r| matches!(r, Record::State { .. }));
+    match states.next() {
+        Some(first) => println!(
+            "pipeline states: {} (`rollwatch events replay {}` starts at +{:.1} s)",
+            1 + states.count(),
+            e.id,
+            (first.t_ns() - t0) as f64 / 1e9
+        ),
+        None => println!("pipeline states: none (not replayable)"),
+    }
     if let Some(Record::Status { status: s, .. }) = ev
         .records
         .iter()
@@ -234,12 +249,66 @@ fn plot(e: &Listed, out: &Path) -> Result<(), Failure> {
                 st.level,
             )),
             Record::Trigger(t) => series.triggers.push((s(t.t_ns), t.kind.name().to_string())),
-            Record::Frame(_) => {}
+            Record::Input { t_ns, input } => {
+                series.triggers.push((s(*t_ns), input.name().to_string()))
+            }
+            Record::Frame(_) | Record::State { .. } => {}
         }
     }
     crate::plot::write_event_chart(&series, out).map_err(|err| Failure::new(1, err.0))?;
     eprintln!("rollwatch: event {} → {}", e.id, out.display());
     Ok(())
+}
+
+/// `events replay ID`: the event's records through a pipeline of the configuration, as
+/// the daemon built it (every implement's envelope).
+fn replay(e: &Listed, config: Option<&Path>) -> Result<(), Failure> {
+    use rollwatch_core::pipeline::Pipeline;
+    use rollwatch_core::recorder::reproduce::reproduce;
+    let ev = read(e)?;
+    let cfg = crate::load_config(config)?;
+    let envelopes = rollwatch_core::envelope::implement_envelopes(&cfg, cfg.model)
+        .map_err(|err| Failure::new(exit::CONFIG, err.to_string()))?;
+    let mut pipeline = Pipeline::new(&cfg, cfg.model, envelopes, 0);
+    let ours = rollwatch_io::event_file::EventMeta::of(&cfg, &pipeline);
+    let meta = &ev.header["meta"];
+    let theirs = meta["config_sha256"].as_str().unwrap_or("?");
+    if theirs != ours.config_sha256 {
+        return Err(Failure::new(
+            exit::CONFIG,
+            format!(
+                "event {}: recorded with configuration {theirs}, this is {} (replay it with the configuration that recorded it: --config FILE)",
+                e.id, ours.config_sha256
+            ),
+        ));
+    }
+    let version = meta["version"].as_str().unwrap_or("?");
+    if version != ours.version {
+        eprintln!(
+            "rollwatch: event {} was recorded by rollwatch {version}, this is {}: the same statuses are expected only from the same build",
+            e.id, ours.version
+        );
+    }
+    match reproduce(&mut pipeline, &ev.records) {
+        Ok(r) => {
+            let t0 = ev.records.first().map_or(0, Record::t_ns);
+            println!(
+                "event {}: {} statuses from +{:.1} s identical to the bit ({} frames, {} inputs, {} later states identical; {} statuses before the first state not replayed)",
+                e.id,
+                r.statuses,
+                (r.from_t_ns - t0) as f64 / 1e9,
+                r.frames,
+                r.inputs,
+                r.states,
+                r.statuses_before
+            );
+            Ok(())
+        }
+        Err(d) => Err(Failure::new(
+            exit::FAILED,
+            format!("event {}: not reproduced: {d}", e.id),
+        )),
+    }
 }
 
 fn export(e: &Listed, format: ExportFormat, out: Option<&Path>) -> Result<(), Failure> {

@@ -244,6 +244,8 @@ pub fn offline(
     // An error of the output is the output's, not the log's.
     let mut sink_error: Option<std::io::Error> = None;
     use rollwatch_core::recorder::record::Record as EventRecord;
+    // The pipeline's state once a second, as the daemon keeps it.
+    let mut state_clock = rollwatch_core::recorder::state_clock::StateClock::default();
     let result = rollwatch_io::replay::replay_observed(
         &mut pipeline,
         input,
@@ -264,6 +266,16 @@ pub fn offline(
                 sink_error = Some(e);
                 std::io::Error::from(kind)
             })
+        },
+        |o, pipeline| {
+            if let Some(r) = recorder_cell.borrow_mut().as_mut() {
+                if state_clock.due(o.t_ns) {
+                    r.handle(&EventRecord::State {
+                        t_ns: o.t_ns,
+                        cbor: pipeline.snapshot().to_cbor(),
+                    });
+                }
+            }
         },
         |line, reason| {
             if shown < 20 {

@@ -4,7 +4,7 @@
 //! time; what raising does (a command, the fleet link) is the daemon's.
 
 /// Where the alarm stands; its number is the status's `alarm_state`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[repr(u8)]
 pub enum AlarmState {
     /// No overturn.
@@ -29,7 +29,7 @@ impl AlarmState {
 }
 
 /// The countdown.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Alarm {
     countdown_ns: i64,
     state: AlarmState,

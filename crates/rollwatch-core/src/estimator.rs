@@ -28,6 +28,7 @@ use crate::tyre_roll::TyreRoll;
 pub use crate::vehicle::AttitudeFilter;
 use crate::vehicle::GRAVITY_MPS2;
 use crate::vehicle::HitchSide;
+use alloc::sync::Arc;
 
 /// The largest yaw acceleration the lateral term is carried over a sample's age with,
 /// rad/s² (about 290 °/s²: a full steering lock at speed in a fraction of a second).
@@ -274,7 +275,7 @@ fn percentage(v: Option<f64>) -> Option<f64> {
 }
 
 /// Two cascaded first-order low-pass poles; handles irregular sample times.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, serde::Serialize, serde::Deserialize)]
 struct LowPass2 {
     a: f64,
     b: f64,
@@ -297,7 +298,7 @@ impl LowPass2 {
 }
 
 /// The complementary attitude filter.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 struct Mahony {
     /// Body → world (world z up).
     q: UnitQuaternion<f64>,
@@ -525,9 +526,13 @@ struct Mounts {
 }
 
 /// The estimator.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Estimator {
+    // What the configuration decides is not state (a snapshot restores into an
+    // estimator of the same configuration, which keeps its own).
+    #[serde(skip)]
     cfg: EstimatorConfig,
+    #[serde(skip, default = "Mounts::unset")]
     mounts: Mounts,
     // Inclinometer.
     incl_up: Vector3<f64>,
@@ -579,9 +584,12 @@ pub struct Estimator {
     front_hitch: Option<(i64, f64)>,
     fill: Option<(i64, f64)>,
     last_t_ns: i64,
-    /// The body's roll on its tyres, to turn its attitude into the ground's.
-    tyre_roll: Option<TyreRoll>,
+    /// The body's roll on its tyres, to turn its attitude into the ground's: shared with
+    /// the pipeline (an 18 kB table: an implement switch or a snapshot copies a pointer).
+    #[serde(skip)]
+    tyre_roll: Option<Arc<TyreRoll>>,
     /// The roles the configuration has.
+    #[serde(skip)]
     configured: Configured,
     /// The IMU's attitude may be published: set from a standing window, the
     /// inclinometer, or agreement on the move; lost with the IMU.
@@ -598,12 +606,22 @@ pub struct Estimator {
     lp_since_ns: Option<i64>,
 }
 
+impl Mounts {
+    /// No sensor mounted (what a deserialised snapshot holds until restored).
+    fn unset() -> Mounts {
+        Mounts {
+            r: [UnitQuaternion::identity(); MAX_SENSORS],
+            reference: [InclinationReference::Gravity; MAX_SENSORS],
+            configured: Configured::default(),
+        }
+    }
+}
+
 impl Estimator {
     pub fn new(cfg: EstimatorConfig, sensors: &[SensorProfile]) -> Estimator {
         let mut mounts = Mounts {
-            r: [UnitQuaternion::identity(); MAX_SENSORS],
-            reference: [InclinationReference::Gravity; MAX_SENSORS],
             configured: Configured::of(sensors),
+            ..Mounts::unset()
         };
         for (i, s) in sensors.iter().take(MAX_SENSORS).enumerate() {
             let [r, p, y] = s.mounting_rpy_deg.map(f64::to_radians);
@@ -616,14 +634,29 @@ impl Estimator {
     /// Forgets everything measured (a replayed drive starting again): as new, with the
     /// same configuration and sensor mountings.
     pub fn restart(&mut self) {
-        let tyre_roll = self.tyre_roll;
+        let tyre_roll = self.tyre_roll.take();
         *self = Estimator::with_mounts(self.cfg, self.mounts.clone());
         self.tyre_roll = tyre_roll;
     }
 
+    /// Its windows' counts are ones a drive can reach (a restored snapshot is checked).
+    pub fn is_consistent(&self) -> bool {
+        self.agreement.is_consistent()
+    }
+
+    /// Takes what `snapshot` had measured (a deserialised estimator: an event's state),
+    /// keeping this one's configuration, mountings and tyre roll.
+    pub fn restore_from(&mut self, mut snapshot: Estimator) {
+        snapshot.cfg = self.cfg;
+        snapshot.mounts = self.mounts.clone();
+        snapshot.configured = self.configured;
+        snapshot.tyre_roll = self.tyre_roll.take();
+        *self = snapshot;
+    }
+
     /// The tyre roll table of the vehicle as it is now (`None`: the body's attitude is
-    /// taken for the ground's). A copy, no allocation: an implement switch may call it.
-    pub fn set_tyre_roll(&mut self, table: Option<TyreRoll>) {
+    /// taken for the ground's). Shared, no allocation: an implement switch may call it.
+    pub fn set_tyre_roll(&mut self, table: Option<Arc<TyreRoll>>) {
         self.tyre_roll = table;
     }
 

@@ -16,6 +16,7 @@ pub mod can;
 pub mod daemon_settings;
 pub mod envelope;
 pub mod estimator;
+pub mod fixed_array;
 pub mod math;
 pub mod model;
 pub mod monitor;

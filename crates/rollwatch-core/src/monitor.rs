@@ -21,7 +21,9 @@ use crate::vehicle::HitchSide;
 /// the monitor is blind and says so — because a source was lost (FAULT) or because the
 /// attitude is not known yet (SETTLING: start-up, a restart, the IMU back after a gap).
 /// Neither is ever OK.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "SCREAMING_SNAKE_CASE")]
 #[repr(u8)]
 pub enum Level {
@@ -116,7 +118,7 @@ impl Default for MonitorConfig {
 pub const SECTORS: usize = 72;
 
 /// What the monitor says at one instant. Everything the level depends on is here.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Assessment {
     pub t_ns: i64,
     pub level: Level,
@@ -207,6 +209,13 @@ pub struct Monitor {
     first: usize,
     /// Position in `envelopes`.
     active: usize,
+    live: MonitorState,
+}
+
+/// What the monitor has measured and decided (a pipeline snapshot holds it; the
+/// envelopes and thresholds are the configuration's).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MonitorState {
     current: Assessment,
     /// Since when the relaxed level has been below the current one.
     lower_since_ns: Option<i64>,
@@ -225,7 +234,7 @@ pub struct Monitor {
 
 /// What a deferred safe-heading ring is computed from: the terrain and envelope of the
 /// assessment that found the refresh due.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct PendingRing {
     beta_deg: f64,
     sigma_deg: f64,
@@ -279,16 +288,37 @@ impl Monitor {
             envelopes,
             first: 0,
             active,
-            current: Assessment::blind(0, flags::NO_TERRAIN, active as u8),
-            lower_since_ns: None,
-            rate_dps: 0.0,
-            prev_margin: None,
-            sectors_t_ns: None,
-            ring: 0,
-            ring_valid: false,
-            pending_ring: None,
-            state: KnownState::default(),
+            live: MonitorState {
+                current: Assessment::blind(0, flags::NO_TERRAIN, active as u8),
+                lower_since_ns: None,
+                rate_dps: 0.0,
+                prev_margin: None,
+                sectors_t_ns: None,
+                ring: 0,
+                ring_valid: false,
+                pending_ring: None,
+                state: KnownState::default(),
+            },
         }
+    }
+
+    /// What it has measured and decided, for a snapshot (a copy: no allocation).
+    pub fn live_state(&self) -> MonitorState {
+        self.live
+    }
+
+    /// Takes a snapshot's state (the active implement is set apart, by
+    /// [`Monitor::set_active`]). Refused when it names an envelope this monitor does not
+    /// hold (a state from another configuration, or a hostile file).
+    pub fn restore_live_state(&mut self, live: MonitorState) -> Result<(), &'static str> {
+        if live
+            .pending_ring
+            .is_some_and(|p| p.envelope >= self.envelopes.len())
+        {
+            return Err("the monitor's pending ring names an envelope it does not hold");
+        }
+        self.live = live;
+        Ok(())
     }
 
     /// A monitor that holds only the envelope of implement `index` (an offline replay,
@@ -296,7 +326,7 @@ impl Monitor {
     pub fn with_one(cfg: MonitorConfig, envelope: ImplementEnvelope, index: usize) -> Monitor {
         let mut m = Monitor::new(cfg, vec![envelope], 0);
         m.first = index;
-        m.current = Assessment::blind(0, flags::NO_TERRAIN, index as u8);
+        m.live.current = Assessment::blind(0, flags::NO_TERRAIN, index as u8);
         m
     }
 
@@ -307,7 +337,7 @@ impl Monitor {
         let first = self.first;
         *self = Monitor::new(self.cfg, envelopes, self.active);
         self.first = first;
-        self.current = Assessment::blind(0, flags::NO_TERRAIN, self.active_index() as u8);
+        self.live.current = Assessment::blind(0, flags::NO_TERRAIN, self.active_index() as u8);
     }
 
     /// Switches the active envelope (implement change): O(1). False for an implement
@@ -318,8 +348,8 @@ impl Monitor {
         };
         if position < self.envelopes.len() {
             self.active = position;
-            self.sectors_t_ns = None;
-            self.ring_valid = false;
+            self.live.sectors_t_ns = None;
+            self.live.ring_valid = false;
             true
         } else {
             false
@@ -347,11 +377,11 @@ impl Monitor {
     /// What the last assessment knew of the active implement's state (its envelope
     /// was looked up there).
     pub fn state(&self) -> KnownState {
-        self.state
+        self.live.state
     }
 
     pub fn assessment(&self) -> &Assessment {
-        &self.current
+        &self.live.current
     }
 
     /// Nothing new arrived: the estimator's freshness verdict at `now` decides.
@@ -363,7 +393,7 @@ impl Monitor {
     pub fn handle_estimate(&mut self, e: &Estimate, now_ns: i64) -> &Assessment {
         self.assess(e, now_ns);
         self.refresh_ring();
-        &self.current
+        &self.live.current
     }
 
     /// Judges one estimate; a due refresh of the safe-heading ring (72 envelope lookups,
@@ -375,21 +405,21 @@ impl Monitor {
     pub fn assess(&mut self, e: &Estimate, now_ns: i64) -> &Assessment {
         let env = &self.envelopes[self.active];
         let (state, hitch_pct, state_flags) = implement_state(env, e);
-        self.state = state;
+        self.live.state = state;
         let (Some(ter), Some(eff)) = (e.terrain, e.effective) else {
             // Blind: FAULT at once, never a stale OK.
-            self.current =
+            self.live.current =
                 Assessment::blind(now_ns, e.flags | state_flags, self.active_index() as u8);
-            self.current.hitch_pct = hitch_pct;
-            self.current.fill_pct = state.fill_pct.unwrap_or(f64::NAN);
-            self.lower_since_ns = None;
-            self.prev_margin = None;
-            self.rate_dps = 0.0;
-            self.sectors_t_ns = None;
-            self.ring = 0;
-            self.ring_valid = false;
-            self.pending_ring = None;
-            return &self.current;
+            self.live.current.hitch_pct = hitch_pct;
+            self.live.current.fill_pct = state.fill_pct.unwrap_or(f64::NAN);
+            self.live.lower_since_ns = None;
+            self.live.prev_margin = None;
+            self.live.rate_dps = 0.0;
+            self.live.sectors_t_ns = None;
+            self.live.ring = 0;
+            self.live.ring_valid = false;
+            self.live.pending_ring = None;
+            return &self.live.current;
         };
         // σ undefined (nearly level): the most conservative orientation.
         let lookup = |sigma: f64| {
@@ -409,16 +439,16 @@ impl Monitor {
         let ratio = ratio_eff.max(ratio_ter);
 
         // Closing rate of margin1, low-passed.
-        if let Some((t0, m0)) = self.prev_margin {
+        if let Some((t0, m0)) = self.live.prev_margin {
             let dt = (now_ns - t0) as f64 * 1e-9;
             if dt > 1e-4 {
                 let alpha = 1.0 - (-dt / self.cfg.rate_tau_s).exp();
-                self.rate_dps += alpha * ((margin1 - m0) / dt - self.rate_dps);
+                self.live.rate_dps += alpha * ((margin1 - m0) / dt - self.live.rate_dps);
             }
         }
-        self.prev_margin = Some((now_ns, margin1));
-        let ttl = if self.rate_dps < -self.cfg.min_closing_dps {
-            (margin1 / -self.rate_dps).max(0.0)
+        self.live.prev_margin = Some((now_ns, margin1));
+        let ttl = if self.live.rate_dps < -self.cfg.min_closing_dps {
+            (margin1 / -self.live.rate_dps).max(0.0)
         } else {
             f64::NAN
         };
@@ -426,33 +456,34 @@ impl Monitor {
 
         let raw = level_of(&self.cfg, ratio, margin1, ttl_cmp, false);
         let relaxed = level_of(&self.cfg, ratio, margin1, ttl_cmp, true);
-        let prev = self.current.level;
+        let prev = self.live.current.level;
         let level = if prev.is_blind() || raw >= prev {
             // Raising is immediate (and leaving FAULT or SETTLING goes straight to the
             // true level).
-            self.lower_since_ns = None;
+            self.live.lower_since_ns = None;
             raw
         } else if relaxed < prev {
-            let since = *self.lower_since_ns.get_or_insert(now_ns);
+            let since = *self.live.lower_since_ns.get_or_insert(now_ns);
             if now_ns - since >= self.cfg.hold_ns {
-                self.lower_since_ns = None;
+                self.live.lower_since_ns = None;
                 relaxed
             } else {
                 prev
             }
         } else {
-            self.lower_since_ns = None;
+            self.live.lower_since_ns = None;
             prev
         };
 
         // Safe-heading ring on the terrain: turning by k·5° changes σ by k·5°. Slow to
         // change, so refreshed at most every SECTORS_REFRESH_NS.
         let refresh = self
+            .live
             .sectors_t_ns
             .is_none_or(|t| now_ns - t >= SECTORS_REFRESH_NS || now_ns < t);
         if refresh {
-            self.sectors_t_ns = Some(now_ns);
-            self.pending_ring = None;
+            self.live.sectors_t_ns = Some(now_ns);
+            self.live.pending_ring = None;
             if ter.sigma_deg.is_finite() {
                 let pending = PendingRing {
                     beta_deg: ter.beta_deg,
@@ -460,10 +491,10 @@ impl Monitor {
                     envelope: self.active,
                     state,
                 };
-                if self.ring_valid {
-                    self.pending_ring = Some(pending);
+                if self.live.ring_valid {
+                    self.live.pending_ring = Some(pending);
                 } else {
-                    self.ring = self.ring_of(&pending);
+                    self.live.ring = self.ring_of(&pending);
                 }
             } else {
                 // Nearly level: every heading is as (un)safe as the most conservative one.
@@ -474,13 +505,13 @@ impl Monitor {
                     f64::INFINITY,
                     false,
                 ) >= Level::Warning;
-                self.ring = if warn { (1u128 << SECTORS) - 1 } else { 0 };
+                self.live.ring = if warn { (1u128 << SECTORS) - 1 } else { 0 };
             }
-            self.ring_valid = true;
+            self.live.ring_valid = true;
         }
-        let unsafe_sectors = self.ring;
+        let unsafe_sectors = self.live.ring;
 
-        self.current = Assessment {
+        self.live.current = Assessment {
             t_ns: now_ns,
             level,
             raw_level: raw,
@@ -507,22 +538,22 @@ impl Monitor {
             flags: e.flags | state_flags,
             envelope: self.active_index() as u8,
         };
-        &self.current
+        &self.live.current
     }
 
     /// Computes a ring refresh [`Monitor::assess`] left pending, for the assessments
     /// that follow. Call it once the sample is out; the result does not depend on when
     /// it runs before the next assessment (a pipeline runs it first thing otherwise).
     pub fn refresh_ring(&mut self) {
-        if let Some(p) = self.pending_ring.take() {
-            self.ring = self.ring_of(&p);
-            self.current.unsafe_sectors = self.ring;
+        if let Some(p) = self.live.pending_ring.take() {
+            self.live.ring = self.ring_of(&p);
+            self.live.current.unsafe_sectors = self.live.ring;
         }
     }
 
     /// A ring refresh is waiting for [`Monitor::refresh_ring`].
     pub fn ring_pending(&self) -> bool {
-        self.pending_ring.is_some()
+        self.live.pending_ring.is_some()
     }
 
     fn ring_of(&self, p: &PendingRing) -> u128 {

@@ -16,7 +16,7 @@
 //! overturned tractor does not right itself.
 
 /// The rule's constants (stated in docs/recorder.md).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct OverturnConfig {
     /// Past β2 by this much before the tilt counts.
     pub beyond_beta2_deg: f64,
@@ -43,7 +43,7 @@ impl Default for OverturnConfig {
 }
 
 /// Whether the tractor is overturned, from the statuses' slope and limit.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct OverturnDetector {
     cfg: OverturnConfig,
     /// Since when the tilt has been past the threshold.

@@ -5,16 +5,19 @@
 
 #[cfg(not(any(test, feature = "std")))]
 use crate::math::Float as _;
+use alloc::sync::Arc;
 use alloc::vec::Vec;
 
 use core::time::Duration;
 
 use crate::alarm::{Alarm, AlarmState};
 use crate::can::frame::Frame;
+use crate::can::input::InputState;
 use crate::can::input::{InputCounters, MAX_SENSORS, SensorCounters, SensorInput};
 use crate::can::profile::SensorProfile;
 use crate::envelope::{Envelope, ImplementEnvelope, KnownState};
 use crate::estimator::{Estimator, EstimatorConfig};
+use crate::monitor::MonitorState;
 use crate::monitor::{Level, Monitor, MonitorConfig};
 use crate::overturn::OverturnDetector;
 use crate::position::PositionTrack;
@@ -30,10 +33,74 @@ pub const DRAWN_STATE_STEP_PCT: f64 = 2.0;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Output {
     pub status: StabilityStatus,
+    /// The time it was judged at (the frame's, or the "now" of a heartbeat): what an
+    /// event file records, so a replay judges the heartbeat at the same instant.
+    pub t_ns: i64,
     /// The level differs from the previous sample's.
     pub level_changed: bool,
     /// The overturn alarm's countdown ran out with this sample: raise it (once).
     pub alarm_raised: bool,
+}
+
+/// Everything a pipeline has measured and decided, apart from what its configuration
+/// gives it (envelopes, mountings, tyre roll tables, thresholds): with the same
+/// configuration, a pipeline restored from it makes the statuses the original would have,
+/// to the bit. The event recorder keeps one a second, so `rollwatch events replay`
+/// can start inside a drive. A copy: taking one does not allocate.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct PipelineState {
+    /// The active implement's envelope index (0 the bare tractor).
+    pub implement: usize,
+    input: InputState,
+    estimator: Estimator,
+    monitor: MonitorState,
+    pub sequence: u64,
+    last_frame_t_ns: i64,
+    last_level: Option<Level>,
+    bus_down: bool,
+    due: Option<Timestamp>,
+    position: PositionTrack,
+    overturn: OverturnDetector,
+    alarm: Alarm,
+}
+
+/// Why a state could not be restored.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RestoreError {
+    /// Not a state this build writes (its CBOR does not decode).
+    Undecodable(alloc::string::String),
+    /// It names an implement this pipeline does not hold.
+    NoSuchImplement(usize),
+    /// Values no pipeline could have (a hostile or mismatched file).
+    Inconsistent(&'static str),
+}
+
+impl core::fmt::Display for RestoreError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            RestoreError::Undecodable(e) => write!(f, "the pipeline state does not decode: {e}"),
+            RestoreError::NoSuchImplement(i) => write!(
+                f,
+                "the pipeline state names implement {i}, which this configuration does not have"
+            ),
+            RestoreError::Inconsistent(why) => write!(f, "the pipeline state is impossible: {why}"),
+        }
+    }
+}
+
+impl PipelineState {
+    /// Its bytes (CBOR, field names kept: a reader can say what is in it). Allocates:
+    /// made off the frame path (the event recorder's thread).
+    pub fn to_cbor(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(8 * 1024);
+        // Writing into a Vec cannot fail; every field serialises.
+        let _ = ciborium::into_writer(self, &mut out);
+        out
+    }
+
+    pub fn from_cbor(bytes: &[u8]) -> Result<PipelineState, RestoreError> {
+        ciborium::from_reader(bytes).map_err(|e| RestoreError::Undecodable(alloc::format!("{e}")))
+    }
 }
 
 /// Its stages are private: callers drive it with frames and timeouts and read what it
@@ -54,7 +121,7 @@ pub struct Pipeline {
     /// the first frame or timeout starts the schedule.
     due: Option<Timestamp>,
     /// The tyre roll of each envelope the monitor holds (same order), generated at start.
-    tyre_roll: Vec<Option<TyreRoll>>,
+    tyre_roll: Vec<Option<Arc<TyreRoll>>>,
     /// The envelope index of `tyre_roll[0]`.
     tyre_roll_first: usize,
     /// The `implement_id` of each envelope it holds (same order as `tyre_roll`).
@@ -88,7 +155,7 @@ impl Pipeline {
         count: usize,
     ) -> Pipeline {
         let tyre_roll: Vec<_> = (first..first + count)
-            .map(|i| TyreRoll::for_envelope(cfg, i))
+            .map(|i| TyreRoll::for_envelope(cfg, i).map(Arc::new))
             .collect();
         let implement_ids = (first..first + count)
             .map(|i| {
@@ -104,7 +171,7 @@ impl Pipeline {
         estimator.set_tyre_roll(
             tyre_roll
                 .get(monitor.active_index() - first)
-                .copied()
+                .cloned()
                 .flatten(),
         );
         Pipeline {
@@ -139,6 +206,53 @@ impl Pipeline {
         Pipeline::with_monitor(cfg, model, monitor, index, 1)
     }
 
+    /// What it has measured and decided (see [`PipelineState`]). No allocation.
+    pub fn snapshot(&self) -> PipelineState {
+        PipelineState {
+            implement: self.active_implement(),
+            input: self.input.live_state(),
+            estimator: self.estimator.clone(),
+            monitor: self.monitor.live_state(),
+            sequence: self.sequence,
+            last_frame_t_ns: self.last_frame_t_ns,
+            last_level: self.last_level,
+            bus_down: self.bus_down,
+            due: self.due,
+            position: self.position,
+            overturn: self.overturn,
+            alarm: self.alarm,
+        }
+    }
+
+    /// Continues from a snapshot taken by a pipeline of the same configuration. On an
+    /// error nothing it holds can be trusted: start again from a new pipeline.
+    pub fn restore(&mut self, s: PipelineState) -> Result<(), RestoreError> {
+        if !self.set_implement(s.implement) {
+            return Err(RestoreError::NoSuchImplement(s.implement));
+        }
+        self.input
+            .restore_live_state(&s.input)
+            .map_err(RestoreError::Inconsistent)?;
+        self.monitor
+            .restore_live_state(s.monitor)
+            .map_err(RestoreError::Inconsistent)?;
+        if !s.estimator.is_consistent() {
+            return Err(RestoreError::Inconsistent(
+                "the estimator's windows have impossible counts",
+            ));
+        }
+        self.estimator.restore_from(s.estimator);
+        self.sequence = s.sequence;
+        self.last_frame_t_ns = s.last_frame_t_ns;
+        self.last_level = s.last_level;
+        self.bus_down = s.bus_down;
+        self.due = s.due;
+        self.position = s.position;
+        self.overturn = s.overturn;
+        self.alarm = s.alarm;
+        Ok(())
+    }
+
     /// The bus went away (or came back): statuses say so, and while it is down the
     /// level is FAULT whatever the estimator still remembers.
     pub fn set_bus_down(&mut self, down: bool) {
@@ -158,7 +272,7 @@ impl Pipeline {
     pub fn set_implement(&mut self, index: usize) -> bool {
         let ok = self.monitor.set_active(index);
         if ok {
-            let table = self.tyre_roll[index - self.tyre_roll_first];
+            let table = self.tyre_roll[index - self.tyre_roll_first].clone();
             self.estimator.set_tyre_roll(table);
         }
         ok
@@ -279,6 +393,7 @@ impl Pipeline {
         self.due = Some(Timestamp::from_ns(now_ns) + self.heartbeat);
         Output {
             status,
+            t_ns: now_ns,
             level_changed,
             alarm_raised,
         }
@@ -372,5 +487,17 @@ impl Assessment {
         b.flags = a.flags & !crate::estimator::flags::ATTITUDE_SETTLING;
         b.envelope = a.envelope;
         b
+    }
+}
+
+#[cfg(test)]
+mod state_tests {
+    #[test]
+    fn a_state_is_a_fixed_size_copy() {
+        let n = core::mem::size_of::<super::PipelineState>();
+        // 11 kB: the tyre roll table (18 kB) is shared, not in it; the event writer's
+        // queue holds 8.
+        assert!(n < 16 * 1024, "{n} bytes");
+        std::println!("PipelineState: {n} bytes");
     }
 }

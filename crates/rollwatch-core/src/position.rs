@@ -11,7 +11,7 @@ use crate::can::profile::Reading;
 pub const METHOD_NOT_AVAILABLE: u8 = 15;
 
 /// The newest position and how it was made.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PositionTrack {
     /// (latitude, longitude, receive time) of the newest usable position.
     last: Option<(f64, f64, i64)>,

@@ -84,7 +84,7 @@ fn largest_across(cov: &Matrix3<f64>, u: &Vector3<f64>) -> f64 {
 }
 
 /// Running mean and covariance of block means (Welford).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 struct BlockStats {
     n: u32,
     mean: Vector3<f64>,
@@ -116,7 +116,7 @@ impl BlockStats {
 }
 
 /// A block being filled: sums of one quantity's samples since `start_ns`.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 struct Block {
     start_ns: i64,
     sum: Vector3<f64>,
@@ -147,7 +147,7 @@ impl Block {
 
 /// Samples cut into blocks of [`BLOCK_NS`]; a gap longer than [`MAX_GAP_NS`] (or time
 /// going back) starts afresh.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 struct Blocker {
     block: Option<Block>,
     last_t_ns: Option<i64>,
@@ -182,7 +182,7 @@ impl Blocker {
 }
 
 /// The accelerometer and gyro of a tractor standing still.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct StandingWindow {
     blocks: Blocker,
     accel: BlockStats,
@@ -272,9 +272,10 @@ impl StandingWindow {
 }
 
 /// The disagreement between the filter's attitude and the accelerometer, in blocks.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct AgreementWindow {
     blocks: Blocker,
+    #[serde(with = "crate::fixed_array")]
     ring: [Vector3<f64>; AGREEMENT_BLOCKS],
     /// Blocks written (the ring holds the last `AGREEMENT_BLOCKS`).
     written: usize,
@@ -287,6 +288,11 @@ impl Default for AgreementWindow {
 }
 
 impl AgreementWindow {
+    /// Its count cannot overflow (a restored snapshot is checked).
+    pub fn is_consistent(&self) -> bool {
+        self.written < usize::MAX / 2
+    }
+
     pub const fn new() -> AgreementWindow {
         AgreementWindow {
             blocks: Blocker::new(),

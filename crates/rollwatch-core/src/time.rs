@@ -8,7 +8,19 @@ use core::time::Duration;
 /// A point of the frames' time base, nanoseconds since the Unix epoch: the kernel's
 /// receive stamp on live CAN, the recorded time in a log, a paced replay's log time.
 /// Arithmetic saturates (a corrupt stamp never wraps into the past).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+)]
 pub struct Timestamp(i64);
 
 impl Timestamp {

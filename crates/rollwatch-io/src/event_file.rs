@@ -28,8 +28,9 @@ const MAX_HEADER: usize = 1 << 20;
 const SYNC_EVERY: Duration = Duration::from_secs(1);
 
 /// The ring's size per second of `pre_s`: the default sensor set's frames and statuses
-/// make 92 kB/s (docs/recorder.md); 100 KiB/s is 11 % over it (6.1 MB for 60 s).
-pub const DEFAULT_RING_BYTES_PER_S: usize = 100 << 10;
+/// make 92 kB/s and its pipeline states 8.2 kB/s (docs/recorder.md); 112 KiB/s is 14 %
+/// over it (6.9 MB for 60 s).
+pub const DEFAULT_RING_BYTES_PER_S: usize = 112 << 10;
 
 /// `[recorder]` settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -357,8 +358,12 @@ impl EventRecorder {
         self.counters.events_written += 1;
         let mut pre: Vec<u8> = Vec::new();
         let mut records = 0u64;
+        // From the first record at or after `from` on, every record (a replay needs an
+        // unbroken run, even where a clock stepped back).
+        let mut started = false;
         self.ring.for_each_framed(|b| {
-            if next_record(b).is_some_and(|(r, _)| r.t_ns() >= from) {
+            started = started || next_record(b).is_some_and(|(r, _)| r.t_ns() >= from);
+            if started {
                 pre.extend_from_slice(b);
                 records += 1;
             }

@@ -107,16 +107,19 @@ pub fn replay<R: BufRead>(
     sink: impl FnMut(&Output, i64) -> io::Result<()>,
     bad_line: impl FnMut(usize, &'static str),
 ) -> Result<ReplaySummary, ReplayError> {
-    replay_observed(pipeline, input, |_| {}, sink, bad_line)
+    replay_observed(pipeline, input, |_| {}, sink, |_, _| {}, bad_line)
 }
 
-/// [`replay`], with every frame handed to `on_frame` before the pipeline takes it (the
-/// event recorder of `--events` keeps them, as the daemon's does).
+/// [`replay`], with every frame handed to `on_frame` before the pipeline takes it and
+/// `on_status` given the pipeline after each status (the event recorder of `--events`
+/// keeps them and its state, as the daemon's does; like the daemon, the replay calls
+/// [`Pipeline::after_publish`] after each status).
 pub fn replay_observed<R: BufRead>(
     pipeline: &mut Pipeline,
     input: R,
     mut on_frame: impl FnMut(&rollwatch_core::can::frame::Frame),
     mut sink: impl FnMut(&Output, i64) -> io::Result<()>,
+    mut on_status: impl FnMut(&Output, &Pipeline),
     mut bad_line: impl FnMut(usize, &'static str),
 ) -> Result<ReplaySummary, ReplayError> {
     let mut reader = LogReader::new(input);
@@ -146,12 +149,16 @@ pub fn replay_observed<R: BufRead>(
             sum.heartbeats += 1;
             sum.tally(o.status.level);
             sink(&o, due.as_ns())?;
+            pipeline.after_publish();
+            on_status(&o, pipeline);
         }
         on_frame(&lf.frame);
         if let Some(o) = pipeline.handle_frame(&lf.frame) {
             sum.statuses += 1;
             sum.tally(o.status.level);
             sink(&o, t)?;
+            pipeline.after_publish();
+            on_status(&o, pipeline);
         }
     }
     sum.lines = reader.counts.lines;

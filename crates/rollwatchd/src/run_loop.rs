@@ -18,7 +18,8 @@ use crate::error::DaemonError;
 use crate::event_writer::EventWriter;
 use crate::realtime::apply_realtime;
 use crate::recorder::Recorder;
-use rollwatch_core::recorder::record::{Record, Trigger, TriggerKind};
+use rollwatch_core::alarm::AlarmState;
+use rollwatch_core::recorder::record::{Input, Record, Trigger, TriggerKind};
 use rollwatch_io::event_file::{EventMeta, RecorderSettings};
 
 use crate::signals::stop_requested;
@@ -217,6 +218,7 @@ pub fn run(
     let mut alarm_counters = crate::alarm::AlarmCounters::default();
     let mut alarm_threads = Vec::new();
     let mut recorded_frame = None;
+    let mut state_clock = rollwatch_core::recorder::state_clock::StateClock::default();
 
     // Who publishes: what a client checks against the service's one publisher.
     let (daemon_pid, daemon_start_ticks) = (
@@ -264,6 +266,7 @@ pub fn run(
                     // link going down): the bus is back.
                     tracing::info!("CAN traffic again: bus up");
                     pipeline.set_bus_down(false);
+                    record_input(events.as_mut(), f.t_ns, Input::BusDown(false));
                 }
                 pipeline.handle_frame(&f)
             }
@@ -272,11 +275,13 @@ pub fn run(
                 tracing::warn!(%reason, "CAN down");
                 bus_downs += 1;
                 pipeline.set_bus_down(true);
+                record_input(events.as_mut(), source.now().as_ns(), Input::BusDown(true));
                 Some(pipeline.handle_tick(source.now()))
             }
             Event::Up => {
                 tracing::info!("CAN up");
                 pipeline.set_bus_down(false);
+                record_input(events.as_mut(), source.now().as_ns(), Input::BusDown(false));
                 None
             }
             Event::Restart => {
@@ -284,6 +289,7 @@ pub fn run(
                 pipeline.restart();
                 // No event spans the wrap: the log's end and its start are not one drive.
                 if let Some(e) = events.as_mut() {
+                    e.input(source.now().as_ns(), Input::Restart);
                     e.restart();
                 }
                 None
@@ -314,9 +320,14 @@ pub fn run(
                     e.push(Record::Frame(f));
                 }
                 e.push(Record::Status {
-                    t_ns: source.now().as_ns(),
+                    t_ns: o.t_ns,
                     status: o.status,
                 });
+                // The pipeline's state once a second (a copy, no allocation): where
+                // `rollwatch events replay` starts.
+                if state_clock.due(o.t_ns) {
+                    e.push_state(o.t_ns, pipeline.snapshot());
+                }
             }
             speed_mps = o.status.speed_mps;
             if live && o.status.flags & rollwatch_core::status::daemon_flags::HEARTBEAT == 0 {
@@ -380,10 +391,12 @@ pub fn run(
         // the frames; every CONTROL_EVERY is soon enough and costs the loop little —
         // every chores pass while a backlog of connections lasts.
         // A switch whose choice the writer has stored since: applied and answered now.
+        let before_control = (pipeline.active_implement(), pipeline.alarm_state());
         if let Some(sock) = control_socket.as_mut() {
             switcher.poll_store(sock, &mut pipeline, &services, speed_mps);
         }
         if !control_backlog && last_control.elapsed() < CONTROL_EVERY {
+            record_control(events.as_mut(), &pipeline, before_control, source.now());
             continue;
         }
         last_control = Instant::now();
@@ -413,6 +426,7 @@ pub fn run(
                 }
             });
         }
+        record_control(events.as_mut(), &pipeline, before_control, source.now());
         // Read-only control requests: cheap to poll, rare to arrive; a bounded number per
         // pass, so a flood cannot hold the loop.
         for _ in 0..CONTROL_REQUESTS_PER_PASS {
@@ -538,7 +552,7 @@ fn start_event_writer(
     };
     let meta = EventMeta::of(cfg, pipeline);
     let rs = RecorderSettings::of(r, dir.clone());
-    match EventWriter::start(rs, meta) {
+    match EventWriter::start(rs, meta, &pipeline.snapshot()) {
         Ok(w) => {
             tracing::info!(
                 dir = %dir.display(),
@@ -553,6 +567,36 @@ fn start_event_writer(
             tracing::warn!(error = %e, "no event recorder: its thread could not start");
             None
         }
+    }
+}
+
+/// What the pipeline was told that is not a frame, into the event recorder: a replay of
+/// the event tells it the same.
+fn record_input(events: Option<&mut EventWriter>, t_ns: i64, input: Input) {
+    if let Some(e) = events {
+        e.input(t_ns, input);
+    }
+}
+
+/// What the control socket did to the pipeline since `before` (the implement switched,
+/// the alarm cancelled), as inputs.
+fn record_control(
+    events: Option<&mut EventWriter>,
+    pipeline: &Pipeline,
+    before: (usize, AlarmState),
+    now: rollwatch_core::time::Timestamp,
+) {
+    let Some(e) = events else {
+        return;
+    };
+    if pipeline.active_implement() != before.0 {
+        e.input(
+            now.as_ns(),
+            Input::Implement(pipeline.active_implement() as u8),
+        );
+    }
+    if pipeline.alarm_state() == AlarmState::Cancelled && before.1 != AlarmState::Cancelled {
+        e.input(now.as_ns(), Input::CancelAlarm);
     }
 }
 

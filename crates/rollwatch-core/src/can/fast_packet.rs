@@ -9,8 +9,9 @@
 pub const MAX_LEN: usize = 223;
 
 /// One sender's message being gathered.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct FastPacket {
+    #[serde(with = "serde_bytes")]
     buf: [u8; MAX_LEN],
     len: usize,
     filled: usize,
@@ -71,6 +72,12 @@ impl FastPacket {
             return true;
         }
         false
+    }
+
+    /// Its lengths and counter are ones `push` can leave (a restored snapshot is checked:
+    /// a hostile one must not index past the buffer).
+    pub fn is_consistent(&self) -> bool {
+        self.len <= MAX_LEN && self.filled <= self.len && self.next_counter < 32
     }
 
     /// The last message completed.

@@ -22,7 +22,7 @@ pub struct Measurement {
 }
 
 /// What the input stage saw, by category. Everything that is not used is counted.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct InputCounters {
     pub frames: u64,
     /// Frames that produced at least one measurement.
@@ -65,7 +65,7 @@ impl InputCounters {
 }
 
 /// Per-sensor tallies.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct SensorCounters {
     pub frames: u64,
     pub not_available: u64,
@@ -88,7 +88,45 @@ pub struct SensorInput {
     fast: [FastPacket; MAX_SENSORS],
 }
 
+/// What the input stage has counted and is gathering, for its configured sensors (a
+/// pipeline snapshot holds it; the profiles are the configuration's).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct InputState {
+    pub counters: InputCounters,
+    per_sensor: heapless::Vec<SensorCounters, MAX_SENSORS>,
+    senders: heapless::Vec<SenderWatch, MAX_SENSORS>,
+    fast: heapless::Vec<FastPacket, MAX_SENSORS>,
+}
+
 impl SensorInput {
+    /// What it has counted and is gathering (a copy: no allocation).
+    pub fn live_state(&self) -> InputState {
+        let n = self.profiles.len();
+        InputState {
+            counters: self.counters,
+            per_sensor: heapless::Vec::from_slice(&self.per_sensor[..n]).unwrap_or_default(),
+            senders: heapless::Vec::from_slice(&self.senders[..n]).unwrap_or_default(),
+            fast: heapless::Vec::from_slice(&self.fast[..n]).unwrap_or_default(),
+        }
+    }
+
+    /// Takes a snapshot's state; refused if it is for another number of sensors, or a
+    /// fast packet being gathered is not one a frame could have left (a hostile file).
+    pub fn restore_live_state(&mut self, s: &InputState) -> Result<(), &'static str> {
+        let n = self.profiles.len();
+        if s.per_sensor.len() != n || s.senders.len() != n || s.fast.len() != n {
+            return Err("it is for another number of sensors");
+        }
+        if !s.fast.iter().all(FastPacket::is_consistent) {
+            return Err("a fast packet being gathered has impossible lengths");
+        }
+        self.counters = s.counters;
+        self.per_sensor[..n].copy_from_slice(&s.per_sensor);
+        self.senders[..n].copy_from_slice(&s.senders);
+        self.fast[..n].copy_from_slice(&s.fast);
+        Ok(())
+    }
+
     /// `profiles` beyond [`MAX_SENSORS`] are refused by configuration validation.
     pub fn new(profiles: &[SensorProfile]) -> SensorInput {
         let mut v = heapless::Vec::new();

@@ -47,7 +47,7 @@ fn value_and_limit(r: &Reading) -> Option<([f64; 2], f64)> {
 }
 
 /// One sensor's watch.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, serde::Serialize, serde::Deserialize)]
 pub struct SenderWatch {
     frames: u32,
     last_t_ns: Option<i64>,

@@ -79,7 +79,7 @@ impl StateGrid {
 }
 
 /// What the monitor knows of an implement's state: each part `None` while unknown.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct KnownState {
     pub hitch_pct: Option<f64>,
     pub fill_pct: Option<f64>,

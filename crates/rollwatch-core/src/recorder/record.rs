@@ -1,5 +1,5 @@
 //! One record of the event recorder — a frame the filters accepted, a status published,
-//! a trigger — and its bytes: `[u32 length][u32 CRC-32 of the payload][payload]`, little
+//! a trigger, an input that is not a frame, the pipeline's state — and its bytes: `[u32 length][u32 CRC-32 of the payload][payload]`, little
 //! endian, the payload `kind u8, t_ns i64, body`. A reader stops at the first record
 //! whose length or CRC is wrong: a file cut by a power loss reads up to its last whole
 //! record and never accepts a torn one.
@@ -7,8 +7,13 @@
 use crate::can::frame::{Frame, FrameKind};
 use crate::status::StabilityStatus;
 
-/// The longest payload: a status (kind, time, 240 bytes).
-pub const MAX_PAYLOAD: usize = 1 + 8 + core::mem::size_of::<StabilityStatus>();
+/// The longest pipeline state (its CBOR; the default sensor set's is ~9 kB).
+pub const MAX_STATE_BYTES: usize = 48 * 1024;
+/// The longest payload: a state (kind, time, format, CBOR).
+pub const MAX_PAYLOAD: usize = 1 + 8 + 2 + MAX_STATE_BYTES;
+/// The format of a state record's CBOR ([`crate::pipeline::PipelineState`]'s fields):
+/// a replay refuses another.
+pub const STATE_FORMAT: u16 = 1;
 /// Length and CRC before each payload.
 pub const FRAMING: usize = 8;
 /// An operator's note is cut to this many bytes.
@@ -19,6 +24,52 @@ pub mod kind {
     pub const FRAME: u8 = 1;
     pub const STATUS: u8 = 2;
     pub const TRIGGER: u8 = 3;
+    pub const INPUT: u8 = 4;
+    pub const STATE: u8 = 5;
+}
+
+/// What the pipeline was told that is not a frame (so a replay tells it the same).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Input {
+    /// The bus went down (true) or came back.
+    BusDown(bool),
+    /// The operator switched to implement `n` (0 the bare tractor).
+    Implement(u8),
+    /// The operator cancelled the overturn alarm.
+    CancelAlarm,
+    /// A replayed log started again.
+    Restart,
+}
+
+impl Input {
+    fn code(self) -> (u8, u8) {
+        match self {
+            Input::BusDown(d) => (1, u8::from(d)),
+            Input::Implement(n) => (2, n),
+            Input::CancelAlarm => (3, 0),
+            Input::Restart => (4, 0),
+        }
+    }
+
+    fn from_code(c: u8, arg: u8) -> Option<Input> {
+        Some(match (c, arg) {
+            (1, 0 | 1) => Input::BusDown(arg == 1),
+            (2, n) => Input::Implement(n),
+            (3, 0) => Input::CancelAlarm,
+            (4, 0) => Input::Restart,
+            _ => return None,
+        })
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Input::BusDown(true) => "bus_down",
+            Input::BusDown(false) => "bus_up",
+            Input::Implement(_) => "implement",
+            Input::CancelAlarm => "cancel_alarm",
+            Input::Restart => "restart",
+        }
+    }
 }
 
 /// What opened or extended an event.
@@ -95,6 +146,17 @@ pub enum Record {
         status: StabilityStatus,
     },
     Trigger(Trigger),
+    Input {
+        t_ns: i64,
+        input: Input,
+    },
+    /// The pipeline's state after the status of `t_ns` ([`STATE_FORMAT`] CBOR of
+    /// [`crate::pipeline::PipelineState`], at most [`MAX_STATE_BYTES`]): where a replay
+    /// can start. Made by the recorder's thread, never on the frame path.
+    State {
+        t_ns: i64,
+        cbor: alloc::vec::Vec<u8>,
+    },
 }
 
 impl Record {
@@ -103,6 +165,7 @@ impl Record {
             Record::Frame(f) => f.t_ns,
             Record::Status { t_ns, .. } => *t_ns,
             Record::Trigger(t) => t.t_ns,
+            Record::Input { t_ns, .. } | Record::State { t_ns, .. } => *t_ns,
         }
     }
 
@@ -147,6 +210,20 @@ impl Record {
                 p[10] = text.len() as u8;
                 p[11..11 + text.len()].copy_from_slice(text);
                 11 + text.len()
+            }
+            Record::Input { t_ns, input } => {
+                p[0] = kind::INPUT;
+                p[1..9].copy_from_slice(&t_ns.to_le_bytes());
+                (p[9], p[10]) = input.code();
+                11
+            }
+            Record::State { t_ns, cbor } => {
+                p[0] = kind::STATE;
+                p[1..9].copy_from_slice(&t_ns.to_le_bytes());
+                p[9..11].copy_from_slice(&STATE_FORMAT.to_le_bytes());
+                let n = cbor.len().min(MAX_STATE_BYTES);
+                p[11..11 + n].copy_from_slice(&cbor[..n]);
+                11 + n
             }
         };
         let crc = crc32fast::hash(&out[FRAMING..FRAMING + n]);
@@ -205,6 +282,20 @@ impl Record {
                 let text = core::str::from_utf8(body.get(2..2 + n)?).ok()?;
                 Record::Trigger(Trigger::new(kind, t_ns, text))
             }
+            kind::INPUT if body.len() == 2 => Record::Input {
+                t_ns,
+                input: Input::from_code(body[0], body[1])?,
+            },
+            kind::STATE if body.len() >= 2 => {
+                let format = u16::from_le_bytes([body[0], body[1]]);
+                if format != STATE_FORMAT {
+                    return None;
+                }
+                Record::State {
+                    t_ns,
+                    cbor: body[2..].to_vec(),
+                }
+            }
             _ => return None,
         })
     }
@@ -229,7 +320,7 @@ pub fn next_record(bytes: &[u8]) -> Option<(Record, usize)> {
 mod tests {
     use super::*;
 
-    fn records() -> [Record; 3] {
+    fn records() -> [Record; 5] {
         let f = Frame::data(0x0CF0_29E2, true, &[1, 2, 3, 4, 5, 6, 7, 8], 123).unwrap();
         let mut s = StabilityStatus::from_assessment(
             &crate::monitor::Monitor::blind_assessment(),
@@ -252,12 +343,20 @@ mod tests {
                 77,
                 "ditch at the headland é",
             )),
+            Record::Input {
+                t_ns: 80,
+                input: Input::Implement(3),
+            },
+            Record::State {
+                t_ns: 81,
+                cbor: alloc::vec![0xA0, 1, 2],
+            },
         ]
     }
 
     #[test]
     fn records_read_back_and_a_torn_or_flipped_one_is_refused() {
-        let mut buf = [0u8; FRAMING + MAX_PAYLOAD];
+        let mut buf = alloc::vec![0u8; FRAMING + MAX_PAYLOAD];
         let mut file = alloc::vec::Vec::new();
         for r in records() {
             let n = r.encode(&mut buf);
@@ -271,9 +370,9 @@ mod tests {
         }
         assert_eq!(at, file.len());
         // NaN != NaN: compare the status through its bytes.
-        assert_eq!(back.len(), 3);
+        assert_eq!(back.len(), 5);
         assert_eq!(back[0], records()[0]);
-        assert_eq!(back[2], records()[2]);
+        assert_eq!(back[2..], records()[2..]);
         let Record::Status { status, .. } = &back[1] else {
             panic!()
         };
@@ -286,7 +385,7 @@ mod tests {
                 at += n;
                 n_read += 1;
             }
-            assert!(at <= cut && n_read <= 3);
+            assert!(at <= cut && n_read <= 5);
         }
         // A flipped bit anywhere in a record: that record and what follows are refused.
         for i in 0..file.len() {

@@ -17,7 +17,7 @@ pub struct Ring {
     records: usize,
     /// Records that gave way to newer ones.
     pub evicted: u64,
-    scratch: [u8; FRAMING + MAX_PAYLOAD],
+    scratch: Vec<u8>,
 }
 
 impl Ring {
@@ -36,7 +36,7 @@ impl Ring {
             used: 0,
             records: 0,
             evicted: 0,
-            scratch: [0; FRAMING + MAX_PAYLOAD],
+            scratch: vec![0; FRAMING + MAX_PAYLOAD],
         }
     }
 
@@ -88,12 +88,12 @@ impl Ring {
     }
 
     /// Every record held, oldest first, as framed bytes (each handed to `f` in turn, in
-    /// a buffer of its own).
+    /// a buffer of its own: allocated here, so called when an event opens, not per frame).
     pub fn for_each_framed(&self, mut f: impl FnMut(&[u8])) {
         let cap = self.buf.len();
         let mut at = self.head;
         let mut left = self.used;
-        let mut one = [0u8; FRAMING + MAX_PAYLOAD];
+        let mut one = vec![0u8; FRAMING + MAX_PAYLOAD];
         while left > 0 {
             let n = self.framed_len_at(at);
             for (i, b) in one[..n].iter_mut().enumerate() {
