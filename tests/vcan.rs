@@ -1138,11 +1138,7 @@ mod daemon_on_vcan {
         let o = crate::common::rig::rollwatch(&cfg, &["events", "replay", "1"])
             .output()
             .unwrap();
-        let t = format!(
-            "{}{}",
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        );
+        let t = crate::common::rig::output_text(&o);
         println!("{t}");
         assert!(
             o.status.success() && t.contains("identical to the bit"),

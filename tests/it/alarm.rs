@@ -191,11 +191,7 @@ fn the_countdown_is_cancelled_by_root_and_not_by_another_user() {
     let o = rig::rollwatch(&cfg, &["events", "replay", "1"])
         .output()
         .unwrap();
-    let t = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let t = rig::output_text(&o);
     assert!(
         o.status.success() && t.contains("identical to the bit"),
         "{t}"

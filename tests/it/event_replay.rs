@@ -334,29 +334,24 @@ fn events_replay_on_the_command_line() {
     ]);
     assert!(o.status.success(), "{}", text(&o));
     let dir = events.to_str().unwrap();
-    let o = run(&[
-        "events",
-        "--dir",
-        dir,
-        "--config",
-        cfg.to_str().unwrap(),
-        "replay",
-        "1",
-    ]);
+    let replay_with = |config: &Path| {
+        run(&[
+            "events",
+            "--dir",
+            dir,
+            "--config",
+            config.to_str().unwrap(),
+            "replay",
+            "1",
+        ])
+    };
+    let o = replay_with(&cfg);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("identical to the bit"), "{}", text(&o));
     println!("{}", text(&o));
     // Another configuration: the sprayer tractor.
     let other = root().join("config/examples/mounted-sprayer-tractor.toml");
-    let o = run(&[
-        "events",
-        "--dir",
-        dir,
-        "--config",
-        other.to_str().unwrap(),
-        "replay",
-        "1",
-    ]);
+    let o = replay_with(&other);
     assert_eq!(o.status.code(), Some(78), "{}", text(&o));
     assert!(
         text(&o).contains("recorded with configuration"),
@@ -381,15 +376,7 @@ fn events_replay_on_the_command_line() {
     let crc = crc32fast::hash(&bytes[at + 8..at + n]);
     bytes[at + 4..at + 8].copy_from_slice(&crc.to_le_bytes());
     std::fs::write(path, &bytes).unwrap();
-    let o = run(&[
-        "events",
-        "--dir",
-        dir,
-        "--config",
-        cfg.to_str().unwrap(),
-        "replay",
-        "1",
-    ]);
+    let o = replay_with(&cfg);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     assert!(text(&o).contains("not reproduced: record"), "{}", text(&o));
     println!("{}", text(&o));

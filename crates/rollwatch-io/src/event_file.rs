@@ -16,7 +16,9 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use rollwatch_core::recorder::events::{EventTracker, Step};
-use rollwatch_core::recorder::record::{FRAMING, MAX_PAYLOAD, Record, Trigger, next_record};
+use rollwatch_core::recorder::record::{
+    FRAMING, MAX_PAYLOAD, Record, Trigger, framed_t_ns, next_record,
+};
 use rollwatch_core::recorder::ring::Ring;
 
 pub const MAGIC: &[u8; 9] = b"RWEVENT1\n";
@@ -356,24 +358,27 @@ impl EventRecorder {
             return;
         }
         self.counters.events_written += 1;
-        let mut pre: Vec<u8> = Vec::new();
         let mut records = 0u64;
         // From the first record at or after `from` on, every record (a replay needs an
-        // unbroken run, even where a clock stepped back).
+        // unbroken run, even where a clock stepped back), straight into the file's
+        // buffer: no copy of the ring's megabytes is made.
         let mut started = false;
-        self.ring.for_each_framed(|b| {
-            started = started || next_record(b).is_some_and(|(r, _)| r.t_ns() >= from);
-            if started {
-                pre.extend_from_slice(b);
-                records += 1;
-            }
-        });
-        if let Some(ev) = self.open.as_mut() {
-            if let Err(e) = ev.out.write_all(&pre) {
-                let why = format!("{}: {e}", ev.path.display());
-                self.failed(why);
-                return;
-            }
+        let mut error = None;
+        let (ring, open) = (&self.ring, &mut self.open);
+        if let Some(ev) = open.as_mut() {
+            ring.for_each_framed(|b| {
+                started = started || framed_t_ns(b).is_some_and(|t| t >= from);
+                if started && error.is_none() {
+                    match ev.out.write_all(b) {
+                        Ok(()) => records += 1,
+                        Err(e) => error = Some(format!("{}: {e}", ev.path.display())),
+                    }
+                }
+            });
+        }
+        if let Some(why) = error {
+            self.failed(why);
+            return;
         }
         self.counters.records_written += records;
         self.write(&Record::Trigger(t.clone()));

@@ -301,6 +301,12 @@ impl Record {
     }
 }
 
+/// The time of a framed record, without decoding it (its payload's bytes 1–8).
+pub fn framed_t_ns(framed: &[u8]) -> Option<i64> {
+    let t = framed.get(FRAMING + 1..FRAMING + 9)?;
+    Some(i64::from_le_bytes(t.try_into().ok()?))
+}
+
 /// The next record of `bytes`: (record, bytes it took), `None` at the end or at the
 /// first torn or corrupt one.
 pub fn next_record(bytes: &[u8]) -> Option<(Record, usize)> {

@@ -4,7 +4,7 @@
 use alloc::vec;
 use alloc::vec::Vec;
 
-use super::record::{FRAMING, MAX_PAYLOAD, Record, next_record};
+use super::record::{FRAMING, MAX_PAYLOAD, Record};
 
 /// A byte ring of framed records.
 pub struct Ring {
@@ -105,15 +105,17 @@ impl Ring {
         }
     }
 
-    /// The time of the oldest record held.
+    /// The time of the oldest record held (read in place: no copy, no allocation).
     pub fn oldest_t_ns(&self) -> Option<i64> {
-        let mut t = None;
-        self.for_each_framed(|b| {
-            if t.is_none() {
-                t = next_record(b).map(|(r, _)| r.t_ns());
-            }
-        });
-        t
+        if self.records == 0 {
+            return None;
+        }
+        let cap = self.buf.len();
+        let mut t = [0u8; 8];
+        for (i, b) in t.iter_mut().enumerate() {
+            *b = self.buf[(self.head + FRAMING + 1 + i) % cap];
+        }
+        Some(i64::from_le_bytes(t))
     }
 
     pub fn clear(&mut self) {
@@ -125,27 +127,31 @@ impl Ring {
 
 #[cfg(test)]
 mod tests {
+    use super::super::record::next_record;
     use super::*;
     use crate::can::frame::Frame;
 
     #[test]
     fn the_ring_keeps_the_newest_records_whole_across_its_end() {
+        // The smallest ring: room for the largest record (a state), 49 kB.
         let mut r = Ring::new(1000);
         let cap = r.capacity();
-        for k in 0..500i64 {
+        assert_eq!(cap, FRAMING + MAX_PAYLOAD);
+        let n = 5000i64;
+        for k in 0..n {
             let f = Frame::data(0x18FF_0000 | k as u32, true, &[k as u8; 8], k).unwrap();
             r.push(&Record::Frame(f));
         }
-        // 31 bytes a frame: the newest 32 fit in 1000.
+        // 31 bytes a frame: the newest cap / 31 fit.
         assert_eq!(r.len(), cap / 31);
-        assert_eq!(r.evicted, 500 - r.len() as u64);
+        assert_eq!(r.evicted, n as u64 - r.len() as u64);
         let mut ts = alloc::vec::Vec::new();
         r.for_each_framed(|b| {
             let (rec, n) = next_record(b).expect("whole");
             assert_eq!(n, b.len());
             ts.push(rec.t_ns());
         });
-        let want: alloc::vec::Vec<i64> = (500 - r.len() as i64..500).collect();
+        let want: alloc::vec::Vec<i64> = (n - r.len() as i64..n).collect();
         assert_eq!(ts, want);
         assert_eq!(r.oldest_t_ns(), Some(want[0]));
         r.clear();
