@@ -1181,8 +1181,9 @@ mod replay_on_vcan {
         println!("{err}");
     }
 
-    /// A scenario through rollwatchd on `iface`, replayed in real time.
-    fn scenario_levels(name: &str, iface: &str) -> Vec<(f64, u8)> {
+    /// A scenario through rollwatchd on `iface`, replayed in real time: the levels, and
+    /// how late the player sent its worst frame (ms; its own report).
+    fn scenario_levels(name: &str, iface: &str) -> (Vec<(f64, u8)>, f64) {
         let (cfg, prefix) = super::daemon_on_vcan_config(name);
         let node = crate::common::iox::node(&prefix);
         let daemon = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
@@ -1195,6 +1196,7 @@ mod replay_on_vcan {
         let log = format!("{}/replay/{name}.log", env!("CARGO_MANIFEST_DIR"));
         let mut player = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
             .args(["replay", &log, "--onto", iface])
+            .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
         let t0 = Instant::now();
@@ -1211,10 +1213,37 @@ mod replay_on_vcan {
             }
             std::thread::sleep(Duration::from_millis(1));
         }
-        let _ = player.wait();
+        let report = player.wait_with_output().unwrap();
+        let report = String::from_utf8_lossy(&report.stderr).to_string();
+        eprint!("{name}: {report}");
+        // "timing error: mean M µs, max X µs"
+        let late_ms = report
+            .split("max ")
+            .nth(1)
+            .and_then(|r| r.split(' ').next())
+            .and_then(|x| x.parse::<f64>().ok())
+            .map_or(f64::INFINITY, |us| us / 1000.0);
         unsafe { libc::kill(daemon.id() as i32, libc::SIGTERM) };
         let _ = daemon.wait_with_output();
-        out
+        (out, late_ms)
+    }
+
+    /// A player later than this did not emulate the bus the scenario describes (a burst
+    /// of late speed frames is a hard brake to any reader): that run is made again alone.
+    const PLAYER_LATE_MS: f64 = 50.0;
+
+    /// [`scenario_levels`] on an interface of its own.
+    fn scenario_on_own_bus(name: &'static str, i: usize) -> (Vec<(f64, u8)>, f64) {
+        let iface = format!("rwsc{i}");
+        let _ = Command::new("ip")
+            .args(["link", "del", &iface])
+            .stderr(std::process::Stdio::null())
+            .status();
+        super::ip(&format!("link add {iface} type vcan"));
+        super::ip(&format!("link set {iface} up"));
+        let st = scenario_levels(name, &iface);
+        super::ip(&format!("link del {iface}"));
+        st
     }
 
     #[derive(serde::Deserialize, Default)]
@@ -1255,23 +1284,34 @@ mod replay_on_vcan {
                 .copied()
                 .enumerate()
                 .map(|(k, name)| {
-                    let i = group * 3 + k;
-                    let iface = format!("rwsc{i}");
-                    let _ = Command::new("ip")
-                        .args(["link", "del", &iface])
-                        .stderr(std::process::Stdio::null())
-                        .status();
-                    super::ip(&format!("link add {iface} type vcan"));
-                    super::ip(&format!("link set {iface} up"));
-                    std::thread::spawn(move || {
-                        let st = scenario_levels(name, &iface);
-                        super::ip(&format!("link del {iface}"));
-                        st
-                    })
+                    std::thread::spawn(move || scenario_on_own_bus(name, group * 3 + k))
                 })
                 .collect();
             results.extend(runs.into_iter().map(|h| h.join().unwrap()));
         }
+        // A run whose player fell behind the log (the emulated VM's senders starved: up
+        // to 133 ms once, with three at a time, 2026-12-18) tested the emulator, not the
+        // daemon: made again alone, at most twice; still late is a failure that says so.
+        let results: Vec<Vec<(f64, u8)>> = names
+            .iter()
+            .zip(results)
+            .enumerate()
+            .map(|(i, (&name, (st, late_ms)))| {
+                let (mut st, mut late_ms) = (st, late_ms);
+                for attempt in 0..2 {
+                    if late_ms <= PLAYER_LATE_MS {
+                        break;
+                    }
+                    println!("{name}: the player was {late_ms:.1} ms late: again, alone ({})", attempt + 1);
+                    (st, late_ms) = scenario_on_own_bus(name, 10 + i);
+                }
+                assert!(
+                    late_ms <= PLAYER_LATE_MS,
+                    "{name}: the player could not keep to the log's timing (max {late_ms:.1} ms late) in three runs"
+                );
+                st
+            })
+            .collect();
         for (name, st) in names.into_iter().zip(results) {
             let path = format!("{}/replay/{name}.expect.toml", env!("CARGO_MANIFEST_DIR"));
             let e: Expect = toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();

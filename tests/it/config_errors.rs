@@ -397,3 +397,41 @@ fn the_tyre_stiffness_tolerance_is_25_percent_by_default_and_a_bad_one_is_locate
     assert_eq!(e.line, line_of(&text, "tyre_stiffness_tolerance_pct = 300"));
     assert!(e.to_string().contains("must be 0..=200"), "{e}");
 }
+
+/// `[recorder]` numbers out of range: each one an error at its line, all at once.
+#[test]
+fn recorder_settings_out_of_range_are_each_named_at_their_line() {
+    let text = format!(
+        "{DEFAULT}\n[recorder]\npre_s = 0.5\npost_s = 601.0\nmax_bytes = 10\nmax_events = 0\n"
+    );
+    let e = error(&text);
+    let got: Vec<(String, usize, String)> = e
+        .all()
+        .map(|e| (e.key.clone(), e.line, e.to_string()))
+        .collect();
+    for (key, needle, says) in [
+        ("recorder.pre_s", "pre_s = 0.5", "0.5: must be 1..=600 s"),
+        (
+            "recorder.post_s",
+            "post_s = 601.0",
+            "601: must be 0..=600 s",
+        ),
+        (
+            "recorder.max_bytes",
+            "max_bytes = 10",
+            "10: must be 1000000..=1000000000000 bytes",
+        ),
+        (
+            "recorder.max_events",
+            "max_events = 0",
+            "0: must be 1..=1000000 events",
+        ),
+    ] {
+        let line = line_of(&text, needle);
+        assert!(
+            got.iter()
+                .any(|(k, l, m)| k == key && *l == line && m.contains(says)),
+            "{key} at line {line} saying {says:?}: {got:?}"
+        );
+    }
+}

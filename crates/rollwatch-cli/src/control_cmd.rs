@@ -73,17 +73,11 @@ pub fn list(cfg: &VehicleConfig) -> Result<(), ClientError> {
 
 /// Asks rollwatchd, on its control socket, to switch to `name`.
 pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
-    let Some(path) = &cfg.daemon.control_socket else {
-        return Err((
-            exit::UNAVAILABLE,
-            "implement switching is disabled: [daemon] control_socket is empty".into(),
-        ));
-    };
-    let answer = control_socket::request(path, &format!("set {name}"), Duration::from_secs(3))
-        .map_err(|e| match e {
-            SocketError::NotRunning(m) => (exit::UNAVAILABLE, m),
-            SocketError::Io(m) => (1, m),
-        })?;
+    let answer = request_line(
+        cfg,
+        &format!("set {name}"),
+        "implement switching is disabled",
+    )?;
     let (word, rest) = answer.split_once(' ').unwrap_or((answer.as_str(), ""));
     match word {
         "ok" => {
@@ -106,21 +100,26 @@ pub fn set(cfg: &VehicleConfig, name: &str) -> Result<(), (u8, String)> {
     }
 }
 
+/// One line to the control socket and its answer; `disabled` says what cannot be done
+/// when the configuration has no socket. A daemon not running is exit 69.
+fn request_line(cfg: &VehicleConfig, line: &str, disabled: &str) -> Result<String, (u8, String)> {
+    let Some(path) = &cfg.daemon.control_socket else {
+        return Err((
+            exit::UNAVAILABLE,
+            format!("{disabled}: [daemon] control_socket is empty"),
+        ));
+    };
+    control_socket::request(path, line, Duration::from_secs(3)).map_err(|e| match e {
+        SocketError::NotRunning(m) => (exit::UNAVAILABLE, m),
+        SocketError::Io(m) => (1, m),
+    })
+}
+
 /// One request on rollwatchd's control socket whose answer is `ok …`, `denied …` or
 /// `refused …`: `done` printed on ok; denied exit 77, refused 75, no daemon 69. `what`
 /// names the request in the error when the socket is disabled.
 fn ask(cfg: &VehicleConfig, line: &str, what: &str, done: &str) -> Result<(), (u8, String)> {
-    let Some(path) = &cfg.daemon.control_socket else {
-        return Err((
-            exit::UNAVAILABLE,
-            format!("cannot {what}: [daemon] control_socket is empty"),
-        ));
-    };
-    let answer =
-        control_socket::request(path, line, Duration::from_secs(3)).map_err(|e| match e {
-            SocketError::NotRunning(m) => (exit::UNAVAILABLE, m),
-            SocketError::Io(m) => (1, m),
-        })?;
+    let answer = request_line(cfg, line, &format!("cannot {what}"))?;
     let (word, rest) = answer.split_once(' ').unwrap_or((answer.as_str(), ""));
     match word {
         "ok" => {

@@ -125,39 +125,51 @@ pub(super) fn settings(
             rec.enabled = e;
         }
         rec.dir = r.dir.as_ref().map(PathBuf::from);
-        let mut seconds = |v: &Option<Spanned<f64>>, key: &str, lo: f64, hi: f64, out: &mut f64| {
-            if let Some(v) = v {
-                let x = *v.get_ref();
-                if !(lo..=hi).contains(&x) {
-                    errs.push(locate.at(v.span(), key, format!("{x}: must be {lo}..={hi} s")));
-                }
-                *out = x.clamp(lo, hi);
-            }
-        };
-        seconds(&r.pre_s, "recorder.pre_s", 1.0, 600.0, &mut rec.pre_s);
-        seconds(&r.post_s, "recorder.post_s", 0.0, 600.0, &mut rec.post_s);
-        if let Some(v) = &r.max_bytes {
-            let x = *v.get_ref();
-            if !(1_000_000..=1_000_000_000_000).contains(&x) {
-                errs.push(locate.at(
-                    v.span(),
-                    "recorder.max_bytes",
-                    format!("{x}: must be 1 MB..1 TB (bytes)"),
-                ));
-            }
-            rec.max_bytes = x.clamp(1_000_000, 1_000_000_000_000) as u64;
+        let mut check = |v, key, lo, hi, unit| in_range(v, key, lo, hi, unit, locate, errs);
+        if let Some(x) = check(&r.pre_s, "recorder.pre_s", 1.0, 600.0, "s") {
+            rec.pre_s = x;
         }
-        if let Some(v) = &r.max_events {
-            let x = *v.get_ref();
-            if !(1..=1_000_000).contains(&x) {
-                errs.push(locate.at(
-                    v.span(),
-                    "recorder.max_events",
-                    format!("{x}: must be 1..=1000000"),
-                ));
-            }
-            rec.max_events = x.clamp(1, 1_000_000) as usize;
+        if let Some(x) = check(&r.post_s, "recorder.post_s", 0.0, 600.0, "s") {
+            rec.post_s = x;
+        }
+        let mut check = |v, key, lo, hi, unit| in_range(v, key, lo, hi, unit, locate, errs);
+        if let Some(x) = check(
+            &r.max_bytes,
+            "recorder.max_bytes",
+            1_000_000,
+            1_000_000_000_000,
+            "bytes",
+        ) {
+            rec.max_bytes = x as u64;
+        }
+        if let Some(x) = check(&r.max_events, "recorder.max_events", 1, 1_000_000, "events") {
+            rec.max_events = x as usize;
         }
     }
     daemon
+}
+
+/// A number of the configuration within `lo..=hi` (`unit` for the error): out of range is
+/// an error located at it, and the value is clamped so the others are still checked.
+fn in_range<T: PartialOrd + Copy + std::fmt::Display>(
+    v: &Option<Spanned<T>>,
+    key: &str,
+    lo: T,
+    hi: T,
+    unit: &str,
+    locate: &Locator<'_>,
+    errs: &mut Vec<ConfigError>,
+) -> Option<T> {
+    let v = v.as_ref()?;
+    let x = *v.get_ref();
+    if !(lo..=hi).contains(&x) {
+        errs.push(locate.at(v.span(), key, format!("{x}: must be {lo}..={hi} {unit}")));
+    }
+    Some(if x < lo {
+        lo
+    } else if x > hi {
+        hi
+    } else {
+        x
+    })
 }
