@@ -153,6 +153,15 @@ pub fn rollwatchd(cfg: &Path, args: &[&str]) -> Command {
     c
 }
 
+/// `rollwatchd --config CFG --source log:LOG --speed 0 --exit-at-end EXTRA…`: the log as
+/// fast as it goes, the daemon exiting at its end.
+pub fn rollwatchd_through_log(cfg: &Path, log: &Path, extra: &[&str]) -> Command {
+    let source = format!("log:{}", log.display());
+    let mut args = vec!["--source", source.as_str(), "--speed", "0", "--exit-at-end"];
+    args.extend_from_slice(extra);
+    rollwatchd(cfg, &args)
+}
+
 /// `rollwatch ARGS --config CFG`.
 pub fn rollwatch(cfg: &Path, args: &[&str]) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_rollwatch"));

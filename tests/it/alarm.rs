@@ -43,18 +43,9 @@ fn the_alarm_command_gets_the_event_after_the_countdown_and_its_exit_is_logged()
     );
     let log =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("replay/overturn-side-slope.log");
-    let child = rig::rollwatchd(
-        &cfg,
-        &[
-            "--source",
-            &format!("log:{}", log.display()),
-            "--speed",
-            "0",
-            "--exit-at-end",
-        ],
-    )
-    .spawn()
-    .unwrap();
+    let child = rig::rollwatchd_through_log(&cfg, &log, &[])
+        .spawn()
+        .unwrap();
     let out = rig::wait_at_most(child, Duration::from_secs(60));
     common::iox::remove_shm(&prefix);
     let err = String::from_utf8_lossy(&out.stderr);

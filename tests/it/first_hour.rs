@@ -434,20 +434,9 @@ fn the_same_situation_gets_the_same_exit_status_and_plain_words() {
     assert!(!text(&o).contains("DoesNotExist"), "{}", text(&o));
     // The daemon's start line names its source plainly.
     let log = rig::steady_log(&d, "s.log", 5.0, 0.0, 1.0);
-    let o = rig::rollwatchd(
-        &cfg,
-        &[
-            "--source",
-            &format!("log:{}", log.display()),
-            "--speed",
-            "0",
-            "--exit-at-end",
-            "--log-level",
-            "info",
-        ],
-    )
-    .output()
-    .unwrap();
+    let o = rig::rollwatchd_through_log(&cfg, &log, &["--log-level", "info"])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains(&format!(

@@ -178,18 +178,9 @@ fn survives_a_log_full_of_bad_lines_warned_with_a_count() {
     }
     let path = d.join("bad.log");
     std::fs::write(&path, log).unwrap();
-    let out = rig::rollwatchd(
-        &cfg,
-        &[
-            "--source",
-            &format!("log:{}", path.display()),
-            "--speed",
-            "0",
-            "--exit-at-end",
-        ],
-    )
-    .output()
-    .unwrap();
+    let out = rig::rollwatchd_through_log(&cfg, &path, &[])
+        .output()
+        .unwrap();
     common::iox::remove_shm(&prefix);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
@@ -204,20 +195,9 @@ fn record_run(
     log: &std::path::Path,
     record: &std::path::Path,
 ) -> std::process::Output {
-    let child = rig::rollwatchd(
-        cfg,
-        &[
-            "--source",
-            &format!("log:{}", log.display()),
-            "--speed",
-            "0",
-            "--exit-at-end",
-            "--record",
-            &record.display().to_string(),
-        ],
-    )
-    .spawn()
-    .unwrap();
+    let child = rig::rollwatchd_through_log(cfg, log, &["--record", &record.display().to_string()])
+        .spawn()
+        .unwrap();
     rig::wait_at_most(child, std::time::Duration::from_secs(30))
 }
 
@@ -430,18 +410,7 @@ fn survives_an_iceoryx2_root_path_made_by_another_user_refused_and_named() {
     let cfg = config_with_root(&d, &prefix, &root);
     let log = rig::steady_log(&d, "steady.log", 10.0, 90.0, 2.0);
     let run = |cfg: &std::path::Path| {
-        let child = rig::rollwatchd(
-            cfg,
-            &[
-                "--source",
-                &format!("log:{}", log.display()),
-                "--speed",
-                "0",
-                "--exit-at-end",
-            ],
-        )
-        .spawn()
-        .unwrap();
+        let child = rig::rollwatchd_through_log(cfg, &log, &[]).spawn().unwrap();
         rig::wait_at_most(child, std::time::Duration::from_secs(20))
     };
     let o = run(&cfg);
