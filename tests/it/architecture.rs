@@ -8,13 +8,14 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 /// The crates' source folders, relative to the workspace root.
-const CRATE_SOURCES: [&str; 6] = [
+const CRATE_SOURCES: [&str; 7] = [
     "crates/rollwatch-core/src",
     "crates/rollwatch-io/src",
     "crates/rollwatch-ipc/src",
     "crates/rollwatchd/src",
     "crates/rollwatch-display/src",
     "crates/rollwatch-cli/src",
+    "crates/rollwatch-fleet/src",
 ];
 
 /// A library's top-level modules (`SRC/X.rs` or `SRC/X/`), without the binaries.
@@ -272,7 +273,7 @@ fn the_core_depends_on_no_adapter_crate() {
 /// The workspace's crates and the ones of them each may use: the layers of
 /// ARCHITECTURE.md, bottom up. A crate reaching sideways or up (the io crate into the
 /// daemon, the display into the tool) fails here.
-const LAYERS: [(&str, &[&str]); 7] = [
+const LAYERS: [(&str, &[&str]); 8] = [
     ("rollwatch-core", &[]),
     ("rollwatch-io", &["rollwatch-core"]),
     ("rollwatch-ipc", &["rollwatch-core"]),
@@ -285,6 +286,10 @@ const LAYERS: [(&str, &[&str]); 7] = [
         &["rollwatch-core", "rollwatch-io", "rollwatch-ipc"],
     ),
     (
+        "rollwatch-fleet",
+        &["rollwatch-core", "rollwatch-io", "rollwatch-ipc"],
+    ),
+    (
         "rollwatch-cli",
         &[
             "rollwatch-core",
@@ -292,6 +297,7 @@ const LAYERS: [(&str, &[&str]); 7] = [
             "rollwatch-ipc",
             "rollwatchd",
             "rollwatch-display",
+            "rollwatch-fleet",
         ],
     ),
     (
@@ -303,6 +309,7 @@ const LAYERS: [(&str, &[&str]); 7] = [
             "rollwatchd",
             "rollwatch-display",
             "rollwatch-cli",
+            "rollwatch-fleet",
         ],
     ),
 ];
@@ -310,8 +317,9 @@ const LAYERS: [(&str, &[&str]); 7] = [
 /// What third-party crates each layer must not pull in, however deep: a client of the
 /// services needs the core and iceoryx2, not the daemon's or the terminal's crates (toml
 /// it has: iceoryx2 reads its own configuration files); the files-and-sockets crate has
-/// no iceoryx2, terminal, command line or plots; the daemon no terminal or plots.
-const FORBIDDEN: [(&str, &[&str]); 3] = [
+/// no iceoryx2, terminal, command line or plots; the daemon no terminal or plots; and only
+/// rollwatch-fleet (and the tool and binaries above it) the network stack of Zenoh.
+const FORBIDDEN: [(&str, &[&str]); 4] = [
     (
         "rollwatch-ipc",
         &[
@@ -321,6 +329,7 @@ const FORBIDDEN: [(&str, &[&str]); 3] = [
             "crossterm",
             "plotters",
             "tracing-subscriber",
+            "zenoh",
         ],
     ),
     (
@@ -335,13 +344,42 @@ const FORBIDDEN: [(&str, &[&str]); 3] = [
             "toml_edit",
             "indicatif",
             "sd-notify",
+            "zenoh",
         ],
     ),
     (
         "rollwatchd",
-        &["ratatui", "crossterm", "plotters", "indicatif", "toml_edit"],
+        &[
+            "ratatui",
+            "crossterm",
+            "plotters",
+            "indicatif",
+            "toml_edit",
+            "zenoh",
+            "tokio",
+        ],
     ),
+    ("rollwatch-display", &["zenoh", "tokio"]),
 ];
+
+/// The binaries as built: rollwatchd and the display link no Zenoh (the root package
+/// depends on rollwatch-fleet for the tool's `fleet`, so the lock alone does not show
+/// what each binary links), and the fleet binary does.
+#[test]
+fn only_the_fleet_programs_link_zenoh() {
+    let links = |exe: &str| {
+        let bytes = std::fs::read(exe).unwrap();
+        let needle = b"zenoh_transport";
+        bytes.windows(needle.len()).any(|w| w == needle)
+    };
+    assert!(!links(env!("CARGO_BIN_EXE_rollwatchd")), "rollwatchd links zenoh");
+    assert!(
+        !links(env!("CARGO_BIN_EXE_rollwatch-display")),
+        "rollwatch-display links zenoh"
+    );
+    assert!(links(env!("CARGO_BIN_EXE_rollwatch-fleet")));
+    assert!(links(env!("CARGO_BIN_EXE_rollwatch")));
+}
 
 #[test]
 fn each_crate_uses_only_the_crates_below_it() {

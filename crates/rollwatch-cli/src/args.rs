@@ -115,6 +115,9 @@ pub(crate) enum Command {
         #[arg(long, default_value_t = 1000, value_parser = rollwatch_ipc::guard::parse_stale_ms)]
         stale_ms: u64,
     },
+    /// The farm office: every tractor of a fleet over Zenoh (docs/fleet.md) — one row per
+    /// tractor, incidents below, an overturn as a full-width alarm until acknowledged.
+    Fleet(FleetArgs),
     /// List or switch rollwatchd's active implement.
     Implement {
         #[command(subcommand)]
@@ -392,4 +395,38 @@ pub(crate) enum Format {
     Table,
     Csv,
     Json,
+}
+
+/// `rollwatch fleet`'s options.
+#[derive(clap::Args)]
+pub(crate) struct FleetArgs {
+    /// The fleet, `rollwatch/<fleet>/…` (default: the configuration's [fleet] fleet).
+    #[arg(long)]
+    pub(crate) fleet: Option<String>,
+    /// The router (or a peer) to connect to, e.g. tls/office.example:7447
+    /// (repeatable; default: the configuration's [fleet] endpoints).
+    #[arg(long)]
+    pub(crate) connect: Vec<String>,
+    /// The CA that signed the router's certificate (for tls/ endpoints).
+    #[arg(long)]
+    pub(crate) tls_root_ca: Option<PathBuf>,
+    /// The office's own certificate and key (mutual TLS; the router's access rules
+    /// know the office by its name).
+    #[arg(long, requires = "tls_key")]
+    pub(crate) tls_cert: Option<PathBuf>,
+    #[arg(long, requires = "tls_cert")]
+    pub(crate) tls_key: Option<PathBuf>,
+    /// Configuration whose [fleet] table gives the defaults.
+    #[arg(long)]
+    pub(crate) config: Option<PathBuf>,
+    /// JSON lines (statuses, incidents, alarms, online/offline) instead of the screen.
+    #[arg(long)]
+    pub(crate) json: bool,
+    /// Run this shell command for each alarm (an overturn; a tractor gone offline in
+    /// DANGER), the alarm as JSON on its standard input.
+    #[arg(long)]
+    pub(crate) on_alarm: Option<String>,
+    /// Stop after this many seconds.
+    #[arg(long = "for")]
+    pub(crate) for_s: Option<f64>,
 }

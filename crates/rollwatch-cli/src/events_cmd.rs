@@ -20,13 +20,7 @@ fn events_dir(dir: Option<&Path>, config: Option<&Path>) -> Result<PathBuf, Fail
         return Ok(d.to_path_buf());
     }
     let cfg = crate::load_config(config)?;
-    Ok(cfg
-        .daemon
-        .recorder
-        .dir
-        .clone()
-        .or_else(|| cfg.daemon.state_dir.clone().map(|d| d.join("events")))
-        .or_else(|| std::env::var_os("STATE_DIRECTORY").map(|d| PathBuf::from(d).join("events")))
+    Ok(event_file::events_dir(&cfg.daemon)
         .unwrap_or_else(|| PathBuf::from("/var/lib/rollwatch/events")))
 }
 

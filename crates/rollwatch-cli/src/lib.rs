@@ -16,6 +16,7 @@ mod demo;
 mod envelope_cmd;
 mod events_cmd;
 mod failure;
+mod fleet_cmd;
 mod replay_cmd;
 mod simulate_cmd;
 mod suspension_cmd;
@@ -127,6 +128,7 @@ pub fn main() -> ExitCode {
             };
             watch::run(&cfg, opts).map_err(Failure::from)
         }),
+        Command::Fleet(args) => fleet_cmd::run(args),
         Command::Calibrate {
             method,
             config,

@@ -4,7 +4,6 @@
 use std::collections::HashMap;
 use std::io::{IsTerminal, Write};
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use rollwatch_io::can::candump::{BadRun, LogReader, Record};
@@ -15,12 +14,6 @@ use crate::Failure;
 use rollwatch_core::vehicle::VehicleConfig;
 use rollwatch_io::exit;
 use rollwatch_io::timeline::{TimelineFormat, TimelineWriter};
-
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_sigint(_: libc::c_int) {
-    STOP.store(true, Ordering::Relaxed);
-}
 
 /// The log (`-`: standard input) and its length when known. A `BufReader` of its own
 /// type, so that reading a line is inlined; only refills go through the `dyn Read`.
@@ -344,11 +337,7 @@ pub fn onto(
     looping: bool,
     maps: &[String],
 ) -> Result<(), Failure> {
-    // SAFETY: the handler only stores to an atomic.
-    unsafe {
-        libc::signal(libc::SIGINT, on_sigint as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_sigint as *const () as libc::sighandler_t);
-    }
+    rollwatch_io::stop_signal::install_signal_handlers();
     let mut map: HashMap<String, String> = HashMap::new();
     for m in maps {
         let (from, to) = m
@@ -368,7 +357,7 @@ pub fn onto(
         let mut bad_run = BadRun::default();
         let mut shown = 0;
         while let Some(rec) = reader.next_record() {
-            if STOP.load(Ordering::Relaxed) {
+            if rollwatch_io::stop_signal::stop_requested() {
                 break 'outer;
             }
             let lf = match rec.map_err(|e| format!("{}: {e}", log.display()))? {
@@ -432,7 +421,7 @@ pub fn onto(
         // listening on the bus sees a dropout, not the end's speed and heading jumping
         // to the start's (a brake and a turn that never happened).
         let pause_end = Instant::now() + LOOP_PAUSE;
-        while Instant::now() < pause_end && !STOP.load(Ordering::Relaxed) {
+        while Instant::now() < pause_end && !rollwatch_io::stop_signal::stop_requested() {
             std::thread::sleep(Duration::from_millis(20));
         }
     }
@@ -441,7 +430,7 @@ pub fn onto(
         err,
         "rollwatch: {sent} frames sent in {:.3} s{}; timing error: mean {:.1} µs, max {:.1} µs",
         started.elapsed().as_secs_f64(),
-        if STOP.load(Ordering::Relaxed) {
+        if rollwatch_io::stop_signal::stop_requested() {
             " (stopped)"
         } else {
             ""

@@ -48,6 +48,8 @@ pub struct DaemonSettings {
     pub accept_local_frames: bool,
     pub alarm: AlarmSettings,
     pub recorder: EventRecorderSettings,
+    /// `[fleet]`: read by rollwatch-fleet, never by the daemon.
+    pub fleet: FleetSettings,
 }
 
 /// `[recorder]`: the event recorder (docs/recorder.md).
@@ -71,6 +73,50 @@ impl Default for EventRecorderSettings {
             post_s: 30.0,
             max_bytes: 200_000_000,
             max_events: 1000,
+        }
+    }
+}
+
+/// How a fleet bridge joins Zenoh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FleetMode {
+    /// Through a router (the office's, over LTE or the farm's network).
+    Client,
+    /// Peer to peer with the others it is given (a farm's Wi-Fi).
+    Peer,
+}
+
+/// `[fleet]`: the tractor on the farm's Zenoh network (docs/fleet.md).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FleetSettings {
+    /// Whether the table is present: rollwatch-fleet refuses to run without it.
+    pub configured: bool,
+    /// The first part of every key, `rollwatch/<fleet>/<tractor>/…`.
+    pub fleet: String,
+    pub tractor: String,
+    pub mode: FleetMode,
+    /// Zenoh endpoints to connect to, e.g. `tls/office.example:7447`.
+    pub endpoints: Vec<String>,
+    /// Statuses a second (and at once on every change of level).
+    pub status_hz: f64,
+    /// TLS: the CA that signed the router's certificate, and this tractor's own.
+    pub tls_root_ca: Option<PathBuf>,
+    pub tls_cert: Option<PathBuf>,
+    pub tls_key: Option<PathBuf>,
+}
+
+impl Default for FleetSettings {
+    fn default() -> Self {
+        FleetSettings {
+            configured: false,
+            fleet: String::new(),
+            tractor: String::new(),
+            mode: FleetMode::Client,
+            endpoints: Vec::new(),
+            status_hz: 2.0,
+            tls_root_ca: None,
+            tls_cert: None,
+            tls_key: None,
         }
     }
 }
@@ -126,6 +172,7 @@ impl Default for DaemonSettings {
             log_level: None,
             alarm: AlarmSettings::default(),
             recorder: EventRecorderSettings::default(),
+            fleet: FleetSettings::default(),
         }
     }
 }

@@ -12,42 +12,12 @@ use crate::error::DisplayError;
 use crate::view::{DisplayConfig, DisplayState};
 use rollwatch_core::envelope::Envelope;
 use rollwatch_io::clock::monotonic_ns as now_ns;
-use rollwatch_ipc::services::StatusService;
+use rollwatch_ipc::reader::Connection;
 
 /// Terminal options.
 pub struct TerminalOptions {
     pub stale_ms: u64,
     pub alarm_command: Option<String>,
-}
-
-type StatusSub =
-    iceoryx2::port::subscriber::Subscriber<ipc::Service, rollwatch_ipc::services::StatusSample, ()>;
-type EnvSub = iceoryx2::port::subscriber::Subscriber<ipc::Service, [u8], ()>;
-type Listen = iceoryx2::port::listener::Listener<ipc::Service>;
-
-/// Opens (or re-opens, after a daemon restart) the services; `None` while absent. Also
-/// how many publishers the status service admits (rollwatchd creates it for one).
-fn connect(
-    node: &Node<ipc::Service>,
-    cfg: &rollwatch_core::vehicle::VehicleConfig,
-) -> Option<(StatusSub, Listen, Option<EnvSub>, StatusService)> {
-    let st: ServiceName = cfg.daemon.status_service.as_str().try_into().ok()?;
-    let en: ServiceName = cfg.daemon.envelope_service.as_str().try_into().ok()?;
-    let s = node
-        .service_builder(&st)
-        .publish_subscribe::<rollwatch_ipc::services::StatusSample>()
-        .open()
-        .ok()?;
-    let e = node.service_builder(&st).event().open().ok()?;
-    let sub = s.subscriber_builder().create().ok()?;
-    let listener = e.listener_builder().create().ok()?;
-    let env = node
-        .service_builder(&en)
-        .publish_subscribe::<[u8]>()
-        .open()
-        .ok()
-        .and_then(|s| s.subscriber_builder().create().ok());
-    Some((sub, listener, env, s))
 }
 
 /// Runs the full-screen display until q / Ctrl-C (or `stop` says so).
@@ -92,14 +62,20 @@ pub fn run(
             }
             if conn.is_none() && last_try.elapsed() >= Duration::from_millis(500) {
                 last_try = Instant::now();
-                conn = connect(&node, cfg);
+                conn = rollwatch_ipc::reader::connect(&node, &cfg.daemon);
                 if let Some(c) = &conn {
-                    state.connected(c.3.static_config().max_publishers());
+                    state.connected(c.service.static_config().max_publishers());
                 }
             }
             let mut sound = false;
             let mut lost = false;
-            if let Some((sub, listener, env, service)) = &conn {
+            if let Some(Connection {
+                status: sub,
+                listener,
+                envelope: env,
+                service,
+            }) = &conn
+            {
                 let _ = listener.timed_wait(|_| {}, Duration::from_millis(50));
                 loop {
                     match sub.receive() {

@@ -480,6 +480,18 @@ fn header_json(
     .to_string()
 }
 
+/// Where the daemon writes its event files: `[recorder] dir`, else `events` in the state
+/// directory (`[daemon] state_dir`, else systemd's $STATE_DIRECTORY); `None`: nowhere.
+pub fn events_dir(settings: &rollwatch_core::daemon_settings::DaemonSettings) -> Option<PathBuf> {
+    settings.recorder.dir.clone().or_else(|| {
+        settings
+            .state_dir
+            .clone()
+            .or_else(|| std::env::var_os("STATE_DIRECTORY").map(PathBuf::from))
+            .map(|d| d.join("events"))
+    })
+}
+
 /// One event file as listed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Listed {

@@ -15,4 +15,5 @@ pub mod exit;
 pub mod replay;
 pub mod simulate;
 pub mod source;
+pub mod stop_signal;
 pub mod timeline;

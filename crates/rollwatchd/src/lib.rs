@@ -11,7 +11,8 @@ mod event_writer;
 pub mod realtime;
 mod recorder;
 pub mod run_loop;
-pub mod signals;
+/// The process's stop flag (rollwatch-io's, shared with the other programs' loops).
+pub use rollwatch_io::stop_signal as signals;
 pub mod state_file;
 mod switcher;
 pub mod switching;

@@ -537,14 +537,7 @@ fn start_event_writer(
     if !r.enabled {
         return None;
     }
-    let dir = r.dir.clone().or_else(|| {
-        settings
-            .state_dir
-            .clone()
-            .or_else(|| std::env::var_os("STATE_DIRECTORY").map(PathBuf::from))
-            .map(|d| d.join("events"))
-    });
-    let Some(dir) = dir else {
+    let Some(dir) = rollwatch_io::event_file::events_dir(settings) else {
         tracing::warn!(
             "no event recorder: no directory for its files ([recorder] dir, [daemon] state_dir or systemd's StateDirectory=)"
         );

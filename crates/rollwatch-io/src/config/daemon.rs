@@ -151,7 +151,7 @@ pub(super) fn settings(
 
 /// A number of the configuration within `lo..=hi` (`unit` for the error): out of range is
 /// an error located at it, and the value is clamped so the others are still checked.
-fn in_range<T: PartialOrd + Copy + std::fmt::Display>(
+pub(super) fn in_range<T: PartialOrd + Copy + std::fmt::Display>(
     v: &Option<Spanned<T>>,
     key: &str,
     lo: T,

@@ -253,7 +253,7 @@ impl RawConfig {
                 pct
             }
         };
-        let daemon = super::daemon::settings(
+        let mut daemon = super::daemon::settings(
             self.daemon.as_ref(),
             self.realtime.as_ref(),
             self.alarm.as_ref(),
@@ -261,6 +261,7 @@ impl RawConfig {
             locate,
             &mut errs,
         );
+        daemon.fleet = super::fleet::settings(self.fleet.as_ref(), locate, &mut errs);
         let layouts = kept(&mut errs, validate_layouts(&self.can_layout, locate));
         let sensors = layouts
             .as_ref()

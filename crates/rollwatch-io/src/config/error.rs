@@ -88,7 +88,7 @@ impl std::error::Error for ConfigError {}
 
 /// `tractor.mass_kg` → `[tractor] mass_kg`; top-level keys stay as they are.
 pub(super) fn display_key(key: &str) -> String {
-    const TABLES: [&str; 9] = [
+    const TABLES: [&str; 10] = [
         "tractor",
         "tyres",
         "suspension",
@@ -98,6 +98,7 @@ pub(super) fn display_key(key: &str) -> String {
         "can_layout",
         "daemon",
         "estimator",
+        "fleet",
     ];
     match key.split_once('.') {
         Some((table, rest)) => format!("[{table}] {rest}"),

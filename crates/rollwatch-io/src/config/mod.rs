@@ -19,11 +19,13 @@ mod check;
 mod daemon;
 mod document;
 mod error;
+mod fleet;
 mod raw;
 mod sensors;
 mod vehicle;
 
 pub use error::ConfigError;
+pub use fleet::check_key_name;
 pub use vehicle::check_vehicle;
 
 pub use rollwatch_core::daemon_settings::{DEFAULT_ADMIN_GROUP, DEFAULT_CONTROL_SOCKET};

@@ -30,6 +30,21 @@ pub(super) struct RawConfig {
     pub(super) estimator: Option<RawEstimator>,
     pub(super) alarm: Option<Spanned<RawAlarm>>,
     pub(super) recorder: Option<Spanned<RawRecorder>>,
+    pub(super) fleet: Option<Spanned<RawFleet>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFleet {
+    pub(super) fleet: Spanned<String>,
+    pub(super) tractor: Spanned<String>,
+    pub(super) mode: Option<Spanned<String>>,
+    #[serde(default)]
+    pub(super) endpoints: Vec<Spanned<String>>,
+    pub(super) status_hz: Option<Spanned<f64>>,
+    pub(super) tls_root_ca: Option<String>,
+    pub(super) tls_cert: Option<String>,
+    pub(super) tls_key: Option<String>,
 }
 
 #[derive(Deserialize)]

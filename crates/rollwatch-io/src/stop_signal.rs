@@ -1,6 +1,7 @@
-//! SIGTERM and SIGINT: a flag the loop looks at, set by our own handlers (iceoryx2's
-//! are disabled) or by `request_stop` when the daemon runs inside another program (the
-//! demo).
+//! SIGTERM and SIGINT: one flag per process that its loop looks at, set by our own
+//! handlers (iceoryx2's are disabled) or by `request_stop` when a loop runs inside
+//! another program (the daemon in the demo). rollwatchd, `rollwatch replay --onto`,
+//! the fleet bridge and the office share it.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -11,7 +12,7 @@ extern "C" fn on_signal(_: libc::c_int) {
     STOP.store(true, Ordering::Relaxed);
 }
 
-/// Installs our own SIGTERM/SIGINT handlers (iceoryx2's are disabled).
+/// Installs our own SIGTERM/SIGINT handlers.
 pub fn install_signal_handlers() {
     // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
     unsafe {
@@ -20,7 +21,7 @@ pub fn install_signal_handlers() {
     }
 }
 
-/// Asks a daemon running in this process to stop (as SIGTERM would).
+/// Asks the loop running in this process to stop (as SIGTERM would).
 pub fn request_stop() {
     STOP.store(true, Ordering::Relaxed);
 }
