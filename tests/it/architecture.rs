@@ -372,7 +372,10 @@ fn only_the_fleet_programs_link_zenoh() {
         let needle = b"zenoh_transport";
         bytes.windows(needle.len()).any(|w| w == needle)
     };
-    assert!(!links(env!("CARGO_BIN_EXE_rollwatchd")), "rollwatchd links zenoh");
+    assert!(
+        !links(env!("CARGO_BIN_EXE_rollwatchd")),
+        "rollwatchd links zenoh"
+    );
     assert!(
         !links(env!("CARGO_BIN_EXE_rollwatch-display")),
         "rollwatch-display links zenoh"

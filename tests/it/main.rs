@@ -28,6 +28,7 @@ mod estimator_drives;
 mod estimator_settling;
 mod event_replay;
 mod first_hour;
+mod fleet;
 mod fuzz_inputs;
 mod heartbeats;
 mod implement_state;

@@ -160,7 +160,10 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
     let names: Vec<String> = cfg.implements.iter().map(|i| i.name.clone()).collect();
     let mut bridge = Bridge::new(new_boot(), f.status_hz, &names);
     let events_dir: Option<PathBuf> = rollwatch_io::event_file::events_dir(&cfg.daemon);
-    let link_cfg = link::connecting(f.mode, &f.endpoints, &TlsFiles::of(f));
+    let tls = TlsFiles::of(f);
+    let link_cfg = link::connecting(f.mode, &f.endpoints, &tls);
+    tls.check().map_err(|e| BridgeError::Config(e.0))?;
+    link::check(&link_cfg).map_err(|e| BridgeError::Config(e.0))?;
     let opened = link::open_in_background(link_cfg, Duration::from_secs(1), stop.clone());
     let mut link: Option<Link> = None;
     let mut conn = None;

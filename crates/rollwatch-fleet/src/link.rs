@@ -31,6 +31,24 @@ impl TlsFiles {
     }
 }
 
+impl TlsFiles {
+    /// Each file named can be read (said at start, not at every try to connect).
+    pub fn check(&self) -> Result<(), LinkError> {
+        for (what, p) in [
+            ("TLS root CA", &self.root_ca),
+            ("TLS certificate", &self.cert),
+            ("TLS key", &self.key),
+        ] {
+            if let Some(p) = p
+                && let Err(e) = std::fs::File::open(p)
+            {
+                return Err(LinkError(format!("{what} {}: {e}", p.display())));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// A link that is down is seen within this (Zenoh's lease; keep-alives at a quarter).
 pub const LEASE_MS: u64 = 3000;
 
@@ -102,11 +120,15 @@ impl std::fmt::Display for LinkError {
     }
 }
 
+/// Whether Zenoh takes `config` (a wrong TLS setting is said before any try).
+pub fn check(config: &Value) -> Result<zenoh::Config, LinkError> {
+    zenoh::Config::from_json5(&config.to_string())
+        .map_err(|e| LinkError(format!("Zenoh configuration: {e}")))
+}
+
 /// Opens a session with `config` (one try).
 pub fn open(config: &Value) -> Result<zenoh::Session, LinkError> {
-    let cfg = zenoh::Config::from_json5(&config.to_string())
-        .map_err(|e| LinkError(format!("Zenoh configuration: {e}")))?;
-    zenoh::open(cfg)
+    zenoh::open(check(config)?)
         .wait()
         .map_err(|e| LinkError(format!("Zenoh session: {e}")))
 }

@@ -43,7 +43,37 @@ struct Inputs {
 /// Runs the office until the user quits, `for_s` passes, or SIGINT/SIGTERM.
 pub fn run(opts: &OfficeOptions) -> Result<(), LinkError> {
     let cfg = link::connecting(opts.mode, &opts.endpoints, &opts.tls);
-    let session = link::open(&cfg)?;
+    // A configuration Zenoh refuses is said at once; a router not up yet (the office
+    // started first, the link is down) is waited for.
+    opts.tls.check()?;
+    link::check(&cfg)?;
+    rollwatch_io::stop_signal::install_signal_handlers();
+    let started = Instant::now();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let opened = link::open_in_background(cfg, Duration::from_millis(500), stop.clone());
+    let mut said = false;
+    let session = loop {
+        match opened.recv_timeout(Duration::from_millis(100)) {
+            Ok(s) => break s,
+            Err(_)
+                if rollwatch_io::stop_signal::stop_requested()
+                    || opts
+                        .for_s
+                        .is_some_and(|s| started.elapsed().as_secs_f64() >= s) =>
+            {
+                stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                return Ok(());
+            }
+            Err(_) if !said && started.elapsed() >= Duration::from_secs(1) => {
+                eprintln!(
+                    "waiting for the fleet's router ({}) …",
+                    opts.endpoints.join(", ")
+                );
+                said = true;
+            }
+            Err(_) => {}
+        }
+    };
     let e = |what: &str, err: zenoh::Error| LinkError(format!("{what}: {err}"));
     let inputs = Inputs {
         status: session
@@ -61,7 +91,6 @@ pub fn run(opts: &OfficeOptions) -> Result<(), LinkError> {
             .wait()
             .map_err(|x| e("liveliness subscriber", x))?,
     };
-    rollwatch_io::stop_signal::install_signal_handlers();
     let result = if opts.json {
         run_json(opts, &session, &inputs)
     } else {

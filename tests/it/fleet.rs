@@ -1,0 +1,380 @@
+//! The fleet over a real Zenoh router on 127.0.0.1 (`rollwatch-fleet --router`): daemons
+//! on logs with their bridges, the office (`rollwatch fleet --json`) reading them; a
+//! tractor killed, the router stopped and started again, an overturn. Processes are
+//! stopped by their PID (and killed if a test fails first).
+
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::time::{Duration, Instant};
+
+use crate::common::iox::{Daemon, remove_shm};
+use crate::common::rig;
+
+/// A port free on 127.0.0.1 now.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// `rollwatch-fleet --router` listening on `port`.
+fn router(port: u16) -> Daemon {
+    let child = Command::new(env!("CARGO_BIN_EXE_rollwatch-fleet"))
+        .args(["--router", "--listen", &endpoint(port)])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    Daemon::new(child)
+}
+
+/// One tractor: its configuration (own prefix, state directory, `[fleet]`), its daemon
+/// on `log` (real time at `speed`, looping unless `once`) and its bridge.
+struct Tractor {
+    cfg: PathBuf,
+    prefix: String,
+    daemon: Option<Daemon>,
+    bridge: Option<Daemon>,
+    log: PathBuf,
+    speed: String,
+}
+
+impl Tractor {
+    fn new(d: &Path, name: &str, port: u16, log: &str, speed: f64, extra: &str) -> Tractor {
+        let dir = d.join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        let prefix = rig::prefix(&format!("fl{name}"));
+        let cfg = rig::Config::new(&dir, &prefix)
+            .heartbeat_ms(50)
+            .daemon_extra(&format!(
+                "{extra}\n[fleet]\nfleet = \"farm\"\ntractor = \"{name}\"\nendpoints = [\"{}\"]\n",
+                endpoint(port)
+            ))
+            .write();
+        let mut t = Tractor {
+            cfg,
+            prefix,
+            daemon: None,
+            bridge: None,
+            log: Path::new(env!("CARGO_MANIFEST_DIR")).join(log),
+            speed: speed.to_string(),
+        };
+        t.start_daemon();
+        t.start_bridge();
+        t
+    }
+
+    fn start_daemon(&mut self) {
+        let source = format!("log:{}", self.log.display());
+        let child = rig::rollwatchd(
+            &self.cfg,
+            &["--source", &source, "--speed", &self.speed, "--loop"],
+        )
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+        self.daemon = Some(Daemon::new(child));
+    }
+
+    fn start_bridge(&mut self) {
+        let child = Command::new(env!("CARGO_BIN_EXE_rollwatch-fleet"))
+            .arg("--config")
+            .arg(&self.cfg)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        self.bridge = Some(Daemon::new(child));
+    }
+
+    /// SIGKILL to the daemon and the bridge: the tractor switched off.
+    fn kill(&mut self) {
+        for p in [self.daemon.take(), self.bridge.take()]
+            .into_iter()
+            .flatten()
+        {
+            drop(p);
+        }
+    }
+}
+
+impl Drop for Tractor {
+    fn drop(&mut self) {
+        self.kill();
+        remove_shm(&self.prefix);
+    }
+}
+
+/// `rollwatch fleet --json` on `port`, its lines (with when each came) on a channel.
+fn office(port: u16, extra: &[&str]) -> (Daemon, Receiver<(Instant, serde_json::Value)>) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+        .args([
+            "fleet",
+            "--fleet",
+            "farm",
+            "--connect",
+            &endpoint(port),
+            "--json",
+        ])
+        .args(extra)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(out).lines() {
+            let Ok(line) = line else { break };
+            let v: serde_json::Value = serde_json::from_str(&line)
+                .unwrap_or_else(|e| panic!("office line not JSON ({e}): {line}"));
+            if tx.send((Instant::now(), v)).is_err() {
+                break;
+            }
+        }
+    });
+    (Daemon::new(child), rx)
+}
+
+/// Lines until `done` says so (true), or `limit` passes (false); every line kept.
+fn read_until(
+    rx: &Receiver<(Instant, serde_json::Value)>,
+    seen: &mut Vec<(Instant, serde_json::Value)>,
+    limit: Duration,
+    done: impl Fn(&[(Instant, serde_json::Value)]) -> bool,
+) -> bool {
+    let end = Instant::now() + limit;
+    loop {
+        if done(seen) {
+            return true;
+        }
+        let left = end.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left.min(Duration::from_millis(200))) {
+            Ok(l) => seen.push(l),
+            Err(RecvTimeoutError::Timeout) if Instant::now() < end => {}
+            Err(_) => return done(seen),
+        }
+    }
+}
+
+fn is(v: &serde_json::Value, kind: &str, tractor: &str) -> bool {
+    v["type"] == kind && v["tractor"] == tractor
+}
+
+/// A believed status of `tractor` (a level from the monitor, not FAULT or SETTLING).
+fn believed(v: &serde_json::Value, tractor: &str) -> bool {
+    is(v, "status", tractor)
+        && ["OK", "CAUTION", "WARNING", "DANGER"].contains(&v["level"].as_str().unwrap_or(""))
+}
+
+/// The journal sequences of `tractor`'s incidents, in the order they came.
+fn sequences(seen: &[(Instant, serde_json::Value)], tractor: &str) -> Vec<u64> {
+    seen.iter()
+        .filter(|(_, v)| is(v, "incident", tractor))
+        .map(|(_, v)| v["seq"].as_u64().unwrap())
+        .collect()
+}
+
+#[test]
+fn the_office_sees_three_tractors_and_one_switched_off_goes_offline_within_5_s() {
+    let d = rig::test_dir("fleet-three");
+    let port = free_port();
+    let _router = router(port);
+    let mut tractors: Vec<Tractor> = [
+        ("north", "replay/contour-15.log"),
+        ("south", "replay/downhill-25.log"),
+        ("east", "replay/level-field-work.log"),
+    ]
+    .iter()
+    .map(|(n, log)| Tractor::new(&d, n, port, log, 1.0, ""))
+    .collect();
+    let (_office, rx) = office(port, &[]);
+    let mut seen = Vec::new();
+    let all = read_until(&rx, &mut seen, Duration::from_secs(30), |s| {
+        ["north", "south", "east"].iter().all(|t| {
+            s.iter().any(|(_, v)| believed(v, t))
+                && s.iter().any(|(_, v)| is(v, "online", t))
+                && s.iter()
+                    .any(|(_, v)| is(v, "incident", t) && v["what"]["to"] == "OK")
+        })
+    });
+    assert!(all, "not every tractor seen with its level: {seen:#?}");
+    for t in ["north", "south", "east"] {
+        assert!(
+            seen.iter().any(|(_, v)| is(v, "online", t)),
+            "{t} never online"
+        );
+        let seqs = sequences(&seen, t);
+        assert!(!seqs.is_empty(), "{t}: no journal entry");
+        assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "{t}: {seqs:?}");
+    }
+    // The contour at 15° on the paper's tractor reads 15° with its margin.
+    let north = seen
+        .iter()
+        .rev()
+        .find(|(_, v)| believed(v, "north"))
+        .unwrap();
+    let beta = north.1["beta_deg"].as_f64().unwrap();
+    assert!((beta - 15.0).abs() < 1.0, "{}", north.1);
+    assert!(north.1["margin_deg"].as_f64().unwrap() > 0.0);
+    // East switched off: offline within 5 s; the others stay online.
+    let killed_at = Instant::now();
+    tractors[2].kill();
+    let gone = read_until(&rx, &mut seen, Duration::from_secs(10), |s| {
+        s.iter()
+            .any(|(t, v)| *t >= killed_at && is(v, "offline", "east"))
+    });
+    assert!(gone, "east never offline");
+    let (t, _) = seen
+        .iter()
+        .find(|(t, v)| *t >= killed_at && is(v, "offline", "east"))
+        .unwrap();
+    let after = t.duration_since(killed_at);
+    eprintln!("east offline {} ms after it was killed", after.as_millis());
+    assert!(after < Duration::from_secs(5), "offline after {after:?}");
+    assert!(
+        !seen
+            .iter()
+            .any(|(t, v)| *t >= killed_at && v["type"] == "offline" && v["tractor"] != "east"),
+        "another tractor went offline"
+    );
+}
+
+#[test]
+fn the_router_restarted_everything_reconnects_and_no_level_change_is_lost() {
+    let d = rig::test_dir("fleet-restart");
+    let port = free_port();
+    let router_a = router(port);
+    let mut t = Tractor::new(&d, "west", port, "replay/contour-15.log", 1.0, "");
+    let (_office, rx) = office(port, &[]);
+    let mut seen = Vec::new();
+    assert!(
+        read_until(&rx, &mut seen, Duration::from_secs(30), |s| s
+            .iter()
+            .any(|(_, v)| believed(v, "west"))),
+        "{seen:#?}"
+    );
+    // The router stops; meanwhile the daemon stops and starts again: the bridge
+    // journals FAULT (no data) and then the levels of the new run, unseen by anyone.
+    router_a.stop();
+    let down_at = Instant::now();
+    drop(t.daemon.take());
+    std::thread::sleep(Duration::from_secs(3));
+    t.start_daemon();
+    std::thread::sleep(Duration::from_secs(5));
+    let _router_b = router(port);
+    let up_at = Instant::now();
+    let resumed = read_until(&rx, &mut seen, Duration::from_secs(20), |s| {
+        let incidents_after: Vec<&serde_json::Value> = s
+            .iter()
+            .filter(|(t, v)| *t >= up_at && is(v, "incident", "west"))
+            .map(|(_, v)| v)
+            .collect();
+        s.iter().any(|(t, v)| *t >= up_at && believed(v, "west"))
+            && incidents_after.iter().any(|v| v["what"]["to"] == "FAULT")
+            && incidents_after.iter().any(|v| {
+                ["OK", "CAUTION", "WARNING"].contains(&v["what"]["to"].as_str().unwrap_or(""))
+            })
+    });
+    assert!(resumed, "{seen:#?}");
+    let first_status = seen
+        .iter()
+        .find(|(t, v)| *t >= up_at && is(v, "status", "west"))
+        .unwrap()
+        .0;
+    let back = first_status.duration_since(up_at);
+    eprintln!(
+        "router down {:.1} s; statuses again {} ms after it started",
+        up_at.duration_since(down_at).as_secs_f64(),
+        back.as_millis()
+    );
+    assert!(
+        back < Duration::from_secs(5),
+        "statuses resumed after {back:?}"
+    );
+    // Every journal entry once, in order, from the first.
+    let seqs = sequences(&seen, "west");
+    assert_eq!(
+        seqs,
+        (1..=seqs.len() as u64).collect::<Vec<_>>(),
+        "{seen:#?}"
+    );
+    // The FAULT while the router was down names why.
+    let fault = seen
+        .iter()
+        .find(|(t, v)| *t >= up_at && is(v, "incident", "west") && v["what"]["to"] == "FAULT")
+        .unwrap();
+    let why = fault.1["what"]["distrust"].as_str().unwrap_or("");
+    assert!(why.contains("NO DATA FROM ROLLWATCHD"), "{}", fault.1);
+}
+
+#[test]
+fn an_overturn_reaches_the_office_with_its_place_and_runs_the_alarm_command() {
+    let d = rig::test_dir("fleet-overturn");
+    let port = free_port();
+    let _router = router(port);
+    let got = d.join("alarm.json");
+    let on_alarm = format!("cat >> {}", got.display());
+    let (_office, rx) = office(port, &["--on-alarm", &on_alarm]);
+    let _t = Tractor::new(
+        &d,
+        "hill",
+        port,
+        "replay/overturn-side-slope.log",
+        3.0,
+        "[alarm]\ncountdown_s = 2\n[recorder]\npost_s = 2\n",
+    );
+    let mut seen = Vec::new();
+    let raised = read_until(&rx, &mut seen, Duration::from_secs(45), |s| {
+        s.iter()
+            .any(|(_, v)| v["type"] == "alarm" && v["kind"] == "overturn")
+            && s.iter()
+                .any(|(_, v)| is(v, "incident", "hill") && v["what"]["kind"] == "event")
+    });
+    assert!(raised, "{seen:#?}");
+    let alarm = &seen.iter().find(|(_, v)| v["type"] == "alarm").unwrap().1;
+    let lat = alarm["latitude_deg"].as_f64().unwrap();
+    let lon = alarm["longitude_deg"].as_f64().unwrap();
+    // The scenario's origin, 44.35 N 11.35 E, some 45 m north of it.
+    assert!(
+        (lat - 44.35).abs() < 0.001 && (lon - 11.35).abs() < 0.001,
+        "{alarm}"
+    );
+    // DANGER came before the overturn, in the journal.
+    let words: Vec<String> = seen
+        .iter()
+        .filter(|(_, v)| is(v, "incident", "hill"))
+        .map(|(_, v)| v["words"].as_str().unwrap().to_string())
+        .collect();
+    let danger = words
+        .iter()
+        .position(|w| w.ends_with("-> DANGER") || w.contains("-> DANGER,"));
+    let overturn = words
+        .iter()
+        .position(|w| w.contains("overturn alarm counting"));
+    assert!(
+        danger.is_some() && overturn.is_some() && danger < overturn,
+        "{words:#?}"
+    );
+    // The alarm command got the alarm as JSON.
+    let end = Instant::now() + Duration::from_secs(5);
+    while std::fs::read_to_string(&got).map_or(true, |t| !t.ends_with('\n')) && Instant::now() < end
+    {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let text = std::fs::read_to_string(&got).unwrap();
+    let first: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    assert_eq!(first["kind"], "overturn", "{text}");
+    assert_eq!(first["tractor"], "hill", "{text}");
+}
