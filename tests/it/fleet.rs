@@ -117,15 +117,12 @@ impl Drop for Tractor {
 
 /// `rollwatch fleet --json` on `port`, its lines (with when each came) on a channel.
 fn office(port: u16, extra: &[&str]) -> (Daemon, Receiver<(Instant, serde_json::Value)>) {
+    office_with(&endpoint(port), extra)
+}
+
+fn office_with(endpoint: &str, extra: &[&str]) -> (Daemon, Receiver<(Instant, serde_json::Value)>) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
-        .args([
-            "fleet",
-            "--fleet",
-            "farm",
-            "--connect",
-            &endpoint(port),
-            "--json",
-        ])
+        .args(["fleet", "--fleet", "farm", "--connect", endpoint, "--json"])
         .args(extra)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -377,4 +374,282 @@ fn an_overturn_reaches_the_office_with_its_place_and_runs_the_alarm_command() {
     let first: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
     assert_eq!(first["kind"], "overturn", "{text}");
     assert_eq!(first["tractor"], "hill", "{text}");
+}
+
+/// python3 with the official Zenoh bindings and cbor2 (`.ci/run` installs them): the
+/// hostile sessions of the tests below are not rollwatch's own code.
+fn python_zenoh() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import zenoh, cbor2"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !ok {
+        assert!(
+            std::env::var("CI").is_err(),
+            "python3 with eclipse-zenoh==1.10.2 and cbor2 is required in CI"
+        );
+        eprintln!("SKIPPED: python3 -m pip install eclipse-zenoh==1.10.2 cbor2");
+    }
+    ok
+}
+
+/// A Python Zenoh session (client of `endpoint`, TLS files if given) that puts a fake
+/// DANGER status, journal entry and garbage on every key of tractor `victim` (and on
+/// keys that are no key of rollwatch: control, implement), queries every key with
+/// hostile parameters, then puts a status on `own` (its own name). Prints what it got.
+const HOSTILE: &str = r#"
+import json, sys, time, zenoh, cbor2
+endpoint, victim, own, ca, cert, key = sys.argv[1:7]
+tls = {"root_ca_certificate": ca or None, "enable_mtls": bool(cert),
+       "connect_certificate": cert or None, "connect_private_key": key or None}
+conf = zenoh.Config.from_json5(json.dumps({
+    "mode": "client", "connect": {"endpoints": [endpoint]},
+    "scouting": {"multicast": {"enabled": False}},
+    "transport": {"link": {"tls": tls}}}))
+try:
+    s = zenoh.open(conf)
+except Exception as e:
+    print("NOT CONNECTED", e); sys.exit(0)
+fake = {"v": 1, "boot": 1, "journal_seq": 0, "t_unix_ms": int(time.time() * 1000),
+        "level": "DANGER", "distrust": None, "margin_deg": -9.0, "beta_deg": 40.0,
+        "sigma_deg": 90.0, "slope_pct": 84.0, "speed_mps": 1.0, "implement": "FAKE",
+        "hitch_pct": None, "fill_pct": None, "latitude_deg": 1.0, "longitude_deg": 1.0,
+        "flags": ["OVERTURNED"], "alarm": "raised"}
+entry = {"v": 1, "boot": 1, "seq": 1, "t_unix_ms": 0,
+         "what": {"kind": "alarm", "state": "raised", "latitude_deg": 1.0, "longitude_deg": 1.0}}
+base = "rollwatch/farm/" + victim
+leaves = ["status", "journal", "alive", "envelope", "events", "events/1", "control",
+          "implement", "implement/set", "alarm/cancel", "limits", "**"]
+for i in range(20):
+    for leaf in leaves:
+        for body in (cbor2.dumps(fake), cbor2.dumps(entry), b"\xff\x00garbage", b"implement set sprayer"):
+            try:
+                s.put(base + "/" + leaf if leaf != "**" else base + "/x", body)
+            except Exception:
+                pass
+    time.sleep(0.05)
+answers = 0
+for leaf in ["journal?since=-1", "journal?since=abc", "journal?since=99999999999999999999999",
+             "journal?since=0", "events/../../etc/passwd", "events/999999", "events/-1",
+             "envelope", "events", "control", "**"]:
+    try:
+        for r in s.get(base + "/" + leaf, timeout=2.0):
+            answers += 1
+    except Exception:
+        pass
+s.put("rollwatch/farm/" + own + "/status", cbor2.dumps(dict(fake, implement="OWN")))
+time.sleep(0.5)
+print("CONNECTED answers", answers)
+s.close()
+"#;
+
+fn hostile(endpoint: &str, victim: &str, own: &str, tls: [&str; 3]) -> String {
+    let out = Command::new("python3")
+        .args(["-c", HOSTILE, endpoint, victim, own])
+        .args(tls)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    text
+}
+
+/// What `rollwatch watch --once --json` says of the daemon now.
+fn daemon_now(cfg: &Path) -> serde_json::Value {
+    let out = rig::rollwatch(cfg, &["watch", "--once", "--json"])
+        .output()
+        .unwrap();
+    serde_json::from_slice(&out.stdout).unwrap_or_default()
+}
+
+#[test]
+fn a_foreign_session_on_every_key_cannot_reach_the_daemon_or_stop_the_bridge() {
+    if !python_zenoh() {
+        return;
+    }
+    let d = rig::test_dir("fleet-foreign");
+    let port = free_port();
+    let _router = router(port);
+    let mut t = Tractor::new(&d, "north", port, "replay/contour-15.log", 1.0, "");
+    let (_office, rx) = office(port, &[]);
+    let mut seen = Vec::new();
+    assert!(read_until(&rx, &mut seen, Duration::from_secs(30), |s| s
+        .iter()
+        .any(|(_, v)| believed(v, "north"))));
+    let before = daemon_now(&t.cfg);
+    assert_eq!(before["level"], "OK", "{before}");
+    let said = hostile(&endpoint(port), "north", "intruder", ["", "", ""]);
+    assert!(said.contains("CONNECTED"), "{said}");
+    // The daemon: the same run, the same implement, still OK; the bridge still runs
+    // and still answers the office.
+    let after = daemon_now(&t.cfg);
+    assert_eq!(after["level"], "OK", "{after}");
+    assert_eq!(after["implement"], before["implement"], "{after}");
+    assert!(
+        after["sequence"].as_u64().unwrap() > before["sequence"].as_u64().unwrap(),
+        "{after}"
+    );
+    assert!(
+        t.bridge
+            .as_mut()
+            .unwrap()
+            .child()
+            .try_wait()
+            .unwrap()
+            .is_none(),
+        "the bridge died"
+    );
+    let mark = Instant::now();
+    assert!(read_until(&rx, &mut seen, Duration::from_secs(5), |s| s
+        .iter()
+        .any(|(t, v)| *t >= mark
+            && believed(v, "north")
+            && v["implement"] != "FAKE")));
+    // Without TLS and access rules the router lets anyone publish under any name, and
+    // the office cannot tell a fake from the tractor (it says so at start; the next
+    // test is the remedy). What must hold even then: garbage is not taken, and the
+    // office follows the real tractor again once the intruder is gone (above).
+    assert!(
+        !seen
+            .iter()
+            .any(|(_, v)| v["type"] == "status" && v["tractor"] == "north" && v["v"] != 1),
+        "garbage taken: {seen:#?}"
+    );
+}
+
+#[test]
+fn with_tls_and_the_access_rules_a_tractor_speaks_only_for_itself_and_the_office_only_reads() {
+    if !python_zenoh() {
+        return;
+    }
+    let d = rig::test_dir("fleet-acl");
+    let certs = d.join("certs");
+    let made = Command::new("bash")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/fleet/make-certs.sh"))
+        .arg(&certs)
+        .args(["localhost", "north", "south", "office"])
+        .output()
+        .unwrap();
+    assert!(made.status.success(), "{made:?}");
+    let c = |n: &str| certs.join(n).display().to_string();
+    let port = free_port();
+    let tls_ep = format!("tls/localhost:{port}");
+    let listen = format!("tls/127.0.0.1:{port}");
+    let out = Command::new(env!("CARGO_BIN_EXE_rollwatch-fleet"))
+        .args([
+            "--print-router-config",
+            "--fleet",
+            "farm",
+            "--tractor",
+            "north",
+        ])
+        .args([
+            "--tractor",
+            "south",
+            "--office",
+            "office",
+            "--listen",
+            &listen,
+        ])
+        .args([
+            "--tls-root-ca",
+            &c("ca.pem"),
+            "--tls-cert",
+            &c("localhost.pem"),
+        ])
+        .args(["--tls-key", &c("localhost.key")])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    std::fs::write(d.join("router.json5"), &out.stdout).unwrap();
+    let router = Command::new(env!("CARGO_BIN_EXE_rollwatch-fleet"))
+        .arg("--router")
+        .arg("--router-config")
+        .arg(d.join("router.json5"))
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let _router = Daemon::new(router);
+    let fleet_tls = format!(
+        "[fleet]\nfleet = \"farm\"\ntractor = \"north\"\nendpoints = [\"{tls_ep}\"]\ntls_root_ca = \"{}\"\ntls_cert = \"{}\"\ntls_key = \"{}\"\n",
+        c("ca.pem"),
+        c("north.pem"),
+        c("north.key")
+    );
+    // Tractor::new writes a plain [fleet]: this one is written here.
+    let dir = d.join("north");
+    std::fs::create_dir_all(&dir).unwrap();
+    let prefix = rig::prefix("flacl");
+    let cfg = rig::Config::new(&dir, &prefix)
+        .heartbeat_ms(50)
+        .daemon_extra(&fleet_tls)
+        .write();
+    let mut t = Tractor {
+        cfg,
+        prefix,
+        daemon: None,
+        bridge: None,
+        log: Path::new(env!("CARGO_MANIFEST_DIR")).join("replay/contour-15.log"),
+        speed: "1".into(),
+    };
+    t.start_daemon();
+    t.start_bridge();
+    let (_office, rx) = office_with(
+        &tls_ep,
+        &[
+            "--tls-root-ca",
+            &c("ca.pem"),
+            "--tls-cert",
+            &c("office.pem"),
+            "--tls-key",
+            &c("office.key"),
+        ],
+    );
+    let mut seen = Vec::new();
+    assert!(
+        read_until(&rx, &mut seen, Duration::from_secs(30), |s| {
+            s.iter().any(|(_, v)| believed(v, "north"))
+                && s.iter().any(|(_, v)| is(v, "incident", "north"))
+        }),
+        "the office does not hear north over TLS with the rules: {seen:#?}"
+    );
+    let tls = |n: &str| [c("ca.pem"), c(&format!("{n}.pem")), c(&format!("{n}.key"))];
+    // South's certificate speaks for south (the fake reaches the office: the session
+    // was there) and not for north.
+    let [a, b, k] = tls("south");
+    let said = hostile(&tls_ep, "north", "south", [&a, &b, &k]);
+    assert!(said.contains("CONNECTED"), "{said}");
+    // The office's certificate may read, never speak.
+    let [a, b, k] = tls("office");
+    let said = hostile(&tls_ep, "north", "office", [&a, &b, &k]);
+    assert!(said.contains("CONNECTED"), "{said}");
+    // No certificate: no session at all.
+    let said = hostile(&tls_ep, "north", "nobody", [&c("ca.pem"), "", ""]);
+    assert!(said.contains("NOT CONNECTED"), "{said}");
+    let mark = Instant::now();
+    read_until(&rx, &mut seen, Duration::from_secs(3), |_| false);
+    assert!(
+        seen.iter()
+            .any(|(_, v)| is(v, "status", "south") && v["implement"] == "OWN"),
+        "south's own status never arrived: the hostile session did not speak at all"
+    );
+    let fakes: Vec<&serde_json::Value> = seen
+        .iter()
+        .map(|(_, v)| v)
+        .filter(|v| v["tractor"] == "north" && (v["implement"] == "FAKE" || v["type"] == "alarm"))
+        .collect();
+    assert!(fakes.is_empty(), "fakes for north got through: {fakes:#?}");
+    assert!(
+        !seen.iter().any(|(_, v)| is(v, "status", "office")),
+        "the office's certificate published"
+    );
+    assert!(seen.iter().any(|(t, v)| *t >= mark && believed(v, "north")));
+    assert_eq!(daemon_now(&t.cfg)["level"], "OK");
 }

@@ -30,8 +30,29 @@ struct Args {
     #[arg(long, requires = "router")]
     router_config: Option<PathBuf>,
     /// With --router: listen here (e.g. tcp/127.0.0.1:7447), over the file's endpoints.
-    #[arg(long, requires = "router")]
+    #[arg(long)]
     listen: Vec<String>,
+    /// Print a router configuration (zenohd's format, for `zenohd -c` or
+    /// `--router --router-config`) for --fleet, its --tractor and --office names, on
+    /// --listen, with --tls-* and the access rules (docs/fleet.md), and exit.
+    #[arg(long, requires = "fleet")]
+    print_router_config: bool,
+    #[arg(long)]
+    fleet: Option<String>,
+    /// A tractor of the fleet (its certificate's common name); repeatable.
+    #[arg(long)]
+    tractor: Vec<String>,
+    /// An office (its certificate's common name); repeatable.
+    #[arg(long)]
+    office: Vec<String>,
+    /// The CA that signed every certificate of the fleet.
+    #[arg(long)]
+    tls_root_ca: Option<PathBuf>,
+    /// The router's certificate and key.
+    #[arg(long)]
+    tls_cert: Option<PathBuf>,
+    #[arg(long)]
+    tls_key: Option<PathBuf>,
     /// Log level (overrides RUST_LOG): error, warn, info, debug, trace.
     #[arg(long)]
     log_level: Option<String>,
@@ -56,6 +77,9 @@ pub fn main() -> ExitCode {
     let args = Args::parse();
     init_logging(args.log_level.as_deref());
     rollwatch_io::stop_signal::install_signal_handlers();
+    if args.print_router_config {
+        return print_router_config(&args);
+    }
     if args.router {
         return match crate::router::run(args.router_config.as_deref(), &args.listen) {
             Ok(()) => ExitCode::SUCCESS,
@@ -85,4 +109,38 @@ pub fn main() -> ExitCode {
             })
         }
     }
+}
+
+fn print_router_config(args: &Args) -> ExitCode {
+    let fleet = args.fleet.clone().unwrap_or_default();
+    for n in std::iter::once(&fleet)
+        .chain(&args.tractor)
+        .chain(&args.office)
+    {
+        if let Err(e) = rollwatch_io::config::check_key_name(n) {
+            eprintln!("error: {e}");
+            return ExitCode::from(exit::USAGE);
+        }
+    }
+    let tls = crate::link::TlsFiles {
+        root_ca: args.tls_root_ca.clone(),
+        cert: args.tls_cert.clone(),
+        key: args.tls_key.clone(),
+    };
+    let secured = tls.root_ca.is_some() && tls.cert.is_some() && tls.key.is_some();
+    if !secured {
+        eprintln!(
+            "error: the access rules know tractors by their certificates: --tls-root-ca, --tls-cert and --tls-key are needed"
+        );
+        return ExitCode::from(exit::USAGE);
+    }
+    let listen = if args.listen.is_empty() {
+        vec!["tls/0.0.0.0:7447".to_string()]
+    } else {
+        args.listen.clone()
+    };
+    let acl = crate::acl::access_control(&fleet, &args.tractor, &args.office);
+    let c = crate::link::router(&listen, &tls, Some(acl));
+    println!("{}", serde_json::to_string_pretty(&c).unwrap_or_default());
+    ExitCode::SUCCESS
 }

@@ -5,6 +5,7 @@
 //! (`limiter`), the journal of what must not be lost (`journal`) and the Zenoh
 //! configurations (`link`). The only crate of rollwatch that links zenoh.
 
+pub mod acl;
 pub mod bridge;
 pub mod bridge_run;
 pub mod cli;

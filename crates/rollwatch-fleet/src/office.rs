@@ -113,20 +113,18 @@ impl FleetView {
         let journal_seq = s.journal_seq;
         let boot = s.boot;
         t.status = Some(s);
-        let mut out = self.new_boot(name, boot);
-        out.extend(self.ask_if_behind(name, journal_seq, now_mono_ns));
-        out
+        self.new_boot(name, boot);
+        self.ask_if_behind(name, journal_seq, now_mono_ns)
     }
 
     /// A new run of the tractor's bridge restarts its journal at 1.
-    fn new_boot(&mut self, name: &str, boot: u64) -> Vec<Notice> {
+    fn new_boot(&mut self, name: &str, boot: u64) {
         let t = self.tractor(name);
         if t.boot != Some(boot) {
             t.boot = Some(boot);
             t.have_seq = 0;
             t.asking_since_ns = None;
         }
-        Vec::new()
     }
 
     fn ask_if_behind(&mut self, name: &str, newest: u64, now_mono_ns: i64) -> Vec<Notice> {
@@ -144,11 +142,13 @@ impl FleetView {
         Vec::new()
     }
 
-    /// A journal entry arrived live.
+    /// A journal entry arrived live. One of a run the office has not seen a status of
+    /// yet is not taken (it is asked for once that status comes): the statuses say
+    /// which run of the bridge is current.
     pub fn on_entry(&mut self, name: &str, e: JournalEntry, now_mono_ns: i64) -> Vec<Notice> {
-        let mut out = self.new_boot(name, e.boot);
+        let mut out = Vec::new();
         let t = self.tractor(name);
-        if e.seq <= t.have_seq {
+        if t.boot != Some(e.boot) || e.seq <= t.have_seq {
             return out;
         }
         if e.seq > t.have_seq + 1 {
@@ -163,9 +163,12 @@ impl FleetView {
 
     /// The reply to a journal query.
     pub fn on_reply(&mut self, name: &str, r: JournalReply, now_mono_ns: i64) -> Vec<Notice> {
-        let mut out = self.new_boot(name, r.boot);
+        let mut out = Vec::new();
         let t = self.tractor(name);
         t.asking_since_ns = None;
+        if t.boot != Some(r.boot) {
+            return out;
+        }
         if r.first_held > t.have_seq + 1 {
             let count = r.first_held - t.have_seq - 1;
             t.entries_lost += count;
@@ -326,9 +329,35 @@ mod tests {
         }
     }
 
+    fn status(boot: u64, level: &str, journal_seq: u64) -> TractorStatus {
+        TractorStatus {
+            v: WIRE_VERSION,
+            boot,
+            journal_seq,
+            t_unix_ms: 0,
+            level: level.into(),
+            distrust: None,
+            margin_deg: Some(0.5),
+            beta_deg: None,
+            sigma_deg: None,
+            slope_pct: None,
+            speed_mps: None,
+            implement: None,
+            hitch_pct: None,
+            fill_pct: None,
+            latitude_deg: None,
+            longitude_deg: None,
+            flags: vec![],
+            alarm: "idle".into(),
+        }
+    }
+
     #[test]
     fn a_gap_is_asked_for_and_filled_once_without_duplicates() {
         let mut f = FleetView::default();
+        // An entry of a run no status has named yet is not taken.
+        assert!(f.on_entry("t1", entry(1, 1, overturn()), 0).is_empty());
+        assert!(f.on_status("t1", status(1, "OK", 0), 0).is_empty());
         let n = f.on_entry("t1", entry(1, 1, level("WARNING")), 0);
         assert!(matches!(&n[..], [Notice::Incident(_)]));
         // 2 and 3 were lost on the link: 4 arrives.
@@ -370,6 +399,7 @@ mod tests {
     #[test]
     fn what_the_bridge_no_longer_held_is_counted_and_a_new_boot_starts_again() {
         let mut f = FleetView::default();
+        f.on_status("t1", status(1, "OK", 10), 0);
         let reply = JournalReply {
             v: WIRE_VERSION,
             boot: 1,
@@ -386,7 +416,8 @@ mod tests {
             }
         );
         assert_eq!(f.tractors["t1"].have_seq, 10);
-        // The bridge restarted: its entry 1 is new.
+        // The bridge restarted: its entry 1 is new (once its status names the run).
+        f.on_status("t1", status(2, "OK", 0), 1);
         let n = f.on_entry("t1", entry(2, 1, level("OK")), 1);
         assert!(matches!(&n[..], [Notice::Incident(_)]));
     }
@@ -394,26 +425,7 @@ mod tests {
     #[test]
     fn offline_in_danger_raises_and_silence_shows_offline() {
         let mut f = FleetView::default();
-        let s = TractorStatus {
-            v: WIRE_VERSION,
-            boot: 1,
-            journal_seq: 0,
-            t_unix_ms: 0,
-            level: "DANGER".into(),
-            distrust: None,
-            margin_deg: Some(0.5),
-            beta_deg: None,
-            sigma_deg: None,
-            slope_pct: None,
-            speed_mps: None,
-            implement: None,
-            hitch_pct: None,
-            fill_pct: None,
-            latitude_deg: None,
-            longitude_deg: None,
-            flags: vec![],
-            alarm: "idle".into(),
-        };
+        let s = status(1, "DANGER", 0);
         assert!(f.on_status("t1", s, 0).is_empty());
         assert!(f.tractors["t1"].online(1));
         assert!(!f.tractors["t1"].online(SILENT_OFFLINE_NS));

@@ -46,6 +46,12 @@ pub fn run(opts: &OfficeOptions) -> Result<(), LinkError> {
     // A configuration Zenoh refuses is said at once; a router not up yet (the office
     // started first, the link is down) is waited for.
     opts.tls.check()?;
+    if !opts.endpoints.iter().all(|e| e.starts_with("tls/")) || opts.tls.cert.is_none() {
+        eprintln!(
+            "warning: no mutual TLS to the router: whoever reaches it can publish as any \
+             tractor, and this office cannot tell (docs/fleet.md, Security)"
+        );
+    }
     link::check(&cfg)?;
     rollwatch_io::stop_signal::install_signal_handlers();
     let started = Instant::now();
