@@ -653,3 +653,164 @@ fn with_tls_and_the_access_rules_a_tractor_speaks_only_for_itself_and_the_office
     assert!(seen.iter().any(|(t, v)| *t >= mark && believed(v, "north")));
     assert_eq!(daemon_now(&t.cfg)["level"], "OK");
 }
+
+/// The office's screen with three tractors, from its real view code, as README shows it
+/// (`ROLLWATCH_WRITE_SCREENSHOTS=1` refreshes docs/screenshots/fleet.png): one working,
+/// one in DANGER, one overturned and gone offline, the alarm across the top.
+#[test]
+fn the_office_screen_shows_each_tractor_the_incidents_and_the_alarm_until_acknowledged() {
+    use rollwatch_fleet::office::FleetView;
+    use rollwatch_fleet::wire::{Happening, JournalEntry, TractorStatus, WIRE_VERSION};
+    let s0 = 1_797_600_000_000i64;
+    let status = |boot, level: &str, margin, slope, implement: Option<&str>, pos: (f64, f64)| {
+        TractorStatus {
+            v: WIRE_VERSION,
+            boot,
+            journal_seq: 0,
+            t_unix_ms: s0,
+            level: level.into(),
+            distrust: None,
+            margin_deg: Some(margin),
+            beta_deg: Some(slope),
+            sigma_deg: Some(90.0),
+            slope_pct: Some(f64::tan(slope.to_radians()) * 100.0),
+            speed_mps: Some(1.5),
+            implement: implement.map(str::to_string),
+            hitch_pct: implement.map(|_| 80.0),
+            fill_pct: implement.map(|_| 55.0),
+            latitude_deg: Some(pos.0),
+            longitude_deg: Some(pos.1),
+            flags: vec![],
+            alarm: "idle".into(),
+        }
+    };
+    let entry = |boot, seq, t_s: i64, what| JournalEntry {
+        v: WIRE_VERSION,
+        boot,
+        seq,
+        t_unix_ms: s0 + t_s * 1000,
+        what,
+    };
+    let level = |from: &str, to: &str, m| Happening::Level {
+        from: from.into(),
+        to: to.into(),
+        margin_deg: Some(m),
+        beta_deg: None,
+        latitude_deg: None,
+        longitude_deg: None,
+        distrust: None,
+    };
+    let sec = 1_000_000_000i64;
+    let mut v = FleetView::default();
+    v.on_status(
+        "north",
+        status(1, "OK", 14.2, 8.1, Some("sprayer"), (44.35012, 11.35240)),
+        0,
+    );
+    v.on_alive("north", true, s0);
+    v.on_status(
+        "south",
+        status(2, "DANGER", 0.8, 24.6, None, (44.36220, 11.34105)),
+        0,
+    );
+    v.on_alive("south", true, s0);
+    v.on_entry("south", entry(2, 1, 10, level("OK", "WARNING", 4.9)), 0);
+    v.on_entry("south", entry(2, 2, 12, level("WARNING", "DANGER", 0.8)), 0);
+    v.on_status(
+        "hill",
+        status(3, "DANGER", -2.0, 33.0, None, (44.35041, 11.35003)),
+        0,
+    );
+    v.on_alive("hill", true, s0);
+    v.on_entry("hill", entry(3, 1, 20, level("WARNING", "DANGER", 1.1)), 0);
+    v.on_entry(
+        "hill",
+        entry(
+            3,
+            2,
+            22,
+            Happening::Alarm {
+                state: "counting".into(),
+                latitude_deg: Some(44.35041),
+                longitude_deg: Some(11.35003),
+            },
+        ),
+        0,
+    );
+    v.on_entry(
+        "hill",
+        entry(
+            3,
+            3,
+            52,
+            Happening::Event {
+                id: 4,
+                trigger: "overturn".into(),
+                bytes: 6_100_000,
+            },
+        ),
+        0,
+    );
+    // North and south keep reporting; hill went silent (and its token is gone).
+    let now = 40 * sec;
+    v.on_status(
+        "north",
+        status(1, "OK", 14.2, 8.1, Some("sprayer"), (44.35012, 11.35240)),
+        now - sec,
+    );
+    v.on_status(
+        "south",
+        status(2, "DANGER", 0.8, 24.6, None, (44.36220, 11.34105)),
+        now - sec,
+    );
+    v.on_alive("hill", false, s0 + 30_000);
+    let render = |v: &FleetView| {
+        let mut t = ratatui::Terminal::new(ratatui::backend::TestBackend::new(110, 24)).unwrap();
+        t.draw(|f| rollwatch_fleet::office_view::render(f, v, "farm", now))
+            .unwrap();
+        t.backend().buffer().clone()
+    };
+    let buf = render(&v);
+    let text: String = (0..buf.area.height)
+        .map(|y| {
+            (0..buf.area.width)
+                .map(|x| buf[(x, y)].symbol().to_string())
+                .collect::<String>()
+                + "\n"
+        })
+        .collect();
+    for want in [
+        "HILL OVERTURNED",
+        "44.35041 N 11.35003 E",
+        "press a to acknowledge (1 more open)",
+        "north",
+        "sprayer h80% f55%",
+        "OFFLINE",
+        "WARNING -> DANGER, margin 0.8°",
+        "black box: event 4 (overturn, 6100 kB) closed",
+    ] {
+        assert!(text.contains(want), "{want:?} not on the screen:\n{text}");
+    }
+    // Two alarms: the overturn, then hill lost while in DANGER; each stays until
+    // acknowledged.
+    assert_eq!(v.alarms.len(), 2);
+    let write = std::env::var("ROLLWATCH_WRITE_SCREENSHOTS").is_ok();
+    let dir = if write {
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/screenshots"))
+    } else {
+        rig::test_dir("fleet-screen")
+    };
+    let png = dir.join("fleet.png");
+    rollwatch_cli::plot::write_terminal_png(&buf, &png).unwrap();
+    v.acknowledge();
+    v.acknowledge();
+    let buf = render(&v);
+    let after: String = (0..buf.area.height)
+        .map(|y| {
+            (0..buf.area.width)
+                .map(|x| buf[(x, y)].symbol().to_string())
+                .collect::<String>()
+        })
+        .collect();
+    assert!(!after.contains("OVERTURNED") && after.contains("overturn alarm counting"));
+}
