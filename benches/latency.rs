@@ -7,6 +7,10 @@
 //!       [--rate X] [--unrelated-fps N] [--sample-every S] [--realtime PRIO] [--cpu N]
 //!       [--repeat N]   (N runs, then the median of each figure)
 //!       [--recorder]   (the event recorder on: its queue, ring and thread; default off)
+//!       [--fleet] [--fleet-outage S]   (rollwatch-fleet bridging the daemon to a router on
+//!                      127.0.0.1; with an outage, the router is stopped 5 s into the run
+//!                      for S seconds: the daemon's figures against a run without, and the
+//!                      bridge's memory through it)
 //!
 //! Three ways to hand frames to the daemon:
 //! - default (this host has no CAN): in-process. The bench writes the run's frames as a
@@ -283,6 +287,10 @@ fn main() {
         unrelated_fps,
         sample_every,
         realtime,
+        fleet: args
+            .iter()
+            .any(|a| a == "--fleet" || a == "--fleet-outage")
+            .then(|| get("--fleet-outage").and_then(|s| s.parse().ok())),
     };
     let runs: Vec<Figures> = (0..repeat.max(1)).map(|r| run_once(&opts, r)).collect();
     if runs.len() > 1 {
@@ -300,6 +308,21 @@ struct Opts {
     sample_every: Option<f64>,
     /// A `[realtime]` section for the daemon's configuration, or empty.
     realtime: String,
+    /// `--fleet`: a bridge and a router; `Some(s)`: the router down for s seconds.
+    fleet: Option<Option<f64>>,
+}
+
+/// `rollwatch-fleet` (release): the router on `port`, or the bridge of `cfg`.
+fn fleet_process(root: &str, args: &[&str]) -> std::process::Child {
+    let bin = format!("{root}/target/release/rollwatch-fleet");
+    Command::new(&bin)
+        .args(args)
+        .arg("--log-level")
+        .arg("error")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{bin}: {e} (cargo build --release --bins)"))
 }
 
 /// One run's headline figures (µs, %, ms).
@@ -387,7 +410,14 @@ fn run_once(o: &Opts, run: usize) -> Figures {
         unrelated_fps,
         sample_every,
         ref realtime,
+        fleet,
     } = *o;
+    let fleet_port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let fleet_endpoint = format!("tcp/127.0.0.1:{fleet_port}");
     let root = env!("CARGO_MANIFEST_DIR");
     let tmp = std::env::temp_dir().join(format!("rollwatch-latency-{}-{run}", std::process::id()));
     std::fs::create_dir_all(&tmp).unwrap();
@@ -396,7 +426,7 @@ fn run_once(o: &Opts, run: usize) -> Figures {
     std::fs::write(
         &cfg_path,
         format!(
-            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 100\n{realtime}\n{recorder}",
+            "{}\n[daemon]\niceoryx2_prefix = \"{prefix}\"\ncontrol_socket = \"{}\"\nheartbeat_ms = 100\n{realtime}\n{recorder}\n[fleet]\nfleet = \"bench\"\ntractor = \"t1\"\nendpoints = [\"{fleet_endpoint}\"]\n",
             std::fs::read_to_string(format!("{root}/config/rollwatch.toml")).unwrap(),
             tmp.join("control.sock").display(),
             recorder = if std::env::args().any(|a| a == "--recorder") {
@@ -492,6 +522,11 @@ fn run_once(o: &Opts, run: usize) -> Figures {
         }
     };
     let pid = child.id();
+    let mut router = fleet.map(|_| fleet_process(root, &["--router", "--listen", &fleet_endpoint]));
+    let cfg_text = cfg_path.display().to_string();
+    let mut bridge = fleet.map(|_| fleet_process(root, &["--config", &cfg_text]));
+    let mut bridge_rss_max_kb = 0u64;
+    let mut outage: Option<(f64, f64)> = None;
 
     let ping = Command::new(std::env::current_exe().unwrap())
         .args([
@@ -592,6 +627,23 @@ fn run_once(o: &Opts, run: usize) -> Figures {
     let mut samples: Vec<(f64, u64, usize, usize)> = vec![];
     let mut next_sample = 0.0;
     while t_start.elapsed().as_secs_f64() < seconds {
+        if let (Some(b), Some(Some(down_s))) = (&bridge, fleet) {
+            bridge_rss_max_kb = bridge_rss_max_kb.max(rss_kb(b.id(), "VmRSS:"));
+            let t = t_start.elapsed().as_secs_f64();
+            if t >= 5.0 && outage.is_none() {
+                if let Some(mut r) = router.take() {
+                    unsafe { libc::kill(r.id() as i32, libc::SIGKILL) };
+                    let _ = r.wait();
+                }
+                outage = Some((t, t + down_s));
+            }
+            if outage.is_some_and(|(_, up)| t >= up) && router.is_none() {
+                router = Some(fleet_process(
+                    root,
+                    &["--router", "--listen", &fleet_endpoint],
+                ));
+            }
+        }
         if let Some(every) = sample_every {
             let t = t_start.elapsed().as_secs_f64();
             if t >= next_sample {
@@ -658,6 +710,21 @@ fn run_once(o: &Opts, run: usize) -> Figures {
     let (seen, daemon_latency) = daemon_sensor_frames(root, &cfg_path);
     let rss = rss_kb(pid, "VmRSS:");
     let hwm = rss_kb(pid, "VmHWM:");
+    if let Some(b) = &bridge {
+        println!(
+            "  fleet bridge: RSS {:.1} MB at the end, at most {:.1} MB{}",
+            rss_kb(b.id(), "VmRSS:") as f64 / 1024.0,
+            bridge_rss_max_kb.max(rss_kb(b.id(), "VmRSS:")) as f64 / 1024.0,
+            outage.map_or(String::new(), |(a, b)| format!(
+                "; the router down from {a:.0} s to {b:.0} s of the run"
+            ))
+        );
+    }
+    for p in [bridge.take(), router.take()].into_iter().flatten() {
+        let mut p = p;
+        unsafe { libc::kill(p.id() as i32, libc::SIGTERM) };
+        let _ = p.wait();
+    }
     stop.store(true, Ordering::Relaxed);
     statuses.join().unwrap();
     pings.join().unwrap();

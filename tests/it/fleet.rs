@@ -264,12 +264,17 @@ fn the_router_restarted_everything_reconnects_and_no_level_change_is_lost() {
     );
     // The router stops; meanwhile the daemon stops and starts again: the bridge
     // journals FAULT (no data) and then the levels of the new run, unseen by anyone.
+    // ROLLWATCH_FLEET_OUTAGE_S=60 for the minute of a valley (docs/fleet.md).
+    let outage_s: f64 = std::env::var("ROLLWATCH_FLEET_OUTAGE_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(8.0);
     router_a.stop();
     let down_at = Instant::now();
     drop(t.daemon.take());
     std::thread::sleep(Duration::from_secs(3));
     t.start_daemon();
-    std::thread::sleep(Duration::from_secs(5));
+    std::thread::sleep(Duration::from_secs_f64((outage_s - 3.0).max(1.0)));
     let _router_b = router(port);
     let up_at = Instant::now();
     let resumed = read_until(&rx, &mut seen, Duration::from_secs(20), |s| {

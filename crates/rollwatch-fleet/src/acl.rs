@@ -89,4 +89,33 @@ mod tests {
         let text = c.to_string();
         assert!(text.contains("rollwatch/farm/t2/**"));
     }
+
+    /// config/fleet/router.json5 is what `--print-router-config` makes for its header's
+    /// command, and Zenoh reads it as a file.
+    #[test]
+    fn the_example_router_file_is_the_generators_and_zenohs() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../config/fleet/router.json5"
+        );
+        zenoh::Config::from_file(path).unwrap();
+        let text = std::fs::read_to_string(path).unwrap();
+        let json: String = text.lines().filter(|l| !l.starts_with("//")).collect();
+        let file: Value = serde_json::from_str(&json).unwrap();
+        let tls = crate::link::TlsFiles {
+            root_ca: Some("/etc/rollwatch/fleet/ca.pem".into()),
+            cert: Some("/etc/rollwatch/fleet/office.example.pem".into()),
+            key: Some("/etc/rollwatch/fleet/office.example.key".into()),
+        };
+        let acl = access_control(
+            "north-farm",
+            &["deere-6155r-2".into(), "fendt-724".into()],
+            &["office".into()],
+        );
+        let made = crate::link::router(&["tls/0.0.0.0:7447".into()], &tls, Some(acl));
+        assert_eq!(
+            file, made,
+            "config/fleet/router.json5 differs from the generator's"
+        );
+    }
 }
