@@ -435,3 +435,63 @@ fn recorder_settings_out_of_range_are_each_named_at_their_line() {
         );
     }
 }
+
+/// `[fleet]`: names that would be Zenoh wildcards, a mode, endpoints, the rate and the
+/// TLS files that go together — each an error at its line, all at once.
+#[test]
+fn fleet_settings_are_checked_each_at_its_line() {
+    let text = format!(
+        "{DEFAULT}\n[fleet]\nfleet = \"north/*\"\ntractor = \"t$1\"\nmode = \"mesh\"\nendpoints = [\"udp/1.2.3.4:7447\", \"tls/office.example:7447\"]\nstatus_hz = 100.0\ntls_cert = \"t1.pem\"\n"
+    );
+    let e = error(&text);
+    let got: Vec<(String, usize, String)> = e
+        .all()
+        .map(|e| (e.key.clone(), e.line, e.to_string()))
+        .collect();
+    for (key, needle, says) in [
+        ("fleet.fleet", "fleet = \"north/*\"", "'/' is not allowed"),
+        ("fleet.tractor", "tractor = \"t$1\"", "'$' is not allowed"),
+        ("fleet.mode", "mode = \"mesh\"", "must be \"client\""),
+        (
+            "fleet.endpoints",
+            "endpoints = [",
+            "must be tcp/HOST:PORT or tls/HOST:PORT",
+        ),
+        (
+            "fleet.status_hz",
+            "status_hz = 100.0",
+            "100: must be 0.1..=50 Hz",
+        ),
+        (
+            "fleet.tls_root_ca",
+            "fleet = \"north/*\"",
+            "needs tls_root_ca",
+        ),
+        (
+            "fleet.tls_cert",
+            "fleet = \"north/*\"",
+            "tls_cert and tls_key go together",
+        ),
+    ] {
+        let line = line_of(&text, needle);
+        assert!(
+            got.iter()
+                .any(|(k, l, m)| k == key && *l == line && m.contains(says)),
+            "{key} at line {line} saying {says:?}: {got:?}"
+        );
+    }
+    // A good table, its TLS files beside the configuration.
+    let ok = rollwatch_io::config::parse(
+        &format!(
+            "{DEFAULT}\n[fleet]\nfleet = \"north-farm\"\ntractor = \"deere_2\"\nendpoints = [\"tls/office.example:7447\"]\ntls_root_ca = \"fleet/ca.pem\"\n"
+        ),
+        std::path::Path::new("/etc/rollwatch/rollwatch.toml"),
+    )
+    .unwrap();
+    let f = &ok.daemon.fleet;
+    assert!(f.configured && f.status_hz == 2.0);
+    assert_eq!(
+        f.tls_root_ca.as_deref(),
+        Some(std::path::Path::new("/etc/rollwatch/fleet/ca.pem"))
+    );
+}
