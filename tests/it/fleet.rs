@@ -321,6 +321,31 @@ fn the_router_restarted_everything_reconnects_and_no_level_change_is_lost() {
     assert!(why.contains("NO DATA FROM ROLLWATCHD"), "{}", fault.1);
 }
 
+/// A Zenoh client of the router on `port` (the test's own, for the queryables).
+fn query_session(port: u16) -> zenoh::Session {
+    use zenoh::Wait;
+    let cfg = zenoh::Config::from_json5(&format!(
+        r#"{{ mode: "client", connect: {{ endpoints: ["{}"] }}, scouting: {{ multicast: {{ enabled: false }} }} }}"#,
+        endpoint(port)
+    ))
+    .unwrap();
+    zenoh::open(cfg).wait().unwrap()
+}
+
+/// The one reply's payload to a query of `key`.
+fn ask_one(s: &zenoh::Session, key: &str) -> Vec<u8> {
+    use zenoh::Wait;
+    let replies = s.get(key).timeout(Duration::from_secs(5)).wait().unwrap();
+    let r = replies
+        .recv_timeout(Duration::from_secs(6))
+        .unwrap()
+        .unwrap_or_else(|| panic!("no reply to {key}"));
+    match r.result() {
+        Ok(sample) => sample.payload().to_bytes().to_vec(),
+        Err(e) => panic!("{key}: {:?}", e.payload().try_to_string()),
+    }
+}
+
 #[test]
 fn an_overturn_reaches_the_office_with_its_place_and_runs_the_alarm_command() {
     let d = rig::test_dir("fleet-overturn");
@@ -369,6 +394,29 @@ fn an_overturn_reaches_the_office_with_its_place_and_runs_the_alarm_command() {
         danger.is_some() && overturn.is_some() && danger < overturn,
         "{words:#?}"
     );
+    // The black box and the envelope, asked from the office's side: the event the
+    // journal named is listed, and its bytes are the file's on the tractor.
+    let id = seen
+        .iter()
+        .find(|(_, v)| is(v, "incident", "hill") && v["what"]["kind"] == "event")
+        .unwrap()
+        .1["what"]["id"]
+        .as_u64()
+        .unwrap();
+    let ask = query_session(port);
+    let list: Vec<rollwatch_fleet::wire::EventListing> =
+        ciborium::from_reader(&ask_one(&ask, "rollwatch/farm/hill/events")[..]).unwrap();
+    let listed = list.iter().find(|e| e.id == id).unwrap();
+    let file = rollwatch_io::event_file::list(&d.join("hill/state/events"))
+        .into_iter()
+        .find(|e| e.id == id)
+        .unwrap();
+    let bytes = ask_one(&ask, &format!("rollwatch/farm/hill/events/{id}"));
+    assert_eq!(bytes, std::fs::read(&file.path).unwrap());
+    assert_eq!(listed.bytes, bytes.len() as u64);
+    let envelope = ask_one(&ask, "rollwatch/farm/hill/envelope");
+    rollwatch_core::envelope::Envelope::from_cbor(&envelope).unwrap();
+    drop(ask);
     // The alarm command got the alarm as JSON.
     let end = Instant::now() + Duration::from_secs(5);
     while std::fs::read_to_string(&got).map_or(true, |t| !t.ends_with('\n')) && Instant::now() < end
