@@ -867,3 +867,47 @@ fn the_office_screen_shows_each_tractor_the_incidents_and_the_alarm_until_acknow
         .collect();
     assert!(!after.contains("OVERTURNED") && after.contains("overturn alarm counting"));
 }
+
+#[test]
+fn a_tractor_lost_while_in_danger_raises_an_alarm_at_the_office() {
+    let d = rig::test_dir("fleet-lost");
+    let port = free_port();
+    let _router = router(port);
+    let got = d.join("alarm.json");
+    let on_alarm = format!("cat >> {}", got.display());
+    let (_office, rx) = office(port, &["--on-alarm", &on_alarm]);
+    // The body at 28.5° with the left side uphill (the ground ~26.4° once the tyres'
+    // roll is taken out): DANGER, short of β1 (27.3°) and far from an overturn.
+    // (An absolute log path: joined to the manifest's directory, it stays itself.)
+    let log = rig::steady_log(&d, "steep.log", 28.5, 90.0, 120.0);
+    let mut t = Tractor::new(&d, "steep", port, log.to_str().unwrap(), 1.0, "");
+    let mut seen = Vec::new();
+    assert!(
+        read_until(&rx, &mut seen, Duration::from_secs(30), |s| s
+            .iter()
+            .any(|(_, v)| is(v, "status", "steep") && v["level"] == "DANGER")),
+        "{seen:#?}"
+    );
+    t.kill();
+    assert!(
+        read_until(&rx, &mut seen, Duration::from_secs(10), |s| s.iter().any(
+            |(_, v)| v["type"] == "alarm" && v["kind"] == "offline_in_danger"
+        )),
+        "{seen:#?}"
+    );
+    let end = Instant::now() + Duration::from_secs(5);
+    while std::fs::read_to_string(&got).map_or(true, |t| !t.ends_with('\n')) && Instant::now() < end
+    {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let a: serde_json::Value = serde_json::from_str(
+        std::fs::read_to_string(&got)
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(a["kind"], "offline_in_danger", "{a}");
+    assert_eq!(a["tractor"], "steep", "{a}");
+}
