@@ -60,9 +60,12 @@ impl Link {
             .congestion_control(CongestionControl::Drop)
             .wait()
             .map_err(|x| e("status publisher", x))?;
+        // Not Block: a slow link must not stop the reading either (the daemon's samples
+        // would overflow the subscriber). An entry dropped in congestion is asked for
+        // by its sequence, which every status carries.
         let journal = session
             .declare_publisher(keys.journal())
-            .congestion_control(CongestionControl::Block)
+            .congestion_control(CongestionControl::Drop)
             .wait()
             .map_err(|x| e("journal publisher", x))?;
         let alive = session
