@@ -911,3 +911,52 @@ fn a_tractor_lost_while_in_danger_raises_an_alarm_at_the_office() {
     assert_eq!(a["kind"], "offline_in_danger", "{a}");
     assert_eq!(a["tractor"], "steep", "{a}");
 }
+
+#[test]
+fn the_bridge_killed_during_an_outage_loses_no_level_change() {
+    let d = rig::test_dir("fleet-bridge-kill");
+    let port = free_port();
+    let router_a = router(port);
+    let mut t = Tractor::new(&d, "valley", port, "replay/contour-15.log", 1.0, "");
+    let (_office, rx) = office(port, &[]);
+    let mut seen = Vec::new();
+    assert!(read_until(&rx, &mut seen, Duration::from_secs(30), |s| s
+        .iter()
+        .any(|(_, v)| believed(v, "valley"))));
+    // In the valley: no router; the daemon stops (the bridge journals FAULT), the
+    // bridge is killed outright, then both start again before the link returns.
+    router_a.stop();
+    drop(t.daemon.take());
+    std::thread::sleep(Duration::from_secs(2));
+    drop(t.bridge.take());
+    t.start_daemon();
+    t.start_bridge();
+    std::thread::sleep(Duration::from_secs(3));
+    let _router_b = router(port);
+    let up_at = Instant::now();
+    assert!(
+        read_until(&rx, &mut seen, Duration::from_secs(20), |s| {
+            let after: Vec<&serde_json::Value> = s
+                .iter()
+                .filter(|(t, v)| *t >= up_at && is(v, "incident", "valley"))
+                .map(|(_, v)| v)
+                .collect();
+            after.iter().any(|v| v["what"]["to"] == "FAULT")
+                && after.iter().any(|v| v["what"]["to"] == "OK")
+        }),
+        "{seen:#?}"
+    );
+    let seqs = sequences(&seen, "valley");
+    assert_eq!(
+        seqs,
+        (1..=seqs.len() as u64).collect::<Vec<_>>(),
+        "{seen:#?}"
+    );
+    let boots: std::collections::BTreeSet<u64> = seen
+        .iter()
+        .filter(|(_, v)| is(v, "incident", "valley"))
+        .map(|(_, v)| v["boot"].as_u64().unwrap())
+        .collect();
+    assert_eq!(boots.len(), 1, "the journal's run went on: {boots:?}");
+    assert!(d.join("valley/state/fleet-journal").exists());
+}

@@ -20,8 +20,10 @@ fn events_dir(dir: Option<&Path>, config: Option<&Path>) -> Result<PathBuf, Fail
         return Ok(d.to_path_buf());
     }
     let cfg = crate::load_config(config)?;
-    Ok(event_file::events_dir(&cfg.daemon)
-        .unwrap_or_else(|| PathBuf::from("/var/lib/rollwatch/events")))
+    Ok(
+        event_file::events_dir(&cfg.daemon, event_file::daemon_state_directory())
+            .unwrap_or_else(|| PathBuf::from("/var/lib/rollwatch/events")),
+    )
 }
 
 pub fn run(action: EventsAction, dir: Option<&Path>, config: Option<&Path>) -> Result<(), Failure> {

@@ -56,9 +56,18 @@ pub struct Bridge {
 
 impl Bridge {
     pub fn new(boot: u64, status_hz: f64, implement_names: &[String]) -> Bridge {
+        Bridge::with_journal(
+            Journal::new(boot, JOURNAL_CAPACITY),
+            status_hz,
+            implement_names,
+        )
+    }
+
+    /// With a journal read back from the disk (`journal_file`): its run goes on.
+    pub fn with_journal(journal: Journal, status_hz: f64, implement_names: &[String]) -> Bridge {
         Bridge {
             limiter: StatusLimiter::new(status_hz),
-            journal: Journal::new(boot, JOURNAL_CAPACITY),
+            journal,
             level: None,
             alarm_state: 0,
             implements: implement_names

@@ -20,6 +20,7 @@ use rollwatch_io::clock::{monotonic_ns, wall_ns};
 use rollwatch_ipc::guard::Guard;
 
 use crate::bridge::{Bridge, EventSeen, Seen};
+use crate::journal_file::JournalFile;
 use crate::keys::TractorKeys;
 use crate::link::{self, TlsFiles};
 use crate::wire::{self, EventListing, JournalEntry};
@@ -105,6 +106,24 @@ pub struct BridgeCounters {
     pub queries_answered: u64,
     /// Puts Zenoh refused (counted; the journal keeps the entries for a query).
     pub put_errors: u64,
+    /// Entries the journal file could not take (held in memory still).
+    pub journal_write_errors: u64,
+}
+
+/// The daemon's state directory under systemd (rollwatchd.service's StateDirectory=).
+const DAEMON_STATE_DIRECTORY: &str = "/var/lib/rollwatch";
+
+/// Where the journal is kept: this unit's state directory (rollwatch-fleet.service's
+/// StateDirectory=, $STATE_DIRECTORY), else `fleet-journal` in `[daemon] state_dir`.
+fn journal_path(cfg: &VehicleConfig) -> Option<PathBuf> {
+    std::env::var_os("STATE_DIRECTORY")
+        .map(|d| PathBuf::from(d).join("journal"))
+        .or_else(|| {
+            cfg.daemon
+                .state_dir
+                .as_ref()
+                .map(|d| d.join("fleet-journal"))
+        })
 }
 
 fn fleet_settings(
@@ -161,8 +180,34 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
     let node = rollwatch_ipc::services::client_node(&ice, SignalHandlingMode::Disabled)
         .map_err(|e| BridgeError::Ipc(e.to_string()))?;
     let names: Vec<String> = cfg.implements.iter().map(|i| i.name.clone()).collect();
-    let mut bridge = Bridge::new(new_boot(), f.status_hz, &names);
-    let events_dir: Option<PathBuf> = rollwatch_io::event_file::events_dir(&cfg.daemon);
+    let (mut journal_file, mut bridge) = match journal_path(cfg) {
+        Some(p) => {
+            let (file, journal) =
+                JournalFile::open(&p, crate::journal::JOURNAL_CAPACITY, new_boot())
+                    .map_err(BridgeError::Config)?;
+            tracing::info!(
+                file = %p.display(),
+                boot = journal.boot(),
+                newest = journal.newest_seq(),
+                "journal"
+            );
+            (
+                Some(file),
+                Bridge::with_journal(journal, f.status_hz, &names),
+            )
+        }
+        None => {
+            tracing::warn!(
+                "no state directory ([daemon] state_dir or systemd's StateDirectory=): the journal is kept in memory only, lost if the bridge restarts"
+            );
+            (None, Bridge::new(new_boot(), f.status_hz, &names))
+        }
+    };
+    // The daemon's black box: its unit's state directory, not this one's.
+    let events_dir: Option<PathBuf> = rollwatch_io::event_file::events_dir(
+        &cfg.daemon,
+        Some(PathBuf::from(DAEMON_STATE_DIRECTORY)),
+    );
     let tls = TlsFiles::of(f);
     let link_cfg = link::connecting(f.mode, &f.endpoints, &tls);
     tls.check().map_err(|e| BridgeError::Config(e.0))?;
@@ -251,6 +296,15 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
             last_scan = Instant::now();
             let entries = bridge.on_events(&list_events(dir), wall_ns() / 1_000_000);
             out.push((entries, None));
+        }
+        // On the disk before anything goes out.
+        for e in out.iter().flat_map(|(entries, _)| entries) {
+            if let Some(jf) = &mut journal_file
+                && let Err(err) = jf.append(e, bridge.journal())
+            {
+                counters.journal_write_errors += 1;
+                tracing::error!("journal: {err} (the entry is held in memory)");
+            }
         }
         if let Some(l) = &link {
             for (entries, status) in out {

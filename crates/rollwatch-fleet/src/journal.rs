@@ -35,6 +35,21 @@ impl Journal {
         }
     }
 
+    /// A journal read back (oldest first, one run, numbered without a gap): the run
+    /// goes on from its newest entry.
+    pub fn resumed(boot: u64, capacity: usize, entries: Vec<JournalEntry>) -> Journal {
+        let mut j = Journal::new(boot, capacity);
+        j.next_seq = entries.last().map_or(1, |e| e.seq + 1);
+        let skip = entries.len().saturating_sub(j.capacity);
+        j.held.extend(entries.into_iter().skip(skip));
+        j
+    }
+
+    /// The entries held, oldest first.
+    pub fn held(&self) -> &VecDeque<JournalEntry> {
+        &self.held
+    }
+
     pub fn boot(&self) -> u64 {
         self.boot
     }

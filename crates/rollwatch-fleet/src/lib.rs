@@ -10,6 +10,7 @@ pub mod bridge;
 pub mod bridge_run;
 pub mod cli;
 pub mod journal;
+pub mod journal_file;
 pub mod keys;
 pub mod limiter;
 pub mod link;

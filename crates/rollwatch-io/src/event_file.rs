@@ -481,15 +481,25 @@ fn header_json(
 }
 
 /// Where the daemon writes its event files: `[recorder] dir`, else `events` in the state
-/// directory (`[daemon] state_dir`, else systemd's $STATE_DIRECTORY); `None`: nowhere.
-pub fn events_dir(settings: &rollwatch_core::daemon_settings::DaemonSettings) -> Option<PathBuf> {
+/// directory (`[daemon] state_dir`, else `state_directory`: the daemon's and the tool's
+/// is systemd's $STATE_DIRECTORY, [`daemon_state_directory`]); `None`: nowhere.
+pub fn events_dir(
+    settings: &rollwatch_core::daemon_settings::DaemonSettings,
+    state_directory: Option<PathBuf>,
+) -> Option<PathBuf> {
     settings.recorder.dir.clone().or_else(|| {
         settings
             .state_dir
             .clone()
-            .or_else(|| std::env::var_os("STATE_DIRECTORY").map(PathBuf::from))
+            .or(state_directory)
             .map(|d| d.join("events"))
     })
+}
+
+/// The daemon's state directory as systemd gives it to the daemon's unit (and to a tool
+/// run in it): $STATE_DIRECTORY. Another unit (the fleet link) has its own.
+pub fn daemon_state_directory() -> Option<PathBuf> {
+    std::env::var_os("STATE_DIRECTORY").map(PathBuf::from)
 }
 
 /// One event file as listed.

@@ -537,7 +537,10 @@ fn start_event_writer(
     if !r.enabled {
         return None;
     }
-    let Some(dir) = rollwatch_io::event_file::events_dir(settings) else {
+    let Some(dir) = rollwatch_io::event_file::events_dir(
+        settings,
+        rollwatch_io::event_file::daemon_state_directory(),
+    ) else {
         tracing::warn!(
             "no event recorder: no directory for its files ([recorder] dir, [daemon] state_dir or systemd's StateDirectory=)"
         );
