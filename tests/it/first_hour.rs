@@ -357,6 +357,7 @@ fn every_option_of_every_command_has_a_description() {
     let mut pages = vec![
         (env!("CARGO_BIN_EXE_rollwatchd"), vec![]),
         (env!("CARGO_BIN_EXE_rollwatch-display"), vec![]),
+        (env!("CARGO_BIN_EXE_rollwatch-fleet"), vec![]),
         (env!("CARGO_BIN_EXE_rollwatch"), vec!["implement", "list"]),
         (env!("CARGO_BIN_EXE_rollwatch"), vec!["implement", "set"]),
     ];

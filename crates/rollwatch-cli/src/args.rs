@@ -410,10 +410,11 @@ pub(crate) struct FleetArgs {
     /// The CA that signed the router's certificate (for tls/ endpoints).
     #[arg(long)]
     pub(crate) tls_root_ca: Option<PathBuf>,
-    /// The office's own certificate and key (mutual TLS; the router's access rules
-    /// know the office by its name).
+    /// The office's own certificate (mutual TLS; the router's access rules know the
+    /// office by its name).
     #[arg(long, requires = "tls_key")]
     pub(crate) tls_cert: Option<PathBuf>,
+    /// The key of --tls-cert.
     #[arg(long, requires = "tls_cert")]
     pub(crate) tls_key: Option<PathBuf>,
     /// Configuration whose [fleet] table gives the defaults.

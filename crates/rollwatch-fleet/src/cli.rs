@@ -37,6 +37,7 @@ struct Args {
     /// --listen, with --tls-* and the access rules (docs/fleet.md), and exit.
     #[arg(long, requires = "fleet")]
     print_router_config: bool,
+    /// With --print-router-config: the fleet (`rollwatch/<fleet>/…`).
     #[arg(long)]
     fleet: Option<String>,
     /// A tractor of the fleet (its certificate's common name); repeatable.
@@ -48,9 +49,10 @@ struct Args {
     /// The CA that signed every certificate of the fleet.
     #[arg(long)]
     tls_root_ca: Option<PathBuf>,
-    /// The router's certificate and key.
+    /// The router's certificate.
     #[arg(long)]
     tls_cert: Option<PathBuf>,
+    /// The key of --tls-cert.
     #[arg(long)]
     tls_key: Option<PathBuf>,
     /// Log level (overrides RUST_LOG): error, warn, info, debug, trace.
