@@ -21,21 +21,15 @@ use rollwatch_fleet::keys::TractorKeys;
 use rollwatch_fleet::wire::{self, Happening, TractorStatus, WIRE_VERSION};
 use zenoh::Wait;
 
+#[path = "common/proc_stats.rs"]
+mod proc_stats;
+use proc_stats::cpu_ns;
+
 fn wall_ns() -> i64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .unwrap()
         .as_nanos() as i64
-}
-
-/// CPU time of a process (every thread's scheduler accounting), ns.
-fn cpu_ns(pid: u32) -> u64 {
-    std::fs::read_dir(format!("/proc/{pid}/task")).map_or(0, |d| {
-        d.flatten()
-            .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
-            .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
-            .sum()
-    })
 }
 
 /// Bytes received on the loopback so far (each byte sent on it is received once).
@@ -235,27 +229,25 @@ fn main() {
     // Warm-up: every tractor declared, the office caught up with the journals.
     std::thread::sleep(Duration::from_secs(5));
     let me = std::process::id();
-    let (r0, o0, g0, lo0, s0, e0) = (
-        cpu_ns(router.id()),
-        cpu_ns(office.id()),
-        cpu_ns(me),
-        loopback_bytes(),
-        sent.load(Ordering::Relaxed),
-        entries.load(Ordering::Relaxed),
-    );
+    // CPU of the router, the office and this generator, loopback bytes, statuses and
+    // entries sent: at the start and the end of the measured window.
+    let snapshot = || {
+        (
+            cpu_ns(router.id()),
+            cpu_ns(office.id()),
+            cpu_ns(me),
+            loopback_bytes(),
+            sent.load(Ordering::Relaxed),
+            entries.load(Ordering::Relaxed),
+        )
+    };
+    let (r0, o0, g0, lo0, s0, e0) = snapshot();
     measuring.store(true, Ordering::Relaxed);
     let t0 = Instant::now();
     std::thread::sleep(Duration::from_secs_f64(seconds));
     measuring.store(false, Ordering::Relaxed);
     let dt = t0.elapsed().as_secs_f64();
-    let (r1, o1, g1, lo1, s1, e1) = (
-        cpu_ns(router.id()),
-        cpu_ns(office.id()),
-        cpu_ns(me),
-        loopback_bytes(),
-        sent.load(Ordering::Relaxed),
-        entries.load(Ordering::Relaxed),
-    );
+    let (r1, o1, g1, lo1, s1, e1) = snapshot();
     stop.store(true, Ordering::Relaxed);
     for t in threads {
         let _ = t.join();

@@ -398,42 +398,49 @@ fn the_tyre_stiffness_tolerance_is_25_percent_by_default_and_a_bad_one_is_locate
     assert!(e.to_string().contains("must be 0..=200"), "{e}");
 }
 
-/// `[recorder]` numbers out of range: each one an error at its line, all at once.
-#[test]
-fn recorder_settings_out_of_range_are_each_named_at_their_line() {
-    let text = format!(
-        "{DEFAULT}\n[recorder]\npre_s = 0.5\npost_s = 601.0\nmax_bytes = 10\nmax_events = 0\n"
-    );
-    let e = error(&text);
-    let got: Vec<(String, usize, String)> = e
+/// Every (key, text on its line, words) of `expected` is one of the errors of `text`.
+fn each_at_its_line(text: &str, expected: &[(&str, &str, &str)]) {
+    let got: Vec<(String, usize, String)> = error(text)
         .all()
         .map(|e| (e.key.clone(), e.line, e.to_string()))
         .collect();
-    for (key, needle, says) in [
-        ("recorder.pre_s", "pre_s = 0.5", "0.5: must be 1..=600 s"),
-        (
-            "recorder.post_s",
-            "post_s = 601.0",
-            "601: must be 0..=600 s",
-        ),
-        (
-            "recorder.max_bytes",
-            "max_bytes = 10",
-            "10: must be 1000000..=1000000000000 bytes",
-        ),
-        (
-            "recorder.max_events",
-            "max_events = 0",
-            "0: must be 1..=1000000 events",
-        ),
-    ] {
-        let line = line_of(&text, needle);
+    for (key, needle, says) in expected {
+        let line = line_of(text, needle);
         assert!(
             got.iter()
                 .any(|(k, l, m)| k == key && *l == line && m.contains(says)),
             "{key} at line {line} saying {says:?}: {got:?}"
         );
     }
+}
+
+/// `[recorder]` numbers out of range: each one an error at its line, all at once.
+#[test]
+fn recorder_settings_out_of_range_are_each_named_at_their_line() {
+    let text = format!(
+        "{DEFAULT}\n[recorder]\npre_s = 0.5\npost_s = 601.0\nmax_bytes = 10\nmax_events = 0\n"
+    );
+    each_at_its_line(
+        &text,
+        &[
+            ("recorder.pre_s", "pre_s = 0.5", "0.5: must be 1..=600 s"),
+            (
+                "recorder.post_s",
+                "post_s = 601.0",
+                "601: must be 0..=600 s",
+            ),
+            (
+                "recorder.max_bytes",
+                "max_bytes = 10",
+                "10: must be 1000000..=1000000000000 bytes",
+            ),
+            (
+                "recorder.max_events",
+                "max_events = 0",
+                "0: must be 1..=1000000 events",
+            ),
+        ],
+    );
 }
 
 /// `[fleet]`: names that would be Zenoh wildcards, a mode, endpoints, the rate and the
@@ -443,43 +450,34 @@ fn fleet_settings_are_checked_each_at_its_line() {
     let text = format!(
         "{DEFAULT}\n[fleet]\nfleet = \"north/*\"\ntractor = \"t$1\"\nmode = \"mesh\"\nendpoints = [\"udp/1.2.3.4:7447\", \"tls/office.example:7447\"]\nstatus_hz = 100.0\ntls_cert = \"t1.pem\"\n"
     );
-    let e = error(&text);
-    let got: Vec<(String, usize, String)> = e
-        .all()
-        .map(|e| (e.key.clone(), e.line, e.to_string()))
-        .collect();
-    for (key, needle, says) in [
-        ("fleet.fleet", "fleet = \"north/*\"", "'/' is not allowed"),
-        ("fleet.tractor", "tractor = \"t$1\"", "'$' is not allowed"),
-        ("fleet.mode", "mode = \"mesh\"", "must be \"client\""),
-        (
-            "fleet.endpoints",
-            "endpoints = [",
-            "must be tcp/HOST:PORT or tls/HOST:PORT",
-        ),
-        (
-            "fleet.status_hz",
-            "status_hz = 100.0",
-            "100: must be 0.1..=50 Hz",
-        ),
-        (
-            "fleet.tls_root_ca",
-            "fleet = \"north/*\"",
-            "needs tls_root_ca",
-        ),
-        (
-            "fleet.tls_cert",
-            "fleet = \"north/*\"",
-            "tls_cert and tls_key go together",
-        ),
-    ] {
-        let line = line_of(&text, needle);
-        assert!(
-            got.iter()
-                .any(|(k, l, m)| k == key && *l == line && m.contains(says)),
-            "{key} at line {line} saying {says:?}: {got:?}"
-        );
-    }
+    each_at_its_line(
+        &text,
+        &[
+            ("fleet.fleet", "fleet = \"north/*\"", "'/' is not allowed"),
+            ("fleet.tractor", "tractor = \"t$1\"", "'$' is not allowed"),
+            ("fleet.mode", "mode = \"mesh\"", "must be \"client\""),
+            (
+                "fleet.endpoints",
+                "endpoints = [",
+                "must be tcp/HOST:PORT or tls/HOST:PORT",
+            ),
+            (
+                "fleet.status_hz",
+                "status_hz = 100.0",
+                "100: must be 0.1..=50 Hz",
+            ),
+            (
+                "fleet.tls_root_ca",
+                "fleet = \"north/*\"",
+                "needs tls_root_ca",
+            ),
+            (
+                "fleet.tls_cert",
+                "fleet = \"north/*\"",
+                "tls_cert and tls_key go together",
+            ),
+        ],
+    );
     // A good table, its TLS files beside the configuration.
     let ok = rollwatch_io::config::parse(
         &format!(

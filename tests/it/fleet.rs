@@ -165,6 +165,39 @@ fn read_until(
     }
 }
 
+/// What every single-tractor test starts with: a router, one tractor on its log with
+/// its bridge, the office, and the office's lines so far (it believes the tractor).
+struct OneTractor {
+    port: u16,
+    router: Daemon,
+    tractor: Tractor,
+    office: Daemon,
+    rx: Receiver<(Instant, serde_json::Value)>,
+    seen: Vec<(Instant, serde_json::Value)>,
+}
+
+fn one_tractor(d: &Path, name: &str, log: &str) -> OneTractor {
+    let port = free_port();
+    let router = router(port);
+    let tractor = Tractor::new(d, name, port, log, 1.0, "");
+    let (office, rx) = office(port, &[]);
+    let mut seen = Vec::new();
+    assert!(
+        read_until(&rx, &mut seen, Duration::from_secs(30), |s| s
+            .iter()
+            .any(|(_, v)| believed(v, name))),
+        "the office never believed {name}: {seen:#?}"
+    );
+    OneTractor {
+        port,
+        router,
+        tractor,
+        office,
+        rx,
+        seen,
+    }
+}
+
 fn is(v: &serde_json::Value, kind: &str, tractor: &str) -> bool {
     v["type"] == kind && v["tractor"] == tractor
 }
@@ -248,20 +281,47 @@ fn the_office_sees_three_tractors_and_one_switched_off_goes_offline_within_5_s()
     );
 }
 
+/// After the router came back at `up_at`: `tractor` believed again, the outage's FAULT
+/// and a level after it among the incidents, and every journal entry of the run once,
+/// in order, from the first.
+fn outage_delivered(
+    rx: &Receiver<(Instant, serde_json::Value)>,
+    seen: &mut Vec<(Instant, serde_json::Value)>,
+    up_at: Instant,
+    tractor: &str,
+) {
+    let resumed = read_until(rx, seen, Duration::from_secs(20), |s| {
+        let after: Vec<&serde_json::Value> = s
+            .iter()
+            .filter(|(t, v)| *t >= up_at && is(v, "incident", tractor))
+            .map(|(_, v)| v)
+            .collect();
+        s.iter().any(|(t, v)| *t >= up_at && believed(v, tractor))
+            && after.iter().any(|v| v["what"]["to"] == "FAULT")
+            && after.iter().any(|v| {
+                ["OK", "CAUTION", "WARNING"].contains(&v["what"]["to"].as_str().unwrap_or(""))
+            })
+    });
+    assert!(resumed, "{seen:#?}");
+    let seqs = sequences(seen, tractor);
+    assert_eq!(
+        seqs,
+        (1..=seqs.len() as u64).collect::<Vec<_>>(),
+        "{seen:#?}"
+    );
+}
+
 #[test]
 fn the_router_restarted_everything_reconnects_and_no_level_change_is_lost() {
     let d = rig::test_dir("fleet-restart");
-    let port = free_port();
-    let router_a = router(port);
-    let mut t = Tractor::new(&d, "west", port, "replay/contour-15.log", 1.0, "");
-    let (_office, rx) = office(port, &[]);
-    let mut seen = Vec::new();
-    assert!(
-        read_until(&rx, &mut seen, Duration::from_secs(30), |s| s
-            .iter()
-            .any(|(_, v)| believed(v, "west"))),
-        "{seen:#?}"
-    );
+    let OneTractor {
+        port,
+        router: router_a,
+        tractor: mut t,
+        office: _office,
+        rx,
+        mut seen,
+    } = one_tractor(&d, "west", "replay/contour-15.log");
     // The router stops; meanwhile the daemon stops and starts again: the bridge
     // journals FAULT (no data) and then the levels of the new run, unseen by anyone.
     // ROLLWATCH_FLEET_OUTAGE_S=60 for the minute of a valley (docs/fleet.md).
@@ -277,19 +337,7 @@ fn the_router_restarted_everything_reconnects_and_no_level_change_is_lost() {
     std::thread::sleep(Duration::from_secs_f64((outage_s - 3.0).max(1.0)));
     let _router_b = router(port);
     let up_at = Instant::now();
-    let resumed = read_until(&rx, &mut seen, Duration::from_secs(20), |s| {
-        let incidents_after: Vec<&serde_json::Value> = s
-            .iter()
-            .filter(|(t, v)| *t >= up_at && is(v, "incident", "west"))
-            .map(|(_, v)| v)
-            .collect();
-        s.iter().any(|(t, v)| *t >= up_at && believed(v, "west"))
-            && incidents_after.iter().any(|v| v["what"]["to"] == "FAULT")
-            && incidents_after.iter().any(|v| {
-                ["OK", "CAUTION", "WARNING"].contains(&v["what"]["to"].as_str().unwrap_or(""))
-            })
-    });
-    assert!(resumed, "{seen:#?}");
+    outage_delivered(&rx, &mut seen, up_at, "west");
     let first_status = seen
         .iter()
         .find(|(t, v)| *t >= up_at && is(v, "status", "west"))
@@ -304,13 +352,6 @@ fn the_router_restarted_everything_reconnects_and_no_level_change_is_lost() {
     assert!(
         back < Duration::from_secs(5),
         "statuses resumed after {back:?}"
-    );
-    // Every journal entry once, in order, from the first.
-    let seqs = sequences(&seen, "west");
-    assert_eq!(
-        seqs,
-        (1..=seqs.len() as u64).collect::<Vec<_>>(),
-        "{seen:#?}"
     );
     // The FAULT while the router was down names why.
     let fault = seen
@@ -526,14 +567,14 @@ fn a_foreign_session_on_every_key_cannot_reach_the_daemon_or_stop_the_bridge() {
         return;
     }
     let d = rig::test_dir("fleet-foreign");
-    let port = free_port();
-    let _router = router(port);
-    let mut t = Tractor::new(&d, "north", port, "replay/contour-15.log", 1.0, "");
-    let (_office, rx) = office(port, &[]);
-    let mut seen = Vec::new();
-    assert!(read_until(&rx, &mut seen, Duration::from_secs(30), |s| s
-        .iter()
-        .any(|(_, v)| believed(v, "north"))));
+    let OneTractor {
+        port,
+        router: _router,
+        tractor: mut t,
+        office: _office,
+        rx,
+        mut seen,
+    } = one_tractor(&d, "north", "replay/contour-15.log");
     let before = daemon_now(&t.cfg);
     assert_eq!(before["level"], "OK", "{before}");
     let said = hostile(&endpoint(port), "north", "intruder", ["", "", ""]);
@@ -915,14 +956,14 @@ fn a_tractor_lost_while_in_danger_raises_an_alarm_at_the_office() {
 #[test]
 fn the_bridge_killed_during_an_outage_loses_no_level_change() {
     let d = rig::test_dir("fleet-bridge-kill");
-    let port = free_port();
-    let router_a = router(port);
-    let mut t = Tractor::new(&d, "valley", port, "replay/contour-15.log", 1.0, "");
-    let (_office, rx) = office(port, &[]);
-    let mut seen = Vec::new();
-    assert!(read_until(&rx, &mut seen, Duration::from_secs(30), |s| s
-        .iter()
-        .any(|(_, v)| believed(v, "valley"))));
+    let OneTractor {
+        port,
+        router: router_a,
+        tractor: mut t,
+        office: _office,
+        rx,
+        mut seen,
+    } = one_tractor(&d, "valley", "replay/contour-15.log");
     // In the valley: no router; the daemon stops (the bridge journals FAULT), the
     // bridge is killed outright, then both start again before the link returns.
     router_a.stop();
@@ -934,24 +975,7 @@ fn the_bridge_killed_during_an_outage_loses_no_level_change() {
     std::thread::sleep(Duration::from_secs(3));
     let _router_b = router(port);
     let up_at = Instant::now();
-    assert!(
-        read_until(&rx, &mut seen, Duration::from_secs(20), |s| {
-            let after: Vec<&serde_json::Value> = s
-                .iter()
-                .filter(|(t, v)| *t >= up_at && is(v, "incident", "valley"))
-                .map(|(_, v)| v)
-                .collect();
-            after.iter().any(|v| v["what"]["to"] == "FAULT")
-                && after.iter().any(|v| v["what"]["to"] == "OK")
-        }),
-        "{seen:#?}"
-    );
-    let seqs = sequences(&seen, "valley");
-    assert_eq!(
-        seqs,
-        (1..=seqs.len() as u64).collect::<Vec<_>>(),
-        "{seen:#?}"
-    );
+    outage_delivered(&rx, &mut seen, up_at, "valley");
     let boots: std::collections::BTreeSet<u64> = seen
         .iter()
         .filter(|(_, v)| is(v, "incident", "valley"))

@@ -125,7 +125,26 @@ enum Out {
     Link(String, bool),
 }
 
+impl OfficeOptions {
+    /// Until a signal, or `--for` has passed since `started`.
+    fn running(&self, started: Instant) -> bool {
+        !rollwatch_io::stop_signal::stop_requested()
+            && self
+                .for_s
+                .is_none_or(|s| started.elapsed().as_secs_f64() < s)
+    }
+}
+
 impl Office {
+    fn new(fleet: &str) -> Office {
+        Office {
+            view: FleetView::default(),
+            fleet: fleet.to_string(),
+            asks: Vec::new(),
+            online: Default::default(),
+        }
+    }
+
     /// Takes everything that arrived; what to report.
     fn turn(&mut self, session: &zenoh::Session, inputs: &Inputs) -> Vec<Out> {
         let now = monotonic_ns();
@@ -267,19 +286,10 @@ fn run_json(
     session: &zenoh::Session,
     inputs: &Inputs,
 ) -> Result<(), LinkError> {
-    let mut office = Office {
-        view: FleetView::default(),
-        fleet: opts.fleet.clone(),
-        asks: Vec::new(),
-        online: Default::default(),
-    };
+    let mut office = Office::new(&opts.fleet);
     let started = Instant::now();
     let out = std::io::stdout();
-    while !rollwatch_io::stop_signal::stop_requested()
-        && opts
-            .for_s
-            .is_none_or(|s| started.elapsed().as_secs_f64() < s)
-    {
+    while opts.running(started) {
         for o in office.turn(session, inputs) {
             if let (Out::Notice(Notice::Alarm(a)), Some(cmd)) = (&o, &opts.on_alarm) {
                 run_alarm_command(cmd, a);
@@ -303,20 +313,11 @@ fn run_screen(
     inputs: &Inputs,
 ) -> Result<(), LinkError> {
     use crossterm_keys::*;
-    let mut office = Office {
-        view: FleetView::default(),
-        fleet: opts.fleet.clone(),
-        asks: Vec::new(),
-        online: Default::default(),
-    };
+    let mut office = Office::new(&opts.fleet);
     let mut terminal = ratatui::try_init().map_err(|e| LinkError(format!("terminal: {e}")))?;
     let started = Instant::now();
     let result = (|| -> std::io::Result<()> {
-        while !rollwatch_io::stop_signal::stop_requested()
-            && opts
-                .for_s
-                .is_none_or(|s| started.elapsed().as_secs_f64() < s)
-        {
+        while opts.running(started) {
             for o in office.turn(session, inputs) {
                 if let Out::Notice(Notice::Alarm(a)) = &o {
                     print!("\x07");
