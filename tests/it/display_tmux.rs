@@ -7,7 +7,7 @@ use std::process::{Child, Command, Stdio};
 use crate::common::rig;
 use std::time::{Duration, Instant};
 
-fn have_tmux() -> bool {
+pub(crate) fn have_tmux() -> bool {
     let ok = Command::new("tmux")
         .arg("-V")
         .output()

@@ -52,7 +52,11 @@ impl Tractor {
     fn new(d: &Path, name: &str, port: u16, log: &str, speed: f64, extra: &str) -> Tractor {
         let dir = d.join(name);
         std::fs::create_dir_all(&dir).unwrap();
-        let prefix = rig::prefix(&format!("fl{name}"));
+        // Its own iceoryx2 prefix in this test binary, whatever its name (two tests with
+        // a tractor of the same name run side by side).
+        static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let prefix = rig::prefix(&format!("fl{n}"));
         let cfg = rig::Config::new(&dir, &prefix)
             .heartbeat_ms(50)
             .daemon_extra(&format!(
@@ -79,7 +83,13 @@ impl Tractor {
             &self.cfg,
             &["--source", &source, "--speed", &self.speed, "--loop"],
         )
-        .stderr(Stdio::null())
+        .stderr(
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(self.cfg.with_file_name("daemon.log"))
+                .unwrap(),
+        )
         .spawn()
         .unwrap();
         self.daemon = Some(Daemon::new(child));
@@ -983,4 +993,104 @@ fn the_bridge_killed_during_an_outage_loses_no_level_change() {
         .collect();
     assert_eq!(boots.len(), 1, "the journal's run went on: {boots:?}");
     assert!(d.join("valley/state/fleet-journal").exists());
+}
+
+/// `rollwatch fleet` on a terminal (tmux): the tractor's row, an overturn's alarm across
+/// the top until `a`, and `q` ends it.
+#[test]
+fn the_office_in_a_terminal_raises_an_overturn_until_acknowledged_and_q_quits() {
+    if !crate::display_tmux::have_tmux() {
+        return;
+    }
+    let d = rig::test_dir("fleet-tmux");
+    let port = free_port();
+    let _router = router(port);
+    let session = format!("rwfleet{}", std::process::id());
+    let _ = Command::new("tmux")
+        .args(["kill-session", "-t", &session])
+        .stderr(Stdio::null())
+        .status();
+    let cmd = format!(
+        "{} fleet --fleet farm --connect {} 2>/dev/null",
+        env!("CARGO_BIN_EXE_rollwatch"),
+        endpoint(port)
+    );
+    let ok = Command::new("tmux")
+        .args([
+            "new-session",
+            "-d",
+            "-s",
+            &session,
+            "-x",
+            "110",
+            "-y",
+            "30",
+            &cmd,
+        ])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let screen = || {
+        let o = Command::new("tmux")
+            .args(["capture-pane", "-t", &session, "-p"])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let wait_for = |what: &str, pred: &dyn Fn(&str) -> bool| {
+        let end = Instant::now() + Duration::from_secs(40);
+        loop {
+            let s = screen();
+            if pred(&s) {
+                return s;
+            }
+            assert!(Instant::now() < end, "no {what}; screen:\n{s}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    };
+    let _t = Tractor::new(
+        &d,
+        "hill",
+        port,
+        "replay/overturn-side-slope.log",
+        3.0,
+        "[alarm]\ncountdown_s = 2\n",
+    );
+    wait_for("the tractor's row", &|s| {
+        s.contains("hill") && s.contains("online")
+    });
+    let s = wait_for("the overturn alarm", &|s| s.contains("HILL OVERTURNED"));
+    assert!(s.contains("press a to acknowledge"), "{s}");
+    let send = |k: &str| {
+        Command::new("tmux")
+            .args(["send-keys", "-t", &session, k])
+            .status()
+            .unwrap();
+    };
+    // Counting, then raised (help called): two alarms; each `a` takes the oldest.
+    wait_for("help called", &|s| s.contains("overturn alarm raised"));
+    let end = Instant::now() + Duration::from_secs(15);
+    while screen().contains("OVERTURNED:") {
+        assert!(
+            Instant::now() < end,
+            "a does not acknowledge:\n{}",
+            screen()
+        );
+        send("a");
+        std::thread::sleep(Duration::from_millis(700));
+    }
+    let s = screen();
+    assert!(s.contains("hill") && !s.contains("ALARM"), "{s}");
+    send("q");
+    let end = Instant::now() + Duration::from_secs(5);
+    while Command::new("tmux")
+        .args(["has-session", "-t", &session])
+        .stderr(Stdio::null())
+        .status()
+        .unwrap()
+        .success()
+    {
+        assert!(Instant::now() < end, "q did not end it:\n{}", screen());
+        std::thread::sleep(Duration::from_millis(100));
+    }
 }
