@@ -20,6 +20,30 @@ pub(crate) fn have_tmux() -> bool {
     ok
 }
 
+/// A detached tmux session `name` of `w`×`h` running `cmd` (one of the same name, left by
+/// an earlier run, killed first).
+pub(crate) fn start_session(name: &str, w: u16, h: u16, cmd: &str) {
+    let _ = Command::new("tmux")
+        .args(["kill-session", "-t", name])
+        .stderr(Stdio::null())
+        .status();
+    let (w, h) = (w.to_string(), h.to_string());
+    let ok = Command::new("tmux")
+        .args(["new-session", "-d", "-s", name, "-x", &w, "-y", &h, cmd])
+        .status()
+        .unwrap();
+    assert!(ok.success(), "tmux new-session {name}");
+}
+
+/// What session `name` shows now.
+pub(crate) fn capture(name: &str) -> String {
+    let o = Command::new("tmux")
+        .args(["capture-pane", "-t", name, "-p"])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
 struct Rig {
     session: String,
     cfg: std::path::PathBuf,
@@ -48,30 +72,12 @@ impl Rig {
             .daemon_extra(daemon_extra)
             .write();
         let session = format!("rwdisp{}{tag}", std::process::id());
-        let _ = Command::new("tmux")
-            .args(["kill-session", "-t", &session])
-            .stderr(Stdio::null())
-            .status();
         let cmd = format!(
             "{env} {} --config {} --stale-ms 1000",
             env!("CARGO_BIN_EXE_rollwatch-display"),
             cfg.display()
         );
-        let ok = Command::new("tmux")
-            .args([
-                "new-session",
-                "-d",
-                "-s",
-                &session,
-                "-x",
-                "100",
-                "-y",
-                "32",
-                &cmd,
-            ])
-            .status()
-            .unwrap();
-        assert!(ok.success());
+        start_session(&session, 100, 32, &cmd);
         Rig {
             session,
             cfg,
@@ -103,11 +109,7 @@ impl Rig {
     }
 
     fn screen(&self) -> String {
-        let o = Command::new("tmux")
-            .args(["capture-pane", "-t", &self.session, "-p"])
-            .output()
-            .unwrap();
-        String::from_utf8_lossy(&o.stdout).to_string()
+        capture(&self.session)
     }
 
     /// Waits until the screen satisfies `pred`; returns that screen.

@@ -1006,37 +1006,13 @@ fn the_office_in_a_terminal_raises_an_overturn_until_acknowledged_and_q_quits() 
     let port = free_port();
     let _router = router(port);
     let session = format!("rwfleet{}", std::process::id());
-    let _ = Command::new("tmux")
-        .args(["kill-session", "-t", &session])
-        .stderr(Stdio::null())
-        .status();
     let cmd = format!(
         "{} fleet --fleet farm --connect {} 2>/dev/null",
         env!("CARGO_BIN_EXE_rollwatch"),
         endpoint(port)
     );
-    let ok = Command::new("tmux")
-        .args([
-            "new-session",
-            "-d",
-            "-s",
-            &session,
-            "-x",
-            "110",
-            "-y",
-            "30",
-            &cmd,
-        ])
-        .status()
-        .unwrap();
-    assert!(ok.success());
-    let screen = || {
-        let o = Command::new("tmux")
-            .args(["capture-pane", "-t", &session, "-p"])
-            .output()
-            .unwrap();
-        String::from_utf8_lossy(&o.stdout).to_string()
-    };
+    crate::display_tmux::start_session(&session, 110, 30, &cmd);
+    let screen = || crate::display_tmux::capture(&session);
     let wait_for = |what: &str, pred: &dyn Fn(&str) -> bool| {
         let end = Instant::now() + Duration::from_secs(40);
         loop {
