@@ -1070,3 +1070,52 @@ fn the_office_in_a_terminal_raises_an_overturn_until_acknowledged_and_q_quits() 
         std::thread::sleep(Duration::from_millis(100));
     }
 }
+
+/// A bridge held up (SIGSTOP for 2 s: a loaded gateway, a slow disk) misses the daemon's
+/// samples of that time and finds the rest stale in its buffer: neither is the daemon's
+/// FAULT, and the office must not be told one. It is told the truth when the daemon is
+/// really gone (the other tests).
+#[test]
+fn a_bridge_held_up_for_two_seconds_reports_no_fault_that_was_not_there() {
+    let d = rig::test_dir("fleet-stall");
+    let OneTractor {
+        port: _port,
+        router: _router,
+        tractor: t,
+        office: _office,
+        rx,
+        mut seen,
+    } = one_tractor(&d, "slow", "replay/contour-15.log");
+    // Settled: OK in the journal.
+    assert!(read_until(&rx, &mut seen, Duration::from_secs(20), |s| s
+        .iter()
+        .any(
+            |(_, v)| is(v, "incident", "slow") && v["what"]["to"] == "OK"
+        )));
+    let pid = t.bridge.as_ref().unwrap().id() as i32;
+    let mark = Instant::now();
+    for _ in 0..3 {
+        unsafe { libc::kill(pid, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_secs(2));
+        unsafe { libc::kill(pid, libc::SIGCONT) };
+        std::thread::sleep(Duration::from_secs(1));
+    }
+    read_until(&rx, &mut seen, Duration::from_secs(2), |_| false);
+    let after: Vec<&serde_json::Value> = seen
+        .iter()
+        .filter(|(t, v)| *t >= mark && (is(v, "incident", "slow") || is(v, "status", "slow")))
+        .map(|(_, v)| v)
+        .collect();
+    assert!(
+        after.iter().any(|v| v["type"] == "status"),
+        "no status after the stalls"
+    );
+    let faults: Vec<&&serde_json::Value> = after
+        .iter()
+        .filter(|v| v["level"] == "FAULT" || v["what"]["to"] == "FAULT")
+        .collect();
+    assert!(
+        faults.is_empty(),
+        "FAULTs the daemon never had: {faults:#?}"
+    );
+}

@@ -15,9 +15,10 @@ use iceoryx2::prelude::*;
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
+use rollwatch_core::status::StabilityStatus;
 use rollwatch_core::vehicle::VehicleConfig;
 use rollwatch_io::clock::{monotonic_ns, wall_ns};
-use rollwatch_ipc::guard::Guard;
+use rollwatch_ipc::guard::{Distrust, Guard};
 
 use crate::bridge::{Bridge, EventSeen, Seen};
 use crate::journal_file::JournalFile;
@@ -108,6 +109,8 @@ pub struct BridgeCounters {
     pub put_errors: u64,
     /// Entries the journal file could not take (held in memory still).
     pub journal_write_errors: u64,
+    /// Daemon samples the bridge missed (a gap in the sequence it passed over).
+    pub samples_missed: u64,
 }
 
 /// The daemon's state directory under systemd (rollwatchd.service's StateDirectory=).
@@ -220,6 +223,7 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
     let mut last_scan = Instant::now() - Duration::from_secs(1);
     let mut envelope: Option<Vec<u8>> = None;
     let mut counters = BridgeCounters::default();
+    let mut gaps_in_a_row = 0u32;
     tracing::info!(key = %keys.status(), "fleet bridge started");
     while !rollwatch_io::stop_signal::stop_requested() {
         if link.is_none()
@@ -242,31 +246,42 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
             }
         }
         let mut out: Vec<(Vec<JournalEntry>, Option<wire::TractorStatus>)> = Vec::new();
-        let mut received = false;
+        let mut batch: Vec<(u128, StabilityStatus)> = Vec::new();
         let mut lost = false;
         if let Some(c) = &conn {
             let _ = c.listener.timed_wait(|_| {}, Duration::from_millis(100));
             loop {
                 match c.status.receive() {
-                    Ok(Some(s)) => {
-                        received = true;
-                        let from = s.header().publisher_id().value();
-                        if !guard.knows_publisher(from, s.daemon_pid) {
-                            guard.publisher_is(
-                                from,
-                                rollwatch_ipc::services::status_publisher(&c.service, from),
-                            );
-                        }
-                        guard.receive(from, &s);
-                        let now = monotonic_ns();
-                        out.push(judged(&mut bridge, &guard, now));
-                    }
+                    Ok(Some(s)) => batch.push((s.header().publisher_id().value(), **s)),
                     Ok(None) => break,
                     Err(_) => {
                         lost = true;
                         break;
                     }
                 }
+            }
+            let n = batch.len();
+            for (i, (from, s)) in batch.iter().enumerate() {
+                if !guard.knows_publisher(*from, s.daemon_pid) {
+                    guard.publisher_is(
+                        *from,
+                        rollwatch_ipc::services::status_publisher(&c.service, *from),
+                    );
+                }
+                guard.receive(*from, s);
+                // A sample a newer one followed was fresh when it was superseded: only
+                // the newest is judged against the clock, so a bridge that was held up
+                // drains its backlog without calling it stale.
+                let now = if i + 1 < n {
+                    s.publish_mono_ns
+                } else {
+                    monotonic_ns()
+                };
+                if gap_only(&guard, now, &mut gaps_in_a_row) {
+                    counters.samples_missed += 1;
+                    continue;
+                }
+                out.push(judged(&mut bridge, &guard, now));
             }
             if let Some(env) = &c.envelope {
                 while let Ok(Some(blob)) = env.receive() {
@@ -277,7 +292,8 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
             std::thread::sleep(Duration::from_millis(100));
         }
         let now = monotonic_ns();
-        if !received {
+        let received = !batch.is_empty();
+        if !received && !gap_only(&guard, now, &mut gaps_in_a_row) {
             // Nothing fresh: the office must hear it (FAULT, at the limiter's rate).
             out.push(judged(&mut bridge, &guard, now));
         }
@@ -339,6 +355,23 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
     }
     tracing::info!(?counters, "fleet bridge stopped");
     Ok(counters)
+}
+
+/// Samples in a row a gap may be passed over before it counts as the daemon's FAULT.
+const GAPS_PASSED_OVER: u32 = 16;
+
+/// Whether the judgement now is only a gap in the sequence — samples this bridge missed
+/// (its subscriber's buffer of 16 overflowed while it was held up; the daemon publishes
+/// a status per frame): passed over rather than sent to the office as a FAULT, unless it
+/// lasts (then it is the daemon's stream that is wrong, and the office hears it).
+fn gap_only(guard: &Guard, now_mono_ns: i64, in_a_row: &mut u32) -> bool {
+    if matches!(guard.judge(now_mono_ns), Err(Distrust::Gap { .. })) {
+        *in_a_row += 1;
+        *in_a_row <= GAPS_PASSED_OVER
+    } else {
+        *in_a_row = 0;
+        false
+    }
 }
 
 /// The bridge fed the guard's judgement now.
