@@ -1012,6 +1012,17 @@ fn the_office_in_a_terminal_raises_an_overturn_until_acknowledged_and_q_quits() 
         endpoint(port)
     );
     crate::display_tmux::start_session(&session, 110, 30, &cmd);
+    // Ended however the test ends (a failing assertion left sessions running).
+    struct KillSession<'a>(&'a str);
+    impl Drop for KillSession<'_> {
+        fn drop(&mut self) {
+            let _ = Command::new("tmux")
+                .args(["kill-session", "-t", self.0])
+                .stderr(Stdio::null())
+                .status();
+        }
+    }
+    let _kill = KillSession(&session);
     let screen = || crate::display_tmux::capture(&session);
     let wait_for = |what: &str, pred: &dyn Fn(&str) -> bool| {
         let end = Instant::now() + Duration::from_secs(40);
