@@ -4,6 +4,7 @@
 
 pub mod iox;
 pub mod rig;
+pub mod webdriver;
 
 use rollwatch_core::can::input::Measurement;
 use rollwatch_core::can::profile::{AngleConvention, Reading};

@@ -8,7 +8,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 /// The crates' source folders, relative to the workspace root.
-const CRATE_SOURCES: [&str; 7] = [
+const CRATE_SOURCES: [&str; 8] = [
     "crates/rollwatch-core/src",
     "crates/rollwatch-io/src",
     "crates/rollwatch-ipc/src",
@@ -16,6 +16,7 @@ const CRATE_SOURCES: [&str; 7] = [
     "crates/rollwatch-display/src",
     "crates/rollwatch-cli/src",
     "crates/rollwatch-fleet/src",
+    "crates/rollwatch-web/src",
 ];
 
 /// A library's top-level modules (`SRC/X.rs` or `SRC/X/`), without the binaries.
@@ -273,7 +274,7 @@ fn the_core_depends_on_no_adapter_crate() {
 /// The workspace's crates and the ones of them each may use: the layers of
 /// ARCHITECTURE.md, bottom up. A crate reaching sideways or up (the io crate into the
 /// daemon, the display into the tool) fails here.
-const LAYERS: [(&str, &[&str]); 8] = [
+const LAYERS: [(&str, &[&str]); 9] = [
     ("rollwatch-core", &[]),
     ("rollwatch-io", &["rollwatch-core"]),
     ("rollwatch-ipc", &["rollwatch-core"]),
@@ -287,6 +288,10 @@ const LAYERS: [(&str, &[&str]); 8] = [
     ),
     (
         "rollwatch-fleet",
+        &["rollwatch-core", "rollwatch-io", "rollwatch-ipc"],
+    ),
+    (
+        "rollwatch-web",
         &["rollwatch-core", "rollwatch-io", "rollwatch-ipc"],
     ),
     (
@@ -310,6 +315,7 @@ const LAYERS: [(&str, &[&str]); 8] = [
             "rollwatch-display",
             "rollwatch-cli",
             "rollwatch-fleet",
+            "rollwatch-web",
         ],
     ),
 ];
@@ -318,8 +324,9 @@ const LAYERS: [(&str, &[&str]); 8] = [
 /// services needs the core and iceoryx2, not the daemon's or the terminal's crates (toml
 /// it has: iceoryx2 reads its own configuration files); the files-and-sockets crate has
 /// no iceoryx2, terminal, command line or plots; the daemon no terminal or plots; and only
-/// rollwatch-fleet (and the tool and binaries above it) the network stack of Zenoh.
-const FORBIDDEN: [(&str, &[&str]); 4] = [
+/// rollwatch-fleet (and the tool and binaries above it) the network stack of Zenoh, and
+/// only rollwatch-web a web stack (axum, hyper) — nor a terminal.
+const FORBIDDEN: [(&str, &[&str]); 5] = [
     (
         "rollwatch-ipc",
         &[
@@ -330,6 +337,8 @@ const FORBIDDEN: [(&str, &[&str]); 4] = [
             "plotters",
             "tracing-subscriber",
             "zenoh",
+            "axum",
+            "hyper",
         ],
     ),
     (
@@ -345,6 +354,8 @@ const FORBIDDEN: [(&str, &[&str]); 4] = [
             "indicatif",
             "sd-notify",
             "zenoh",
+            "axum",
+            "hyper",
         ],
     ),
     (
@@ -357,9 +368,15 @@ const FORBIDDEN: [(&str, &[&str]); 4] = [
             "toml_edit",
             "zenoh",
             "tokio",
+            "axum",
+            "hyper",
         ],
     ),
-    ("rollwatch-display", &["zenoh", "tokio"]),
+    ("rollwatch-display", &["zenoh", "tokio", "axum", "hyper"]),
+    (
+        "rollwatch-web",
+        &["zenoh", "ratatui", "crossterm", "socketcan", "plotters"],
+    ),
 ];
 
 /// The binaries as built: rollwatchd and the display link no Zenoh (the root package
@@ -382,6 +399,30 @@ fn only_the_fleet_programs_link_zenoh() {
     );
     assert!(links(env!("CARGO_BIN_EXE_rollwatch-fleet")));
     assert!(links(env!("CARGO_BIN_EXE_rollwatch")));
+    assert!(
+        !links(env!("CARGO_BIN_EXE_rollwatch-web")),
+        "rollwatch-web links zenoh"
+    );
+}
+
+/// The same for the web stack: hyper (under axum) is in rollwatch-web and nowhere
+/// else — not in the daemon, the display or the tool.
+#[test]
+fn only_the_web_server_links_a_web_stack() {
+    let links = |exe: &str| {
+        let bytes = std::fs::read(exe).unwrap();
+        let needle = b"/hyper-1.";
+        bytes.windows(needle.len()).any(|w| w == needle)
+    };
+    for (name, exe) in [
+        ("rollwatchd", env!("CARGO_BIN_EXE_rollwatchd")),
+        ("rollwatch-display", env!("CARGO_BIN_EXE_rollwatch-display")),
+        ("rollwatch-fleet", env!("CARGO_BIN_EXE_rollwatch-fleet")),
+        ("rollwatch", env!("CARGO_BIN_EXE_rollwatch")),
+    ] {
+        assert!(!links(exe), "{name} links hyper");
+    }
+    assert!(links(env!("CARGO_BIN_EXE_rollwatch-web")));
 }
 
 #[test]

@@ -45,3 +45,4 @@ mod replay_offline;
 mod robustness;
 mod scenarios;
 mod survives_matrix;
+mod web;

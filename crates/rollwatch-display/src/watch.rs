@@ -66,20 +66,8 @@ fn distrust_line(d: &Distrust, service: &str) -> String {
 }
 
 fn distrust_json(d: &Distrust, s: Option<&StabilityStatus>, age_ms: Option<i64>) -> String {
-    let mut v = s.map_or_else(
-        || serde_json::json!({}),
-        rollwatch_io::timeline::status_json,
-    );
-    v["level"] = "FAULT".into();
-    v["distrust"] = d.code().into();
-    v["reason"] = d.words().into();
-    if let Some(a) = age_ms {
-        v["age_ms"] = a.into();
-    }
-    if matches!(d, Distrust::Stale { .. } | Distrust::NoData) {
-        v["flags"] = serde_json::json!(["NO DATA FROM ROLLWATCHD"]);
-    }
-    v.to_string()
+    let no_data = matches!(d, Distrust::Stale { .. } | Distrust::NoData);
+    rollwatch_io::timeline::fault_json(d.code(), &d.words(), no_data, s, age_ms).to_string()
 }
 
 /// What `watch` prints, and how often.

@@ -15,10 +15,9 @@ use iceoryx2::prelude::*;
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
-use rollwatch_core::status::StabilityStatus;
 use rollwatch_core::vehicle::VehicleConfig;
 use rollwatch_io::clock::{monotonic_ns, wall_ns};
-use rollwatch_ipc::guard::{Distrust, Guard};
+use rollwatch_ipc::feed::{DaemonFeed, Judged, Verdict};
 
 use crate::bridge::{Bridge, EventSeen, Seen};
 use crate::journal_file::JournalFile;
@@ -217,13 +216,10 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
     link::check(&link_cfg).map_err(|e| BridgeError::Config(e.0))?;
     let opened = link::open_in_background(link_cfg, Duration::from_secs(1), stop.clone());
     let mut link: Option<Link> = None;
-    let mut conn = None;
-    let mut guard = Guard::with_stale_ms(stale_ms).requiring_identity();
-    let mut last_try = Instant::now() - Duration::from_secs(1);
+    let mut feed = DaemonFeed::new(node, &cfg.daemon, stale_ms, monotonic_ns);
+    let mut judged_now: Vec<Judged> = Vec::with_capacity(64);
     let mut last_scan = Instant::now() - Duration::from_secs(1);
-    let mut envelope: Option<Vec<u8>> = None;
     let mut counters = BridgeCounters::default();
-    let mut gaps_in_a_row = 0u32;
     tracing::info!(key = %keys.status(), "fleet bridge started");
     while !rollwatch_io::stop_signal::stop_requested() {
         if link.is_none()
@@ -237,75 +233,11 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
                 Err(e) => return Err(BridgeError::Config(format!("fleet link: {e}"))),
             }
         }
-        if conn.is_none() && last_try.elapsed() >= Duration::from_millis(500) {
-            last_try = Instant::now();
-            conn = rollwatch_ipc::reader::connect(&node, &cfg.daemon);
-            if let Some(c) = &conn {
-                guard = Guard::with_stale_ms(stale_ms).requiring_identity();
-                guard.connected(c.service.static_config().max_publishers());
-            }
-        }
-        let mut out: Vec<(Vec<JournalEntry>, Option<wire::TractorStatus>)> = Vec::new();
-        let mut batch: Vec<(u128, StabilityStatus)> = Vec::new();
-        let mut lost = false;
-        if let Some(c) = &conn {
-            let _ = c.listener.timed_wait(|_| {}, Duration::from_millis(100));
-            loop {
-                match c.status.receive() {
-                    Ok(Some(s)) => batch.push((s.header().publisher_id().value(), **s)),
-                    Ok(None) => break,
-                    Err(_) => {
-                        lost = true;
-                        break;
-                    }
-                }
-            }
-            let n = batch.len();
-            for (i, (from, s)) in batch.iter().enumerate() {
-                if !guard.knows_publisher(*from, s.daemon_pid) {
-                    guard.publisher_is(
-                        *from,
-                        rollwatch_ipc::services::status_publisher(&c.service, *from),
-                    );
-                }
-                guard.receive(*from, s);
-                // A sample a newer one followed was fresh when it was superseded: only
-                // the newest is judged against the clock, so a bridge that was held up
-                // drains its backlog without calling it stale.
-                let now = if i + 1 < n {
-                    s.publish_mono_ns
-                } else {
-                    monotonic_ns()
-                };
-                if gap_only(&guard, now, &mut gaps_in_a_row) {
-                    counters.samples_missed += 1;
-                    continue;
-                }
-                out.push(judged(&mut bridge, &guard, now));
-            }
-            if let Some(env) = &c.envelope {
-                while let Ok(Some(blob)) = env.receive() {
-                    envelope = Some(blob.payload().to_vec());
-                }
-            }
-        } else {
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        let now = monotonic_ns();
-        let received = !batch.is_empty();
-        if !received && !gap_only(&guard, now, &mut gaps_in_a_row) {
-            // Nothing fresh: the office must hear it (FAULT, at the limiter's rate).
-            out.push(judged(&mut bridge, &guard, now));
-        }
-        // A restarted daemon: open its services again once ours went quiet.
-        if lost
-            || (conn.is_some()
-                && guard.judge(now).is_err()
-                && !received
-                && last_try.elapsed() >= Duration::from_secs(1))
-        {
-            conn = None;
-        }
+        judged_now.clear();
+        let alive = feed.poll(Duration::from_millis(100), &mut judged_now);
+        counters.samples_missed = feed.samples_missed;
+        let mut out: Vec<(Vec<JournalEntry>, Option<wire::TractorStatus>)> =
+            judged_now.iter().map(|j| judged(&mut bridge, j)).collect();
         if let Some(dir) = &events_dir
             && last_scan.elapsed() >= Duration::from_secs(1)
         {
@@ -337,15 +269,10 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
                     }
                 }
             }
-            counters.queries_answered += answer_queries(
-                l,
-                &keys,
-                &bridge,
-                envelope.as_deref(),
-                events_dir.as_deref(),
-            );
+            counters.queries_answered +=
+                answer_queries(l, &keys, &bridge, feed.envelope(), events_dir.as_deref());
         }
-        if node.wait(Duration::ZERO).is_err() {
+        if !alive {
             break;
         }
     }
@@ -357,40 +284,19 @@ pub fn run(cfg: &VehicleConfig, stale_ms: u64) -> Result<BridgeCounters, BridgeE
     Ok(counters)
 }
 
-/// Samples in a row a gap may be passed over before it counts as the daemon's FAULT.
-const GAPS_PASSED_OVER: u32 = 16;
-
-/// Whether the judgement now is only a gap in the sequence — samples this bridge missed
-/// (its subscriber's buffer of 16 overflowed while it was held up; the daemon publishes
-/// a status per frame): passed over rather than sent to the office as a FAULT, unless it
-/// lasts (then it is the daemon's stream that is wrong, and the office hears it).
-fn gap_only(guard: &Guard, now_mono_ns: i64, in_a_row: &mut u32) -> bool {
-    if matches!(guard.judge(now_mono_ns), Err(Distrust::Gap { .. })) {
-        *in_a_row += 1;
-        *in_a_row <= GAPS_PASSED_OVER
-    } else {
-        *in_a_row = 0;
-        false
-    }
-}
-
-/// The bridge fed the guard's judgement now.
-fn judged(
-    bridge: &mut Bridge,
-    guard: &Guard,
-    now_mono_ns: i64,
-) -> (Vec<JournalEntry>, Option<wire::TractorStatus>) {
+/// The bridge fed one of the feed's verdicts.
+fn judged(bridge: &mut Bridge, j: &Judged) -> (Vec<JournalEntry>, Option<wire::TractorStatus>) {
     let unix_ms = wall_ns() / 1_000_000;
-    match guard.judge(now_mono_ns) {
-        Ok(s) => bridge.on_status(Seen::Believed(s), now_mono_ns, unix_ms),
-        Err(d) => {
-            let why = d.words();
+    match &j.verdict {
+        Verdict::Believed(s) => bridge.on_status(Seen::Believed(s), j.now_mono_ns, unix_ms),
+        Verdict::NotBelieved { why, last } => {
+            let why = why.words();
             bridge.on_status(
                 Seen::NotBelieved {
                     why: &why,
-                    last: guard.newest(),
+                    last: last.as_ref(),
                 },
-                now_mono_ns,
+                j.now_mono_ns,
                 unix_ms,
             )
         }

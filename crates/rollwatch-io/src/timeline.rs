@@ -319,6 +319,29 @@ pub fn status_json(s: &StabilityStatus) -> serde_json::Value {
     serde_json::Value::Object(m)
 }
 
+/// The JSON of a status that is not believed (the shape of `rollwatch watch --json`):
+/// the newest status's values if there is one, level FAULT, the reason's `code` and
+/// `words`, its age, and for no data the flag "NO DATA FROM ROLLWATCHD".
+pub fn fault_json(
+    code: &str,
+    words: &str,
+    no_data: bool,
+    last: Option<&StabilityStatus>,
+    age_ms: Option<i64>,
+) -> serde_json::Value {
+    let mut v = last.map_or_else(|| serde_json::json!({}), status_json);
+    v["level"] = "FAULT".into();
+    v["distrust"] = code.into();
+    v["reason"] = words.into();
+    if let Some(a) = age_ms {
+        v["age_ms"] = a.into();
+    }
+    if no_data {
+        v["flags"] = serde_json::json!(["NO DATA FROM ROLLWATCHD"]);
+    }
+    v
+}
+
 /// A status as one JSON object with the replay time `t_ns` (the shape of
 /// [`status_json`] plus `t_ns`).
 pub fn json_value(s: &StabilityStatus, t_ns: i64) -> serde_json::Value {
