@@ -102,12 +102,18 @@ struct Rig {
 
 impl Rig {
     fn new(tag: &str) -> Rig {
+        Rig::with_daemon_extra(tag, "")
+    }
+
+    /// … with `extra` after the configuration's `[daemon]` table (more tables).
+    fn with_daemon_extra(tag: &str, extra: &str) -> Rig {
         let dir = rig::test_dir(&format!("web-{tag}"));
         let prefix = rig::prefix(&format!("web{tag}"));
         let cfg = rig::Config::new(&dir, &prefix)
             .active_implement("sprayer")
             .heartbeat_ms(100)
             .no_state_dir()
+            .daemon_extra(extra)
             .write();
         Rig { dir, cfg, prefix }
     }
@@ -342,6 +348,63 @@ fn the_page_fits_a_phone_and_a_tablet_without_overflow() {
             assert!(bad.is_empty(), "{w}×{h}, {word}: {bad:#?}");
         }
     }
+}
+
+#[test]
+fn an_overturn_fills_the_page_with_its_countdown_then_says_help_was_called() {
+    if !have_chromium() {
+        return;
+    }
+    let r = Rig::with_daemon_extra(
+        "overturn",
+        "[alarm]\ncountdown_s = 5\ncommand = [\"/bin/true\"]\n",
+    );
+    // A tractor lying on its side, 70°.
+    let lying = rig::steady_log(&r.dir, "lying.log", 70.0, 90.0, 30.0);
+    let web = r.web(free_port(), &[]);
+    let b = Browser::new(&r.dir, 360, 740, true);
+    b.open(&web.url());
+    b.wait_band("WAITING", Duration::from_secs(10));
+    let _d = r.daemon(&lying, false);
+    let overturn = |b: &Browser| {
+        b.js("const o = document.getElementById('overturn'); \
+              return o.hidden ? '' : document.getElementById('overturn-detail').textContent;")
+            .as_str()
+            .unwrap_or("")
+            .to_string()
+    };
+    let wait = |what: &str, within: Duration| {
+        let end = Instant::now() + within;
+        loop {
+            let t = overturn(&b);
+            if t.contains(what) {
+                return t;
+            }
+            assert!(
+                Instant::now() < end,
+                "no {what:?} in the overturn box: {t:?}; {}",
+                b.stats()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    let counting = wait("calling for help in", Duration::from_secs(15));
+    eprintln!("overturn box: {counting:?}");
+    let n: u32 = counting
+        .split("calling for help in ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap();
+    assert!((1..=5).contains(&n), "{counting}");
+    keep_screenshot(&b, &r.dir, "web-cab-overturn-phone-360x740.png");
+    // The box is across the page: as wide as the band.
+    let widths = b.js(
+        "return [document.getElementById('overturn').getBoundingClientRect().width, \
+                 document.getElementById('band').getBoundingClientRect().width];",
+    );
+    assert_eq!(widths[0], widths[1], "{widths}");
+    wait("help has been called", Duration::from_secs(10));
 }
 
 // ---- the server's rules over HTTP (no browser) --------------------------------------
@@ -582,4 +645,102 @@ fn over_tls_with_a_token_the_stream_carries_the_daemons_status() {
     // Plain HTTP to the TLS port: no page (the handshake fails, counted).
     let (status, _, _) = http(web.port, "GET", "/", &[], "");
     assert_eq!(status, 0);
+}
+
+/// A TCP relay on the loopback that holds every chunk for `delay_ms` (changeable while
+/// it runs): a link that queues — Wi-Fi retrying, a congested uplink.
+struct DelayLine {
+    port: u16,
+    delay_ms: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl DelayLine {
+    fn to(target: u16) -> DelayLine {
+        use std::io::{Read, Write};
+        use std::sync::atomic::Ordering;
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let delay_ms = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let d = delay_ms.clone();
+        std::thread::spawn(move || {
+            for client in listener.incoming().flatten() {
+                let Ok(server) = std::net::TcpStream::connect(("127.0.0.1", target)) else {
+                    continue;
+                };
+                for (mut from, mut to) in [
+                    (client.try_clone().unwrap(), server.try_clone().unwrap()),
+                    (server, client),
+                ] {
+                    let d = d.clone();
+                    let (tx, rx) = std::sync::mpsc::channel::<(Instant, Vec<u8>)>();
+                    std::thread::spawn(move || {
+                        let mut buf = [0u8; 65536];
+                        while let Ok(n) = from.read(&mut buf) {
+                            if n == 0 {
+                                break;
+                            }
+                            let due =
+                                Instant::now() + Duration::from_millis(d.load(Ordering::Relaxed));
+                            if tx.send((due, buf[..n].to_vec())).is_err() {
+                                break;
+                            }
+                        }
+                    });
+                    std::thread::spawn(move || {
+                        for (due, bytes) in rx {
+                            std::thread::sleep(due.saturating_duration_since(Instant::now()));
+                            if to.write_all(&bytes).is_err() {
+                                break;
+                            }
+                        }
+                        let _ = to.shutdown(std::net::Shutdown::Both);
+                    });
+                }
+            }
+        });
+        DelayLine { port, delay_ms }
+    }
+
+    fn set_delay_ms(&self, ms: u64) {
+        self.delay_ms
+            .store(ms, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+#[test]
+fn messages_that_arrive_late_are_a_fault_though_they_keep_coming() {
+    if !have_chromium() {
+        return;
+    }
+    let r = Rig::new("late");
+    let _d = r.daemon(&r.steady(), true);
+    let web = r.web(free_port(), &[]);
+    let line = DelayLine::to(web.port);
+    let b = Browser::new(&r.dir, 360, 740, true);
+    b.open(&format!("http://127.0.0.1:{}/", line.port));
+    b.wait_band("OK", Duration::from_secs(20));
+    // Every message now 1.5 s late, and still twenty a second: without the page's
+    // lateness check this would read as a fresh OK.
+    let mark = b.band_changes();
+    line.set_delay_ms(1500);
+    let (_, why) = b.wait_band_after("FAULT", mark, Duration::from_secs(5));
+    eprintln!("link delayed 1.5 s: FAULT: {why:?}");
+    let shown_at_fault = b.stats()["shown"].as_u64().unwrap_or(0);
+    // Still FAULT 4 s later, while messages keep arriving (the silence of the first
+    // 1.5 s is long over): the page says they come late, and draws none as fresh.
+    std::thread::sleep(Duration::from_secs(4));
+    let s = b.stats();
+    let why = s["why"].as_str().unwrap_or("").to_string();
+    assert_eq!(s["band"], "FAULT", "{s}");
+    assert!(why.contains("arriving") && why.contains("late"), "{why}");
+    assert_eq!(
+        s["shown"].as_u64().unwrap_or(0),
+        shown_at_fault,
+        "drawn as fresh while late"
+    );
+    // The link clears: OK again, by itself.
+    let mark = b.band_changes();
+    line.set_delay_ms(0);
+    let (t, _) = b.wait_band_after("OK", mark, Duration::from_secs(10));
+    eprintln!("link cleared: OK after {t:?}");
 }

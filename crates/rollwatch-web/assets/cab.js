@@ -30,6 +30,7 @@
     trail: [],
     history: [],
     band: null,
+    trusted: false,
     sound: null,
     dangerBeepAt: 0,
     started: performance.now(),
@@ -150,12 +151,14 @@
       FAULT: 'rollwatchd cannot judge the slope',
       SETTLING: 'measuring the slope: not known yet \u2014 keep the tractor still',
     };
-    return [m.level, words[m.level] || m.level];
+    // The one verdict that trusts the message: the daemon's own level, fresh.
+    return [m.level, words[m.level] || m.level, true];
   }
 
   function judge() {
     const now = performance.now();
-    const [band, why] = verdict(now);
+    const [band, why, trusted] = verdict(now);
+    st.trusted = trusted === true;
     const prev = st.band;
     if (band !== prev) {
       if (band === 'FAULT') stats.faults++;
@@ -215,7 +218,8 @@
   function draw() {
     const band = judge();
     const m = st.msg;
-    const fresh = m && m.believed && band !== 'FAULT' && band !== 'WAITING';
+    // Values drawn as now only from a trusted message (the daemon's FAULT has none).
+    const fresh = st.trusted && band !== 'FAULT';
     const deg = (v, d) => { const s = fmt(v, d); return s === null ? '\u2013' : s + '\u00b0'; };
     $('margin').textContent = m ? deg(m.margin1_deg, 1) : '\u2013';
     $('slope').textContent = m ? deg(m.beta_deg, 1) : '\u2013';
@@ -231,7 +235,7 @@
     if (m && isFinite(m.fill_pct) && m.fill_pct !== null) parts.push('fill ' + m.fill_pct.toFixed(0) + ' %');
     $('implement-state').textContent = parts.join(' \u00b7 ');
     drawFlags(m);
-    drawOverturn(m, fresh);
+    drawOverturn(m, st.trusted);
     drawChart(m, fresh);
     if (fresh && m.sequence !== st.lastShownSeq) {
       st.lastShownSeq = m.sequence;
@@ -259,9 +263,9 @@
     }
   }
 
-  function drawOverturn(m, fresh) {
+  function drawOverturn(m, trusted) {
     const box = $('overturn');
-    const over = fresh && (m.flag_bits & OVERTURNED_BIT) !== 0;
+    const over = trusted && (m.flag_bits & OVERTURNED_BIT) !== 0;
     box.hidden = !over;
     if (!over) return;
     let detail;
