@@ -31,6 +31,7 @@
     history: [],
     band: null,
     trusted: false,
+    historyDrawnAt: -Infinity,
     sound: null,
     dangerBeepAt: 0,
     started: performance.now(),
@@ -42,6 +43,13 @@
   // `bands`: every change of band, [page ms, band, words] (the last 500).
   const stats = { shown: 0, latencies_ms: [], reconnects: 0, faults: 0, band: null, why: '', bands: [] };
   window.rollwatchStats = stats;
+
+  // Text changed only when it differs: a page that rewrites the same words twenty
+  // times a second makes its browser lay it out twenty times a second.
+  function setText(id, text) {
+    const e = $(id);
+    if (e.textContent !== text) e.textContent = text;
+  }
 
   function el(name, attrs, parent) {
     const e = document.createElementNS(SVG, name);
@@ -175,8 +183,8 @@
       cab.dataset.band = band;
       drawShape(band);
     }
-    $('word').textContent = band;
-    $('why').textContent = why;
+    setText('word', band);
+    setText('why', why);
     // A connection open but silent for long is a dead link: open another.
     if (st.es && st.connected && st.arrival !== null && now - st.arrival > 3 * st.staleMs) {
       stats.reconnects++;
@@ -196,11 +204,15 @@
       h[h.length - 1].band = band;
     }
     while (h.length && now - h[0].t > 60000) h.shift();
-    drawHistory(now);
+    // The strip moves half a second at a time: drawn at most twice a second.
+    if (now - st.historyDrawnAt >= 500) {
+      st.historyDrawnAt = now;
+      drawHistory(now);
+    }
     const age = st.msg && st.msg.believed && typeof st.msg.age_ms === 'number'
       ? 'data ' + Math.round(st.msg.age_ms + st.delayMs) + ' ms old'
       : '';
-    $('age').textContent = age;
+    setText('age', age);
     return band;
   }
 
@@ -221,19 +233,19 @@
     // Values drawn as now only from a trusted message (the daemon's FAULT has none).
     const fresh = st.trusted && band !== 'FAULT';
     const deg = (v, d) => { const s = fmt(v, d); return s === null ? '\u2013' : s + '\u00b0'; };
-    $('margin').textContent = m ? deg(m.margin1_deg, 1) : '\u2013';
-    $('slope').textContent = m ? deg(m.beta_deg, 1) : '\u2013';
+    setText('margin', m ? deg(m.margin1_deg, 1) : '\u2013');
+    setText('slope', m ? deg(m.beta_deg, 1) : '\u2013');
     const pct = m ? fmt(m.slope_pct, 0) : null;
-    $('slope-pct').textContent = pct === null ? '' : pct + ' %';
-    $('sigma').textContent = m ? deg(m.sigma_deg, 0) : '\u2013';
-    $('sigma-words').textContent = m ? sideWords(m.sigma_deg) : '';
+    setText('slope-pct', pct === null ? '' : pct + ' %');
+    setText('sigma', m ? deg(m.sigma_deg, 0) : '\u2013');
+    setText('sigma-words', m ? sideWords(m.sigma_deg) : '');
     const ttl = m ? fmt(m.time_to_limit_s, 1) : null;
-    $('ttl').textContent = m ? (ttl === null ? 'not closing' : ttl + ' s') : '\u2013';
-    $('implement').textContent = m && m.implement_name ? m.implement_name : '\u2013';
+    setText('ttl', m ? (ttl === null ? 'not closing' : ttl + ' s') : '\u2013');
+    setText('implement', m && m.implement_name ? m.implement_name : '\u2013');
     const parts = [];
     if (m && isFinite(m.hitch_pct) && m.hitch_pct !== null) parts.push('hitch ' + m.hitch_pct.toFixed(0) + ' %');
     if (m && isFinite(m.fill_pct) && m.fill_pct !== null) parts.push('fill ' + m.fill_pct.toFixed(0) + ' %');
-    $('implement-state').textContent = parts.join(' \u00b7 ');
+    setText('implement-state', parts.join(' \u00b7 '));
     drawFlags(m);
     drawOverturn(m, st.trusted);
     drawChart(m, fresh);
@@ -278,7 +290,7 @@
       case 3: detail = 'the call for help was cancelled'; break;
       default: detail = 'the tractor is on its side or roof';
     }
-    $('overturn-detail').textContent = detail;
+    setText('overturn-detail', detail);
   }
 
   function drawShape(band) {
@@ -357,30 +369,63 @@
     el('g', { id: 'chart-live' }, svg);
   }
 
+  // The live layer's elements are made once and moved: 72 sectors, the trail, the
+  // point and its label (a page remade of new elements at every message costs its
+  // browser more than the page is worth).
+  function liveLayer() {
+    let live = $('chart-live');
+    if (!live) {
+      drawChartBase();
+      live = $('chart-live');
+    }
+    if (!st.live || st.live.g !== live) {
+      const sectors = [];
+      for (let k = 0; k < 72; k++) sectors.push(el('line', { class: 'sector-safe' }, live));
+      st.live = {
+        g: live,
+        sectors,
+        trail: el('polyline', { class: 'trail', points: '' }, live),
+        you: el('circle', { class: 'you', r: 3.2 }, live),
+        label: el('text', { class: 'you-label' }, live),
+      };
+      st.live.label.textContent = 'you';
+    }
+    return st.live;
+  }
+
   function drawChart(m, fresh) {
-    if (!$('chart-live')) drawChartBase();
-    const live = $('chart-live');
-    live.textContent = '';
+    const L = liveLayer();
     const now = performance.now();
     while (st.trail.length && now - st.trail[0][0] > 3000) st.trail.shift();
-    if (!fresh) return;
-    if (Array.isArray(m.unsafe_sectors) && isFinite(m.sigma_deg)) {
-      for (let k = 0; k < 72; k++) {
-        const unsafe = ((m.unsafe_sectors[k >> 5] >>> (k & 31)) & 1) === 1;
-        const [x1, y1] = polar(m.sigma_deg + 5 * k - 2.2, R + 5);
-        const [x2, y2] = polar(m.sigma_deg + 5 * k + 2.2, R + 5);
-        el('line', { class: unsafe ? 'sector-unsafe' : 'sector-safe', x1, y1, x2, y2 }, live);
+    const ring = fresh && Array.isArray(m.unsafe_sectors) && isFinite(m.sigma_deg);
+    L.sectors.forEach((line, k) => {
+      if (!ring) {
+        line.setAttribute('visibility', 'hidden');
+        return;
       }
-    }
-    if (st.trail.length > 1) {
-      const pts = st.trail.map(([, s, b]) => polar(s, Math.min(b, R)).map((v) => v.toFixed(2)).join(',')).join(' ');
-      el('polyline', { class: 'trail', points: pts }, live);
-    }
-    if (isFinite(m.beta_eff_deg) && isFinite(m.sigma_eff_deg)) {
+      const unsafe = ((m.unsafe_sectors[k >> 5] >>> (k & 31)) & 1) === 1;
+      const [x1, y1] = polar(m.sigma_deg + 5 * k - 2.2, R + 5);
+      const [x2, y2] = polar(m.sigma_deg + 5 * k + 2.2, R + 5);
+      line.setAttribute('x1', x1.toFixed(2));
+      line.setAttribute('y1', y1.toFixed(2));
+      line.setAttribute('x2', x2.toFixed(2));
+      line.setAttribute('y2', y2.toFixed(2));
+      line.setAttribute('class', unsafe ? 'sector-unsafe' : 'sector-safe');
+      line.setAttribute('visibility', 'visible');
+    });
+    const trail = fresh && st.trail.length > 1
+      ? st.trail.map(([, s, b]) => polar(s, Math.min(b, R)).map((v) => v.toFixed(2)).join(',')).join(' ')
+      : '';
+    L.trail.setAttribute('points', trail);
+    const point = fresh && isFinite(m.beta_eff_deg) && isFinite(m.sigma_eff_deg);
+    L.you.setAttribute('visibility', point ? 'visible' : 'hidden');
+    L.label.setAttribute('visibility', point ? 'visible' : 'hidden');
+    if (point) {
       const [x, y] = polar(m.sigma_eff_deg, Math.min(m.beta_eff_deg, R));
-      el('circle', { class: 'you', cx: x, cy: y, r: 3.2 }, live);
-      const t = el('text', { class: 'you-label', x: x + 4.5, y: y + 2 }, live);
-      t.textContent = 'you';
+      L.you.setAttribute('cx', x.toFixed(2));
+      L.you.setAttribute('cy', y.toFixed(2));
+      L.label.setAttribute('x', (x + 4.5).toFixed(2));
+      L.label.setAttribute('y', (y + 2).toFixed(2));
     }
   }
 
