@@ -7,8 +7,8 @@
 //!   over every page;
 //! - the server's CPU (its threads' scheduler time) and memory (VmRSS, VmHWM).
 //!
-//!   cargo build --release --bins && cargo bench --bench web_load -- [--pages 10]
-//!       [--seconds 30]
+//! Run: `cargo build --release --bins && cargo bench --bench web_load -- [--pages 10]
+//! [--seconds 30]`.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};

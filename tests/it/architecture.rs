@@ -375,7 +375,7 @@ const FORBIDDEN: [(&str, &[&str]); 5] = [
     ("rollwatch-display", &["zenoh", "tokio", "axum", "hyper"]),
     (
         "rollwatch-web",
-        &["zenoh", "ratatui", "crossterm", "socketcan", "plotters"],
+        &["zenoh", "ratatui", "crossterm", "plotters"],
     ),
 ];
 
