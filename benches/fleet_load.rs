@@ -21,6 +21,8 @@ use rollwatch_fleet::keys::TractorKeys;
 use rollwatch_fleet::wire::{self, Happening, TractorStatus, WIRE_VERSION};
 use zenoh::Wait;
 
+#[path = "common/bench_args.rs"]
+mod bench_args;
 #[path = "common/proc_stats.rs"]
 mod proc_stats;
 use proc_stats::cpu_ns;
@@ -66,12 +68,7 @@ fn status(i: usize, boot: u64, journal_seq: u64) -> TractorStatus {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
+    let get = bench_args::value;
     let n: usize = get("--tractors")
         .and_then(|s| s.parse().ok())
         .unwrap_or(100);

@@ -47,6 +47,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use iceoryx2::prelude::*;
 
+#[path = "common/bench_args.rs"]
+mod bench_args;
 #[path = "common/proc_stats.rs"]
 mod proc_stats;
 use proc_stats::{cpu_ns, rss_kb};
@@ -231,12 +233,7 @@ fn frame_lines(i: u64) -> Vec<String> {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let get = bench_args::value;
     let seconds: f64 = get("--seconds")
         .and_then(|s| s.parse().ok())
         .unwrap_or(60.0);

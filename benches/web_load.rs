@@ -14,6 +14,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+#[path = "common/bench_args.rs"]
+mod bench_args;
 #[path = "common/proc_stats.rs"]
 mod proc_stats;
 #[path = "../tests/common/webdriver.rs"]
@@ -50,12 +52,7 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
+    let get = bench_args::value;
     let pages: usize = get("--pages").and_then(|s| s.parse().ok()).unwrap_or(10);
     let seconds: f64 = get("--seconds")
         .and_then(|s| s.parse().ok())
