@@ -292,7 +292,12 @@ const LAYERS: [(&str, &[&str]); 9] = [
     ),
     (
         "rollwatch-web",
-        &["rollwatch-core", "rollwatch-io", "rollwatch-ipc"],
+        &[
+            "rollwatch-core",
+            "rollwatch-io",
+            "rollwatch-ipc",
+            "rollwatch-fleet",
+        ],
     ),
     (
         "rollwatch-cli",
@@ -324,9 +329,10 @@ const LAYERS: [(&str, &[&str]); 9] = [
 /// services needs the core and iceoryx2, not the daemon's or the terminal's crates (toml
 /// it has: iceoryx2 reads its own configuration files); the files-and-sockets crate has
 /// no iceoryx2, terminal, command line or plots; the daemon no terminal or plots; and only
-/// rollwatch-fleet (and the tool and binaries above it) the network stack of Zenoh, and
-/// only rollwatch-web a web stack (axum, hyper) — nor a terminal.
-const FORBIDDEN: [(&str, &[&str]); 5] = [
+/// rollwatch-fleet (and the tool and the web server above it) the network stack of
+/// Zenoh; only rollwatch-web a web stack (axum, hyper) — and neither a terminal (the
+/// office's terminal screen is rollwatch-cli's).
+const FORBIDDEN: [(&str, &[&str]); 6] = [
     (
         "rollwatch-ipc",
         &[
@@ -374,14 +380,16 @@ const FORBIDDEN: [(&str, &[&str]); 5] = [
     ),
     ("rollwatch-display", &["zenoh", "tokio", "axum", "hyper"]),
     (
-        "rollwatch-web",
-        &["zenoh", "ratatui", "crossterm", "plotters"],
+        "rollwatch-fleet",
+        &["ratatui", "crossterm", "plotters", "axum", "hyper"],
     ),
+    ("rollwatch-web", &["ratatui", "crossterm", "plotters"]),
 ];
 
 /// The binaries as built: rollwatchd and the display link no Zenoh (the root package
 /// depends on rollwatch-fleet for the tool's `fleet`, so the lock alone does not show
-/// what each binary links), and the fleet binary does.
+/// what each binary links); the fleet binary, the tool and the web server (its office
+/// page, `--fleet`) do.
 #[test]
 fn only_the_fleet_programs_link_zenoh() {
     let links = |exe: &str| {
@@ -399,10 +407,7 @@ fn only_the_fleet_programs_link_zenoh() {
     );
     assert!(links(env!("CARGO_BIN_EXE_rollwatch-fleet")));
     assert!(links(env!("CARGO_BIN_EXE_rollwatch")));
-    assert!(
-        !links(env!("CARGO_BIN_EXE_rollwatch-web")),
-        "rollwatch-web links zenoh"
-    );
+    assert!(links(env!("CARGO_BIN_EXE_rollwatch-web")));
 }
 
 /// The same for the web stack: hyper (under axum) is in rollwatch-web and nowhere

@@ -13,7 +13,7 @@ use crate::common::iox::{Daemon, remove_shm};
 use crate::common::rig;
 
 /// A port free on 127.0.0.1 now.
-fn free_port() -> u16 {
+pub(crate) fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
@@ -21,12 +21,12 @@ fn free_port() -> u16 {
         .port()
 }
 
-fn endpoint(port: u16) -> String {
+pub(crate) fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
 
 /// `rollwatch-fleet --router` listening on `port`.
-fn router(port: u16) -> Daemon {
+pub(crate) fn router(port: u16) -> Daemon {
     let child = Command::new(env!("CARGO_BIN_EXE_rollwatch-fleet"))
         .args(["--router", "--listen", &endpoint(port)])
         .stdin(Stdio::null())
@@ -39,7 +39,7 @@ fn router(port: u16) -> Daemon {
 
 /// One tractor: its configuration (own prefix, state directory, `[fleet]`), its daemon
 /// on `log` (real time at `speed`, looping unless `once`) and its bridge.
-struct Tractor {
+pub(crate) struct Tractor {
     cfg: PathBuf,
     prefix: String,
     daemon: Option<Daemon>,
@@ -49,7 +49,14 @@ struct Tractor {
 }
 
 impl Tractor {
-    fn new(d: &Path, name: &str, port: u16, log: &str, speed: f64, extra: &str) -> Tractor {
+    pub(crate) fn new(
+        d: &Path,
+        name: &str,
+        port: u16,
+        log: &str,
+        speed: f64,
+        extra: &str,
+    ) -> Tractor {
         let dir = d.join(name);
         std::fs::create_dir_all(&dir).unwrap();
         // Its own iceoryx2 prefix in this test binary, whatever its name (two tests with
@@ -108,7 +115,12 @@ impl Tractor {
     }
 
     /// SIGKILL to the daemon and the bridge: the tractor switched off.
-    fn kill(&mut self) {
+    /// The bridge's PID (0 when it is not running).
+    pub(crate) fn bridge_pid(&mut self) -> i32 {
+        self.bridge.as_mut().map_or(0, |b| b.child().id() as i32)
+    }
+
+    pub(crate) fn kill(&mut self) {
         for p in [self.daemon.take(), self.bridge.take()]
             .into_iter()
             .flatten()
@@ -870,7 +882,7 @@ fn the_office_screen_shows_each_tractor_the_incidents_and_the_alarm_until_acknow
     v.on_alive("hill", false, s0 + 30_000);
     let render = |v: &FleetView| {
         let mut t = ratatui::Terminal::new(ratatui::backend::TestBackend::new(110, 24)).unwrap();
-        t.draw(|f| rollwatch_fleet::office_view::render(f, v, "farm", now))
+        t.draw(|f| rollwatch_cli::fleet_screen::render(f, v, "farm", now))
             .unwrap();
         t.backend().buffer().clone()
     };

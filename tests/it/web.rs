@@ -29,12 +29,17 @@ struct Web {
 impl Web {
     /// rollwatch-web on `cfg` at `port` with `extra` arguments; waits until it listens.
     fn start(cfg: &Path, dir: &Path, port: u16, extra: &[&str]) -> Web {
+        let mut args = vec!["--config", cfg.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        Web::start_with(dir, port, &args)
+    }
+
+    /// rollwatch-web at `port` with `args` alone; waits until it listens.
+    fn start_with(dir: &Path, port: u16, args: &[&str]) -> Web {
         let log = dir.join(format!("web-{port}-{}.log", rig::now_s()));
         let child = Command::new(env!("CARGO_BIN_EXE_rollwatch-web"))
-            .arg("--config")
-            .arg(cfg)
+            .args(args)
             .args(["--listen", &format!("127.0.0.1:{port}")])
-            .args(extra)
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(&log).unwrap())
             .spawn()
@@ -743,4 +748,314 @@ fn messages_that_arrive_late_are_a_fault_though_they_keep_coming() {
     line.set_delay_ms(0);
     let (t, _) = b.wait_band_after("OK", mark, Duration::from_secs(10));
     eprintln!("link cleared: OK after {t:?}");
+}
+
+/// Polls `script` in the page until it returns something truthy (not null, false, 0 or
+/// ""); that value, or a panic naming `what` after `within`.
+fn wait_js(b: &Browser, script: &str, what: &str, within: Duration) -> serde_json::Value {
+    let end = Instant::now() + within;
+    loop {
+        let v = b.js(script);
+        let truthy = match &v {
+            serde_json::Value::Null => false,
+            serde_json::Value::Bool(x) => *x,
+            serde_json::Value::Number(n) => n.as_f64() != Some(0.0),
+            serde_json::Value::String(s) => !s.is_empty(),
+            _ => true,
+        };
+        if truthy {
+            return v;
+        }
+        assert!(
+            Instant::now() < end,
+            "{what}: not within {within:?}; office page: {}",
+            b.js(
+                "return window.rollwatchOffice || window.rollwatchEvent || window.rollwatchStats;"
+            )
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// What in the office page is wider than the window or clips its text.
+fn office_overflow(b: &Browser) -> Vec<String> {
+    let v = b.js(
+        r#"
+        const bad = [];
+        const d = document.documentElement;
+        if (d.scrollWidth > innerWidth) bad.push('page ' + d.scrollWidth + ' px wide in ' + innerWidth);
+        for (const e of document.querySelectorAll('#office *')) {
+          if (e instanceof SVGElement) continue;
+          const r = e.getBoundingClientRect();
+          if (r.width === 0 && r.height === 0) continue;
+          const name = e.id || e.className || e.tagName;
+          if (r.right > innerWidth + 0.5 || r.left < -0.5)
+            bad.push(name + ' outside the page: ' + JSON.stringify([r.left, r.right]));
+          if (e.scrollWidth > e.clientWidth + 1 && e.clientWidth > 0)
+            bad.push(name + ' clips its text (' + e.scrollWidth + ' > ' + e.clientWidth + ')');
+        }
+        return bad;
+        "#,
+    );
+    v.as_array()
+        .map(|a| {
+            a.iter()
+                .map(|x| x.as_str().unwrap_or("").to_string())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+#[test]
+fn the_office_page_shows_the_fleet_raises_an_overturn_until_acknowledged_and_opens_a_tractor_and_its_plot()
+ {
+    use crate::fleet::{Tractor, endpoint, router};
+    if !have_chromium() {
+        return;
+    }
+    let d = rig::test_dir("web-office");
+    let zport = crate::fleet::free_port();
+    let _router = router(zport);
+    let mut calm = Tractor::new(&d, "north", zport, "replay/contour-15.log", 1.0, "");
+    let _hill = Tractor::new(
+        &d,
+        "hill",
+        zport,
+        "replay/overturn-side-slope.log",
+        3.0,
+        "[alarm]\ncountdown_s = 2\n[recorder]\npost_s = 2\n",
+    );
+    let port = free_port();
+    let mut web = Web::start_with(
+        &d,
+        port,
+        &["--fleet", "farm", "--connect", &endpoint(zport)],
+    );
+    let b = Browser::new(&d, 1280, 800, false);
+    b.open(&web.url());
+    // Both tractors on their cards; north's level is its own, current.
+    let north = wait_js(
+        &b,
+        "const c = (window.rollwatchOffice || {}).cards || {}; \
+         return c.north && ['OK','CAUTION','WARNING','DANGER'].includes(c.north.band) && c.hill ? c.north.band : null;",
+        "north's level and hill's card",
+        Duration::from_secs(40),
+    );
+    eprintln!("north shows {north}");
+    let card = b.js("return document.querySelector('.card[data-tractor=\"north\"]').textContent;");
+    let card = card.as_str().unwrap_or("");
+    assert!(card.contains("margin") && card.contains("slope"), "{card}");
+    assert!(card.contains("last seen"), "{card}");
+
+    // The overturn: across the page, with its place, until acknowledged.
+    let alarm = wait_js(
+        &b,
+        "const a = (window.rollwatchOffice || {}).alarm; return a && a.kind === 'overturn' ? a : null;",
+        "the overturn alarm",
+        Duration::from_secs(60),
+    );
+    assert_eq!(alarm["tractor"], "hill", "{alarm}");
+    let shown = b.js("const a = document.getElementById('alarm'); \
+         return [a.hidden, a.textContent, a.getBoundingClientRect().width, innerWidth];");
+    assert_eq!(shown[0], false, "{shown}");
+    let text = shown[1].as_str().unwrap_or("");
+    assert!(
+        text.contains("OVERTURNED: hill") && text.contains("44.35") && text.contains("11.35"),
+        "{text}"
+    );
+    assert!(
+        shown[2].as_f64().unwrap() > 0.9 * shown[3].as_f64().unwrap() - 40.0,
+        "{shown}"
+    );
+    keep_screenshot(&b, &d, "web-office-alarm-1280x800.png");
+    // On a phone too, nothing wider than the screen.
+    b.viewport(360, 740, true);
+    std::thread::sleep(Duration::from_millis(300));
+    let bad = office_overflow(&b);
+    assert!(bad.is_empty(), "360×740: {bad:#?}");
+    keep_screenshot(&b, &d, "web-office-alarm-phone-360x740.png");
+    b.viewport(1280, 800, false);
+    // Still there 3 s later, unacknowledged.
+    std::thread::sleep(Duration::from_secs(3));
+    assert_eq!(
+        b.js("return document.getElementById('alarm').hidden;"),
+        false
+    );
+    let id = alarm["id"].as_u64().unwrap();
+    b.js("document.getElementById('ack').click(); return 0;");
+    let after = b.js("return window.rollwatchOffice.alarm;");
+    assert!(
+        after.is_null() || after["id"].as_u64() != Some(id),
+        "{after}"
+    );
+    // Acknowledged here stays acknowledged after a reload.
+    b.open(&web.url());
+    wait_js(
+        &b,
+        "return (window.rollwatchOffice || {}).updates > 2;",
+        "the office after a reload",
+        Duration::from_secs(10),
+    );
+    let again = b.js("return window.rollwatchOffice.alarm;");
+    assert!(
+        again.is_null() || again["id"].as_u64() != Some(id),
+        "{again}"
+    );
+
+    // The overturn's event among the incidents, with its plot.
+    let plot = wait_js(
+        &b,
+        "const a = [...document.querySelectorAll('#incidents a.plot')] \
+           .find((a) => a.closest('tr').textContent.includes('(overturn,')); return a ? a.getAttribute('href') : null;",
+        "hill's overturn event with a plot link",
+        Duration::from_secs(40),
+    );
+    let plot = plot.as_str().unwrap().to_string();
+    assert!(plot.starts_with("/event/hill/"), "{plot}");
+    b.open(&format!("http://127.0.0.1:{port}{plot}"));
+    let ev = wait_js(
+        &b,
+        "const e = window.rollwatchEvent; return e && e.state !== 'loading' ? e : null;",
+        "the event page",
+        Duration::from_secs(20),
+    );
+    assert_eq!(ev["state"], "drawn", "{ev}");
+    assert!(ev["rows"].as_u64().unwrap() > 20, "{ev}");
+    assert!(ev["lines"].as_u64().unwrap() >= 3, "{ev}");
+    let triggers = b.js("return [...document.querySelectorAll('#event-plot text')].map((t) => t.textContent).join('|');");
+    assert!(
+        triggers.as_str().unwrap().contains("overturn"),
+        "{triggers}"
+    );
+    keep_screenshot(&b, &d, "web-office-event-1280x800.png");
+
+    // A tractor's card opens its cab page: its level through the fleet, then FAULT
+    // when it is switched off.
+    b.open(&web.url());
+    let href = wait_js(
+        &b,
+        "const a = document.querySelector('.card[data-tractor=\"north\"]'); return a ? a.getAttribute('href') : null;",
+        "north's card",
+        Duration::from_secs(10),
+    );
+    assert_eq!(href, "/tractor/north");
+    b.js("document.querySelector('.card[data-tractor=\"north\"]').click(); return 0;");
+    let (t, _) = b.wait_band_after("OK", 0, Duration::from_secs(15));
+    eprintln!("north's cab page through the office: OK after {t:?}");
+    wait_js(
+        &b,
+        "return document.querySelectorAll('#polar path.beta1').length === 1;",
+        "north's envelope drawn",
+        Duration::from_secs(10),
+    );
+    let title = b.js("return document.title;");
+    assert_eq!(title, "rollwatch · north");
+    // Its bridge held up (SIGSTOP: a link that delivers nothing but does not close):
+    // its statuses stop — not current after the limit (3 s), and its liveliness token
+    // goes with the link's lease (3 s, docs/fleet.md), whichever the office sees first.
+    let mark = b.band_changes();
+    let bridge = calm.bridge_pid();
+    unsafe { libc::kill(bridge, libc::SIGSTOP) };
+    let stalled = Instant::now();
+    let (_, why) = b.wait_band_after("FAULT", mark, Duration::from_secs(8));
+    let after = stalled.elapsed();
+    eprintln!("north's bridge stopped: its cab page FAULT after {after:?}: {why:?}");
+    unsafe { libc::kill(bridge, libc::SIGCONT) };
+    assert!(
+        why.contains("no status from north for") || why.contains("north is offline"),
+        "{why}"
+    );
+    // The limit after the last status (2 a second), plus the page's turn.
+    assert!(
+        after >= Duration::from_millis(2400) && after < Duration::from_millis(4500),
+        "{after:?}"
+    );
+    let mark = b.band_changes();
+    let (back, _) = b.wait_band_after("OK", mark, Duration::from_secs(10));
+    eprintln!("north's bridge resumed: OK after {back:?}");
+    let mark = b.band_changes();
+    let killed = Instant::now();
+    calm.kill();
+    let (_, why) = b.wait_band_after("FAULT", mark, Duration::from_secs(8));
+    let after = killed.elapsed();
+    eprintln!("north switched off: its cab page FAULT after {after:?}: {why:?}");
+    assert!(why.contains("north"), "{why}");
+    assert!(after < Duration::from_secs(5), "{after:?}");
+
+    // The office server dies: the office page says so, and no card keeps a level.
+    b.open(&web.url());
+    wait_js(
+        &b,
+        "return (window.rollwatchOffice || {}).link === 'LIVE';",
+        "the office live again",
+        Duration::from_secs(10),
+    );
+    let t0 = Instant::now();
+    web.kill();
+    wait_js(
+        &b,
+        "return (window.rollwatchOffice || {}).link === 'FAULT';",
+        "the office's FAULT",
+        Duration::from_secs(3),
+    );
+    eprintln!("office server killed: FAULT after {:?}", t0.elapsed());
+    let cards = b.js("return window.rollwatchOffice.cards;");
+    for (name, c) in cards.as_object().unwrap() {
+        assert_eq!(c["band"], "UNKNOWN", "{name}: {c}");
+    }
+}
+
+#[test]
+fn the_office_server_answers_only_what_it_serves_and_says_why_an_event_cannot_be_had() {
+    use crate::fleet::{endpoint, router};
+    let d = rig::test_dir("web-office-http");
+    let zport = crate::fleet::free_port();
+    let _router = router(zport);
+    let port = free_port();
+    let _web = Web::start_with(
+        &d,
+        port,
+        &["--fleet", "farm", "--connect", &endpoint(zport)],
+    );
+    let get = |path: &str| http(port, "GET", path, &[], "");
+    let (code, headers, body) = get("/");
+    assert_eq!(code, 200);
+    assert!(body.contains("office.js"), "{body}");
+    assert!(
+        headers.to_lowercase().contains("content-security-policy"),
+        "{headers}"
+    );
+    for a in ["office.js", "office.css", "event.js", "cab.js"] {
+        assert_eq!(get(&format!("/assets/{a}")).0, 200, "{a}");
+    }
+    assert_eq!(get("/tractor/north").0, 200);
+    assert_eq!(get("/event/north/3").0, 200);
+    // The cab server's own routes are not the office's.
+    assert_eq!(get("/api/cab/stream").0, 404);
+    // A tractor the office never heard of.
+    let (code, _, body) = get("/api/fleet/tractor/nobody/stream");
+    assert_eq!(code, 404, "{body}");
+    assert!(body.contains("nobody"), "{body}");
+    // An event: not a number; a name that is not a key; a tractor that does not answer.
+    assert_eq!(get("/api/fleet/event/north/x").0, 400);
+    let (code, _, body) = get("/api/fleet/event/no*rth/1");
+    assert_eq!(code, 400, "{body}");
+    // Once the office has reached the router (its first snapshot) …
+    let end = Instant::now() + Duration::from_secs(20);
+    while get("/api/fleet/office").0 != 200 {
+        assert!(Instant::now() < end, "the office never reached the router");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let t0 = Instant::now();
+    let (code, _, body) = get("/api/fleet/event/north/1");
+    assert_eq!(code, 504, "{body}");
+    assert!(body.contains("no answer from north"), "{body}");
+    assert!(t0.elapsed() < Duration::from_secs(8), "{:?}", t0.elapsed());
+    // Read-only: nothing but GET.
+    assert_eq!(http(port, "POST", "/api/fleet/office", &[], "").0, 405);
+    let (code, _, body) = get("/api/fleet/office");
+    assert_eq!(code, 200, "{body}");
+    let v: serde_json::Value = serde_json::from_str(&body).unwrap();
+    assert_eq!(v["fleet"], "farm");
+    assert_eq!(v["tractors"], serde_json::json!([]));
 }

@@ -223,34 +223,7 @@ fn show(e: &Listed) -> Result<(), Failure> {
 fn plot(e: &Listed, out: &Path) -> Result<(), Failure> {
     crate::plot::chart_format(out).map_err(|err| Failure::new(exit::USAGE, err.0))?;
     let ev = read(e)?;
-    let t0 = ev.records.first().map_or(0, Record::t_ns);
-    let s = |t: i64| (t - t0) as f64 / 1e9;
-    let mut series = crate::plot::EventSeries {
-        title: format!(
-            "Event {} — {} — opened by {}",
-            e.id,
-            ev.header["meta"]["tractor"].as_str().unwrap_or("?"),
-            ev.header["opened_by"].as_str().unwrap_or("?")
-        ),
-        ..Default::default()
-    };
-    for r in &ev.records {
-        match r {
-            Record::Status { t_ns, status: st } => series.rows.push((
-                s(*t_ns),
-                st.beta_deg,
-                st.beta_eff_deg,
-                st.beta1_deg,
-                st.margin1_deg,
-                st.level,
-            )),
-            Record::Trigger(t) => series.triggers.push((s(t.t_ns), t.kind.name().to_string())),
-            Record::Input { t_ns, input } => {
-                series.triggers.push((s(*t_ns), input.name().to_string()))
-            }
-            Record::Frame(_) | Record::State { .. } => {}
-        }
-    }
+    let series = rollwatch_io::event_file::EventSeries::of(e.id, &ev);
     crate::plot::write_event_chart(&series, out).map_err(|err| Failure::new(1, err.0))?;
     eprintln!("rollwatch: event {} → {}", e.id, out.display());
     Ok(())

@@ -57,6 +57,6 @@ pub fn run(args: FleetArgs) -> Result<(), Failure> {
         on_alarm,
         for_s,
     };
-    rollwatch_fleet::office_run::run(&opts)
+    rollwatch_fleet::office_run::run(&opts, crate::fleet_screen::run_screen)
         .map_err(|e| Failure::new(rollwatch_io::exit::UNAVAILABLE, e.to_string()))
 }

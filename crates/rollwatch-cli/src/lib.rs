@@ -17,6 +17,7 @@ mod envelope_cmd;
 mod events_cmd;
 mod failure;
 mod fleet_cmd;
+pub mod fleet_screen;
 mod replay_cmd;
 mod simulate_cmd;
 mod suspension_cmd;

@@ -2,6 +2,7 @@
 //! uphill at the top, clockwise positive; β radial) and the Cartesian β-vs-σ chart side
 //! by side. SVG or PNG by the file's extension. An adapter at the edge: it writes files.
 
+pub use rollwatch_io::event_file::{EventRow, EventSeries};
 use std::path::Path;
 use std::sync::OnceLock;
 
@@ -654,55 +655,6 @@ where
     Ok(())
 }
 
-#[cfg(test)]
-mod tests {
-    /// The ring labels stand clear of both curves: on the paper's envelopes (bare and
-    /// with the sprayer) no curve comes within a label's half height of any ring, ±8°
-    /// of σ around the labels' spoke (a 13-px label is about 3° of slope tall at this
-    /// chart's 4.3 px per degree).
-    #[test]
-    fn ring_labels_stand_clear_of_the_curves() {
-        let cfg =
-            rollwatch_io::config_source::load_from(&rollwatch_io::config_source::Origin::BuiltIn)
-                .unwrap();
-        for implement in [None, Some("sprayer".to_string())] {
-            let env = rollwatch_core::envelope::Envelope::generate(
-                &cfg,
-                &rollwatch_core::envelope::EnvelopeRequest {
-                    implement,
-                    ..Default::default()
-                },
-            )
-            .unwrap();
-            let r = super::beta_extent(&env);
-            let s = super::quiet_spoke(&env, r);
-            let gap = (-16..=16)
-                .map(|d| env.limits_at(s + 0.5 * f64::from(d)))
-                .flat_map(|l| {
-                    (1..=(r / 10.0) as usize).flat_map(move |k| {
-                        let ring = 10.0 * k as f64;
-                        [(l.beta1_deg - ring).abs(), (l.beta2_deg - ring).abs()]
-                    })
-                })
-                .fold(f64::INFINITY, f64::min);
-            assert!(gap >= 1.5, "spoke {s}: a curve {gap:.2}° from a ring label");
-        }
-    }
-}
-
-/// One status of an event as drawn: (t_s from the event's first record, β, β_eff, β1,
-/// margin1, level).
-pub type EventRow = (f64, f64, f64, f64, f64, u8);
-
-/// An event's time series, as `rollwatch events plot` draws them.
-#[derive(Debug, Clone, Default)]
-pub struct EventSeries {
-    pub title: String,
-    pub rows: Vec<EventRow>,
-    /// (t_s, what)
-    pub triggers: Vec<(f64, String)>,
-}
-
 /// Draws an event (.svg or .png): β, β_eff and β1 against time above, the margin and the
 /// level below, every trigger a vertical line with its name — the picture an
 /// investigator wants first.
@@ -827,4 +779,40 @@ where
     }))
     .map_err(err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    /// The ring labels stand clear of both curves: on the paper's envelopes (bare and
+    /// with the sprayer) no curve comes within a label's half height of any ring, ±8°
+    /// of σ around the labels' spoke (a 13-px label is about 3° of slope tall at this
+    /// chart's 4.3 px per degree).
+    #[test]
+    fn ring_labels_stand_clear_of_the_curves() {
+        let cfg =
+            rollwatch_io::config_source::load_from(&rollwatch_io::config_source::Origin::BuiltIn)
+                .unwrap();
+        for implement in [None, Some("sprayer".to_string())] {
+            let env = rollwatch_core::envelope::Envelope::generate(
+                &cfg,
+                &rollwatch_core::envelope::EnvelopeRequest {
+                    implement,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let r = super::beta_extent(&env);
+            let s = super::quiet_spoke(&env, r);
+            let gap = (-16..=16)
+                .map(|d| env.limits_at(s + 0.5 * f64::from(d)))
+                .flat_map(|l| {
+                    (1..=(r / 10.0) as usize).flat_map(move |k| {
+                        let ring = 10.0 * k as f64;
+                        [(l.beta1_deg - ring).abs(), (l.beta2_deg - ring).abs()]
+                    })
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(gap >= 1.5, "spoke {s}: a curve {gap:.2}° from a ring label");
+        }
+    }
 }

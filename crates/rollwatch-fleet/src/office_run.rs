@@ -34,17 +34,43 @@ pub struct OfficeOptions {
 type Sub<T> = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<T>>;
 
 /// The office's subscriptions.
-struct Inputs {
+pub struct Inputs {
     status: Sub<zenoh::sample::Sample>,
     journal: Sub<zenoh::sample::Sample>,
     alive: Sub<zenoh::sample::Sample>,
 }
 
-/// Runs the office until the user quits, `for_s` passes, or SIGINT/SIGTERM.
-pub fn run(opts: &OfficeOptions) -> Result<(), LinkError> {
+/// The office's Zenoh session (named here so a screen needs no zenoh of its own).
+pub type Session = zenoh::Session;
+
+/// A way to show the office other than JSON lines (`rollwatch fleet`'s terminal).
+pub type Screen = fn(&OfficeOptions, &Session, &Inputs) -> Result<(), LinkError>;
+
+/// Runs the office until the user quits, `for_s` passes, or SIGINT/SIGTERM: JSON lines
+/// with `opts.json`, else `screen`.
+pub fn run(opts: &OfficeOptions, screen: Screen) -> Result<(), LinkError> {
+    rollwatch_io::stop_signal::install_signal_handlers();
+    let started = Instant::now();
+    let Some((session, inputs)) = connect(opts, || opts.running(started))? else {
+        return Ok(());
+    };
+    let result = if opts.json {
+        run_json(opts, &session, &inputs)
+    } else {
+        screen(opts, &session, &inputs)
+    };
+    let _ = session.close().wait();
+    result
+}
+
+/// Opens the office's session and its subscriptions, waiting for a router not up yet
+/// while `running()` (`Ok(None)`: stopped first). A configuration Zenoh refuses is
+/// said at once. Used by `rollwatch fleet` and by `rollwatch-web --fleet`.
+pub fn connect(
+    opts: &OfficeOptions,
+    running: impl Fn() -> bool,
+) -> Result<Option<(zenoh::Session, Inputs)>, LinkError> {
     let cfg = link::connecting(opts.mode, &opts.endpoints, &opts.tls);
-    // A configuration Zenoh refuses is said at once; a router not up yet (the office
-    // started first, the link is down) is waited for.
     opts.tls.check()?;
     if !opts.endpoints.iter().all(|e| e.starts_with("tls/")) || opts.tls.cert.is_none() {
         eprintln!(
@@ -53,7 +79,6 @@ pub fn run(opts: &OfficeOptions) -> Result<(), LinkError> {
         );
     }
     link::check(&cfg)?;
-    rollwatch_io::stop_signal::install_signal_handlers();
     let started = Instant::now();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let opened = link::open_in_background(cfg, Duration::from_millis(500), stop.clone());
@@ -61,14 +86,9 @@ pub fn run(opts: &OfficeOptions) -> Result<(), LinkError> {
     let session = loop {
         match opened.recv_timeout(Duration::from_millis(100)) {
             Ok(s) => break s,
-            Err(_)
-                if rollwatch_io::stop_signal::stop_requested()
-                    || opts
-                        .for_s
-                        .is_some_and(|s| started.elapsed().as_secs_f64() >= s) =>
-            {
+            Err(_) if !running() => {
                 stop.store(true, std::sync::atomic::Ordering::Relaxed);
-                return Ok(());
+                return Ok(None);
             }
             Err(_) if !said && started.elapsed() >= Duration::from_secs(1) => {
                 eprintln!(
@@ -97,18 +117,13 @@ pub fn run(opts: &OfficeOptions) -> Result<(), LinkError> {
             .wait()
             .map_err(|x| e("liveliness subscriber", x))?,
     };
-    let result = if opts.json {
-        run_json(opts, &session, &inputs)
-    } else {
-        run_screen(opts, &session, &inputs)
-    };
-    let _ = session.close().wait();
-    result
+    Ok(Some((session, inputs)))
 }
 
-/// The office's state and its pending journal queries.
-struct Office {
-    view: FleetView,
+/// The office's state and its pending journal queries: [`FleetView`] fed from the
+/// subscriptions by [`Office::turn`].
+pub struct Office {
+    pub view: FleetView,
     fleet: String,
     asks: Vec<(
         String,
@@ -119,7 +134,7 @@ struct Office {
 }
 
 /// What happened in one turn, for the JSON lines and the alarm command.
-enum Out {
+pub enum Out {
     Status(String, TractorStatus),
     Notice(Notice),
     Link(String, bool),
@@ -127,7 +142,7 @@ enum Out {
 
 impl OfficeOptions {
     /// Until a signal, or `--for` has passed since `started`.
-    fn running(&self, started: Instant) -> bool {
+    pub fn running(&self, started: Instant) -> bool {
         !rollwatch_io::stop_signal::stop_requested()
             && self
                 .for_s
@@ -136,7 +151,7 @@ impl OfficeOptions {
 }
 
 impl Office {
-    fn new(fleet: &str) -> Office {
+    pub fn new(fleet: &str) -> Office {
         Office {
             view: FleetView::default(),
             fleet: fleet.to_string(),
@@ -146,7 +161,7 @@ impl Office {
     }
 
     /// Takes everything that arrived; what to report.
-    fn turn(&mut self, session: &zenoh::Session, inputs: &Inputs) -> Vec<Out> {
+    pub fn turn(&mut self, session: &zenoh::Session, inputs: &Inputs) -> Vec<Out> {
         let now = monotonic_ns();
         let mut notices = Vec::new();
         let mut out = Vec::new();
@@ -229,14 +244,24 @@ impl Office {
     }
 }
 
-fn alarm_json(a: &crate::office::Alarm) -> serde_json::Value {
+/// A journal entry as `--json` prints it (and the office's web page shows it).
+pub fn incident_json(i: &crate::office::Incident) -> serde_json::Value {
+    let mut v = serde_json::to_value(&i.entry).unwrap_or_default();
+    v["type"] = "incident".into();
+    v["tractor"] = i.tractor.as_str().into();
+    v["words"] = crate::office_words::happening_words(&i.entry.what).into();
+    v
+}
+
+/// An alarm as `--json` prints it and `--on-alarm` reads it.
+pub fn alarm_json(a: &crate::office::Alarm) -> serde_json::Value {
     let mut v = serde_json::to_value(a).unwrap_or_default();
     v["type"] = "alarm".into();
     v
 }
 
 /// Runs `cmd` with the alarm as JSON on its standard input (not waited for).
-fn run_alarm_command(cmd: &str, a: &crate::office::Alarm) {
+pub fn run_alarm_command(cmd: &str, a: &crate::office::Alarm) {
     let child = std::process::Command::new("sh")
         .args(["-c", cmd])
         .stdin(std::process::Stdio::piped())
@@ -266,13 +291,7 @@ fn json_line(o: &Out) -> serde_json::Value {
             "tractor": t,
         }),
         Out::Notice(Notice::Alarm(a)) => alarm_json(a),
-        Out::Notice(Notice::Incident(i)) => {
-            let mut v = serde_json::to_value(&i.entry).unwrap_or_default();
-            v["type"] = "incident".into();
-            v["tractor"] = i.tractor.as_str().into();
-            v["words"] = crate::office_view::happening_words(&i.entry.what).into();
-            v
-        }
+        Out::Notice(Notice::Incident(i)) => incident_json(i),
         Out::Notice(Notice::Lost { tractor, count }) => serde_json::json!({
             "type": "lost", "tractor": tractor, "count": count,
             "words": format!("{count} journal entries of {tractor} were no longer held by its bridge"),
@@ -305,50 +324,4 @@ fn run_json(
         std::thread::sleep(Duration::from_millis(20));
     }
     Ok(())
-}
-
-fn run_screen(
-    opts: &OfficeOptions,
-    session: &zenoh::Session,
-    inputs: &Inputs,
-) -> Result<(), LinkError> {
-    use crossterm_keys::*;
-    let mut office = Office::new(&opts.fleet);
-    let mut terminal = ratatui::try_init().map_err(|e| LinkError(format!("terminal: {e}")))?;
-    let started = Instant::now();
-    let result = (|| -> std::io::Result<()> {
-        while opts.running(started) {
-            for o in office.turn(session, inputs) {
-                if let Out::Notice(Notice::Alarm(a)) = &o {
-                    print!("\x07");
-                    if let Some(cmd) = &opts.on_alarm {
-                        run_alarm_command(cmd, a);
-                    }
-                }
-            }
-            let now = monotonic_ns();
-            terminal.draw(|f| crate::office_view::render(f, &office.view, &opts.fleet, now))?;
-            if event::poll(Duration::from_millis(100))?
-                && let Event::Key(k) = event::read()?
-            {
-                match k.code {
-                    KeyCode::Char('q') => return Ok(()),
-                    KeyCode::Char('c') if k.modifiers.contains(KeyModifiers::CONTROL) => {
-                        return Ok(());
-                    }
-                    KeyCode::Char('a') => {
-                        office.view.acknowledge();
-                    }
-                    _ => {}
-                }
-            }
-        }
-        Ok(())
-    })();
-    ratatui::restore();
-    result.map_err(|e| LinkError(format!("terminal: {e}")))
-}
-
-mod crossterm_keys {
-    pub use ratatui::crossterm::event::{self, Event, KeyCode, KeyModifiers};
 }

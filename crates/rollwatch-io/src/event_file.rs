@@ -558,27 +558,29 @@ pub struct EventFile {
 /// corrupt one. `Err` names what is wrong when it is not an event file at all.
 pub fn read(path: &Path) -> Result<EventFile, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let rest = bytes.strip_prefix(MAGIC.as_slice()).ok_or_else(|| {
-        format!(
-            "{}: not a rollwatch event file (no RWEVENT1 header)",
-            path.display()
-        )
-    })?;
+    parse(&bytes, &path.display().to_string())
+}
+
+/// [`read`] of bytes that came another way (the fleet's `events/<id>`); `name` is what
+/// an error calls them.
+pub fn parse(bytes: &[u8], name: &str) -> Result<EventFile, String> {
+    let rest = bytes
+        .strip_prefix(MAGIC.as_slice())
+        .ok_or_else(|| format!("{name}: not a rollwatch event file (no RWEVENT1 header)"))?;
     let len = rest
         .get(..4)
         .map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize)
-        .ok_or_else(|| format!("{}: cut in its header", path.display()))?;
+        .ok_or_else(|| format!("{name}: cut in its header"))?;
     if len > MAX_HEADER {
         return Err(format!(
-            "{}: a header of {len} bytes: not an event file",
-            path.display()
+            "{name}: a header of {len} bytes: not an event file"
         ));
     }
     let text = rest
         .get(4..4 + len)
-        .ok_or_else(|| format!("{}: cut in its header", path.display()))?;
-    let header: serde_json::Value = serde_json::from_slice(text)
-        .map_err(|e| format!("{}: its header is not JSON: {e}", path.display()))?;
+        .ok_or_else(|| format!("{name}: cut in its header"))?;
+    let header: serde_json::Value =
+        serde_json::from_slice(text).map_err(|e| format!("{name}: its header is not JSON: {e}"))?;
     let mut at = 4 + len;
     let mut records = Vec::new();
     while let Some((r, n)) = next_record(&rest[at..]) {
@@ -590,6 +592,54 @@ pub fn read(path: &Path) -> Result<EventFile, String> {
         records,
         trailing_bytes: rest.len() - at,
     })
+}
+
+/// One status of an event as drawn: (t_s from the event's first record, β, β_eff, β1,
+/// margin1, level).
+pub type EventRow = (f64, f64, f64, f64, f64, u8);
+
+/// An event's time series, as `rollwatch events plot` and the office's web page draw
+/// them.
+#[derive(Debug, Clone, Default)]
+pub struct EventSeries {
+    pub title: String,
+    pub rows: Vec<EventRow>,
+    /// (t_s, what): every trigger and every input that is not a frame.
+    pub triggers: Vec<(f64, String)>,
+}
+
+impl EventSeries {
+    /// The series of event `id` as read.
+    pub fn of(id: u64, ev: &EventFile) -> EventSeries {
+        let t0 = ev.records.first().map_or(0, Record::t_ns);
+        let s = |t: i64| (t - t0) as f64 / 1e9;
+        let mut series = EventSeries {
+            title: format!(
+                "Event {id} — {} — opened by {}",
+                ev.header["meta"]["tractor"].as_str().unwrap_or("?"),
+                ev.header["opened_by"].as_str().unwrap_or("?")
+            ),
+            ..Default::default()
+        };
+        for r in &ev.records {
+            match r {
+                Record::Status { t_ns, status: st } => series.rows.push((
+                    s(*t_ns),
+                    st.beta_deg,
+                    st.beta_eff_deg,
+                    st.beta1_deg,
+                    st.margin1_deg,
+                    st.level,
+                )),
+                Record::Trigger(t) => series.triggers.push((s(t.t_ns), t.kind.name().to_string())),
+                Record::Input { t_ns, input } => {
+                    series.triggers.push((s(*t_ns), input.name().to_string()))
+                }
+                Record::Frame(_) | Record::State { .. } => {}
+            }
+        }
+        series
+    }
 }
 
 /// Unlocks an exported event (its DANGER or overturn lock), so it may be deleted to

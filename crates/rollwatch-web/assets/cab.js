@@ -11,7 +11,14 @@
 (() => {
   const $ = (id) => document.getElementById(id);
   const SVG = 'http://www.w3.org/2000/svg';
-  const STREAM = '/api/cab/stream';
+  // The cab server streams its own daemon; the office server a tractor of the fleet
+  // (/tractor/NAME), with the office's freshness rule (docs/web.md).
+  const TRACTOR = location.pathname.startsWith('/tractor/')
+    ? decodeURIComponent(location.pathname.slice('/tractor/'.length))
+    : null;
+  const STREAM = TRACTOR === null
+    ? '/api/cab/stream'
+    : '/api/fleet/tractor/' + encodeURIComponent(TRACTOR) + '/stream';
   const OVERTURNED_BIT = 1 << 19;
   const DRIFT = 2e-4;
   const R = 60; // the chart's outer ring, degrees of slope
@@ -283,8 +290,11 @@
     let detail;
     switch (m.alarm_state) {
       case 1:
-        detail = 'calling for help in ' + Math.ceil(m.alarm_remaining_ms / 1000) +
-          ' s \u2014 cancel on the cab display if nobody is hurt';
+        // The fleet's status says the countdown runs, not how much of it is left.
+        detail = (typeof m.alarm_remaining_ms === 'number'
+          ? 'calling for help in ' + Math.ceil(m.alarm_remaining_ms / 1000) + ' s'
+          : 'counting down to call for help') +
+          ' \u2014 cancel on the cab display if nobody is hurt';
         break;
       case 2: detail = 'help has been called'; break;
       case 3: detail = 'the call for help was cancelled'; break;
@@ -487,13 +497,15 @@
     .then((r) => (r.ok ? r.json() : null))
     .then((c) => {
       if (c && typeof c.stale_ms === 'number') st.staleMs = c.stale_ms;
-      if (c && c.title) document.title = 'rollwatch \u00b7 ' + c.title;
+      if (TRACTOR !== null) document.title = 'rollwatch \u00b7 ' + TRACTOR;
+      else if (c && c.title) document.title = 'rollwatch \u00b7 ' + c.title;
     })
     .catch(() => {})
     .finally(() => {
       drawChartBase();
       drawShape('WAITING');
       connect();
-      setInterval(() => { judge(); if (st.band !== 'OK') draw(); }, 100);
+      // Judged ten times a second; outside OK also redrawn (draw() judges too).
+      setInterval(() => { if (st.band !== 'OK' || judge() !== 'OK') draw(); }, 100);
     });
 })();

@@ -1,11 +1,15 @@
 //! The page's files, built into the binary: a tractor has no internet, and a page that
 //! fetched anything from elsewhere would show nothing in a field (no CDN, no web font).
 
-/// The cab page.
+/// The cab page (the local daemon's, or `/tractor/NAME` at the office).
 pub const CAB_HTML: &str = include_str!("../assets/cab.html");
+/// The office page (`--fleet`).
+pub const OFFICE_HTML: &str = include_str!("../assets/office.html");
+/// An event of a tractor's black box, plotted (`--fleet`).
+pub const EVENT_HTML: &str = include_str!("../assets/event.html");
 
 /// The files under `/assets/`: name, content type, body.
-const FILES: [(&str, &str, &str); 3] = [
+const FILES: [(&str, &str, &str); 6] = [
     (
         "cab.js",
         "text/javascript; charset=utf-8",
@@ -15,6 +19,21 @@ const FILES: [(&str, &str, &str); 3] = [
         "cab.css",
         "text/css; charset=utf-8",
         include_str!("../assets/cab.css"),
+    ),
+    (
+        "office.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../assets/office.js"),
+    ),
+    (
+        "office.css",
+        "text/css; charset=utf-8",
+        include_str!("../assets/office.css"),
+    ),
+    (
+        "event.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../assets/event.js"),
     ),
     (
         "icon.svg",

@@ -12,7 +12,7 @@ use rollwatch_ipc::feed::{DaemonFeed, Judged};
 use tokio::sync::watch;
 
 use crate::cab_stream::CabStream;
-use crate::server::CabSnapshot;
+use crate::snapshot::CabSnapshot;
 
 /// How long one poll waits for the daemon.
 const POLL: Duration = Duration::from_millis(50);

@@ -1,6 +1,7 @@
-//! The HTTP side (axum on tokio): the page and its assets, the live stream (server-sent
-//! events), the access rule of `access` and the headers a security review expects. It
-//! only reads: every route is GET (HEAD), nothing on it can change the daemon.
+//! The HTTP side (axum on tokio): the pages and their assets, the cab's live stream
+//! (server-sent events), the access rule of `access` and the headers a security review
+//! expects. It only reads: every route is GET (HEAD), nothing on it can change the
+//! daemon. The routes are put together in `routes`.
 
 use std::collections::VecDeque;
 use std::convert::Infallible;
@@ -8,28 +9,16 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Duration;
 
-use axum::Router;
 use axum::extract::{Path, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
-use axum::middleware::{self, Next};
+use axum::middleware::Next;
 use axum::response::sse::{Event, Sse};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
 use tokio::sync::watch;
 
 use crate::access::{self, Decision, Presented};
 use crate::assets;
-
-/// What the stream's clients are sent: the newest message of each kind, numbered so a
-/// client knows what it has not seen (a slow client skips to the newest: a page shows
-/// the present, not a queue of the past).
-#[derive(Debug, Clone, Default)]
-pub struct CabSnapshot {
-    pub status: Option<Arc<str>>,
-    pub status_seq: u64,
-    pub envelope: Option<Arc<str>>,
-    pub envelope_seq: u64,
-}
+use crate::snapshot::{CabSnapshot, OfficeSnapshot, TractorStreams};
 
 /// Counters (logged when the server stops).
 #[derive(Debug, Default)]
@@ -39,10 +28,24 @@ pub struct Counters {
     pub denied: AtomicU64,
 }
 
+/// The office's side (`--fleet`): its snapshot, every tractor's cab stream, and the
+/// session that asks a tractor's bridge for an event.
+#[derive(Clone)]
+pub struct FleetApp {
+    pub office: watch::Receiver<OfficeSnapshot>,
+    pub streams: TractorStreams,
+    /// Set once the router is reached.
+    pub session: Arc<std::sync::OnceLock<zenoh::Session>>,
+    pub fleet: Arc<str>,
+}
+
 /// The server's shared state.
 #[derive(Clone)]
 pub struct AppState {
+    /// The local daemon's cab stream (the cab server).
     pub cab: watch::Receiver<CabSnapshot>,
+    /// The fleet (the office server): `/` is the office page.
+    pub fleet: Option<FleetApp>,
     pub token: Option<Arc<str>>,
     pub tls: bool,
     /// The page calls the data stale after this long without a message, ms.
@@ -54,30 +57,17 @@ pub struct AppState {
     pub title: Arc<str>,
 }
 
-/// The routes, their access rule and headers.
-pub fn router(state: AppState) -> Router {
-    Router::new()
-        .route("/", get(cab_page))
-        .route("/assets/{name}", get(asset))
-        .route("/api/cab/stream", get(cab_stream))
-        .route("/api/cab/status", get(cab_status))
-        .route("/api/config", get(page_config))
-        .fallback(not_found)
-        .layer(middleware::from_fn_with_state(state.clone(), require_token))
-        .layer(middleware::from_fn_with_state(
-            state.clone(),
-            security_headers,
-        ))
-        .with_state(state)
-}
-
 /// The Content-Security-Policy of every response: nothing but this origin's own files,
 /// no inline script or style, no frames, no forms.
 pub const CSP: &str = "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; \
      connect-src 'self'; manifest-src 'self'; base-uri 'none'; form-action 'none'; \
      frame-ancestors 'none'";
 
-async fn security_headers(State(st): State<AppState>, req: Request, next: Next) -> Response {
+pub(crate) async fn security_headers(
+    State(st): State<AppState>,
+    req: Request,
+    next: Next,
+) -> Response {
     let mut resp = next.run(req).await;
     let h = resp.headers_mut();
     let set = |h: &mut HeaderMap, k: header::HeaderName, v: &'static str| {
@@ -111,7 +101,11 @@ async fn security_headers(State(st): State<AppState>, req: Request, next: Next) 
     resp
 }
 
-async fn require_token(State(st): State<AppState>, req: Request, next: Next) -> Response {
+pub(crate) async fn require_token(
+    State(st): State<AppState>,
+    req: Request,
+    next: Next,
+) -> Response {
     let hs = req.headers();
     let p = Presented {
         authorization: hs.get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()),
@@ -150,7 +144,7 @@ async fn require_token(State(st): State<AppState>, req: Request, next: Next) -> 
     }
 }
 
-async fn not_found() -> Response {
+pub(crate) async fn not_found() -> Response {
     (
         StatusCode::NOT_FOUND,
         [(header::CONTENT_TYPE, "text/plain; charset=utf-8")],
@@ -159,15 +153,23 @@ async fn not_found() -> Response {
         .into_response()
 }
 
-async fn cab_page() -> Response {
-    (
-        [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
-        assets::CAB_HTML,
-    )
-        .into_response()
+fn html(body: &'static str) -> Response {
+    ([(header::CONTENT_TYPE, "text/html; charset=utf-8")], body).into_response()
 }
 
-async fn asset(Path(name): Path<String>) -> Response {
+pub(crate) async fn cab_page() -> Response {
+    html(assets::CAB_HTML)
+}
+
+pub(crate) async fn office_page() -> Response {
+    html(assets::OFFICE_HTML)
+}
+
+pub(crate) async fn event_page() -> Response {
+    html(assets::EVENT_HTML)
+}
+
+pub(crate) async fn asset(Path(name): Path<String>) -> Response {
     match assets::find(&name) {
         Some((ctype, body)) => ([(header::CONTENT_TYPE, ctype)], body).into_response(),
         None => not_found().await,
@@ -176,16 +178,17 @@ async fn asset(Path(name): Path<String>) -> Response {
 
 /// What the page needs before its stream: the stale limit, the stream's layout, the
 /// title.
-async fn page_config(State(st): State<AppState>) -> Response {
+pub(crate) async fn page_config(State(st): State<AppState>) -> Response {
     let v = serde_json::json!({
         "v": crate::cab_stream::STREAM_VERSION,
         "stale_ms": st.stale_ms,
         "title": st.title.as_ref(),
+        "fleet": st.fleet.as_ref().map(|f| f.fleet.as_ref()),
     });
     ([(header::CONTENT_TYPE, "application/json")], v.to_string()).into_response()
 }
 
-async fn cab_status(State(st): State<AppState>) -> Response {
+pub(crate) async fn cab_status(State(st): State<AppState>) -> Response {
     let snap = st.cab.borrow().clone();
     match snap.status {
         Some(s) => ([(header::CONTENT_TYPE, "application/json")], s.to_string()).into_response(),
@@ -199,7 +202,7 @@ async fn cab_status(State(st): State<AppState>) -> Response {
 }
 
 /// Frees a stream's place when the stream ends (the page went away).
-struct StreamSlot(Arc<AtomicUsize>);
+pub(crate) struct StreamSlot(Arc<AtomicUsize>);
 
 impl Drop for StreamSlot {
     fn drop(&mut self) {
@@ -217,23 +220,37 @@ struct StreamState {
 }
 
 /// A reconnecting EventSource waits this long after a drop.
-const RETRY: Duration = Duration::from_millis(1000);
+pub(crate) const RETRY: Duration = Duration::from_millis(1000);
 
-async fn cab_stream(State(st): State<AppState>) -> Response {
+/// A place for one more stream, or the answer that there is none (`--max-pages`).
+pub(crate) fn stream_slot(st: &AppState) -> Result<StreamSlot, Response> {
     let open = st.streams.fetch_add(1, Ordering::Relaxed);
     let slot = StreamSlot(st.streams.clone());
     if open >= st.max_streams {
         st.counters.streams_refused.fetch_add(1, Ordering::Relaxed);
-        return (
+        return Err((
             StatusCode::SERVICE_UNAVAILABLE,
             [(header::CONTENT_TYPE, "text/plain; charset=utf-8")],
             format!("{} pages are open already (--max-pages)\n", st.max_streams),
         )
-            .into_response();
+            .into_response());
     }
     st.counters.pages_opened.fetch_add(1, Ordering::Relaxed);
+    Ok(slot)
+}
+
+pub(crate) async fn cab_stream(State(st): State<AppState>) -> Response {
+    cab_sse(&st, st.cab.clone())
+}
+
+/// The cab stream of `rx` (the local daemon's, or a tractor's through the fleet).
+pub(crate) fn cab_sse(st: &AppState, rx: watch::Receiver<CabSnapshot>) -> Response {
+    let slot = match stream_slot(st) {
+        Ok(s) => s,
+        Err(r) => return r,
+    };
     let state = StreamState {
-        rx: st.cab.clone(),
+        rx,
         status_seq: 0,
         envelope_seq: 0,
         queue: VecDeque::new(),

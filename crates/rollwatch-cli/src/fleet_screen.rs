@@ -1,6 +1,8 @@
-//! The office's screen, from a [`FleetView`] alone (so the README's screenshot is the
-//! real view): one row per tractor, the incidents below, and an overturn or a tractor
-//! lost in DANGER as a full-width alarm that stays until acknowledged (`a`).
+//! `rollwatch fleet`'s screen, from a [`FleetView`] alone (so the README's screenshot
+//! is the real view): one row per tractor, the incidents below, and an overturn or a
+//! tractor lost in DANGER as a full-width alarm that stays until acknowledged (`a`).
+//! Here, not in rollwatch-fleet, so that the fleet's crate links no terminal (the web
+//! office uses it too).
 
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout};
@@ -8,8 +10,13 @@ use ratatui::style::{Color, Modifier, Style};
 use ratatui::text::Line;
 use ratatui::widgets::{Block, Borders, Cell, Paragraph, Row, Table};
 
-use crate::office::FleetView;
-use crate::wire::Happening;
+use std::time::{Duration, Instant};
+
+use rollwatch_fleet::link::LinkError;
+use rollwatch_fleet::office::{FleetView, Notice};
+use rollwatch_fleet::office_run::{Inputs, Office, OfficeOptions, Out, run_alarm_command};
+use rollwatch_fleet::office_words::{ago, happening_words, position};
+use rollwatch_io::clock::monotonic_ns;
 
 fn level_style(level: &str) -> Style {
     let c = match level {
@@ -29,67 +36,6 @@ fn level_style(level: &str) -> Style {
 
 fn num(v: Option<f64>, unit: &str) -> String {
     v.map_or_else(|| "-".into(), |v| format!("{v:.1}{unit}"))
-}
-
-/// "12 s ago", "3 min ago".
-pub fn ago(ns: i64) -> String {
-    let s = ns / 1_000_000_000;
-    match s {
-        i64::MIN..=0 => "now".into(),
-        1..=119 => format!("{s} s ago"),
-        120..=7199 => format!("{} min ago", s / 60),
-        _ => format!("{} h ago", s / 3600),
-    }
-}
-
-/// A position as "45.07012 N 7.68683 E".
-pub fn position(lat: Option<f64>, lon: Option<f64>) -> String {
-    match (lat, lon) {
-        (Some(a), Some(o)) => format!(
-            "{:.5} {} {:.5} {}",
-            a.abs(),
-            if a >= 0.0 { 'N' } else { 'S' },
-            o.abs(),
-            if o >= 0.0 { 'E' } else { 'W' }
-        ),
-        _ => "-".into(),
-    }
-}
-
-/// A journal entry in words.
-pub fn happening_words(h: &Happening) -> String {
-    match h {
-        Happening::Level {
-            from,
-            to,
-            margin_deg,
-            distrust,
-            ..
-        } => {
-            let mut w = format!("{from} -> {to}");
-            if let Some(m) = margin_deg {
-                w.push_str(&format!(", margin {m:.1}°"));
-            }
-            if let Some(d) = distrust {
-                w.push_str(&format!(" ({d})"));
-            }
-            w
-        }
-        Happening::Alarm {
-            state,
-            latitude_deg,
-            longitude_deg,
-        } => format!(
-            "overturn alarm {state} at {}",
-            position(*latitude_deg, *longitude_deg)
-        ),
-        Happening::Event { id, trigger, bytes } => {
-            format!(
-                "black box: event {id} ({trigger}, {} kB) closed",
-                bytes / 1000
-            )
-        }
-    }
 }
 
 /// Draws the fleet at `now_mono_ns`.
@@ -207,4 +153,51 @@ pub fn render(f: &mut Frame, view: &FleetView, fleet: &str, now_mono_ns: i64) {
         areas[2],
     );
     f.render_widget(Paragraph::new("q quit   a acknowledge the alarm"), areas[3]);
+}
+
+/// The office on the terminal until q, `--for` or a signal.
+pub fn run_screen(
+    opts: &OfficeOptions,
+    session: &rollwatch_fleet::office_run::Session,
+    inputs: &Inputs,
+) -> Result<(), LinkError> {
+    use crossterm_keys::*;
+    let mut office = Office::new(&opts.fleet);
+    let mut terminal = ratatui::try_init().map_err(|e| LinkError(format!("terminal: {e}")))?;
+    let started = Instant::now();
+    let result = (|| -> std::io::Result<()> {
+        while opts.running(started) {
+            for o in office.turn(session, inputs) {
+                if let Out::Notice(Notice::Alarm(a)) = &o {
+                    print!("\x07");
+                    if let Some(cmd) = &opts.on_alarm {
+                        run_alarm_command(cmd, a);
+                    }
+                }
+            }
+            let now = monotonic_ns();
+            terminal.draw(|f| render(f, &office.view, &opts.fleet, now))?;
+            if event::poll(Duration::from_millis(100))?
+                && let Event::Key(k) = event::read()?
+            {
+                match k.code {
+                    KeyCode::Char('q') => return Ok(()),
+                    KeyCode::Char('c') if k.modifiers.contains(KeyModifiers::CONTROL) => {
+                        return Ok(());
+                    }
+                    KeyCode::Char('a') => {
+                        office.view.acknowledge();
+                    }
+                    _ => {}
+                }
+            }
+        }
+        Ok(())
+    })();
+    ratatui::restore();
+    result.map_err(|e| LinkError(format!("terminal: {e}")))
+}
+
+mod crossterm_keys {
+    pub use ratatui::crossterm::event::{self, Event, KeyCode, KeyModifiers};
 }
