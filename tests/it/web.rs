@@ -173,32 +173,31 @@ fn keep_screenshot(b: &Browser, dir: &Path, name: &str) {
     std::fs::write(&to, png).unwrap();
 }
 
-/// What in the page is outside the viewport or clips its text (empty: nothing), with
-/// the band word `word`, the longest time to limit and a long margin the page can
-/// show (set for the measurement only, in the same turn of its event loop).
-fn overflow(b: &Browser, word: &str) -> Vec<String> {
+/// What in the page's `root` is outside the viewport or clips its text (empty:
+/// nothing); `whole` also counts the page's height (the cab page fits the screen; the
+/// office page scrolls down its list).
+fn outside(b: &Browser, root: &str, whole: bool) -> Vec<String> {
     let v = b.js(
         &r#"
-        document.getElementById('word').textContent = 'WORD';
-        document.getElementById('ttl').textContent = 'not closing';
-        document.getElementById('margin').textContent = '-12.3°';
         const bad = [];
         const d = document.documentElement;
         if (d.scrollWidth > innerWidth) bad.push('page ' + d.scrollWidth + ' px wide in ' + innerWidth);
-        if (d.scrollHeight > innerHeight) bad.push('page ' + d.scrollHeight + ' px high in ' + innerHeight);
-        for (const e of document.querySelectorAll('#cab *')) {
+        if (WHOLE && d.scrollHeight > innerHeight) bad.push('page ' + d.scrollHeight + ' px high in ' + innerHeight);
+        for (const e of document.querySelectorAll('ROOT *')) {
           if (e instanceof SVGElement && e.tagName !== 'svg') continue;
           const r = e.getBoundingClientRect();
           if (r.width === 0 && r.height === 0) continue;
           const name = e.id || e.className || e.tagName;
-          if (r.right > innerWidth + 0.5 || r.left < -0.5 || r.bottom > innerHeight + 0.5 || r.top < -0.5)
+          const below = WHOLE && (r.bottom > innerHeight + 0.5 || r.top < -0.5);
+          if (r.right > innerWidth + 0.5 || r.left < -0.5 || below)
             bad.push(name + ' outside the page: ' + JSON.stringify([r.left, r.top, r.right, r.bottom]));
           if (!(e instanceof SVGElement) && e.scrollWidth > e.clientWidth + 1 && e.clientWidth > 0)
             bad.push(name + ' clips its text (' + e.scrollWidth + ' > ' + e.clientWidth + ')');
         }
         return bad;
         "#
-        .replace("WORD", word),
+        .replace("ROOT", root)
+        .replace("WHOLE", if whole { "true" } else { "false" }),
     );
     v.as_array()
         .map(|a| {
@@ -207,6 +206,18 @@ fn overflow(b: &Browser, word: &str) -> Vec<String> {
                 .collect()
         })
         .unwrap_or_default()
+}
+
+/// [`outside`] of the cab page with the band word `word`, the longest time to limit
+/// and a long margin the page can show (set for the measurement only, in the same
+/// turn of its event loop).
+fn overflow(b: &Browser, word: &str) -> Vec<String> {
+    b.js(&format!(
+        "document.getElementById('word').textContent = '{word}'; \
+         document.getElementById('ttl').textContent = 'not closing'; \
+         document.getElementById('margin').textContent = '-12.3°'; return 0;"
+    ));
+    outside(b, "#cab", true)
 }
 
 #[test]
@@ -777,35 +788,6 @@ fn wait_js(b: &Browser, script: &str, what: &str, within: Duration) -> serde_jso
     }
 }
 
-/// What in the office page is wider than the window or clips its text.
-fn office_overflow(b: &Browser) -> Vec<String> {
-    let v = b.js(
-        r#"
-        const bad = [];
-        const d = document.documentElement;
-        if (d.scrollWidth > innerWidth) bad.push('page ' + d.scrollWidth + ' px wide in ' + innerWidth);
-        for (const e of document.querySelectorAll('#office *')) {
-          if (e instanceof SVGElement) continue;
-          const r = e.getBoundingClientRect();
-          if (r.width === 0 && r.height === 0) continue;
-          const name = e.id || e.className || e.tagName;
-          if (r.right > innerWidth + 0.5 || r.left < -0.5)
-            bad.push(name + ' outside the page: ' + JSON.stringify([r.left, r.right]));
-          if (e.scrollWidth > e.clientWidth + 1 && e.clientWidth > 0)
-            bad.push(name + ' clips its text (' + e.scrollWidth + ' > ' + e.clientWidth + ')');
-        }
-        return bad;
-        "#,
-    );
-    v.as_array()
-        .map(|a| {
-            a.iter()
-                .map(|x| x.as_str().unwrap_or("").to_string())
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
 #[test]
 fn the_office_page_shows_the_fleet_raises_an_overturn_until_acknowledged_and_opens_a_tractor_and_its_plot()
  {
@@ -871,7 +853,7 @@ fn the_office_page_shows_the_fleet_raises_an_overturn_until_acknowledged_and_ope
     // On a phone too, nothing wider than the screen.
     b.viewport(360, 740, true);
     std::thread::sleep(Duration::from_millis(300));
-    let bad = office_overflow(&b);
+    let bad = outside(&b, "#office", false);
     assert!(bad.is_empty(), "360×740: {bad:#?}");
     keep_screenshot(&b, &d, "web-office-alarm-phone-360x740.png");
     b.viewport(1280, 800, false);

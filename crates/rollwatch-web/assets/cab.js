@@ -39,7 +39,6 @@
     band: null,
     trusted: false,
     historyDrawnAt: -Infinity,
-    sound: null,
     dangerBeepAt: 0,
     started: performance.now(),
     drawPending: false,
@@ -453,22 +452,8 @@
 
   // ---- sound --------------------------------------------------------------------
 
-  function beep(freq, seconds, times) {
-    const ctx = st.sound;
-    if (!ctx || ctx.state !== 'running') return;
-    for (let i = 0; i < times; i++) {
-      const t0 = ctx.currentTime + i * (seconds + 0.12);
-      const o = ctx.createOscillator();
-      const g = ctx.createGain();
-      o.type = 'square';
-      o.frequency.value = freq;
-      g.gain.setValueAtTime(0.6, t0);
-      g.gain.setValueAtTime(0, t0 + seconds);
-      o.connect(g).connect(ctx.destination);
-      o.start(t0);
-      o.stop(t0 + seconds + 0.02);
-    }
-  }
+  const beep = (freq, seconds, times) => window.rollwatchSound.beep(freq, seconds, times);
+
 
   function alarmOnChange(prev, band) {
     const rank = { OK: 0, WAITING: 0, SETTLING: 0, CAUTION: 1, FAULT: 2, WARNING: 3, DANGER: 4 };
@@ -477,19 +462,8 @@
     if (band === 'FAULT') beep(440, 0.5, 1);
   }
 
-  $('sound').addEventListener('click', () => {
-    try {
-      if (!st.sound) st.sound = new (window.AudioContext || window.webkitAudioContext)();
-      st.sound.resume().then(() => {
-        const b = $('sound');
-        b.textContent = 'alarm sound on';
-        b.classList.add('on');
-        beep(660, 0.08, 1);
-      });
-    } catch (_) {
-      $('sound').textContent = 'this browser cannot play the alarm';
-    }
-  });
+  window.rollwatchSound.askWith('sound', 660);
+
 
   // ---- start --------------------------------------------------------------------
 

@@ -21,7 +21,6 @@
     snap: null,
     link: 'WAITING',
     acked: new Set(),
-    sound: null,
     beepAt: 0,
   };
   // What tests and a curious user can read.
@@ -268,36 +267,11 @@
 
   // ---- sound --------------------------------------------------------------------
 
-  function beep(freq, seconds, times) {
-    const ctx = st.sound;
-    if (!ctx || ctx.state !== 'running') return;
-    for (let i = 0; i < times; i++) {
-      const t0 = ctx.currentTime + i * (seconds + 0.12);
-      const o = ctx.createOscillator();
-      const g = ctx.createGain();
-      o.type = 'square';
-      o.frequency.value = freq;
-      g.gain.setValueAtTime(0.6, t0);
-      g.gain.setValueAtTime(0, t0 + seconds);
-      o.connect(g).connect(ctx.destination);
-      o.start(t0);
-      o.stop(t0 + seconds + 0.02);
-    }
-  }
+  const beep = (freq, seconds, times) => window.rollwatchSound.beep(freq, seconds, times);
 
-  $('sound').addEventListener('click', () => {
-    try {
-      if (!st.sound) st.sound = new (window.AudioContext || window.webkitAudioContext)();
-      st.sound.resume().then(() => {
-        const b = $('sound');
-        b.textContent = 'alarm sound on';
-        b.classList.add('on');
-        beep(988, 0.08, 1);
-      });
-    } catch (_) {
-      $('sound').textContent = 'this browser cannot play the alarm';
-    }
-  });
+
+  window.rollwatchSound.askWith('sound', 988);
+
 
   // ---- start --------------------------------------------------------------------
 

@@ -9,7 +9,7 @@ pub const OFFICE_HTML: &str = include_str!("../assets/office.html");
 pub const EVENT_HTML: &str = include_str!("../assets/event.html");
 
 /// The files under `/assets/`: name, content type, body.
-const FILES: [(&str, &str, &str); 6] = [
+const FILES: [(&str, &str, &str); 7] = [
     (
         "cab.js",
         "text/javascript; charset=utf-8",
@@ -19,6 +19,11 @@ const FILES: [(&str, &str, &str); 6] = [
         "cab.css",
         "text/css; charset=utf-8",
         include_str!("../assets/cab.css"),
+    ),
+    (
+        "sound.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../assets/sound.js"),
     ),
     (
         "office.js",
