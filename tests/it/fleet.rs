@@ -385,7 +385,7 @@ fn the_router_restarted_everything_reconnects_and_no_level_change_is_lost() {
 }
 
 /// A Zenoh client of the router on `port` (the test's own, for the queryables).
-fn query_session(port: u16) -> zenoh::Session {
+pub(crate) fn query_session(port: u16) -> zenoh::Session {
     use zenoh::Wait;
     let cfg = zenoh::Config::from_json5(&format!(
         r#"{{ mode: "client", connect: {{ endpoints: ["{}"] }}, scouting: {{ multicast: {{ enabled: false }} }} }}"#,

@@ -1033,6 +1033,48 @@ fn the_office_server_answers_only_what_it_serves_and_says_why_an_event_cannot_be
     assert_eq!(code, 504, "{body}");
     assert!(body.contains("no answer from north"), "{body}");
     assert!(t0.elapsed() < Duration::from_secs(8), "{:?}", t0.elapsed());
+    // A bridge that takes queries and never answers (a tractor's link that holds them):
+    // two fetches wait their 5 s out, a third is refused at once, and when the two
+    // are over the place is free again.
+    let slow = crate::fleet::query_session(zport);
+    let _never = {
+        use zenoh::Wait;
+        slow.declare_queryable("rollwatch/farm/slow/events/**")
+            .wait()
+            .unwrap()
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    let waiting: Vec<_> = (0..2)
+        .map(|_| {
+            std::thread::spawn(move || {
+                let t0 = Instant::now();
+                let r = http(port, "GET", "/api/fleet/event/slow/4", &[], "");
+                (r.0, r.2, t0.elapsed())
+            })
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(1000));
+    let t0 = Instant::now();
+    let (code, _, body) = get("/api/fleet/event/slow/4");
+    assert_eq!(code, 503, "{body}");
+    assert!(body.contains("being fetched already"), "{body}");
+    assert!(
+        t0.elapsed() < Duration::from_millis(500),
+        "{:?}",
+        t0.elapsed()
+    );
+    for w in waiting {
+        let (code, body, took) = w.join().unwrap();
+        assert_eq!(code, 504, "{body}");
+        assert!(body.contains("no answer from slow"), "{body}");
+        assert!(took >= Duration::from_secs(4), "{took:?}");
+    }
+    assert_eq!(
+        get("/api/fleet/event/north/1").0,
+        504,
+        "the places are given back"
+    );
+    drop(slow);
     // Read-only: nothing but GET.
     assert_eq!(http(port, "POST", "/api/fleet/office", &[], "").0, 405);
     let (code, _, body) = get("/api/fleet/office");

@@ -245,9 +245,10 @@
         tr.appendChild(td);
       }
       const td = document.createElement('td');
-      if (typeof i.plot === 'string') {
+      if (typeof i.plot === 'string' && i.what && typeof i.what.id === 'number') {
         const a = document.createElement('a');
-        a.href = i.plot;
+        // Made here from the parts, each escaped: a tractor's name is whatever its key says.
+        a.href = '/event/' + encodeURIComponent(i.tractor) + '/' + i.what.id;
         a.className = 'plot';
         a.textContent = 'plot';
         td.appendChild(a);

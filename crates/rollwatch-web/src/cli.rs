@@ -376,6 +376,7 @@ fn start_fleet(args: &Args, fleet: &str, stop: Arc<AtomicBool>) -> Result<Source
             office: office_rx,
             streams,
             session,
+            fetching: Arc::new(AtomicUsize::new(0)),
             fleet: fleet.into(),
         }),
         title: format!("{fleet} office"),

@@ -71,8 +71,9 @@ impl FleetReader {
         let mut office = Office::new(&self.fleet);
         let mut cabs: BTreeMap<String, Cab> = BTreeMap::new();
         let mut c = FleetCounters::default();
-        let mut cab_sent = Instant::now() - CAB_EVERY;
-        let mut office_sent = Instant::now() - OFFICE_EVERY;
+        // Both due at the first turn.
+        let mut cab_sent: Option<Instant> = None;
+        let mut office_sent: Option<Instant> = None;
         while !stop.load(Ordering::Relaxed) {
             let outs = office.turn(&self.session, &self.inputs);
             let now_ns = monotonic_ns();
@@ -104,8 +105,8 @@ impl FleetReader {
                     self.envelope(name, cab, s.implement.clone(), &mut c);
                 }
             }
-            if statuses || cab_sent.elapsed() >= CAB_EVERY {
-                cab_sent = Instant::now();
+            if statuses || cab_sent.is_none_or(|t| t.elapsed() >= CAB_EVERY) {
+                cab_sent = Some(Instant::now());
                 for (name, t) in &office.view.tractors {
                     if let Some(cab) = cabs.get(name) {
                         let m: Arc<str> =
@@ -119,8 +120,8 @@ impl FleetReader {
                     }
                 }
             }
-            if news || office_sent.elapsed() >= OFFICE_EVERY {
-                office_sent = Instant::now();
+            if news || office_sent.is_none_or(|t| t.elapsed() >= OFFICE_EVERY) {
+                office_sent = Some(Instant::now());
                 let v = crate::office_json::office_json(
                     &office.view,
                     &self.fleet,

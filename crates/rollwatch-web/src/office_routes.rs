@@ -3,6 +3,7 @@
 //! bridge (`events/<id>`) for the event page's plot. Read-only, as every route.
 
 use std::convert::Infallible;
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use axum::extract::{Path, State};
@@ -12,11 +13,13 @@ use axum::response::{IntoResponse, Response};
 use rollwatch_fleet::keys::TractorKeys;
 use zenoh::Wait;
 
-use crate::server::{AppState, FleetApp, RETRY, cab_sse, not_found, stream_slot};
+use crate::server::{AppState, FleetApp, RETRY, StreamSlot, cab_sse, not_found, stream_slot};
 
 /// The largest event file the office fetches for a plot (a black box's event is a few
 /// MB at most: `[recorder]` bounds).
 pub const EVENT_MAX_BYTES: usize = 64 << 20;
+/// Event fetches at once; more are answered 503 (counted with the refused streams).
+pub const EVENT_FETCHES: usize = 2;
 /// How long a tractor's bridge has to answer for an event.
 const EVENT_TIMEOUT: Duration = Duration::from_secs(5);
 
@@ -164,13 +167,26 @@ fn fetch_event(
 ) -> Result<serde_json::Value, EventError> {
     rollwatch_io::config::check_key_name(tractor).map_err(|e| EventError::Name(e.to_string()))?;
     let key = TractorKeys::new(fleet, tractor).event(id);
+    // Our own deadline: Zenoh's own timeout answers with an error reply that reads
+    // like a refusal, so it is set past ours and never reached.
+    let deadline = std::time::Instant::now() + EVENT_TIMEOUT;
     let replies = session
         .get(&key)
-        .timeout(EVENT_TIMEOUT)
+        .timeout(EVENT_TIMEOUT + Duration::from_secs(2))
         .wait()
         .map_err(|e| EventError::NoAnswer(e.to_string()))?;
     let mut refused = None;
-    while let Ok(reply) = replies.recv() {
+    let mut timed_out = false;
+    loop {
+        let reply = match replies.recv_deadline(deadline) {
+            Ok(Some(r)) => r,
+            Ok(None) => {
+                timed_out = true;
+                break;
+            }
+            // Every reply in: the query is over.
+            Err(_) => break,
+        };
         match reply.result() {
             Ok(sample) => {
                 let bytes = sample.payload().to_bytes();
@@ -197,6 +213,11 @@ fn fetch_event(
     }
     Err(match refused {
         Some(r) => EventError::Refused(r),
+        None if timed_out => EventError::NoAnswer(format!(
+            "no answer from {tractor} within {} s (its link holds the question, or its \
+             bridge is stalled)",
+            EVENT_TIMEOUT.as_secs()
+        )),
         None => EventError::NoAnswer(format!(
             "no answer from {tractor} (offline, or its bridge is down)"
         )),
@@ -227,8 +248,21 @@ pub async fn event_series(
         );
     };
     let fleet_name = f.fleet.clone();
-    let got =
-        tokio::task::spawn_blocking(move || fetch_event(&session, &fleet_name, &tractor, id)).await;
+    let busy = f.fetching.fetch_add(1, Ordering::Relaxed) >= EVENT_FETCHES;
+    // Given back when dropped: at the refusal, or when the fetch ends however it ends.
+    let place = StreamSlot(f.fetching.clone());
+    if busy {
+        st.counters.streams_refused.fetch_add(1, Ordering::Relaxed);
+        return text(
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!("{EVENT_FETCHES} events are being fetched already: try again\n"),
+        );
+    }
+    let got = tokio::task::spawn_blocking(move || {
+        let _place = place;
+        fetch_event(&session, &fleet_name, &tractor, id)
+    })
+    .await;
     match got {
         Ok(Ok(v)) => json(v.to_string()),
         Ok(Err(EventError::Name(e))) => text(StatusCode::BAD_REQUEST, format!("tractor {e}\n")),

@@ -36,6 +36,9 @@ pub struct FleetApp {
     pub streams: TractorStreams,
     /// Set once the router is reached.
     pub session: Arc<std::sync::OnceLock<zenoh::Session>>,
+    /// Event fetches under way (at most `office_routes::EVENT_FETCHES` at once: each
+    /// holds a thread and up to an event's bytes).
+    pub fetching: Arc<AtomicUsize>,
     pub fleet: Arc<str>,
 }
 
@@ -201,8 +204,9 @@ pub(crate) async fn cab_status(State(st): State<AppState>) -> Response {
     }
 }
 
-/// Frees a stream's place when the stream ends (the page went away).
-pub(crate) struct StreamSlot(Arc<AtomicUsize>);
+/// Frees a place counted in its `AtomicUsize` when dropped: a stream's when the stream
+/// ends (the page went away), an event fetch's when it ends.
+pub(crate) struct StreamSlot(pub(crate) Arc<AtomicUsize>);
 
 impl Drop for StreamSlot {
     fn drop(&mut self) {
