@@ -44,5 +44,6 @@ mod recorder;
 mod replay_offline;
 mod robustness;
 mod scenarios;
+mod second_hour;
 mod survives_matrix;
 mod web;

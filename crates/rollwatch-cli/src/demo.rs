@@ -35,9 +35,10 @@ impl Drop for Cleanup {
 
 pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), crate::Failure> {
     let (sc, origin) = rollwatch_io::builtin_scenarios::resolve(scenario)?;
-    let mut cfg =
-        rollwatch_io::config_source::load_from(&rollwatch_io::config_source::Origin::BuiltIn)
-            .map_err(|e| e.to_string())?;
+    // The paper tractor, or the vehicle the scenario was made for (built in with it).
+    let vehicle = rollwatch_io::builtin_scenarios::vehicle_of(&sc, &origin);
+    let mut cfg = rollwatch_io::builtin_scenarios::load_vehicle(&vehicle)
+        .map_err(|e| crate::Failure::new(rollwatch_io::exit::CONFIG, e.to_string()))?;
     cfg.active_implement = sc.scenario.implement.clone().filter(|n| n != "none");
     let prefix = format!("rwdemo{}_", std::process::id());
     cfg.daemon.iceoryx2_prefix = Some(prefix.clone());
@@ -66,8 +67,9 @@ pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), crate
         sc.scenario.name, sc.scenario.description
     );
     eprintln!(
-        "rollwatch demo: rollwatchd replays {} in real time, looping; Ctrl-C ends",
-        origin.describe()
+        "rollwatch demo: rollwatchd replays {} in real time, looping, judged against {}; Ctrl-C ends",
+        origin.describe(),
+        vehicle.describe()
     );
     signals::install_signal_handlers();
     let dcfg = cfg.clone();

@@ -76,6 +76,17 @@ pub(crate) fn load_config(flag: Option<&Path>) -> Result<VehicleConfig, Failure>
     Ok(config_source::find(flag, Fallback::BuiltIn)?.0)
 }
 
+/// [`load_config`], with the configuration's name for a summary: its path, or "the
+/// built-in paper tractor".
+pub(crate) fn load_named_config(flag: Option<&Path>) -> Result<(VehicleConfig, String), Failure> {
+    let (cfg, origin) = config_source::find(flag, Fallback::BuiltIn)?;
+    let name = origin.path().map_or_else(
+        || "the built-in paper tractor".to_string(),
+        |p| p.display().to_string(),
+    );
+    Ok((cfg, name))
+}
+
 /// Writes `bytes` to standard output; a reader that closed it early (`| head`) ends the
 /// output quietly, as cat does.
 pub(crate) fn write_stdout(bytes: &[u8]) -> Result<(), Failure> {

@@ -90,16 +90,19 @@ pub fn main() -> ExitCode {
             map,
             events,
         } => require_input(&log, "log").and_then(|_| match (offline, onto) {
-            (true, None) => load_config(config_path.as_deref()).and_then(|cfg| {
-                replay_cmd::offline(
-                    &cfg,
-                    &log,
-                    out.as_deref(),
-                    format.map(TimelineArg::format),
-                    implement.as_deref(),
-                    events.as_deref(),
-                )
-            }),
+            (true, None) => replay_cmd::replay_config(config_path.as_deref(), &log).and_then(
+                |(cfg, judged_by)| {
+                    replay_cmd::offline(
+                        &cfg,
+                        &judged_by,
+                        &log,
+                        out.as_deref(),
+                        format.map(TimelineArg::format),
+                        implement.as_deref(),
+                        events.as_deref(),
+                    )
+                },
+            ),
             (false, Some(iface)) if speed >= 0.0 && speed.is_finite() => {
                 replay_cmd::onto(&log, &iface, speed, looping, &map)
             }

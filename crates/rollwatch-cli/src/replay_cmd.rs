@@ -166,6 +166,33 @@ fn create_replacing(path: &Path) -> std::io::Result<(std::fs::File, Option<Disca
     Ok((std::fs::File::create(path)?, None))
 }
 
+/// The configuration a log is judged against, and its name for the summary: `--config`;
+/// else the vehicle of the scenario the log comes with (`X.toml` beside `X.log`, its
+/// `config`); else the usual search (`$ROLLWATCH_CONFIG`, the system's, the built-in
+/// paper tractor).
+pub fn replay_config(flag: Option<&Path>, log: &Path) -> Result<(VehicleConfig, String), Failure> {
+    use rollwatch_io::builtin_scenarios::{
+        ScenarioOrigin, ScenarioVehicle, load_vehicle, vehicle_of,
+    };
+    if flag.is_none() && log.as_os_str() != "-" {
+        let sc_path = log.with_extension("toml");
+        if sc_path.is_file()
+            && let Ok(sc) = rollwatch_io::simulate::Scenario::load(&sc_path)
+        {
+            let v = vehicle_of(&sc, &ScenarioOrigin::File(sc_path.clone()));
+            if v != ScenarioVehicle::PaperTractor {
+                let cfg =
+                    load_vehicle(&v).map_err(|e| Failure::new(exit::CONFIG, e.to_string()))?;
+                return Ok((
+                    cfg,
+                    format!("{} (the vehicle of {})", v.describe(), sc_path.display()),
+                ));
+            }
+        }
+    }
+    crate::failure::load_named_config(flag)
+}
+
 /// The implement of the scenario a log comes with (`X.toml` beside `X.log`), if any.
 fn scenario_implement(log: &Path) -> Option<(String, std::path::PathBuf)> {
     let sc_path = log.with_extension("toml");
@@ -181,6 +208,7 @@ fn scenario_implement(log: &Path) -> Option<(String, std::path::PathBuf)> {
 
 pub fn offline(
     cfg: &VehicleConfig,
+    judged_by: &str,
     log: &Path,
     out: Option<&Path>,
     format: Option<TimelineFormat>,
@@ -318,7 +346,7 @@ pub fn offline(
         sum.frames as f64 / secs / 1e6,
     );
     eprintln!(
-        "rollwatch: implement {} ({why}), model {}; {}",
+        "rollwatch: judged against {judged_by}: implement {} ({why}), model {}; {}",
         implement.unwrap_or("none"),
         cfg.model.label(),
         sum.levels_text()

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use crate::failure::*;
 
-/// `config`: `--config`; without it the scenario's own `config` (relative to its file),
-/// else the usual search.
+/// `config`: `--config`; without it the scenario's own `config` (relative to its file;
+/// built in with a built-in scenario), else the usual search.
 pub(crate) fn simulate_cmd(
     config: Option<&Path>,
     scenario: &str,
@@ -14,13 +14,15 @@ pub(crate) fn simulate_cmd(
     truth: Option<&Path>,
 ) -> Result<(), Failure> {
     let (sc, origin) = rollwatch_io::builtin_scenarios::resolve(scenario)?;
-    let own = sc.scenario.config.as_ref().map(|c| {
-        Path::new(scenario)
-            .parent()
-            .unwrap_or(Path::new(""))
-            .join(c)
-    });
-    let cfg = load_config(config.or(own.as_deref()))?;
+    let (cfg, vehicle) = match (config, &sc.scenario.config) {
+        (None, Some(_)) => {
+            let v = rollwatch_io::builtin_scenarios::vehicle_of(&sc, &origin);
+            let cfg = rollwatch_io::builtin_scenarios::load_vehicle(&v)
+                .map_err(|e| Failure::new(rollwatch_io::exit::CONFIG, e.to_string()))?;
+            (cfg, v.describe())
+        }
+        _ => load_named_config(config)?,
+    };
     let (frames, t) = rollwatch_io::simulate::simulate(&sc, &cfg)?;
     let to_stdout = out.as_os_str() == "-";
     let sink: Box<dyn Write> = if to_stdout {
@@ -44,7 +46,7 @@ pub(crate) fn simulate_cmd(
             .map_err(|e| format!("{}: {e}", p.display()))?;
     }
     eprintln!(
-        "rollwatch: {} ({}): {} frames over {:.1} s → {}",
+        "rollwatch: {} ({}, for {vehicle}): {} frames over {:.1} s → {}",
         sc.scenario.name,
         origin.describe(),
         frames.len(),

@@ -308,20 +308,28 @@ fn implement_file(
 ) -> Result<Implement, ConfigError> {
     let base = locate.file.parent().unwrap_or(std::path::Path::new(""));
     let path = base.join(entry.get_ref());
-    let text = super::read_text(&path).map_err(|why| {
-        locate.at(
-            entry.span(),
-            "implement_files",
-            format!(
-                "\"{}\": cannot read the implement file {}: {why}",
-                entry.get_ref(),
-                path.display()
-            ),
-        )
-    })?;
+    let given = locate
+        .files
+        .iter()
+        .find(|(name, _)| *name == entry.get_ref().as_str())
+        .map(|(_, text)| text.to_string());
+    let text = given
+        .map_or_else(|| super::read_text(&path), Ok)
+        .map_err(|why| {
+            locate.at(
+                entry.span(),
+                "implement_files",
+                format!(
+                    "\"{}\": cannot read the implement file {}: {why}",
+                    entry.get_ref(),
+                    path.display()
+                ),
+            )
+        })?;
     let inner = Locator {
         text: &text,
         file: &path,
+        files: &[],
     };
     let raw: RawImplement = toml::from_str(&text).map_err(|e| inner.toml_error(&e))?;
     raw.validate(&inner)

@@ -111,6 +111,9 @@ pub(super) fn display_key(key: &str) -> String {
 pub(super) struct Locator<'a> {
     pub(super) text: &'a str,
     pub(super) file: &'a Path,
+    /// Implement files known without the disk (a built-in vehicle's), by the name its
+    /// `implement_files` gives them.
+    pub(super) files: &'a [(&'a str, &'a str)],
 }
 
 impl Locator<'_> {

@@ -136,9 +136,21 @@ fn read_text(path: &Path) -> Result<String, String> {
     Ok(text)
 }
 
-/// Parses and validates configuration text; `file` only labels errors.
+/// Parses and validates configuration text; `file` labels errors and is where its
+/// `implement_files` are read from.
 pub fn parse(text: &str, file: &Path) -> Result<VehicleConfig, ConfigError> {
-    let locate = Locator { text, file };
+    parse_with_files(text, file, &[])
+}
+
+/// [`parse`] with implement files given by their `implement_files` name instead of read
+/// from the disk (a vehicle built into the binaries: the scenarios made for it run from
+/// any folder).
+pub fn parse_with_files(
+    text: &str,
+    file: &Path,
+    files: &[(&str, &str)],
+) -> Result<VehicleConfig, ConfigError> {
+    let locate = Locator { text, file, files };
     let raw: RawConfig = toml::from_str(text).map_err(|e| locate.toml_error(&e))?;
     raw.validate(&locate)
 }
