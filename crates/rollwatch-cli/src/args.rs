@@ -250,8 +250,8 @@ pub(crate) struct EnvelopeArgs {
     /// pivoted.
     #[arg(long, value_enum, default_value = "stop")]
     pub(crate) pivot: PivotArg,
-    /// σ grid step, degrees (must divide 360).
-    #[arg(long, default_value_t = DEFAULT_STEP_DEG)]
+    /// σ grid step, degrees (in (0, 10], dividing 360).
+    #[arg(long, default_value_t = DEFAULT_STEP_DEG, value_parser = parse_step)]
     pub(crate) step: f64,
     /// Output on stdout.
     #[arg(long, value_enum, default_value = "table")]
@@ -271,6 +271,17 @@ pub(crate) struct EnvelopeArgs {
     /// the daemon generates it (`--plot` draws it: what raising it full costs).
     #[arg(long, conflicts_with = "cbor")]
     pub(crate) family: bool,
+}
+
+/// `--step`: refused before anything is generated (exit 2), not after.
+fn parse_step(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?}: not a number of degrees"))?;
+    rollwatch_core::envelope::check_step(v)
+        .map(|()| v)
+        .map_err(|_| format!("{s}: the σ step must be in (0, 10] degrees and divide 360 evenly"))
 }
 
 #[derive(Clone, Copy, ValueEnum)]

@@ -15,10 +15,15 @@ pub(crate) fn check_config(flag: Option<&Path>) -> Result<(), Failure> {
     let _ = writeln!(out, "using {}", origin.describe());
     let _ = writeln!(
         out,
-        "{}: ok",
+        "{}: {}",
         origin
             .path()
-            .map_or("(built-in)".into(), |p| p.display().to_string())
+            .map_or("(built-in)".into(), |p| p.display().to_string()),
+        if rollwatch_io::config::judging_problems(&cfg).is_empty() {
+            "ok"
+        } else {
+            "valid, but not one a tractor can be judged by (below)"
+        }
     );
     let _ = writeln!(out, "vehicle: {}", cfg.name);
     let _ = writeln!(out, "model: {}", cfg.model.label());
@@ -68,6 +73,18 @@ pub(crate) fn check_config(flag: Option<&Path>) -> Result<(), Failure> {
     }
     for w in rollwatch_io::config::warnings(&cfg) {
         let _ = writeln!(out, "warning: {w}");
+    }
+    // Valid, but not a configuration a tractor can be judged by.
+    let problems = rollwatch_io::config::judging_problems(&cfg);
+    if let Some(first) = problems.first() {
+        let _ = out.flush();
+        let file = origin
+            .path()
+            .map_or("(built-in)".into(), |p| p.display().to_string());
+        return Err(Failure::new(
+            rollwatch_io::exit::CONFIG,
+            format!("{file}: {first}"),
+        ));
     }
     Ok(())
 }

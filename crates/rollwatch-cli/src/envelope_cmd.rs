@@ -12,6 +12,15 @@ use crate::args::*;
 use crate::failure::*;
 
 pub(crate) fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
+    // Meaningless together: refused before any work (exit 2), as a usage error.
+    if args.cbor.as_deref().is_some_and(|p| p.as_os_str() == "-")
+        && !matches!(args.format, Format::Table)
+    {
+        return Err(Failure::new(
+            2,
+            "--cbor - writes the envelope's CBOR to standard output: a --format has nowhere to go (write the CBOR to a file, or drop --format)",
+        ));
+    }
     let cfg = load_config(args.config.as_deref())?;
     let model = match args.model {
         None => cfg.model,

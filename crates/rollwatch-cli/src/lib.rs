@@ -90,6 +90,10 @@ pub fn main() -> ExitCode {
             map,
             events,
         } => require_input(&log, "log").and_then(|_| match (offline, onto) {
+            (true, None) if speed != 1.0 || looping || !map.is_empty() => Err(Failure::new(
+                2,
+                "--speed, --loop and --map are for --onto IFACE: --offline runs as fast as it can, once",
+            )),
             (true, None) => replay_cmd::replay_config(config_path.as_deref(), &log).and_then(
                 |(cfg, judged_by)| {
                     replay_cmd::offline(

@@ -125,13 +125,26 @@ pub struct StateSchedule {
     pub hitch_pct: f64,
     #[serde(default)]
     pub fill_pct: f64,
-    #[serde(default = "ten")]
-    pub hitch_hz: f64,
-    #[serde(default = "one_hz")]
-    pub fill_hz: f64,
+    /// The hitch sensor's rate (default 10 Hz; sent only when the configuration has
+    /// one: an error only when written and there is none).
+    pub hitch_hz: Option<f64>,
+    /// The fill sensor's rate (default 1 Hz; likewise).
+    pub fill_hz: Option<f64>,
     /// In time order per part.
     #[serde(default, rename = "move")]
     pub moves: Vec<StateMove>,
+}
+
+impl StateSchedule {
+    /// The hitch sensor's rate, Hz.
+    pub fn hitch_rate(&self) -> f64 {
+        self.hitch_hz.unwrap_or(10.0)
+    }
+
+    /// The fill sensor's rate, Hz.
+    pub fn fill_rate(&self) -> f64 {
+        self.fill_hz.unwrap_or(1.0)
+    }
 }
 
 /// One change of the hitch or the fill: from `at_s`, toward `to_pct`, over `over_s`
@@ -145,10 +158,6 @@ pub struct StateMove {
     pub to_pct: f64,
     pub over_s: Option<f64>,
     pub rate_pct_per_s: Option<f64>,
-}
-
-fn one_hz() -> f64 {
-    1.0
 }
 
 impl StateSchedule {
@@ -495,7 +504,11 @@ impl Scenario {
         if let Some(st) = &s.state {
             let pct = |v: f64| (0.0..=100.0).contains(&v);
             let rate = |v: f64| (0.0..=1000.0).contains(&v);
-            if !pct(st.hitch_pct) || !pct(st.fill_pct) || !rate(st.hitch_hz) || !rate(st.fill_hz) {
+            if !pct(st.hitch_pct)
+                || !pct(st.fill_pct)
+                || !rate(st.hitch_rate())
+                || !rate(st.fill_rate())
+            {
                 return Err(invalid(
                     "[state] hitch_pct and fill_pct must be 0..100, the rates 0..1000 Hz".into(),
                 ));
@@ -686,13 +699,15 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
         _ => None,
     });
     if let Some(st) = &sc.state {
-        if st.hitch_hz > 0.0 && hitch_sa.is_none() {
+        // A rate the scenario did not write is not a complaint: nothing is sent for a
+        // sensor the configuration does not have.
+        if st.hitch_hz.is_some_and(|r| r > 0.0) && hitch_sa.is_none() {
             return Err(format!(
                 "[state] hitch_hz > 0 but the configuration has no hitch sensor on {} (the simulator sends those)",
                 if front_hitch { "FHS" } else { "RHS" }
             ));
         }
-        if st.fill_hz > 0.0 && fill_sensor.is_none() {
+        if st.fill_hz.is_some_and(|r| r > 0.0) && fill_sensor.is_none() {
             return Err("[state] fill_hz > 0 but the configuration has no fill_level sensor (the simulator sends its [[can_layout]])".into());
         }
     }
@@ -984,8 +999,8 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
             );
         }
         if let Some(st) = &sc.state {
-            if let (Some(sa), true) = (hitch_sa, st.hitch_hz > 0.0 && t >= next[4] - 1e-12) {
-                next[4] += 1.0 / st.hitch_hz;
+            if let (Some(sa), true) = (hitch_sa, st.hitch_rate() > 0.0 && t >= next[4] - 1e-12) {
+                next[4] += 1.0 / st.hitch_rate();
                 emit(
                     5,
                     "hitch",
@@ -994,9 +1009,9 @@ pub fn simulate(sc: &Scenario, cfg: &VehicleConfig) -> Result<(Vec<LogFrame>, Ve
                 );
             }
             if let (Some((sa, layout)), true) =
-                (&fill_sensor, st.fill_hz > 0.0 && t >= next[5] - 1e-12)
+                (&fill_sensor, st.fill_rate() > 0.0 && t >= next[5] - 1e-12)
             {
-                next[5] += 1.0 / st.fill_hz;
+                next[5] += 1.0 / st.fill_rate();
                 emit(
                     6,
                     "fill_level",

@@ -95,6 +95,10 @@ pub fn run(
     for w in rollwatch_io::config::warnings(cfg) {
         tracing::warn!("{w}");
     }
+    // Run anyway (blind, said in every status), but said at start too.
+    for p in rollwatch_io::config::judging_problems(cfg) {
+        tracing::error!("{p}");
+    }
     let envelopes = rollwatch_core::envelope::implement_envelopes(cfg, cfg.model)
         .map_err(|e| DaemonError::Failed(e.to_string()))?;
     let active = starting_implement(cfg, state.as_ref());
@@ -180,7 +184,14 @@ pub fn run(
         settings.accept_local_frames,
     )?;
     if !source.is_up() {
-        tracing::warn!("CAN interface not available: publishing FAULT (bus down) and retrying");
+        let iface = match &opts.source {
+            SourceSpec::Can(i) => i.as_str(),
+            _ => "the source",
+        };
+        tracing::warn!(
+            iface,
+            "CAN interface {iface} not available: publishing FAULT (bus down) and retrying"
+        );
         pipeline.set_bus_down(true);
     }
     let iface_name: IfaceName = match &opts.source {

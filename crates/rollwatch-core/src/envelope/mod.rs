@@ -284,6 +284,12 @@ fn node_sigma_deg(i: usize, step_deg: f64) -> f64 {
     ((-180.0 + i as f64 * step_deg) * 1e9).round() / 1e9
 }
 
+/// Whether `step_deg` is a σ step an envelope can be made with (a command line checks
+/// it before any work).
+pub fn check_step(step_deg: f64) -> Result<(), EnvelopeError> {
+    grid_intervals(step_deg).map(|_| ())
+}
+
 /// Number of grid intervals for a step that divides 360°.
 fn grid_intervals(step_deg: f64) -> Result<usize, EnvelopeError> {
     if !(step_deg > 0.0 && step_deg <= 10.0) {

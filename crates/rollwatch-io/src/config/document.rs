@@ -112,8 +112,12 @@ impl RawConfig {
                 ),
             ));
         }
+        // An implement that failed is reported for what is wrong with it; the
+        // active_implement naming it is not a second, misleading problem.
+        let mut failed_implements = 0;
         for (validated, at) in inline.chain(files) {
             let Some(imp) = kept(&mut errs, validated) else {
+                failed_implements += 1;
                 continue;
             };
             if implements.iter().any(|i| i.name == imp.name) {
@@ -152,7 +156,7 @@ impl RawConfig {
             None => None,
             Some(s) if s.get_ref() == "none" => None,
             Some(s) => {
-                if !implements.iter().any(|i| &i.name == s.get_ref()) {
+                if failed_implements == 0 && !implements.iter().any(|i| &i.name == s.get_ref()) {
                     let known: Vec<_> = implements
                         .iter()
                         .map(|i| format!("\"{}\"", i.name))

@@ -37,6 +37,31 @@ pub const MAX_NAME_CHARS: usize = 128;
 /// (`rollwatch_ipc::control::NAME_LEN`, checked where both are known: rollwatchd).
 pub const MAX_IMPLEMENT_NAME_BYTES: usize = 47;
 
+/// What makes a configuration one the daemon can never judge by (empty: nothing): no
+/// slope sensor at all — every status would be FAULT. `check-config` fails on it; the
+/// daemon says it at start.
+pub fn judging_problems(cfg: &VehicleConfig) -> Vec<String> {
+    use rollwatch_core::can::profile::Role;
+    let slope = cfg
+        .sensors
+        .iter()
+        .any(|s| matches!(s.role, Role::Inclination | Role::Acceleration));
+    if slope {
+        return Vec::new();
+    }
+    vec![format!(
+        "no slope sensor: no [[sensor]] with role = \"inclination\" (an inclinometer) or \
+         role = \"acceleration\" (an IMU's accelerometer){}: rollwatchd could never judge \
+         the slope, and every status would be FAULT",
+        if cfg.sensors.is_empty() {
+            " — the configuration has no [[sensor]] at all".to_string()
+        } else {
+            let roles: Vec<&str> = cfg.sensors.iter().map(|s| s.role.name()).collect();
+            format!(" — its sensors are {}", roles.join(", "))
+        }
+    )]
+}
+
 /// What a valid configuration may still get wrong in the field, in words (the daemon
 /// logs them at start-up, `rollwatch check-config` prints them): an implement that rides
 /// on a hitch no sensor reports, or carries a payload no sensor measures, is judged at
