@@ -11,15 +11,17 @@ use crate::failure::*;
 pub(crate) fn check_config(flag: Option<&Path>) -> Result<(), Failure> {
     let origin = config_source::locate(flag, Fallback::BuiltIn)?;
     let cfg = config_source::load_from(&origin)?;
+    // Valid, but perhaps not a configuration a tractor can be judged by.
+    let problems = rollwatch_io::config::judging_problems(&cfg);
+    let file = origin
+        .path()
+        .map_or("(built-in)".into(), |p| p.display().to_string());
     let mut out = std::io::stdout().lock();
     let _ = writeln!(out, "using {}", origin.describe());
     let _ = writeln!(
         out,
-        "{}: {}",
-        origin
-            .path()
-            .map_or("(built-in)".into(), |p| p.display().to_string()),
-        if rollwatch_io::config::judging_problems(&cfg).is_empty() {
+        "{file}: {}",
+        if problems.is_empty() {
             "ok"
         } else {
             "valid, but not one a tractor can be judged by (below)"
@@ -74,13 +76,8 @@ pub(crate) fn check_config(flag: Option<&Path>) -> Result<(), Failure> {
     for w in rollwatch_io::config::warnings(&cfg) {
         let _ = writeln!(out, "warning: {w}");
     }
-    // Valid, but not a configuration a tractor can be judged by.
-    let problems = rollwatch_io::config::judging_problems(&cfg);
     if let Some(first) = problems.first() {
         let _ = out.flush();
-        let file = origin
-            .path()
-            .map_or("(built-in)".into(), |p| p.display().to_string());
         return Err(Failure::new(
             rollwatch_io::exit::CONFIG,
             format!("{file}: {first}"),

@@ -94,18 +94,13 @@ pub fn main() -> ExitCode {
                 2,
                 "--speed, --loop and --map are for --onto IFACE: --offline runs as fast as it can, once",
             )),
-            (true, None) => replay_cmd::replay_config(config_path.as_deref(), &log).and_then(
-                |(cfg, judged_by)| {
-                    replay_cmd::offline(
-                        &cfg,
-                        &judged_by,
-                        &log,
-                        out.as_deref(),
-                        format.map(TimelineArg::format),
-                        implement.as_deref(),
-                        events.as_deref(),
-                    )
-                },
+            (true, None) => replay_cmd::offline(
+                config_path.as_deref(),
+                &log,
+                out.as_deref(),
+                format.map(TimelineArg::format),
+                implement.as_deref(),
+                events.as_deref(),
             ),
             (false, Some(iface)) if speed >= 0.0 && speed.is_finite() => {
                 replay_cmd::onto(&log, &iface, speed, looping, &map)

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use rollwatch_io::can::candump::{BadRun, LogReader, Record};
 use rollwatch_io::can::socket::CanSender;
 use rollwatch_io::replay::{ReplayError, pipeline_for};
+use rollwatch_io::simulate::Scenario;
 
 use crate::Failure;
 use rollwatch_core::vehicle::VehicleConfig;
@@ -166,55 +167,51 @@ fn create_replacing(path: &Path) -> std::io::Result<(std::fs::File, Option<Disca
     Ok((std::fs::File::create(path)?, None))
 }
 
+/// The scenario a log comes with (`X.toml` beside `X.log`), if any, read once for both
+/// what it says of the vehicle and of the implement.
+fn scenario_beside(log: &Path) -> Option<(Scenario, std::path::PathBuf)> {
+    let sc_path = log.with_extension("toml");
+    if log.as_os_str() == "-" || !sc_path.is_file() {
+        return None;
+    }
+    Scenario::load(&sc_path).ok().map(|sc| (sc, sc_path))
+}
+
 /// The configuration a log is judged against, and its name for the summary: `--config`;
-/// else the vehicle of the scenario the log comes with (`X.toml` beside `X.log`, its
-/// `config`); else the usual search (`$ROLLWATCH_CONFIG`, the system's, the built-in
-/// paper tractor).
-pub fn replay_config(flag: Option<&Path>, log: &Path) -> Result<(VehicleConfig, String), Failure> {
+/// else the vehicle of the scenario the log comes with (its `config`); else the usual
+/// search (`$ROLLWATCH_CONFIG`, the system's, the built-in paper tractor).
+fn replay_config(
+    flag: Option<&Path>,
+    beside: Option<&(Scenario, std::path::PathBuf)>,
+) -> Result<(VehicleConfig, String), Failure> {
     use rollwatch_io::builtin_scenarios::{
         ScenarioOrigin, ScenarioVehicle, load_vehicle, vehicle_of,
     };
-    if flag.is_none() && log.as_os_str() != "-" {
-        let sc_path = log.with_extension("toml");
-        if sc_path.is_file()
-            && let Ok(sc) = rollwatch_io::simulate::Scenario::load(&sc_path)
-        {
-            let v = vehicle_of(&sc, &ScenarioOrigin::File(sc_path.clone()));
-            if v != ScenarioVehicle::PaperTractor {
-                let cfg =
-                    load_vehicle(&v).map_err(|e| Failure::new(exit::CONFIG, e.to_string()))?;
-                return Ok((
-                    cfg,
-                    format!("{} (the vehicle of {})", v.describe(), sc_path.display()),
-                ));
-            }
+    if let (None, Some((sc, sc_path))) = (flag, beside) {
+        let v = vehicle_of(sc, &ScenarioOrigin::File(sc_path.clone()));
+        if v != ScenarioVehicle::PaperTractor {
+            let cfg = load_vehicle(&v).map_err(|e| Failure::new(exit::CONFIG, e.to_string()))?;
+            return Ok((
+                cfg,
+                format!("{} (the vehicle of {})", v.describe(), sc_path.display()),
+            ));
         }
     }
     crate::failure::load_named_config(flag)
 }
 
-/// The implement of the scenario a log comes with (`X.toml` beside `X.log`), if any.
-fn scenario_implement(log: &Path) -> Option<(String, std::path::PathBuf)> {
-    let sc_path = log.with_extension("toml");
-    if log.as_os_str() == "-" || !sc_path.is_file() {
-        return None;
-    }
-    let sc = rollwatch_io::simulate::Scenario::load(&sc_path).ok()?;
-    Some((
-        sc.scenario.implement.unwrap_or_else(|| "none".into()),
-        sc_path,
-    ))
-}
-
+/// `replay --offline`: the log judged against `config` (or what [`replay_config`] finds).
 pub fn offline(
-    cfg: &VehicleConfig,
-    judged_by: &str,
+    config: Option<&Path>,
     log: &Path,
     out: Option<&Path>,
     format: Option<TimelineFormat>,
     implement: Option<&str>,
     events: Option<&Path>,
 ) -> Result<(), Failure> {
+    let beside = scenario_beside(log);
+    let (cfg, judged_by) = replay_config(config, beside.as_ref())?;
+    let cfg = &cfg;
     let (mut input, len) = open(log)?;
     let bar = (std::io::stderr().is_terminal() && len > 8 << 20).then(|| {
         let b = indicatif::ProgressBar::new(len);
@@ -229,10 +226,18 @@ pub fn offline(
     input.get_mut().bar = bar.clone();
     // The implement: --implement, else the scenario's the log comes with, else the
     // configuration's.
-    let from_scenario = implement
-        .is_none()
-        .then(|| scenario_implement(log))
-        .flatten();
+    let from_scenario = beside
+        .as_ref()
+        .filter(|_| implement.is_none())
+        .map(|(sc, p)| {
+            (
+                sc.scenario
+                    .implement
+                    .clone()
+                    .unwrap_or_else(|| "none".into()),
+                p,
+            )
+        });
     let (implement, why) = match (implement, &from_scenario) {
         (Some(i), _) => (Some(i), "--implement".to_string()),
         (None, Some((i, p))) => (Some(i.as_str()), format!("from {}", p.display())),
