@@ -1181,68 +1181,134 @@ mod replay_on_vcan {
         println!("{err}");
     }
 
-    /// A scenario through rollwatchd on `iface`, replayed in real time: the levels, and
-    /// how late the player sent its worst frame (ms; its own report).
-    fn scenario_levels(name: &str, iface: &str) -> (Vec<(f64, u8)>, f64) {
-        let (cfg, prefix) = super::daemon_on_vcan_config(name);
-        let node = crate::common::iox::node(&prefix);
-        let daemon = Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
-            .arg("--config")
-            .arg(&cfg)
-            .args(["--source", &format!("can:{iface}"), "--log-level", "error"])
-            .spawn()
-            .unwrap();
-        let sub = crate::common::iox::status_subscriber(&node);
-        let log = format!("{}/replay/{name}.log", env!("CARGO_MANIFEST_DIR"));
-        let mut player = Command::new(env!("CARGO_BIN_EXE_rollwatch"))
-            .args(["replay", &log, "--onto", iface])
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        let t0 = Instant::now();
-        let mut out = vec![];
-        let mut end = Instant::now() + Duration::from_secs(60);
-        let mut done = false;
-        while Instant::now() < end {
-            while let Some(s) = sub.receive().unwrap() {
-                out.push((t0.elapsed().as_secs_f64(), s.level));
+    /// A rollwatchd for a scenario on a bus of its own (`rwsc<i>`), its status service
+    /// up: started before any player, so no daemon starts while replays load the
+    /// emulated VM (a daemon of the second three once took longer than 30 s to appear
+    /// with three players running, CI 2026-12-25).
+    struct ScenarioBus {
+        name: &'static str,
+        iface: String,
+        prefix: String,
+        daemon: crate::common::iox::Daemon,
+    }
+
+    impl ScenarioBus {
+        fn start(name: &'static str, i: usize) -> ScenarioBus {
+            let iface = format!("rwsc{i}");
+            let _ = Command::new("ip")
+                .args(["link", "del", &iface])
+                .stderr(std::process::Stdio::null())
+                .status();
+            super::ip(&format!("link add {iface} type vcan"));
+            super::ip(&format!("link set {iface} up"));
+            let (cfg, prefix) = super::daemon_on_vcan_config(name);
+            let mut daemon = crate::common::iox::Daemon::new(
+                Command::new(env!("CARGO_BIN_EXE_rollwatchd"))
+                    .arg("--config")
+                    .arg(&cfg)
+                    .args(["--source", &format!("can:{iface}"), "--log-level", "error"])
+                    .spawn()
+                    .unwrap(),
+            );
+            let node = crate::common::iox::node(&prefix);
+            drop(crate::common::iox::status_subscriber_of(&node, &mut daemon));
+            ScenarioBus {
+                name,
+                iface,
+                prefix,
+                daemon,
             }
-            if !done && player.try_wait().unwrap().is_some() {
-                done = true;
-                end = Instant::now() + Duration::from_millis(300);
-            }
-            std::thread::sleep(Duration::from_millis(1));
         }
-        let report = player.wait_with_output().unwrap();
-        let report = String::from_utf8_lossy(&report.stderr).to_string();
-        eprint!("{name}: {report}");
-        // "timing error: mean M µs, max X µs"
-        let late_ms = report
-            .split("max ")
-            .nth(1)
-            .and_then(|r| r.split(' ').next())
-            .and_then(|x| x.parse::<f64>().ok())
-            .map_or(f64::INFINITY, |us| us / 1000.0);
-        unsafe { libc::kill(daemon.id() as i32, libc::SIGTERM) };
-        let _ = daemon.wait_with_output();
-        (out, late_ms)
+
+        /// The buses' scenarios replayed onto them at once, in real time: for each, the
+        /// levels its daemon published, and how late its player sent its worst frame (ms;
+        /// the player's own report). One loop reads every daemon, every 5 ms (a thread
+        /// per bus polling each millisecond was load enough to make the emulated VM's
+        /// players late).
+        fn play_all(buses: &[ScenarioBus]) -> Vec<(Vec<(f64, u8)>, f64)> {
+            let nodes: Vec<_> = buses
+                .iter()
+                .map(|b| crate::common::iox::node(&b.prefix))
+                .collect();
+            let subs: Vec<_> = nodes
+                .iter()
+                .map(crate::common::iox::status_subscriber)
+                .collect();
+            let mut players: Vec<_> = buses
+                .iter()
+                .map(|b| {
+                    let log = format!("{}/replay/{}.log", env!("CARGO_MANIFEST_DIR"), b.name);
+                    Some(
+                        Command::new(env!("CARGO_BIN_EXE_rollwatch"))
+                            .args(["replay", &log, "--onto", &b.iface])
+                            .stderr(std::process::Stdio::piped())
+                            .spawn()
+                            .unwrap(),
+                    )
+                })
+                .collect();
+            let t0 = Instant::now();
+            let mut levels = vec![Vec::new(); buses.len()];
+            let mut reports = vec![String::new(); buses.len()];
+            let mut end = Instant::now() + Duration::from_secs(60);
+            let mut running = buses.len();
+            while Instant::now() < end {
+                for (sub, out) in subs.iter().zip(levels.iter_mut()) {
+                    while let Some(s) = sub.receive().unwrap() {
+                        out.push((t0.elapsed().as_secs_f64(), s.level));
+                    }
+                }
+                for (player, report) in players.iter_mut().zip(reports.iter_mut()) {
+                    if player
+                        .as_mut()
+                        .is_some_and(|p| p.try_wait().unwrap().is_some())
+                    {
+                        let out = player.take().unwrap().wait_with_output().unwrap();
+                        *report = String::from_utf8_lossy(&out.stderr).to_string();
+                        running -= 1;
+                        if running == 0 {
+                            end = Instant::now() + Duration::from_millis(300);
+                        }
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            for p in players.iter_mut().flatten() {
+                let _ = p.kill();
+            }
+            buses
+                .iter()
+                .zip(levels.into_iter().zip(reports))
+                .map(|(b, (out, report))| {
+                    eprint!("{}: {report}", b.name);
+                    // "timing error: mean M µs, max X µs (at T s of the log)"
+                    let late_ms = report
+                        .split("max ")
+                        .nth(1)
+                        .and_then(|r| r.split(' ').next())
+                        .and_then(|x| x.parse::<f64>().ok())
+                        .map_or(f64::INFINITY, |us| us / 1000.0);
+                    (out, late_ms)
+                })
+                .collect()
+        }
+
+        fn stop(self) {
+            let _ = self.daemon.stop();
+            super::ip(&format!("link del {}", self.iface));
+            crate::common::iox::remove_shm(&self.prefix);
+        }
     }
 
     /// A player later than this did not emulate the bus the scenario describes (a burst
     /// of late speed frames is a hard brake to any reader): that run is made again alone.
     const PLAYER_LATE_MS: f64 = 50.0;
 
-    /// [`scenario_levels`] on an interface of its own.
+    /// One scenario alone on a bus of its own.
     fn scenario_on_own_bus(name: &'static str, i: usize) -> (Vec<(f64, u8)>, f64) {
-        let iface = format!("rwsc{i}");
-        let _ = Command::new("ip")
-            .args(["link", "del", &iface])
-            .stderr(std::process::Stdio::null())
-            .status();
-        super::ip(&format!("link add {iface} type vcan"));
-        super::ip(&format!("link set {iface} up"));
-        let st = scenario_levels(name, &iface);
-        super::ip(&format!("link del {iface}"));
+        let bus = ScenarioBus::start(name, i);
+        let st = ScenarioBus::play_all(std::slice::from_ref(&bus)).remove(0);
+        bus.stop();
         st
     }
 
@@ -1279,15 +1345,15 @@ mod replay_on_vcan {
         ];
         let mut results = Vec::new();
         for (group, chunk) in names.chunks(3).enumerate() {
-            let runs: Vec<_> = chunk
+            // The three daemons up first, then the three players.
+            let buses: Vec<_> = chunk
                 .iter()
-                .copied()
                 .enumerate()
-                .map(|(k, name)| {
-                    std::thread::spawn(move || scenario_on_own_bus(name, group * 3 + k))
-                })
+                .map(|(k, &name)| ScenarioBus::start(name, group * 3 + k))
                 .collect();
-            results.extend(runs.into_iter().map(|h| h.join().unwrap()));
+            let runs = ScenarioBus::play_all(&buses);
+            buses.into_iter().for_each(ScenarioBus::stop);
+            results.extend(runs);
         }
         // A run whose player fell behind the log (the emulated VM's senders starved: up
         // to 133 ms once, with three at a time, 2026-12-18) tested the emulator, not the

@@ -54,6 +54,31 @@ pub fn status_subscriber(node: &Node<ipc::Service>) -> StatusSubscriber {
     }
 }
 
+/// As [`status_subscriber`], for a daemon this test started: its exit (a configuration
+/// it refused, a crash) is said at once with its status rather than waited out.
+pub fn status_subscriber_of(node: &Node<ipc::Service>, daemon: &mut Daemon) -> StatusSubscriber {
+    let name: ServiceName = "rollwatch/status".try_into().unwrap();
+    let end = Instant::now() + Duration::from_secs(60);
+    loop {
+        if let Ok(s) = node
+            .service_builder(&name)
+            .publish_subscribe::<rollwatch_ipc::services::StatusSample>()
+            .open()
+        {
+            return s.subscriber_builder().buffer_size(16).create().unwrap();
+        }
+        if let Some(st) = daemon.child().try_wait().unwrap() {
+            panic!("rollwatchd exited ({st}) before its status service appeared");
+        }
+        assert!(
+            Instant::now() < end,
+            "the daemon's status service did not appear within 60 s (rollwatchd pid {} still running)",
+            daemon.id()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// Paths of every iceoryx2 file of `prefix` in /dev/shm and the default root path (one
 /// level of service/node folders included).
 pub fn shm_files(prefix: &str) -> Vec<String> {

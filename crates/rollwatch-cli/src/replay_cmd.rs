@@ -378,9 +378,24 @@ pub fn onto(
             .ok_or_else(|| format!("--map {m}: expected FROM=TO, e.g. can0=vcan0"))?;
         map.insert(from.to_string(), to.to_string());
     }
+    // The sockets the log's frames go to, opened before the clock starts: opening one at
+    // the first frame made every frame after it late by the opening's time.
     let mut senders: HashMap<String, CanSender> = HashMap::new();
+    let known_targets: Vec<&str> = if map.is_empty() {
+        vec![iface]
+    } else {
+        map.values().map(String::as_str).collect()
+    };
+    for target in known_targets {
+        if !senders.contains_key(target) {
+            let s = CanSender::open(target).map_err(|e| format!("{target}: {e}"))?;
+            senders.insert(target.to_string(), s);
+        }
+    }
     let mut sent = 0u64;
     let mut late_max = Duration::ZERO;
+    // Where in the log the latest frame was (s from the log's first frame).
+    let mut late_max_at_s = 0.0;
     let mut late_sum = Duration::ZERO;
     let started = Instant::now();
     'outer: loop {
@@ -416,8 +431,9 @@ pub fn onto(
             if lf.frame.kind == rollwatch_core::can::frame::FrameKind::Error {
                 continue;
             }
-            let (lt0, w0) = *t0.get_or_insert((lf.frame.t_ns, Instant::now()));
-            if speed > 0.0 {
+            // The clock starts once the first frame is on the bus (below): the log's
+            // timing is kept from there, not from before the first send's own cost.
+            if let (Some((lt0, w0)), true) = (t0, speed > 0.0) {
                 // Absolute deadlines from the start: no drift accumulates.
                 let due = w0
                     + Duration::from_secs_f64((lf.frame.t_ns - lt0).max(0) as f64 * 1e-9 / speed);
@@ -426,18 +442,20 @@ pub fn onto(
                     std::thread::sleep(due - now);
                 }
                 let late = Instant::now().saturating_duration_since(due);
-                late_max = late_max.max(late);
+                if late > late_max {
+                    late_max = late;
+                    late_max_at_s = (lf.frame.t_ns - lt0) as f64 * 1e-9;
+                }
                 late_sum += late;
             }
-            let target =
+            // Without --map everything goes to IFACE; with it, an unmapped interface's
+            // frames go to the interface of that name.
+            let target = if map.is_empty() {
+                iface
+            } else {
                 map.get(lf.iface.as_str())
-                    .map(String::as_str)
-                    .unwrap_or(if map.is_empty() {
-                        iface
-                    } else {
-                        lf.iface.as_str()
-                    });
-            let target = if map.is_empty() { iface } else { target };
+                    .map_or(lf.iface.as_str(), String::as_str)
+            };
             if !senders.contains_key(target) {
                 let s = CanSender::open(target).map_err(|e| format!("{target}: {e}"))?;
                 senders.insert(target.to_string(), s);
@@ -445,6 +463,7 @@ pub fn onto(
             senders[target]
                 .send(&lf.frame)
                 .map_err(|e| format!("{target}: send: {e}"))?;
+            t0.get_or_insert((lf.frame.t_ns, Instant::now()));
             sent += 1;
         }
         if !looping {
@@ -461,7 +480,7 @@ pub fn onto(
     let mut err = std::io::stderr().lock();
     let _ = writeln!(
         err,
-        "rollwatch: {sent} frames sent in {:.3} s{}; timing error: mean {:.1} µs, max {:.1} µs",
+        "rollwatch: {sent} frames sent in {:.3} s{}; timing error: mean {:.1} µs, max {:.1} µs (at {:.3} s of the log)",
         started.elapsed().as_secs_f64(),
         if rollwatch_io::stop_signal::stop_requested() {
             " (stopped)"
@@ -473,7 +492,8 @@ pub fn onto(
         } else {
             0.0
         },
-        late_max.as_secs_f64() * 1e6
+        late_max.as_secs_f64() * 1e6,
+        late_max_at_s
     );
     Ok(())
 }
