@@ -159,3 +159,15 @@ impl Drop for Daemon {
         }
     }
 }
+
+/// A client in this test process believes only the rollwatchd installed beside it
+/// (`rollwatch_ipc::process`): the test binary lives in target/…/deps/, the daemon one
+/// level up, so a link to it is put beside the test binary (judged by the daemon's
+/// inode, as an install's would be).
+pub fn rollwatchd_beside_this_test() {
+    let me = std::env::current_exe().unwrap();
+    let beside = me.parent().unwrap().join("rollwatchd");
+    if std::fs::symlink_metadata(&beside).is_err() {
+        let _ = std::os::unix::fs::symlink(env!("CARGO_BIN_EXE_rollwatchd"), &beside);
+    }
+}

@@ -91,12 +91,13 @@ fn summary_lists_pgns_sensors_and_what_is_missing() {
         "{out}"
     );
     assert!(
-        out.contains("61481   0x0F029  0xE2        1  SSI2"),
+        // One frame each: no rate ("-" in the rate column).
+        out.contains("61481   0x0F029  0xE2        1         -  SSI2"),
         "{out}"
     );
     assert!(
         out.contains(
-            "61444   0x0F004  0x00        1  EEC1 electronic engine controller 1 (not decoded)"
+            "61444   0x0F004  0x00        1         -  EEC1 electronic engine controller 1 (not decoded)"
         ),
         "{out}"
     );

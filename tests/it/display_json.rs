@@ -67,7 +67,7 @@ fn json_mode_prints_every_field_with_its_type() {
     let once = Command::new(env!("CARGO_BIN_EXE_rollwatch-display"))
         .arg("--config")
         .arg(&cfg)
-        .arg("--once")
+        .args(["--once", "--json"])
         .output()
         .unwrap();
     assert!(once.status.success());

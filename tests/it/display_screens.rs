@@ -187,8 +187,9 @@ fn layout_fits_80_by_24() {
     t.draw(|f| s.render(f, 0)).unwrap();
     let txt = text(t.backend().buffer());
     assert!(
+        // At 80 columns the labels are the short ones ("margin", not "margin to lift").
         txt.contains(rollwatch_display::view::big_text("CAUTION", 200)[0].trim_end())
-            && txt.contains("margin to lift"),
+            && txt.contains("margin     12.0 °"),
         "{txt}"
     );
 }
@@ -494,4 +495,65 @@ fn an_overturn_shows_the_countdown_and_the_key_that_cancels_it() {
     d.feed(&mut s, status(3, 25.0, 92.0, 1.0, 2.0, 0), 3_000);
     assert_eq!(s.overturn_alarm(3_000), None);
     assert!(!screen_of(&s, 100, 32, 3_000).contains("calling for help"));
+}
+
+/// Issue #30, item 8: at 80×24 the display cut "hitch 100 % · fil", "as seen from the
+/// s", "uphil" and dropped the FILL UNKNOWN line. It shortens before it cuts and never
+/// drops a flag.
+#[test]
+fn at_80_by_24_nothing_is_cut_and_no_flag_is_dropped() {
+    use rollwatch_core::estimator::flags;
+    let cfg = rollwatch_io::config::load(std::path::Path::new(
+        "config/examples/mounted-sprayer-tractor.toml",
+    ))
+    .unwrap();
+    let fam =
+        rollwatch_core::envelope::EnvelopeFamily::for_implement(&cfg, cfg.model, "mounted-sprayer")
+            .unwrap();
+    let mut s = DisplayState::new(DisplayConfig::default());
+    s.set_implement_names(vec![
+        "none".into(),
+        "sprayer".into(),
+        "mounted-sprayer".into(),
+    ]);
+    let t0 = 1_700_000_000_000_000_000i64;
+    let mut d = Daemon::default();
+    let all = flags::FILL_UNKNOWN | flags::NO_HEADING | flags::NO_SPEED | flags::IMU_SLOPE;
+    let mut st = status(1, 18.0, -90.0, 7.0, f64::NAN, all);
+    st.implement = 2;
+    st.implement_id = rollwatch_core::status::implement_id(Some("mounted-sprayer"));
+    st.hitch_pct = 100.0;
+    st.fill_pct = f64::NAN;
+    st.tyre_roll_deg = 1.1;
+    d.feed(&mut s, st, t0);
+    for with_envelope in [false, true] {
+        if with_envelope {
+            s.set_envelope(fam.envelope_at(rollwatch_core::envelope::KnownState {
+                hitch_pct: Some(100.0),
+                fill_pct: Some(100.0),
+            }));
+        }
+        let out = screen_of(&s, 80, 24, t0);
+        assert!(out.contains("hitch 100 % · fill ?"), "{out}");
+        for w in rollwatch_core::status::flag_words(all) {
+            assert!(out.contains(w), "{w} missing or cut:\n{out}");
+        }
+        // front, rear, left and right: four whole "uphill" (the right one was "uphil").
+        assert!(out.matches("uphill").count() >= 4, "{out}");
+        // The chart's title: whole, shortened ("… from the s" before).
+        let title_line = out
+            .lines()
+            .find(|l| l.contains("chart") || l.contains("hitch 100 %,"))
+            .unwrap();
+        assert!(
+            title_line.contains("(uphill from the seat)")
+                || title_line.contains(" rollover chart ")
+                || title_line.contains("fill 100 % "),
+            "{title_line}"
+        );
+        assert!(
+            !out.contains("from the s─") && !out.contains("from the se─"),
+            "{out}"
+        );
+    }
 }

@@ -86,6 +86,10 @@ pub(crate) enum Command {
         /// still, `FROM:TO`; two for `two-position`.
         #[arg(long = "window", value_parser = parse_window)]
         windows: Vec<(f64, f64)>,
+        /// Calibrate only this sensor (its [[sensor]] name); default: every inclinometer
+        /// and accelerometer.
+        #[arg(long)]
+        sensor: Option<String>,
         /// Store the result in the configuration file.
         #[arg(long)]
         write: bool,
@@ -100,12 +104,23 @@ pub(crate) enum Command {
         /// One JSON object per status instead of a text line.
         #[arg(long)]
         json: bool,
-        /// Print the current status and exit (0 if it is fresh and believed, else 1).
+        /// Print the current status and exit — a health check: 0 for a fresh, believed
+        /// status below --fail-on; 1 at or above it, or not believed; 69 when no
+        /// rollwatchd publishes (none there, or silent for --stale-ms).
         #[arg(long)]
         once: bool,
+        /// With --once: the level that fails the check, caution, warning, danger or
+        /// fault (SETTLING counts as fault: blind, the attitude not known yet).
+        #[arg(long, requires = "once", default_value = "fault", value_parser = rollwatch_display::watch::parse_fail_on)]
+        fail_on: rollwatch_core::monitor::Level,
         /// Every sample (about 300 a second), not only changes and four a second.
         #[arg(long)]
         all: bool,
+        /// A stamp before each line, as candump's -t: a absolute (s since the epoch), A
+        /// with the date (UTC), z since the first line, d since the previous one. A
+        /// status is stamped with its publication. (JSON carries its own times.)
+        #[arg(short = 't', long = "timestamp", value_name = "a|A|z|d", conflicts_with = "json", value_parser = rollwatch_display::watch::parse_stamp)]
+        timestamp: Option<rollwatch_display::watch::Stamp>,
         /// How long to wait for the daemon, seconds.
         #[arg(long, default_value_t = 5.0)]
         wait: f64,
@@ -181,6 +196,11 @@ pub(crate) enum Command {
         /// Onto: send frames logged on FROM to TO (repeatable), e.g. can0=vcan0.
         #[arg(long)]
         map: Vec<String>,
+        /// Offline: a chart of the replay (FILE.svg or FILE.png): β, β_eff and β1, the
+        /// margin and the level against time, each change of level, implement and flags
+        /// named where it happened.
+        #[arg(long, value_name = "FILE")]
+        plot: Option<PathBuf>,
         /// Offline: write the event files a daemon would have written (DANGER, FAULT
         /// while moving, overturn) into this directory.
         #[arg(long)]
@@ -231,6 +251,10 @@ pub(crate) enum Command {
         /// Vehicle configuration (TOML).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// A candump log of the tractor's bus: each configured sensor found in it with
+        /// its rate, the ones missing (exit 1), and what on the bus could serve.
+        #[arg(long, value_name = "LOG")]
+        against: Option<PathBuf>,
     },
 }
 

@@ -8,7 +8,7 @@ use rollwatch_io::config_source::{self, Fallback};
 
 use crate::failure::*;
 
-pub(crate) fn check_config(flag: Option<&Path>) -> Result<(), Failure> {
+pub(crate) fn check_config(flag: Option<&Path>, against: Option<&Path>) -> Result<(), Failure> {
     let origin = config_source::locate(flag, Fallback::BuiltIn)?;
     let cfg = config_source::load_from(&origin)?;
     // Valid, but perhaps not a configuration a tractor can be judged by.
@@ -81,6 +81,46 @@ pub(crate) fn check_config(flag: Option<&Path>) -> Result<(), Failure> {
         return Err(Failure::new(
             rollwatch_io::exit::CONFIG,
             format!("{file}: {first}"),
+        ));
+    }
+    let Some(log) = against else {
+        return Ok(());
+    };
+    // The configuration against a recording of the bus: decode's summary of it.
+    let _ = writeln!(out);
+    let _ = writeln!(out, "against {}:", log.display());
+    let _ = out.flush();
+    drop(out);
+    let f = std::fs::File::open(log).map_err(|e| {
+        Failure::new(
+            rollwatch_io::exit::NO_INPUT,
+            format!("{}: cannot open the log: {e}", log.display()),
+        )
+    })?;
+    let opts = crate::decode::DecodeOptions {
+        format: crate::decode::DecodeFormat::Table,
+        summary: true,
+        si: false,
+    };
+    let name = log.display().to_string();
+    let missing = crate::decode::run(
+        Box::new(std::io::BufReader::with_capacity(1 << 16, f)),
+        &name,
+        Some(&cfg),
+        Some(&origin.describe()),
+        opts,
+    )
+    .map_err(|e| match e {
+        crate::decode::DecodeError::Io(e) => Failure::new(1, format!("{name}: {e}")),
+        crate::decode::DecodeError::NotALog(m) => Failure::new(rollwatch_io::exit::DATA_ERROR, m),
+    })?;
+    if !missing.is_empty() {
+        return Err(Failure::new(
+            1,
+            format!(
+                "{name}: configured sensors that sent nothing: {} (see above for what on the bus could serve)",
+                missing.join(", ")
+            ),
         ));
     }
     Ok(())

@@ -269,6 +269,11 @@ pub fn status(cfg: &VehicleConfig, json: bool) -> Result<(), ClientError> {
             c.latency_max_ns as f64 / 1e3,
             c.latency_samples
         );
+    } else {
+        // Said, not left out: --help promises the latency.
+        println!(
+            "frame → publish latency: none measured yet (only frames stamped on reception are timed: a CAN socket, or a log with --stamp-now; a log played with its recorded times is not)"
+        );
     }
     println!("sensors:");
     for i in 0..c.sensor_count as usize {

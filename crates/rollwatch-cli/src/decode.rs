@@ -201,18 +201,54 @@ fn table_fields(d: &Decoded, si: bool) -> String {
         .join(" ")
 }
 
+/// One PGN from one source address in a log: how many frames, over which time.
+#[derive(Default)]
+struct Seen {
+    frames: u64,
+    /// First and last timestamps of its timed frames, ns.
+    span_ns: Option<(i64, i64)>,
+    timed: u64,
+}
+
+impl Seen {
+    fn add(&mut self, t_ns: Option<i64>) {
+        self.frames += 1;
+        if let Some(t) = t_ns {
+            self.timed += 1;
+            self.span_ns = Some(self.span_ns.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
+        }
+    }
+
+    /// Frames a second between its first and its last frame (`None` with fewer than two
+    /// timed frames, or all at one instant).
+    fn rate_hz(&self) -> Option<f64> {
+        let (a, b) = self.span_ns?;
+        (self.timed >= 2 && b > a).then(|| (self.timed - 1) as f64 / ((b - a) as f64 * 1e-9))
+    }
+}
+
+fn rate_text(r: Option<f64>) -> String {
+    match r {
+        Some(hz) if hz >= 10.0 => format!("{hz:.0}"),
+        Some(hz) => format!("{hz:.1}"),
+        None => "-".into(),
+    }
+}
+
+/// Decodes (or with `summary`, sums up) a log; gives the names of the configured sensors
+/// that sent nothing in it.
 pub fn run(
     input: Box<dyn BufRead>,
     source_name: &str,
     cfg: Option<&VehicleConfig>,
     cfg_name: Option<&str>,
     opts: DecodeOptions,
-) -> Result<(), DecodeError> {
+) -> Result<Vec<String>, DecodeError> {
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut reader = LogReader::new(input).with_display_format();
     let mut sensors = SensorInput::new(cfg.map_or(&[][..], |c| &c.sensors[..]));
-    let mut by_pgn: BTreeMap<(u32, u8), u64> = BTreeMap::new();
+    let mut by_pgn: BTreeMap<(u32, u8), Seen> = BTreeMap::new();
     let mut standard_frames = 0u64;
     let mut shown_bad = 0usize;
     let mut bad_run = BadRun::default();
@@ -253,7 +289,10 @@ pub fn run(
             continue;
         }
         let id = J1939Id::from_raw(f.id);
-        *by_pgn.entry((id.pgn, id.source_address)).or_default() += 1;
+        by_pgn
+            .entry((id.pgn, id.source_address))
+            .or_default()
+            .add((!untimed).then_some(f.t_ns));
         if opts.summary {
             continue;
         }
@@ -316,8 +355,17 @@ pub fn run(
             counts.untimed
         );
     }
+    let missing: Vec<String> = cfg.map_or_else(Vec::new, |c| {
+        c.sensors
+            .iter()
+            .zip(&sensors.per_sensor)
+            .filter(|(_, s)| s.frames == 0)
+            .map(|(p, _)| p.name.clone())
+            .collect()
+    });
     if !opts.summary {
-        return Ok(out.flush()?);
+        out.flush()?;
+        return Ok(missing);
     }
 
     // What could serve each role no configured sensor filled: built-in messages of that
@@ -333,7 +381,8 @@ pub fn run(
     let candidates = |role: Role| -> Vec<(String, u32, u8, u64)> {
         by_pgn
             .iter()
-            .filter_map(|(&(pgn, sa), &n)| {
+            .filter_map(|(&(pgn, sa), seen)| {
+                let n = seen.frames;
                 let k = MessageKind::of_pgn(pgn)?;
                 role.builtin_messages()
                     .contains(&k)
@@ -347,9 +396,10 @@ pub fn run(
         DecodeFormat::Jsonl => {
             let pgns: Vec<_> = by_pgn
                 .iter()
-                .map(|(&(pgn, sa), &n)| {
+                .map(|(&(pgn, sa), seen)| {
                     serde_json::json!({
-                        "pgn": pgn, "pgn_hex": format!("0x{pgn:04X}"), "sa": sa, "frames": n,
+                        "pgn": pgn, "pgn_hex": format!("0x{pgn:04X}"), "sa": sa, "frames": seen.frames,
+                        "rate_hz": seen.rate_hz(),
                         "message": pgn_name(cfg, pgn),
                         "decoded": MessageKind::of_pgn(pgn).is_some(),
                     })
@@ -365,6 +415,7 @@ pub fn run(
                             serde_json::json!({
                                 "name": p.name, "role": p.role.name(), "message": p.layout.name(),
                                 "sa": p.source_address, "frames": s.frames, "found": s.frames > 0,
+                                "rate_hz": by_pgn.get(&(p.layout.pgn(), p.source_address)).and_then(Seen::rate_hz),
                                 "not_available": s.not_available, "too_short": s.missing,
                                 "fom_rejected": s.fom_rejected,
                             })
@@ -424,11 +475,13 @@ pub fn run(
                 c.remote, c.error_frames
             )?;
             writeln!(out)?;
-            writeln!(out, "  PGN     hex       SA     frames  message")?;
-            for (&(pgn, sa), &n) in &by_pgn {
+            writeln!(out, "  PGN     hex       SA     frames   rate Hz  message")?;
+            for (&(pgn, sa), seen) in &by_pgn {
                 writeln!(
                     out,
-                    "  {pgn:<7} 0x{pgn:05X}  0x{sa:02X}  {n:>7}  {}",
+                    "  {pgn:<7} 0x{pgn:05X}  0x{sa:02X}  {:>7}  {:>8}  {}",
+                    seen.frames,
+                    rate_text(seen.rate_hz()),
                     pgn_name(cfg, pgn)
                 )?;
             }
@@ -444,14 +497,18 @@ pub fn run(
                     for (i, p) in conf.sensors.iter().enumerate() {
                         let s = sensors.per_sensor[i];
                         let state = if s.frames == 0 { "MISSING" } else { "found" };
+                        let rate = by_pgn
+                            .get(&(p.layout.pgn(), p.source_address))
+                            .and_then(Seen::rate_hz);
                         writeln!(
                             out,
-                            "  {:<16} {:<13} {:<20} SA 0x{:02X}  {:>7} frames  {state}{}",
+                            "  {:<16} {:<13} {:<20} SA 0x{:02X}  {:>7} frames {:>8} Hz  {state}{}",
                             p.name,
                             p.role.name(),
                             p.layout.name(),
                             p.source_address,
                             s.frames,
+                            rate_text(rate),
                             if s.not_available + s.missing + s.fom_rejected > 0 {
                                 format!(
                                     " ({} not available, {} too short, {} FOM rejected)",
@@ -510,7 +567,8 @@ pub fn run(
             }
         }
     }
-    Ok(out.flush()?)
+    out.flush()?;
+    Ok(missing)
 }
 
 pub(crate) fn decode_cmd(
@@ -548,7 +606,7 @@ pub(crate) fn decode_cmd(
     };
     let cfg_name = origin.describe();
     match run(input, name, Some(&cfg), Some(&cfg_name), opts) {
-        Ok(()) => Ok(()),
+        Ok(_) => Ok(()),
         // A closed pipe (`| head`) is not an error.
         Err(DecodeError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         Err(DecodeError::Io(e)) => Err(Failure::new(1, format!("{name}: {e}"))),

@@ -103,9 +103,11 @@ pub fn run(scenario: &str, seconds: Option<f64>, json: bool) -> Result<(), crate
         let opts = rollwatch_display::watch::WatchOptions {
             json,
             once: false,
+            fail_on: rollwatch_core::monitor::Level::Fault,
             all: false,
             wait_s: 10.0,
             stale_ms: 1000,
+            stamp: None,
         };
         rollwatch_display::watch::run_until(&cfg, opts, Some(&stop)).map_err(Failure::from)
     };

@@ -79,14 +79,49 @@ pub(crate) fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
     }
 
     let started = Instant::now();
-    eprintln!(
-        "rollwatch: generating the model {} envelope of \"{}\" ({} implement), σ step {}°…",
-        req.model.label(),
-        cfg.name,
-        req.implement.as_deref().unwrap_or("no"),
-        req.step_deg
-    );
-    let env = Envelope::generate(&cfg, &req).map_err(|e| Failure::new(1, e.to_string()))?;
+    // A stateful implement without --state: what rollwatchd uses while it does not know
+    // the hitch and the fill — the worst of every state of its family — not the most
+    // favourable state (lowered and empty), which the envelope was before.
+    let (env, shown) = match (stateful, req.state) {
+        (Some(imp), None) => {
+            if req.pivot != PivotCase::Stop {
+                return Err(Failure::new(
+                    2,
+                    format!(
+                        "--pivot zero: implement \"{}\"'s family (its unknown state) is solved at the bump stop; give --state hitch=H,fill=F",
+                        imp.name
+                    ),
+                ));
+            }
+            let step_deg = if req.step_deg == rollwatch_core::envelope::DEFAULT_STEP_DEG {
+                rollwatch_core::envelope::family_step_deg(req.model)
+            } else {
+                req.step_deg
+            };
+            eprintln!(
+                "rollwatch: generating the model {} envelope of \"{}\" with implement {} in an unknown state (the worst of every hitch × fill state, as rollwatchd until it knows them), σ step {step_deg}°…",
+                req.model.label(),
+                cfg.name,
+                imp.name,
+            );
+            let grid = rollwatch_core::envelope::StateGrid::for_implement(imp, req.model);
+            let fam = EnvelopeFamily::generate(&cfg, req.model, &imp.name, grid, step_deg)
+                .map_err(|e| Failure::new(1, e.to_string()))?;
+            let range = StateRange::of(&fam);
+            (fam.min_envelope().clone(), ShownState::Unknown(range))
+        }
+        (_, state) => {
+            eprintln!(
+                "rollwatch: generating the model {} envelope of \"{}\" ({} implement), σ step {}°…",
+                req.model.label(),
+                cfg.name,
+                req.implement.as_deref().unwrap_or("no"),
+                req.step_deg
+            );
+            let env = Envelope::generate(&cfg, &req).map_err(|e| Failure::new(1, e.to_string()))?;
+            (env, state.map_or(ShownState::Stateless, ShownState::Known))
+        }
+    };
     eprintln!(
         "rollwatch: {} σ points in {:.1} ms",
         env.nodes().count(),
@@ -104,7 +139,8 @@ pub(crate) fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
         eprintln!("rollwatch: envelope written to {}", path.display());
     }
     if let Some(path) = &args.plot {
-        crate::plot::write_chart(&env, path).map_err(|e| Failure::new(1, e.to_string()))?;
+        crate::plot::write_chart(&env, shown.title_words().as_deref(), path)
+            .map_err(|e| Failure::new(1, e.to_string()))?;
         eprintln!("rollwatch: chart written to {}", path.display());
     }
 
@@ -113,34 +149,115 @@ pub(crate) fn envelope(args: EnvelopeArgs) -> Result<(), Failure> {
         env.to_cbor()
     } else {
         match args.format {
-            Format::Table => table(&cfg, &env),
+            Format::Table => table(&cfg, &env, &shown),
             Format::Csv => csv(&env),
-            Format::Json => json(&env),
+            Format::Json => json(&env, &shown),
         }
         .into_bytes()
     };
     write_stdout(&bytes)
 }
 
-pub(crate) fn table(cfg: &VehicleConfig, env: &Envelope) -> String {
+/// The state an envelope is shown for: an implement without one, a given state, or
+/// the unknown state (the worst of the family) with the range over the states.
+pub(crate) enum ShownState {
+    Stateless,
+    Known(ImplementState),
+    Unknown(StateRange),
+}
+
+/// The least and the greatest min β1 over a family's states, and where.
+pub(crate) struct StateRange {
+    states: usize,
+    worst: (f64, ImplementState),
+    best: (f64, ImplementState),
+}
+
+impl StateRange {
+    fn of(fam: &EnvelopeFamily) -> StateRange {
+        let g = fam.grid();
+        let mut worst = (f64::INFINITY, ImplementState::LOWERED_EMPTY);
+        let mut best = (f64::NEG_INFINITY, ImplementState::LOWERED_EMPTY);
+        for i in 0..g.hitch_nodes {
+            for j in 0..g.fill_nodes {
+                let b1 = fam.member_minima(i, j).0.beta_deg;
+                if b1 < worst.0 {
+                    worst = (b1, g.state(i, j));
+                }
+                if b1 > best.0 {
+                    best = (b1, g.state(i, j));
+                }
+            }
+        }
+        StateRange {
+            states: g.len(),
+            worst,
+            best,
+        }
+    }
+}
+
+fn state_words(st: &ImplementState) -> String {
+    format!("hitch {:.0} %, fill {:.0} %", st.hitch_pct, st.fill_pct)
+}
+
+impl ShownState {
+    /// What a plot's title says of the state (nothing for an implement without one).
+    fn title_words(&self) -> Option<String> {
+        match self {
+            ShownState::Stateless => None,
+            ShownState::Known(st) => Some(state_words(st)),
+            ShownState::Unknown(_) => Some("state unknown: the worst of every state".into()),
+        }
+    }
+}
+
+pub(crate) fn table(cfg: &VehicleConfig, env: &Envelope, shown: &ShownState) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
-    let mass = MassProperties::combine_at(
-        &cfg.tractor,
-        env.meta.implement.as_deref().and_then(|n| cfg.implement(n)),
-        env.meta.state.unwrap_or(ImplementState::LOWERED_EMPTY),
-    );
-    let _ = writeln!(s, "{}", crate::plot::chart_title(env));
-    if let Some(st) = env.meta.state {
-        let _ = writeln!(
-            s,
-            "state: hitch {:.0} %, fill {:.0} %",
-            st.hitch_pct, st.fill_pct
-        );
-    }
     let _ = writeln!(
         s,
-        "vehicle: {:.0} kg, CG {:.3} m ahead of the rear axle, {:+.3} m left, {:.3} m high; wheelbase {} m, half tracks {}/{} m",
+        "{}",
+        crate::plot::chart_title(env, shown.title_words().as_deref())
+    );
+    let mass_at = |st: ImplementState| {
+        MassProperties::combine_at(
+            &cfg.tractor,
+            env.meta.implement.as_deref().and_then(|n| cfg.implement(n)),
+            st,
+        )
+    };
+    let mass = match shown {
+        ShownState::Known(st) => {
+            let _ = writeln!(s, "state: {}", state_words(st));
+            mass_at(*st)
+        }
+        ShownState::Unknown(r) => {
+            let _ = writeln!(
+                s,
+                "state: unknown — the envelope rollwatchd uses until it knows the hitch and the fill: the worst of {} states at every σ",
+                r.states
+            );
+            let _ = writeln!(
+                s,
+                "       known, min β1 would be {:.2}° ({}) to {:.2}° ({}); --state hitch=H,fill=F for one",
+                r.worst.0,
+                state_words(&r.worst.1),
+                r.best.0,
+                state_words(&r.best.1)
+            );
+            mass_at(ImplementState::LOWERED_EMPTY)
+        }
+        ShownState::Stateless => mass_at(ImplementState::LOWERED_EMPTY),
+    };
+    let _ = writeln!(
+        s,
+        "vehicle{}: {:.0} kg, CG {:.3} m ahead of the rear axle, {:+.3} m left, {:.3} m high; wheelbase {} m, half tracks {}/{} m",
+        if matches!(shown, ShownState::Unknown(_)) {
+            " (lowered and empty)"
+        } else {
+            ""
+        },
         mass.mass_kg,
         mass.cg_x_m,
         mass.cg_y_m,
@@ -174,7 +291,45 @@ pub(crate) fn table(cfg: &VehicleConfig, env: &Envelope) -> String {
             l.beta1_deg, l.beta2_deg
         );
     }
+    if let Some(w) = second_lift_below_first(env) {
+        let _ = writeln!(s);
+        let _ = writeln!(s, "{w}");
+    }
     s
+}
+
+/// Where β2 < β1 (a ballasted or pivoted tractor): there the three-wheel state cannot
+/// hold once the first wheel lifts — said in the output, not only in docs/models.md.
+fn second_lift_below_first(env: &Envelope) -> Option<String> {
+    let (mut n, mut total) = (0usize, 0usize);
+    // The σ ranges where it is so, each as (from, to), in σ order.
+    let mut runs: Vec<(f64, f64)> = Vec::new();
+    let mut open = false;
+    for (sigma, node) in env.nodes() {
+        total += 1;
+        let below = node.beta2_deg < node.beta1_deg - 1e-9;
+        if below {
+            n += 1;
+            match runs.last_mut() {
+                Some(r) if open => r.1 = sigma,
+                _ => runs.push((sigma, sigma)),
+            }
+        }
+        open = below;
+    }
+    if runs.is_empty() {
+        return None;
+    }
+    let shown: Vec<String> = runs
+        .iter()
+        .take(4)
+        .map(|(a, b)| format!("{a:+.1}° … {b:+.1}°"))
+        .collect();
+    let more = if runs.len() > 4 { ", …" } else { "" };
+    Some(format!(
+        "β2 < β1 at {n} of {total} σ points (σ {}{more}): there the second wheel's limit is below the first's — once the first wheel lifts nothing holds the tractor on three wheels, it overturns; β1 is the only warning (docs/models.md)",
+        shown.join(", ")
+    ))
 }
 
 pub(crate) fn csv(env: &Envelope) -> String {
@@ -203,17 +358,39 @@ pub(crate) fn decimals_for(step: f64) -> usize {
         .unwrap_or(6)
 }
 
-pub(crate) fn json(env: &Envelope) -> String {
+pub(crate) fn json(env: &Envelope, shown: &ShownState) -> String {
     let (m1, m2) = (env.min_beta1(), env.min_beta2());
+    let state_json = |st: &ImplementState| serde_json::json!({"hitch_pct": st.hitch_pct, "fill_pct": st.fill_pct});
+    let (state, range) = match shown {
+        ShownState::Stateless => (serde_json::Value::Null, serde_json::Value::Null),
+        ShownState::Known(st) => {
+            let mut v = state_json(st);
+            v["known"] = true.into();
+            (v, serde_json::Value::Null)
+        }
+        ShownState::Unknown(r) => (
+            serde_json::json!({"known": false, "hitch_pct": null, "fill_pct": null}),
+            serde_json::json!({
+                "states": r.states,
+                "worst_min_beta1_deg": r.worst.0,
+                "worst_state": state_json(&r.worst.1),
+                "best_min_beta1_deg": r.best.0,
+                "best_state": state_json(&r.best.1),
+            }),
+        ),
+    };
+    let below = env
+        .nodes()
+        .filter(|(_, n)| n.beta2_deg < n.beta1_deg - 1e-9)
+        .count();
     let v = serde_json::json!({
         "vehicle": env.meta.vehicle_name,
         "model": env.meta.model.label(),
         "pivot": match env.meta.pivot { PivotCase::Stop => "stop", PivotCase::Zero => "zero" },
         "implement": env.meta.implement,
-        "state": env.meta.state.map(|st| serde_json::json!({
-            "hitch_pct": st.hitch_pct,
-            "fill_pct": st.fill_pct,
-        })),
+        "state": state,
+        "state_range": range,
+        "beta2_below_beta1_points": below,
         "min_beta1_deg": m1.beta_deg,
         "min_beta1_sigma_deg": m1.sigma_deg,
         "min_beta2_deg": m2.beta_deg,

@@ -114,7 +114,7 @@ fn list(dir: &Path) -> Result<(), Failure> {
                 println!(
                     "{:>4}  {}  {:>6.1} s  {:>7}  {:>6.1} MB  {:<6}  {}{}",
                     e.id,
-                    utc(opened),
+                    rollwatch_io::clock::utc_text(opened),
                     span,
                     frames + statuses,
                     e.bytes as f64 / 1e6,
@@ -140,27 +140,6 @@ fn list(dir: &Path) -> Result<(), Failure> {
         eprintln!("rollwatch: {unreadable} event files could not be read (named above)");
     }
     Ok(())
-}
-
-fn utc(t_ns: i64) -> String {
-    let s = t_ns.div_euclid(1_000_000_000);
-    let (days, rem) = (s.div_euclid(86_400), s.rem_euclid(86_400));
-    // Civil date from days since 1970 (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02}",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
 }
 
 fn read(e: &Listed) -> Result<EventFile, Failure> {

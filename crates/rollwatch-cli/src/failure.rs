@@ -76,6 +76,12 @@ pub(crate) fn load_config(flag: Option<&Path>) -> Result<VehicleConfig, Failure>
     Ok(config_source::find(flag, Fallback::BuiltIn)?.0)
 }
 
+/// [`load_config`] for a client of the daemon (`watch`, `status`, `implement`, `alarm`,
+/// `mark`, `fleet`): a file with only `[daemon]` is enough.
+pub(crate) fn load_client_config(flag: Option<&Path>) -> Result<VehicleConfig, Failure> {
+    Ok(config_source::find_client(flag, Fallback::BuiltIn)?.0)
+}
+
 /// [`load_config`], with the configuration's name for a summary: its path, or "the
 /// built-in paper tractor".
 pub(crate) fn load_named_config(flag: Option<&Path>) -> Result<(VehicleConfig, String), Failure> {

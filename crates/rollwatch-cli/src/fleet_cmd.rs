@@ -3,7 +3,7 @@
 
 use crate::Failure;
 use crate::args::FleetArgs;
-use crate::load_config;
+use crate::load_client_config;
 
 pub fn run(args: FleetArgs) -> Result<(), Failure> {
     let FleetArgs {
@@ -18,7 +18,7 @@ pub fn run(args: FleetArgs) -> Result<(), Failure> {
         for_s,
     } = args;
     let from_file = if config.is_some() || fleet.is_none() || connect.is_empty() {
-        Some(load_config(config.as_deref())?.daemon.fleet)
+        Some(load_client_config(config.as_deref())?.daemon.fleet)
     } else {
         None
     };

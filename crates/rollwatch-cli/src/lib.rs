@@ -42,7 +42,9 @@ pub fn main() -> ExitCode {
             seconds,
             json,
         } => demo::run(&scenario, seconds, json),
-        Command::CheckConfig { config } => check_config(config.as_deref()),
+        Command::CheckConfig { config, against } => {
+            check_config(config.as_deref(), against.as_deref())
+        }
         Command::Suspension { config, plot } => load_config(config.as_deref())
             .and_then(|cfg| suspension_cmd::run(&cfg, plot.as_deref())),
         Command::Decode {
@@ -53,7 +55,7 @@ pub fn main() -> ExitCode {
             si,
         } => decode_cmd(&log, config.as_deref(), format, summary, si),
         Command::Implement { action, config } => {
-            load_config(config.as_deref()).and_then(|cfg| match action {
+            load_client_config(config.as_deref()).and_then(|cfg| match action {
                 ImplementAction::List => control_cmd::list(&cfg).map_err(Failure::from),
                 ImplementAction::Set { name } => {
                     control_cmd::set(&cfg, &name).map_err(|(code, e)| Failure::new(code, e))
@@ -65,17 +67,17 @@ pub fn main() -> ExitCode {
             dir,
             config,
         } => events_cmd::run(action, dir.as_deref(), config.as_deref()),
-        Command::Mark { text, config } => load_config(config.as_deref()).and_then(|cfg| {
+        Command::Mark { text, config } => load_client_config(config.as_deref()).and_then(|cfg| {
             control_cmd::mark(&cfg, &text.join(" ")).map_err(|(code, e)| Failure::new(code, e))
         }),
         Command::Alarm { action, config } => {
-            load_config(config.as_deref()).and_then(|cfg| match action {
+            load_client_config(config.as_deref()).and_then(|cfg| match action {
                 args::AlarmAction::Cancel => {
                     control_cmd::cancel_alarm(&cfg).map_err(|(code, e)| Failure::new(code, e))
                 }
             })
         }
-        Command::Status { config, json } => load_config(config.as_deref())
+        Command::Status { config, json } => load_client_config(config.as_deref())
             .and_then(|cfg| control_cmd::status(&cfg, json).map_err(Failure::from)),
         Command::Replay {
             log,
@@ -89,7 +91,12 @@ pub fn main() -> ExitCode {
             looping,
             map,
             events,
+            plot,
         } => require_input(&log, "log").and_then(|_| match (offline, onto) {
+            (false, _) if plot.is_some() => Err(Failure::new(
+                2,
+                "--plot is for --offline (a replay onto a bus is watched with rollwatch watch)",
+            )),
             (true, None) if speed != 1.0 || looping || !map.is_empty() => Err(Failure::new(
                 2,
                 "--speed, --loop and --map are for --onto IFACE: --offline runs as fast as it can, once",
@@ -101,6 +108,7 @@ pub fn main() -> ExitCode {
                 format.map(TimelineArg::format),
                 implement.as_deref(),
                 events.as_deref(),
+                plot.as_deref(),
             ),
             (false, Some(iface)) if speed >= 0.0 && speed.is_finite() => {
                 replay_cmd::onto(&log, &iface, speed, looping, &map)
@@ -118,13 +126,17 @@ pub fn main() -> ExitCode {
             config,
             json,
             once,
+            fail_on,
             all,
+            timestamp,
             wait,
             stale_ms,
-        } => load_config(config.as_deref()).and_then(|cfg| {
+        } => load_client_config(config.as_deref()).and_then(|cfg| {
             let opts = watch::WatchOptions {
                 json,
                 once,
+                fail_on,
+                stamp: timestamp,
                 all,
                 wait_s: wait,
                 stale_ms,
@@ -139,16 +151,18 @@ pub fn main() -> ExitCode {
             seconds,
             log,
             windows,
+            sensor,
             write,
-        } => calibrate_cmd(
+        } => calibrate_cmd(calibrate::CalibrateArgs {
             method,
-            config.as_deref(),
-            can.as_deref(),
+            config_flag: config.as_deref(),
+            can: can.as_deref(),
             seconds,
-            log.as_deref(),
+            log: log.as_deref(),
             windows,
+            sensor: sensor.as_deref(),
             write,
-        ),
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -57,6 +57,16 @@ fn draw_grid<DB: DrawingBackend>(
         .map_err(err)
 }
 
+/// The top of a chart's y axis with room above `data_top` for a legend of `entries`
+/// lines in its upper corner, on a plot about `plot_px` high: the legend sits in that
+/// band, where no curve is (it sat on β1/β2 near σ = ±180° and on the suspension's
+/// curves).
+fn with_legend_room(data_top: f64, entries: usize, plot_px: f64) -> f64 {
+    // Each entry about 20 px, the box's padding 24 px; at most half the plot.
+    let frac = ((entries as f64 * 20.0 + 24.0) / plot_px).min(0.5);
+    data_top / (1.0 - frac)
+}
+
 /// The charts' legend box, where `at` says.
 fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
@@ -170,12 +180,15 @@ pub fn chart_format(path: &Path) -> Result<ChartFormat, PlotError> {
 }
 
 /// Draws the envelope to `path` (.svg or .png).
-pub fn write_chart(env: &Envelope, path: &Path) -> Result<(), PlotError> {
-    render!(path, (WIDTH, HEIGHT), |root| draw(env, root))
+/// The envelope's chart; `state` names the implement's state in the title (a stateful
+/// implement: "hitch 100 %, fill 100 %", "state unknown …").
+pub fn write_chart(env: &Envelope, state: Option<&str>, path: &Path) -> Result<(), PlotError> {
+    let title = chart_title(env, state);
+    render!(path, (WIDTH, HEIGHT), |root| draw(env, &title, root))
 }
 
-/// A title naming what is drawn.
-pub fn chart_title(env: &Envelope) -> String {
+/// A title naming what is drawn, the implement's state with it.
+pub fn chart_title(env: &Envelope, state: Option<&str>) -> String {
     let m = &env.meta;
     let model = match m.model {
         rollwatch_core::vehicle::ModelKind::A => format!(
@@ -190,23 +203,25 @@ pub fn chart_title(env: &Envelope) -> String {
         rollwatch_core::vehicle::ModelKind::Triangle => "stability triangle".to_string(),
     };
     format!(
-        "Rollover envelope — {} — {} — implement: {}",
+        "Rollover envelope — {} — {} — implement: {}{}",
         m.vehicle_name,
         model,
-        m.implement.as_deref().unwrap_or("none")
+        m.implement.as_deref().unwrap_or("none"),
+        state.map_or(String::new(), |s| format!(" ({s})"))
     )
 }
 
-fn draw<DB: DrawingBackend>(env: &Envelope, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError>
+fn draw<DB: DrawingBackend>(
+    env: &Envelope,
+    title: &str,
+    root: &DrawingArea<DB, Shift>,
+) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE).map_err(err)?;
     let root = root
-        .titled(
-            &chart_title(env),
-            (FONT, 22).into_font().style(FontStyle::Bold),
-        )
+        .titled(title, (FONT, 22).into_font().style(FontStyle::Bold))
         .map_err(err)?;
     let (left, right) = root.split_horizontally(HEIGHT - 40);
     draw_polar(env, &left)?;
@@ -356,7 +371,8 @@ fn draw_cartesian<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let top = beta_extent(env);
+    // Two legend entries above the curves (the plot is about 480 px high).
+    let top = with_legend_room(beta_extent(env), 2, 480.0);
     let mut chart = ChartBuilder::on(area)
         .margin(20)
         .caption("limit slope vs orientation", (FONT, 16))
@@ -586,11 +602,15 @@ where
         .iter()
         .flat_map(|c| c.points.iter().map(|p| p.0))
         .fold(0.0f64, f64::max);
-    let y_max = curves
-        .iter()
-        .flat_map(|c| c.points.iter().map(|p| p.1))
-        .fold(0.0f64, f64::max)
-        * 1.05;
+    let y_max = with_legend_room(
+        curves
+            .iter()
+            .flat_map(|c| c.points.iter().map(|p| p.1))
+            .fold(0.0f64, f64::max)
+            * 1.05,
+        curves.len(),
+        560.0,
+    );
     let mut chart = ChartBuilder::on(area)
         .margin(20)
         .caption(title, (FONT, 18))

@@ -208,7 +208,12 @@ pub fn offline(
     format: Option<TimelineFormat>,
     implement: Option<&str>,
     events: Option<&Path>,
+    plot: Option<&Path>,
 ) -> Result<(), Failure> {
+    // A chart that cannot be written is said before any work.
+    if let Some(p) = plot {
+        crate::plot::chart_format(p).map_err(|e| Failure::new(2, e.to_string()))?;
+    }
     let beside = scenario_beside(log);
     let (cfg, judged_by) = replay_config(config, beside.as_ref())?;
     let cfg = &cfg;
@@ -262,11 +267,13 @@ pub fn offline(
         _discard,
     } = timeline_sink(out, format)?;
     let mut w = TimelineWriter::new(sink, format)
+        .with_implement_names(rollwatch_io::timeline::ImplementNames::of(cfg))
         .in_background()
         .map_err(|e| format!("cannot start the writing thread: {e}"))?;
     let started = Instant::now();
     let mut shown = 0;
     let name = log.display().to_string();
+    let mut chart = plot.map(|_| ReplayChart::new(rollwatch_io::timeline::ImplementNames::of(cfg)));
     // An error of the output is the output's, not the log's.
     let mut sink_error: Option<std::io::Error> = None;
     use rollwatch_core::recorder::record::Record as EventRecord;
@@ -286,6 +293,9 @@ pub fn offline(
                     t_ns: t,
                     status: o.status,
                 });
+            }
+            if let Some(c) = chart.as_mut() {
+                c.add(&o.status, t);
             }
             w.write(&o.status, t).map_err(|e| {
                 let kind = e.kind();
@@ -340,6 +350,17 @@ pub fn offline(
             c.events_deleted
         );
     }
+    if let (Some(c), Some(path)) = (chart, plot) {
+        let title = format!(
+            "Replay of {} — {} — model {}",
+            log.display(),
+            implement.map_or("no implement".to_string(), |i| format!("implement {i}")),
+            cfg.model.label()
+        );
+        crate::plot::write_event_chart(&c.series(title), path)
+            .map_err(|e| Failure::new(1, e.to_string()))?;
+        eprintln!("rollwatch: chart written to {}", path.display());
+    }
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
         "rollwatch: {} frames ({} bad lines) → {} statuses + {} heartbeats in {:.3} s ({:.2} M frames/s)",
@@ -357,6 +378,96 @@ pub fn offline(
         sum.levels_text()
     );
     Ok(())
+}
+
+/// What `replay --plot` draws, gathered as the statuses come: the series of the event
+/// chart (`rollwatch events plot` draws the same), each change of level, implement and
+/// flags as a named mark. At most [`ReplayChart::MAX_ROWS`] rows: a long log is thinned
+/// evenly (a change is always kept).
+struct ReplayChart {
+    rows: Vec<rollwatch_io::event_file::EventRow>,
+    marks: Vec<(f64, String)>,
+    t0_ns: Option<i64>,
+    last: Option<(u8, u8, u32)>,
+    names: rollwatch_io::timeline::ImplementNames,
+    seen: u64,
+}
+
+impl ReplayChart {
+    const MAX_ROWS: usize = 20_000;
+
+    fn new(names: rollwatch_io::timeline::ImplementNames) -> ReplayChart {
+        ReplayChart {
+            rows: Vec::new(),
+            marks: Vec::new(),
+            t0_ns: None,
+            last: None,
+            names,
+            seen: 0,
+        }
+    }
+
+    fn add(&mut self, s: &rollwatch_core::status::StabilityStatus, t_ns: i64) {
+        let t_s = (t_ns - *self.t0_ns.get_or_insert(t_ns)) as f64 * 1e-9;
+        let now = (
+            s.level,
+            s.implement,
+            s.flags & !rollwatch_core::status::daemon_flags::HEARTBEAT,
+        );
+        let changed = self.last != Some(now);
+        if changed {
+            let (was_level, was_implement, was_flags) = self.last.unwrap_or((u8::MAX, u8::MAX, 0));
+            if s.level != was_level {
+                self.marks.push((t_s, s.level().name().to_string()));
+            }
+            if s.implement != was_implement {
+                let name = self
+                    .names
+                    .name_of(s)
+                    .map_or_else(|| format!("#{}", s.implement), str::to_string);
+                self.marks.push((t_s, format!("implement {name}")));
+            }
+            let added = now.2 & !was_flags;
+            for w in rollwatch_core::status::flag_words(added) {
+                self.marks.push((t_s, format!("+{w}")));
+            }
+            let gone = was_flags & !now.2;
+            for w in rollwatch_core::status::flag_words(gone) {
+                self.marks.push((t_s, format!("−{w}")));
+            }
+            self.last = Some(now);
+        }
+        self.seen += 1;
+        // Thinning: halve what is kept each time the rows fill up.
+        let keep_every = (self.seen as usize / Self::MAX_ROWS)
+            .next_power_of_two()
+            .max(1) as u64;
+        if changed || self.seen % keep_every == 0 {
+            if self.rows.len() >= Self::MAX_ROWS {
+                let mut i = 0;
+                self.rows.retain(|_| {
+                    i += 1;
+                    i % 2 == 0
+                });
+            }
+            self.rows.push((
+                t_s,
+                s.beta_deg,
+                s.beta_eff_deg,
+                s.beta1_deg,
+                s.margin1_deg,
+                s.level,
+            ));
+        }
+    }
+
+    fn series(self, title: String) -> rollwatch_io::event_file::EventSeries {
+        rollwatch_io::event_file::EventSeries {
+            title,
+            rows: self.rows,
+            triggers: self.marks,
+        }
+    }
 }
 
 /// The bus's silence between two loops of `--onto --loop`: longer than the estimator's

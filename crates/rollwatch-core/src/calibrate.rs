@@ -22,8 +22,6 @@ use crate::estimator::Estimator;
 #[derive(Debug, Clone, Copy, Default)]
 pub struct UpAverager {
     sum: Vector3<f64>,
-    sum_sq_angle: f64,
-    first: Option<Vector3<f64>>,
     pub samples: u64,
 }
 
@@ -50,8 +48,6 @@ impl UpAverager {
             }
             _ => return false,
         };
-        let first = *self.first.get_or_insert(u);
-        self.sum_sq_angle += first.angle(&u).powi(2);
         self.sum += u;
         self.samples += 1;
         true
@@ -62,15 +58,33 @@ impl UpAverager {
         (self.samples > 0 && self.sum.norm() > 0.0).then(|| self.sum.normalize())
     }
 
-    /// RMS spread of the samples around the first one, degrees: a tractor that moved (or
-    /// an engine shaking the sensor) shows here.
+    /// RMS spread of the samples around their mean direction, degrees (from the mean
+    /// resultant length R: 1 − R² is the mean squared chord): how much the readings
+    /// shake — an engine's vibration, which averages out.
     pub fn spread_deg(&self) -> f64 {
         if self.samples == 0 {
             return f64::NAN;
         }
-        (self.sum_sq_angle / self.samples as f64)
-            .sqrt()
-            .to_degrees()
+        let r = self.sum.norm() / self.samples as f64;
+        (1.0 - r * r).max(0.0).sqrt().to_degrees()
+    }
+
+    /// How well the mean direction is known, degrees (95 %: twice the spread over √n):
+    /// what a calibration through vibration is judged by, not the spread itself.
+    pub fn mean_uncertainty_deg(&self) -> f64 {
+        if self.samples == 0 {
+            return f64::NAN;
+        }
+        2.0 * self.spread_deg() / (self.samples as f64).sqrt()
+    }
+
+    /// The angle between this one's mean and `other`'s, degrees (NaN if either is
+    /// empty): the two halves of a window disagree when the tractor moved.
+    pub fn angle_to_deg(&self, other: &UpAverager) -> f64 {
+        match (self.mean(), other.mean()) {
+            (Some(a), Some(b)) => a.angle(&b).to_degrees(),
+            _ => f64::NAN,
+        }
     }
 }
 

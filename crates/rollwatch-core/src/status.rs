@@ -246,10 +246,17 @@ pub fn implement_id(name: Option<&str>) -> u32 {
     u32::from_le_bytes([d[0], d[1], d[2], d[3]])
 }
 
-/// The time to the limit in words, the same everywhere (display, `rollwatch watch`):
-/// "not closing" when the margin is not closing (NaN), else seconds.
+/// Beyond this the time to the limit is not shown as a number: on a steady contour the
+/// margin's rate wanders about zero and the time flipped between "not closing" and 50,
+/// 70, 86 s; a limit half a minute away at the present rate is not closing in any sense
+/// an operator acts on (DANGER is at 1.5 s).
+pub const TIME_TO_LIMIT_SHOWN_S: f64 = 30.0;
+
+/// The time to the limit in words, the same everywhere (display, `rollwatch watch`, the
+/// cab page): seconds up to [`TIME_TO_LIMIT_SHOWN_S`], else "not closing" (also when
+/// the margin is not closing at all, NaN).
 pub fn time_to_limit_words(t_s: f64) -> String {
-    if t_s.is_finite() {
+    if t_s.is_finite() && t_s <= TIME_TO_LIMIT_SHOWN_S {
         format!("{t_s:.1} s")
     } else {
         "not closing".into()
@@ -421,4 +428,19 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
         f!(alarm_state),
         f!(_pad3),
     ]
+}
+
+#[cfg(test)]
+mod time_words_tests {
+    use super::time_to_limit_words;
+
+    #[test]
+    fn a_time_beyond_half_a_minute_is_not_closing_like_no_time_at_all() {
+        assert_eq!(time_to_limit_words(1.44), "1.4 s");
+        assert_eq!(time_to_limit_words(30.0), "30.0 s");
+        // The steady contour's wandering rate: 49.8, 69.3, 86.2 s flipped with "not closing".
+        for t in [49.8, 69.3, 86.2, f64::INFINITY, f64::NAN] {
+            assert_eq!(time_to_limit_words(t), "not closing", "{t}");
+        }
+    }
 }

@@ -25,9 +25,15 @@ struct Args {
     /// One JSON object per status on stdout instead of the screen.
     #[arg(long)]
     json: bool,
-    /// Print the current status and exit.
+    /// Print the current status and exit (the line `rollwatch watch --once` prints, or
+    /// with --json its object) — a health check: 0 below --fail-on; 1 at or above it,
+    /// or not believed; 69 when no rollwatchd publishes.
     #[arg(long)]
     once: bool,
+    /// With --once: the level that fails the check, caution, warning, danger or fault
+    /// (SETTLING counts as fault).
+    #[arg(long, requires = "once", default_value = "fault", value_parser = watch::parse_fail_on)]
+    fail_on: rollwatch_core::monitor::Level,
     /// A status older than this (ms, on the monotonic clock, 100–10000): the daemon is
     /// quiet, show FAULT.
     #[arg(long, default_value_t = 1000, value_parser = rollwatch_ipc::guard::parse_stale_ms)]
@@ -40,7 +46,7 @@ struct Args {
 /// The binary's body.
 pub fn main() -> ExitCode {
     let args = Args::parse();
-    let found = rollwatch_io::config_source::find(
+    let found = rollwatch_io::config_source::find_client(
         args.config.as_deref(),
         rollwatch_io::config_source::Fallback::BuiltIn,
     );
@@ -52,13 +58,16 @@ pub fn main() -> ExitCode {
         }
     };
     if args.json || args.once {
-        // One JSON object per status, every one: scripts read this.
+        // --json: one JSON object per status, every one (scripts read this); --once
+        // alone: the line `rollwatch watch --once` prints.
         let opts = watch::WatchOptions {
-            json: true,
+            json: args.json,
             once: args.once,
+            fail_on: args.fail_on,
             all: true,
             wait_s: if args.once { 5.0 } else { 86_400.0 },
             stale_ms: args.stale_ms,
+            stamp: None,
         };
         return match watch::run(&cfg, opts) {
             Ok(()) => ExitCode::SUCCESS,

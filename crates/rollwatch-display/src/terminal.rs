@@ -65,7 +65,12 @@ pub fn run(
                 conn = rollwatch_ipc::reader::connect(&node, &cfg.daemon);
                 if let Some(c) = &conn {
                     state.connected(c.service.static_config().max_publishers());
+                    // Perhaps a new daemon: no envelope drawn until its own comes.
+                    state.clear_envelope();
                 }
+            }
+            if let Some(c) = conn.as_mut() {
+                c.open_envelope_if_missing(&node, &cfg.daemon);
             }
             let mut sound = false;
             let mut lost = false;

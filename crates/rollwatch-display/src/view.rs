@@ -146,6 +146,46 @@ fn implement_state_words(s: &StabilityStatus) -> Option<String> {
     (!parts.is_empty()).then(|| parts.join(" · "))
 }
 
+/// The flags' lines in a box `width` wide and `height` high that also holds `values`
+/// rows: one flag a line while that fits beside the values that must stay (four), else
+/// packed, comma-separated, as many a line as fit; a flag wider than the box is wrapped
+/// at a space rather than cut.
+fn fit_flags(words: &[String], width: usize, height: usize, values: usize) -> Vec<String> {
+    let must_stay = values.min(4);
+    if words.len() + must_stay < height && words.iter().all(|w| w.chars().count() <= width) {
+        return words.to_vec();
+    }
+    let mut lines: Vec<String> = Vec::new();
+    let mut cur = String::new();
+    for (i, w) in words.iter().enumerate() {
+        let piece = if i + 1 < words.len() {
+            format!("{w},")
+        } else {
+            w.clone()
+        };
+        // A flag stays whole on a line; only one wider than the box is broken at spaces.
+        let parts: Vec<&str> = if piece.chars().count() > width {
+            piece.split(' ').collect()
+        } else {
+            vec![piece.as_str()]
+        };
+        for part in parts {
+            let need = cur.chars().count() + usize::from(!cur.is_empty()) + part.chars().count();
+            if !cur.is_empty() && need > width {
+                lines.push(std::mem::take(&mut cur));
+            }
+            if !cur.is_empty() {
+                cur.push(' ');
+            }
+            cur.push_str(part);
+        }
+    }
+    if !cur.is_empty() {
+        lines.push(cur);
+    }
+    lines
+}
+
 fn flag_words(flags: u32) -> Vec<&'static str> {
     rollwatch_core::status::flag_words(flags & !daemon_flags::HEARTBEAT)
 }
@@ -176,6 +216,11 @@ impl DisplayState {
 
     pub fn set_envelope(&mut self, e: Envelope) {
         self.envelope = Some(e);
+    }
+
+    /// No envelope to draw (a new connection, until its daemon's envelope comes).
+    pub fn clear_envelope(&mut self) {
+        self.envelope = None;
     }
 
     /// A (new) connection to the status service, which admits `max_publishers`.
@@ -434,6 +479,14 @@ impl DisplayState {
         } else {
             Style::default()
         };
+        let (inner_w, inner_h) = (
+            usize::from(area.width.saturating_sub(2)),
+            usize::from(area.height.saturating_sub(2)),
+        );
+        // Narrow (80 columns): short labels before anything is cut.
+        let narrow = inner_w < 17 + 26;
+        let label_w = if narrow { 11 } else { 17 };
+        let label = |long: &'static str, short: &'static str| if narrow { short } else { long };
         let mut lines = Vec::new();
         let num = |v: f64, p: usize| {
             if v.is_finite() {
@@ -448,47 +501,76 @@ impl DisplayState {
                 let pct = s.beta_deg.to_radians().tan() * 100.0;
                 let row = |k: &str, v: String| {
                     Line::from(vec![
-                        Span::raw(format!("{k:<17}")),
+                        Span::raw(format!("{k:<label_w$}")),
                         Span::styled(v, dim.add_modifier(Modifier::BOLD)),
                     ])
                 };
-                lines.push(row(
-                    "margin to lift",
-                    format!("{} °", num(s.margin1_deg, 1)),
-                ));
-                lines.push(row(
-                    "slope",
-                    format!("{} °  ({} %)", num(s.beta_deg, 1), num(pct, 0)),
-                ));
-                lines.push(row("orientation σ", format!("{} °", num(s.sigma_deg, 0))));
-                // The body's roll on its tyres the slope above has had taken out.
-                if s.tyre_roll_deg.is_finite() {
-                    lines.push(row(
-                        "tyre roll",
-                        format!("{} ° taken out", num(s.tyre_roll_deg, 1)),
-                    ));
-                }
-                lines.push(row(
-                    "effective slope",
-                    format!(
-                        "{} ° at σ {} °",
-                        num(s.beta_eff_deg, 1),
-                        num(s.sigma_eff_deg, 0)
+                // (what may go first when the box is short: higher goes first, 0 never)
+                let mut rows: Vec<(u8, Line)> = Vec::new();
+                rows.push((
+                    0,
+                    row(
+                        label("margin to lift", "margin"),
+                        format!("{} °", num(s.margin1_deg, 1)),
                     ),
                 ));
-                lines.push(row(
-                    "time to limit",
-                    rollwatch_core::status::time_to_limit_words(s.time_to_limit_s),
+                rows.push((
+                    0,
+                    row(
+                        "slope",
+                        format!("{} °  ({} %)", num(s.beta_deg, 1), num(pct, 0)),
+                    ),
                 ));
-                lines.push(row("heading", format!("{} °", num(s.heading_deg, 0))));
-                lines.push(row("speed", format!("{} km/h", num(s.speed_mps * 3.6, 1))));
+                rows.push((
+                    3,
+                    row(
+                        label("orientation σ", "σ"),
+                        format!("{} °", num(s.sigma_deg, 0)),
+                    ),
+                ));
+                // The body's roll on its tyres the slope above has had taken out.
+                if s.tyre_roll_deg.is_finite() {
+                    rows.push((
+                        6,
+                        row(
+                            "tyre roll",
+                            format!("{} ° taken out", num(s.tyre_roll_deg, 1)),
+                        ),
+                    ));
+                }
+                rows.push((
+                    5,
+                    row(
+                        label("effective slope", "eff. slope"),
+                        format!(
+                            "{} ° at σ {} °",
+                            num(s.beta_eff_deg, 1),
+                            num(s.sigma_eff_deg, 0)
+                        ),
+                    ),
+                ));
+                rows.push((
+                    2,
+                    row(
+                        label("time to limit", "to limit"),
+                        rollwatch_core::status::time_to_limit_words(s.time_to_limit_s),
+                    ),
+                ));
+                rows.push((8, row("heading", format!("{} °", num(s.heading_deg, 0)))));
+                rows.push((
+                    7,
+                    row("speed", format!("{} km/h", num(s.speed_mps * 3.6, 1))),
+                ));
                 let (imp, mismatch) = self.implement_of(s);
-                lines.push(row(
-                    "implement/model",
-                    format!("{imp} / {}", s.model as char),
+                rows.push((
+                    0,
+                    row(
+                        label("implement/model", "implement"),
+                        format!("{imp} / {}", s.model as char),
+                    ),
                 ));
                 if let Some(state) = implement_state_words(s) {
-                    lines.push(row("implement state", state));
+                    rows.push((0, row(label("implement state", "state"), state)));
                 }
                 // The status's own age (monotonic) plus its slope's age at the daemon;
                 // a negative age is another clock's, shown as such, never as fresh.
@@ -498,7 +580,7 @@ impl DisplayState {
                 } else {
                     age_ms + i64::from(s.data_age_ms)
                 };
-                lines.push(row("data age", format!("{data_age} ms")));
+                rows.push((4, row("data age", format!("{data_age} ms"))));
                 let mut words: Vec<String> =
                     flag_words(s.flags).into_iter().map(String::from).collect();
                 if let Some(d) = self.distrust(now_ns) {
@@ -507,14 +589,36 @@ impl DisplayState {
                 if mismatch {
                     words.push("IMPLEMENT NOT IN THIS CONFIGURATION (the daemon's differs)".into());
                 }
-                if !words.is_empty() {
-                    lines.push(Line::from(""));
-                    for w in words {
-                        lines.push(Line::from(Span::styled(
-                            w,
-                            Style::default().fg(Color::Red).add_modifier(Modifier::BOLD),
-                        )));
+                // Never a flag dropped: one a line while they fit, else packed; values of
+                // the least use give way first.
+                let flag_lines = fit_flags(&words, inner_w, inner_h, rows.len());
+                let room = inner_h.saturating_sub(flag_lines.len());
+                let blank = !flag_lines.is_empty() && rows.len() < room;
+                let mut keep = rows.len();
+                while keep > room.saturating_sub(usize::from(blank)) {
+                    // Drop the row most willing to go (highest number; 0 stays).
+                    match rows
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, (p, _))| *p > 0)
+                        .max_by_key(|(_, (p, _))| *p)
+                    {
+                        Some((i, _)) => {
+                            rows.remove(i);
+                            keep -= 1;
+                        }
+                        None => break,
                     }
+                }
+                lines.extend(rows.into_iter().map(|(_, l)| l));
+                if blank {
+                    lines.push(Line::from(""));
+                }
+                for w in flag_lines {
+                    lines.push(Line::from(Span::styled(
+                        w,
+                        Style::default().fg(Color::Red).add_modifier(Modifier::BOLD),
+                    )));
                 }
             }
         }
@@ -529,17 +633,49 @@ impl DisplayState {
         let stale = self.stale(now_ns);
         let env = self.envelope.as_ref();
         // A stateful implement's envelope is the daemon's at the state it last sent.
-        let title = match env.and_then(|e| e.meta.state) {
-            Some(st) => format!(
-                " rollover chart at hitch {:.0} %, fill {:.0} % (uphill from the seat) ",
-                st.hitch_pct, st.fill_pct
-            ),
-            None => " rollover chart: uphill as seen from the seat ".to_string(),
+        // The longest title that fits the box: shortened, never cut.
+        let fits = usize::from(area.width.saturating_sub(2));
+        let titles: Vec<String> = match env.and_then(|e| e.meta.state) {
+            Some(st) => vec![
+                format!(
+                    " rollover chart at hitch {:.0} %, fill {:.0} % (uphill from the seat) ",
+                    st.hitch_pct, st.fill_pct
+                ),
+                format!(
+                    " chart at hitch {:.0} %, fill {:.0} % ",
+                    st.hitch_pct, st.fill_pct
+                ),
+                format!(" hitch {:.0} %, fill {:.0} % ", st.hitch_pct, st.fill_pct),
+            ],
+            None => vec![
+                " rollover chart: uphill as seen from the seat ".to_string(),
+                " rollover chart (uphill from the seat) ".to_string(),
+                " rollover chart ".to_string(),
+            ],
         };
+        let title = titles
+            .iter()
+            .find(|t| t.chars().count() <= fits)
+            .unwrap_or(&titles[titles.len() - 1])
+            .clone();
         let last = self.guard.newest().copied();
         let trail: Vec<(f64, f64)> = self.trail.iter().map(|(s, b, _)| polar(*s, *b)).collect();
+        // The chart's x units a character cell spans (its bounds over the inner width).
+        let per_char = 2.0 * r * 1.1 / f64::from(area.width.saturating_sub(2).max(1));
         let canvas = Canvas::default()
-            .block(Block::default().borders(Borders::ALL).title(title))
+            // The curves' key in the bottom border: inside the chart it took the row of
+            // "rear uphill" at 24 rows.
+            .block(
+                Block::default()
+                    .borders(Borders::ALL)
+                    .title(title)
+                    .title_bottom(Line::from(vec![
+                        Span::styled(" red", Style::default().fg(Color::Red)),
+                        Span::raw(": 1st wheel lifts  "),
+                        Span::styled("blue", Style::default().fg(Color::Blue)),
+                        Span::raw(": 2nd "),
+                    ])),
+            )
             .marker(Marker::Braille)
             .x_bounds([-r * 1.1, r * 1.1])
             .y_bounds([-r * 1.1, r * 1.1])
@@ -611,12 +747,14 @@ impl DisplayState {
                 ctx.print(-9.0, -r * 1.08, Line::from("rear uphill"));
                 ctx.print(-r * 1.08, 3.0, Line::from("left"));
                 ctx.print(-r * 1.08, -3.0, Line::from("uphill"));
-                ctx.print(r * 0.9, 3.0, Line::from("right"));
-                ctx.print(r * 0.9, -3.0, Line::from("uphill"));
+                // Ending at the right edge whatever the width (at 80 columns a start at
+                // 0.9 r cut "uphill" to "uphil").
+                let right_start = |text: &str| r * 1.1 - text.chars().count() as f64 * per_char;
+                ctx.print(right_start("right"), 3.0, Line::from("right"));
+                ctx.print(right_start("uphill"), -3.0, Line::from("uphill"));
                 for ring in [20.0, 40.0] {
                     ctx.print(1.0, ring + 1.0, Line::from(format!("{ring:.0}°")));
                 }
-                ctx.print(-r, -r * 0.98, Line::from("red: 1st wheel lifts  blue: 2nd"));
             });
         f.render_widget(canvas, area);
     }

@@ -113,6 +113,20 @@ pub fn load_from(origin: &Origin) -> Result<VehicleConfig, ConfigError> {
     }
 }
 
+/// [`find`] for a client of the daemon: a file with only `[daemon]` (and the other
+/// client tables) is taken ([`crate::config::load_client`]).
+pub fn find_client(
+    flag: Option<&Path>,
+    fallback: Fallback,
+) -> Result<(VehicleConfig, Origin), ConfigError> {
+    let origin = locate(flag, fallback)?;
+    let cfg = match origin.path() {
+        Some(p) => crate::config::load_client(p, BUILT_IN)?,
+        None => load_from(&origin)?,
+    };
+    Ok((cfg, origin))
+}
+
 /// [`locate`] and [`load_from`] in one.
 pub fn find(
     flag: Option<&Path>,

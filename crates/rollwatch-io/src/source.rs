@@ -7,7 +7,7 @@ use std::io::BufRead;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use crate::can::candump::{LogFrame, LogReader, Record};
+use crate::can::candump::{IfaceName, LogFrame, LogReader, Record};
 use crate::can::socket::{CanSource, SocketConfig, SocketEvent};
 use crate::clock::wall_ns;
 use crate::exit::{self, ExitStatus};
@@ -340,6 +340,10 @@ pub struct LogSource {
     speed: f64,
     start: Option<(i64, Instant)>,
     pending: Option<Frame>,
+    /// The interface the pending frame was logged on, then the last handed frame's: a
+    /// recording of a log keeps it (canplayer maps by it).
+    pending_iface: IfaceName,
+    handed_iface: IfaceName,
     /// The last frame handed out and when: at speed 0 (frames as fast as they come) the
     /// source's clock runs on from it with the wall clock while no frame arrives, so a
     /// silent pipe ages into FAULT instead of freezing time.
@@ -430,7 +434,8 @@ impl LogSource {
                             tracing::warn!(line = e.line, reason = e.reason, "log line skipped");
                         });
                     }
-                    Some(Ok(Ok(Record::Frame(LogFrame { mut frame, .. })))) => {
+                    Some(Ok(Ok(Record::Frame(LogFrame { mut frame, iface })))) => {
+                        self.pending_iface = iface;
                         if self.offset_ns == 0 {
                             self.first_t_ns.get_or_insert(frame.t_ns);
                             self.last_t_ns = self.last_t_ns.max(frame.t_ns);
@@ -476,6 +481,7 @@ impl LogSource {
             }
         }
         self.pending = None;
+        self.handed_iface.clone_from(&self.pending_iface);
         self.last_handed = Some((f.t_ns, Instant::now()));
         let mut f = f;
         if self.stamp_now {
@@ -506,6 +512,11 @@ pub trait FrameSource {
     /// Frames sent on this host and dropped (a socket's; 0 for a log).
     fn local_frames(&self) -> u64 {
         0
+    }
+    /// The interface the last frame was logged on (a log's); `None` for a socket, whose
+    /// interface is the one it was opened on.
+    fn frame_iface(&self) -> Option<&IfaceName> {
+        None
     }
 }
 
@@ -564,6 +575,10 @@ impl FrameSource for LogSource {
     fn bad_lines(&self) -> u64 {
         self.bad_lines
     }
+
+    fn frame_iface(&self) -> Option<&IfaceName> {
+        Some(&self.handed_iface).filter(|i| !i.is_empty())
+    }
 }
 
 /// Opens the source `spec` names; `filters` are the sensors' acceptance filters,
@@ -612,6 +627,8 @@ pub fn open(
                 speed: *speed,
                 start: None,
                 pending: None,
+                pending_iface: IfaceName::new(),
+                handed_iface: IfaceName::new(),
                 last_handed: None,
                 stamp_now: *stamp_now,
                 filters,

@@ -28,7 +28,41 @@ impl TimelineFormat {
     }
 }
 
-pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,hitch_pct,fill_pct,tyre_roll_deg,latitude_deg,longitude_deg,flags,data_age_ms,implement,position_age_ms,alarm_state,alarm_remaining_ms";
+pub const CSV_HEADER: &str = "sequence,frame_t_ns,t_ns,level,beta_deg,sigma_deg,beta_eff_deg,sigma_eff_deg,beta1_deg,beta2_deg,margin1_deg,margin2_deg,ratio,time_to_limit_s,heading_deg,aspect_deg,speed_mps,yaw_rate_dps,hitch_pct,fill_pct,tyre_roll_deg,latitude_deg,longitude_deg,flags,data_age_ms,implement,position_age_ms,alarm_state,alarm_remaining_ms,flag_words,implement_name";
+
+/// The implements a timeline names (index 0 the bare tractor, "none"), each with its
+/// id: a status's implement is named only when its id agrees (it may come from another
+/// configuration).
+#[derive(Clone, Debug, Default)]
+pub struct ImplementNames(Vec<(String, u32)>);
+
+impl ImplementNames {
+    /// The bare tractor and a configuration's implements, in its order.
+    pub fn of(cfg: &rollwatch_core::vehicle::VehicleConfig) -> ImplementNames {
+        ImplementNames(
+            std::iter::once("none".to_string())
+                .chain(cfg.implements.iter().map(|i| i.name.clone()))
+                .map(|n| {
+                    let id = rollwatch_core::status::implement_id(Some(&n));
+                    (n, id)
+                })
+                .collect(),
+        )
+    }
+
+    /// The name of a status's implement, if this list has it.
+    pub fn name_of(&self, s: &StabilityStatus) -> Option<&str> {
+        self.of_status(s)
+    }
+
+    #[inline]
+    fn of_status(&self, s: &StabilityStatus) -> Option<&str> {
+        self.0
+            .get(usize::from(s.implement))
+            .filter(|(_, id)| *id == s.implement_id)
+            .map(|(n, _)| n.as_str())
+    }
+}
 
 /// The longest row: 32 JSON keys and their punctuation (< 500 bytes), 20 floats of at
 /// most 24 characters, 10 integers of at most 20, every flag word (< 250).
@@ -229,11 +263,11 @@ impl Cursor<'_> {
 /// A status as one CSV row, appended to `buf` (fixed six decimals, empty for NaN).
 pub fn csv_row(buf: &mut Vec<u8>, s: &StabilityStatus, t_ns: i64) {
     let mut r = Rows::new(1);
-    r.push(|c| write_csv(c, s, t_ns));
+    r.push(|c| write_csv(c, s, t_ns, &ImplementNames::default()));
     buf.extend_from_slice(r.text());
 }
 
-fn write_csv(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
+fn write_csv(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64, names: &ImplementNames) {
     r.uint(s.sequence);
     r.byte(b',');
     r.int(s.frame_t_ns);
@@ -248,7 +282,10 @@ fn write_csv(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
     r.byte(b',');
     r.uint(u64::from(s.flags));
     r.byte(b',');
-    r.uint(u64::from(s.data_age_ms));
+    // None: empty, as NaN is (it was 4294967295).
+    if s.data_age_ms != u32::MAX {
+        r.uint(u64::from(s.data_age_ms));
+    }
     r.byte(b',');
     r.uint(u64::from(s.implement));
     r.byte(b',');
@@ -259,6 +296,18 @@ fn write_csv(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
     r.uint(u64::from(s.alarm_state));
     r.byte(b',');
     r.uint(u64::from(s.alarm_remaining_ms));
+    // The flags in words (";" between them) and the implement by name, beside the numbers.
+    r.byte(b',');
+    for (i, w) in flag_word_iter(s.flags).enumerate() {
+        if i > 0 {
+            r.byte(b';');
+        }
+        r.bytes(w.as_bytes());
+    }
+    r.byte(b',');
+    if let Some(n) = names.of_status(s) {
+        r.bytes(n.as_bytes());
+    }
     r.byte(b'\n');
 }
 
@@ -354,11 +403,11 @@ pub fn json_value(s: &StabilityStatus, t_ns: i64) -> serde_json::Value {
 /// for it (keys in its order, sorted), with the newline.
 pub fn json_row(buf: &mut Vec<u8>, s: &StabilityStatus, t_ns: i64) {
     let mut r = Rows::new(1);
-    r.push(|c| write_json(c, s, t_ns));
+    r.push(|c| write_json(c, s, t_ns, &ImplementNames::default()));
     buf.extend_from_slice(r.text());
 }
 
-fn write_json(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
+fn write_json(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64, names: &ImplementNames) {
     let slope_pct = s.beta_deg.to_radians().tan() * 100.0;
     r.bytes(b"{\"alarm_remaining_ms\":");
     r.uint(u64::from(s.alarm_remaining_ms));
@@ -401,6 +450,12 @@ fn write_json(r: &mut Cursor<'_>, s: &StabilityStatus, t_ns: i64) {
     r.json_f64(s.hitch_pct);
     r.bytes(b",\"implement\":");
     r.uint(u64::from(s.implement));
+    if let Some(n) = names.of_status(s) {
+        // Implement names are checked names (no quote or control character), but
+        // escaped all the same.
+        r.bytes(b",\"implement_name\":");
+        r.bytes(serde_json::to_string(n).unwrap_or_default().as_bytes());
+    }
     r.bytes(b",\"latitude_deg\":");
     r.json_f64(s.latitude_deg);
     r.bytes(b",\"level\":\"");
@@ -480,6 +535,7 @@ pub struct TimelineWriter<W: Write> {
     out: W,
     format: TimelineFormat,
     rows: Rows,
+    names: ImplementNames,
 }
 
 impl<W: Write> TimelineWriter<W> {
@@ -491,14 +547,26 @@ impl<W: Write> TimelineWriter<W> {
                 c.byte(b'\n');
             });
         }
-        TimelineWriter { out, format, rows }
+        TimelineWriter {
+            out,
+            format,
+            rows,
+            names: ImplementNames::default(),
+        }
+    }
+
+    /// Names each row's implement (CSV `implement_name`, JSON `implement_name`) from
+    /// these; without, the column is empty and the key absent.
+    pub fn with_implement_names(mut self, names: ImplementNames) -> Self {
+        self.names = names;
+        self
     }
 
     pub fn write(&mut self, s: &StabilityStatus, t_ns: i64) -> io::Result<()> {
         let r = &mut self.rows;
         match self.format {
-            TimelineFormat::Csv => r.push(|c| write_csv(c, s, t_ns)),
-            TimelineFormat::Jsonl => r.push(|c| write_json(c, s, t_ns)),
+            TimelineFormat::Csv => r.push(|c| write_csv(c, s, t_ns, &self.names)),
+            TimelineFormat::Jsonl => r.push(|c| write_json(c, s, t_ns, &self.names)),
             TimelineFormat::Cbor => {
                 let row = CborRow {
                     t_ns,

@@ -98,6 +98,8 @@ impl DaemonFeed {
             self.last_try = Some(Instant::now());
             self.conn = crate::reader::connect(&self.node, &self.daemon);
             if let Some(c) = &self.conn {
+                // A new connection may be a new daemon: its envelope, not the last one's.
+                self.envelope = None;
                 self.guard = Guard::with_stale_ms(self.stale_ms).requiring_identity();
                 self.guard
                     .connected(c.service.static_config().max_publishers());
@@ -105,6 +107,9 @@ impl DaemonFeed {
         }
         self.batch.clear();
         let mut lost = false;
+        if let Some(c) = self.conn.as_mut() {
+            c.open_envelope_if_missing(&self.node, &self.daemon);
+        }
         if let Some(c) = &self.conn {
             let _ = c.listener.timed_wait(|_| {}, wait);
             loop {

@@ -35,16 +35,38 @@ pub fn connect(node: &Node<ipc::Service>, daemon: &DaemonSettings) -> Option<Con
     let event = node.service_builder(&st).event().open().ok()?;
     let status = service.subscriber_builder().create().ok()?;
     let listener = event.listener_builder().create().ok()?;
-    let envelope = node
-        .service_builder(&en)
-        .publish_subscribe::<[u8]>()
-        .open()
-        .ok()
-        .and_then(|s| s.subscriber_builder().create().ok());
     Some(Connection {
         status,
         listener,
-        envelope,
+        envelope: open_envelope(node, &en),
         service,
     })
+}
+
+fn open_envelope(node: &Node<ipc::Service>, name: &ServiceName) -> Option<EnvelopeSubscriber> {
+    node.service_builder(name)
+        .publish_subscribe::<[u8]>()
+        .open()
+        .ok()
+        .and_then(|s| s.subscriber_builder().create().ok())
+}
+
+impl Connection {
+    /// The envelope service, opened now if it was not there at [`connect`]: the daemon
+    /// makes its status service first, and a client that connected in between had no
+    /// envelope for as long as that daemon ran — a display kept drawing the previous
+    /// daemon's. Call it while [`Connection::envelope`] is `None`; `true` once open.
+    pub fn open_envelope_if_missing(
+        &mut self,
+        node: &Node<ipc::Service>,
+        daemon: &DaemonSettings,
+    ) -> bool {
+        if self.envelope.is_none() {
+            let en: Result<ServiceName, _> = daemon.envelope_service.as_str().try_into();
+            if let Ok(en) = en {
+                self.envelope = open_envelope(node, &en);
+            }
+        }
+        self.envelope.is_some()
+    }
 }

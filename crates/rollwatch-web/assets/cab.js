@@ -245,7 +245,8 @@
     setText('slope-pct', pct === null ? '' : pct + ' %');
     setText('sigma', m ? deg(m.sigma_deg, 0) : '\u2013');
     setText('sigma-words', m ? sideWords(m.sigma_deg) : '');
-    const ttl = m ? fmt(m.time_to_limit_s, 1) : null;
+    // Beyond 30 s "not closing", as everywhere (rollwatch_core::status::TIME_TO_LIMIT_SHOWN_S).
+    const ttl = m && m.time_to_limit_s !== null && m.time_to_limit_s <= 30 ? fmt(m.time_to_limit_s, 1) : null;
     setText('ttl', m ? (ttl === null ? 'not closing' : ttl + ' s') : '\u2013');
     setText('implement', m && m.implement_name ? m.implement_name : '\u2013');
     const parts = [];

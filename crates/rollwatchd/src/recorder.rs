@@ -66,11 +66,14 @@ impl Recorder {
         })
     }
 
-    pub(crate) fn record(&mut self, frame: &Frame) {
+    /// `iface`: the interface the frame was logged on when the source is a log (kept, so
+    /// canplayer's mapping of the original log works on the recording); else the
+    /// recorder's own (the socket's).
+    pub(crate) fn record(&mut self, frame: &Frame, iface: Option<&IfaceName>) {
         let _ = rollwatch_io::can::candump::write_frame(
             &mut self.buf,
             &LogFrame {
-                iface: self.iface.clone(),
+                iface: iface.unwrap_or(&self.iface).clone(),
                 frame: *frame,
             },
         );

@@ -267,7 +267,7 @@ pub fn run(
         let out = match source.next(wait) {
             Event::Frame(f) => {
                 if let Some(r) = recorder.as_mut() {
-                    r.record(&f);
+                    r.record(&f, source.frame_iface());
                 }
                 // The event recorder gets it after the status is out (off the frame →
                 // status path).

@@ -160,15 +160,24 @@ pub(super) fn line_column(text: &str, offset: usize) -> (usize, usize) {
 
 /// serde says "unknown field `x`, expected one of `a`, `b`"; add "did you mean `a`?".
 pub(super) fn unknown_key_hint(message: &str) -> Option<String> {
-    let rest = message.strip_prefix("unknown field `")?;
+    let (_, best) = unknown_key(message)?;
+    best.map(|b| format!(" (did you mean `{b}`?)"))
+}
+
+/// The unknown key of serde's "unknown field `x`, expected one of `a`, `b`", and the
+/// known key it nearly is (if one is near enough).
+pub(super) fn unknown_key(message: &str) -> Option<(String, Option<String>)> {
+    let rest = message.trim().strip_prefix("unknown field `")?;
     let (unknown, expected) = rest.split_once('`')?;
     let best = expected
         .split('`')
         .skip(1)
         .step_by(2)
         .map(|k| (strsim::jaro_winkler(unknown, k), k))
-        .max_by(|a, b| a.0.total_cmp(&b.0))?;
-    (best.0 > 0.8).then(|| format!(" (did you mean `{}`?)", best.1))
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .filter(|b| b.0 > 0.8)
+        .map(|b| b.1.to_string());
+    Some((unknown.to_string(), best))
 }
 
 #[cfg(test)]

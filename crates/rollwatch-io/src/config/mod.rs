@@ -161,6 +161,56 @@ fn read_text(path: &Path) -> Result<String, String> {
     Ok(text)
 }
 
+/// A configuration for a client of the daemon (`watch`, `status`, `implement`, the
+/// display): a vehicle file as [`load`] reads it, or a file with only the client's
+/// tables (`[daemon]`, `[fleet]`, …) — which made "missing field `model`" before. Such a
+/// file gives the defaults of `built_in` (the built-in configuration's text) with its
+/// settings, and no vehicle: no sensors, no implements (a client names what the daemon
+/// reports, never the paper tractor's).
+pub fn load_client(path: &Path, built_in: &str) -> Result<VehicleConfig, ConfigError> {
+    let text = read_text(path).map_err(|why| ConfigError {
+        file: path.to_path_buf(),
+        line: 0,
+        column: 0,
+        key: String::new(),
+        value: None,
+        message: format!("cannot read the configuration: {why}"),
+        also: Box::default(),
+    })?;
+    let vehicle = match toml::from_str::<toml::Table>(&text) {
+        Ok(t) => raw::VEHICLE_KEYS.iter().any(|k| t.contains_key(*k)),
+        // Not TOML: the full parse says where.
+        Err(_) => true,
+    };
+    if vehicle {
+        return parse(&text, path);
+    }
+    let locate = Locator {
+        text: &text,
+        file: path,
+        files: &[],
+    };
+    let raw: raw::RawClientConfig = toml::from_str(&text).map_err(|e| locate.toml_error(&e))?;
+    let mut errs = Vec::new();
+    let mut settings = daemon::settings(
+        raw.daemon.as_ref(),
+        raw.realtime.as_ref(),
+        raw.alarm.as_ref(),
+        raw.recorder.as_ref(),
+        &locate,
+        &mut errs,
+    );
+    settings.fleet = fleet::settings(raw.fleet.as_ref(), &locate, &mut errs);
+    ConfigError::combine(errs)?;
+    let mut cfg = parse(built_in, Path::new("(built-in)/rollwatch.toml"))?;
+    cfg.daemon = settings;
+    cfg.name = format!("no vehicle ({} has client settings only)", path.display());
+    cfg.sensors.clear();
+    cfg.implements.clear();
+    cfg.active_implement = None;
+    Ok(cfg)
+}
+
 /// Parses and validates configuration text; `file` labels errors and is where its
 /// `implement_files` are read from.
 pub fn parse(text: &str, file: &Path) -> Result<VehicleConfig, ConfigError> {
@@ -176,6 +226,103 @@ pub fn parse_with_files(
     files: &[(&str, &str)],
 ) -> Result<VehicleConfig, ConfigError> {
     let locate = Locator { text, file, files };
-    let raw: RawConfig = toml::from_str(text).map_err(|e| locate.toml_error(&e))?;
-    raw.validate(&locate)
+    match toml::from_str::<RawConfig>(text) {
+        Ok(raw) => raw.validate(&locate),
+        Err(e) => Err(past_unknown_keys(&locate, e)),
+    }
+}
+
+/// An unknown key (a typo) stops serde: nothing after it was checked, although every
+/// problem is to be named. Each unknown key is replaced in a copy of the text by the
+/// known key it nearly is (or the line blanked when none is near), keeping every byte's
+/// place, so the file is parsed again and the rest validated; the unknown keys come
+/// first, then the problems found after them. Where a key cannot be replaced in place
+/// (the suggestion does not fit its line), only what was found so far is said.
+fn past_unknown_keys(locate: &Locator<'_>, first: toml::de::Error) -> ConfigError {
+    let mut errs = vec![locate.toml_error(&first)];
+    let mut text = locate.text.to_string();
+    let mut e = first;
+    // Bounded: each round removes one unknown key.
+    for _ in 0..32 {
+        let Some(fixed) = replaced_in_place(&text, &e) else {
+            break;
+        };
+        text = fixed;
+        match toml::from_str::<RawConfig>(&text) {
+            Ok(raw) => {
+                let again = Locator {
+                    text: &text,
+                    file: locate.file,
+                    files: locate.files,
+                };
+                if let Err(more) = raw.validate(&again) {
+                    errs.extend(more.all().map(|e| ConfigError {
+                        also: Box::default(),
+                        ..e.clone()
+                    }));
+                }
+                break;
+            }
+            Err(next) if error::unknown_key(next.message()).is_some() => {
+                errs.push(locate.toml_error(&next));
+                e = next;
+            }
+            // Something else now (a required key that was the blanked line): what was
+            // found is said, nothing invented.
+            Err(_) => break,
+        }
+    }
+    let mut first = errs.remove(0);
+    // The unknown keys first (the cause), then the rest in file order.
+    let (mut unknown, mut rest): (Vec<_>, Vec<_>) = errs
+        .into_iter()
+        .partition(|e| e.message.starts_with("unknown field"));
+    rest.sort_by_key(|e| (e.line, e.column));
+    unknown.append(&mut rest);
+    first.also = unknown.into_boxed_slice();
+    first
+}
+
+/// `text` with the unknown key of `e` replaced by its suggestion, or its line blanked,
+/// every other byte where it was; `None` when it cannot be done in place.
+fn replaced_in_place(text: &str, e: &toml::de::Error) -> Option<String> {
+    let (unknown, suggestion) = error::unknown_key(e.message())?;
+    let span = e.span()?;
+    let at = text.get(span.clone())?;
+    // The span is the key (perhaps quoted): find the key in it.
+    let key_start = span.start + at.find(unknown.as_str())?;
+    let key_end = key_start + unknown.len();
+    let line_end = text[key_end..]
+        .find('\n')
+        .map_or(text.len(), |i| key_end + i);
+    let line_start = text[..key_start].rfind('\n').map_or(0, |i| i + 1);
+    let mut out = text.to_string();
+    match suggestion {
+        Some(known) => {
+            // The key, then the spaces up to "=": room for the known name.
+            let after = &text[key_end..line_end];
+            let spaces = after.len() - after.trim_start().len();
+            let room = unknown.len() + spaces.saturating_sub(1);
+            if known.len() > room || !after.trim_start().starts_with('=') {
+                return None;
+            }
+            let replacement = format!(
+                "{known}{}",
+                " ".repeat(unknown.len() + spaces - known.len())
+            );
+            out.replace_range(key_start..key_end + spaces, &replacement);
+        }
+        None => {
+            // A value that goes on past its line cannot be blanked by lines.
+            let line = &text[line_start..line_end];
+            if line.matches(['[', '{']).count() != line.matches([']', '}']).count()
+                || line.contains("\"\"\"")
+                || line.contains("'''")
+            {
+                return None;
+            }
+            out.replace_range(line_start..line_end, &" ".repeat(line_end - line_start));
+        }
+    }
+    Some(out)
 }

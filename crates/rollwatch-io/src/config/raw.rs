@@ -33,6 +33,33 @@ pub(super) struct RawConfig {
     pub(super) fleet: Option<Spanned<RawFleet>>,
 }
 
+/// A file with a client's settings only (no vehicle): what `rollwatch watch`, `status`,
+/// `implement` and `rollwatch-display` read of it.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawClientConfig {
+    pub(super) daemon: Option<Spanned<RawDaemon>>,
+    pub(super) realtime: Option<Spanned<RawRealtime>>,
+    pub(super) alarm: Option<Spanned<RawAlarm>>,
+    pub(super) recorder: Option<Spanned<RawRecorder>>,
+    pub(super) fleet: Option<Spanned<RawFleet>>,
+}
+
+/// The top-level keys that describe a vehicle: a file with none of them is a client's.
+pub(super) const VEHICLE_KEYS: [&str; 11] = [
+    "name",
+    "model",
+    "active_implement",
+    "tractor",
+    "tyres",
+    "suspension",
+    "implement",
+    "implement_files",
+    "sensor",
+    "can_layout",
+    "estimator",
+];
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct RawFleet {
