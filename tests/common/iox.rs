@@ -36,29 +36,22 @@ pub fn node_at(prefix: &str, root: Option<&std::path::Path>) -> Node<ipc::Servic
 /// A subscriber of `rollwatch/status` (buffer 16), once the daemon has created it
 /// (waits up to 30 s: the vcan VM is emulated).
 pub fn status_subscriber(node: &Node<ipc::Service>) -> StatusSubscriber {
-    let name: ServiceName = "rollwatch/status".try_into().unwrap();
-    let end = Instant::now() + Duration::from_secs(30);
-    loop {
-        if let Ok(s) = node
-            .service_builder(&name)
-            .publish_subscribe::<rollwatch_ipc::services::StatusSample>()
-            .open()
-        {
-            return s.subscriber_builder().buffer_size(16).create().unwrap();
-        }
-        assert!(
-            Instant::now() < end,
-            "the daemon's status service did not appear"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    subscriber_within(node, None, Duration::from_secs(30))
 }
 
 /// As [`status_subscriber`], for a daemon this test started: its exit (a configuration
 /// it refused, a crash) is said at once with its status rather than waited out.
 pub fn status_subscriber_of(node: &Node<ipc::Service>, daemon: &mut Daemon) -> StatusSubscriber {
+    subscriber_within(node, Some(daemon), Duration::from_secs(60))
+}
+
+fn subscriber_within(
+    node: &Node<ipc::Service>,
+    mut daemon: Option<&mut Daemon>,
+    limit: Duration,
+) -> StatusSubscriber {
     let name: ServiceName = "rollwatch/status".try_into().unwrap();
-    let end = Instant::now() + Duration::from_secs(60);
+    let end = Instant::now() + limit;
     loop {
         if let Ok(s) = node
             .service_builder(&name)
@@ -67,13 +60,14 @@ pub fn status_subscriber_of(node: &Node<ipc::Service>, daemon: &mut Daemon) -> S
         {
             return s.subscriber_builder().buffer_size(16).create().unwrap();
         }
-        if let Some(st) = daemon.child().try_wait().unwrap() {
-            panic!("rollwatchd exited ({st}) before its status service appeared");
+        if let Some(d) = daemon.as_mut() {
+            if let Some(st) = d.child().try_wait().unwrap() {
+                panic!("rollwatchd exited ({st}) before its status service appeared");
+            }
         }
         assert!(
             Instant::now() < end,
-            "the daemon's status service did not appear within 60 s (rollwatchd pid {} still running)",
-            daemon.id()
+            "the daemon's status service did not appear within {limit:?}"
         );
         std::thread::sleep(Duration::from_millis(20));
     }

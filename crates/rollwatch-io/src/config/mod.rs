@@ -105,7 +105,13 @@ pub fn warnings(cfg: &VehicleConfig) -> Vec<String> {
 
 /// Reads and validates a configuration file.
 pub fn load(path: &Path) -> Result<VehicleConfig, ConfigError> {
-    let text = read_text(path).map_err(|why| ConfigError {
+    let text = read_config_text(path)?;
+    parse(&text, path)
+}
+
+/// [`read_text`] of a configuration, its failure a located error.
+fn read_config_text(path: &Path) -> Result<String, ConfigError> {
+    read_text(path).map_err(|why| ConfigError {
         file: path.to_path_buf(),
         line: 0,
         column: 0,
@@ -113,8 +119,7 @@ pub fn load(path: &Path) -> Result<VehicleConfig, ConfigError> {
         value: None,
         message: format!("cannot read the configuration: {why}"),
         also: Box::default(),
-    })?;
-    parse(&text, path)
+    })
 }
 
 /// The text of a configuration file: a regular file (not a FIFO, which would block, nor a
@@ -168,15 +173,7 @@ fn read_text(path: &Path) -> Result<String, String> {
 /// settings, and no vehicle: no sensors, no implements (a client names what the daemon
 /// reports, never the paper tractor's).
 pub fn load_client(path: &Path, built_in: &str) -> Result<VehicleConfig, ConfigError> {
-    let text = read_text(path).map_err(|why| ConfigError {
-        file: path.to_path_buf(),
-        line: 0,
-        column: 0,
-        key: String::new(),
-        value: None,
-        message: format!("cannot read the configuration: {why}"),
-        also: Box::default(),
-    })?;
+    let text = read_config_text(path)?;
     let vehicle = match toml::from_str::<toml::Table>(&text) {
         Ok(t) => raw::VEHICLE_KEYS.iter().any(|k| t.contains_key(*k)),
         // Not TOML: the full parse says where.
