@@ -8,6 +8,7 @@ use rollwatch_core::can::input::SensorInput;
 use rollwatch_core::envelope::{Envelope, EnvelopeRequest};
 use rollwatch_core::estimator::{Estimator, EstimatorConfig};
 use rollwatch_core::monitor::{Monitor, MonitorConfig};
+use rollwatch_core::pipeline::Pipeline;
 use rollwatch_io::can::candump::parse_frame;
 
 fn core(c: &mut Criterion) {
@@ -116,5 +117,60 @@ fn measurements(
     });
 }
 
-criterion_group!(benches, core);
+/// A recorded drive's frames through the daemon's own [`Pipeline`] (issue #31's target:
+/// ≤ 250 ns median a frame): the mounted sprayer's tractor with the sprayer on (its family
+/// over hitch × fill, the tyre roll at the state its hitch and tank sensors report), every
+/// source of `replay/raise-full-sprayer.log` fresh (SSI2, ARI and ACCS at 100 Hz, heading,
+/// speed, hitch, fill), the log looped with its time carried on.
+fn pipeline(c: &mut Criterion) {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cfg =
+        rollwatch_io::config::load(&root.join("config/examples/mounted-sprayer-tractor.toml"))
+            .unwrap();
+    let envelopes = rollwatch_core::envelope::implement_envelopes(&cfg, cfg.model).unwrap();
+    let active = 1 + cfg
+        .implements
+        .iter()
+        .position(|i| i.name == "mounted-sprayer")
+        .unwrap();
+    let mut p = Pipeline::new(&cfg, cfg.model, envelopes, active);
+    let text = std::fs::read_to_string(root.join("replay/raise-full-sprayer.log")).unwrap();
+    let frames: Vec<_> = text
+        .lines()
+        .filter_map(|l| match rollwatch_io::can::candump::parse_line(l) {
+            Ok(rollwatch_io::can::candump::Record::Frame(f)) => Some(f.frame),
+            _ => None,
+        })
+        .collect();
+    let (t0, t1) = (frames[0].t_ns, frames[frames.len() - 1].t_ns);
+    let period = t1 - t0 + 10_000_000;
+    let mut statuses = 0u64;
+    let mut n = 0u64;
+    // One pass first: the estimator settled, the family's cells warm.
+    for f in &frames {
+        statuses += u64::from(p.handle_frame(f).is_some());
+        n += 1;
+    }
+    eprintln!(
+        "pipeline bench: {} frames a pass, {:.0} % of them yield a status",
+        frames.len(),
+        100.0 * statuses as f64 / n as f64
+    );
+    let mut i = 0usize;
+    let mut offset = period;
+    c.bench_function("frame_through_pipeline_mounted_sprayer_drive", |b| {
+        b.iter(|| {
+            let mut f = frames[i];
+            f.t_ns += offset;
+            i += 1;
+            if i == frames.len() {
+                i = 0;
+                offset += period;
+            }
+            p.handle_frame(black_box(&f)).map(|o| o.status.sequence)
+        })
+    });
+}
+
+criterion_group!(benches, core, pipeline);
 criterion_main!(benches);

@@ -384,6 +384,21 @@ fn model_b_wider_rear_track_lowers_offset_cg_pitch_limit_by_only_1e_4_deg() {
 #[test]
 #[ignore = "known model C asymmetry with very soft front tyres (docs/models.md)"]
 fn model_c_soft_front_tyres_blocked_heave_is_symmetric() {
+    let cfg = soft_front_case();
+    assert!(rollwatch_io::config::check_vehicle(&cfg).is_ok());
+    let e = Envelope::generate(&cfg, &req(ModelKind::C, 2.0)).unwrap();
+    let at = |sigma: f64| e.nodes().find(|(s, _)| (s - sigma).abs() < 1e-9).unwrap().1;
+    let (minus, plus) = (at(-30.0), at(30.0));
+    assert!(
+        (minus.beta1_deg - plus.beta1_deg).abs() < 1e-4,
+        "β1 σ −30° {} vs +30° {}",
+        minus.beta1_deg,
+        plus.beta1_deg
+    );
+}
+
+/// The tractor of the pinned case above.
+fn soft_front_case() -> VehicleConfig {
     let mut cfg =
         rollwatch_io::config::load(std::path::Path::new("config/rollwatch.toml")).unwrap();
     cfg.implements.clear();
@@ -418,14 +433,75 @@ fn model_c_soft_front_tyres_blocked_heave_is_symmetric() {
         heave: Heave::Blocked,
         roll_stop_deg: 8.0,
     });
-    assert!(rollwatch_io::config::check_vehicle(&cfg).is_ok());
-    let e = Envelope::generate(&cfg, &req(ModelKind::C, 2.0)).unwrap();
-    let at = |sigma: f64| e.nodes().find(|(s, _)| (s - sigma).abs() < 1e-9).unwrap().1;
-    let (minus, plus) = (at(-30.0), at(30.0));
-    assert!(
-        (minus.beta1_deg - plus.beta1_deg).abs() < 1e-4,
-        "β1 σ −30° {} vs +30° {}",
-        minus.beta1_deg,
-        plus.beta1_deg
+    cfg
+}
+
+/// Which of the pinned case's two answers is the tractor's (issue #31, 4): its
+/// four-wheel equilibrium continued from the level tractor in β, 0.01° at a time, at
+/// fixed σ. The path is smooth (no jump of the body roll, no lost equilibrium) and the
+/// first wheel lifts at 40.89° at σ = ±30° and 35.65° at ±41°, the same on both sides.
+/// So the higher values are the physical ones: the envelope at the CLI's default step
+/// (0.5°) and the daemon's (0.1°) give exactly these, and the coarse steps' outliers
+/// (33.69° at σ = −30° with `--step 2`, 33.06° at +41° with `--step 1`) are a lower
+/// branch — too low, the safe side, not 7° too high. What is still open: the coarse
+/// steps follow that other branch at all (docs/models.md).
+#[test]
+fn model_c_soft_front_tyres_first_lift_on_the_branch_from_level() {
+    use rollwatch_core::model::Orientation;
+    use rollwatch_core::model::suspended::{SuspendedModel, SuspendedWarmStart};
+    let cfg = soft_front_case();
+    let mass = rollwatch_core::vehicle::MassProperties::combine(&cfg.tractor, None);
+    let model = SuspendedModel::for_vehicle(
+        &cfg.tractor,
+        cfg.tyres.as_ref().unwrap(),
+        cfg.suspension.as_ref().unwrap(),
+        &mass,
     );
+    let first_lift = |sigma_deg: f64| -> f64 {
+        let o = Orientation::new(sigma_deg.to_radians());
+        let mut warm = SuspendedWarmStart::default();
+        let mut roll_before: Option<f64> = None;
+        for k in 1..=6000 {
+            let beta_deg = 0.01 * f64::from(k);
+            let s = model
+                .four_wheel_state(beta_deg.to_radians(), &o, &mut warm)
+                .unwrap_or_else(|| panic!("σ {sigma_deg}: equilibrium lost at β {beta_deg}"));
+            if let Some(r) = roll_before {
+                let jump = (s.body_roll_rad - r).abs().to_degrees();
+                assert!(
+                    jump < 0.05,
+                    "σ {sigma_deg}: body roll jumps {jump}° at β {beta_deg}"
+                );
+            }
+            roll_before = Some(s.body_roll_rad);
+            if s.loads_n.iter().any(|&f| f <= 0.0) {
+                return beta_deg;
+            }
+        }
+        panic!("σ {sigma_deg}: no wheel lifts below 60°");
+    };
+    let lifts: Vec<f64> = [-30.0, 30.0, -41.0, 41.0].map(first_lift).to_vec();
+    assert!(
+        lifts[..2].iter().all(|b| (b - 40.89).abs() < 0.011),
+        "{lifts:?}"
+    );
+    assert!(
+        lifts[2..].iter().all(|b| (b - 35.65).abs() < 0.011),
+        "{lifts:?}"
+    );
+    for step in [0.1, 0.5] {
+        let e = Envelope::generate(&cfg, &req(ModelKind::C, step)).unwrap();
+        for (sigma, lift) in [
+            (-30.0, lifts[0]),
+            (30.0, lifts[1]),
+            (-41.0, lifts[2]),
+            (41.0, lifts[3]),
+        ] {
+            let b1 = e.limits_at(sigma).beta1_deg;
+            assert!(
+                (b1 - lift).abs() < 0.011,
+                "step {step}: β1 {b1} at σ {sigma}, the path lifts at {lift}"
+            );
+        }
+    }
 }

@@ -224,12 +224,19 @@ pub struct SlopeAngles {
 impl SlopeAngles {
     /// From an "up" (specific force) vector in the body frame.
     pub fn from_up(u: &Vector3<f64>, sigma_min_beta_deg: f64) -> SlopeAngles {
-        let n = u.norm();
-        let beta_deg = (u.z / n).clamp(-1.0, 1.0).acos().to_degrees();
-        let sigma_deg = if beta_deg < sigma_min_beta_deg {
+        // acos(z/|u|) as atan2 of the horizontal part over the vertical: the same angle,
+        // better conditioned near level, and a few ns (crate::math) instead of ~20.
+        let h = (u.x * u.x + u.y * u.y).sqrt();
+        // (A zero or NaN vector has no direction: NaN, as acos of 0/0 gave.)
+        let beta_deg = if !(h > 0.0 || u.z != 0.0) || u.z.is_nan() {
             f64::NAN
         } else {
-            u.y.atan2(u.x).to_degrees()
+            crate::math::atan2(h, u.z).to_degrees()
+        };
+        let sigma_deg = if !(beta_deg >= sigma_min_beta_deg) {
+            f64::NAN
+        } else {
+            crate::math::atan2(u.y, u.x).to_degrees()
         };
         SlopeAngles {
             beta_deg,

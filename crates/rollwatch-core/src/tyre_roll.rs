@@ -31,11 +31,6 @@ pub const BETA_STEP_DEG: f64 = 2.0;
 const N_SIGMA: usize = 37;
 const N_BETA: usize = 31;
 
-/// Fixed-point passes of [`TyreRollTable::terrain_up`]: the roll grows by at most a fifth
-/// of a degree per degree of load tilt, so three passes leave < 1 % of it (< 0.05° of a
-/// 5° roll; more of a tiny roll near σ = ±180°, where it changes fastest with the load).
-const PASSES: usize = 3;
-
 /// Model B's body roll for one vehicle (tractor + implement at one state).
 #[derive(Debug, Clone, Copy)]
 pub struct TyreRollModel {
@@ -104,18 +99,57 @@ impl TyreRollModel {
 }
 
 /// (β, σ) in degrees of a load vector in the ground frame (σ 0 for a vertical load).
+/// β from atan2 of the horizontal and vertical parts (as acos of the vertical over the
+/// size, better conditioned near level), both through [`crate::math::atan2`].
 fn load_angles(f: &Vector3<f64>) -> (f64, f64) {
-    let n = f.norm();
-    if n <= 0.0 {
+    let h = (f.x * f.x + f.y * f.y).sqrt();
+    if h == 0.0 && f.z >= 0.0 {
         return (0.0, 0.0);
     }
-    let beta = (f.z / n).clamp(-1.0, 1.0).acos().to_degrees();
-    (beta, f.y.atan2(f.x).to_degrees())
+    (
+        crate::math::atan2(h, f.z).to_degrees(),
+        crate::math::atan2(f.y, f.x).to_degrees(),
+    )
+}
+
+/// Where a load direction falls in the tables' (β, σ) grid: the cell and the place in
+/// it, found once for the four tables a stateful implement blends.
+#[derive(Debug, Clone, Copy)]
+struct GridPlace {
+    i: usize,
+    j: usize,
+    u: f64,
+    v: f64,
+}
+
+impl GridPlace {
+    fn of_angles(beta_deg: f64, sigma_deg: f64) -> GridPlace {
+        // σ from atan2 is in [−180°, 180°] already: no remainder to take then.
+        let y = sigma_deg + 180.0;
+        let y = if (0.0..=360.0).contains(&y) {
+            y
+        } else {
+            crate::math::rem_euclid(y, 360.0)
+        };
+        // (Multiplied by the steps' inverses: exact for these steps, and no division.)
+        let fs = (y * (1.0 / SIGMA_STEP_DEG)).clamp(0.0, (N_SIGMA - 1) as f64);
+        let fb = (beta_deg * (1.0 / BETA_STEP_DEG)).clamp(0.0, (N_BETA - 1) as f64);
+        let (i, j) = (
+            (fs as usize).min(N_SIGMA - 2),
+            (fb as usize).min(N_BETA - 2),
+        );
+        GridPlace {
+            i,
+            j,
+            u: fs - i as f64,
+            v: fb - j as f64,
+        }
+    }
 }
 
 /// Rotation about +x by `rho_rad` applied to `u`.
 fn rotate_x(u: &Vector3<f64>, rho_rad: f64) -> Vector3<f64> {
-    let (s, c) = rho_rad.sin_cos();
+    let (s, c) = crate::math::sin_cos_small(rho_rad);
     Vector3::new(u.x, c * u.y - s * u.z, s * u.y + c * u.z)
 }
 
@@ -169,14 +203,12 @@ impl TyreRollTable {
     /// The body roll (deg) for a load of gravity's size tilted to (β, σ): bilinear,
     /// β clamped to the grid.
     pub fn roll_deg(&self, beta_deg: f64, sigma_deg: f64) -> f64 {
-        let fs = (crate::math::rem_euclid(sigma_deg + 180.0, 360.0) / SIGMA_STEP_DEG)
-            .clamp(0.0, (N_SIGMA - 1) as f64);
-        let fb = (beta_deg / BETA_STEP_DEG).clamp(0.0, (N_BETA - 1) as f64);
-        let (i, j) = (
-            (fs as usize).min(N_SIGMA - 2),
-            (fb as usize).min(N_BETA - 2),
-        );
-        let (u, v) = (fs - i as f64, fb - j as f64);
+        self.roll_at(&GridPlace::of_angles(beta_deg, sigma_deg))
+    }
+
+    #[inline]
+    fn roll_at(&self, p: &GridPlace) -> f64 {
+        let (i, j, u, v) = (p.i, p.j, p.u, p.v);
         let c = |a: usize, b: usize| f64::from(self.roll_deg[a][b]);
         (c(i, j) * (1.0 - v) + c(i, j + 1) * v) * (1.0 - u)
             + (c(i + 1, j) * (1.0 - v) + c(i + 1, j + 1) * v) * u
@@ -206,20 +238,32 @@ impl TyreRollTable {
     }
 }
 
-/// The roll depends on the load in the ground frame, which depends on the roll: a short
-/// fixed point.
+/// The roll depends on the load in the ground frame, which depends on the roll: a fixed
+/// point ρ = G(ρ). G is nearly linear with a slope b of at most a fifth (the roll grows
+/// by at most 0.2° per degree of load tilt), so two evaluations give it: ρ₁ = G(0),
+/// ρ₂ = G(ρ₁), b = (ρ₂ − ρ₁)/ρ₁ and ρ = ρ₁ + (ρ₂ − ρ₁)/(1 − b) (Aitken's step), within
+/// 0.011° of the converged fixed point where three plain passes were within 0.0063°
+/// (the test below; the table itself is within 0.044° of the model), for two thirds of
+/// their cost; b is clamped to ±0.5 where the table's cells make G bend.
 fn terrain_up(
     up_body: &Vector3<f64>,
     kinematic_mps2: &Vector3<f64>,
     roll_for_load_deg: impl Fn(&Vector3<f64>) -> f64,
 ) -> Corrected {
-    let mut up = *up_body;
-    let mut roll_deg = 0.0;
-    for _ in 0..PASSES {
-        roll_deg = roll_for_load_deg(&(up * GRAVITY_MPS2 + kinematic_mps2));
-        up = rotate_x(up_body, roll_deg.to_radians());
+    let r1 = roll_for_load_deg(&(up_body * GRAVITY_MPS2 + kinematic_mps2));
+    let r2 =
+        roll_for_load_deg(&(rotate_x(up_body, r1.to_radians()) * GRAVITY_MPS2 + kinematic_mps2));
+    let step = r2 - r1;
+    let b = if r1.abs() > 1e-9 {
+        (step / r1).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    };
+    let roll_deg = r1 + step / (1.0 - b);
+    Corrected {
+        up: rotate_x(up_body, roll_deg.to_radians()),
+        roll_deg,
     }
-    Corrected { up, roll_deg }
 }
 
 /// The tyre roll of one envelope: a rigid implement's (or the bare tractor's) table, or
@@ -280,13 +324,35 @@ impl TyreRoll {
 
     /// The roll under a load at a state (hitch and fill as fractions 0–1).
     pub fn roll_for_load_deg(&self, f_mps2: &Vector3<f64>, hitch: f64, fill: f64) -> f64 {
-        let c = &self.corners;
+        self.roll_weighted(f_mps2, &self.weights(hitch, fill))
+    }
+
+    /// The corners' bilinear weights at a state (a rigid implement: the first alone).
+    fn weights(&self, hitch: f64, fill: f64) -> [f64; 4] {
         if self.hitch.is_none() && !self.payload {
-            return c[0].roll_for_load_deg(f_mps2);
+            return [1.0, 0.0, 0.0, 0.0];
         }
-        let r = |k: usize| c[k].roll_for_load_deg(f_mps2);
-        (r(0) * (1.0 - hitch) + r(1) * hitch) * (1.0 - fill)
-            + (r(2) * (1.0 - hitch) + r(3) * hitch) * fill
+        [
+            (1.0 - hitch) * (1.0 - fill),
+            hitch * (1.0 - fill),
+            (1.0 - hitch) * fill,
+            hitch * fill,
+        ]
+    }
+
+    /// The roll under `f_mps2` blended over the corners with weights `w`: the grid place
+    /// found once, each corner of weight read at it.
+    #[inline]
+    fn roll_weighted(&self, f_mps2: &Vector3<f64>, w: &[f64; 4]) -> f64 {
+        let (beta, sigma) = load_angles(f_mps2);
+        let place = GridPlace::of_angles(beta, sigma);
+        let mut roll = 0.0;
+        for (table, &w) in self.corners.iter().zip(w) {
+            if w != 0.0 {
+                roll += w * table.roll_at(&place);
+            }
+        }
+        roll * f_mps2.norm() * (1.0 / GRAVITY_MPS2)
     }
 
     /// [`TyreRollTable::terrain_up`] at a state (fractions 0–1; unknown: 0).
@@ -297,8 +363,8 @@ impl TyreRoll {
         hitch: f64,
         fill: f64,
     ) -> Corrected {
-        let (h, l) = (hitch.clamp(0.0, 1.0), fill.clamp(0.0, 1.0));
-        terrain_up(up_body, kinematic_mps2, |f| self.roll_for_load_deg(f, h, l))
+        let w = self.weights(hitch.clamp(0.0, 1.0), fill.clamp(0.0, 1.0));
+        terrain_up(up_body, kinematic_mps2, |f| self.roll_weighted(f, &w))
     }
 }
 
@@ -371,5 +437,47 @@ mod tests {
         }
         // Measured 0.044° (the β step near the first lift, where the roll grows fastest).
         assert!(worst < 0.05, "table vs model: {worst}°");
+    }
+
+    /// Aitken's step against the fixed point iterated to convergence (40 passes), over
+    /// slopes to beyond the lift, every σ, and turning and braking loads: measured within
+    /// 0.011° (three plain passes: 0.0063°), against the table's own 0.044° from the model.
+    #[test]
+    fn two_evaluations_find_the_fixed_point_within_a_fiftieth_of_a_degree() {
+        let t = TyreRollTable::generate(&model());
+        let (mut worst, mut worst_three) = (0f64, 0f64);
+        for k in 0..4000 {
+            let beta = 0.011 * k as f64;
+            let sigma = ((k as f64 * 137.507_764) % 360.0) - 180.0;
+            let kin = [
+                Vector3::zeros(),
+                Vector3::new(0.0, 2.5, 0.0),
+                Vector3::new(-3.0, -1.5, 0.0),
+            ][k % 3];
+            let (b, s) = (beta.to_radians(), sigma.to_radians());
+            let up_b = Vector3::new(b.sin() * s.cos(), b.sin() * s.sin(), b.cos());
+            let pass = |rho: f64| {
+                t.roll_for_load_deg(&(rotate_x(&up_b, rho.to_radians()) * GRAVITY_MPS2 + kin))
+            };
+            let mut exact = 0.0;
+            for _ in 0..40 {
+                exact = pass(exact);
+            }
+            let three = pass(pass(pass(0.0)));
+            let got = t.terrain_up(&up_b, &kin);
+            worst = worst.max((got.roll_deg - exact).abs());
+            worst_three = worst_three.max((three - exact).abs());
+            assert!(
+                (got.up - rotate_x(&up_b, exact.to_radians())).norm() < 1e-3,
+                "β {beta} σ {sigma} kin {kin:?}: {} against {exact} (three {three}, first {}, second {})",
+                got.roll_deg,
+                pass(0.0),
+                pass(pass(0.0))
+            );
+        }
+        assert!(
+            worst < 0.02,
+            "Aitken {worst}° (three passes {worst_three}°)"
+        );
     }
 }

@@ -114,6 +114,8 @@ pub struct EnvelopeFamily {
     /// lie above the direct solve (docs/models.md).
     lowest_of_corners: bool,
     step_deg: f64,
+    /// 1 / `step_deg`: a lookup multiplies (exact for the steps of two's powers).
+    per_step: f64,
     /// σ intervals of every member's grid.
     segments: usize,
     /// Member `m`'s node `k` at `k * members + m` (σ-major: a lookup's four members are
@@ -142,8 +144,9 @@ fn cell(pct: f64, n: usize) -> (usize, f64) {
     }
     let x = pct.clamp(0.0, 100.0) * ((n - 1) as f64 * 0.01);
     let x = if x.is_nan() { 0.0 } else { x };
-    let i = (x as usize).min(n - 2);
-    (i, x - i as f64)
+    // Through i32 (one instruction each way; usize ↔ f64 takes several on x86-64).
+    let i = (x as i32).min(n as i32 - 2);
+    (i as usize, x - f64::from(i))
 }
 
 #[inline]
@@ -308,6 +311,7 @@ impl EnvelopeFamily {
             grid,
             lowest_of_corners: false,
             step_deg: first.step_deg,
+            per_step: 1.0 / first.step_deg,
             segments,
             nodes,
             intervals,
@@ -386,12 +390,13 @@ impl EnvelopeFamily {
         } else {
             crate::math::rem_euclid(y, 360.0)
         };
-        let x = y / self.step_deg;
+        let x = y * self.per_step;
         if !x.is_finite() {
             return None;
         }
-        let k = (x as usize).min(self.segments - 1);
-        Some((k, x - k as f64))
+        // Through i32, as `cell` (x is finite and at most 360 / step here).
+        let k = (x as i32).min(self.segments as i32 - 1);
+        Some((k as usize, x - f64::from(k)))
     }
 
     /// β1 (the lower of the two axles' blended limits) and β2 at the corners' blend:
@@ -404,7 +409,7 @@ impl EnvelopeFamily {
             ends(c.members[2]),
             ends(c.members[3]),
         ];
-        self.blend_ends(&e, &c.weights, t)
+        self.blend_ends([&e[0], &e[1], &e[2], &e[3]], &c.weights, t)
     }
 
     /// [`EnvelopeFamily::blend`] inside σ interval `seg`, reading the table in place.
@@ -412,17 +417,17 @@ impl EnvelopeFamily {
     fn blend_interval(&self, c: &Corners, seg: usize, t: f64) -> Limits {
         let row = &self.intervals[seg * self.grid.len()..(seg + 1) * self.grid.len()];
         let e = [
-            row[c.members[0]],
-            row[c.members[1]],
-            row[c.members[2]],
-            row[c.members[3]],
+            &row[c.members[0]],
+            &row[c.members[1]],
+            &row[c.members[2]],
+            &row[c.members[3]],
         ];
-        self.blend_ends(&e, &c.weights, t)
+        self.blend_ends(e, &c.weights, t)
     }
 
     /// [`EnvelopeFamily::blend`] of the four corners' interval ends, by reference.
     #[inline(always)]
-    fn blend_ends(&self, e: &[[End; 2]; 4], w: &[f64; 4], t: f64) -> Limits {
+    fn blend_ends(&self, e: [&[End; 2]; 4], w: &[f64; 4], t: f64) -> Limits {
         // Each wheel group and β2 at σ for each corner, then the corners' weighted sum.
         // (Finite values: a + 0·(b − a) is a, so no branch for t = 0.)
         let mut acc = [0.0f64; 4];
@@ -434,7 +439,7 @@ impl EnvelopeFamily {
             }
         }
         let beta1 = if self.lowest_of_corners {
-            self.lowest_corner(e, w, t)
+            self.lowest_corner(&e, w, t)
         } else {
             acc[0].min(acc[1]).min(acc[2])
         };
@@ -461,7 +466,7 @@ impl EnvelopeFamily {
         let beta2 = if same_first {
             acc[3]
         } else {
-            self.lowest_beta2(e, w, beta1)
+            self.lowest_beta2(&e, w, beta1)
         };
         Limits {
             beta1_deg: beta1,
@@ -471,7 +476,7 @@ impl EnvelopeFamily {
 
     /// β2 where the states around disagree on the first lift: the lowest of theirs.
     #[cold]
-    fn lowest_beta2(&self, e: &[[End; 2]; 4], weights: &[f64; 4], beta1: f64) -> f64 {
+    fn lowest_beta2(&self, e: &[&[End; 2]; 4], weights: &[f64; 4], beta1: f64) -> f64 {
         let mut lowest = beta1;
         for (corner, &w) in e.iter().zip(weights) {
             if w > 0.0 {
@@ -484,7 +489,7 @@ impl EnvelopeFamily {
     /// Model C's rule: the lowest wheel-group limit of the states around (weight > 0),
     /// each at σ.
     #[cold]
-    fn lowest_corner(&self, e: &[[End; 2]; 4], weights: &[f64; 4], t: f64) -> f64 {
+    fn lowest_corner(&self, e: &[&[End; 2]; 4], weights: &[f64; 4], t: f64) -> f64 {
         let mut lowest = f64::INFINITY;
         for (corner, &w) in e.iter().zip(weights) {
             if w > 0.0 {
@@ -502,7 +507,6 @@ impl EnvelopeFamily {
     /// the unknown dimension blended when one is; the overall minimum when neither.
     #[inline]
     pub fn limits_at(&self, sigma_deg: f64, state: KnownState) -> Limits {
-        let g = self.grid;
         let k = self.known(state);
         match (k.hitch_pct, k.fill_pct) {
             (Some(h), Some(f)) => {
@@ -513,17 +517,34 @@ impl EnvelopeFamily {
                     };
                 };
                 let c = self.corners(h, f);
-                let members = self.grid.len();
                 if t == 0.0 {
-                    self.blend(&c, 0.0, |m| {
-                        let e = self.nodes[seg * members + m];
-                        [e, e]
-                    })
+                    self.limits_at_node(&c, seg)
                 } else {
                     self.blend_interval(&c, seg, t)
                 }
             }
-            (Some(h), None) => {
+            _ => self.limits_partly_known(sigma_deg, k),
+        }
+    }
+
+    /// [`EnvelopeFamily::limits_at`] on a node itself (σ a multiple of the step: rare in
+    /// a drive but for a σ read as whole degrees; kept out of the hot path).
+    #[inline(never)]
+    fn limits_at_node(&self, c: &Corners, seg: usize) -> Limits {
+        let members = self.grid.len();
+        self.blend(c, 0.0, |m| {
+            let e = self.nodes[seg * members + m];
+            [e, e]
+        })
+    }
+
+    /// [`EnvelopeFamily::limits_at`] with the hitch, the fill or both unknown: the
+    /// minima over what is not known (their own tables), out of the known path's way.
+    #[inline(never)]
+    fn limits_partly_known(&self, sigma_deg: f64, k: KnownState) -> Limits {
+        let g = self.grid;
+        match (k.hitch_pct, k.fill_pct) {
+            (Some(h), _) => {
                 let (i, t) = cell(h, g.hitch_nodes);
                 let i1 = (i + 1).min(g.hitch_nodes - 1);
                 lerp_limits(
