@@ -224,3 +224,33 @@ fn the_envelope_of_a_state_is_what_the_lookup_uses() {
         }
     }
 }
+
+/// The safe-heading ring's β1-only lookup is the full lookup's β1 to the bit: random σ
+/// and states (each known, unknown or NaN), σ on grid nodes and outside ±180°.
+#[test]
+fn the_beta1_only_lookup_is_the_full_lookups_beta1_to_the_bit() {
+    for model in [ModelKind::B, ModelKind::C] {
+        let cfg = sprayer_config(model);
+        let fam = family(&cfg);
+        let mut rng = Rng(3);
+        for i in 0..20_000 {
+            let sigma = match i % 4 {
+                0 => (rng.next() * 360.0 - 180.0).round(),
+                1 => rng.next() * 1000.0 - 500.0,
+                _ => rng.next() * 360.0 - 180.0,
+            };
+            let pct = |r: f64| match (r * 10.0) as u32 {
+                0 => None,
+                1 => Some(f64::NAN),
+                _ => Some(r * 110.0 - 5.0),
+            };
+            let state = KnownState {
+                hitch_pct: pct(rng.next()),
+                fill_pct: pct(rng.next()),
+            };
+            let full = fam.limits_at(sigma, state).beta1_deg;
+            let alone = fam.beta1_at(sigma, state);
+            assert_eq!(full.to_bits(), alone.to_bits(), "{model:?} σ {sigma} {state:?}");
+        }
+    }
+}

@@ -560,9 +560,7 @@ impl Monitor {
         let env = &self.envelopes[p.envelope];
         let mut ring = 0u128;
         for k in 0..SECTORS {
-            let b1 = env
-                .limits_at(p.sigma_deg + 5.0 * k as f64, p.state)
-                .beta1_deg;
+            let b1 = env.beta1_at(p.sigma_deg + 5.0 * k as f64, p.state);
             if level_of(
                 &self.cfg,
                 p.beta_deg / b1,

@@ -527,6 +527,34 @@ impl EnvelopeFamily {
         }
     }
 
+    /// β1 alone at σ for what is known of the state: [`EnvelopeFamily::limits_at`]'s
+    /// β1 to the bit, without β2's first-lift logic (the safe-heading ring asks 72 of
+    /// these at once).
+    #[inline]
+    pub fn beta1_at(&self, sigma_deg: f64, state: KnownState) -> f64 {
+        let k = self.known(state);
+        let (Some(h), Some(f)) = (k.hitch_pct, k.fill_pct) else {
+            return self.limits_partly_known(sigma_deg, k).beta1_deg;
+        };
+        let Some((seg, t)) = self.sigma_place(sigma_deg) else {
+            return f64::NAN;
+        };
+        let c = self.corners(h, f);
+        if t == 0.0 || self.lowest_of_corners {
+            return self.limits_at(sigma_deg, state).beta1_deg;
+        }
+        let row = &self.intervals[seg * self.grid.len()..(seg + 1) * self.grid.len()];
+        let mut acc = [0.0f64; 3];
+        for (&m, &w) in c.members.iter().zip(&c.weights) {
+            let (a, b) = (&row[m][0].v, &row[m][1].v);
+            for q in 0..3 {
+                let (a, b) = (f64::from(a[q]), f64::from(b[q]));
+                acc[q] += w * (a + t * (b - a));
+            }
+        }
+        acc[0].min(acc[1]).min(acc[2])
+    }
+
     /// [`EnvelopeFamily::limits_at`] on a node itself (σ a multiple of the step: rare in
     /// a drive but for a σ read as whole degrees; kept out of the hot path).
     #[inline(never)]
@@ -886,6 +914,15 @@ impl ImplementEnvelope {
         match self {
             ImplementEnvelope::Rigid(e) => e.limits_at(sigma_deg),
             ImplementEnvelope::Stateful { family, .. } => family.limits_at(sigma_deg, state),
+        }
+    }
+
+    /// β1 alone at σ (the same value as `limits_at(..).beta1_deg`).
+    #[inline]
+    pub fn beta1_at(&self, sigma_deg: f64, state: KnownState) -> f64 {
+        match self {
+            ImplementEnvelope::Rigid(e) => e.limits_at(sigma_deg).beta1_deg,
+            ImplementEnvelope::Stateful { family, .. } => family.beta1_at(sigma_deg, state),
         }
     }
 
