@@ -228,12 +228,12 @@ impl SlopeAngles {
         // better conditioned near level, and a few ns (crate::math) instead of ~20.
         let h = (u.x * u.x + u.y * u.y).sqrt();
         // (A zero or NaN vector has no direction: NaN, as acos of 0/0 gave.)
-        let beta_deg = if !(h > 0.0 || u.z != 0.0) || u.z.is_nan() {
+        let beta_deg = if (h == 0.0 && u.z == 0.0) || u.z.is_nan() {
             f64::NAN
         } else {
             crate::math::atan2(h, u.z).to_degrees()
         };
-        let sigma_deg = if !(beta_deg >= sigma_min_beta_deg) {
+        let sigma_deg = if beta_deg < sigma_min_beta_deg {
             f64::NAN
         } else {
             crate::math::atan2(u.y, u.x).to_degrees()
