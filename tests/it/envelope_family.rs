@@ -250,7 +250,11 @@ fn the_beta1_only_lookup_is_the_full_lookups_beta1_to_the_bit() {
             };
             let full = fam.limits_at(sigma, state).beta1_deg;
             let alone = fam.beta1_at(sigma, state);
-            assert_eq!(full.to_bits(), alone.to_bits(), "{model:?} σ {sigma} {state:?}");
+            assert_eq!(
+                full.to_bits(),
+                alone.to_bits(),
+                "{model:?} σ {sigma} {state:?}"
+            );
         }
     }
 }

@@ -518,10 +518,18 @@ impl Mahony {
         }
         let angle = w.norm() * dt_s;
         if angle > 0.0 {
-            let dq = UnitQuaternion::from_scaled_axis(w * dt_s);
-            self.q *= dq;
+            self.q *= small_rotation(&(w * dt_s), angle);
         }
     }
+}
+
+/// The rotation by the vector `v` of length `angle` (rad): nalgebra's
+/// `from_scaled_axis`, with the half angle's sine and cosine from the small-angle series
+/// (one gyro sample's turn is a milliradian or so; libm's sincos was a tenth of the frame).
+fn small_rotation(v: &Vector3<f64>, angle: f64) -> UnitQuaternion<f64> {
+    let (s, c) = crate::math::sin_cos_small(0.5 * angle);
+    let axis = v * (s / angle);
+    UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, axis.x, axis.y, axis.z))
 }
 
 /// Per-sensor mounting rotations, precomputed.

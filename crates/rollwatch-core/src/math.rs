@@ -85,6 +85,33 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     if y.is_sign_negative() { -r } else { r }
 }
 
+/// atan2(y, x) to 1.2e-5 rad (0.0007°): Abramowitz & Stegun 4.4.49's polynomial on the
+/// octant's ratio, one division. For placing a direction in a table of 2° and 10° cells
+/// (the tyre roll's), where a thousandth of a degree moves the value read by ~1e-4°; the
+/// slope the monitor reports comes from [`atan2`].
+#[inline]
+pub fn atan2_coarse(y: f64, x: f64) -> f64 {
+    use core::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = if ay > ax { (ax, ay) } else { (ay, ax) };
+    if !(hi > 0.0) || hi.is_infinite() {
+        // (0, 0), NaN and infinities: the exact function's answers.
+        return atan2(y, x);
+    }
+    let r = lo / hi;
+    let z = r * r;
+    let mut a = r
+        * (0.999_866_0
+            + z * (-0.330_299_5 + z * (0.180_141_0 + z * (-0.085_133_0 + z * 0.020_835_1))));
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if x.is_sign_negative() {
+        a = PI - a;
+    }
+    if y.is_sign_negative() { -a } else { a }
+}
+
 /// sin and cos of an angle known to be small (a tyre's roll: a few degrees): Taylor
 /// terms to x¹⁵ within an ulp for |x| ≤ 0.5 rad; larger angles go to the full
 /// functions.
@@ -167,6 +194,25 @@ mod tests {
             );
         }
         assert!(atan2(f64::NAN, 1.0).is_nan() && atan2(1.0, f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn the_coarse_atan2_is_within_1_2e_5_rad() {
+        let mut s = 5u64;
+        let mut worst = 0.0f64;
+        for _ in 0..1_000_000 {
+            let (y, x) = (lcg(&mut s) * 2.0 - 1.0, lcg(&mut s) * 2.0 - 1.0);
+            worst = worst.max((atan2_coarse(y, x) - y.atan2(x)).abs());
+        }
+        assert!(worst <= 1.2e-5, "{worst}"); // measured 1.15e-5
+        for (y, x) in [(0.0, 0.0), (-0.0, -1.0), (1.0, 0.0), (0.0, -1.0)] {
+            assert_eq!(
+                atan2_coarse(y, x).to_bits(),
+                y.atan2(x).to_bits(),
+                "({y}, {x})"
+            );
+        }
+        assert!(atan2_coarse(f64::NAN, 1.0).is_nan());
     }
 
     #[test]

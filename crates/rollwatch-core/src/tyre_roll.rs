@@ -98,17 +98,18 @@ impl TyreRollModel {
     }
 }
 
-/// (β, σ) in degrees of a load vector in the ground frame (σ 0 for a vertical load).
-/// β from atan2 of the horizontal and vertical parts (as acos of the vertical over the
-/// size, better conditioned near level), both through [`crate::math::atan2`].
+/// (β, σ) in degrees of a load vector in the ground frame (σ 0 for a vertical load), to
+/// place it in the table's grid: β from atan2 of the horizontal and vertical parts (as
+/// acos of the vertical over the size, better conditioned near level), both through
+/// [`crate::math::atan2_coarse`] (0.0007°: the roll read moves by ~1e-4°).
 fn load_angles(f: &Vector3<f64>) -> (f64, f64) {
     let h = (f.x * f.x + f.y * f.y).sqrt();
     if h == 0.0 && f.z >= 0.0 {
         return (0.0, 0.0);
     }
     (
-        crate::math::atan2(h, f.z).to_degrees(),
-        crate::math::atan2(f.y, f.x).to_degrees(),
+        crate::math::atan2_coarse(h, f.z).to_degrees(),
+        crate::math::atan2_coarse(f.y, f.x).to_degrees(),
     )
 }
 
