@@ -5,7 +5,8 @@
 //! heading and speed, engine traffic) repeated to half a million frames. Beside it, the
 //! same log's stages in process (reading, the core, each format into a sink), and
 //! python-can + cantools decoding it (a typical user's tool) when installed
-//! (`pip install python-can cantools`). `cargo bench --bench replay_throughput`.
+//! (`pip install python-can cantools`). Then issue #31's workload, a recorded drive where
+//! every frame is a status, with a stateful implement. `cargo bench --bench replay_throughput`.
 
 use std::io::Write;
 use std::path::Path;
@@ -170,6 +171,8 @@ fn main() {
         );
     }
 
+    every_frame_a_status(root, &dir);
+
     // The first 100 000 frames through python-can + cantools.
     let sub: Vec<u8> = log
         .split(|&b| b == b'\n')
@@ -208,4 +211,77 @@ fn main() {
             "python-can + cantools not installed: pip install python-can cantools (comparison skipped)"
         ),
     }
+}
+
+/// The workload of issue #31: a recorded drive where every sensor frame yields a status
+/// (`replay/raise-full-sprayer.log`: SSI2, ARI and ACCS at 100 Hz, heading, speed, hitch
+/// and tank level), the mounted sprayer on (its family, four tyre roll tables), repeated
+/// to [`FRAMES`] frames; end to end and the core in process.
+fn every_frame_a_status(root: &str, dir: &Path) {
+    let cfg_path = format!("{root}/config/examples/mounted-sprayer-tractor.toml");
+    let cfg = rollwatch_io::config::load(Path::new(&cfg_path)).unwrap();
+    let base = std::fs::read(format!("{root}/replay/raise-full-sprayer.log")).unwrap();
+    let mut frames = vec![];
+    let mut r = LogReader::new(&base[..]);
+    while let Some(rec) = r.next_record() {
+        if let Ok(Record::Frame(f)) = rec.unwrap() {
+            frames.push(f);
+        }
+    }
+    let span = frames.last().unwrap().frame.t_ns - frames[0].frame.t_ns + 10_000_000;
+    let mut log = Vec::new();
+    for (k, f) in frames.iter().cycle().take(FRAMES).enumerate() {
+        let mut f = f.clone();
+        f.frame.t_ns += (k / frames.len()) as i64 * span;
+        write_frame(&mut log, &f).unwrap();
+    }
+    let log_path = dir.join("sprayer-drive.log");
+    std::fs::write(&log_path, &log).unwrap();
+    let implement = Some("mounted-sprayer");
+    let mut statuses = 0usize;
+    let mut p = pipeline_for(&cfg, implement).unwrap();
+    replay(
+        &mut p,
+        &log[..],
+        |_, _| {
+            statuses += 1;
+            Ok(())
+        },
+        |_, _| {},
+    )
+    .unwrap();
+    println!(
+        "a drive where every frame is a status: replay/raise-full-sprayer.log, mounted sprayer on, {FRAMES} frames, {statuses} statuses ({:.0} %):",
+        100.0 * statuses as f64 / FRAMES as f64
+    );
+    let bin = env!("CARGO_BIN_EXE_rollwatch");
+    let run = |out: &Path, format: &str| {
+        let o = std::process::Command::new(bin)
+            .args(["replay", "--offline", "--config", &cfg_path])
+            .args(["--implement", "mounted-sprayer", "--format", format])
+            .arg(&log_path)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    line(
+        "--out FILE.csv",
+        measure(FRAMES, || run(&dir.join("sprayer.csv"), "csv")),
+        Some(2.5),
+    );
+    line(
+        "--out FILE.jsonl",
+        measure(FRAMES, || run(&dir.join("sprayer.jsonl"), "jsonl")),
+        Some(1.5),
+    );
+    line(
+        "in process: + input stage, estimator, monitor (no output)",
+        measure(FRAMES, || {
+            let mut p = pipeline_for(&cfg, implement).unwrap();
+            replay(&mut p, &log[..], |_, _| Ok(()), |_, _| {}).unwrap();
+        }),
+        None,
+    );
 }

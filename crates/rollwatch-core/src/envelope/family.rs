@@ -567,8 +567,8 @@ impl EnvelopeFamily {
     }
 
     /// [`EnvelopeFamily::limits_at`] with the hitch, the fill or both unknown: the
-    /// minima over what is not known (their own tables), out of the known path's way.
-    #[inline(never)]
+    /// minima over what is not known (their own tables).
+    #[inline]
     fn limits_partly_known(&self, sigma_deg: f64, k: KnownState) -> Limits {
         let g = self.grid;
         match (k.hitch_pct, k.fill_pct) {

@@ -219,7 +219,15 @@ impl Envelope {
     /// allocation. NaN in, NaN out.
     #[inline]
     pub fn limits_at(&self, sigma_deg: f64) -> Limits {
-        let x = crate::math::rem_euclid(sigma_deg + 180.0, 360.0) / self.step_deg;
+        // σ is nearly always in [−180°, 180°) already: no remainder to take then (the
+        // same value: the remainder of a number in [0, 360) is itself).
+        let y = sigma_deg + 180.0;
+        let y = if (0.0..360.0).contains(&y) {
+            y
+        } else {
+            crate::math::rem_euclid(y, 360.0)
+        };
+        let x = y / self.step_deg;
         if !x.is_finite() {
             return Limits {
                 beta1_deg: f64::NAN,
