@@ -112,7 +112,7 @@ pub fn atan2_coarse(y: f64, x: f64) -> f64 {
     if y.is_sign_negative() { -a } else { a }
 }
 
-/// sin and cos of an angle known to be small (a tyre's roll: a few degrees): Taylor
+/// sin and cos of an angle known to be small (a body's roll on its tyres, a gyro sample's turn: degrees or less): Taylor
 /// terms to x¹⁵ within an ulp for |x| ≤ 0.5 rad; larger angles go to the full
 /// functions.
 #[inline]
@@ -122,28 +122,31 @@ pub fn sin_cos_small(x: f64) -> (f64, f64) {
         use num_traits::Float as _;
         return x.sin_cos();
     }
+    // Taylor coefficients ±1/n! as constants (a division by 6.0 is a division: it cost
+    // more than the sincos it replaced).
+    const S: [f64; 7] = [
+        -1.0 / 6.0,
+        1.0 / 120.0,
+        -1.0 / 5_040.0,
+        1.0 / 362_880.0,
+        -1.0 / 39_916_800.0,
+        1.0 / 6_227_020_800.0,
+        -1.0 / 1_307_674_368_000.0,
+    ];
+    const C: [f64; 7] = [
+        -1.0 / 2.0,
+        1.0 / 24.0,
+        -1.0 / 720.0,
+        1.0 / 40_320.0,
+        -1.0 / 3_628_800.0,
+        1.0 / 479_001_600.0,
+        -1.0 / 87_178_291_200.0,
+    ];
     let z = x * x;
-    let s = x
-        * (1.0
-            - z / 6.0
-                * (1.0
-                    - z / 20.0
-                        * (1.0
-                            - z / 42.0
-                                * (1.0
-                                    - z / 72.0
-                                        * (1.0
-                                            - z / 110.0
-                                                * (1.0 - z / 156.0 * (1.0 - z / 210.0)))))));
-    let c = 1.0
-        - z / 2.0
-            * (1.0
-                - z / 12.0
-                    * (1.0
-                        - z / 30.0
-                            * (1.0
-                                - z / 56.0
-                                    * (1.0 - z / 90.0 * (1.0 - z / 132.0 * (1.0 - z / 182.0))))));
+    let ps = S[0] + z * (S[1] + z * (S[2] + z * (S[3] + z * (S[4] + z * (S[5] + z * S[6])))));
+    let pc = C[0] + z * (C[1] + z * (C[2] + z * (C[3] + z * (C[4] + z * (C[5] + z * C[6])))));
+    let s = x + x * z * ps;
+    let c = 1.0 + z * pc;
     (s, c)
 }
 
