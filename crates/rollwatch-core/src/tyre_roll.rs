@@ -75,7 +75,7 @@ impl TyreRollModel {
     /// direction scaled by its size over g (the tyres are linear springs). Beyond the first
     /// lift it is the roll at the lift, found by halving toward it.
     pub fn roll_for_load_deg(&self, f_mps2: &Vector3<f64>, warm: &mut RollWarmStart) -> f64 {
-        let (beta, sigma) = load_angles(f_mps2);
+        let (beta, sigma) = load_angles_exact(f_mps2);
         let scale = f_mps2.norm() / GRAVITY_MPS2;
         if let Some(r) = self.solve_deg(beta, sigma, warm) {
             return r * scale;
@@ -96,6 +96,18 @@ impl TyreRollModel {
             .unwrap_or(0.0)
             * scale
     }
+}
+
+/// (β, σ) in degrees of a load vector for the model's own solve (the simulator's, the
+/// table's lift cells): std's acos and atan2, as they always were, so that the simulated
+/// logs are the same to the bit.
+fn load_angles_exact(f: &Vector3<f64>) -> (f64, f64) {
+    let n = f.norm();
+    if n <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let beta = (f.z / n).clamp(-1.0, 1.0).acos().to_degrees();
+    (beta, f.y.atan2(f.x).to_degrees())
 }
 
 /// (β, σ) in degrees of a load vector in the ground frame (σ 0 for a vertical load), to

@@ -78,7 +78,7 @@ impl CompliantModel {
     ) -> (f64, f64) {
         let (y_left0, y_right0) = Chassis::contact_y(t, w, o);
         let k = tilt.lateral_ratio;
-        let (s, c) = crate::math::sin_cos_small(rho);
+        let (s, c) = rho.sin_cos();
         (
             (y_left0 + k * left / kl) * c + hc * s,
             (y_right0 + k * right / kl) * c + hc * s,
@@ -93,7 +93,7 @@ impl CompliantModel {
         let (hf, hr, tr) = (c.pivot_height_m, c.rear_roll_centre_m, c.rear_half_track_m);
         let pose = self.pose(rho_r);
         let sum = -m * (g.x * pose.h + g.z * c.a_m) / c.wheelbase_m; // (28)
-        let (s, co) = crate::math::sin_cos_small(rho_r);
+        let (s, co) = rho_r.sin_cos();
         let diff = -2.0 * self.tyres.rear_vertical * tr * s; // (30)
         let (f3, f4) = ((sum + diff) / 2.0, (sum - diff) / 2.0);
         let (y3, y4) = Self::axle_contacts(
@@ -126,7 +126,7 @@ impl CompliantModel {
         let c = &self.chassis;
         let k = tilt.lateral_ratio;
         let (hf, tf) = (c.pivot_height_m, c.front_half_track_m);
-        let (s, co) = crate::math::sin_cos_small(rho_f);
+        let (s, co) = rho_f.sin_cos();
         let diff = -2.0 * self.tyres.front_vertical * tf * s; // (33)
         let (f1, f2) = ((sum + diff) / 2.0, (sum - diff) / 2.0);
         let (y1, y2) = self.front_contacts(rho_f, f1, f2, tilt, o);

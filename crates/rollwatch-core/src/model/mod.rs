@@ -242,7 +242,7 @@ impl Chassis {
     /// the roll axis (eqs. 17, 18): it turns about the axis height h_0 under the CG.
     pub fn rolled_cg(&self, rho_rad: f64) -> (f64, f64) {
         let h0 = self.roll_axis_height_at_cg_m();
-        let (s, co) = crate::math::sin_cos_small(rho_rad);
+        let (s, co) = rho_rad.sin_cos();
         (
             (self.cg_height_m - h0) * co + h0 + self.cg_y_m * s,
             -(self.cg_height_m - h0) * s + self.cg_y_m * co,

@@ -70,7 +70,7 @@ impl RigidModel {
             (PivotCase::Stop, Wheel::RearLeft) => c.pivot_stop_rad,
             (PivotCase::Stop, _) => -c.pivot_stop_rad,
         };
-        let (sr, cr) = crate::math::sin_cos_small(rho);
+        let (sr, cr) = rho.sin_cos();
         let h0 = c.roll_axis_height_at_cg_m();
         let h = (c.cg_height_m - h0) * cr + h0 + c.cg_y_m * sr; // (10)
         let y = -(c.cg_height_m - h0) * sr + c.cg_y_m * cr; // (11)
