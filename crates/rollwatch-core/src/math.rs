@@ -94,7 +94,7 @@ pub fn atan2_coarse(y: f64, x: f64) -> f64 {
     use core::f64::consts::{FRAC_PI_2, PI};
     let (ax, ay) = (x.abs(), y.abs());
     let (lo, hi) = if ay > ax { (ax, ay) } else { (ay, ax) };
-    if !(hi > 0.0) || hi.is_infinite() {
+    if hi == 0.0 || !hi.is_finite() {
         // (0, 0), NaN and infinities: the exact function's answers.
         return atan2(y, x);
     }
