@@ -41,11 +41,10 @@ fn line(what: &str, (median, lo, hi): (f64, f64, f64), target: Option<f64>) {
     println!("  {what:<58} {median:>5.2} M frames/s  ({lo:.2}–{hi:.2}){verdict}");
 }
 
-fn main() {
-    let root = env!("CARGO_MANIFEST_DIR");
-    let cfg_path = format!("{root}/config/rollwatch.toml");
-    let cfg = rollwatch_io::config::load(Path::new(&cfg_path)).unwrap();
-    let base = std::fs::read(format!("{root}/replay/fast-turn-flat.log")).unwrap();
+/// The log at `path` again and again, each time later by its length (and a gap shorter
+/// than a heartbeat), to [`FRAMES`] frames, as candump text.
+fn repeated_log(path: &str) -> Vec<u8> {
+    let base = std::fs::read(path).unwrap();
     let mut frames = vec![];
     let mut r = LogReader::new(&base[..]);
     while let Some(rec) = r.next_record() {
@@ -53,8 +52,6 @@ fn main() {
             frames.push(f);
         }
     }
-    // The scenario again and again, each time later by its length (and a gap shorter
-    // than a heartbeat), to FRAMES frames.
     let span = frames.last().unwrap().frame.t_ns - frames[0].frame.t_ns + 10_000_000;
     let mut log = Vec::new();
     for (k, f) in frames.iter().cycle().take(FRAMES).enumerate() {
@@ -62,6 +59,14 @@ fn main() {
         f.frame.t_ns += (k / frames.len()) as i64 * span;
         write_frame(&mut log, &f).unwrap();
     }
+    log
+}
+
+fn main() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let cfg_path = format!("{root}/config/rollwatch.toml");
+    let cfg = rollwatch_io::config::load(Path::new(&cfg_path)).unwrap();
+    let log = repeated_log(&format!("{root}/replay/fast-turn-flat.log"));
     let dir = std::env::temp_dir().join(format!("rollwatch-throughput-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let log_path = dir.join("drive.log");
@@ -220,21 +225,7 @@ fn main() {
 fn every_frame_a_status(root: &str, dir: &Path) {
     let cfg_path = format!("{root}/config/examples/mounted-sprayer-tractor.toml");
     let cfg = rollwatch_io::config::load(Path::new(&cfg_path)).unwrap();
-    let base = std::fs::read(format!("{root}/replay/raise-full-sprayer.log")).unwrap();
-    let mut frames = vec![];
-    let mut r = LogReader::new(&base[..]);
-    while let Some(rec) = r.next_record() {
-        if let Ok(Record::Frame(f)) = rec.unwrap() {
-            frames.push(f);
-        }
-    }
-    let span = frames.last().unwrap().frame.t_ns - frames[0].frame.t_ns + 10_000_000;
-    let mut log = Vec::new();
-    for (k, f) in frames.iter().cycle().take(FRAMES).enumerate() {
-        let mut f = f.clone();
-        f.frame.t_ns += (k / frames.len()) as i64 * span;
-        write_frame(&mut log, &f).unwrap();
-    }
+    let log = repeated_log(&format!("{root}/replay/raise-full-sprayer.log"));
     let log_path = dir.join("sprayer-drive.log");
     std::fs::write(&log_path, &log).unwrap();
     let implement = Some("mounted-sprayer");

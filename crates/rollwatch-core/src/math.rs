@@ -58,13 +58,12 @@ pub fn atan(x: f64) -> f64 {
 /// few ulp of std's; NaN for a NaN argument, 0 for (0, 0) as std.
 #[inline]
 pub fn atan2(y: f64, x: f64) -> f64 {
-    use core::f64::consts::{FRAC_PI_2, PI};
     if x.is_nan() || y.is_nan() {
         return f64::NAN;
     }
     let (ax, ay) = (x.abs(), y.abs());
     let (lo, hi) = if ay > ax { (ax, ay) } else { (ay, ax) };
-    let mut r = if hi == 0.0 {
+    let r = if hi == 0.0 {
         0.0
     } else if hi.is_infinite() {
         // Both infinite: π/4; one: 0 (then turned to π/2 below as std does).
@@ -76,7 +75,14 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     } else {
         atan(lo / hi)
     };
-    if ay > ax {
+    unfold(r, y, x)
+}
+
+/// The angle of (y, x) from `r`, the angle of its octant's ratio min(|x|,|y|)/max(|x|,|y|).
+#[inline]
+fn unfold(mut r: f64, y: f64, x: f64) -> f64 {
+    use core::f64::consts::{FRAC_PI_2, PI};
+    if y.abs() > x.abs() {
         r = FRAC_PI_2 - r;
     }
     if x.is_sign_negative() {
@@ -91,7 +97,6 @@ pub fn atan2(y: f64, x: f64) -> f64 {
 /// slope the monitor reports comes from [`atan2`].
 #[inline]
 pub fn atan2_coarse(y: f64, x: f64) -> f64 {
-    use core::f64::consts::{FRAC_PI_2, PI};
     let (ax, ay) = (x.abs(), y.abs());
     let (lo, hi) = if ay > ax { (ax, ay) } else { (ay, ax) };
     if hi == 0.0 || !hi.is_finite() {
@@ -100,16 +105,10 @@ pub fn atan2_coarse(y: f64, x: f64) -> f64 {
     }
     let r = lo / hi;
     let z = r * r;
-    let mut a = r
+    let a = r
         * (0.999_866_0
             + z * (-0.330_299_5 + z * (0.180_141_0 + z * (-0.085_133_0 + z * 0.020_835_1))));
-    if ay > ax {
-        a = FRAC_PI_2 - a;
-    }
-    if x.is_sign_negative() {
-        a = PI - a;
-    }
-    if y.is_sign_negative() { -a } else { a }
+    unfold(a, y, x)
 }
 
 /// sin and cos of an angle known to be small (a body's roll on its tyres, a gyro sample's turn: degrees or less): Taylor
