@@ -62,6 +62,27 @@ fn repeated_log(path: &str) -> Vec<u8> {
     log
 }
 
+/// How many statuses the offline replay of `log` makes with `implement` on.
+fn statuses_of(
+    cfg: &rollwatch_core::vehicle::VehicleConfig,
+    implement: Option<&str>,
+    log: &[u8],
+) -> usize {
+    let mut statuses = 0;
+    let mut p = pipeline_for(cfg, implement).unwrap();
+    replay(
+        &mut p,
+        log,
+        |_, _| {
+            statuses += 1;
+            Ok(())
+        },
+        |_, _| {},
+    )
+    .unwrap();
+    statuses
+}
+
 fn main() {
     let root = env!("CARGO_MANIFEST_DIR");
     let cfg_path = format!("{root}/config/rollwatch.toml");
@@ -72,18 +93,7 @@ fn main() {
     let log_path = dir.join("drive.log");
     std::fs::write(&log_path, &log).unwrap();
 
-    let mut statuses = 0;
-    let mut p = pipeline_for(&cfg, None).unwrap();
-    replay(
-        &mut p,
-        &log[..],
-        |_, _| {
-            statuses += 1;
-            Ok(())
-        },
-        |_, _| {},
-    )
-    .unwrap();
+    let statuses = statuses_of(&cfg, None, &log);
     println!(
         "offline replay of {FRAMES} frames ({:.1} MB of candump text, {statuses} statuses), median of {RUNS} runs (slowest–fastest):",
         log.len() as f64 / 1e6
@@ -229,18 +239,7 @@ fn every_frame_a_status(root: &str, dir: &Path) {
     let log_path = dir.join("sprayer-drive.log");
     std::fs::write(&log_path, &log).unwrap();
     let implement = Some("mounted-sprayer");
-    let mut statuses = 0usize;
-    let mut p = pipeline_for(&cfg, implement).unwrap();
-    replay(
-        &mut p,
-        &log[..],
-        |_, _| {
-            statuses += 1;
-            Ok(())
-        },
-        |_, _| {},
-    )
-    .unwrap();
+    let statuses = statuses_of(&cfg, implement, &log);
     println!(
         "a drive where every frame is a status: replay/raise-full-sprayer.log, mounted sprayer on, {FRAMES} frames, {statuses} statuses ({:.0} %):",
         100.0 * statuses as f64 / FRAMES as f64
